@@ -1,0 +1,452 @@
+//! The paper's robust output tracking controller: feedback linearization (FLC) with optional
+//! sliding-mode parts (SMC), an SMF chain on its own thrust, and the smoothing filter (60) on
+//! every command. See `shared/design/control-law.md` for the equations as read.
+//!
+//! ```
+//! use controller::{ControllerParams, FlightController};
+//! use lockstep::ControllerRole;
+//! use lockstep::samples::{EstimateSample, TickSample};
+//! let mut c = FlightController::new(&ControllerParams::default()).unwrap();
+//! let tick = TickSample { period_ns: 1_000_000, ..Default::default() };
+//! let cmd = c.step(&tick, &EstimateSample::default());
+//! // The smoothing filter starts at zero: the first command is at most ρ_u·T.
+//! assert!(cmd.thrust_n <= 80.0 * 1e-3);
+//! ```
+#![warn(missing_docs)]
+
+use differentiator::{Differentiator, ParamsError, SmfCascade, SmfParams};
+use lockstep::ControllerRole;
+use lockstep::samples::{CommandSample, EstimateSample, TickSample};
+use serde::{Deserialize, Serialize};
+
+/// The controller's model of the vehicle (it may differ from the plant's, to test robustness).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelParams {
+    /// `m`, kg. Default 1.
+    pub mass_kg: f64,
+    /// `(I_x, I_y, I_z)`, kg·m². Default (0.62, 0.62, 1.24).
+    pub inertia_kg_m2: [f64; 3],
+    /// `g`, m/s². Default 9.81.
+    pub gravity_mps2: f64,
+}
+
+impl Default for ModelParams {
+    fn default() -> Self {
+        Self { mass_kg: 1.0, inertia_kg_m2: [0.62, 0.62, 1.24], gravity_mps2: 9.81 }
+    }
+}
+
+/// Gains of a second-order loop (altitude (37)-(39), yaw (45)-(48)).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SecondOrderGains {
+    /// `λ`, 1/s. Default 3.
+    pub lambda: f64,
+    /// `α₀` of the sliding variable `s = ė + α₀ e`, 1/s. Default 3.
+    pub alpha0: f64,
+    /// `ρ`, the sliding-mode gain (N for altitude, N·m for yaw). Default 0 (Section 4).
+    pub rho: f64,
+}
+
+impl Default for SecondOrderGains {
+    fn default() -> Self {
+        Self { lambda: 3.0, alpha0: 3.0, rho: 0.0 }
+    }
+}
+
+impl SecondOrderGains {
+    /// (39)/(48): `(k₁, k₀) = (α₀ + λ, α₀ λ)`.
+    pub fn pd(&self) -> [f64; 2] {
+        [self.alpha0 + self.lambda, self.alpha0 * self.lambda]
+    }
+}
+
+/// Gains of a fourth-order lateral loop (49)-(54).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FourthOrderGains {
+    /// `λ`, 1/s. Default 3.
+    pub lambda: f64,
+    /// `α₂`, 1/s. Default 9.
+    pub alpha2: f64,
+    /// `α₁`, 1/s². Default 27.
+    pub alpha1: f64,
+    /// `α₀`, 1/s³. Default 27.
+    pub alpha0: f64,
+    /// `ρ`, the sliding-mode torque gain, N·m. Default 4 (Section 4).
+    pub rho: f64,
+}
+
+impl Default for FourthOrderGains {
+    fn default() -> Self {
+        Self { lambda: 3.0, alpha2: 9.0, alpha1: 27.0, alpha0: 27.0, rho: 4.0 }
+    }
+}
+
+impl FourthOrderGains {
+    /// (51): `(k₃, k₂, k₁, k₀)`, the coefficients of `(s + λ)(s³ + α₂ s² + α₁ s + α₀)`.
+    pub fn k(&self) -> [f64; 4] {
+        let (l, a2, a1, a0) = (self.lambda, self.alpha2, self.alpha1, self.alpha0);
+        [a2 + l, a1 + l * a2, a0 + l * a1, l * a0]
+    }
+}
+
+/// The smoothing filter (60)-(61) on the four commands `(u1, u2, u3, u4)`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SmoothingParams {
+    /// Whether the commands pass through the filter at all. Default true.
+    pub enabled: bool,
+    /// `ρ_u,i`, the largest command slope, N/s for thrust and N·m/s for torques. Default 80.
+    pub rate_limit_per_s: [f64; 4],
+    /// `μ_i`, the boundary-layer gain, 1/N or 1/(N·m). Default 5.
+    pub mu: [f64; 4],
+}
+
+impl Default for SmoothingParams {
+    fn default() -> Self {
+        Self { enabled: true, rate_limit_per_s: [80.0; 4], mu: [5.0; 4] }
+    }
+}
+
+/// Everything the controller needs. Defaults are the paper's Section 4 (FLC+SMC+SMF).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerParams {
+    /// Whether the sliding-mode parts `u_is` are on: false is the paper's FLC+SMF case, the same
+    /// law without them. Default true.
+    pub sliding_mode: bool,
+    /// The controller's model of the vehicle.
+    pub model: ModelParams,
+    /// `k_g / (m g)` of the thrust saturation (36); `k_g < m g` keeps `u1 > 0`. The paper gives
+    /// no value; default 0.8.
+    pub thrust_authority: f64,
+    /// `K` of `sign(s) ≈ tanh(K s)` (59) in the sliding-mode parts, 1/unit of `s`. Default 20.
+    pub switching_gain: f64,
+    /// Altitude loop gains (`λ₁`, `α_z0`, `ρ₁`).
+    pub z: SecondOrderGains,
+    /// Yaw loop gains (`λ₄`, `α_ψ0`, `ρ₄`).
+    pub yaw: SecondOrderGains,
+    /// x loop gains through pitch (`λ₃`, `α_x2`, `α_x1`, `α_x0`, `ρ₃`).
+    pub x: FourthOrderGains,
+    /// y loop gains through roll (`λ₂`, `α_y2`, `α_y1`, `α_y0`, `ρ₂`).
+    pub y: FourthOrderGains,
+    /// The SMF chain `u1 → u̇1ₑ → ü1ₑ` (57)-(58). Default ρ = 40, K = 20.
+    pub thrust_filter: SmfParams,
+    /// The smoothing filter (60).
+    pub smoothing: SmoothingParams,
+}
+
+impl Default for ControllerParams {
+    fn default() -> Self {
+        Self {
+            sliding_mode: true,
+            model: ModelParams::default(),
+            thrust_authority: 0.8,
+            switching_gain: 20.0,
+            z: SecondOrderGains::default(),
+            yaw: SecondOrderGains::default(),
+            x: FourthOrderGains::default(),
+            y: FourthOrderGains::default(),
+            thrust_filter: SmfParams::default(),
+            smoothing: SmoothingParams::default(),
+        }
+    }
+}
+
+/// Why a controller configuration is refused. The field is relative to `[controller]`.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ControllerError {
+    /// A gain or parameter is out of range.
+    #[error("controller.{field}: {reason}")]
+    Param {
+        /// The offending field.
+        field: String,
+        /// What is wrong and what is allowed.
+        reason: String,
+    },
+}
+
+fn param(field: impl Into<String>, reason: impl Into<String>) -> ControllerError {
+    ControllerError::Param { field: field.into(), reason: reason.into() }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ControllerError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(param(field, format!("must be positive and finite, got {v}"))) }
+}
+
+fn not_negative(field: &str, v: f64) -> Result<(), ControllerError> {
+    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(param(field, format!("must be finite and not negative, got {v}"))) }
+}
+
+impl ControllerParams {
+    /// Checks every gain, including the Hurwitz condition (51) `α₂ α₁ > α₀`.
+    pub fn validate(&self) -> Result<(), ControllerError> {
+        positive("model.mass_kg", self.model.mass_kg)?;
+        for i in self.model.inertia_kg_m2 {
+            positive("model.inertia_kg_m2", i)?;
+        }
+        positive("model.gravity_mps2", self.model.gravity_mps2)?;
+        if !(self.thrust_authority > 0.0 && self.thrust_authority < 1.0) {
+            return Err(param(
+                "thrust_authority",
+                format!("k_g/(m g) must lie in (0, 1) so that u1 > 0 (36), got {}", self.thrust_authority),
+            ));
+        }
+        positive("switching_gain", self.switching_gain)?;
+        for (name, g) in [("z", &self.z), ("yaw", &self.yaw)] {
+            positive(&format!("{name}.lambda"), g.lambda)?;
+            positive(&format!("{name}.alpha0"), g.alpha0)?;
+            not_negative(&format!("{name}.rho"), g.rho)?;
+        }
+        for (name, g) in [("x", &self.x), ("y", &self.y)] {
+            positive(&format!("{name}.lambda"), g.lambda)?;
+            positive(&format!("{name}.alpha2"), g.alpha2)?;
+            positive(&format!("{name}.alpha1"), g.alpha1)?;
+            positive(&format!("{name}.alpha0"), g.alpha0)?;
+            not_negative(&format!("{name}.rho"), g.rho)?;
+            if g.alpha2 * g.alpha1 <= g.alpha0 {
+                return Err(param(
+                    format!("{name}.alpha0"),
+                    format!(
+                        "violates the Hurwitz condition (51) alpha2*alpha1 > alpha0: {} * {} = {} <= {}",
+                        g.alpha2,
+                        g.alpha1,
+                        g.alpha2 * g.alpha1,
+                        g.alpha0
+                    ),
+                ));
+            }
+        }
+        self.thrust_filter.validate().map_err(|e| param("thrust_filter", e.to_string()))?;
+        for i in 0..4 {
+            positive("smoothing.rate_limit_per_s", self.smoothing.rate_limit_per_s[i])?;
+            positive("smoothing.mu", self.smoothing.mu[i])?;
+        }
+        Ok(())
+    }
+}
+
+/// The controller: the law, the `u1` derivative chain and the smoothing filter's state.
+#[derive(Clone, Debug)]
+pub struct FlightController {
+    p: ControllerParams,
+    /// `(k_z1, k_z0)`, `(k_ψ1, k_ψ0)`, `(k_x3..k_x0)`, `(k_y3..k_y0)`.
+    k_z: [f64; 2],
+    k_yaw: [f64; 2],
+    k_x: [f64; 4],
+    k_y: [f64; 4],
+    thrust_chain: SmfCascade<2>,
+    /// `ū_i`, the smoothed commands (60); zero at start.
+    smoothed: [f64; 4],
+}
+
+impl FlightController {
+    /// A cold controller; the gains are validated.
+    pub fn new(params: &ControllerParams) -> Result<Self, ControllerError> {
+        params.validate()?;
+        Ok(Self {
+            p: *params,
+            k_z: params.z.pd(),
+            k_yaw: params.yaw.pd(),
+            k_x: params.x.k(),
+            k_y: params.y.k(),
+            thrust_chain: SmfCascade::new(params.thrust_filter),
+            smoothed: [0.0; 4],
+        })
+    }
+
+    /// Back to the cold state, as after a reboot.
+    pub fn reset(&mut self) {
+        self.thrust_chain.reset();
+        self.smoothed = [0.0; 4];
+    }
+
+    /// `−ρ tanh(K s)`, or zero when the sliding-mode parts are off (the FLC+SMF case).
+    #[inline]
+    fn sliding(&self, rho: f64, s: f64) -> f64 {
+        if self.p.sliding_mode { -rho * (self.p.switching_gain * s).tanh() } else { 0.0 }
+    }
+
+    /// The raw control law `(u1, u2, u3, u4)` for one estimate; advances the `u1` chain by `dt_s`.
+    pub fn law(&mut self, tick: &TickSample, e: &EstimateSample) -> [f64; 4] {
+        let m = self.p.model.mass_kg;
+        let [ix, iy, iz] = self.p.model.inertia_kg_m2;
+        let g = self.p.model.gravity_mps2;
+        let r = &tick.reference;
+        let [z, z1] = e.z_err;
+        let [x, x1, x2, x3] = e.x_err;
+        let [y, y1, y2, y3] = e.y_err;
+        let [psi, psi1] = e.yaw_err;
+
+        // Thrust (36) with u1s = −ρ1 sign(s1), s1 = z̃'ₑ + α_z0 z̃ (38), (40).
+        let k_g = self.p.thrust_authority * m * g;
+        let u1s = self.sliding(self.p.z.rho, z1 + self.p.z.alpha0 * z);
+        let u1 = m * g + k_g * ((m / k_g) * (r.acc_mps2[2] - self.k_z[0] * z1 - self.k_z[1] * z) + u1s / k_g).tanh();
+        // (57)-(58): u1 → u̇1ₑ → ü1ₑ, on the raw saturated u1.
+        let [u1_d1, u1_d2] = self.thrust_chain.update(u1, tick.period_s());
+
+        // Pitch drives x: θ, θ̇ reconstructed from the design model (13).
+        let theta = m * (x2 + r.acc_mps2[0]) / u1;
+        let theta_d1 = (m * (x3 + r.jerk_mps3[0]) - theta * u1_d1) / u1;
+        let [kx3, kx2, kx1, kx0] = self.k_x;
+        let u_x = -kx3 * x3 - kx2 * x2 - kx1 * x1 - kx0 * x; // (24)
+        let s3 = x3 + self.p.x.alpha2 * x2 + self.p.x.alpha1 * x1 + self.p.x.alpha0 * x; // (50)
+        let u3s = self.sliding(self.p.x.rho, s3); // (52)
+        let u3 = (iy / u1) * (m * r.snap_mps4[0] - 2.0 * theta_d1 * u1_d1 - theta * u1_d2 + m * u_x) + u3s; // (23)
+
+        // Roll drives y, from (29) (signs as in control-law.md).
+        let phi = -m * (y2 + r.acc_mps2[1]) / u1;
+        let phi_d1 = -(m * (y3 + r.jerk_mps3[1]) + phi * u1_d1) / u1;
+        let [ky3, ky2, ky1, ky0] = self.k_y;
+        let u_y = -ky3 * y3 - ky2 * y2 - ky1 * y1 - ky0 * y; // (31)
+        let s2 = y3 + self.p.y.alpha2 * y2 + self.p.y.alpha1 * y1 + self.p.y.alpha0 * y; // (54)
+        let u2s = self.sliding(self.p.y.rho, s2); // (54)
+        let u2 = -(ix / u1) * (m * r.snap_mps4[1] + 2.0 * phi_d1 * u1_d1 + phi * u1_d2 + m * u_y) - u2s; // (30)
+
+        // Yaw PD (34) with u4s = −ρ4 sign(s4), s4 = ψ̇ₑ + α_ψ0 ψ (45)-(46).
+        let u4s = self.sliding(self.p.yaw.rho, psi1 + self.p.yaw.alpha0 * psi);
+        let u4 = -iz * self.k_yaw[0] * psi1 - iz * self.k_yaw[1] * psi + u4s;
+        [u1, u2, u3, u4]
+    }
+
+    /// The smoothing filter (60), forward Euler: `ū[k+1] = ū[k] − T ρ_u tanh(μ (ū[k] − u[k]))`.
+    /// The published command is `ū[k+1]`, so each applied channel moves by at most `ρ_u T` a tick.
+    pub fn smooth(&mut self, raw: &[f64; 4], dt_s: f64) -> [f64; 4] {
+        if !self.p.smoothing.enabled {
+            self.smoothed = *raw;
+            return self.smoothed;
+        }
+        let s = &self.p.smoothing;
+        for i in 0..4 {
+            self.smoothed[i] -= dt_s * s.rate_limit_per_s[i] * (s.mu[i] * (self.smoothed[i] - raw[i])).tanh();
+        }
+        self.smoothed
+    }
+}
+
+impl ControllerRole for FlightController {
+    fn step(&mut self, tick: &TickSample, estimate: &EstimateSample) -> CommandSample {
+        let raw = self.law(tick, estimate);
+        let applied = self.smooth(&raw, tick.period_s());
+        CommandSample {
+            tick: tick.tick,
+            status: estimate.status & lockstep::samples::status::STALE_INPUT,
+            reserved: 0,
+            thrust_n: applied[0],
+            torque_nm: [applied[1], applied[2], applied[3]],
+            raw_thrust_n: raw[0],
+            raw_torque_nm: [raw[1], raw[2], raw[3]],
+        }
+    }
+}
+
+/// Why the controller process stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Params(#[from] ControllerError),
+    /// The runtime failed.
+    #[error(transparent)]
+    Runtime(#[from] lockstep::RuntimeError),
+}
+
+/// Runs the controller process until the clock stops.
+pub fn serve(rt: &lockstep::Runtime, params: &ControllerParams) -> Result<(), ServeError> {
+    let mut controller = FlightController::new(params)?;
+    lockstep::roles::serve_controller(rt, &mut controller)?;
+    Ok(())
+}
+
+/// Convert a differentiator error for callers that build the chain themselves.
+impl From<ParamsError> for ControllerError {
+    fn from(e: ParamsError) -> Self {
+        param("thrust_filter", e.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn poly_mul(a: &[f64], b: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; a.len() + b.len() - 1];
+        for (i, x) in a.iter().enumerate() {
+            for (j, y) in b.iter().enumerate() {
+                out[i + j] += x * y;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn paper_gains_give_s_plus_3_to_the_fourth() {
+        // (s + 3)^4 = s^4 + 12 s^3 + 54 s^2 + 108 s + 81.
+        let g = FourthOrderGains::default();
+        let k = g.k();
+        let expanded = poly_mul(&poly_mul(&[1.0, 3.0], &[1.0, 3.0]), &poly_mul(&[1.0, 3.0], &[1.0, 3.0]));
+        assert_eq!(vec![1.0, k[0], k[1], k[2], k[3]], expanded);
+        // And in general (s + λ)(s³ + α₂ s² + α₁ s + α₀).
+        let g = FourthOrderGains { lambda: 2.0, alpha2: 5.0, alpha1: 7.0, alpha0: 3.0, rho: 0.0 };
+        let k = g.k();
+        let expanded = poly_mul(&[1.0, 2.0], &[1.0, 5.0, 7.0, 3.0]);
+        assert_eq!(vec![1.0, k[0], k[1], k[2], k[3]], expanded);
+        assert_eq!(SecondOrderGains::default().pd(), [6.0, 9.0]);
+    }
+
+    #[test]
+    fn hurwitz_violation_is_refused_with_the_field() {
+        let mut p = ControllerParams::default();
+        p.y.alpha0 = 300.0;
+        let err = FlightController::new(&p).expect_err("must refuse");
+        assert!(matches!(&err, ControllerError::Param { field, .. } if field == "y.alpha0"), "{err}");
+        assert!(err.to_string().contains("Hurwitz"));
+        p = ControllerParams { thrust_authority: 1.2, ..Default::default() };
+        assert!(FlightController::new(&p).is_err());
+    }
+
+    #[test]
+    fn hover_at_the_reference_holds_weight_and_zero_torque() {
+        let mut c = FlightController::new(&ControllerParams::default()).expect("valid");
+        let tick = TickSample { period_ns: 1_000_000, ..Default::default() };
+        let mut raw = [0.0; 4];
+        for _ in 0..2000 {
+            raw = c.law(&tick, &EstimateSample::default());
+        }
+        assert!((raw[0] - 9.81).abs() < 1e-12);
+        assert!(raw[1..].iter().all(|u| u.abs() < 1e-9), "{raw:?}");
+    }
+
+    #[test]
+    fn smoothing_limits_every_channel_to_rho_u_per_second() {
+        let mut c = FlightController::new(&ControllerParams::default()).expect("valid");
+        let dt = 1e-3;
+        let mut prev = [0.0; 4];
+        for k in 0..3000 {
+            let target = if k < 1500 { [20.0, -3.0, 5.0, 1.0] } else { [0.0, 3.0, -5.0, -1.0] };
+            let out = c.smooth(&target, dt);
+            for i in 0..4 {
+                assert!((out[i] - prev[i]).abs() <= 80.0 * dt + 1e-12);
+            }
+            prev = out;
+        }
+        // It still converges to a held target.
+        assert!((prev[0] - 0.0).abs() < 1e-6 && (prev[2] + 5.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn sliding_parts_off_is_the_flc_case() {
+        let on = ControllerParams::default();
+        let off = ControllerParams { sliding_mode: false, ..on };
+        let tick = TickSample { period_ns: 1_000_000, ..Default::default() };
+        let e = EstimateSample { x_err: [0.1, 0.0, 0.0, 0.0], ..Default::default() };
+        let a = FlightController::new(&on).expect("valid").law(&tick, &e);
+        let b = FlightController::new(&off).expect("valid").law(&tick, &e);
+        // Only the pitch channel has a nonzero sliding part (ρ3 = 4): u3s = −4 tanh(20 · 2.7).
+        let u3s = -4.0 * (20.0 * 27.0 * 0.1f64).tanh();
+        assert!((a[2] - b[2] - u3s).abs() < 1e-12);
+        assert_eq!((a[0], a[1], a[3]), (b[0], b[1], b[3]));
+    }
+}

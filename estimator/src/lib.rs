@@ -1,0 +1,140 @@
+//! The output estimator (57)-(58): from the measured `x, y, z, ψ` and the reference, the tracking
+//! errors `x̃, ỹ` with estimates of their first three derivatives, and `z̃, ψ` with their first.
+//!
+//! The differentiator is the paper's sliding-mode filter cascade by default, or Levant's robust
+//! exact differentiator (see the `differentiator` crate for both and their discretization).
+//!
+//! ```
+//! use estimator::{EstimatorParams, OutputEstimator};
+//! use lockstep::samples::{MeasurementSample, TickSample};
+//! use lockstep::EstimatorRole;
+//! let mut est = OutputEstimator::new(&EstimatorParams::default()).unwrap();
+//! let tick = TickSample { period_ns: 1_000_000, ..Default::default() };
+//! let e = est.step(&tick, &MeasurementSample { pos_world_m: [0.5, 0.0, 0.0], ..Default::default() });
+//! assert_eq!(e.x_err[0], 0.5);
+//! ```
+#![warn(missing_docs)]
+
+use differentiator::{AnyDifferentiator, Differentiator, DifferentiatorConfig, ParamsError};
+use lockstep::EstimatorRole;
+use lockstep::samples::{EstimateSample, MeasurementSample, TickSample};
+use serde::{Deserialize, Serialize};
+
+/// The estimator's configuration.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorParams {
+    /// The differentiator of every chain. Default: the paper's SMF, `ρ = 40`, `K = 20`, tanh.
+    pub differentiator: DifferentiatorConfig,
+}
+
+/// The ten-filter block of the paper minus the `u1` chain (which lives in the controller).
+#[derive(Clone, Debug)]
+pub struct OutputEstimator {
+    x: AnyDifferentiator<3>,
+    y: AnyDifferentiator<3>,
+    z: AnyDifferentiator<1>,
+    yaw: AnyDifferentiator<1>,
+}
+
+impl OutputEstimator {
+    /// A cold estimator (every filter state zero).
+    pub fn new(params: &EstimatorParams) -> Result<Self, ParamsError> {
+        let d = &params.differentiator;
+        Ok(Self { x: d.build()?, y: d.build()?, z: d.build()?, yaw: d.build()? })
+    }
+
+    /// Back to the cold state, as after a reboot.
+    pub fn reset(&mut self) {
+        self.x.reset();
+        self.y.reset();
+        self.z.reset();
+        self.yaw.reset();
+    }
+}
+
+impl EstimatorRole for OutputEstimator {
+    fn step(&mut self, tick: &TickSample, m: &MeasurementSample) -> EstimateSample {
+        let dt_s = tick.period_s();
+        let r = &tick.reference;
+        // (15): tracking errors of the measured outputs.
+        let x = m.pos_world_m[0] - r.pos_m[0];
+        let y = m.pos_world_m[1] - r.pos_m[1];
+        let z = m.pos_world_m[2] - r.pos_m[2];
+        let yaw = m.yaw_rad - r.yaw_rad;
+        // (57)-(58): x̃ → x̃'ₑ → x̃''ₑ → x̃'''ₑ, the same for ỹ; z̃ → z̃'ₑ; ψ → ψ̇ₑ.
+        let [x1, x2, x3] = self.x.update(x, dt_s);
+        let [y1, y2, y3] = self.y.update(y, dt_s);
+        let [z1] = self.z.update(z, dt_s);
+        let [yaw1] = self.yaw.update(yaw, dt_s);
+        EstimateSample {
+            tick: tick.tick,
+            status: m.status & lockstep::samples::status::STALE_INPUT,
+            reserved: 0,
+            x_err: [x, x1, x2, x3],
+            y_err: [y, y1, y2, y3],
+            z_err: [z, z1],
+            yaw_err: [yaw, yaw1],
+        }
+    }
+}
+
+/// Runs the estimator process until the clock stops.
+pub fn serve(rt: &lockstep::Runtime, params: &EstimatorParams) -> Result<(), ServeError> {
+    let mut estimator = OutputEstimator::new(params)?;
+    lockstep::roles::serve_estimator(rt, &mut estimator)?;
+    Ok(())
+}
+
+/// Why the estimator process stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// The configuration is invalid.
+    #[error("estimator.differentiator: {0}")]
+    Params(#[from] ParamsError),
+    /// The runtime failed.
+    #[error(transparent)]
+    Runtime(#[from] lockstep::RuntimeError),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use differentiator::LevantParams;
+    use lockstep::samples::ReferenceSample;
+
+    fn track(params: &EstimatorParams) -> f64 {
+        // Vehicle on x = 0.3 sin(2t), reference at rest: x̃ = 0.3 sin 2t, x̃''' = −2.4 cos 2t.
+        let mut est = OutputEstimator::new(params).expect("valid");
+        let mut worst = 0.0f64;
+        for k in 0..8000u64 {
+            let t = k as f64 * 1e-3;
+            let tick = TickSample { tick: k, period_ns: 1_000_000, reference: ReferenceSample::default(), ..Default::default() };
+            let m = MeasurementSample { tick: k, pos_world_m: [0.3 * (2.0 * t).sin(), 0.0, 0.0], ..Default::default() };
+            let e = est.step(&tick, &m);
+            if t > 4.0 {
+                worst = worst.max((e.x_err[1] - 0.6 * (2.0 * t).cos()).abs());
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn both_differentiators_estimate_the_error_rate() {
+        let smf = track(&EstimatorParams::default());
+        let levant = track(&EstimatorParams {
+            differentiator: DifferentiatorConfig::Levant(LevantParams { lipschitz: 10.0 }),
+        });
+        assert!(smf < 5e-3, "{smf}");
+        assert!(levant < 5e-3, "{levant}");
+    }
+
+    #[test]
+    fn errors_are_measured_minus_reference() {
+        let mut est = OutputEstimator::new(&EstimatorParams::default()).expect("valid");
+        let reference = ReferenceSample { pos_m: [1.0, 2.0, 3.0], yaw_rad: 0.5, ..Default::default() };
+        let tick = TickSample { period_ns: 1_000_000, reference, ..Default::default() };
+        let e = est.step(&tick, &MeasurementSample { pos_world_m: [1.5, 1.0, 3.25], yaw_rad: 0.25, ..Default::default() });
+        assert_eq!((e.x_err[0], e.y_err[0], e.z_err[0], e.yaw_err[0]), (0.5, -1.0, 0.25, -0.25));
+    }
+}

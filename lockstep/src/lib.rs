@@ -1,0 +1,84 @@
+//! The testbench's contract: the samples every process exchanges, the services they travel on,
+//! and the clocked-component runtime that every role (built-in or swapped-in) runs on.
+//!
+//! A component is a loop: wait for the tick of the simulated clock, wait for the sample of that
+//! tick on every input, compute, publish the sample of that tick, repeat until the clock says stop.
+//!
+//! ```no_run
+//! use lockstep::{Role, Runtime, samples::{EstimateSample, CommandSample}};
+//! fn main() -> Result<(), lockstep::RuntimeError> {
+//!     let rt = Runtime::from_env(Role::Controller)?;
+//!     let mut clock = rt.clock()?;
+//!     let mut estimates = rt.input::<EstimateSample>()?;
+//!     let commands = rt.output::<CommandSample>()?;
+//!     rt.ready()?;
+//!     while let Some(tick) = clock.next()? {
+//!         let e = estimates.wait_for(tick.tick)?;
+//!         commands.publish(&CommandSample { tick: tick.tick, thrust_n: 9.81, ..Default::default() })?;
+//!         let _ = e;
+//!     }
+//!     Ok(())
+//! }
+//! ```
+//!
+//! Layering: this crate depends on no other workspace crate. Everything else depends on it.
+#![warn(missing_docs)]
+
+pub mod bus;
+pub mod roles;
+pub mod runtime;
+pub mod samples;
+
+pub use bus::{Bus, BusError, BusSettings};
+pub use roles::{ControllerRole, EstimatorRole, PlantRole};
+pub use runtime::{Clock, Input, Output, Runtime, RuntimeError};
+
+/// Environment variable: the iceoryx2 prefix that isolates one run's shared memory.
+pub const ENV_PREFIX: &str = "QUADBENCH_IOX_PREFIX";
+/// Environment variable: the role a component process plays (`plant`, `estimator`, `controller`).
+pub const ENV_ROLE: &str = "QUADBENCH_ROLE";
+/// Environment variable: path of the resolved scenario (TOML) of the run.
+pub const ENV_SCENARIO: &str = "QUADBENCH_SCENARIO";
+/// Environment variable: the run's output folder.
+pub const ENV_RUN_DIR: &str = "QUADBENCH_RUN_DIR";
+
+/// The roles of a testbench run, each its own OS process.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Role {
+    /// The vehicle: consumes commands, publishes state and measurement.
+    Plant = 0,
+    /// The differentiator: consumes measurements, publishes estimates.
+    Estimator = 1,
+    /// The flight controller: consumes estimates (or state), publishes commands.
+    Controller = 2,
+}
+
+impl Role {
+    /// Every role, in tick order.
+    pub const ALL: [Role; 3] = [Role::Plant, Role::Estimator, Role::Controller];
+
+    /// The role's name as used on the command line, in scenarios and in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Plant => "plant",
+            Role::Estimator => "estimator",
+            Role::Controller => "controller",
+        }
+    }
+
+    /// Parses a role name.
+    pub fn from_name(name: &str) -> Option<Role> {
+        Role::ALL.into_iter().find(|r| r.name() == name)
+    }
+
+    /// The role with index `i` (as carried in [`samples::HelloSample::role`]).
+    pub fn from_index(i: u32) -> Option<Role> {
+        Role::ALL.get(i as usize).copied()
+    }
+}
+
+impl core::fmt::Display for Role {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}

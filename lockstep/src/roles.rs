@@ -1,0 +1,77 @@
+//! The three roles as traits over the wire samples, and the loops that serve them.
+//!
+//! The same trait implementations run in the role processes (through [`serve_plant`],
+//! [`serve_estimator`], [`serve_controller`]) and in the in-process reference loop, so the two
+//! compute the same numbers in the same order. The tick schedule both follow: at tick `k` the
+//! plant has integrated up to `t_k` with the command of tick `k−1`, then the estimator, then the
+//! controller run on the samples of `t_k`.
+
+use crate::runtime::{Runtime, RuntimeError};
+use crate::samples::{CommandSample, EstimateSample, MeasurementSample, StateSample, TickSample};
+
+/// The vehicle.
+pub trait PlantRole {
+    /// The true state and the measurement at `t_k` (the plant has integrated up to `t_k`).
+    fn output(&mut self, tick: &TickSample) -> (StateSample, MeasurementSample);
+    /// Integrates over `[t_k, t_{k+1})` with the command of tick `k` and the disturbance of `tick`.
+    fn advance(&mut self, tick: &TickSample, command: &CommandSample);
+}
+
+/// The derivative estimator.
+pub trait EstimatorRole {
+    /// Estimates from the measurement of tick `k`.
+    fn step(&mut self, tick: &TickSample, measurement: &MeasurementSample) -> EstimateSample;
+}
+
+/// The flight controller (output feedback: it sees estimates only).
+pub trait ControllerRole {
+    /// The command for `[t_k, t_{k+1})` from the estimate of tick `k`.
+    fn step(&mut self, tick: &TickSample, estimate: &EstimateSample) -> CommandSample;
+}
+
+/// Runs a plant process until the clock stops.
+pub fn serve_plant(rt: &Runtime, plant: &mut impl PlantRole) -> Result<(), RuntimeError> {
+    let mut clock = rt.clock()?;
+    let mut commands = rt.input::<CommandSample>()?;
+    let states = rt.output::<StateSample>()?;
+    let measurements = rt.output::<MeasurementSample>()?;
+    rt.ready()?;
+    let mut previous: Option<TickSample> = None;
+    while let Some(tick) = clock.next()? {
+        if let Some(prev) = previous {
+            let command = commands.wait_for(prev.tick)?;
+            plant.advance(&prev, &command);
+        }
+        let (state, measurement) = plant.output(&tick);
+        states.publish(&state)?;
+        measurements.publish(&measurement)?;
+        previous = Some(tick);
+    }
+    Ok(())
+}
+
+/// Runs an estimator process until the clock stops.
+pub fn serve_estimator(rt: &Runtime, estimator: &mut impl EstimatorRole) -> Result<(), RuntimeError> {
+    let mut clock = rt.clock()?;
+    let mut measurements = rt.input::<MeasurementSample>()?;
+    let estimates = rt.output::<EstimateSample>()?;
+    rt.ready()?;
+    while let Some(tick) = clock.next()? {
+        let measurement = measurements.wait_for(tick.tick)?;
+        estimates.publish(&estimator.step(&tick, &measurement))?;
+    }
+    Ok(())
+}
+
+/// Runs a controller process until the clock stops.
+pub fn serve_controller(rt: &Runtime, controller: &mut impl ControllerRole) -> Result<(), RuntimeError> {
+    let mut clock = rt.clock()?;
+    let mut estimates = rt.input::<EstimateSample>()?;
+    let commands = rt.output::<CommandSample>()?;
+    rt.ready()?;
+    while let Some(tick) = clock.next()? {
+        let estimate = estimates.wait_for(tick.tick)?;
+        commands.publish(&controller.step(&tick, &estimate))?;
+    }
+    Ok(())
+}

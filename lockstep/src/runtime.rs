@@ -1,0 +1,320 @@
+//! The clocked-component runtime: how a role process opens its ports and waits in lockstep.
+//!
+//! Waiting is on iceoryx2 events only (no sleep loop): a consumer blocks on the listener paired
+//! with its input topic and wakes when the producer notifies. Every `poll` period without an
+//! event, it checks that the orchestrator (its parent) is still alive, so a component never
+//! outlives a run that was killed.
+
+use std::time::Duration;
+
+use iceoryx2::config::Config;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+
+use crate::bus::{self, BusError};
+use crate::samples::{HelloSample, LAYOUT_VERSION, Sample, TickSample};
+use crate::{ENV_PREFIX, Role};
+
+/// What can go wrong in a component's runtime. Each variant names the topic where it matters.
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    /// A required environment variable is missing or invalid.
+    #[error("environment variable {var}: {reason} (components are started by `quadbench run`)")]
+    Env {
+        /// The variable.
+        var: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Setting up iceoryx2 failed.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    /// The topic does not exist: no testbench is running under this prefix.
+    #[error("topic `{topic}` does not exist under prefix `{prefix}`: is the orchestrator running?")]
+    NoSuchTopic {
+        /// The topic.
+        topic: &'static str,
+        /// The run's prefix.
+        prefix: String,
+    },
+    /// The running testbench speaks another sample layout than this component was built with.
+    #[error(
+        "topic `{topic}` carries `{theirs}` but this component was built against `{ours}` \
+         (sample layout v{LAYOUT_VERSION}): rebuild it against the testbench's contract crate"
+    )]
+    LayoutMismatch {
+        /// The topic.
+        topic: &'static str,
+        /// This component's payload type name (with its version).
+        ours: String,
+        /// The running service's payload type name (with its version).
+        theirs: String,
+    },
+    /// Opening a port failed for another reason.
+    #[error("cannot open `{topic}`: {reason}")]
+    Open {
+        /// The topic.
+        topic: &'static str,
+        /// What iceoryx2 said.
+        reason: String,
+    },
+    /// Sending, receiving or waiting failed.
+    #[error("`{topic}`: {reason}")]
+    Io {
+        /// The topic.
+        topic: &'static str,
+        /// What iceoryx2 said.
+        reason: String,
+    },
+    /// A sample from the future arrived: a tick was skipped.
+    #[error("`{topic}`: expected the sample of tick {expected}, got tick {got}")]
+    Desync {
+        /// The topic.
+        topic: &'static str,
+        /// The tick waited for.
+        expected: u64,
+        /// The tick that arrived.
+        got: u64,
+    },
+    /// The orchestrator that started this component is gone.
+    #[error("the orchestrator (pid {0}) is gone; stopping")]
+    OrchestratorGone(u32),
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Liveness {
+    parent_pid: u32,
+    poll: Duration,
+}
+
+impl Liveness {
+    fn check(&self) -> Result<(), RuntimeError> {
+        if std::os::unix::process::parent_id() != self.parent_pid {
+            return Err(RuntimeError::OrchestratorGone(self.parent_pid));
+        }
+        Ok(())
+    }
+}
+
+/// A component's connection to its run.
+pub struct Runtime {
+    role: Role,
+    prefix: String,
+    config: Config,
+    node: Node<ipc::Service>,
+    liveness: Liveness,
+}
+
+impl Runtime {
+    /// Connects as `role` to the run named by `QUADBENCH_IOX_PREFIX`.
+    pub fn from_env(role: Role) -> Result<Self, RuntimeError> {
+        let prefix = std::env::var(ENV_PREFIX)
+            .map_err(|e| RuntimeError::Env { var: ENV_PREFIX, reason: e.to_string() })?;
+        Self::connect(&prefix, role)
+    }
+
+    /// Connects as `role` to the run with iceoryx2 prefix `prefix`.
+    pub fn connect(prefix: &str, role: Role) -> Result<Self, RuntimeError> {
+        let config = bus::config(prefix)?;
+        let node = bus::node(&config, role.name())?;
+        let liveness = Liveness { parent_pid: std::os::unix::process::parent_id(), poll: Duration::from_millis(200) };
+        Ok(Self { role, prefix: prefix.to_string(), config, node, liveness })
+    }
+
+    /// The role this component plays.
+    pub fn role(&self) -> Role {
+        self.role
+    }
+
+    /// The run's iceoryx2 prefix.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    fn open_pubsub<T: Sample>(
+        &self,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, RuntimeError>
+    {
+        let name = bus::service_name(T::TOPIC)?;
+        match self.node.service_builder(&name).publish_subscribe::<T>().open() {
+            Ok(s) => Ok(s),
+            Err(PublishSubscribeOpenError::DoesNotExist) => {
+                Err(RuntimeError::NoSuchTopic { topic: T::TOPIC, prefix: self.prefix.clone() })
+            }
+            Err(PublishSubscribeOpenError::IncompatibleTypes) => {
+                Err(RuntimeError::LayoutMismatch { topic: T::TOPIC, ours: type_name::<T>(), theirs: self.served_type(&name) })
+            }
+            Err(e) => Err(RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") }),
+        }
+    }
+
+    /// The payload type name of the running service `name`, for error messages.
+    fn served_type(&self, name: &ServiceName) -> String {
+        match ipc::Service::details(name, &self.config, MessagingPattern::PublishSubscribe) {
+            Ok(Some(details)) => {
+                details.static_details.publish_subscribe().message_type_details().payload.type_name().to_string()
+            }
+            _ => "an unknown type".to_string(),
+        }
+    }
+
+    fn open_event(
+        &self,
+        topic: &'static str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, RuntimeError> {
+        let name = bus::service_name(topic)?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .open()
+            .map_err(|e| RuntimeError::Open { topic, reason: format!("{e:?}") })
+    }
+
+    /// Opens an input: a subscriber to `T::TOPIC` and a listener on its event.
+    pub fn input<T: Sample>(&self) -> Result<Input<T>, RuntimeError> {
+        let service = self.open_pubsub::<T>()?;
+        let buffer = service.static_config().subscriber_max_buffer_size();
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer)
+            .create()
+            .map_err(|e| RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") })?;
+        let listener = self
+            .open_event(T::TOPIC)?
+            .listener_builder()
+            .create()
+            .map_err(|e| RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") })?;
+        Ok(Input { subscriber, listener, liveness: self.liveness })
+    }
+
+    /// Opens an output: a publisher on `T::TOPIC` and a notifier on its event.
+    pub fn output<T: Sample>(&self) -> Result<Output<T>, RuntimeError> {
+        let service = self.open_pubsub::<T>()?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(|e| RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") })?;
+        let notifier = self
+            .open_event(T::TOPIC)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") })?;
+        Ok(Output { publisher, notifier })
+    }
+
+    /// Opens the clock (the tick topic).
+    pub fn clock(&self) -> Result<Clock, RuntimeError> {
+        Ok(Clock { input: self.input::<TickSample>()?, next: 0 })
+    }
+
+    /// Tells the orchestrator that every port is open. Call it once, after opening all ports:
+    /// the clock starts only when every role has said so.
+    pub fn ready(&self) -> Result<(), RuntimeError> {
+        let hello = self.output::<HelloSample>()?;
+        hello.publish(&HelloSample {
+            role: self.role as u32,
+            layout_version: LAYOUT_VERSION,
+            pid: std::process::id(),
+            reserved: 0,
+        })
+    }
+}
+
+/// The payload type name of `T` as iceoryx2 sees it.
+pub fn type_name<T: ZeroCopySend>() -> String {
+    #[allow(unsafe_code)]
+    // SAFETY: `type_name` only returns the constant string set with `#[type_name]`.
+    let name = unsafe { <T as ZeroCopySend>::type_name() };
+    name.to_string()
+}
+
+/// A clocked input.
+pub struct Input<T: Sample> {
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    listener: Listener<ipc::Service>,
+    liveness: Liveness,
+}
+
+impl<T: Sample> Input<T> {
+    /// Takes the oldest pending sample, if any, without waiting.
+    pub fn try_receive(&mut self) -> Result<Option<T>, RuntimeError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample)),
+            Ok(None) => Ok(None),
+            Err(e) => Err(RuntimeError::Io { topic: T::TOPIC, reason: format!("{e:?}") }),
+        }
+    }
+
+    /// Blocks until a sample arrives (or the orchestrator is gone).
+    pub fn wait_next(&mut self) -> Result<T, RuntimeError> {
+        loop {
+            if let Some(sample) = self.try_receive()? {
+                return Ok(sample);
+            }
+            self.sleep()?;
+        }
+    }
+
+    /// Blocks until the sample of `tick` arrives; older samples are dropped, a newer one is an
+    /// error (a tick was lost).
+    pub fn wait_for(&mut self, tick: u64) -> Result<T, RuntimeError> {
+        loop {
+            let sample = self.wait_next()?;
+            match sample.tick() {
+                k if k == tick => return Ok(sample),
+                k if k < tick => continue,
+                k => return Err(RuntimeError::Desync { topic: T::TOPIC, expected: tick, got: k }),
+            }
+        }
+    }
+
+    fn sleep(&mut self) -> Result<(), RuntimeError> {
+        let mut woken = false;
+        self.listener
+            .timed_wait(|_| woken = true, self.liveness.poll)
+            .map_err(|e| RuntimeError::Io { topic: T::TOPIC, reason: format!("{e:?}") })?;
+        if !woken {
+            self.liveness.check()?;
+        }
+        Ok(())
+    }
+}
+
+/// A clocked output.
+pub struct Output<T: Sample> {
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+}
+
+impl<T: Sample> Output<T> {
+    /// Publishes one sample (a zero-copy loan) and wakes the consumers.
+    pub fn publish(&self, value: &T) -> Result<(), RuntimeError> {
+        let io = |e: String| RuntimeError::Io { topic: T::TOPIC, reason: e };
+        let sample = self.publisher.loan_uninit().map_err(|e| io(format!("{e:?}")))?;
+        sample.write_payload(*value).send().map_err(|e| io(format!("{e:?}")))?;
+        self.notifier.notify().map_err(|e| io(format!("{e:?}")))?;
+        Ok(())
+    }
+}
+
+/// The simulated clock as a component sees it.
+pub struct Clock {
+    input: Input<TickSample>,
+    next: u64,
+}
+
+impl Clock {
+    /// Waits for the next tick; `None` when the run is over.
+    pub fn next(&mut self) -> Result<Option<TickSample>, RuntimeError> {
+        let tick = self.input.wait_for(self.next)?;
+        if tick.is_stop() {
+            return Ok(None);
+        }
+        self.next += 1;
+        Ok(Some(tick))
+    }
+}

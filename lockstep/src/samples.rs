@@ -1,0 +1,298 @@
+//! Every sample exchanged between the testbench's processes.
+//!
+//! Each type is `#[repr(C)]`, fixed size, made only of `u64`, `u32` and `f64` (arrays of them),
+//! laid out so that there is no padding, and carries a `#[type_name]` that ends in the layout
+//! version ([`LAYOUT_VERSION`]). iceoryx2 refuses to connect two ports whose type names differ,
+//! and the runtime turns that refusal into a message naming both versions.
+//!
+//! Time on the wire is the integer tick `k` (and `t_ns = k · period_ns`); every sample starts with
+//! the tick it belongs to, so a consumer can tell a fresh sample from a stale or lost one.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// The version of the sample layouts below. Bump it on any change to a field's meaning,
+/// order or type, and in every `#[type_name]`.
+pub const LAYOUT_VERSION: u32 = 1;
+
+/// A sample that belongs to one tick of the simulated clock.
+pub trait Sample: Copy + core::fmt::Debug + ZeroCopySend + 'static {
+    /// The iceoryx2 service (topic) the sample travels on.
+    const TOPIC: &'static str;
+    /// The tick this sample belongs to.
+    fn tick(&self) -> u64;
+}
+
+/// Bit flags shared by all samples' `status` fields.
+pub mod status {
+    /// The producer did not get a fresh input for this tick and reused its last one.
+    pub const STALE_INPUT: u32 = 1 << 0;
+    /// The producer restarted cold since its previous sample.
+    pub const REBOOTED: u32 = 1 << 1;
+}
+
+/// Flags of [`TickSample::flags`].
+pub mod tick_flags {
+    /// No more ticks: every component finishes its loop and exits with status 0.
+    pub const STOP: u32 = 1 << 0;
+}
+
+/// The desired trajectory at one tick, with its analytic derivatives (what (23), (30), (36) need).
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.Reference.v1")]
+#[repr(C)]
+pub struct ReferenceSample {
+    /// `ξ_d`, world frame, m.
+    pub pos_m: [f64; 3],
+    /// `ξ̇_d`, m/s.
+    pub vel_mps: [f64; 3],
+    /// `ξ̈_d`, m/s².
+    pub acc_mps2: [f64; 3],
+    /// `ξ_d⁽³⁾`, m/s³.
+    pub jerk_mps3: [f64; 3],
+    /// `ξ_d⁽⁴⁾`, m/s⁴.
+    pub snap_mps4: [f64; 3],
+    /// `ψ_d`, rad.
+    pub yaw_rad: f64,
+    /// `ψ̇_d`, rad/s.
+    pub yaw_rate_rad_s: f64,
+}
+
+/// External disturbances the orchestrator applies to the plant for one tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.Disturbance.v1")]
+#[repr(C)]
+pub struct DisturbanceSample {
+    /// Force in the world frame (the paper's wind `d_F`), N.
+    pub force_world_n: [f64; 3],
+    /// Torque in the body frame (`d_τ`), N·m.
+    pub torque_body_nm: [f64; 3],
+}
+
+/// The clock: published by the orchestrator ahead of time (a window of ticks), consumed by every
+/// component. It is the only source of simulated time: components never read the wall clock.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.Tick.v1")]
+#[repr(C)]
+pub struct TickSample {
+    /// `k`.
+    pub tick: u64,
+    /// `t_k = k · period_ns`, ns.
+    pub t_ns: u64,
+    /// The control period `T`, ns.
+    pub period_ns: u64,
+    /// See [`tick_flags`].
+    pub flags: u32,
+    /// Reserved, zero (keeps the layout free of padding).
+    pub reserved: u32,
+    /// The reference at `t_k`.
+    pub reference: ReferenceSample,
+    /// The disturbance acting on the plant over `[t_k, t_{k+1})`.
+    pub disturbance: DisturbanceSample,
+}
+
+impl TickSample {
+    /// `t_k` in seconds.
+    pub fn t_s(&self) -> f64 {
+        self.t_ns as f64 * 1e-9
+    }
+    /// `T` in seconds.
+    pub fn period_s(&self) -> f64 {
+        self.period_ns as f64 * 1e-9
+    }
+    /// Whether this is the end-of-run marker.
+    pub fn is_stop(&self) -> bool {
+        self.flags & tick_flags::STOP != 0
+    }
+}
+
+/// The plant's full true state at `t_k` (for recording and for full-state controllers).
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.State.v1")]
+#[repr(C)]
+pub struct StateSample {
+    /// `k`.
+    pub tick: u64,
+    /// See [`status`].
+    pub status: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// `ξ`, world frame, m.
+    pub pos_world_m: [f64; 3],
+    /// `ξ̇`, world frame, m/s.
+    pub vel_world_mps: [f64; 3],
+    /// `η = (φ, θ, ψ)`, rad.
+    pub euler_rad: [f64; 3],
+    /// `ω = (p, q, r)`, body frame, rad/s.
+    pub omega_body_rad_s: [f64; 3],
+    /// `ξ̈` at `t_k` under the input applied over the last step, world frame, m/s².
+    pub acc_world_mps2: [f64; 3],
+    /// Thrust applied over `[t_{k−1}, t_k)` (after the rotor layer), N.
+    pub applied_thrust_n: f64,
+    /// Torques applied over `[t_{k−1}, t_k)`, N·m.
+    pub applied_torque_nm: [f64; 3],
+}
+
+/// What the plant's sensors report at `t_k`: position and yaw only (the paper's output feedback).
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.Measurement.v1")]
+#[repr(C)]
+pub struct MeasurementSample {
+    /// `k`.
+    pub tick: u64,
+    /// See [`status`].
+    pub status: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Measured `(x, y, z)`, world frame, m.
+    pub pos_world_m: [f64; 3],
+    /// Measured `ψ`, rad.
+    pub yaw_rad: f64,
+}
+
+/// The estimator's output (57)-(58): tracking errors and their estimated derivatives.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.Estimate.v1")]
+#[repr(C)]
+pub struct EstimateSample {
+    /// `k`.
+    pub tick: u64,
+    /// See [`status`].
+    pub status: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// `(x̃, x̃'ₑ, x̃''ₑ, x̃'''ₑ)`: m, m/s, m/s², m/s³.
+    pub x_err: [f64; 4],
+    /// `(ỹ, ỹ'ₑ, ỹ''ₑ, ỹ'''ₑ)`.
+    pub y_err: [f64; 4],
+    /// `(z̃, z̃'ₑ)`.
+    pub z_err: [f64; 2],
+    /// `(ψ − ψ_d, ψ̇ₑ − ψ̇_d)`: rad, rad/s.
+    pub yaw_err: [f64; 2],
+}
+
+/// The controller's output for `[t_k, t_{k+1})`: raw law and smoothed (applied) command.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.Command.v1")]
+#[repr(C)]
+pub struct CommandSample {
+    /// `k`.
+    pub tick: u64,
+    /// See [`status`].
+    pub status: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// `ū1`, the thrust the plant must apply (after the smoothing filter (60)), N.
+    pub thrust_n: f64,
+    /// `(ū2, ū3, ū4)`, the torques the plant must apply, N·m.
+    pub torque_nm: [f64; 3],
+    /// `u1` of the control law (36), before smoothing, N.
+    pub raw_thrust_n: f64,
+    /// `(u2, u3, u4)` of the control law, before smoothing, N·m.
+    pub raw_torque_nm: [f64; 3],
+}
+
+/// Sent once by every component when all its ports are open: the orchestrator starts the clock
+/// only when each role has said hello with the layout version it was built against.
+/// This type's layout never changes (its name has no version) so that a mismatch can be reported.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.Hello")]
+#[repr(C)]
+pub struct HelloSample {
+    /// The role's index, see [`crate::Role`].
+    pub role: u32,
+    /// The [`LAYOUT_VERSION`] the component was built against.
+    pub layout_version: u32,
+    /// The component's process id.
+    pub pid: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+macro_rules! ticked {
+    ($ty:ty, $topic:expr) => {
+        impl Sample for $ty {
+            const TOPIC: &'static str = $topic;
+            #[inline]
+            fn tick(&self) -> u64 {
+                self.tick
+            }
+        }
+    };
+}
+
+ticked!(TickSample, "quadbench/tick");
+ticked!(StateSample, "quadbench/state");
+ticked!(MeasurementSample, "quadbench/measurement");
+ticked!(EstimateSample, "quadbench/estimate");
+ticked!(CommandSample, "quadbench/command");
+
+/// The service that carries [`HelloSample`]s.
+pub const HELLO_TOPIC: &str = "quadbench/hello";
+
+impl Sample for HelloSample {
+    const TOPIC: &'static str = HELLO_TOPIC;
+    /// Hello belongs to no tick.
+    fn tick(&self) -> u64 {
+        0
+    }
+}
+
+/// Views a sample as the bytes it is on the wire (for hashing and recording).
+pub fn as_bytes<T: Sample>(sample: &T) -> &[u8] {
+    bytes_of(sample)
+}
+
+#[allow(unsafe_code)]
+fn bytes_of<T: Sample>(sample: &T) -> &[u8] {
+    // SAFETY: every `Sample` in this module is `repr(C)`, `Copy`, made only of `u32`, `u64` and
+    // `f64` fields ordered so that there is no padding (checked by `layouts_have_no_padding`), so
+    // all of its bytes are initialized and the slice lives no longer than the borrow.
+    unsafe { core::slice::from_raw_parts((sample as *const T).cast::<u8>(), core::mem::size_of::<T>()) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::mem::size_of;
+
+    #[test]
+    fn layouts_have_no_padding() {
+        // Sum of field sizes equals the struct size: no padding bytes to hash or leak.
+        assert_eq!(size_of::<ReferenceSample>(), 17 * 8);
+        assert_eq!(size_of::<DisturbanceSample>(), 6 * 8);
+        assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 6 * 8);
+        assert_eq!(size_of::<StateSample>(), 8 + 2 * 4 + 19 * 8);
+        assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 4 * 8);
+        assert_eq!(size_of::<EstimateSample>(), 8 + 2 * 4 + 12 * 8);
+        assert_eq!(size_of::<CommandSample>(), 8 + 2 * 4 + 8 * 8);
+        assert_eq!(size_of::<HelloSample>(), 16);
+    }
+
+    #[test]
+    fn type_names_carry_the_layout_version() {
+        use iceoryx2::prelude::ZeroCopySend;
+        let suffix = format!(".v{LAYOUT_VERSION}");
+        #[allow(unsafe_code)]
+        // SAFETY: `type_name` only reads the constant set by `#[type_name]`.
+        let names = unsafe {
+            [
+                <TickSample as ZeroCopySend>::type_name(),
+                <StateSample as ZeroCopySend>::type_name(),
+                <MeasurementSample as ZeroCopySend>::type_name(),
+                <EstimateSample as ZeroCopySend>::type_name(),
+                <CommandSample as ZeroCopySend>::type_name(),
+            ]
+        };
+        for name in names {
+            assert!(name.ends_with(&suffix), "{name}");
+        }
+    }
+
+    #[test]
+    fn bytes_cover_the_whole_sample() {
+        let m = MeasurementSample { tick: 7, yaw_rad: 1.0, ..Default::default() };
+        let b = as_bytes(&m);
+        assert_eq!(b.len(), size_of::<MeasurementSample>());
+        assert_eq!(&b[0..8], &7u64.to_ne_bytes());
+    }
+}

@@ -1,0 +1,19 @@
+//! The orchestrator: scenarios, the world (clock, reference, wind), the in-process reference
+//! loop, the multi-process supervisor, and what a run leaves behind (metrics, digest, summary).
+//!
+//! ```
+//! use orchestrator::{scenario, sim, trace::Recorder};
+//! let s = scenario::load("paper-calm", &["duration_s=0.5".to_string()]).unwrap().scenario;
+//! let mut recorder = Recorder::new(s.settle_window_s());
+//! sim::run(&s, &mut recorder, |_| {}).unwrap();
+//! assert_eq!(recorder.ticks(), 500);
+//! ```
+//!
+//! Layering: the top of the stack. It depends on the contract, the role crates and nothing above.
+#![warn(missing_docs)]
+
+pub mod reference;
+pub mod scenario;
+pub mod sim;
+pub mod trace;
+pub mod wind;

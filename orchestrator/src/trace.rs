@@ -1,0 +1,187 @@
+//! What the orchestrator does with each completed tick: hash it into the trace digest and fold
+//! it into the run's metrics, in constant memory.
+
+use lockstep::samples::{self, CommandSample, EstimateSample, MeasurementSample, StateSample, TickSample};
+use serde::Serialize;
+use xxhash_rust::xxh3::Xxh3;
+
+/// Every sample of one tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TickRecord {
+    /// The clock sample (reference and disturbance).
+    pub tick: TickSample,
+    /// True state at `t_k`.
+    pub state: StateSample,
+    /// Measurement at `t_k`.
+    pub measurement: MeasurementSample,
+    /// Estimate at `t_k`.
+    pub estimate: EstimateSample,
+    /// Command for `[t_k, t_{k+1})`.
+    pub command: CommandSample,
+}
+
+/// Per-axis numbers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Xyz {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+}
+
+/// Per-command-channel numbers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Channels {
+    /// Thrust `u1`, N/s.
+    pub thrust_n_per_s: f64,
+    /// Roll torque `u2`, N·m/s.
+    pub roll_torque_nm_per_s: f64,
+    /// Pitch torque `u3`, N·m/s.
+    pub pitch_torque_nm_per_s: f64,
+    /// Yaw torque `u4`, N·m/s.
+    pub yaw_torque_nm_per_s: f64,
+}
+
+/// The run's metrics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Start of the settled window, s.
+    pub settle_s: f64,
+    /// RMS of `ξ − ξ_d` (true position) over the settled window, m.
+    pub rms_error_m: Xyz,
+    /// Max of `|ξ − ξ_d|` over the settled window, m.
+    pub max_error_m: Xyz,
+    /// RMS of the lateral error `sqrt(x̃² + ỹ²)` over the settled window, m.
+    pub lateral_rms_error_m: f64,
+    /// Largest tilt of the thrust axis over the whole run (start-up included), degrees.
+    pub max_tilt_deg: f64,
+    /// Largest tilt over the settled window, degrees.
+    pub settled_max_tilt_deg: f64,
+    /// Largest change per second of each applied command between consecutive ticks.
+    pub max_command_rate: Channels,
+}
+
+/// Folds ticks into the digest and the metrics.
+pub struct Recorder {
+    hasher: Xxh3,
+    settle_s: f64,
+    sum_sq: [f64; 3],
+    max_abs: [f64; 3],
+    settled: u64,
+    max_tilt_rad: f64,
+    settled_max_tilt_rad: f64,
+    max_rate: [f64; 4],
+    previous_command: Option<[f64; 4]>,
+    ticks: u64,
+}
+
+impl Recorder {
+    /// A recorder whose settled window starts at `settle_s`.
+    pub fn new(settle_s: f64) -> Self {
+        Self {
+            hasher: Xxh3::new(),
+            settle_s,
+            sum_sq: [0.0; 3],
+            max_abs: [0.0; 3],
+            settled: 0,
+            max_tilt_rad: 0.0,
+            settled_max_tilt_rad: 0.0,
+            max_rate: [0.0; 4],
+            previous_command: None,
+            ticks: 0,
+        }
+    }
+
+    /// Folds in one tick; ticks must come in order.
+    pub fn record(&mut self, r: &TickRecord) {
+        let h = &mut self.hasher;
+        h.update(samples::as_bytes(&r.tick));
+        h.update(samples::as_bytes(&r.state));
+        h.update(samples::as_bytes(&r.measurement));
+        h.update(samples::as_bytes(&r.estimate));
+        h.update(samples::as_bytes(&r.command));
+        self.ticks += 1;
+
+        let t_s = r.tick.t_s();
+        if t_s >= self.settle_s {
+            for axis in 0..3 {
+                let e = r.state.pos_world_m[axis] - r.tick.reference.pos_m[axis];
+                self.sum_sq[axis] += e * e;
+                self.max_abs[axis] = self.max_abs[axis].max(e.abs());
+            }
+            self.settled += 1;
+        }
+        let [phi, theta, _] = r.state.euler_rad;
+        let tilt = (phi.cos() * theta.cos()).clamp(-1.0, 1.0).acos();
+        self.max_tilt_rad = self.max_tilt_rad.max(tilt);
+        if t_s >= self.settle_s {
+            self.settled_max_tilt_rad = self.settled_max_tilt_rad.max(tilt);
+        }
+
+        let applied = [r.command.thrust_n, r.command.torque_nm[0], r.command.torque_nm[1], r.command.torque_nm[2]];
+        // The plant starts from zero input, so the first command's rate counts from zero too.
+        let previous = self.previous_command.unwrap_or([0.0; 4]);
+        let period_s = r.tick.period_s();
+        for i in 0..4 {
+            self.max_rate[i] = self.max_rate[i].max((applied[i] - previous[i]).abs() / period_s);
+        }
+        self.previous_command = Some(applied);
+    }
+
+    /// How many ticks were recorded.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// The digest over every sample so far, as 32 hex digits (xxh3-128).
+    pub fn digest(&self) -> String {
+        format!("{:032x}", self.hasher.digest128())
+    }
+
+    /// The metrics so far.
+    pub fn metrics(&self) -> Metrics {
+        let n = self.settled.max(1) as f64;
+        let rms = self.sum_sq.map(|s| (s / n).sqrt());
+        Metrics {
+            settle_s: self.settle_s,
+            rms_error_m: Xyz { x: rms[0], y: rms[1], z: rms[2] },
+            max_error_m: Xyz { x: self.max_abs[0], y: self.max_abs[1], z: self.max_abs[2] },
+            lateral_rms_error_m: ((self.sum_sq[0] + self.sum_sq[1]) / n).sqrt(),
+            max_tilt_deg: self.max_tilt_rad.to_degrees(),
+            settled_max_tilt_deg: self.settled_max_tilt_rad.to_degrees(),
+            max_command_rate: Channels {
+                thrust_n_per_s: self.max_rate[0],
+                roll_torque_nm_per_s: self.max_rate[1],
+                pitch_torque_nm_per_s: self.max_rate[2],
+                yaw_torque_nm_per_s: self.max_rate[3],
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn digest_changes_with_any_bit_and_metrics_use_the_window() {
+        let mut a = Recorder::new(0.5);
+        let mut b = Recorder::new(0.5);
+        let mut r = TickRecord::default();
+        r.tick.period_ns = 1_000_000_000;
+        r.state.pos_world_m = [3.0, 4.0, 0.0];
+        a.record(&r); // t = 0: outside the window
+        b.record(&r);
+        r.tick.t_ns = 1_000_000_000;
+        r.state.pos_world_m = [1.0, -2.0, 0.5];
+        a.record(&r);
+        r.state.pos_world_m[2] = f64::from_bits(0.5f64.to_bits() + 1);
+        b.record(&r);
+        assert_ne!(a.digest(), b.digest());
+        let m = a.metrics();
+        assert_eq!((m.rms_error_m.x, m.max_error_m.y, m.rms_error_m.z), (1.0, 2.0, 0.5));
+        assert_eq!(m.lateral_rms_error_m, 5f64.sqrt());
+    }
+}

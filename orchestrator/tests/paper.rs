@@ -1,0 +1,90 @@
+//! The paper's three cases on the in-process loop (issue 2's "what it must show").
+
+use orchestrator::scenario::{self, Scenario};
+use orchestrator::sim;
+use orchestrator::trace::{Metrics, Recorder, TickRecord};
+
+struct Outcome {
+    metrics: Metrics,
+    digest: String,
+    /// Largest |Δ applied command| per tick over the run, per channel.
+    max_step: [f64; 4],
+    /// Mean altitude error over the settled window, m.
+    mean_z_error_m: f64,
+}
+
+fn run(s: &Scenario) -> Outcome {
+    let mut recorder = Recorder::new(s.settle_window_s());
+    let mut prev = [0.0f64; 4];
+    let mut max_step = [0.0f64; 4];
+    let (mut z_sum, mut z_n) = (0.0, 0u64);
+    sim::run(s, &mut recorder, |r: &TickRecord| {
+        let u = [r.command.thrust_n, r.command.torque_nm[0], r.command.torque_nm[1], r.command.torque_nm[2]];
+        for i in 0..4 {
+            max_step[i] = max_step[i].max((u[i] - prev[i]).abs());
+        }
+        prev = u;
+        if r.tick.t_s() >= s.settle_window_s() {
+            z_sum += r.state.pos_world_m[2] - r.tick.reference.pos_m[2];
+            z_n += 1;
+        }
+    })
+    .expect("scenario runs");
+    Outcome { metrics: recorder.metrics(), digest: recorder.digest(), max_step, mean_z_error_m: z_sum / z_n as f64 }
+}
+
+fn builtin(name: &str) -> Scenario {
+    scenario::load(name, &[]).expect("builtin").scenario
+}
+
+#[test]
+fn paper_calm_converges_with_a_small_altitude_offset() {
+    let s = builtin("paper-calm");
+    let o = run(&s);
+    let m = &o.metrics;
+    assert!(m.lateral_rms_error_m < 1e-3, "lateral RMS {} m", m.lateral_rms_error_m);
+    // The model simplification (cos φ cos θ < 1) leaves a small altitude offset: not zero.
+    let z = o.mean_z_error_m.abs();
+    assert!((1e-4..1e-3).contains(&z) || (1e-4..1e-3).contains(&m.rms_error_m.z), "altitude offset {} m (rms {})", o.mean_z_error_m, m.rms_error_m.z);
+    // The tilt stays below 3° once settled. The start-up transient (thrust ramping up from zero
+    // through the smoothing filter while the cold filters converge) peaks higher: see README.
+    assert!(m.settled_max_tilt_deg < 3.0, "settled tilt {}", m.settled_max_tilt_deg);
+    assert!(m.max_tilt_deg < 10.0, "start-up tilt {}", m.max_tilt_deg);
+}
+
+#[test]
+fn paper_wind_does_not_converge_and_smc_fixes_it() {
+    let wind = run(&builtin("paper-wind"));
+    let smc = run(&builtin("paper-wind-smc"));
+    assert!(wind.metrics.lateral_rms_error_m > 0.02, "FLC+SMF in wind: {}", wind.metrics.lateral_rms_error_m);
+    assert!(
+        smc.metrics.lateral_rms_error_m * 3.0 <= wind.metrics.lateral_rms_error_m,
+        "SMC {} vs FLC {}",
+        smc.metrics.lateral_rms_error_m,
+        wind.metrics.lateral_rms_error_m
+    );
+}
+
+#[test]
+fn applied_commands_never_change_faster_than_rho_u() {
+    for name in ["paper-calm", "paper-wind", "paper-wind-smc"] {
+        let s = builtin(name);
+        let o = run(&s);
+        let dt = 1.0 / s.rate_hz;
+        for (i, step) in o.max_step.iter().enumerate() {
+            let limit = s.controller.smoothing.rate_limit_per_s[i] * dt;
+            assert!(*step <= limit * (1.0 + 1e-12), "{name} channel {i}: {step} > {limit}");
+        }
+        assert!(o.metrics.max_command_rate.thrust_n_per_s <= s.controller.smoothing.rate_limit_per_s[0] * (1.0 + 1e-9));
+    }
+}
+
+#[test]
+fn same_scenario_twice_gives_a_bit_identical_trace() {
+    let s = scenario::load("paper-wind-smc", &["duration_s=5".into()]).expect("ok").scenario;
+    let (a, b) = (run(&s), run(&s));
+    assert_eq!(a.digest, b.digest);
+    // And the digest does see the physics: another wind phase gives another trace.
+    let other = scenario::load("paper-wind-smc", &["duration_s=5".into(), "wind.bias_n=[1.5, 2.4]".into()]).expect("ok").scenario;
+    assert_ne!(run(&other).digest, a.digest);
+}

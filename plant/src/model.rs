@@ -1,0 +1,304 @@
+//! The quadrotor's equations of motion (the paper's Section 2).
+//!
+//! State layout: position and velocity in the inertial (world) frame, Z up; Euler angles
+//! `η = (φ, θ, ψ)` (roll, pitch, yaw) in the xyz convention of the paper, i.e. the body-to-world
+//! rotation `R = Rz(ψ) Ry(θ) Rx(φ)` whose third column is the thrust direction of eq (10); body
+//! rates `ω = (p, q, r)`.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::PlantError;
+
+/// Which equations of motion the plant integrates.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Model {
+    /// The full rigid body (1)-(7): `I ω̇ + ω × Iω = τ + d_τ`, `η̇ = Ω_B ω`.
+    #[default]
+    Full,
+    /// The paper's reduced model (10)-(11): `η̇ = ω` (Ω_B ≈ identity) with the gyroscopic
+    /// coupling written in Euler rates.
+    Reduced,
+}
+
+/// The optional rotor layer of eq (9). The paper gives no rotor parameters: these are the user's.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RotorParams {
+    /// `l`, distance from each rotor to the centre of gravity, m.
+    pub arm_length_m: f64,
+    /// `c`, the force-to-moment factor: yaw moment per newton of rotor thrust, m.
+    pub moment_per_thrust_m: f64,
+    /// Smallest thrust one rotor can give, N (usually 0: rotors do not push down).
+    #[serde(default)]
+    pub min_rotor_thrust_n: f64,
+    /// Largest thrust one rotor can give, N.
+    pub max_rotor_thrust_n: f64,
+}
+
+impl RotorParams {
+    /// Eq (9): the wrench `(F_z, τ_φ, τ_θ, τ_ψ)` produced by rotor thrusts `f`.
+    pub fn wrench(&self, f: &[f64; 4]) -> Input {
+        let (l, c) = (self.arm_length_m, self.moment_per_thrust_m);
+        Input {
+            thrust_n: f[0] + f[1] + f[2] + f[3],
+            torque_body_nm: Vector3::new(
+                l * (f[2] - f[0]),
+                l * (f[1] - f[3]),
+                c * (f[0] - f[1] + f[2] - f[3]),
+            ),
+        }
+    }
+
+    /// The inverse of eq (9): rotor thrusts that produce the commanded wrench exactly.
+    pub fn rotor_thrusts_n(&self, u: &Input) -> [f64; 4] {
+        let (l, c) = (self.arm_length_m, self.moment_per_thrust_m);
+        let (fz, tx, ty, tz) = (u.thrust_n, u.torque_body_nm.x, u.torque_body_nm.y, u.torque_body_nm.z);
+        // Solving (9) by hand: f1 + f3 = (F + τψ/c)/2, f3 − f1 = τφ/l, f2 − f4 = τθ/l.
+        let odd = 0.5 * (fz + tz / c);
+        let even = 0.5 * (fz - tz / c);
+        [
+            0.5 * (odd - tx / l),
+            0.5 * (even + ty / l),
+            0.5 * (odd + tx / l),
+            0.5 * (even - ty / l),
+        ]
+    }
+
+    /// The wrench the rotors really produce: each rotor's thrust clipped to its limits.
+    pub fn saturate(&self, u: &Input) -> Input {
+        let f = self
+            .rotor_thrusts_n(u)
+            .map(|fi| fi.clamp(self.min_rotor_thrust_n, self.max_rotor_thrust_n));
+        self.wrench(&f)
+    }
+}
+
+/// Physical parameters of the vehicle and of its integration. Defaults are the paper's Section 4.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantParams {
+    /// `m`, kg. Default 1.
+    pub mass_kg: f64,
+    /// `(I_x, I_y, I_z)`, the diagonal of the inertia matrix, kg·m² (N·m·s²). Default (0.62, 0.62, 1.24).
+    pub inertia_kg_m2: [f64; 3],
+    /// `g`, m/s². Default 9.81.
+    pub gravity_mps2: f64,
+    /// Full (1)-(7) or reduced (10)-(11) equations. Default full.
+    pub model: Model,
+    /// RK4 substeps per control period. Default 4 (0.25 ms at 1 kHz).
+    pub substeps: u32,
+    /// Rotor layer (9); off unless given.
+    pub rotor: Option<RotorParams>,
+}
+
+impl Default for PlantParams {
+    fn default() -> Self {
+        Self {
+            mass_kg: 1.0,
+            inertia_kg_m2: [0.62, 0.62, 1.24],
+            gravity_mps2: 9.81,
+            model: Model::Full,
+            substeps: 4,
+            rotor: None,
+        }
+    }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), PlantError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(PlantError::Param { field, reason: format!("must be positive and finite, got {v}") })
+    }
+}
+
+impl PlantParams {
+    /// Checks every parameter; the error names the field.
+    pub fn validate(&self) -> Result<(), PlantError> {
+        positive("mass_kg", self.mass_kg)?;
+        for i in self.inertia_kg_m2 {
+            positive("inertia_kg_m2", i)?;
+        }
+        if !self.gravity_mps2.is_finite() || self.gravity_mps2 < 0.0 {
+            return Err(PlantError::Param {
+                field: "gravity_mps2",
+                reason: format!("must be finite and not negative, got {}", self.gravity_mps2),
+            });
+        }
+        if self.substeps == 0 {
+            return Err(PlantError::Param { field: "substeps", reason: "must be at least 1".into() });
+        }
+        if let Some(r) = &self.rotor {
+            positive("rotor.arm_length_m", r.arm_length_m)?;
+            positive("rotor.moment_per_thrust_m", r.moment_per_thrust_m)?;
+            positive("rotor.max_rotor_thrust_n", r.max_rotor_thrust_n)?;
+            if !(r.min_rotor_thrust_n.is_finite() && r.min_rotor_thrust_n < r.max_rotor_thrust_n) {
+                return Err(PlantError::Param {
+                    field: "rotor.min_rotor_thrust_n",
+                    reason: "must be finite and below max_rotor_thrust_n".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The rigid-body state.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct State {
+    /// `ξ = (x, y, z)`, world frame, m.
+    pub pos_world_m: Vector3<f64>,
+    /// `ξ̇`, world frame, m/s.
+    pub vel_world_mps: Vector3<f64>,
+    /// `η = (φ, θ, ψ)`, rad.
+    pub euler_rad: Vector3<f64>,
+    /// `ω = (p, q, r)`, body frame, rad/s. In the reduced model this equals `η̇`.
+    pub omega_body_rad_s: Vector3<f64>,
+}
+
+/// The time derivative of a [`State`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StateDot {
+    /// `ξ̇`, m/s.
+    pub d_pos: Vector3<f64>,
+    /// `ξ̈`, m/s².
+    pub d_vel: Vector3<f64>,
+    /// `η̇`, rad/s.
+    pub d_euler: Vector3<f64>,
+    /// `ω̇`, rad/s².
+    pub d_omega: Vector3<f64>,
+}
+
+impl State {
+    /// `x + h·ẋ`.
+    #[inline]
+    pub fn advanced(&self, dx: &StateDot, h: f64) -> State {
+        State {
+            pos_world_m: self.pos_world_m + dx.d_pos * h,
+            vel_world_mps: self.vel_world_mps + dx.d_vel * h,
+            euler_rad: self.euler_rad + dx.d_euler * h,
+            omega_body_rad_s: self.omega_body_rad_s + dx.d_omega * h,
+        }
+    }
+
+    /// The 12 numbers in the order pos, vel, euler, omega (for hashing and norms).
+    pub fn to_array(&self) -> [f64; 12] {
+        let mut a = [0.0; 12];
+        a[0..3].copy_from_slice(self.pos_world_m.as_slice());
+        a[3..6].copy_from_slice(self.vel_world_mps.as_slice());
+        a[6..9].copy_from_slice(self.euler_rad.as_slice());
+        a[9..12].copy_from_slice(self.omega_body_rad_s.as_slice());
+        a
+    }
+
+    /// Tilt of the thrust axis from the vertical, rad: `acos(cφ cθ)`.
+    pub fn tilt_rad(&self) -> f64 {
+        (self.euler_rad.x.cos() * self.euler_rad.y.cos()).clamp(-1.0, 1.0).acos()
+    }
+}
+
+impl StateDot {
+    /// The RK4 slope `(k1 + 2k2 + 2k3 + k4)/6`.
+    #[inline]
+    pub fn combined(&self, k2: &StateDot, k3: &StateDot, k4: &StateDot) -> StateDot {
+        let mix = |a: Vector3<f64>, b: Vector3<f64>, c: Vector3<f64>, d: Vector3<f64>| (a + 2.0 * b + 2.0 * c + d) / 6.0;
+        StateDot {
+            d_pos: mix(self.d_pos, k2.d_pos, k3.d_pos, k4.d_pos),
+            d_vel: mix(self.d_vel, k2.d_vel, k3.d_vel, k4.d_vel),
+            d_euler: mix(self.d_euler, k2.d_euler, k3.d_euler, k4.d_euler),
+            d_omega: mix(self.d_omega, k2.d_omega, k3.d_omega, k4.d_omega),
+        }
+    }
+}
+
+/// The controls of eq (12): `u1 = F_z` and `(u2, u3, u4) = (τ_φ, τ_θ, τ_ψ)`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Input {
+    /// `u1`, total thrust along body z, N.
+    pub thrust_n: f64,
+    /// `(u2, u3, u4)`, body torques, N·m.
+    pub torque_body_nm: Vector3<f64>,
+}
+
+/// External disturbances held over one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Disturbance {
+    /// `d_F`, an inertial-frame force (the paper's wind), N.
+    pub force_world_n: Vector3<f64>,
+    /// `d_τ`, body torques, N·m.
+    pub torque_body_nm: Vector3<f64>,
+}
+
+/// `R = Rz(ψ) Ry(θ) Rx(φ)`, body to world; its third column is the thrust direction of (10).
+pub fn world_from_body(euler_rad: &Vector3<f64>) -> Matrix3<f64> {
+    let (sphi, cphi) = euler_rad.x.sin_cos();
+    let (sth, cth) = euler_rad.y.sin_cos();
+    let (spsi, cpsi) = euler_rad.z.sin_cos();
+    Matrix3::new(
+        cpsi * cth,
+        cpsi * sth * sphi - spsi * cphi,
+        cpsi * sth * cphi + spsi * sphi,
+        spsi * cth,
+        spsi * sth * sphi + cpsi * cphi,
+        spsi * sth * cphi - cpsi * sphi,
+        -sth,
+        cth * sphi,
+        cth * cphi,
+    )
+}
+
+/// The equations of motion: `ẋ = f(x, u, d)`.
+pub fn derivative(params: &PlantParams, x: &State, u: &Input, d: &Disturbance) -> StateDot {
+    let m = params.mass_kg;
+    let [ix, iy, iz] = params.inertia_kg_m2;
+    let (sphi, cphi) = x.euler_rad.x.sin_cos();
+    let (sth, cth) = x.euler_rad.y.sin_cos();
+    let (spsi, cpsi) = x.euler_rad.z.sin_cos();
+    // (10)-(11), translation: m ξ̈ = R (0, 0, u1)ᵀ − (0, 0, m g)ᵀ + d_F.
+    let thrust_dir = Vector3::new(cpsi * sth * cphi + spsi * sphi, spsi * sth * cphi - cpsi * sphi, cphi * cth);
+    let d_vel = (thrust_dir * u.thrust_n + d.force_world_n) / m - Vector3::new(0.0, 0.0, params.gravity_mps2);
+    let w = x.omega_body_rad_s;
+    let tau = u.torque_body_nm + d.torque_body_nm;
+    let (d_euler, d_omega) = match params.model {
+        Model::Full => {
+            // (2)-(3): η̇ = Ω_B ω.
+            let tth = sth / cth;
+            let d_euler = Vector3::new(
+                w.x + sphi * tth * w.y + cphi * tth * w.z,
+                cphi * w.y - sphi * w.z,
+                (sphi * w.y + cphi * w.z) / cth,
+            );
+            // (1): I ω̇ = τ + d_τ − ω × Iω.
+            let gyro = Vector3::new((iy - iz) * w.y * w.z, (iz - ix) * w.z * w.x, (ix - iy) * w.x * w.y);
+            let d_omega = Vector3::new((tau.x + gyro.x) / ix, (tau.y + gyro.y) / iy, (tau.z + gyro.z) / iz);
+            (d_euler, d_omega)
+        }
+        Model::Reduced => {
+            // (11) with ω standing for η̇: I_x φ̈ = (I_y − I_z) θ̇ ψ̇ + u2 + d_φ, and so on.
+            let d_omega = Vector3::new(
+                ((iy - iz) * w.y * w.z + tau.x) / ix,
+                ((iz - ix) * w.x * w.z + tau.y) / iy,
+                ((ix - iy) * w.x * w.y + tau.z) / iz,
+            );
+            (w, d_omega)
+        }
+    };
+    StateDot { d_pos: x.vel_world_mps, d_vel, d_euler, d_omega }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotation_is_orthonormal_and_matches_thrust_direction() {
+        let e = Vector3::new(0.3, -0.4, 1.1);
+        let r = world_from_body(&e);
+        assert!((r.transpose() * r - Matrix3::identity()).norm() < 1e-12);
+        assert!((r.determinant() - 1.0).abs() < 1e-12);
+        let rot = nalgebra::Rotation3::from_euler_angles(e.x, e.y, e.z);
+        assert!((rot.matrix() - r).norm() < 1e-12);
+    }
+}
