@@ -1,1 +1,275 @@
-fn main() {}
+//! `quadbench`: the testbench's one command line.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use lockstep::Role;
+use orchestrator::scenario::{self, Loaded};
+use orchestrator::summary::Summary;
+use orchestrator::supervisor::{self, Status};
+use orchestrator::trace::Recorder;
+use orchestrator::{sim, trace};
+
+mod progress;
+
+#[derive(Parser)]
+#[command(name = "quadbench", version, about = "Deterministic multi-process testbench for quadrotor flight controllers")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Cmd>,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scenario (a built-in name or a TOML file); default: the paper's headline case.
+    Run {
+        /// Built-in scenario name or path to a scenario file.
+        scenario: Option<String>,
+        /// Output folder (default: recordings/<scenario>-<UTC time>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a scenario value with a dotted key, e.g. `--set duration_s=600`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Run plant, estimator and controller in this process (the reference loop).
+        #[arg(long)]
+        inprocess: bool,
+        /// Print each component's pid and command line.
+        #[arg(short, long)]
+        verbose: bool,
+    },
+    /// List the built-in scenarios.
+    Scenarios,
+    /// Validate a scenario file (or built-in name) without running it.
+    Check {
+        /// Path to a scenario file, or a built-in name.
+        file: String,
+        /// Overrides to validate along.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+    },
+    /// Run scenarios in-process and print their metrics as a Markdown table.
+    Compare {
+        /// Scenarios (default: the paper's three cases).
+        scenarios: Vec<String>,
+    },
+    /// Run one built-in component (started by `quadbench run`; see README for the contract).
+    Component {
+        /// `plant`, `estimator` or `controller`.
+        role: String,
+        /// Estimator only: override the scenario's differentiator (`smf` or `levant`).
+        #[arg(long)]
+        differentiator: Option<String>,
+        /// Estimator only, with `--differentiator levant`: the Lipschitz bound L.
+        #[arg(long)]
+        lipschitz: Option<f64>,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<ExitCode> {
+    match cli.command.unwrap_or(Cmd::Run { scenario: None, out: None, sets: Vec::new(), inprocess: false, verbose: false }) {
+        Cmd::Run { scenario, out, sets, inprocess, verbose } => {
+            run(scenario.as_deref().unwrap_or(scenario::DEFAULT_SCENARIO), out, &sets, inprocess, verbose)
+        }
+        Cmd::Scenarios => {
+            for (name, src) in scenario::BUILTIN {
+                let description = scenario::parse(name, src).map(|s| s.description).unwrap_or_default();
+                println!("{name:<16} {description}");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Check { file, sets } => {
+            let loaded = scenario::load(&file, &sets)?;
+            for role in Role::ALL {
+                supervisor::resolve_command(&loaded, role, Path::new("quadbench"))?;
+            }
+            println!("{}: ok ({} ticks at {} Hz)", loaded.origin, loaded.scenario.ticks(), loaded.scenario.rate_hz);
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Compare { scenarios } => compare(&scenarios),
+        Cmd::Component { role, differentiator, lipschitz } => component(&role, differentiator.as_deref(), lipschitz),
+    }
+}
+
+/// `YYYYMMDDTHHMMSSZ` from the system clock (only for naming the output folder).
+fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}{month:02}{day:02}T{:02}{:02}{:02}Z", rem / 3600, (rem / 60) % 60, rem % 60)
+}
+
+fn run_dir(out: Option<PathBuf>, name: &str) -> Result<PathBuf> {
+    let dir = match out {
+        Some(dir) => dir,
+        None => {
+            let base = PathBuf::from("recordings").join(format!("{name}-{}", utc_stamp()));
+            let mut dir = base.clone();
+            let mut n = 2;
+            while dir.exists() {
+                dir = PathBuf::from(format!("{}-{n}", base.display()));
+                n += 1;
+            }
+            dir
+        }
+    };
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create output folder {}", dir.display()))?;
+    Ok(dir)
+}
+
+fn run(name: &str, out: Option<PathBuf>, sets: &[String], inprocess: bool, verbose: bool) -> Result<ExitCode> {
+    let loaded = scenario::load(name, sets)?;
+    let dir = run_dir(out, &loaded.scenario.name)?;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&interrupted)).context("cannot install signal handler")?;
+    }
+    let mut bar = progress::Bar::new(loaded.scenario.ticks());
+    let summary = if inprocess {
+        run_inprocess(&loaded, &interrupted, &mut bar)?
+    } else {
+        let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
+        let opts = supervisor::Options { run_dir: &dir, builtin_exe: &exe, verbose, interrupted: &interrupted };
+        let report = supervisor::run(&loaded, &opts, |_| {}, |k| bar.set(k))?;
+        Summary::new(
+            &loaded.scenario,
+            &loaded.origin,
+            "multiprocess",
+            report.status,
+            report.reason,
+            &report.recorder,
+            report.wall_time_s,
+            report.components,
+        )
+    };
+    bar.finish();
+    summary.write(&dir).with_context(|| format!("cannot write {}/summary.json", dir.display()))?;
+    print_summary(&summary, &dir);
+    Ok(match summary.status {
+        Status::Completed => ExitCode::SUCCESS,
+        Status::Aborted => ExitCode::from(1),
+        Status::Interrupted => ExitCode::from(130),
+    })
+}
+
+fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, bar: &mut progress::Bar) -> Result<Summary> {
+    let s = &loaded.scenario;
+    let mut recorder = Recorder::new(s.settle_window_s());
+    let started = Instant::now();
+    let mut k = 0u64;
+    let completed = sim::run_until(
+        s,
+        &mut recorder,
+        |_| {
+            k += 1;
+            if k % 1000 == 0 {
+                bar.set(k);
+            }
+        },
+        interrupted,
+    )?;
+    let (status, reason) =
+        if completed { (Status::Completed, None) } else { (Status::Interrupted, Some(format!("interrupted after tick {}", k.saturating_sub(1)))) };
+    Ok(Summary::new(s, &loaded.origin, "inprocess", status, reason, &recorder, started.elapsed().as_secs_f64(), Vec::new()))
+}
+
+fn print_summary(s: &Summary, dir: &Path) {
+    let status = match s.status {
+        Status::Completed => "completed",
+        Status::Aborted => "ABORTED",
+        Status::Interrupted => "INTERRUPTED",
+    };
+    println!(
+        "{} ({}): {status}, {}/{} ticks, {:.3} s simulated in {:.3} s wall ({:.0} ticks/s, {})",
+        s.scenario, s.origin, s.ticks, s.ticks_planned, s.sim_time_s, s.wall_time_s, s.ticks_per_s, s.mode
+    );
+    if let Some(reason) = &s.reason {
+        println!("  reason: {reason}");
+    }
+    println!("  error over {:.1} s .. end        x            y            z", s.settle_s);
+    let row = |name: &str, v: &trace::Xyz| println!("    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
+    row("RMS", &s.rms_error_m);
+    row("max", &s.max_error_m);
+    println!("  lateral RMS error        {:.6} m", s.lateral_rms_error_m);
+    println!("  max tilt                 {:.2} deg (settled: {:.2} deg)", s.max_tilt_deg, s.settled_max_tilt_deg);
+    let r = &s.max_command_rate;
+    println!(
+        "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
+        r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s
+    );
+    println!("  trace digest             {}", s.trace_digest);
+    println!("  files                    {}", dir.join("summary.json").display());
+}
+
+fn compare(names: &[String]) -> Result<ExitCode> {
+    let defaults = ["paper-calm", "paper-wind", "paper-wind-smc"].map(String::from);
+    let names = if names.is_empty() { &defaults[..] } else { names };
+    println!("| scenario | RMS x (m) | RMS y (m) | RMS z (m) | max x (m) | max y (m) | max z (m) | lateral RMS (m) | max tilt (deg) | settled tilt (deg) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for name in names {
+        let loaded = scenario::load(name, &[])?;
+        let mut recorder = Recorder::new(loaded.scenario.settle_window_s());
+        sim::run(&loaded.scenario, &mut recorder, |_| {})?;
+        let m = recorder.metrics();
+        println!(
+            "| {name} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2} | {:.2} |",
+            m.rms_error_m.x, m.rms_error_m.y, m.rms_error_m.z, m.max_error_m.x, m.max_error_m.y, m.max_error_m.z,
+            m.lateral_rms_error_m, m.max_tilt_deg, m.settled_max_tilt_deg
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn component(role: &str, differentiator: Option<&str>, lipschitz: Option<f64>) -> Result<ExitCode> {
+    let Some(role) = Role::from_name(role) else {
+        bail!("unknown role `{role}`: expected plant, estimator or controller");
+    };
+    let path = std::env::var(lockstep::ENV_SCENARIO)
+        .with_context(|| format!("{} is not set (components are started by `quadbench run`)", lockstep::ENV_SCENARIO))?;
+    let source = std::fs::read_to_string(&path).with_context(|| format!("cannot read {path}"))?;
+    let mut s = scenario::parse(&path, &source)?;
+    match differentiator {
+        None => {}
+        Some("smf") => s.estimator.differentiator = differentiator::DifferentiatorConfig::default(),
+        Some("levant") => {
+            let mut p = differentiator::LevantParams::default();
+            if let Some(l) = lipschitz {
+                p.lipschitz = l;
+            }
+            s.estimator.differentiator = differentiator::DifferentiatorConfig::Levant(p);
+        }
+        Some(other) => bail!("unknown differentiator `{other}`: expected smf or levant"),
+    }
+    let rt = lockstep::Runtime::from_env(role)?;
+    match role {
+        Role::Plant => plant::node::serve(&rt, &s.plant, s.initial.state())?,
+        Role::Estimator => estimator::serve(&rt, &s.estimator)?,
+        Role::Controller => controller::serve(&rt, &s.controller)?,
+    }
+    Ok(ExitCode::SUCCESS)
+}

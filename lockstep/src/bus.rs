@@ -5,6 +5,9 @@
 //! front with buffers sized for its clock window, so no sample is lost at start-up and no buffer
 //! ever overflows in lockstep (the tick counter in every sample would catch it if one did).
 
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU32, Ordering};
+
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 
@@ -184,3 +187,77 @@ pub fn cleanup_dead_nodes(config: &Config) -> usize {
     });
     cleaned
 }
+
+/// A run-unique iceoryx2 prefix: `qb<pid>_<n>_`, so parallel runs never see each other.
+pub fn unique_prefix() -> String {
+    static COUNTER: AtomicU32 = AtomicU32::new(0);
+    format!("qb{}_{}_", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed))
+}
+
+/// The folders where iceoryx2 keeps the files of a run (shared memory and its runtime folder).
+fn resource_dirs(bus_config: &Config) -> Vec<PathBuf> {
+    let root = bus_config.global.root_path().to_string();
+    vec![PathBuf::from("/dev/shm"), PathBuf::from(root)]
+}
+
+/// Removes every file whose name starts with `prefix` from iceoryx2's folders (recursively).
+pub fn remove_prefixed_files(bus_config: &Config, prefix: &str) -> usize {
+    fn walk(dir: &Path, prefix: &str, removed: &mut usize) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            let name = entry.file_name();
+            let is_ours = name.to_string_lossy().starts_with(prefix);
+            match entry.file_type() {
+                Ok(t) if t.is_dir() => walk(&path, prefix, removed),
+                Ok(_) if is_ours => {
+                    if std::fs::remove_file(&path).is_ok() {
+                        *removed += 1;
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    let mut removed = 0;
+    for dir in resource_dirs(bus_config) {
+        walk(&dir, prefix, &mut removed);
+    }
+    removed
+}
+
+/// Removes what earlier runs left behind whose orchestrator is dead (e.g. it was SIGKILLed).
+pub fn sweep_dead_runs(bus_config: &Config) -> usize {
+    let mut prefixes = std::collections::BTreeSet::new();
+    for dir in resource_dirs(bus_config) {
+        collect_prefixes(&dir, &mut prefixes);
+    }
+    let mut removed = 0;
+    for (prefix, pid) in prefixes {
+        if !Path::new(&format!("/proc/{pid}")).exists() {
+            removed += remove_prefixed_files(bus_config, &prefix);
+        }
+    }
+    removed
+}
+
+fn collect_prefixes(dir: &Path, out: &mut std::collections::BTreeSet<(String, u32)>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        if entry.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+            collect_prefixes(&entry.path(), out);
+            continue;
+        }
+        let name = entry.file_name().to_string_lossy().to_string();
+        // qb<pid>_<n>_...
+        if let Some(rest) = name.strip_prefix("qb") {
+            let mut parts = rest.splitn(3, '_');
+            if let (Some(pid), Some(n), Some(_)) = (parts.next(), parts.next(), parts.next()) {
+                if let (Ok(pid), true) = (pid.parse::<u32>(), n.chars().all(|c| c.is_ascii_digit()) && !n.is_empty()) {
+                    out.insert((format!("qb{pid}_{n}_"), pid));
+                }
+            }
+        }
+    }
+}
+

@@ -87,16 +87,17 @@ pub enum RuntimeError {
 
 #[derive(Clone, Copy, Debug)]
 struct Liveness {
-    parent_pid: u32,
+    /// The orchestrator's pid; `None` in the orchestrator itself.
+    parent_pid: Option<u32>,
     poll: Duration,
 }
 
 impl Liveness {
     fn check(&self) -> Result<(), RuntimeError> {
-        if std::os::unix::process::parent_id() != self.parent_pid {
-            return Err(RuntimeError::OrchestratorGone(self.parent_pid));
+        match self.parent_pid {
+            Some(pid) if std::os::unix::process::parent_id() != pid => Err(RuntimeError::OrchestratorGone(pid)),
+            _ => Ok(()),
         }
-        Ok(())
     }
 }
 
@@ -107,6 +108,8 @@ pub struct Runtime {
     config: Config,
     node: Node<ipc::Service>,
     liveness: Liveness,
+    /// Kept open for the whole run: a sample of a dropped publisher may never be delivered.
+    hello: Option<Output<HelloSample>>,
 }
 
 impl Runtime {
@@ -121,8 +124,10 @@ impl Runtime {
     pub fn connect(prefix: &str, role: Role) -> Result<Self, RuntimeError> {
         let config = bus::config(prefix)?;
         let node = bus::node(&config, role.name())?;
-        let liveness = Liveness { parent_pid: std::os::unix::process::parent_id(), poll: Duration::from_millis(200) };
-        Ok(Self { role, prefix: prefix.to_string(), config, node, liveness })
+        let liveness = Liveness { parent_pid: Some(std::os::unix::process::parent_id()), poll: Duration::from_millis(200) };
+        let mut rt = Self { role, prefix: prefix.to_string(), config, node, liveness, hello: None };
+        rt.hello = Some(rt.output::<HelloSample>()?);
+        Ok(rt)
     }
 
     /// The role this component plays.
@@ -176,34 +181,12 @@ impl Runtime {
 
     /// Opens an input: a subscriber to `T::TOPIC` and a listener on its event.
     pub fn input<T: Sample>(&self) -> Result<Input<T>, RuntimeError> {
-        let service = self.open_pubsub::<T>()?;
-        let buffer = service.static_config().subscriber_max_buffer_size();
-        let subscriber = service
-            .subscriber_builder()
-            .buffer_size(buffer)
-            .create()
-            .map_err(|e| RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") })?;
-        let listener = self
-            .open_event(T::TOPIC)?
-            .listener_builder()
-            .create()
-            .map_err(|e| RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") })?;
-        Ok(Input { subscriber, listener, liveness: self.liveness })
+        Input::open(&self.open_pubsub::<T>()?, &self.open_event(T::TOPIC)?, self.liveness)
     }
 
     /// Opens an output: a publisher on `T::TOPIC` and a notifier on its event.
     pub fn output<T: Sample>(&self) -> Result<Output<T>, RuntimeError> {
-        let service = self.open_pubsub::<T>()?;
-        let publisher = service
-            .publisher_builder()
-            .create()
-            .map_err(|e| RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") })?;
-        let notifier = self
-            .open_event(T::TOPIC)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") })?;
-        Ok(Output { publisher, notifier })
+        Output::open(&self.open_pubsub::<T>()?, &self.open_event(T::TOPIC)?)
     }
 
     /// Opens the clock (the tick topic).
@@ -214,7 +197,7 @@ impl Runtime {
     /// Tells the orchestrator that every port is open. Call it once, after opening all ports:
     /// the clock starts only when every role has said so.
     pub fn ready(&self) -> Result<(), RuntimeError> {
-        let hello = self.output::<HelloSample>()?;
+        let Some(hello) = &self.hello else { return Ok(()) };
         hello.publish(&HelloSample {
             role: self.role as u32,
             layout_version: LAYOUT_VERSION,
@@ -239,7 +222,32 @@ pub struct Input<T: Sample> {
     liveness: Liveness,
 }
 
+type PubSubFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
 impl<T: Sample> Input<T> {
+    fn open(service: &PubSubFactory<T>, event: &EventFactory, liveness: Liveness) -> Result<Self, RuntimeError> {
+        let open = |e: String| RuntimeError::Open { topic: T::TOPIC, reason: e };
+        let buffer = service.static_config().subscriber_max_buffer_size();
+        let subscriber = service.subscriber_builder().buffer_size(buffer).create().map_err(|e| open(format!("{e:?}")))?;
+        let listener = event.listener_builder().create().map_err(|e| open(format!("{e:?}")))?;
+        Ok(Input { subscriber, listener, liveness })
+    }
+
+    /// An input on a topic of the orchestrator's own [`Bus`](crate::Bus).
+    pub fn on(topic: &crate::bus::Topic<T>) -> Result<Self, RuntimeError> {
+        Self::open(&topic.pubsub, &topic.event, Liveness { parent_pid: None, poll: Duration::from_millis(200) })
+    }
+
+    /// Waits for one event on this input, at most `timeout`; true if one came.
+    pub fn wait_event(&mut self, timeout: Duration) -> Result<bool, RuntimeError> {
+        let mut woken = false;
+        self.listener
+            .timed_wait(|_| woken = true, timeout)
+            .map_err(|e| RuntimeError::Io { topic: T::TOPIC, reason: format!("{e:?}") })?;
+        Ok(woken)
+    }
+
     /// Takes the oldest pending sample, if any, without waiting.
     pub fn try_receive(&mut self) -> Result<Option<T>, RuntimeError> {
         match self.subscriber.receive() {
@@ -273,11 +281,7 @@ impl<T: Sample> Input<T> {
     }
 
     fn sleep(&mut self) -> Result<(), RuntimeError> {
-        let mut woken = false;
-        self.listener
-            .timed_wait(|_| woken = true, self.liveness.poll)
-            .map_err(|e| RuntimeError::Io { topic: T::TOPIC, reason: format!("{e:?}") })?;
-        if !woken {
+        if !self.wait_event(self.liveness.poll)? {
             self.liveness.check()?;
         }
         Ok(())
@@ -291,6 +295,18 @@ pub struct Output<T: Sample> {
 }
 
 impl<T: Sample> Output<T> {
+    fn open(service: &PubSubFactory<T>, event: &EventFactory) -> Result<Self, RuntimeError> {
+        let open = |e: String| RuntimeError::Open { topic: T::TOPIC, reason: e };
+        let publisher = service.publisher_builder().create().map_err(|e| open(format!("{e:?}")))?;
+        let notifier = event.notifier_builder().create().map_err(|e| open(format!("{e:?}")))?;
+        Ok(Output { publisher, notifier })
+    }
+
+    /// An output on a topic of the orchestrator's own [`Bus`](crate::Bus).
+    pub fn on(topic: &crate::bus::Topic<T>) -> Result<Self, RuntimeError> {
+        Self::open(&topic.pubsub, &topic.event)
+    }
+
     /// Publishes one sample (a zero-copy loan) and wakes the consumers.
     pub fn publish(&self, value: &T) -> Result<(), RuntimeError> {
         let io = |e: String| RuntimeError::Io { topic: T::TOPIC, reason: e };
@@ -310,11 +326,20 @@ pub struct Clock {
 impl Clock {
     /// Waits for the next tick; `None` when the run is over.
     pub fn next(&mut self) -> Result<Option<TickSample>, RuntimeError> {
-        let tick = self.input.wait_for(self.next)?;
-        if tick.is_stop() {
-            return Ok(None);
+        loop {
+            let tick = self.input.wait_next()?;
+            // A stop marker ends the run whatever its tick (an aborted run sends one early).
+            if tick.is_stop() {
+                return Ok(None);
+            }
+            match tick.tick {
+                k if k == self.next => {
+                    self.next += 1;
+                    return Ok(Some(tick));
+                }
+                k if k < self.next => continue,
+                k => return Err(RuntimeError::Desync { topic: TickSample::TOPIC, expected: self.next, got: k }),
+            }
         }
-        self.next += 1;
-        Ok(Some(tick))
     }
 }

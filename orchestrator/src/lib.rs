@@ -17,3 +17,5 @@ pub mod scenario;
 pub mod sim;
 pub mod trace;
 pub mod wind;
+pub mod summary;
+pub mod supervisor;

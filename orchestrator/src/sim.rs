@@ -4,6 +4,8 @@
 //! with the command of tick `k−1` and the disturbance of tick `k−1`; it outputs state and
 //! measurement of `t_k`; the estimator runs on that measurement; the controller on that estimate.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use controller::FlightController;
 use estimator::OutputEstimator;
 use lockstep::samples::TickSample;
@@ -89,11 +91,24 @@ impl Components {
 }
 
 /// Runs a scenario in one process, tick by tick; `on_tick` sees every completed tick.
-pub fn run(scenario: &Scenario, recorder: &mut Recorder, mut on_tick: impl FnMut(&TickRecord)) -> Result<(), SimError> {
+pub fn run(scenario: &Scenario, recorder: &mut Recorder, on_tick: impl FnMut(&TickRecord)) -> Result<(), SimError> {
+    run_until(scenario, recorder, on_tick, &AtomicBool::new(false)).map(|_| ())
+}
+
+/// As [`run`], but stops early once `stop` is set; returns whether every tick ran.
+pub fn run_until(
+    scenario: &Scenario,
+    recorder: &mut Recorder,
+    mut on_tick: impl FnMut(&TickRecord),
+    stop: &AtomicBool,
+) -> Result<bool, SimError> {
     let world = World::new(scenario);
     let mut c = Components::new(scenario)?;
     let mut previous: Option<TickRecord> = None;
     for k in 0..scenario.ticks() {
+        if k % 1024 == 0 && stop.load(Ordering::Relaxed) {
+            return Ok(false);
+        }
         let tick = world.tick(k);
         if let Some(prev) = &previous {
             c.plant.advance(&prev.tick, &prev.command);
@@ -106,5 +121,5 @@ pub fn run(scenario: &Scenario, recorder: &mut Recorder, mut on_tick: impl FnMut
         on_tick(&record);
         previous = Some(record);
     }
-    Ok(())
+    Ok(true)
 }

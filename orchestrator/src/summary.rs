@@ -1,0 +1,104 @@
+//! `summary.json`: what every run leaves in its folder, completed or not.
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::supervisor::{ComponentReport, Status};
+use crate::trace::{Channels, Metrics, Recorder, Xyz};
+
+/// The summary of one run.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Where the scenario came from (`builtin:<name>` or a path).
+    pub origin: String,
+    /// `multiprocess` or `inprocess`.
+    pub mode: &'static str,
+    /// `completed`, `aborted` or `interrupted`.
+    pub status: Status,
+    /// Why the run ended early, naming the role and the tick.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// The scenario's seed.
+    pub seed: u64,
+    /// Ticks completed.
+    pub ticks: u64,
+    /// Ticks the scenario asked for.
+    pub ticks_planned: u64,
+    /// Simulated time covered, s.
+    pub sim_time_s: f64,
+    /// Wall time of the tick loop, s.
+    pub wall_time_s: f64,
+    /// Ticks per wall second.
+    pub ticks_per_s: f64,
+    /// Start of the settled window, s.
+    pub settle_s: f64,
+    /// RMS position error over the settled window, m.
+    pub rms_error_m: Xyz,
+    /// Max position error over the settled window, m.
+    pub max_error_m: Xyz,
+    /// RMS lateral error over the settled window, m.
+    pub lateral_rms_error_m: f64,
+    /// Max tilt over the whole run, degrees.
+    pub max_tilt_deg: f64,
+    /// Max tilt over the settled window, degrees.
+    pub settled_max_tilt_deg: f64,
+    /// Max change per second of each applied command.
+    pub max_command_rate: Channels,
+    /// xxh3-128 over every sample of every tick, in tick order.
+    pub trace_digest: String,
+    /// The components (multi-process runs).
+    pub components: Vec<ComponentReport>,
+    /// Fault events (none yet: fault injection comes with its own issue).
+    pub fault_events: Vec<String>,
+}
+
+impl Summary {
+    /// Builds a summary from a recorder and the run's facts.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        scenario: &crate::scenario::Scenario,
+        origin: &str,
+        mode: &'static str,
+        status: Status,
+        reason: Option<String>,
+        recorder: &Recorder,
+        wall_time_s: f64,
+        components: Vec<ComponentReport>,
+    ) -> Self {
+        let Metrics { settle_s, rms_error_m, max_error_m, lateral_rms_error_m, max_tilt_deg, settled_max_tilt_deg, max_command_rate } =
+            recorder.metrics();
+        let ticks = recorder.ticks();
+        Self {
+            scenario: scenario.name.clone(),
+            origin: origin.to_string(),
+            mode,
+            status,
+            reason,
+            seed: scenario.seed,
+            ticks,
+            ticks_planned: scenario.ticks(),
+            sim_time_s: ticks as f64 * scenario.period_ns() as f64 * 1e-9,
+            wall_time_s,
+            ticks_per_s: if wall_time_s > 0.0 { ticks as f64 / wall_time_s } else { 0.0 },
+            settle_s,
+            rms_error_m,
+            max_error_m,
+            lateral_rms_error_m,
+            max_tilt_deg,
+            settled_max_tilt_deg,
+            max_command_rate,
+            trace_digest: recorder.digest(),
+            components,
+            fault_events: Vec::new(),
+        }
+    }
+
+    /// Writes `summary.json` into `dir`.
+    pub fn write(&self, dir: &Path) -> std::io::Result<()> {
+        let json = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join("summary.json"), json + "\n")
+    }
+}

@@ -1,0 +1,497 @@
+//! The multi-process testbench: launch the role processes, run the clock, supervise, clean up.
+//!
+//! The orchestrator owns the clock. It publishes tick samples (clock, reference, disturbance) up
+//! to `window_ticks` ahead of the last tick it has seen complete, so it is not a hop on the
+//! critical path: the plant → estimator → controller → plant ring runs on its own, and the
+//! orchestrator only gates how far it may run ahead of the recording. A tick is complete when
+//! the orchestrator holds its state, measurement, estimate and command.
+
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader};
+use std::os::unix::fs::PermissionsExt;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use lockstep::samples::{
+    CommandSample, EstimateSample, HelloSample, LAYOUT_VERSION, MeasurementSample, Sample, StateSample, TickSample,
+};
+use lockstep::{Bus, BusSettings, Input, Output, Role, RuntimeError};
+use serde::Serialize;
+
+use crate::scenario::{ComponentSpec, Loaded};
+use crate::sim::World;
+use crate::trace::{Recorder, TickRecord};
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Every tick ran.
+    Completed,
+    /// A component crashed, exited early, stalled or misbehaved.
+    Aborted,
+    /// SIGINT or SIGTERM.
+    Interrupted,
+}
+
+/// One component of a run, as reported in the summary.
+#[derive(Clone, Debug, Serialize)]
+pub struct ComponentReport {
+    /// `plant`, `estimator` or `controller`.
+    pub role: String,
+    /// The command line it was started with.
+    pub command: Vec<String>,
+    /// Its process id.
+    pub pid: u32,
+    /// How it ended (`exit 0`, `signal 9 (SIGKILL)`, ...).
+    pub exit: String,
+    /// The last tick whose output it published, if any.
+    pub last_tick: Option<u64>,
+    /// Where its stdout and stderr went.
+    pub log: PathBuf,
+}
+
+/// What a supervised run produced.
+pub struct Report {
+    /// How it ended.
+    pub status: Status,
+    /// Why it ended early, naming the role and the tick.
+    pub reason: Option<String>,
+    /// Ticks completed (recorded).
+    pub ticks: u64,
+    /// Wall time from the first tick to the last, s.
+    pub wall_time_s: f64,
+    /// Digest and metrics of the recorded ticks.
+    pub recorder: Recorder,
+    /// The components.
+    pub components: Vec<ComponentReport>,
+}
+
+/// Errors found before anything was started.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// A component command is missing or not executable.
+    #[error("{origin}: components.{role}.command: {reason}")]
+    Command {
+        /// Where the scenario came from.
+        origin: String,
+        /// The role.
+        role: Role,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The run folder or a log file cannot be written.
+    #[error("{path}: {reason}")]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// What failed.
+        reason: String,
+    },
+    /// iceoryx2 could not be set up.
+    #[error("shared memory: {0}")]
+    Bus(#[from] lockstep::BusError),
+    /// A port of the orchestrator could not be opened.
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+}
+
+/// Options of a supervised run.
+#[derive(Debug)]
+pub struct Options<'a> {
+    /// The run's output folder (exists).
+    pub run_dir: &'a Path,
+    /// The executable whose `component <role>` subcommand runs the built-ins.
+    pub builtin_exe: &'a Path,
+    /// Print each component's pid and command line on stderr.
+    pub verbose: bool,
+    /// Set by a SIGINT/SIGTERM handler: stop the run, clean up, report.
+    pub interrupted: &'a AtomicBool,
+}
+
+/// The command line of one role: the built-in, or the scenario's, resolved and checked.
+pub fn resolve_command(loaded: &Loaded, role: Role, builtin_exe: &Path) -> Result<Vec<String>, SetupError> {
+    let spec: &ComponentSpec = match role {
+        Role::Plant => &loaded.scenario.components.plant,
+        Role::Estimator => &loaded.scenario.components.estimator,
+        Role::Controller => &loaded.scenario.components.controller,
+    };
+    let Some(command) = &spec.command else {
+        return Ok(vec![builtin_exe.display().to_string(), "component".into(), role.name().into()]);
+    };
+    let err = |reason: String| SetupError::Command { origin: loaded.origin.clone(), role, reason };
+    let program = &command[0];
+    let path = if program.contains('/') {
+        let p = Path::new(program);
+        if p.is_absolute() { p.to_path_buf() } else { loaded.base_dir.join(p) }
+    } else {
+        std::env::var_os("PATH")
+            .and_then(|paths| std::env::split_paths(&paths).map(|d| d.join(program)).find(|p| p.is_file()))
+            .ok_or_else(|| err(format!("`{program}` is not in PATH")))?
+    };
+    let meta = std::fs::metadata(&path).map_err(|e| err(format!("`{}`: {e}", path.display())))?;
+    if !meta.is_file() || meta.permissions().mode() & 0o111 == 0 {
+        return Err(err(format!("`{}` is not an executable file", path.display())));
+    }
+    let mut resolved = vec![path.display().to_string()];
+    resolved.extend(command[1..].iter().cloned());
+    Ok(resolved)
+}
+
+struct Proc {
+    role: Role,
+    command: Vec<String>,
+    child: Child,
+    exit: Option<ExitStatus>,
+    log: PathBuf,
+}
+
+fn describe_exit(status: &ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(code), _) => format!("exit {code}"),
+        (None, Some(sig)) => format!("signal {sig} ({})", signal_name(sig)),
+        _ => "unknown".into(),
+    }
+}
+
+fn signal_name(sig: i32) -> &'static str {
+    match sig {
+        1 => "SIGHUP",
+        2 => "SIGINT",
+        4 => "SIGILL",
+        6 => "SIGABRT",
+        7 => "SIGBUS",
+        8 => "SIGFPE",
+        9 => "SIGKILL",
+        11 => "SIGSEGV",
+        13 => "SIGPIPE",
+        15 => "SIGTERM",
+        _ => "signal",
+    }
+}
+
+fn log_tail(path: &Path, lines: usize) -> String {
+    let Ok(file) = std::fs::File::open(path) else { return String::new() };
+    let all: Vec<String> = BufReader::new(file).lines().map_while(Result::ok).collect();
+    let start = all.len().saturating_sub(lines);
+    all[start..].join("\n")
+}
+
+/// Pending samples of one topic, in tick order, until their tick completes.
+struct Pending<T: Sample> {
+    input: Input<T>,
+    queue: VecDeque<T>,
+    last_tick: Option<u64>,
+}
+
+impl<T: Sample> Pending<T> {
+    fn new(input: Input<T>, capacity: usize) -> Self {
+        Self { input, queue: VecDeque::with_capacity(capacity), last_tick: None }
+    }
+
+    fn drain(&mut self) -> Result<bool, RuntimeError> {
+        let mut any = false;
+        while let Some(s) = self.input.try_receive()? {
+            self.last_tick = Some(s.tick());
+            self.queue.push_back(s);
+            any = true;
+        }
+        Ok(any)
+    }
+
+    /// Pops the sample of tick `k` if it is at the front; drops older ones.
+    fn take(&mut self, k: u64) -> Option<T> {
+        while let Some(front) = self.queue.front() {
+            if front.tick() < k {
+                self.queue.pop_front();
+            } else {
+                break;
+            }
+        }
+        match self.queue.front() {
+            Some(front) if front.tick() == k => self.queue.pop_front(),
+            _ => None,
+        }
+    }
+
+    fn has(&self, k: u64) -> bool {
+        self.queue.iter().any(|s| s.tick() == k)
+    }
+}
+
+/// Runs a scenario with each role in its own process. `on_tick` sees every completed tick in
+/// order; `on_progress` is called now and then with the number of completed ticks.
+pub fn run(
+    loaded: &Loaded,
+    opts: &Options<'_>,
+    mut on_tick: impl FnMut(&TickRecord),
+    mut on_progress: impl FnMut(u64),
+) -> Result<Report, SetupError> {
+    let scenario = &loaded.scenario;
+    // Everything that can be checked is checked before anything starts.
+    let commands: Vec<(Role, Vec<String>)> = Role::ALL
+        .iter()
+        .map(|&role| resolve_command(loaded, role, opts.builtin_exe).map(|c| (role, c)))
+        .collect::<Result<_, _>>()?;
+    let io = |path: &Path, e: std::io::Error| SetupError::Io { path: path.to_path_buf(), reason: e.to_string() };
+    let scenario_path = opts.run_dir.join("scenario.toml");
+    std::fs::write(&scenario_path, scenario.to_toml()).map_err(|e| io(&scenario_path, e))?;
+    let log_dir = opts.run_dir.join("logs");
+    std::fs::create_dir_all(&log_dir).map_err(|e| io(&log_dir, e))?;
+
+    let prefix = lockstep::bus::unique_prefix();
+    let window = scenario.run.window_ticks as usize;
+    let settings = BusSettings { window_ticks: window, ..BusSettings::default() };
+    let bus = Bus::create(&prefix, settings)?;
+    lockstep::bus::sweep_dead_runs(&bus.config);
+
+    let mut procs: Vec<Proc> = Vec::new();
+    let last_seen = std::cell::Cell::new([None::<u64>; 3]);
+    let outcome = (|| -> Result<Report, SetupError> {
+        let clock = Output::<TickSample>::on(&bus.tick)?;
+        let cap = settings.buffer_size();
+        let mut states = Pending::new(Input::<StateSample>::on(&bus.state)?, cap);
+        let mut measurements = Pending::new(Input::<MeasurementSample>::on(&bus.measurement)?, cap);
+        let mut estimates = Pending::new(Input::<EstimateSample>::on(&bus.estimate)?, cap);
+        let mut commands_in = Pending::new(Input::<CommandSample>::on(&bus.command)?, cap);
+        let mut hello = Input::<HelloSample>::on(&bus.hello)?;
+
+        for (role, command) in &commands {
+            let log = log_dir.join(format!("{}.log", role.name()));
+            let out = std::fs::File::create(&log).map_err(|e| io(&log, e))?;
+            let err = out.try_clone().map_err(|e| io(&log, e))?;
+            let child = Command::new(&command[0])
+                .args(&command[1..])
+                .env(lockstep::ENV_PREFIX, &prefix)
+                .env(lockstep::ENV_ROLE, role.name())
+                .env(lockstep::ENV_SCENARIO, &scenario_path)
+                .env(lockstep::ENV_RUN_DIR, opts.run_dir)
+                .stdin(Stdio::null())
+                .stdout(out)
+                .stderr(err)
+                // Own process group: a Ctrl-C in the terminal reaches only the orchestrator,
+                // which then stops the components in order.
+                .process_group(0)
+                .spawn()
+                .map_err(|e| SetupError::Command { origin: loaded.origin.clone(), role: *role, reason: format!("cannot start `{}`: {e}", command[0]) })?;
+            if opts.verbose {
+                eprintln!("started {role} (pid {}): {}", child.id(), command.join(" "));
+            }
+            procs.push(Proc { role: *role, command: command.clone(), child, exit: None, log });
+        }
+
+        let mut recorder = Recorder::new(scenario.settle_window_s());
+        let total = scenario.ticks();
+        let abort = |status: Status, reason: String, recorder: Recorder, ticks: u64, wall: f64| Report {
+            status,
+            reason: Some(reason),
+            ticks,
+            wall_time_s: wall,
+            recorder,
+            components: Vec::new(),
+        };
+
+        // Start-up: every role says hello once all its ports are open.
+        let startup_deadline = Instant::now() + Duration::from_secs_f64(scenario.run.startup_timeout_s);
+        let mut greeted = [false; 3];
+        while !greeted.iter().all(|g| *g) {
+            if opts.interrupted.load(Ordering::Relaxed) {
+                return Ok(abort(Status::Interrupted, "interrupted during start-up".into(), recorder, 0, 0.0));
+            }
+            while let Some(h) = hello.try_receive()? {
+                let Some(role) = Role::from_index(h.role) else { continue };
+                if h.layout_version != LAYOUT_VERSION {
+                    let reason = format!(
+                        "{role} (pid {}) was built against sample layout v{}, this testbench speaks v{LAYOUT_VERSION}: rebuild it against the contract crate",
+                        h.pid, h.layout_version
+                    );
+                    return Ok(abort(Status::Aborted, reason, recorder, 0, 0.0));
+                }
+                greeted[role as usize] = true;
+            }
+            if let Some(reason) = check_exits(&mut procs, "before connecting", &LastTicks::default()) {
+                return Ok(abort(Status::Aborted, reason, recorder, 0, 0.0));
+            }
+            if Instant::now() > startup_deadline {
+                let missing: Vec<&str> = Role::ALL.iter().filter(|r| !greeted[**r as usize]).map(|r| r.name()).collect();
+                let reason = format!("start-up timeout: {} did not connect within {} s", missing.join(", "), scenario.run.startup_timeout_s);
+                return Ok(abort(Status::Aborted, reason, recorder, 0, 0.0));
+            }
+            hello.wait_event(Duration::from_millis(20))?;
+        }
+
+        let world = World::new(scenario);
+        let started = Instant::now();
+        let mut published = 0u64;
+        let publish_upto = |published: &mut u64, upto: u64| -> Result<(), RuntimeError> {
+            while *published < upto.min(total) {
+                clock.publish(&world.tick(*published))?;
+                *published += 1;
+            }
+            Ok(())
+        };
+        publish_upto(&mut published, window as u64)?;
+        let watchdog = Duration::from_secs_f64(scenario.run.watchdog_s);
+        let mut last_progress = Instant::now();
+        let mut next = 0u64;
+        while next < total {
+            if opts.interrupted.load(Ordering::Relaxed) {
+                let reason = format!("interrupted (SIGINT/SIGTERM) after tick {}", next.saturating_sub(1));
+                return Ok(abort(Status::Interrupted, reason, recorder, next, started.elapsed().as_secs_f64()));
+            }
+            states.drain()?;
+            measurements.drain()?;
+            estimates.drain()?;
+            commands_in.drain()?;
+            let before = next;
+            while next < total && states.has(next) && measurements.has(next) && estimates.has(next) && commands_in.has(next) {
+                let (Some(state), Some(measurement), Some(estimate), Some(command)) =
+                    (states.take(next), measurements.take(next), estimates.take(next), commands_in.take(next))
+                else {
+                    break;
+                };
+                let record = TickRecord { tick: world.tick(next), state, measurement, estimate, command };
+                recorder.record(&record);
+                on_tick(&record);
+                next += 1;
+                if next % 1000 == 0 {
+                    on_progress(next);
+                }
+            }
+            if next > before {
+                last_seen.set([states.last_tick, estimates.last_tick, commands_in.last_tick]);
+                last_progress = Instant::now();
+                publish_upto(&mut published, next + window as u64)?;
+                continue;
+            }
+            let last = LastTicks {
+                plant: states.last_tick,
+                estimator: estimates.last_tick,
+                controller: commands_in.last_tick,
+            };
+            last_seen.set([last.plant, last.estimator, last.controller]);
+            if !commands_in.input.wait_event(Duration::from_millis(20))? {
+                if let Some(reason) = check_exits(&mut procs, "mid-run", &last) {
+                    return Ok(abort(Status::Aborted, reason, recorder, next, started.elapsed().as_secs_f64()));
+                }
+                if last_progress.elapsed() > watchdog {
+                    let stalled = if !measurements.has(next) {
+                        Role::Plant
+                    } else if !estimates.has(next) {
+                        Role::Estimator
+                    } else {
+                        Role::Controller
+                    };
+                    let reason = format!(
+                        "watchdog: {stalled} produced nothing for tick {next} within {} s (wall); last tick it completed: {}",
+                        scenario.run.watchdog_s,
+                        last.of(stalled).map_or("none".into(), |k| k.to_string())
+                    );
+                    return Ok(abort(Status::Aborted, reason, recorder, next, started.elapsed().as_secs_f64()));
+                }
+            }
+        }
+        on_progress(next);
+        // The end-of-run marker: every component leaves its loop and exits 0.
+        clock.publish(&world.stop(total))?;
+        Ok(Report {
+            status: Status::Completed,
+            reason: None,
+            ticks: next,
+            wall_time_s: started.elapsed().as_secs_f64(),
+            recorder,
+            components: Vec::new(),
+        })
+    })();
+
+    // Shut down: healthy components exit on STOP; whoever is still running after the grace
+    // period is killed. Then nothing of the run may remain in shared memory.
+    let grace = if matches!(&outcome, Ok(r) if r.status == Status::Completed) { Duration::from_secs(5) } else { Duration::from_millis(300) };
+    if !matches!(&outcome, Ok(r) if r.status == Status::Completed) {
+        if let Ok(clock) = Output::<TickSample>::on(&bus.tick) {
+            let _ = clock.publish(&World::new(scenario).stop(u64::MAX));
+        }
+    }
+    let deadline = Instant::now() + grace;
+    for p in procs.iter_mut() {
+        while p.exit.is_none() {
+            match p.child.try_wait() {
+                Ok(Some(status)) => p.exit = Some(status),
+                Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
+                _ => {
+                    let _ = p.child.kill();
+                    p.exit = p.child.wait().ok();
+                }
+            }
+        }
+    }
+    let config = bus.config.clone();
+    drop(bus);
+    lockstep::bus::cleanup_dead_nodes(&config);
+    lockstep::bus::remove_prefixed_files(&config, &prefix);
+
+    let mut report = outcome?;
+    let last = last_seen.get();
+    report.components = procs
+        .into_iter()
+        .map(|p| ComponentReport {
+            role: p.role.name().into(),
+            command: p.command,
+            pid: p.child.id(),
+            exit: p.exit.as_ref().map_or("unknown".into(), describe_exit),
+            last_tick: last[p.role as usize],
+            log: p.log,
+        })
+        .collect();
+    Ok(report)
+}
+
+/// The last tick each role published.
+#[derive(Default)]
+struct LastTicks {
+    plant: Option<u64>,
+    estimator: Option<u64>,
+    controller: Option<u64>,
+}
+
+impl LastTicks {
+    fn of(&self, role: Role) -> Option<u64> {
+        match role {
+            Role::Plant => self.plant,
+            Role::Estimator => self.estimator,
+            Role::Controller => self.controller,
+        }
+    }
+}
+
+/// If a component has exited, the message that ends the run.
+fn check_exits(procs: &mut [Proc], when: &str, last: &LastTicks) -> Option<String> {
+    for p in procs.iter_mut() {
+        if p.exit.is_some() {
+            continue;
+        }
+        if let Ok(Some(status)) = p.child.try_wait() {
+            p.exit = Some(status);
+            let tail = log_tail(&p.log, 5);
+            let tick = last.of(p.role).map_or("none".to_string(), |k| k.to_string());
+            let mut msg = format!(
+                "{} (pid {}) {} {when}; last tick it completed: {tick}",
+                p.role,
+                p.child.id(),
+                match (status.code(), status.signal()) {
+                    (Some(code), _) => format!("exited with status {code}"),
+                    (None, Some(sig)) => format!("was killed by signal {sig} ({})", signal_name(sig)),
+                    _ => "ended".to_string(),
+                }
+            );
+            if !tail.is_empty() {
+                msg.push_str(&format!("\n  its log ({}):\n    {}", p.log.display(), tail.replace('\n', "\n    ")));
+            }
+            return Some(msg);
+        }
+    }
+    None
+}
