@@ -18,7 +18,11 @@ use orchestrator::{sim, trace};
 mod progress;
 
 #[derive(Parser)]
-#[command(name = "quadbench", version, about = "Deterministic multi-process testbench for quadrotor flight controllers")]
+#[command(
+    name = "quadbench",
+    version,
+    about = "Deterministic multi-process testbench for quadrotor flight controllers"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Cmd>,
@@ -83,7 +87,13 @@ fn main() -> ExitCode {
 }
 
 fn dispatch(cli: Cli) -> Result<ExitCode> {
-    match cli.command.unwrap_or(Cmd::Run { scenario: None, out: None, sets: Vec::new(), inprocess: false, verbose: false }) {
+    match cli.command.unwrap_or(Cmd::Run {
+        scenario: None,
+        out: None,
+        sets: Vec::new(),
+        inprocess: false,
+        verbose: false,
+    }) {
         Cmd::Run { scenario, out, sets, inprocess, verbose } => {
             run(scenario.as_deref().unwrap_or(scenario::DEFAULT_SCENARIO), out, &sets, inprocess, verbose)
         }
@@ -187,15 +197,27 @@ fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, bar: &mut progress::
         &mut recorder,
         |_| {
             k += 1;
-            if k % 1000 == 0 {
+            if k.is_multiple_of(1000) {
                 bar.set(k);
             }
         },
         interrupted,
     )?;
-    let (status, reason) =
-        if completed { (Status::Completed, None) } else { (Status::Interrupted, Some(format!("interrupted after tick {}", k.saturating_sub(1)))) };
-    Ok(Summary::new(s, &loaded.origin, "inprocess", status, reason, &recorder, started.elapsed().as_secs_f64(), Vec::new()))
+    let (status, reason) = if completed {
+        (Status::Completed, None)
+    } else {
+        (Status::Interrupted, Some(format!("interrupted after tick {}", k.saturating_sub(1))))
+    };
+    Ok(Summary::new(
+        s,
+        &loaded.origin,
+        "inprocess",
+        status,
+        reason,
+        &recorder,
+        started.elapsed().as_secs_f64(),
+        Vec::new(),
+    ))
 }
 
 fn print_summary(s: &Summary, dir: &Path) {
@@ -229,7 +251,9 @@ fn print_summary(s: &Summary, dir: &Path) {
 fn compare(names: &[String]) -> Result<ExitCode> {
     let defaults = ["paper-calm", "paper-wind", "paper-wind-smc"].map(String::from);
     let names = if names.is_empty() { &defaults[..] } else { names };
-    println!("| scenario | RMS x (m) | RMS y (m) | RMS z (m) | max x (m) | max y (m) | max z (m) | lateral RMS (m) | max tilt (deg) | settled tilt (deg) |");
+    println!(
+        "| scenario | RMS x (m) | RMS y (m) | RMS z (m) | max x (m) | max y (m) | max z (m) | lateral RMS (m) | max tilt (deg) | settled tilt (deg) |"
+    );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for name in names {
         let loaded = scenario::load(name, &[])?;
@@ -238,8 +262,15 @@ fn compare(names: &[String]) -> Result<ExitCode> {
         let m = recorder.metrics();
         println!(
             "| {name} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2} | {:.2} |",
-            m.rms_error_m.x, m.rms_error_m.y, m.rms_error_m.z, m.max_error_m.x, m.max_error_m.y, m.max_error_m.z,
-            m.lateral_rms_error_m, m.max_tilt_deg, m.settled_max_tilt_deg
+            m.rms_error_m.x,
+            m.rms_error_m.y,
+            m.rms_error_m.z,
+            m.max_error_m.x,
+            m.max_error_m.y,
+            m.max_error_m.z,
+            m.lateral_rms_error_m,
+            m.max_tilt_deg,
+            m.settled_max_tilt_deg
         );
     }
     Ok(ExitCode::SUCCESS)
@@ -249,8 +280,9 @@ fn component(role: &str, differentiator: Option<&str>, lipschitz: Option<f64>) -
     let Some(role) = Role::from_name(role) else {
         bail!("unknown role `{role}`: expected plant, estimator or controller");
     };
-    let path = std::env::var(lockstep::ENV_SCENARIO)
-        .with_context(|| format!("{} is not set (components are started by `quadbench run`)", lockstep::ENV_SCENARIO))?;
+    let path = std::env::var(lockstep::ENV_SCENARIO).with_context(|| {
+        format!("{} is not set (components are started by `quadbench run`)", lockstep::ENV_SCENARIO)
+    })?;
     let source = std::fs::read_to_string(&path).with_context(|| format!("cannot read {path}"))?;
     let mut s = scenario::parse(&path, &source)?;
     match differentiator {

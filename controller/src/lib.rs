@@ -177,7 +177,11 @@ fn positive(field: &str, v: f64) -> Result<(), ControllerError> {
 }
 
 fn not_negative(field: &str, v: f64) -> Result<(), ControllerError> {
-    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(param(field, format!("must be finite and not negative, got {v}"))) }
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(param(field, format!("must be finite and not negative, got {v}")))
+    }
 }
 
 impl ControllerParams {

@@ -108,11 +108,7 @@ pub enum ParamsError {
 }
 
 fn positive(field: &'static str, value: f64) -> Result<(), ParamsError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(ParamsError::NotPositive { field, value })
-    }
+    if value.is_finite() && value > 0.0 { Ok(()) } else { Err(ParamsError::NotPositive { field, value }) }
 }
 
 impl SmfParams {
@@ -242,11 +238,7 @@ impl<const N: usize> Levant<N> {
 
 #[inline]
 fn signed_power(x: f64, exponent: f64) -> f64 {
-    if exponent == 0.0 {
-        Switching::Sign.eval(1.0, x)
-    } else {
-        x.abs().powf(exponent).copysign(x)
-    }
+    if exponent == 0.0 { Switching::Sign.eval(1.0, x) } else { x.abs().powf(exponent).copysign(x) }
 }
 
 impl<const N: usize> Differentiator<N> for Levant<N> {
@@ -389,9 +381,7 @@ mod tests {
     /// A deterministic pseudo-random sequence in [-1, 1] (a 64-bit LCG), enough for a noise test.
     fn uniform_noise(amplitude: f64) -> impl Fn(usize) -> f64 {
         move |k| {
-            let x = (k as u64 + 1)
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            let x = (k as u64 + 1).wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             let unit = (x >> 11) as f64 / (1u64 << 53) as f64;
             amplitude * (2.0 * unit - 1.0)
         }
@@ -428,14 +418,7 @@ mod tests {
     fn smf_recovers_polynomial_derivatives() {
         // f = 0.5 t³ − t: f' = 1.5 t² − 1 stays below ρ = 40 on [0, 4].
         let mut d = SmfCascade::<2>::new(SmfParams::default());
-        let w = worst_error(
-            &mut d,
-            |t| 0.5 * t * t * t - t,
-            |t| [1.5 * t * t - 1.0, 3.0 * t],
-            |_| 0.0,
-            1.0,
-            4.0,
-        );
+        let w = worst_error(&mut d, |t| 0.5 * t * t * t - t, |t| [1.5 * t * t - 1.0, 3.0 * t], |_| 0.0, 1.0, 4.0);
         assert!(w[0] < 0.02 && w[1] < 0.05, "{w:?}");
     }
 
@@ -510,10 +493,9 @@ mod tests {
 
     #[test]
     fn differentiators_are_deterministic_and_reset_to_cold() {
-        for config in [
-            DifferentiatorConfig::Smf(SmfParams::default()),
-            DifferentiatorConfig::Levant(LevantParams::default()),
-        ] {
+        for config in
+            [DifferentiatorConfig::Smf(SmfParams::default()), DifferentiatorConfig::Levant(LevantParams::default())]
+        {
             let mut a = config.build::<3>().expect("valid");
             let mut b = config.build::<3>().expect("valid");
             let run = |d: &mut AnyDifferentiator<3>| -> Vec<u64> {

@@ -109,7 +109,12 @@ mod tests {
         let mut worst = 0.0f64;
         for k in 0..8000u64 {
             let t = k as f64 * 1e-3;
-            let tick = TickSample { tick: k, period_ns: 1_000_000, reference: ReferenceSample::default(), ..Default::default() };
+            let tick = TickSample {
+                tick: k,
+                period_ns: 1_000_000,
+                reference: ReferenceSample::default(),
+                ..Default::default()
+            };
             let m = MeasurementSample { tick: k, pos_world_m: [0.3 * (2.0 * t).sin(), 0.0, 0.0], ..Default::default() };
             let e = est.step(&tick, &m);
             if t > 4.0 {
@@ -122,9 +127,8 @@ mod tests {
     #[test]
     fn both_differentiators_estimate_the_error_rate() {
         let smf = track(&EstimatorParams::default());
-        let levant = track(&EstimatorParams {
-            differentiator: DifferentiatorConfig::Levant(LevantParams { lipschitz: 10.0 }),
-        });
+        let levant =
+            track(&EstimatorParams { differentiator: DifferentiatorConfig::Levant(LevantParams { lipschitz: 10.0 }) });
         assert!(smf < 5e-3, "{smf}");
         assert!(levant < 5e-3, "{levant}");
     }
@@ -134,7 +138,8 @@ mod tests {
         let mut est = OutputEstimator::new(&EstimatorParams::default()).expect("valid");
         let reference = ReferenceSample { pos_m: [1.0, 2.0, 3.0], yaw_rad: 0.5, ..Default::default() };
         let tick = TickSample { period_ns: 1_000_000, reference, ..Default::default() };
-        let e = est.step(&tick, &MeasurementSample { pos_world_m: [1.5, 1.0, 3.25], yaw_rad: 0.25, ..Default::default() });
+        let e =
+            est.step(&tick, &MeasurementSample { pos_world_m: [1.5, 1.0, 3.25], yaw_rad: 0.25, ..Default::default() });
         assert_eq!((e.x_err[0], e.y_err[0], e.z_err[0], e.yaw_err[0]), (0.5, -1.0, 0.25, -0.25));
     }
 }

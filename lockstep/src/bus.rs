@@ -11,9 +11,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 
-use crate::samples::{
-    CommandSample, EstimateSample, HelloSample, MeasurementSample, Sample, StateSample, TickSample,
-};
+use crate::samples::{CommandSample, EstimateSample, HelloSample, MeasurementSample, Sample, StateSample, TickSample};
 
 /// Why the run's services could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -84,9 +82,7 @@ pub fn node(config: &Config, name: &str) -> Result<Node<ipc::Service>, BusError>
 }
 
 pub(crate) fn service_name(topic: &str) -> Result<ServiceName, BusError> {
-    topic
-        .try_into()
-        .map_err(|e| BusError::Create { what: format!("service name {topic}"), reason: format!("{e:?}") })
+    topic.try_into().map_err(|e| BusError::Create { what: format!("service name {topic}"), reason: format!("{e:?}") })
 }
 
 type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
@@ -154,6 +150,15 @@ pub struct Bus {
 }
 
 impl Bus {
+    /// Removes the run's services, then whatever dead processes of the run left behind, then
+    /// every remaining file of the prefix (iceoryx2 keeps a small management file per prefix).
+    pub fn close(self) {
+        let (config, prefix) = (self.config.clone(), self.prefix.clone());
+        drop(self);
+        cleanup_dead_nodes(&config);
+        remove_prefixed_files(&config, &prefix);
+    }
+
     /// Creates every service of a run under `prefix`; fails if any already exists.
     pub fn create(prefix: &str, settings: BusSettings) -> Result<Self, BusError> {
         let config = config(prefix)?;
@@ -178,10 +183,10 @@ impl Bus {
 pub fn cleanup_dead_nodes(config: &Config) -> usize {
     let mut cleaned = 0;
     let _ = Node::<ipc::Service>::list(config, |state| {
-        if let NodeState::Dead(view) = state {
-            if view.try_remove_stale_resources().is_ok() {
-                cleaned += 1;
-            }
+        if let NodeState::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            cleaned += 1;
         }
         CallbackProgression::Continue
     });
@@ -210,11 +215,7 @@ pub fn remove_prefixed_files(bus_config: &Config, prefix: &str) -> usize {
             let is_ours = name.to_string_lossy().starts_with(prefix);
             match entry.file_type() {
                 Ok(t) if t.is_dir() => walk(&path, prefix, removed),
-                Ok(_) if is_ours => {
-                    if std::fs::remove_file(&path).is_ok() {
-                        *removed += 1;
-                    }
-                }
+                Ok(_) if is_ours && std::fs::remove_file(&path).is_ok() => *removed += 1,
                 _ => {}
             }
         }
@@ -252,12 +253,11 @@ fn collect_prefixes(dir: &Path, out: &mut std::collections::BTreeSet<(String, u3
         // qb<pid>_<n>_...
         if let Some(rest) = name.strip_prefix("qb") {
             let mut parts = rest.splitn(3, '_');
-            if let (Some(pid), Some(n), Some(_)) = (parts.next(), parts.next(), parts.next()) {
-                if let (Ok(pid), true) = (pid.parse::<u32>(), n.chars().all(|c| c.is_ascii_digit()) && !n.is_empty()) {
-                    out.insert((format!("qb{pid}_{n}_"), pid));
-                }
+            if let (Some(pid), Some(n), Some(_)) = (parts.next(), parts.next(), parts.next())
+                && let (Ok(pid), true) = (pid.parse::<u32>(), n.chars().all(|c| c.is_ascii_digit()) && !n.is_empty())
+            {
+                out.insert((format!("qb{pid}_{n}_"), pid));
             }
         }
     }
 }
-

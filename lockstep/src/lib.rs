@@ -12,7 +12,7 @@
 //!     let mut estimates = rt.input::<EstimateSample>()?;
 //!     let commands = rt.output::<CommandSample>()?;
 //!     rt.ready()?;
-//!     while let Some(tick) = clock.next()? {
+//!     while let Some(tick) = clock.next_tick()? {
 //!         let e = estimates.wait_for(tick.tick)?;
 //!         commands.publish(&CommandSample { tick: tick.tick, thrust_n: 9.81, ..Default::default() })?;
 //!         let _ = e;

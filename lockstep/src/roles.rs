@@ -37,7 +37,7 @@ pub fn serve_plant(rt: &Runtime, plant: &mut impl PlantRole) -> Result<(), Runti
     let measurements = rt.output::<MeasurementSample>()?;
     rt.ready()?;
     let mut previous: Option<TickSample> = None;
-    while let Some(tick) = clock.next()? {
+    while let Some(tick) = clock.next_tick()? {
         if let Some(prev) = previous {
             let command = commands.wait_for(prev.tick)?;
             plant.advance(&prev, &command);
@@ -56,7 +56,7 @@ pub fn serve_estimator(rt: &Runtime, estimator: &mut impl EstimatorRole) -> Resu
     let mut measurements = rt.input::<MeasurementSample>()?;
     let estimates = rt.output::<EstimateSample>()?;
     rt.ready()?;
-    while let Some(tick) = clock.next()? {
+    while let Some(tick) = clock.next_tick()? {
         let measurement = measurements.wait_for(tick.tick)?;
         estimates.publish(&estimator.step(&tick, &measurement))?;
     }
@@ -69,7 +69,7 @@ pub fn serve_controller(rt: &Runtime, controller: &mut impl ControllerRole) -> R
     let mut estimates = rt.input::<EstimateSample>()?;
     let commands = rt.output::<CommandSample>()?;
     rt.ready()?;
-    while let Some(tick) = clock.next()? {
+    while let Some(tick) = clock.next_tick()? {
         let estimate = estimates.wait_for(tick.tick)?;
         commands.publish(&controller.step(&tick, &estimate))?;
     }

@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use iceoryx2::config::Config;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -115,8 +115,8 @@ pub struct Runtime {
 impl Runtime {
     /// Connects as `role` to the run named by `QUADBENCH_IOX_PREFIX`.
     pub fn from_env(role: Role) -> Result<Self, RuntimeError> {
-        let prefix = std::env::var(ENV_PREFIX)
-            .map_err(|e| RuntimeError::Env { var: ENV_PREFIX, reason: e.to_string() })?;
+        let prefix =
+            std::env::var(ENV_PREFIX).map_err(|e| RuntimeError::Env { var: ENV_PREFIX, reason: e.to_string() })?;
         Self::connect(&prefix, role)
     }
 
@@ -124,7 +124,8 @@ impl Runtime {
     pub fn connect(prefix: &str, role: Role) -> Result<Self, RuntimeError> {
         let config = bus::config(prefix)?;
         let node = bus::node(&config, role.name())?;
-        let liveness = Liveness { parent_pid: Some(std::os::unix::process::parent_id()), poll: Duration::from_millis(200) };
+        let liveness =
+            Liveness { parent_pid: Some(std::os::unix::process::parent_id()), poll: Duration::from_millis(200) };
         let mut rt = Self { role, prefix: prefix.to_string(), config, node, liveness, hello: None };
         rt.hello = Some(rt.output::<HelloSample>()?);
         Ok(rt)
@@ -150,9 +151,11 @@ impl Runtime {
             Err(PublishSubscribeOpenError::DoesNotExist) => {
                 Err(RuntimeError::NoSuchTopic { topic: T::TOPIC, prefix: self.prefix.clone() })
             }
-            Err(PublishSubscribeOpenError::IncompatibleTypes) => {
-                Err(RuntimeError::LayoutMismatch { topic: T::TOPIC, ours: type_name::<T>(), theirs: self.served_type(&name) })
-            }
+            Err(PublishSubscribeOpenError::IncompatibleTypes) => Err(RuntimeError::LayoutMismatch {
+                topic: T::TOPIC,
+                ours: type_name::<T>(),
+                theirs: self.served_type(&name),
+            }),
             Err(e) => Err(RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") }),
         }
     }
@@ -229,7 +232,8 @@ impl<T: Sample> Input<T> {
     fn open(service: &PubSubFactory<T>, event: &EventFactory, liveness: Liveness) -> Result<Self, RuntimeError> {
         let open = |e: String| RuntimeError::Open { topic: T::TOPIC, reason: e };
         let buffer = service.static_config().subscriber_max_buffer_size();
-        let subscriber = service.subscriber_builder().buffer_size(buffer).create().map_err(|e| open(format!("{e:?}")))?;
+        let subscriber =
+            service.subscriber_builder().buffer_size(buffer).create().map_err(|e| open(format!("{e:?}")))?;
         let listener = event.listener_builder().create().map_err(|e| open(format!("{e:?}")))?;
         Ok(Input { subscriber, listener, liveness })
     }
@@ -242,10 +246,12 @@ impl<T: Sample> Input<T> {
     /// Waits for one event on this input, at most `timeout`; true if one came.
     pub fn wait_event(&mut self, timeout: Duration) -> Result<bool, RuntimeError> {
         let mut woken = false;
-        self.listener
-            .timed_wait(|_| woken = true, timeout)
-            .map_err(|e| RuntimeError::Io { topic: T::TOPIC, reason: format!("{e:?}") })?;
-        Ok(woken)
+        match self.listener.timed_wait(|_| woken = true, timeout) {
+            Ok(_) => Ok(woken),
+            // A signal (e.g. the Ctrl-C the orchestrator handles) ends the wait early: not an error.
+            Err(ListenerWaitError::InterruptSignal) => Ok(false),
+            Err(e) => Err(RuntimeError::Io { topic: T::TOPIC, reason: format!("{e:?}") }),
+        }
     }
 
     /// Takes the oldest pending sample, if any, without waiting.
@@ -325,7 +331,7 @@ pub struct Clock {
 
 impl Clock {
     /// Waits for the next tick; `None` when the run is over.
-    pub fn next(&mut self) -> Result<Option<TickSample>, RuntimeError> {
+    pub fn next_tick(&mut self) -> Result<Option<TickSample>, RuntimeError> {
         loop {
             let tick = self.input.wait_next()?;
             // A stop marker ends the run whatever its tick (an aborted run sends one early).
@@ -341,5 +347,60 @@ impl Clock {
                 k => return Err(RuntimeError::Desync { topic: TickSample::TOPIC, expected: self.next, got: k }),
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bus::{Bus, BusSettings, unique_prefix};
+    use crate::samples::CommandSample;
+
+    /// A command sample as a component built against an older contract would declare it.
+    #[derive(Clone, Copy, Debug, Default, ZeroCopySend)]
+    #[type_name("quadbench.Command.v0")]
+    #[repr(C)]
+    struct OldCommand {
+        tick: u64,
+        thrust_n: f64,
+    }
+
+    impl Sample for OldCommand {
+        const TOPIC: &'static str = CommandSample::TOPIC;
+        fn tick(&self) -> u64 {
+            self.tick
+        }
+    }
+
+    #[test]
+    fn a_component_built_against_another_layout_is_refused_naming_both_versions() {
+        let prefix = unique_prefix();
+        let bus = Bus::create(&prefix, BusSettings::default()).expect("bus");
+        let rt = Runtime::connect(&prefix, Role::Controller).expect("connect");
+        let err = rt.output::<OldCommand>().err().expect("must be refused");
+        let msg = err.to_string();
+        assert!(matches!(err, RuntimeError::LayoutMismatch { .. }), "{msg}");
+        assert!(msg.contains("quadbench.Command.v0") && msg.contains("quadbench.Command.v1"), "{msg}");
+        // The right layout connects, and samples flow with their tick.
+        let out = rt.output::<CommandSample>().expect("same layout");
+        let mut input = Input::on(&bus.command).expect("input");
+        out.publish(&CommandSample { tick: 3, thrust_n: 1.5, ..Default::default() }).expect("send");
+        assert_eq!(input.wait_for(3).expect("receive").thrust_n, 1.5);
+        out.publish(&CommandSample { tick: 9, ..Default::default() }).expect("send");
+        assert!(matches!(input.wait_for(4), Err(RuntimeError::Desync { expected: 4, got: 9, .. })));
+        drop((out, input, rt));
+        bus.close();
+        let left: Vec<_> = std::fs::read_dir("/dev/shm")
+            .map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(&prefix)).collect())
+            .unwrap_or_default();
+        assert!(left.is_empty(), "{left:?}");
+    }
+
+    #[test]
+    fn a_component_without_a_testbench_is_told_so() {
+        let prefix = unique_prefix();
+        let rt = Runtime::connect(&prefix, Role::Plant).err().expect("no bus");
+        assert!(matches!(rt, RuntimeError::NoSuchTopic { .. }), "{rt}");
+        crate::bus::remove_prefixed_files(&crate::bus::config(&prefix).expect("config"), &prefix);
     }
 }

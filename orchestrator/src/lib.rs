@@ -15,7 +15,7 @@
 pub mod reference;
 pub mod scenario;
 pub mod sim;
-pub mod trace;
-pub mod wind;
 pub mod summary;
 pub mod supervisor;
+pub mod trace;
+pub mod wind;

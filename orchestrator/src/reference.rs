@@ -226,7 +226,11 @@ mod tests {
                 for axis in 0..3 {
                     let fd = (rc[n][axis] - ra[n][axis]) / (2.0 * h);
                     let scale = 1.0 + rb[n + 1][axis].abs();
-                    assert!((fd - rb[n + 1][axis]).abs() < 1e-4 * scale, "{r:?} t={t} n={n} axis={axis}: {fd} vs {}", rb[n + 1][axis]);
+                    assert!(
+                        (fd - rb[n + 1][axis]).abs() < 1e-4 * scale,
+                        "{r:?} t={t} n={n} axis={axis}: {fd} vs {}",
+                        rb[n + 1][axis]
+                    );
                 }
             }
         }
@@ -245,8 +249,22 @@ mod tests {
 
     #[test]
     fn every_reference_has_consistent_derivatives() {
-        check_derivatives(&ReferenceConfig::FigureEight { center_m: [0.0, 1.0, 2.0], amplitude_m: [2.0, 1.0], omega_rad_s: 0.7, yaw_rad: 0.0 }, &[0.3, 4.0]);
-        let step = ReferenceConfig::Step { from_m: [0.0; 3], to_m: [1.0, -2.0, 3.0], start_s: 1.0, duration_s: 2.0, yaw_rad: 0.0 };
+        check_derivatives(
+            &ReferenceConfig::FigureEight {
+                center_m: [0.0, 1.0, 2.0],
+                amplitude_m: [2.0, 1.0],
+                omega_rad_s: 0.7,
+                yaw_rad: 0.0,
+            },
+            &[0.3, 4.0],
+        );
+        let step = ReferenceConfig::Step {
+            from_m: [0.0; 3],
+            to_m: [1.0, -2.0, 3.0],
+            start_s: 1.0,
+            duration_s: 2.0,
+            yaw_rad: 0.0,
+        };
         check_derivatives(&step, &[1.2, 2.0, 2.7]);
         // Ends: at rest at both sides, and continuous 4th derivative.
         assert_eq!(step.sample(0.5).pos_m, [0.0; 3]);

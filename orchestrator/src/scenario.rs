@@ -200,7 +200,10 @@ impl Scenario {
     pub fn validate(&self) -> Result<(), (String, String)> {
         let err = |f: &str, m: String| Err((f.to_string(), m));
         if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
-            return err("name", format!("must be non-empty and use only letters, digits, - and _, got {:?}", self.name));
+            return err(
+                "name",
+                format!("must be non-empty and use only letters, digits, - and _, got {:?}", self.name),
+            );
         }
         if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
             return err("duration_s", format!("must be positive, got {}", self.duration_s));
@@ -226,23 +229,27 @@ impl Scenario {
                 return err(f, "every number must be finite".into());
             }
         }
-        self.plant.validate().map_err(|plant::PlantError::Param { field, reason }| (format!("plant.{field}"), reason))?;
+        self.plant
+            .validate()
+            .map_err(|plant::PlantError::Param { field, reason }| (format!("plant.{field}"), reason))?;
         self.reference.validate().map_err(|(f, m)| (format!("reference.{f}"), m))?;
         self.wind.validate().map_err(|(f, m)| (format!("wind.{f}"), m))?;
         self.estimator
             .differentiator
             .validate()
             .map_err(|e| ("estimator.differentiator".to_string(), e.to_string()))?;
-        self.controller.validate().map_err(|controller::ControllerError::Param { field, reason }| (format!("controller.{field}"), reason))?;
+        self.controller
+            .validate()
+            .map_err(|controller::ControllerError::Param { field, reason }| (format!("controller.{field}"), reason))?;
         for (role, spec) in [
             ("plant", &self.components.plant),
             ("estimator", &self.components.estimator),
             ("controller", &self.components.controller),
         ] {
-            if let Some(cmd) = &spec.command {
-                if cmd.is_empty() || cmd[0].is_empty() {
-                    return err(&format!("components.{role}.command"), "must name a program".into());
-                }
+            if let Some(cmd) = &spec.command
+                && (cmd.is_empty() || cmd[0].is_empty())
+            {
+                return err(&format!("components.{role}.command"), "must name a program".into());
             }
         }
         if !(self.run.watchdog_s.is_finite() && self.run.watchdog_s > 0.0) {
@@ -385,7 +392,12 @@ pub fn settable_keys(scenario: &Scenario) -> Vec<String> {
 
 /// Applies `key=value` overrides; values are TOML (`1.5`, `true`, `[1, 2]`, `"text"`) or bare text.
 pub fn apply_sets(scenario: &Scenario, sets: &[String]) -> Result<Scenario, ScenarioError> {
-    let set_err = |field: &str, message: String| ScenarioError { file: "--set".into(), line: None, field: field.to_string(), message };
+    let set_err = |field: &str, message: String| ScenarioError {
+        file: "--set".into(),
+        line: None,
+        field: field.to_string(),
+        message,
+    };
     let mut root = toml::Value::try_from(scenario).map_err(|e| set_err("(scenario)", e.to_string()))?;
     let valid = settable_keys(scenario);
     for set in sets {
@@ -395,7 +407,9 @@ pub fn apply_sets(scenario: &Scenario, sets: &[String]) -> Result<Scenario, Scen
         let mut node = &mut root;
         let parts: Vec<&str> = key.split('.').collect();
         for (i, part) in parts.iter().enumerate() {
-            let table = node.as_table_mut().ok_or_else(|| set_err(key, format!("`{}` is not a table", parts[..i].join("."))))?;
+            let table = node
+                .as_table_mut()
+                .ok_or_else(|| set_err(key, format!("`{}` is not a table", parts[..i].join("."))))?;
             if i + 1 == parts.len() {
                 table.insert((*part).to_string(), value.clone());
                 break;
@@ -413,7 +427,8 @@ pub fn apply_sets(scenario: &Scenario, sets: &[String]) -> Result<Scenario, Scen
             return Err(set_err(key, hint));
         }
     }
-    let scenario: Scenario = root.try_into().map_err(|e: toml::de::Error| set_err("(scenario)", e.message().to_string()))?;
+    let scenario: Scenario =
+        root.try_into().map_err(|e: toml::de::Error| set_err("(scenario)", e.message().to_string()))?;
     scenario.validate().map_err(|(field, message)| set_err(&field, message))?;
     Ok(scenario)
 }

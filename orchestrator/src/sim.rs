@@ -106,7 +106,7 @@ pub fn run_until(
     let mut c = Components::new(scenario)?;
     let mut previous: Option<TickRecord> = None;
     for k in 0..scenario.ticks() {
-        if k % 1024 == 0 && stop.load(Ordering::Relaxed) {
+        if k.is_multiple_of(1024) && stop.load(Ordering::Relaxed) {
             return Ok(false);
         }
         let tick = world.tick(k);

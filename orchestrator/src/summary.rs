@@ -68,8 +68,15 @@ impl Summary {
         wall_time_s: f64,
         components: Vec<ComponentReport>,
     ) -> Self {
-        let Metrics { settle_s, rms_error_m, max_error_m, lateral_rms_error_m, max_tilt_deg, settled_max_tilt_deg, max_command_rate } =
-            recorder.metrics();
+        let Metrics {
+            settle_s,
+            rms_error_m,
+            max_error_m,
+            lateral_rms_error_m,
+            max_tilt_deg,
+            settled_max_tilt_deg,
+            max_command_rate,
+        } = recorder.metrics();
         let ticks = recorder.ticks();
         Self {
             scenario: scenario.name.clone(),

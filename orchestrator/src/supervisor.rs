@@ -276,7 +276,11 @@ pub fn run(
                 // which then stops the components in order.
                 .process_group(0)
                 .spawn()
-                .map_err(|e| SetupError::Command { origin: loaded.origin.clone(), role: *role, reason: format!("cannot start `{}`: {e}", command[0]) })?;
+                .map_err(|e| SetupError::Command {
+                    origin: loaded.origin.clone(),
+                    role: *role,
+                    reason: format!("cannot start `{}`: {e}", command[0]),
+                })?;
             if opts.verbose {
                 eprintln!("started {role} (pid {}): {}", child.id(), command.join(" "));
             }
@@ -316,8 +320,13 @@ pub fn run(
                 return Ok(abort(Status::Aborted, reason, recorder, 0, 0.0));
             }
             if Instant::now() > startup_deadline {
-                let missing: Vec<&str> = Role::ALL.iter().filter(|r| !greeted[**r as usize]).map(|r| r.name()).collect();
-                let reason = format!("start-up timeout: {} did not connect within {} s", missing.join(", "), scenario.run.startup_timeout_s);
+                let missing: Vec<&str> =
+                    Role::ALL.iter().filter(|r| !greeted[**r as usize]).map(|r| r.name()).collect();
+                let reason = format!(
+                    "start-up timeout: {} did not connect within {} s",
+                    missing.join(", "),
+                    scenario.run.startup_timeout_s
+                );
                 return Ok(abort(Status::Aborted, reason, recorder, 0, 0.0));
             }
             hello.wait_event(Duration::from_millis(20))?;
@@ -347,7 +356,12 @@ pub fn run(
             estimates.drain()?;
             commands_in.drain()?;
             let before = next;
-            while next < total && states.has(next) && measurements.has(next) && estimates.has(next) && commands_in.has(next) {
+            while next < total
+                && states.has(next)
+                && measurements.has(next)
+                && estimates.has(next)
+                && commands_in.has(next)
+            {
                 let (Some(state), Some(measurement), Some(estimate), Some(command)) =
                     (states.take(next), measurements.take(next), estimates.take(next), commands_in.take(next))
                 else {
@@ -357,7 +371,7 @@ pub fn run(
                 recorder.record(&record);
                 on_tick(&record);
                 next += 1;
-                if next % 1000 == 0 {
+                if next.is_multiple_of(1000) {
                     on_progress(next);
                 }
             }
@@ -409,11 +423,15 @@ pub fn run(
 
     // Shut down: healthy components exit on STOP; whoever is still running after the grace
     // period is killed. Then nothing of the run may remain in shared memory.
-    let grace = if matches!(&outcome, Ok(r) if r.status == Status::Completed) { Duration::from_secs(5) } else { Duration::from_millis(300) };
-    if !matches!(&outcome, Ok(r) if r.status == Status::Completed) {
-        if let Ok(clock) = Output::<TickSample>::on(&bus.tick) {
-            let _ = clock.publish(&World::new(scenario).stop(u64::MAX));
-        }
+    let grace = if matches!(&outcome, Ok(r) if r.status == Status::Completed) {
+        Duration::from_secs(5)
+    } else {
+        Duration::from_millis(300)
+    };
+    if !matches!(&outcome, Ok(r) if r.status == Status::Completed)
+        && let Ok(clock) = Output::<TickSample>::on(&bus.tick)
+    {
+        let _ = clock.publish(&World::new(scenario).stop(u64::MAX));
     }
     let deadline = Instant::now() + grace;
     for p in procs.iter_mut() {
@@ -428,10 +446,7 @@ pub fn run(
             }
         }
     }
-    let config = bus.config.clone();
-    drop(bus);
-    lockstep::bus::cleanup_dead_nodes(&config);
-    lockstep::bus::remove_prefixed_files(&config, &prefix);
+    bus.close();
 
     let mut report = outcome?;
     let last = last_seen.get();

@@ -45,7 +45,12 @@ fn paper_calm_converges_with_a_small_altitude_offset() {
     assert!(m.lateral_rms_error_m < 1e-3, "lateral RMS {} m", m.lateral_rms_error_m);
     // The model simplification (cos φ cos θ < 1) leaves a small altitude offset: not zero.
     let z = o.mean_z_error_m.abs();
-    assert!((1e-4..1e-3).contains(&z) || (1e-4..1e-3).contains(&m.rms_error_m.z), "altitude offset {} m (rms {})", o.mean_z_error_m, m.rms_error_m.z);
+    assert!(
+        (1e-4..1e-3).contains(&z) || (1e-4..1e-3).contains(&m.rms_error_m.z),
+        "altitude offset {} m (rms {})",
+        o.mean_z_error_m,
+        m.rms_error_m.z
+    );
     // The tilt stays below 3° once settled. The start-up transient (thrust ramping up from zero
     // through the smoothing filter while the cold filters converge) peaks higher: see README.
     assert!(m.settled_max_tilt_deg < 3.0, "settled tilt {}", m.settled_max_tilt_deg);
@@ -85,6 +90,8 @@ fn same_scenario_twice_gives_a_bit_identical_trace() {
     let (a, b) = (run(&s), run(&s));
     assert_eq!(a.digest, b.digest);
     // And the digest does see the physics: another wind phase gives another trace.
-    let other = scenario::load("paper-wind-smc", &["duration_s=5".into(), "wind.bias_n=[1.5, 2.4]".into()]).expect("ok").scenario;
+    let other = scenario::load("paper-wind-smc", &["duration_s=5".into(), "wind.bias_n=[1.5, 2.4]".into()])
+        .expect("ok")
+        .scenario;
     assert_ne!(run(&other).digest, a.digest);
 }

@@ -82,13 +82,7 @@ impl Plant {
 }
 
 /// One classical fourth-order Runge-Kutta step of size `h_s`; pure, so it is testable alone.
-pub fn rk4_step(
-    params: &PlantParams,
-    x: &State,
-    u: &Input,
-    d: &Disturbance,
-    h_s: f64,
-) -> State {
+pub fn rk4_step(params: &PlantParams, x: &State, u: &Input, d: &Disturbance, h_s: f64) -> State {
     let k1 = model::derivative(params, x, u, d);
     let k2 = model::derivative(params, &x.advanced(&k1, 0.5 * h_s), u, d);
     let k3 = model::derivative(params, &x.advanced(&k2, 0.5 * h_s), u, d);
@@ -155,9 +149,8 @@ mod tests {
             x
         };
         let truth = integrate(20_000);
-        let err = |x: State| (x.to_array().iter().zip(truth.to_array()).map(|(a, b)| (a - b).powi(2)))
-            .sum::<f64>()
-            .sqrt();
+        let err =
+            |x: State| (x.to_array().iter().zip(truth.to_array()).map(|(a, b)| (a - b).powi(2))).sum::<f64>().sqrt();
         let (e1, e2) = (err(integrate(50)), err(integrate(100)));
         let order = (e1 / e2).log2();
         assert!((3.8..4.3).contains(&order), "observed order {order} ({e1} / {e2})");
@@ -168,13 +161,15 @@ mod tests {
         let params = PlantParams::default();
         let weight = params.mass_kg * params.gravity_mps2;
         let x = State { euler_rad: Vector3::new(0.0, 0.1, 0.0), ..Default::default() };
-        let dx = model::derivative(&params, &x, &Input { thrust_n: weight, ..Default::default() }, &Disturbance::default());
+        let dx =
+            model::derivative(&params, &x, &Input { thrust_n: weight, ..Default::default() }, &Disturbance::default());
         // (10): m ẍ = (cψ sθ cφ + sψ sφ) u1, m z̈ = −mg + cφ cθ u1.
         assert!((dx.d_vel.x - 0.1f64.sin() * weight / params.mass_kg).abs() < 1e-12);
         assert!((dx.d_vel.z - (0.1f64.cos() - 1.0) * params.gravity_mps2).abs() < 1e-12);
         // Positive roll pushes towards −y, as in (13).
         let x = State { euler_rad: Vector3::new(0.1, 0.0, 0.0), ..Default::default() };
-        let dx = model::derivative(&params, &x, &Input { thrust_n: weight, ..Default::default() }, &Disturbance::default());
+        let dx =
+            model::derivative(&params, &x, &Input { thrust_n: weight, ..Default::default() }, &Disturbance::default());
         assert!(dx.d_vel.y < 0.0);
     }
 
@@ -197,7 +192,12 @@ mod tests {
 
     #[test]
     fn rotor_layer_is_the_inverse_of_eq_9_and_clips_each_rotor() {
-        let rotor = RotorParams { arm_length_m: 0.25, moment_per_thrust_m: 0.02, min_rotor_thrust_n: 0.0, max_rotor_thrust_n: 4.0 };
+        let rotor = RotorParams {
+            arm_length_m: 0.25,
+            moment_per_thrust_m: 0.02,
+            min_rotor_thrust_n: 0.0,
+            max_rotor_thrust_n: 4.0,
+        };
         let u = Input { thrust_n: 10.0, torque_body_nm: Vector3::new(0.1, -0.05, 0.01) };
         let f = rotor.rotor_thrusts_n(&u);
         assert!(f.iter().all(|fi| (0.0..=4.0).contains(fi)));

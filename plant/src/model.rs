@@ -43,11 +43,7 @@ impl RotorParams {
         let (l, c) = (self.arm_length_m, self.moment_per_thrust_m);
         Input {
             thrust_n: f[0] + f[1] + f[2] + f[3],
-            torque_body_nm: Vector3::new(
-                l * (f[2] - f[0]),
-                l * (f[1] - f[3]),
-                c * (f[0] - f[1] + f[2] - f[3]),
-            ),
+            torque_body_nm: Vector3::new(l * (f[2] - f[0]), l * (f[1] - f[3]), c * (f[0] - f[1] + f[2] - f[3])),
         }
     }
 
@@ -58,19 +54,12 @@ impl RotorParams {
         // Solving (9) by hand: f1 + f3 = (F + τψ/c)/2, f3 − f1 = τφ/l, f2 − f4 = τθ/l.
         let odd = 0.5 * (fz + tz / c);
         let even = 0.5 * (fz - tz / c);
-        [
-            0.5 * (odd - tx / l),
-            0.5 * (even + ty / l),
-            0.5 * (odd + tx / l),
-            0.5 * (even - ty / l),
-        ]
+        [0.5 * (odd - tx / l), 0.5 * (even + ty / l), 0.5 * (odd + tx / l), 0.5 * (even - ty / l)]
     }
 
     /// The wrench the rotors really produce: each rotor's thrust clipped to its limits.
     pub fn saturate(&self, u: &Input) -> Input {
-        let f = self
-            .rotor_thrusts_n(u)
-            .map(|fi| fi.clamp(self.min_rotor_thrust_n, self.max_rotor_thrust_n));
+        let f = self.rotor_thrusts_n(u).map(|fi| fi.clamp(self.min_rotor_thrust_n, self.max_rotor_thrust_n));
         self.wrench(&f)
     }
 }
@@ -203,7 +192,8 @@ impl StateDot {
     /// The RK4 slope `(k1 + 2k2 + 2k3 + k4)/6`.
     #[inline]
     pub fn combined(&self, k2: &StateDot, k3: &StateDot, k4: &StateDot) -> StateDot {
-        let mix = |a: Vector3<f64>, b: Vector3<f64>, c: Vector3<f64>, d: Vector3<f64>| (a + 2.0 * b + 2.0 * c + d) / 6.0;
+        let mix =
+            |a: Vector3<f64>, b: Vector3<f64>, c: Vector3<f64>, d: Vector3<f64>| (a + 2.0 * b + 2.0 * c + d) / 6.0;
         StateDot {
             d_pos: mix(self.d_pos, k2.d_pos, k3.d_pos, k4.d_pos),
             d_vel: mix(self.d_vel, k2.d_vel, k3.d_vel, k4.d_vel),
