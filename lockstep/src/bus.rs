@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 
-use crate::samples::{CommandSample, EstimateSample, HelloSample, MeasurementSample, Sample, StateSample, TickSample};
+use crate::samples::{CommandSample, EstimateSample, FrameHeader, HelloSample, MeasurementSample, Sample, StateSample, TickSample};
 
 /// Why the run's services could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -85,7 +85,7 @@ pub(crate) fn service_name(topic: &str) -> Result<ServiceName, BusError> {
     topic.try_into().map_err(|e| BusError::Create { what: format!("service name {topic}"), reason: format!("{e:?}") })
 }
 
-type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, FrameHeader>;
 type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
 /// One topic: its pub-sub service and its event service, kept alive by the orchestrator.
@@ -103,6 +103,7 @@ impl<T: Sample> Topic<T> {
         let pubsub = node
             .service_builder(&name)
             .publish_subscribe::<T>()
+            .user_header::<FrameHeader>()
             .max_publishers(settings.max_publishers)
             .max_subscribers(settings.max_subscribers)
             .history_size(0)

@@ -25,6 +25,7 @@
 #![warn(missing_docs)]
 
 pub mod bus;
+pub mod record;
 pub mod roles;
 pub mod runtime;
 pub mod samples;

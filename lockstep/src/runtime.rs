@@ -16,7 +16,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 
 use crate::bus::{self, BusError};
-use crate::samples::{HelloSample, LAYOUT_VERSION, Sample, TickSample};
+use crate::samples::{FrameHeader, HelloSample, LAYOUT_VERSION, Sample, TickSample};
 use crate::{ENV_PREFIX, Role};
 
 /// What can go wrong in a component's runtime. Each variant names the topic where it matters.
@@ -143,10 +143,9 @@ impl Runtime {
 
     fn open_pubsub<T: Sample>(
         &self,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, RuntimeError>
-    {
+    ) -> Result<PubSubFactory<T>, RuntimeError> {
         let name = bus::service_name(T::TOPIC)?;
-        match self.node.service_builder(&name).publish_subscribe::<T>().open() {
+        match self.node.service_builder(&name).publish_subscribe::<T>().user_header::<FrameHeader>().open() {
             Ok(s) => Ok(s),
             Err(PublishSubscribeOpenError::DoesNotExist) => {
                 Err(RuntimeError::NoSuchTopic { topic: T::TOPIC, prefix: self.prefix.clone() })
@@ -220,12 +219,12 @@ pub fn type_name<T: ZeroCopySend>() -> String {
 
 /// A clocked input.
 pub struct Input<T: Sample> {
-    subscriber: Subscriber<ipc::Service, T, ()>,
+    subscriber: Subscriber<ipc::Service, T, FrameHeader>,
     listener: Listener<ipc::Service>,
     liveness: Liveness,
 }
 
-type PubSubFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type PubSubFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, FrameHeader>;
 type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
 impl<T: Sample> Input<T> {
@@ -256,8 +255,13 @@ impl<T: Sample> Input<T> {
 
     /// Takes the oldest pending sample, if any, without waiting.
     pub fn try_receive(&mut self) -> Result<Option<T>, RuntimeError> {
+        Ok(self.try_receive_stamped()?.map(|(sample, _)| sample))
+    }
+
+    /// As [`Input::try_receive`], with the wall-clock time (ns) at which it was published.
+    pub fn try_receive_stamped(&mut self) -> Result<Option<(T, u64)>, RuntimeError> {
         match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample)),
+            Ok(Some(sample)) => Ok(Some((*sample, sample.user_header().publish_wall_ns))),
             Ok(None) => Ok(None),
             Err(e) => Err(RuntimeError::Io { topic: T::TOPIC, reason: format!("{e:?}") }),
         }
@@ -296,7 +300,7 @@ impl<T: Sample> Input<T> {
 
 /// A clocked output.
 pub struct Output<T: Sample> {
-    publisher: Publisher<ipc::Service, T, ()>,
+    publisher: Publisher<ipc::Service, T, FrameHeader>,
     notifier: Notifier<ipc::Service>,
 }
 
@@ -313,10 +317,12 @@ impl<T: Sample> Output<T> {
         Self::open(&topic.pubsub, &topic.event)
     }
 
-    /// Publishes one sample (a zero-copy loan) and wakes the consumers.
+    /// Publishes one sample (a zero-copy loan, stamped with the wall clock in its header) and
+    /// wakes the consumers.
     pub fn publish(&self, value: &T) -> Result<(), RuntimeError> {
         let io = |e: String| RuntimeError::Io { topic: T::TOPIC, reason: e };
-        let sample = self.publisher.loan_uninit().map_err(|e| io(format!("{e:?}")))?;
+        let mut sample = self.publisher.loan_uninit().map_err(|e| io(format!("{e:?}")))?;
+        *sample.user_header_mut() = FrameHeader::now();
         sample.write_payload(*value).send().map_err(|e| io(format!("{e:?}")))?;
         self.notifier.notify().map_err(|e| io(format!("{e:?}")))?;
         Ok(())

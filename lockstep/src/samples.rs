@@ -14,6 +14,31 @@ use iceoryx2::prelude::ZeroCopySend;
 /// order or type, and in every `#[type_name]`.
 pub const LAYOUT_VERSION: u32 = 1;
 
+/// The iceoryx2 user header of every sample: when it was published, in wall-clock time.
+/// Timing lives here, outside the payload, so that it never enters the trace digest.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("quadbench.Header.v1")]
+#[repr(C)]
+pub struct FrameHeader {
+    /// `CLOCK_REALTIME` at publication, ns since the Unix epoch (comparable across processes).
+    pub publish_wall_ns: u64,
+}
+
+impl FrameHeader {
+    /// A header stamped now.
+    #[inline]
+    pub fn now() -> Self {
+        Self { publish_wall_ns: wall_ns() }
+    }
+}
+
+/// `CLOCK_REALTIME` in ns since the Unix epoch (a vDSO read, no syscall). Only for timing
+/// measurements, never for simulation.
+#[inline]
+pub fn wall_ns() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
 /// A sample that belongs to one tick of the simulated clock.
 pub trait Sample: Copy + core::fmt::Debug + ZeroCopySend + 'static {
     /// The iceoryx2 service (topic) the sample travels on.

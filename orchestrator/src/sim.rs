@@ -5,9 +5,11 @@
 //! measurement of `t_k`; the estimator runs on that measurement; the controller on that estimate.
 
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
 
 use controller::FlightController;
 use estimator::OutputEstimator;
+use lockstep::record::HopTiming;
 use lockstep::samples::TickSample;
 use lockstep::{ControllerRole, EstimatorRole, PlantRole};
 use plant::Plant;
@@ -110,13 +112,24 @@ pub fn run_until(
             return Ok(false);
         }
         let tick = world.tick(k);
+        let start = Instant::now();
         if let Some(prev) = &previous {
             c.plant.advance(&prev.tick, &prev.command);
         }
         let (state, measurement) = c.plant.output(&tick);
+        let plant_done = Instant::now();
         let estimate = c.estimator.step(&tick, &measurement);
+        let estimator_done = Instant::now();
         let command = c.controller.step(&tick, &estimate);
-        let record = TickRecord { tick, state, measurement, estimate, command };
+        let done = Instant::now();
+        let ns = |a: Instant, b: Instant| b.duration_since(a).as_nanos() as u64;
+        let timing = HopTiming {
+            plant_ns: ns(start, plant_done),
+            estimator_ns: ns(plant_done, estimator_done),
+            controller_ns: ns(estimator_done, done),
+            tick_ns: ns(start, done),
+        };
+        let record = TickRecord { tick, state, measurement, estimate, command, timing };
         recorder.record(&record);
         on_tick(&record);
         previous = Some(record);

@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 use lockstep::samples::{
     CommandSample, EstimateSample, HelloSample, LAYOUT_VERSION, MeasurementSample, Sample, StateSample, TickSample,
 };
+use lockstep::record::HopTiming;
 use lockstep::{Bus, BusSettings, Input, Output, Role, RuntimeError};
 use serde::Serialize;
 
@@ -183,7 +184,8 @@ fn log_tail(path: &Path, lines: usize) -> String {
 /// Pending samples of one topic, in tick order, until their tick completes.
 struct Pending<T: Sample> {
     input: Input<T>,
-    queue: VecDeque<T>,
+    /// Samples with their publication time (wall clock, ns).
+    queue: VecDeque<(T, u64)>,
     last_tick: Option<u64>,
 }
 
@@ -194,17 +196,17 @@ impl<T: Sample> Pending<T> {
 
     fn drain(&mut self) -> Result<bool, RuntimeError> {
         let mut any = false;
-        while let Some(s) = self.input.try_receive()? {
+        while let Some((s, stamp)) = self.input.try_receive_stamped()? {
             self.last_tick = Some(s.tick());
-            self.queue.push_back(s);
+            self.queue.push_back((s, stamp));
             any = true;
         }
         Ok(any)
     }
 
     /// Pops the sample of tick `k` if it is at the front; drops older ones.
-    fn take(&mut self, k: u64) -> Option<T> {
-        while let Some(front) = self.queue.front() {
+    fn take(&mut self, k: u64) -> Option<(T, u64)> {
+        while let Some((front, _)) = self.queue.front() {
             if front.tick() < k {
                 self.queue.pop_front();
             } else {
@@ -212,13 +214,13 @@ impl<T: Sample> Pending<T> {
             }
         }
         match self.queue.front() {
-            Some(front) if front.tick() == k => self.queue.pop_front(),
+            Some((front, _)) if front.tick() == k => self.queue.pop_front(),
             _ => None,
         }
     }
 
     fn has(&self, k: u64) -> bool {
-        self.queue.iter().any(|s| s.tick() == k)
+        self.queue.iter().any(|(s, _)| s.tick() == k)
     }
 }
 
@@ -335,14 +337,18 @@ pub fn run(
         let world = World::new(scenario);
         let started = Instant::now();
         let mut published = 0u64;
-        let publish_upto = |published: &mut u64, upto: u64| -> Result<(), RuntimeError> {
+        // When each tick in the window was published (wall clock), for the hop timing.
+        let mut tick_stamps = vec![0u64; window + 1];
+        let publish_upto = |published: &mut u64, upto: u64, stamps: &mut [u64]| -> Result<(), RuntimeError> {
             while *published < upto.min(total) {
+                stamps[*published as usize % stamps.len()] = lockstep::samples::wall_ns();
                 clock.publish(&world.tick(*published))?;
                 *published += 1;
             }
             Ok(())
         };
-        publish_upto(&mut published, window as u64)?;
+        publish_upto(&mut published, window as u64, &mut tick_stamps)?;
+        let mut previous_command_ns = 0u64;
         let watchdog = Duration::from_secs_f64(scenario.run.watchdog_s);
         let mut last_progress = Instant::now();
         let mut next = 0u64;
@@ -367,7 +373,12 @@ pub fn run(
                 else {
                     break;
                 };
-                let record = TickRecord { tick: world.tick(next), state, measurement, estimate, command };
+                let ((state, _), (measurement, measurement_ns), (estimate, estimate_ns), (command, command_ns)) =
+                    (state, measurement, estimate, command);
+                let start_ns = tick_stamps[next as usize % tick_stamps.len()].max(previous_command_ns);
+                previous_command_ns = command_ns;
+                let timing = HopTiming::from_stamps(start_ns, measurement_ns, estimate_ns, command_ns);
+                let record = TickRecord { tick: world.tick(next), state, measurement, estimate, command, timing };
                 recorder.record(&record);
                 on_tick(&record);
                 next += 1;
@@ -378,7 +389,7 @@ pub fn run(
             if next > before {
                 last_seen.set([states.last_tick, estimates.last_tick, commands_in.last_tick]);
                 last_progress = Instant::now();
-                publish_upto(&mut published, next + window as u64)?;
+                publish_upto(&mut published, next + window as u64, &mut tick_stamps)?;
                 continue;
             }
             let last = LastTicks {

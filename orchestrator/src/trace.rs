@@ -1,24 +1,11 @@
 //! What the orchestrator does with each completed tick: hash it into the trace digest and fold
 //! it into the run's metrics, in constant memory.
 
-use lockstep::samples::{self, CommandSample, EstimateSample, MeasurementSample, StateSample, TickSample};
+use lockstep::samples;
 use serde::Serialize;
 use xxhash_rust::xxh3::Xxh3;
 
-/// Every sample of one tick.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct TickRecord {
-    /// The clock sample (reference and disturbance).
-    pub tick: TickSample,
-    /// True state at `t_k`.
-    pub state: StateSample,
-    /// Measurement at `t_k`.
-    pub measurement: MeasurementSample,
-    /// Estimate at `t_k`.
-    pub estimate: EstimateSample,
-    /// Command for `[t_k, t_{k+1})`.
-    pub command: CommandSample,
-}
+pub use lockstep::record::TickRecord;
 
 /// Per-axis numbers.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
