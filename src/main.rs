@@ -15,7 +15,9 @@ use orchestrator::supervisor::{self, Status};
 use orchestrator::trace::Recorder;
 use orchestrator::{sim, trace};
 
+mod bench;
 mod progress;
+mod recordings;
 
 #[derive(Parser)]
 #[command(
@@ -46,6 +48,34 @@ enum Cmd {
         /// Print each component's pid and command line.
         #[arg(short, long)]
         verbose: bool,
+        /// Write no MCAP and no .rrd (summary.json only).
+        #[arg(long)]
+        no_record: bool,
+    },
+    /// Rebuild the Rerun .rrd of a run from its MCAP alone.
+    ExportRrd {
+        /// The MCAP trace.
+        mcap: PathBuf,
+        /// Where to write the .rrd (default: next to the MCAP, same name).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Print a trace's metadata and the same metrics as summary.json, recomputed from the MCAP.
+    Inspect {
+        /// The MCAP trace.
+        mcap: PathBuf,
+    },
+    /// Measure throughput side by side (in-process vs testbench, recording on vs off).
+    Bench {
+        /// Scenario to run.
+        #[arg(long, default_value = scenario::DEFAULT_SCENARIO)]
+        scenario: String,
+        /// Ticks per measured run.
+        #[arg(long, default_value_t = 40_000)]
+        ticks: u64,
+        /// Runs per configuration (the best is reported).
+        #[arg(long, default_value_t = 3)]
+        repeat: u32,
     },
     /// List the built-in scenarios.
     Scenarios,
@@ -87,16 +117,18 @@ fn main() -> ExitCode {
 }
 
 fn dispatch(cli: Cli) -> Result<ExitCode> {
-    match cli.command.unwrap_or(Cmd::Run {
-        scenario: None,
-        out: None,
-        sets: Vec::new(),
-        inprocess: false,
-        verbose: false,
-    }) {
-        Cmd::Run { scenario, out, sets, inprocess, verbose } => {
-            run(scenario.as_deref().unwrap_or(scenario::DEFAULT_SCENARIO), out, &sets, inprocess, verbose)
-        }
+    let default_run =
+        Cmd::Run { scenario: None, out: None, sets: Vec::new(), inprocess: false, verbose: false, no_record: false };
+    match cli.command.unwrap_or(default_run) {
+        Cmd::Run { scenario, out, sets, inprocess, verbose, no_record } => run(
+            scenario.as_deref().unwrap_or(scenario::DEFAULT_SCENARIO),
+            out,
+            &sets,
+            RunFlags { inprocess, verbose, record: !no_record },
+        ),
+        Cmd::ExportRrd { mcap, output } => recordings::export_rrd(&mcap, output),
+        Cmd::Inspect { mcap } => recordings::inspect(&mcap),
+        Cmd::Bench { scenario, ticks, repeat } => bench::run(&scenario, ticks, repeat),
         Cmd::Scenarios => {
             for (name, src) in scenario::BUILTIN {
                 let description = scenario::parse(name, src).map(|s| s.description).unwrap_or_default();
@@ -152,24 +184,75 @@ fn run_dir(out: Option<PathBuf>, name: &str) -> Result<PathBuf> {
     Ok(dir)
 }
 
-fn run(name: &str, out: Option<PathBuf>, sets: &[String], inprocess: bool, verbose: bool) -> Result<ExitCode> {
+struct RunFlags {
+    inprocess: bool,
+    verbose: bool,
+    record: bool,
+}
+
+/// Feeds the run's ticks and events to the recording and the progress bar.
+struct RunObserver<'a> {
+    recording: Option<&'a recording::Recording>,
+    bar: progress::Bar,
+    error: Option<recording::RecordingError>,
+}
+
+impl orchestrator::Observer for RunObserver<'_> {
+    fn tick(&mut self, record: &trace::TickRecord) {
+        if let (Some(r), None) = (self.recording, &self.error)
+            && let Err(e) = r.tick(record)
+        {
+            self.error = Some(e);
+        }
+    }
+    fn event(&mut self, event: recording::Event) {
+        if let (Some(r), None) = (self.recording, &self.error)
+            && let Err(e) = r.event(event)
+        {
+            self.error = Some(e);
+        }
+    }
+    fn progress(&mut self, ticks: u64) {
+        self.bar.set(ticks);
+    }
+}
+
+fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Result<ExitCode> {
     let loaded = scenario::load(name, sets)?;
+    let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
+    // Bad component commands are reported before anything is created or started.
+    let commands: Vec<(Role, Vec<String>)> = if flags.inprocess {
+        Vec::new()
+    } else {
+        Role::ALL
+            .iter()
+            .map(|&r| supervisor::resolve_command(&loaded, r, &exe).map(|c| (r, c)))
+            .collect::<Result<_, _>>()?
+    };
     let dir = run_dir(out, &loaded.scenario.name)?;
     let interrupted = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, Arc::clone(&interrupted)).context("cannot install signal handler")?;
     }
-    let mut bar = progress::Bar::new(loaded.scenario.ticks());
-    let summary = if inprocess {
-        run_inprocess(&loaded, &interrupted, &mut bar)?
+    let mode = if flags.inprocess { "inprocess" } else { "multiprocess" };
+    let recording = if flags.record {
+        let config = recordings::config(&loaded, &dir, mode, &commands);
+        Some(recording::Recording::start(config)?)
     } else {
-        let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
-        let opts = supervisor::Options { run_dir: &dir, builtin_exe: &exe, verbose, interrupted: &interrupted };
-        let report = supervisor::run(&loaded, &opts, |_| {}, |k| bar.set(k))?;
+        None
+    };
+    let mut observer =
+        RunObserver { recording: recording.as_ref(), bar: progress::Bar::new(loaded.scenario.ticks()), error: None };
+    let mut summary = if flags.inprocess {
+        run_inprocess(&loaded, &interrupted, &mut observer)?
+    } else {
+        let opts =
+            supervisor::Options { run_dir: &dir, builtin_exe: &exe, verbose: flags.verbose, interrupted: &interrupted };
+        let report = supervisor::run(&loaded, &opts, &mut observer)?;
         Summary::new(
             &loaded.scenario,
             &loaded.origin,
-            "multiprocess",
+            mode,
             report.status,
             report.reason,
             &report.recorder,
@@ -177,7 +260,38 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], inprocess: bool, verbo
             report.components,
         )
     };
-    bar.finish();
+    observer.bar.finish();
+    let recording_error = observer.error.take();
+    drop(observer);
+    if let Some(r) = recording {
+        let result: std::collections::BTreeMap<String, String> = [
+            (
+                "status",
+                serde_json::to_value(summary.status).map(|v| v.as_str().unwrap_or("").to_string()).unwrap_or_default(),
+            ),
+            ("reason", summary.reason.clone().unwrap_or_default()),
+            ("ticks", summary.ticks.to_string()),
+            ("wall_time_s", summary.wall_time_s.to_string()),
+            ("ticks_per_s", summary.ticks_per_s.to_string()),
+            ("trace_digest", summary.trace_digest.clone()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        let _ = r.metadata("quadbench.result", result);
+        // Finalized whatever the run's outcome: summary section, CRCs, footer.
+        match (r.finish(), recording_error) {
+            (Ok(files), None) => {
+                if let Some((path, _)) = files.mcap {
+                    summary.recordings.insert("mcap".into(), path.display().to_string());
+                }
+                if let Some(path) = files.rrd {
+                    summary.recordings.insert("rrd".into(), path.display().to_string());
+                }
+            }
+            (Err(e), _) | (Ok(_), Some(e)) => eprintln!("warning: recording incomplete: {e}"),
+        }
+    }
     summary.write(&dir).with_context(|| format!("cannot write {}/summary.json", dir.display()))?;
     print_summary(&summary, &dir);
     Ok(match summary.status {
@@ -187,7 +301,8 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], inprocess: bool, verbo
     })
 }
 
-fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, bar: &mut progress::Bar) -> Result<Summary> {
+fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunObserver<'_>) -> Result<Summary> {
+    use orchestrator::Observer;
     let s = &loaded.scenario;
     let mut recorder = Recorder::new(s.settle_window_s());
     let started = Instant::now();
@@ -195,29 +310,33 @@ fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, bar: &mut progress::
     let completed = sim::run_until(
         s,
         &mut recorder,
-        |_| {
+        |r| {
+            observer.tick(r);
             k += 1;
             if k.is_multiple_of(1000) {
-                bar.set(k);
+                observer.progress(k);
             }
         },
         interrupted,
     )?;
-    let (status, reason) = if completed {
-        (Status::Completed, None)
+    let wall = started.elapsed().as_secs_f64();
+    let (status, reason, level) = if completed {
+        (Status::Completed, None, recording::Level::Info)
     } else {
-        (Status::Interrupted, Some(format!("interrupted after tick {}", k.saturating_sub(1))))
+        (
+            Status::Interrupted,
+            Some(format!("interrupted after tick {}", k.saturating_sub(1))),
+            recording::Level::Warning,
+        )
     };
-    Ok(Summary::new(
-        s,
-        &loaded.origin,
-        "inprocess",
-        status,
-        reason,
-        &recorder,
-        started.elapsed().as_secs_f64(),
-        Vec::new(),
-    ))
+    observer.event(recording::Event {
+        t_ns: k * s.period_ns(),
+        tick: k,
+        level,
+        source: "orchestrator".into(),
+        message: reason.clone().unwrap_or_else(|| format!("completed {k} ticks in-process")),
+    });
+    Ok(Summary::new(s, &loaded.origin, "inprocess", status, reason, &recorder, wall, Vec::new()))
 }
 
 fn print_summary(s: &Summary, dir: &Path) {
@@ -246,6 +365,9 @@ fn print_summary(s: &Summary, dir: &Path) {
     );
     println!("  trace digest             {}", s.trace_digest);
     println!("  files                    {}", dir.join("summary.json").display());
+    for path in s.recordings.values() {
+        println!("                           {path}");
+    }
 }
 
 fn compare(names: &[String]) -> Result<ExitCode> {

@@ -197,6 +197,12 @@ fn killing_a_component_aborts_naming_the_role_signal_and_tick() {
     assert_eq!(s["status"], "aborted");
     assert!(s["ticks"].as_u64().expect("ticks") > 0);
     assert!(s["reason"].as_str().expect("reason").contains("controller"));
+    // The recordings of the aborted run are finalized and carry the abort as an event.
+    let mcap = s["recordings"]["mcap"].as_str().expect("mcap written");
+    let o = quadbench(&["inspect", mcap]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && text.contains("(finalized)"), "{text}");
+    assert!(text.contains("was killed by signal 9"), "{text}");
     for (role, pid) in &pids {
         assert!(!process_alive(*pid), "{role} (pid {pid}) still running");
     }

@@ -11,7 +11,9 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 
-use crate::samples::{CommandSample, EstimateSample, FrameHeader, HelloSample, MeasurementSample, Sample, StateSample, TickSample};
+use crate::samples::{
+    CommandSample, EstimateSample, FrameHeader, HelloSample, MeasurementSample, Sample, StateSample, TickSample,
+};
 
 /// Why the run's services could not be set up.
 #[derive(Debug, thiserror::Error)]

@@ -141,9 +141,7 @@ impl Runtime {
         &self.prefix
     }
 
-    fn open_pubsub<T: Sample>(
-        &self,
-    ) -> Result<PubSubFactory<T>, RuntimeError> {
+    fn open_pubsub<T: Sample>(&self) -> Result<PubSubFactory<T>, RuntimeError> {
         let name = bus::service_name(T::TOPIC)?;
         match self.node.service_builder(&name).publish_subscribe::<T>().user_header::<FrameHeader>().open() {
             Ok(s) => Ok(s),

@@ -19,3 +19,19 @@ pub mod summary;
 pub mod supervisor;
 pub mod trace;
 pub mod wind;
+
+use trace::TickRecord;
+
+/// What a run reports to while it runs: every completed tick in order, events, progress.
+pub trait Observer {
+    /// A completed tick.
+    fn tick(&mut self, record: &TickRecord);
+    /// A component or fault event.
+    fn event(&mut self, event: recording::Event) {
+        let _ = event;
+    }
+    /// Ticks completed so far (called now and then).
+    fn progress(&mut self, ticks: u64) {
+        let _ = ticks;
+    }
+}

@@ -53,6 +53,8 @@ pub struct Summary {
     pub components: Vec<ComponentReport>,
     /// Fault events (none yet: fault injection comes with its own issue).
     pub fault_events: Vec<String>,
+    /// The recordings written (`mcap`, `rrd`), by kind.
+    pub recordings: std::collections::BTreeMap<String, String>,
 }
 
 impl Summary {
@@ -100,6 +102,7 @@ impl Summary {
             trace_digest: recorder.digest(),
             components,
             fault_events: Vec::new(),
+            recordings: Default::default(),
         }
     }
 

@@ -15,16 +15,18 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use lockstep::record::HopTiming;
 use lockstep::samples::{
     CommandSample, EstimateSample, HelloSample, LAYOUT_VERSION, MeasurementSample, Sample, StateSample, TickSample,
 };
-use lockstep::record::HopTiming;
 use lockstep::{Bus, BusSettings, Input, Output, Role, RuntimeError};
 use serde::Serialize;
 
+use crate::Observer;
 use crate::scenario::{ComponentSpec, Loaded};
 use crate::sim::World;
 use crate::trace::{Recorder, TickRecord};
+use recording::{Event, Level};
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -224,14 +226,9 @@ impl<T: Sample> Pending<T> {
     }
 }
 
-/// Runs a scenario with each role in its own process. `on_tick` sees every completed tick in
-/// order; `on_progress` is called now and then with the number of completed ticks.
-pub fn run(
-    loaded: &Loaded,
-    opts: &Options<'_>,
-    mut on_tick: impl FnMut(&TickRecord),
-    mut on_progress: impl FnMut(u64),
-) -> Result<Report, SetupError> {
+/// Runs a scenario with each role in its own process. The observer sees every completed tick in
+/// order, the run's events, and the progress now and then.
+pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> Result<Report, SetupError> {
     let scenario = &loaded.scenario;
     // Everything that can be checked is checked before anything starts.
     let commands: Vec<(Role, Vec<String>)> = Role::ALL
@@ -286,6 +283,13 @@ pub fn run(
             if opts.verbose {
                 eprintln!("started {role} (pid {}): {}", child.id(), command.join(" "));
             }
+            observer.event(Event {
+                t_ns: 0,
+                tick: 0,
+                level: Level::Info,
+                source: role.name().into(),
+                message: format!("started (pid {}): {}", child.id(), command.join(" ")),
+            });
             procs.push(Proc { role: *role, command: command.clone(), child, exit: None, log });
         }
 
@@ -380,10 +384,10 @@ pub fn run(
                 let timing = HopTiming::from_stamps(start_ns, measurement_ns, estimate_ns, command_ns);
                 let record = TickRecord { tick: world.tick(next), state, measurement, estimate, command, timing };
                 recorder.record(&record);
-                on_tick(&record);
+                observer.tick(&record);
                 next += 1;
                 if next.is_multiple_of(1000) {
-                    on_progress(next);
+                    observer.progress(next);
                 }
             }
             if next > before {
@@ -419,7 +423,7 @@ pub fn run(
                 }
             }
         }
-        on_progress(next);
+        observer.progress(next);
         // The end-of-run marker: every component leaves its loop and exits 0.
         clock.publish(&world.stop(total))?;
         Ok(Report {
@@ -460,6 +464,19 @@ pub fn run(
     bus.close();
 
     let mut report = outcome?;
+    let period_ns = scenario.period_ns();
+    let (level, message) = match report.status {
+        Status::Completed => (Level::Info, format!("completed {} ticks", report.ticks)),
+        Status::Aborted => (Level::Error, report.reason.clone().unwrap_or_default()),
+        Status::Interrupted => (Level::Warning, report.reason.clone().unwrap_or_default()),
+    };
+    observer.event(Event {
+        t_ns: report.ticks * period_ns,
+        tick: report.ticks,
+        level,
+        source: "orchestrator".into(),
+        message,
+    });
     let last = last_seen.get();
     report.components = procs
         .into_iter()

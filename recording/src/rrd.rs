@@ -1,0 +1,274 @@
+//! The Rerun writer: timelines `sim_time` and `tick`, a 3D scene, time series sent column-wise,
+//! events as a text log, and a default blueprint so the file opens laid out.
+//!
+//! Entity layout (what the viewer shows):
+//! - `world`: Z up; `world/reference` the desired path, `world/trail` the flown path,
+//!   `world/vehicle` the body (a box and two rotor arms) with its thrust arrow, `world/wind` the
+//!   disturbance force at the vehicle.
+//! - `errors/position` (x, y, z in m), `attitude` (roll, pitch, yaw in degrees),
+//!   `commands/<channel>` (raw vs applied), `estimator/<axis>/d<n>` (estimate vs truth),
+//!   `wind` (force, N), `timing` (hop latencies, µs), `events` (text log).
+
+use std::path::{Path, PathBuf};
+
+use lockstep::record::TickRecord;
+use rerun::blueprint::{Blueprint, Horizontal, Tabs, TextLogView, TimeSeriesView, Vertical};
+use rerun::{RecordingStream, TimeColumn};
+
+use crate::{Event, Level, RecordingConfig, RecordingError};
+
+/// Rows buffered before a column-wise send.
+const FLUSH_ROWS: usize = 4096;
+/// Length of a drawn rotor arm, m (display only).
+const ARM_LENGTH_M: f32 = 0.25;
+/// Drawn length of the thrust arrow per newton, m/N (display only).
+const THRUST_ARROW_M_PER_N: f32 = 0.03;
+/// Drawn length of the wind arrow per newton, m/N (display only).
+const WIND_ARROW_M_PER_N: f32 = 0.1;
+
+/// One time-series entity: `width` scalars per row, named.
+struct Series {
+    path: &'static str,
+    names: &'static [&'static str],
+    values: Vec<f64>,
+}
+
+impl Series {
+    fn new(path: &'static str, names: &'static [&'static str]) -> Self {
+        Self { path, names, values: Vec::with_capacity(FLUSH_ROWS * names.len()) }
+    }
+}
+
+/// The series logged every tick, in a fixed order (see [`RrdOut::tick`]).
+fn all_series() -> Vec<Series> {
+    vec![
+        Series::new("errors/position", &["x (m)", "y (m)", "z (m)"]),
+        Series::new("errors/lateral", &["lateral (m)"]),
+        Series::new("attitude", &["roll (deg)", "pitch (deg)", "yaw (deg)"]),
+        Series::new("commands/thrust", &["raw (N)", "applied (N)"]),
+        Series::new("commands/roll_torque", &["raw (N·m)", "applied (N·m)"]),
+        Series::new("commands/pitch_torque", &["raw (N·m)", "applied (N·m)"]),
+        Series::new("commands/yaw_torque", &["raw (N·m)", "applied (N·m)"]),
+        Series::new("estimator/x/d1", &["estimate (m/s)", "true (m/s)"]),
+        Series::new("estimator/x/d2", &["estimate (m/s²)", "true (m/s²)"]),
+        Series::new("estimator/x/d3", &["estimate (m/s³)", "true, finite difference (m/s³)"]),
+        Series::new("estimator/y/d1", &["estimate (m/s)", "true (m/s)"]),
+        Series::new("estimator/y/d2", &["estimate (m/s²)", "true (m/s²)"]),
+        Series::new("estimator/y/d3", &["estimate (m/s³)", "true, finite difference (m/s³)"]),
+        Series::new("estimator/z/d1", &["estimate (m/s)", "true (m/s)"]),
+        Series::new("estimator/yaw/d1", &["estimate (rad/s)", "true (rad/s)"]),
+        Series::new("wind", &["x (N)", "y (N)", "z (N)"]),
+        Series::new("timing", &["plant (µs)", "estimator (µs)", "controller (µs)", "tick (µs)"]),
+    ]
+}
+
+/// An open `.rrd`.
+pub struct RrdOut {
+    path: PathBuf,
+    rec: RecordingStream,
+    series: Vec<Series>,
+    times_s: Vec<f64>,
+    ticks: Vec<i64>,
+    scene_every: u64,
+    trail: Vec<[f32; 3]>,
+    previous_acc: Option<[f64; 3]>,
+}
+
+fn blueprint() -> Blueprint {
+    let series = |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin);
+    Blueprint::new(Horizontal::new([
+        Vertical::new([
+            rerun::blueprint::Spatial3DView::new("Vehicle").with_origin("/world").into(),
+            TextLogView::new("Events").with_origin("/events").into(),
+        ])
+        .with_row_shares([3.0, 1.0])
+        .into(),
+        Tabs::new([
+            series("Tracking error", "/errors").into(),
+            series("Attitude", "/attitude").into(),
+            series("Commands", "/commands").into(),
+            series("Estimator", "/estimator").into(),
+            series("Wind", "/wind").into(),
+            series("Timing", "/timing").into(),
+        ])
+        .into(),
+    ]))
+}
+
+impl RrdOut {
+    /// Creates the file and logs the static scene.
+    pub fn create(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
+        let err = |e: String| RecordingError::Rerun { path: path.to_path_buf(), reason: e };
+        let rec = rerun::RecordingStreamBuilder::new("quadbench")
+            .with_default_blueprint(blueprint())
+            .save(path)
+            .map_err(|e| err(e.to_string()))?;
+        rec.set_log_time_enabled(false);
+        let out = Self {
+            path: path.to_path_buf(),
+            rec,
+            series: all_series(),
+            times_s: Vec::with_capacity(FLUSH_ROWS),
+            ticks: Vec::with_capacity(FLUSH_ROWS),
+            scene_every: if config.scene_every_ticks == 0 { 20 } else { config.scene_every_ticks },
+            trail: Vec::new(),
+            previous_acc: None,
+        };
+        out.static_scene(config).map_err(|e| err(e.to_string()))?;
+        Ok(out)
+    }
+
+    fn static_scene(&self, config: &RecordingConfig) -> rerun::RecordingStreamResult<()> {
+        let rec = &self.rec;
+        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        let path: Vec<[f32; 3]> = config.reference_path.iter().map(|p| p.map(|v| v as f32)).collect();
+        rec.log_static(
+            "world/reference",
+            &rerun::LineStrips3D::new([path]).with_colors([rerun::Color::from_rgb(80, 160, 255)]),
+        )?;
+        rec.log_static(
+            "world/vehicle/body",
+            &rerun::Boxes3D::from_half_sizes([(0.06, 0.06, 0.02)]).with_colors([rerun::Color::from_rgb(230, 230, 230)]),
+        )?;
+        let a = ARM_LENGTH_M;
+        rec.log_static(
+            "world/vehicle/arms",
+            &rerun::LineStrips3D::new([[[-a, 0.0, 0.0], [a, 0.0, 0.0]], [[0.0, -a, 0.0], [0.0, a, 0.0]]])
+                .with_colors([rerun::Color::from_rgb(255, 140, 0)]),
+        )?;
+        for s in &self.series {
+            rec.log_static(s.path, &rerun::SeriesLines::new().with_names(s.names.iter().copied()))?;
+        }
+        Ok(())
+    }
+
+    /// Buffers the time series of one tick; logs the 3D scene every `scene_every_ticks`.
+    pub fn tick(&mut self, r: &TickRecord) -> Result<(), RecordingError> {
+        let (s, t, e, c) = (&r.state, &r.tick, &r.estimate, &r.command);
+        let reference = &t.reference;
+        let err = [0, 1, 2].map(|i| s.pos_world_m[i] - reference.pos_m[i]);
+        let vel_err = [0, 1, 2].map(|i| s.vel_world_mps[i] - reference.vel_mps[i]);
+        let acc_err = [0, 1, 2].map(|i| s.acc_world_mps2[i] - reference.acc_mps2[i]);
+        let period_s = t.period_s();
+        // The plant reports no jerk: a backward difference of its acceleration stands in.
+        let jerk_err = match self.previous_acc {
+            Some(prev) => [0, 1, 2].map(|i| (s.acc_world_mps2[i] - prev[i]) / period_s - reference.jerk_mps3[i]),
+            None => [f64::NAN; 3],
+        };
+        self.previous_acc = Some(s.acc_world_mps2);
+        let yaw_rate = s.omega_body_rad_s[2]; // ψ̇ ≈ r near level flight; display only
+        let us = |ns: u64| ns as f64 * 1e-3;
+        let rows: [&[f64]; 17] = [
+            &err,
+            &[err[0].hypot(err[1])],
+            &s.euler_rad.map(f64::to_degrees),
+            &[c.raw_thrust_n, c.thrust_n],
+            &[c.raw_torque_nm[0], c.torque_nm[0]],
+            &[c.raw_torque_nm[1], c.torque_nm[1]],
+            &[c.raw_torque_nm[2], c.torque_nm[2]],
+            &[e.x_err[1], vel_err[0]],
+            &[e.x_err[2], acc_err[0]],
+            &[e.x_err[3], jerk_err[0]],
+            &[e.y_err[1], vel_err[1]],
+            &[e.y_err[2], acc_err[1]],
+            &[e.y_err[3], jerk_err[1]],
+            &[e.z_err[1], vel_err[2]],
+            &[e.yaw_err[1], yaw_rate - reference.yaw_rate_rad_s],
+            &t.disturbance.force_world_n,
+            &[us(r.timing.plant_ns), us(r.timing.estimator_ns), us(r.timing.controller_ns), us(r.timing.tick_ns)],
+        ];
+        for (series, row) in self.series.iter_mut().zip(rows) {
+            series.values.extend_from_slice(row);
+        }
+        self.times_s.push(t.t_s());
+        self.ticks.push(t.tick as i64);
+        let pos = s.pos_world_m.map(|v| v as f32);
+        if t.tick.is_multiple_of(self.scene_every) {
+            self.trail.push(pos);
+            self.scene(r, pos).map_err(|e| self.error(e))?;
+        }
+        if self.ticks.len() >= FLUSH_ROWS {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    fn error(&self, e: impl ToString) -> RecordingError {
+        RecordingError::Rerun { path: self.path.clone(), reason: e.to_string() }
+    }
+
+    fn scene(&self, r: &TickRecord, pos: [f32; 3]) -> rerun::RecordingStreamResult<()> {
+        let rec = &self.rec;
+        rec.set_duration_secs("sim_time", r.tick.t_s());
+        rec.set_time_sequence("tick", r.tick.tick as i64);
+        let q = crate::messages::quaternion_xyzw(r.state.euler_rad).map(|v| v as f32);
+        rec.log("world/vehicle", &rerun::Transform3D::from_translation_rotation(pos, rerun::Quaternion::from_xyzw(q)))?;
+        rec.log(
+            "world/vehicle/thrust",
+            &rerun::Arrows3D::from_vectors([[0.0, 0.0, r.state.applied_thrust_n as f32 * THRUST_ARROW_M_PER_N]])
+                .with_colors([rerun::Color::from_rgb(255, 60, 60)]),
+        )?;
+        let f = r.tick.disturbance.force_world_n.map(|v| v as f32 * WIND_ARROW_M_PER_N);
+        rec.log(
+            "world/wind",
+            &rerun::Arrows3D::from_vectors([f])
+                .with_origins([pos])
+                .with_colors([rerun::Color::from_rgb(120, 220, 120)]),
+        )?;
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), RecordingError> {
+        if self.ticks.is_empty() {
+            return Ok(());
+        }
+        let rows = self.ticks.len();
+        for s in &mut self.series {
+            let width = s.names.len();
+            let times = [
+                TimeColumn::new_duration_secs("sim_time", self.times_s.iter().copied()),
+                TimeColumn::new_sequence("tick", self.ticks.iter().copied()),
+            ];
+            let columns = rerun::Scalars::new(s.values.drain(..))
+                .columns(std::iter::repeat_n(width, rows))
+                .map_err(|e| RecordingError::Rerun { path: self.path.clone(), reason: e.to_string() })?;
+            self.rec
+                .send_columns(s.path, times, columns)
+                .map_err(|e| RecordingError::Rerun { path: self.path.clone(), reason: e.to_string() })?;
+        }
+        self.times_s.clear();
+        self.ticks.clear();
+        Ok(())
+    }
+
+    /// Logs an event as a text log line at its simulated time.
+    pub fn event(&mut self, e: &Event) -> Result<(), RecordingError> {
+        let level = match e.level {
+            Level::Info => rerun::TextLogLevel::INFO,
+            Level::Warning => rerun::TextLogLevel::WARN,
+            Level::Error => rerun::TextLogLevel::ERROR,
+        };
+        self.rec.set_duration_secs("sim_time", e.t_ns as f64 * 1e-9);
+        self.rec.set_time_sequence("tick", e.tick as i64);
+        self.rec
+            .log("events", &rerun::TextLog::new(format!("[{}] {}", e.source, e.message)).with_level(level))
+            .map_err(|err| self.error(err))
+    }
+
+    /// Sends what is buffered, the flown trail, and closes the file with its footer.
+    pub fn finish(mut self) -> Result<PathBuf, RecordingError> {
+        self.flush()?;
+        let trail = std::mem::take(&mut self.trail);
+        self.rec
+            .log_static(
+                "world/trail",
+                &rerun::LineStrips3D::new([trail]).with_colors([rerun::Color::from_rgb(255, 220, 0)]),
+            )
+            .map_err(|e| self.error(e))?;
+        self.rec.flush_blocking().map_err(|e| self.error(e))?;
+        let path = self.path.clone();
+        // Dropping the stream closes the file sink, which writes the footer.
+        drop(self.rec);
+        Ok(path)
+    }
+}

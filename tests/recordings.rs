@@ -1,0 +1,115 @@
+//! Recordings read back with independent tools: the Python `mcap` reader with protobuf decoding,
+//! and rerun-sdk 0.36.3 (`rerun rrd verify` and a dataframe query). `.ci/run` installs them.
+// Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
+#![allow(clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("quadbench-rec-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn summary(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json")).expect("json")
+}
+
+fn run(args: &[&str]) -> std::process::Output {
+    Command::new(EXE).args(args).stdin(Stdio::null()).output().expect("quadbench runs")
+}
+
+fn python(args: &[&str]) -> std::process::Output {
+    Command::new("python3").args(args).output().expect("python3 runs")
+}
+
+fn assert_ok(o: &std::process::Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what} failed ({}):\n{}\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn verify_script() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/verify_recordings.py").display().to_string()
+}
+
+fn rrd_verify(rrd: &str) {
+    let o = python(&["-m", "rerun", "rrd", "verify", rrd]);
+    assert_ok(&o, &format!("rerun rrd verify {rrd}"));
+}
+
+fn recordings_of(s: &Value) -> (String, String) {
+    let mcap = s["recordings"]["mcap"].as_str().expect("mcap recorded").to_string();
+    let rrd = s["recordings"]["rrd"].as_str().expect("rrd recorded").to_string();
+    (mcap, rrd)
+}
+
+#[test]
+fn a_run_writes_an_mcap_and_an_rrd_that_independent_readers_accept() {
+    let dir = temp_dir("full");
+    let out = dir.join("run");
+    let o = run(&["run", "paper-wind-smc", "--set", "duration_s=12", "--out", out.to_str().expect("utf-8")]);
+    assert_ok(&o, "quadbench run");
+    let s = summary(&out);
+    let (mcap, rrd) = recordings_of(&s);
+    let summary_path = out.join("summary.json").display().to_string();
+    assert_ok(&python(&[&verify_script(), &mcap, &rrd, &summary_path]), "verify_recordings.py");
+    rrd_verify(&rrd);
+
+    // `inspect` recomputes the digest from the MCAP alone: every field was recorded losslessly.
+    let o = run(&["inspect", &mcap]);
+    assert_ok(&o, "quadbench inspect");
+    let text = String::from_utf8_lossy(&o.stdout);
+    let digest = s["trace_digest"].as_str().expect("digest");
+    assert!(text.contains(digest), "inspect does not reproduce digest {digest}:\n{text}");
+    assert!(text.contains("digest recomputed from the MCAP matches the run's"), "{text}");
+    assert!(text.contains("scenario.toml") && text.contains("git_revision"), "{text}");
+
+    // `export-rrd` rebuilds a viewable .rrd from the MCAP with the same content.
+    let exported = out.join("exported.rrd").display().to_string();
+    assert_ok(&run(&["export-rrd", &mcap, "-o", &exported]), "quadbench export-rrd");
+    rrd_verify(&exported);
+    assert_ok(&python(&[&verify_script(), &mcap, &exported, &summary_path]), "verify exported rrd");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_interrupted_run_still_leaves_finalized_recordings() {
+    let dir = temp_dir("sigint");
+    let out = dir.join("run");
+    let mut child = Command::new(EXE)
+        .args(["run", "paper-calm", "--set", "duration_s=3600", "--out", out.to_str().expect("utf-8")])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    // Wait until the MCAP exists and the run has ticked a while.
+    let mcap_path = out.join("paper-calm.mcap");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !mcap_path.exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().expect("kill").success());
+    let status = child.wait().expect("wait");
+    assert_eq!(status.code(), Some(130));
+    let s = summary(&out);
+    assert_eq!(s["status"], "interrupted");
+    let (mcap, rrd) = recordings_of(&s);
+    let summary_path = out.join("summary.json").display().to_string();
+    assert_ok(&python(&[&verify_script(), &mcap, &rrd, &summary_path, "--partial"]), "verify interrupted run");
+    rrd_verify(&rrd);
+    let _ = std::fs::remove_dir_all(&dir);
+}
