@@ -1,27 +1,76 @@
 //! `quadbench bench`: throughput figures measured side by side in one invocation.
 //!
-//! Every configuration runs the same scenario for the same number of ticks, as a fresh
-//! `quadbench run` process (so each is measured the way a user runs it), `repeat` times; the best
-//! run of each is reported, and the ratios are computed between figures of this one invocation.
+//! Every configuration runs as fresh processes (the testbench as a `quadbench run`, the baseline
+//! as a bare iceoryx2 ring of as many processes as the testbench has: orchestrator, plant,
+//! estimator, controller), `repeat` times, interleaved so that a noisy moment hits every
+//! configuration alike; the best of each is reported and the ratios are taken between figures of
+//! this one invocation. It asserts nothing: it measures.
 
 use std::path::Path;
 use std::process::{Command, ExitCode, Stdio};
 
 use anyhow::{Context, Result, bail};
+use lockstep::WaitStrategy;
 
-struct Config {
-    name: &'static str,
-    args: &'static [&'static str],
+/// Processes in the testbench: orchestrator + plant + estimator + controller.
+const PROCESSES: usize = 4;
+
+#[derive(Clone, Copy)]
+enum Kind {
+    InProcess { record: bool },
+    Ring(WaitStrategy),
+    Testbench { wait: WaitStrategy, record: bool },
 }
 
-const CONFIGS: &[Config] = &[
-    Config { name: "in-process loop, recording off", args: &["--inprocess", "--no-record"] },
-    Config { name: "in-process loop, recording on", args: &["--inprocess"] },
-    Config { name: "testbench (3 processes), recording off", args: &["--no-record"] },
-    Config { name: "testbench (3 processes), recording on", args: &[] },
-];
+struct Row {
+    name: String,
+    kind: Kind,
+    best: f64,
+    rss_kib: Vec<(String, u64)>,
+}
 
-fn measure(exe: &Path, scenario: &str, ticks: u64, args: &[&str], out: &Path) -> Result<f64> {
+fn strategies() -> [WaitStrategy; 3] {
+    [WaitStrategy::Block, WaitStrategy::Spin, WaitStrategy::default()]
+}
+
+fn run_ring(exe: &Path, cycles: u64, wait: WaitStrategy) -> Result<f64> {
+    let prefix = lockstep::bus::unique_prefix();
+    let mut children = Vec::new();
+    for index in (0..PROCESSES).rev() {
+        let child = Command::new(exe)
+            .args(["ring-member", "--prefix", &prefix, "--index", &index.to_string()])
+            .args(["--members", &PROCESSES.to_string(), "--cycles", &cycles.to_string(), "--wait", &wait.name()])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .spawn()
+            .context("cannot start a ring member")?;
+        children.push(child);
+    }
+    let mut rate = None;
+    for child in children {
+        let o = child.wait_with_output()?;
+        if !o.status.success() {
+            bail!("ring member failed: {}", o.status);
+        }
+        let text = String::from_utf8_lossy(&o.stdout);
+        if let Some(v) = text.lines().find_map(|l| l.strip_prefix("cycles_per_s ")) {
+            rate = v.trim().parse().ok();
+        }
+    }
+    if let Ok(config) = lockstep::bus::config(&prefix) {
+        lockstep::bus::cleanup_dead_nodes(&config);
+        lockstep::bus::remove_prefixed_files(&config, &prefix);
+    }
+    rate.context("ring member 0 printed no rate")
+}
+
+fn run_testbench(
+    exe: &Path,
+    scenario: &str,
+    ticks: u64,
+    args: &[String],
+    out: &Path,
+) -> Result<(f64, Vec<(String, u64)>)> {
     let duration = format!("duration_s={}", ticks as f64 / 1000.0);
     let o = Command::new(exe)
         .args(["run", scenario, "--set", &duration, "--set", "rate_hz=1000", "--out"])
@@ -34,37 +83,90 @@ fn measure(exe: &Path, scenario: &str, ticks: u64, args: &[&str], out: &Path) ->
         bail!("run {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
     }
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
-    summary["ticks_per_s"].as_f64().context("summary.json has no ticks_per_s")
+    let mut rss = Vec::new();
+    if let Some(kib) = summary["orchestrator_peak_rss_kib"].as_u64() {
+        rss.push(("orchestrator".to_string(), kib));
+    }
+    for c in summary["components"].as_array().into_iter().flatten() {
+        if let (Some(role), Some(kib)) = (c["role"].as_str(), c["peak_rss_kib"].as_u64()) {
+            rss.push((role.to_string(), kib));
+        }
+    }
+    Ok((summary["ticks_per_s"].as_f64().context("summary.json has no ticks_per_s")?, rss))
 }
 
 /// Runs every configuration and prints the table.
 pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     let exe = std::env::current_exe()?;
     let tmp = std::env::temp_dir().join(format!("quadbench-bench-{}", std::process::id()));
-    let mut results = Vec::new();
-    for config in CONFIGS {
-        let mut best = 0.0f64;
-        for i in 0..repeat.max(1) {
-            let out = tmp.join(format!("{}-{i}", results.len()));
-            best = best.max(measure(&exe, scenario, ticks, config.args, &out)?);
+    let mut rows: Vec<Row> = Vec::new();
+    let mut add = |name: String, kind: Kind| rows.push(Row { name, kind, best: 0.0, rss_kib: Vec::new() });
+    add("in-process loop, recording off".into(), Kind::InProcess { record: false });
+    add("in-process loop, recording on".into(), Kind::InProcess { record: true });
+    for w in strategies() {
+        add(format!("bare iceoryx2 ring, {PROCESSES} processes, {}", w.name()), Kind::Ring(w));
+    }
+    for w in strategies() {
+        add(format!("testbench, {}, recording off", w.name()), Kind::Testbench { wait: w, record: false });
+    }
+    for w in strategies() {
+        add(format!("testbench, {}, recording on", w.name()), Kind::Testbench { wait: w, record: true });
+    }
+    for round in 0..repeat.max(1) {
+        for (i, row) in rows.iter_mut().enumerate() {
+            let out = tmp.join(format!("{i}-{round}"));
+            let (rate, rss) = match row.kind {
+                Kind::Ring(w) => (run_ring(&exe, ticks, w)?, Vec::new()),
+                Kind::InProcess { record } => {
+                    let mut args = vec!["--inprocess".to_string()];
+                    if !record {
+                        args.push("--no-record".into());
+                    }
+                    run_testbench(&exe, scenario, ticks, &args, &out)?
+                }
+                Kind::Testbench { wait, record } => {
+                    let mut args = vec!["--set".to_string(), format!("run.wait={}", wait.name())];
+                    if !record {
+                        args.push("--no-record".into());
+                    }
+                    run_testbench(&exe, scenario, ticks, &args, &out)?
+                }
+            };
+            if rate > row.best {
+                row.best = rate;
+                row.rss_kib = rss;
+            }
         }
-        results.push((config.name, best));
     }
     let _ = std::fs::remove_dir_all(&tmp);
-    println!("scenario {scenario}, {ticks} ticks at 1 kHz, best of {repeat}; cores: {}", num_cores());
-    println!("| configuration | ticks/s | × real time |");
-    println!("|---|---:|---:|");
-    for (name, tps) in &results {
-        println!("| {name} | {tps:.0} | {:.1} |", tps / 1000.0);
-    }
-    let ratio = |a: usize, b: usize| results[a].1 / results[b].1;
-    println!();
-    println!("recording on / off, in-process:  {:.3}", ratio(1, 0));
-    println!("recording on / off, testbench:   {:.3}", ratio(3, 2));
-    println!("testbench / in-process (no rec): {:.4}", ratio(2, 0));
-    Ok(ExitCode::SUCCESS)
-}
 
-fn num_cores() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
+    println!(
+        "scenario {scenario}, {ticks} ticks (ring: cycles) at 1 kHz, best of {repeat}; {} cores",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
+    println!("| configuration | ticks/s | µs per tick | × real time | peak RSS (MiB) |");
+    println!("|---|---:|---:|---:|---|");
+    for r in &rows {
+        let rss: Vec<String> =
+            r.rss_kib.iter().map(|(who, kib)| format!("{who} {:.1}", *kib as f64 / 1024.0)).collect();
+        println!("| {} | {:.0} | {:.1} | {:.1} | {} |", r.name, r.best, 1e6 / r.best, r.best / 1000.0, rss.join(", "));
+    }
+    let find = |pred: &dyn Fn(&Kind) -> bool| rows.iter().find(|r| pred(&r.kind)).map_or(f64::NAN, |r| r.best);
+    println!();
+    println!("| ratio | value |");
+    println!("|---|---:|");
+    for w in strategies() {
+        let ring = find(&|k| matches!(k, Kind::Ring(x) if *x == w));
+        let off = find(&|k| matches!(k, Kind::Testbench { wait, record: false } if *wait == w));
+        let on = find(&|k| matches!(k, Kind::Testbench { wait, record: true } if *wait == w));
+        println!("| testbench / bare ring, {}, recording off | {:.3} |", w.name(), off / ring);
+        println!("| testbench / bare ring, {}, recording on | {:.3} |", w.name(), on / ring);
+        println!("| recording on / off, testbench, {} | {:.3} |", w.name(), on / off);
+    }
+    let (rec_on, rec_off) = (
+        find(&|k| matches!(k, Kind::InProcess { record: true })),
+        find(&|k| matches!(k, Kind::InProcess { record: false })),
+    );
+    println!("| recording on / off, in-process | {:.3} |", rec_on / rec_off);
+    Ok(ExitCode::SUCCESS)
 }

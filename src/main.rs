@@ -51,6 +51,12 @@ enum Cmd {
         /// Write no MCAP and no .rrd (summary.json only).
         #[arg(long)]
         no_record: bool,
+        /// Pace the clock to the wall clock (HIL mode); the factor scales it (1 = real time, 2 = twice as fast).
+        #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1.0")]
+        realtime: Option<f64>,
+        /// How processes wait: block, spin, hybrid or hybrid:<µs> (overrides run.wait).
+        #[arg(long)]
+        wait: Option<String>,
     },
     /// Rebuild the Rerun .rrd of a run from its MCAP alone.
     ExportRrd {
@@ -76,6 +82,20 @@ enum Cmd {
         /// Runs per configuration (the best is reported).
         #[arg(long, default_value_t = 3)]
         repeat: u32,
+    },
+    /// One member of the bare iceoryx2 ring that `bench` measures against (internal).
+    #[command(hide = true)]
+    RingMember {
+        #[arg(long)]
+        prefix: String,
+        #[arg(long)]
+        index: usize,
+        #[arg(long)]
+        members: usize,
+        #[arg(long)]
+        cycles: u64,
+        #[arg(long)]
+        wait: String,
     },
     /// List the built-in scenarios.
     Scenarios,
@@ -117,18 +137,47 @@ fn main() -> ExitCode {
 }
 
 fn dispatch(cli: Cli) -> Result<ExitCode> {
-    let default_run =
-        Cmd::Run { scenario: None, out: None, sets: Vec::new(), inprocess: false, verbose: false, no_record: false };
+    let default_run = Cmd::Run {
+        scenario: None,
+        out: None,
+        sets: Vec::new(),
+        inprocess: false,
+        verbose: false,
+        no_record: false,
+        realtime: None,
+        wait: None,
+    };
     match cli.command.unwrap_or(default_run) {
-        Cmd::Run { scenario, out, sets, inprocess, verbose, no_record } => run(
-            scenario.as_deref().unwrap_or(scenario::DEFAULT_SCENARIO),
-            out,
-            &sets,
-            RunFlags { inprocess, verbose, record: !no_record },
-        ),
+        Cmd::Run { scenario, out, mut sets, inprocess, verbose, no_record, realtime, wait } => {
+            if let Some(w) = wait {
+                sets.push(format!("run.wait=\"{w}\""));
+            }
+            if let Some(f) = realtime
+                && !(f.is_finite() && f > 0.0)
+            {
+                bail!("--realtime: the factor must be positive, got {f}");
+            }
+            if inprocess && realtime.is_some() {
+                bail!("--realtime paces the multi-process testbench; it cannot be combined with --inprocess");
+            }
+            run(
+                scenario.as_deref().unwrap_or(scenario::DEFAULT_SCENARIO),
+                out,
+                &sets,
+                RunFlags { inprocess, verbose, record: !no_record, realtime },
+            )
+        }
         Cmd::ExportRrd { mcap, output } => recordings::export_rrd(&mcap, output),
         Cmd::Inspect { mcap } => recordings::inspect(&mcap),
         Cmd::Bench { scenario, ticks, repeat } => bench::run(&scenario, ticks, repeat),
+        Cmd::RingMember { prefix, index, members, cycles, wait } => {
+            let wait = lockstep::WaitStrategy::parse(&wait).context("bad --wait")?;
+            let rate = lockstep::ring::member(&prefix, index, members, cycles, wait)?;
+            if index == 0 {
+                println!("cycles_per_s {rate}");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Cmd::Scenarios => {
             for (name, src) in scenario::BUILTIN {
                 let description = scenario::parse(name, src).map(|s| s.description).unwrap_or_default();
@@ -188,6 +237,7 @@ struct RunFlags {
     inprocess: bool,
     verbose: bool,
     record: bool,
+    realtime: Option<f64>,
 }
 
 /// Feeds the run's ticks and events to the recording and the progress bar.
@@ -246,10 +296,17 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
     let mut summary = if flags.inprocess {
         run_inprocess(&loaded, &interrupted, &mut observer)?
     } else {
-        let opts =
-            supervisor::Options { run_dir: &dir, builtin_exe: &exe, verbose: flags.verbose, interrupted: &interrupted };
+        let opts = supervisor::Options {
+            run_dir: &dir,
+            builtin_exe: &exe,
+            verbose: flags.verbose,
+            interrupted: &interrupted,
+            wait: loaded.scenario.run.wait_strategy(),
+            realtime: flags.realtime,
+        };
         let report = supervisor::run(&loaded, &opts, &mut observer)?;
-        Summary::new(
+        let realtime = report.realtime;
+        let mut summary = Summary::new(
             &loaded.scenario,
             &loaded.origin,
             mode,
@@ -258,7 +315,9 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
             &report.recorder,
             report.wall_time_s,
             report.components,
-        )
+        );
+        summary.realtime = realtime;
+        summary
     };
     observer.bar.finish();
     let recording_error = observer.error.take();
@@ -363,6 +422,12 @@ fn print_summary(s: &Summary, dir: &Path) {
         "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
         r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s
     );
+    if let Some(rt) = &s.realtime {
+        println!(
+            "  real time ×{}            {} deadline misses; tick latency p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
+            rt.factor, rt.deadline_misses, rt.p50_us, rt.p99_us, rt.p999_us, rt.max_us
+        );
+    }
     println!("  trace digest             {}", s.trace_digest);
     println!("  files                    {}", dir.join("summary.json").display());
     for path in s.recordings.values() {

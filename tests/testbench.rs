@@ -307,3 +307,40 @@ fn cli_lists_and_checks_the_builtins() {
         assert!(quadbench(&["check", name]).status.success());
     }
 }
+
+#[test]
+fn every_wait_strategy_gives_the_same_trace() {
+    let tmp = TempDir::new("wait");
+    let reference =
+        run_ok(&["run", "paper-wind-smc", "--set", "duration_s=4", "--inprocess", "--no-record"], &tmp.path("in"));
+    for wait in ["block", "spin", "hybrid", "hybrid:10"] {
+        let s =
+            run_ok(&["run", "paper-wind-smc", "--set", "duration_s=4", "--wait", wait, "--no-record"], &tmp.path(wait));
+        assert_eq!(s["wait"], if wait == "hybrid" { "hybrid:50" } else { wait });
+        assert_eq!(s["trace_digest"], reference["trace_digest"], "wait {wait}");
+        for c in s["components"].as_array().expect("components") {
+            assert!(c["peak_rss_kib"].as_u64().is_some_and(|k| k > 0), "{c}");
+        }
+    }
+}
+
+#[test]
+fn a_paced_run_reports_deadlines_and_latency_percentiles() {
+    let tmp = TempDir::new("realtime");
+    // 2 s of simulated time at 4x real time: half a second of wall time.
+    let s = run_ok(&["run", "paper-calm", "--set", "duration_s=2", "--realtime", "4", "--no-record"], &tmp.path("rt"));
+    assert_eq!(s["status"], "completed");
+    let wall = s["wall_time_s"].as_f64().expect("wall");
+    // Paced: it cannot finish before its schedule (the last tick is due at 1999 ms / 4).
+    assert!(wall >= 1.999 / 4.0, "finished ahead of the wall clock: {wall} s");
+    let rt = &s["realtime"];
+    assert_eq!(rt["factor"], 4.0);
+    let (p50, p99, p999, max) =
+        (rt["p50_us"].as_f64(), rt["p99_us"].as_f64(), rt["p999_us"].as_f64(), rt["max_us"].as_f64());
+    let (p50, p99, p999, max) = (p50.expect("p50"), p99.expect("p99"), p999.expect("p999"), max.expect("max"));
+    assert!(0.0 < p50 && p50 <= p99 && p99 <= p999 && p999 <= max, "{rt}");
+    assert!(rt["deadline_misses"].as_u64().is_some_and(|m| m <= 2000), "{rt}");
+    // Pacing does not change the physics.
+    let free = run_ok(&["run", "paper-calm", "--set", "duration_s=2", "--no-record"], &tmp.path("free"));
+    assert_eq!(s["trace_digest"], free["trace_digest"]);
+}

@@ -26,13 +26,14 @@
 
 pub mod bus;
 pub mod record;
+pub mod ring;
 pub mod roles;
 pub mod runtime;
 pub mod samples;
 
 pub use bus::{Bus, BusError, BusSettings};
 pub use roles::{ControllerRole, EstimatorRole, PlantRole};
-pub use runtime::{Clock, Input, Output, Runtime, RuntimeError};
+pub use runtime::{Clock, Input, Output, Runtime, RuntimeError, WaitStrategy};
 
 /// Environment variable: the iceoryx2 prefix that isolates one run's shared memory.
 pub const ENV_PREFIX: &str = "QUADBENCH_IOX_PREFIX";
@@ -40,6 +41,8 @@ pub const ENV_PREFIX: &str = "QUADBENCH_IOX_PREFIX";
 pub const ENV_ROLE: &str = "QUADBENCH_ROLE";
 /// Environment variable: path of the resolved scenario (TOML) of the run.
 pub const ENV_SCENARIO: &str = "QUADBENCH_SCENARIO";
+/// Environment variable: how components wait (`block`, `spin`, `hybrid`, `hybrid:<µs>`).
+pub const ENV_WAIT: &str = "QUADBENCH_WAIT";
 /// Environment variable: the run's output folder.
 pub const ENV_RUN_DIR: &str = "QUADBENCH_RUN_DIR";
 

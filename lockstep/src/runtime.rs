@@ -85,11 +85,78 @@ pub enum RuntimeError {
     OrchestratorGone(u32),
 }
 
+/// How a consumer waits for its next sample.
+///
+/// On a machine with fewer cores than busy processes, a pure busy-wait would starve the process
+/// that holds the token, so every spinning wait yields the core (`sched_yield`) between polls.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WaitStrategy {
+    /// Sleep on the topic's iceoryx2 event until the producer notifies. Lowest CPU, highest latency.
+    Block,
+    /// Poll the subscriber, yielding the core between polls; producers skip the notify syscall.
+    Spin,
+    /// Poll and yield for up to `spin` (wall time), then sleep on the event.
+    Hybrid {
+        /// How long to spin before blocking.
+        spin: Duration,
+    },
+}
+
+impl Default for WaitStrategy {
+    fn default() -> Self {
+        WaitStrategy::Hybrid { spin: Duration::from_micros(50) }
+    }
+}
+
+impl WaitStrategy {
+    /// Parses `block`, `spin`, `hybrid` or `hybrid:<µs>`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "block" => Some(WaitStrategy::Block),
+            "spin" => Some(WaitStrategy::Spin),
+            "hybrid" => Some(WaitStrategy::default()),
+            _ => s
+                .strip_prefix("hybrid:")
+                .and_then(|us| us.parse::<u64>().ok())
+                .map(|us| WaitStrategy::Hybrid { spin: Duration::from_micros(us) }),
+        }
+    }
+
+    /// The inverse of [`WaitStrategy::parse`].
+    pub fn name(&self) -> String {
+        match self {
+            WaitStrategy::Block => "block".into(),
+            WaitStrategy::Spin => "spin".into(),
+            WaitStrategy::Hybrid { spin } => format!("hybrid:{}", spin.as_micros()),
+        }
+    }
+
+    /// From `QUADBENCH_WAIT`, the default (hybrid) when unset.
+    pub fn from_env() -> Result<Self, RuntimeError> {
+        match std::env::var(crate::ENV_WAIT) {
+            Err(_) => Ok(Self::default()),
+            Ok(v) => Self::parse(&v).ok_or(RuntimeError::Env {
+                var: crate::ENV_WAIT,
+                reason: format!("`{v}` is not block, spin, hybrid or hybrid:<µs>"),
+            }),
+        }
+    }
+
+    /// Whether producers must notify (someone may be asleep on the event).
+    fn notifies(&self) -> bool {
+        !matches!(self, WaitStrategy::Spin)
+    }
+}
+
+/// Polls between liveness checks when spinning.
+const SPIN_POLLS_PER_CHECK: u32 = 1 << 14;
+
 #[derive(Clone, Copy, Debug)]
 struct Liveness {
     /// The orchestrator's pid; `None` in the orchestrator itself.
     parent_pid: Option<u32>,
     poll: Duration,
+    wait: WaitStrategy,
 }
 
 impl Liveness {
@@ -124,10 +191,16 @@ impl Runtime {
     pub fn connect(prefix: &str, role: Role) -> Result<Self, RuntimeError> {
         let config = bus::config(prefix)?;
         let node = bus::node(&config, role.name())?;
-        let liveness =
-            Liveness { parent_pid: Some(std::os::unix::process::parent_id()), poll: Duration::from_millis(200) };
+        let liveness = Liveness {
+            parent_pid: Some(std::os::unix::process::parent_id()),
+            poll: Duration::from_millis(200),
+            wait: WaitStrategy::from_env()?,
+        };
         let mut rt = Self { role, prefix: prefix.to_string(), config, node, liveness, hello: None };
-        rt.hello = Some(rt.output::<HelloSample>()?);
+        let mut hello = rt.output::<HelloSample>()?;
+        // The orchestrator waits for hellos on the event, whatever the run's strategy.
+        hello.set_wait(WaitStrategy::Block);
+        rt.hello = Some(hello);
         Ok(rt)
     }
 
@@ -186,7 +259,14 @@ impl Runtime {
 
     /// Opens an output: a publisher on `T::TOPIC` and a notifier on its event.
     pub fn output<T: Sample>(&self) -> Result<Output<T>, RuntimeError> {
-        Output::open(&self.open_pubsub::<T>()?, &self.open_event(T::TOPIC)?)
+        let mut output = Output::open(&self.open_pubsub::<T>()?, &self.open_event(T::TOPIC)?)?;
+        output.set_wait(self.liveness.wait);
+        Ok(output)
+    }
+
+    /// The run's wait strategy (from `QUADBENCH_WAIT`).
+    pub fn wait_strategy(&self) -> WaitStrategy {
+        self.liveness.wait
     }
 
     /// Opens the clock (the tick topic).
@@ -237,7 +317,11 @@ impl<T: Sample> Input<T> {
 
     /// An input on a topic of the orchestrator's own [`Bus`](crate::Bus).
     pub fn on(topic: &crate::bus::Topic<T>) -> Result<Self, RuntimeError> {
-        Self::open(&topic.pubsub, &topic.event, Liveness { parent_pid: None, poll: Duration::from_millis(200) })
+        Self::open(
+            &topic.pubsub,
+            &topic.event,
+            Liveness { parent_pid: None, poll: Duration::from_millis(200), wait: WaitStrategy::Block },
+        )
     }
 
     /// Waits for one event on this input, at most `timeout`; true if one came.
@@ -265,14 +349,43 @@ impl<T: Sample> Input<T> {
         }
     }
 
-    /// Blocks until a sample arrives (or the orchestrator is gone).
+    /// Waits, with the run's [`WaitStrategy`], until a sample arrives (or the orchestrator is gone).
     pub fn wait_next(&mut self) -> Result<T, RuntimeError> {
+        if let Some(sample) = self.try_receive()? {
+            return Ok(sample);
+        }
+        match self.liveness.wait {
+            WaitStrategy::Block => {}
+            WaitStrategy::Spin => loop {
+                for _ in 0..SPIN_POLLS_PER_CHECK {
+                    std::thread::yield_now();
+                    if let Some(sample) = self.try_receive()? {
+                        return Ok(sample);
+                    }
+                }
+                self.liveness.check()?;
+            },
+            WaitStrategy::Hybrid { spin } => {
+                let start = std::time::Instant::now();
+                while start.elapsed() < spin {
+                    std::thread::yield_now();
+                    if let Some(sample) = self.try_receive()? {
+                        return Ok(sample);
+                    }
+                }
+            }
+        }
         loop {
             if let Some(sample) = self.try_receive()? {
                 return Ok(sample);
             }
             self.sleep()?;
         }
+    }
+
+    /// Sets how this input waits (the orchestrator's own inputs block by default).
+    pub fn set_wait(&mut self, wait: WaitStrategy) {
+        self.liveness.wait = wait;
     }
 
     /// Blocks until the sample of `tick` arrives; older samples are dropped, a newer one is an
@@ -300,6 +413,7 @@ impl<T: Sample> Input<T> {
 pub struct Output<T: Sample> {
     publisher: Publisher<ipc::Service, T, FrameHeader>,
     notifier: Notifier<ipc::Service>,
+    notify: bool,
 }
 
 impl<T: Sample> Output<T> {
@@ -307,7 +421,7 @@ impl<T: Sample> Output<T> {
         let open = |e: String| RuntimeError::Open { topic: T::TOPIC, reason: e };
         let publisher = service.publisher_builder().create().map_err(|e| open(format!("{e:?}")))?;
         let notifier = event.notifier_builder().create().map_err(|e| open(format!("{e:?}")))?;
-        Ok(Output { publisher, notifier })
+        Ok(Output { publisher, notifier, notify: true })
     }
 
     /// An output on a topic of the orchestrator's own [`Bus`](crate::Bus).
@@ -322,8 +436,16 @@ impl<T: Sample> Output<T> {
         let mut sample = self.publisher.loan_uninit().map_err(|e| io(format!("{e:?}")))?;
         *sample.user_header_mut() = FrameHeader::now();
         sample.write_payload(*value).send().map_err(|e| io(format!("{e:?}")))?;
-        self.notifier.notify().map_err(|e| io(format!("{e:?}")))?;
+        if self.notify {
+            self.notifier.notify().map_err(|e| io(format!("{e:?}")))?;
+        }
         Ok(())
+    }
+
+    /// Sets whether each send also notifies the topic's event (not needed when every consumer
+    /// spins).
+    pub fn set_wait(&mut self, wait: WaitStrategy) {
+        self.notify = wait.notifies();
     }
 }
 
@@ -398,6 +520,17 @@ mod tests {
             .map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(&prefix)).collect())
             .unwrap_or_default();
         assert!(left.is_empty(), "{left:?}");
+    }
+
+    #[test]
+    fn wait_strategies_parse_and_print_back() {
+        for name in ["block", "spin", "hybrid:50", "hybrid:7"] {
+            assert_eq!(WaitStrategy::parse(name).map(|w| w.name()).as_deref(), Some(name));
+        }
+        assert_eq!(WaitStrategy::parse("hybrid"), Some(WaitStrategy::default()));
+        assert_eq!(WaitStrategy::parse("busy"), None);
+        assert_eq!(WaitStrategy::parse("hybrid:x"), None);
+        assert!(!WaitStrategy::Spin.notifies() && WaitStrategy::Block.notifies());
     }
 
     #[test]

@@ -126,7 +126,7 @@ pub struct Components {
 }
 
 /// How the orchestrator supervises a multi-process run.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunSettings {
     /// A component that makes no progress for this long (wall time) is declared stalled, s.
@@ -136,11 +136,21 @@ pub struct RunSettings {
     pub startup_timeout_s: f64,
     /// Ticks the orchestrator publishes ahead of the last completed tick. Default 32.
     pub window_ticks: u32,
+    /// How every process waits for its inputs: `block` (iceoryx2 events only), `spin` (poll and
+    /// yield), `hybrid` (spin up to 50 µs, then block) or `hybrid:<µs>`. Default `hybrid`.
+    pub wait: String,
 }
 
 impl Default for RunSettings {
     fn default() -> Self {
-        Self { watchdog_s: 5.0, startup_timeout_s: 20.0, window_ticks: 32 }
+        Self { watchdog_s: 5.0, startup_timeout_s: 20.0, window_ticks: 32, wait: "hybrid".into() }
+    }
+}
+
+impl RunSettings {
+    /// The parsed wait strategy (validated with the scenario).
+    pub fn wait_strategy(&self) -> lockstep::WaitStrategy {
+        lockstep::WaitStrategy::parse(&self.wait).unwrap_or_default()
     }
 }
 
@@ -257,6 +267,9 @@ impl Scenario {
         }
         if !(self.run.startup_timeout_s.is_finite() && self.run.startup_timeout_s > 0.0) {
             return err("run.startup_timeout_s", format!("must be positive, got {}", self.run.startup_timeout_s));
+        }
+        if lockstep::WaitStrategy::parse(&self.run.wait).is_none() {
+            return err("run.wait", format!("must be block, spin, hybrid or hybrid:<µs>, got {:?}", self.run.wait));
         }
         if !(1..=1024).contains(&self.run.window_ticks) {
             return err("run.window_ticks", format!("must lie in 1..=1024, got {}", self.run.window_ticks));
@@ -481,6 +494,8 @@ mod tests {
         assert_eq!((e.line, e.field.as_str()), (Some(2), "duration_s"));
         let e = parse("t.toml", "name = \"x\"\nduration_s = \"long\"\n").expect_err("type");
         assert_eq!(e.line, Some(2));
+        let e = parse("w.toml", "name = \"x\"\n[run]\nwait = \"busy\"\n").expect_err("wait");
+        assert_eq!((e.line, e.field.as_str()), (Some(3), "run.wait"));
     }
 
     #[test]

@@ -53,6 +53,13 @@ pub struct Summary {
     pub components: Vec<ComponentReport>,
     /// Fault events (none yet: fault injection comes with its own issue).
     pub fault_events: Vec<String>,
+    /// Real-time mode: deadline misses and tick latency percentiles.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<crate::supervisor::RealtimeStats>,
+    /// The orchestrator's own peak resident set size, KiB.
+    pub orchestrator_peak_rss_kib: Option<u64>,
+    /// How the processes waited (`block`, `spin`, `hybrid:<µs>`).
+    pub wait: String,
     /// The recordings written (`mcap`, `rrd`), by kind.
     pub recordings: std::collections::BTreeMap<String, String>,
 }
@@ -102,6 +109,9 @@ impl Summary {
             trace_digest: recorder.digest(),
             components,
             fault_events: Vec::new(),
+            realtime: None,
+            orchestrator_peak_rss_kib: crate::supervisor::peak_rss_kib(std::process::id()),
+            wait: scenario.run.wait_strategy().name(),
             recordings: Default::default(),
         }
     }

@@ -19,7 +19,7 @@ use lockstep::record::HopTiming;
 use lockstep::samples::{
     CommandSample, EstimateSample, HelloSample, LAYOUT_VERSION, MeasurementSample, Sample, StateSample, TickSample,
 };
-use lockstep::{Bus, BusSettings, Input, Output, Role, RuntimeError};
+use lockstep::{Bus, BusSettings, Input, Output, Role, RuntimeError, WaitStrategy};
 use serde::Serialize;
 
 use crate::Observer;
@@ -55,6 +55,17 @@ pub struct ComponentReport {
     pub last_tick: Option<u64>,
     /// Where its stdout and stderr went.
     pub log: PathBuf,
+    /// Its peak resident set size (VmHWM), KiB, read just before the end of the run.
+    pub peak_rss_kib: Option<u64>,
+}
+
+/// Peak resident set size (VmHWM) of a live process, KiB.
+pub fn peak_rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
 }
 
 /// What a supervised run produced.
@@ -71,6 +82,39 @@ pub struct Report {
     pub recorder: Recorder,
     /// The components.
     pub components: Vec<ComponentReport>,
+    /// Real-time mode only: deadline misses and tick latency percentiles.
+    pub realtime: Option<RealtimeStats>,
+}
+
+/// How a real-time (paced) run kept its deadlines.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct RealtimeStats {
+    /// Wall-clock pace: 1.0 is real time.
+    pub factor: f64,
+    /// Ticks not complete (command published) when the next tick was due.
+    pub deadline_misses: u64,
+    /// Median tick latency (plant start → command published), µs.
+    pub p50_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+    /// 99.9th percentile, µs.
+    pub p999_us: f64,
+    /// Worst, µs.
+    pub max_us: f64,
+}
+
+impl RealtimeStats {
+    fn fill_percentiles(&mut self, latencies_ns: &mut [u64]) {
+        if latencies_ns.is_empty() {
+            return;
+        }
+        latencies_ns.sort_unstable();
+        let at = |q: f64| latencies_ns[((latencies_ns.len() - 1) as f64 * q).round() as usize] as f64 * 1e-3;
+        self.p50_us = at(0.5);
+        self.p99_us = at(0.99);
+        self.p999_us = at(0.999);
+        self.max_us = at(1.0);
+    }
 }
 
 /// Errors found before anything was started.
@@ -113,6 +157,10 @@ pub struct Options<'a> {
     pub verbose: bool,
     /// Set by a SIGINT/SIGTERM handler: stop the run, clean up, report.
     pub interrupted: &'a AtomicBool,
+    /// How every process of the run waits for its inputs.
+    pub wait: WaitStrategy,
+    /// Pace the clock to the wall clock at this factor (1.0 = real time); `None`: as fast as possible.
+    pub realtime: Option<f64>,
 }
 
 /// The command line of one role: the built-in, or the scenario's, resolved and checked.
@@ -150,6 +198,7 @@ struct Proc {
     child: Child,
     exit: Option<ExitStatus>,
     log: PathBuf,
+    peak_rss_kib: Option<u64>,
 }
 
 fn describe_exit(status: &ExitStatus) -> String {
@@ -250,7 +299,8 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
     let mut procs: Vec<Proc> = Vec::new();
     let last_seen = std::cell::Cell::new([None::<u64>; 3]);
     let outcome = (|| -> Result<Report, SetupError> {
-        let clock = Output::<TickSample>::on(&bus.tick)?;
+        let mut clock = Output::<TickSample>::on(&bus.tick)?;
+        clock.set_wait(opts.wait);
         let cap = settings.buffer_size();
         let mut states = Pending::new(Input::<StateSample>::on(&bus.state)?, cap);
         let mut measurements = Pending::new(Input::<MeasurementSample>::on(&bus.measurement)?, cap);
@@ -268,6 +318,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 .env(lockstep::ENV_ROLE, role.name())
                 .env(lockstep::ENV_SCENARIO, &scenario_path)
                 .env(lockstep::ENV_RUN_DIR, opts.run_dir)
+                .env(lockstep::ENV_WAIT, opts.wait.name())
                 .stdin(Stdio::null())
                 .stdout(out)
                 .stderr(err)
@@ -290,7 +341,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 source: role.name().into(),
                 message: format!("started (pid {}): {}", child.id(), command.join(" ")),
             });
-            procs.push(Proc { role: *role, command: command.clone(), child, exit: None, log });
+            procs.push(Proc { role: *role, command: command.clone(), child, exit: None, log, peak_rss_kib: None });
         }
 
         let mut recorder = Recorder::new(scenario.settle_window_s());
@@ -302,6 +353,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             wall_time_s: wall,
             recorder,
             components: Vec::new(),
+            realtime: None,
         };
 
         // Start-up: every role says hello once all its ports are open.
@@ -340,11 +392,18 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
 
         let world = World::new(scenario);
         let started = Instant::now();
+        let started_wall_ns = lockstep::samples::wall_ns();
+        // Real-time mode: tick k is due at start + k·T/factor of wall time.
+        let paced_period_ns = opts.realtime.map(|factor| scenario.period_ns() as f64 / factor);
+        let due = |k: u64| paced_period_ns.map(|p| Duration::from_nanos((k as f64 * p) as u64));
         let mut published = 0u64;
         // When each tick in the window was published (wall clock), for the hop timing.
         let mut tick_stamps = vec![0u64; window + 1];
         let publish_upto = |published: &mut u64, upto: u64, stamps: &mut [u64]| -> Result<(), RuntimeError> {
             while *published < upto.min(total) {
+                if due(*published).is_some_and(|d| started.elapsed() < d) {
+                    break;
+                }
                 stamps[*published as usize % stamps.len()] = lockstep::samples::wall_ns();
                 clock.publish(&world.tick(*published))?;
                 *published += 1;
@@ -352,9 +411,12 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             Ok(())
         };
         publish_upto(&mut published, window as u64, &mut tick_stamps)?;
+        let mut realtime = paced_period_ns.map(|_| RealtimeStats::default());
+        let mut tick_latencies_ns: Vec<u64> = Vec::new();
         let mut previous_command_ns = 0u64;
         let watchdog = Duration::from_secs_f64(scenario.run.watchdog_s);
         let mut last_progress = Instant::now();
+        let mut last_check = Instant::now();
         let mut next = 0u64;
         while next < total {
             if opts.interrupted.load(Ordering::Relaxed) {
@@ -382,6 +444,14 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 let start_ns = tick_stamps[next as usize % tick_stamps.len()].max(previous_command_ns);
                 previous_command_ns = command_ns;
                 let timing = HopTiming::from_stamps(start_ns, measurement_ns, estimate_ns, command_ns);
+                if let (Some(stats), Some(p)) = (realtime.as_mut(), paced_period_ns) {
+                    // A deadline miss: the tick is not complete when the next one is due.
+                    let next_due_ns = started_wall_ns + ((next + 1) as f64 * p) as u64;
+                    if command_ns > next_due_ns {
+                        stats.deadline_misses += 1;
+                    }
+                    tick_latencies_ns.push(timing.tick_ns);
+                }
                 let record = TickRecord { tick: world.tick(next), state, measurement, estimate, command, timing };
                 recorder.record(&record);
                 observer.tick(&record);
@@ -390,19 +460,56 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                     observer.progress(next);
                 }
             }
+            let published_before = published;
+            publish_upto(&mut published, next + window as u64, &mut tick_stamps)?;
             if next > before {
                 last_seen.set([states.last_tick, estimates.last_tick, commands_in.last_tick]);
                 last_progress = Instant::now();
-                publish_upto(&mut published, next + window as u64, &mut tick_stamps)?;
                 continue;
             }
+            if published > published_before {
+                continue;
+            }
+            // Real-time mode paces with the high-resolution timer (an event wait's timeout has
+            // scheduler-tick granularity, 4 ms here): sleep until shortly before the next tick is
+            // due, then yield until it is.
+            if let Some(d) = due(published).filter(|_| published < total && published < next + window as u64) {
+                let until = d.saturating_sub(started.elapsed());
+                if until > REALTIME_SPIN {
+                    std::thread::sleep(until - REALTIME_SPIN);
+                } else {
+                    std::thread::yield_now();
+                }
+                continue;
+            }
+            let max_wait = Duration::from_millis(20);
             let last = LastTicks {
                 plant: states.last_tick,
                 estimator: estimates.last_tick,
                 controller: commands_in.last_tick,
             };
             last_seen.set([last.plant, last.estimator, last.controller]);
-            if !commands_in.input.wait_event(Duration::from_millis(20))? {
+            let woken = match opts.wait {
+                WaitStrategy::Block => commands_in.input.wait_event(max_wait)?,
+                WaitStrategy::Spin => {
+                    std::thread::yield_now();
+                    false
+                }
+                WaitStrategy::Hybrid { spin } => {
+                    if last_progress.elapsed() < spin {
+                        std::thread::yield_now();
+                        false
+                    } else {
+                        commands_in.input.wait_event(max_wait)?
+                    }
+                }
+            };
+            // Child exits and the watchdog are checked at most every 20 ms of no progress.
+            if !woken
+                && last_progress.elapsed() > Duration::from_millis(20)
+                && last_check.elapsed() > Duration::from_millis(20)
+            {
+                last_check = Instant::now();
                 if let Some(reason) = check_exits(&mut procs, "mid-run", &last) {
                     return Ok(abort(Status::Aborted, reason, recorder, next, started.elapsed().as_secs_f64()));
                 }
@@ -424,8 +531,15 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             }
         }
         observer.progress(next);
+        for p in procs.iter_mut() {
+            p.peak_rss_kib = peak_rss_kib(p.child.id());
+        }
         // The end-of-run marker: every component leaves its loop and exits 0.
         clock.publish(&world.stop(total))?;
+        if let Some(stats) = realtime.as_mut() {
+            stats.factor = opts.realtime.unwrap_or(1.0);
+            stats.fill_percentiles(&mut tick_latencies_ns);
+        }
         Ok(Report {
             status: Status::Completed,
             reason: None,
@@ -433,6 +547,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             wall_time_s: started.elapsed().as_secs_f64(),
             recorder,
             components: Vec::new(),
+            realtime,
         })
     })();
 
@@ -487,10 +602,14 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             exit: p.exit.as_ref().map_or("unknown".into(), describe_exit),
             last_tick: last[p.role as usize],
             log: p.log,
+            peak_rss_kib: p.peak_rss_kib,
         })
         .collect();
     Ok(report)
 }
+
+/// In real-time mode, how long before a tick is due the orchestrator stops sleeping and yields.
+const REALTIME_SPIN: Duration = Duration::from_micros(60);
 
 /// The last tick each role published.
 #[derive(Default)]
