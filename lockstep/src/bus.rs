@@ -60,9 +60,16 @@ impl BusSettings {
     }
 }
 
+/// Lets iceoryx2 log only errors: its warnings (e.g. that no config file was found, which is on
+/// purpose here) would otherwise land in every component's log.
+pub fn quiet_logs() {
+    set_log_level(LogLevel::Error);
+}
+
 /// The iceoryx2 configuration of a run: defaults (no config file is read, so a machine-wide
 /// file cannot change a run) with the run's prefix.
 pub fn config(prefix: &str) -> Result<Config, BusError> {
+    quiet_logs();
     let mut config = Config::default();
     config.global.prefix = FileName::new(prefix.as_bytes())
         .map_err(|e| BusError::Prefix { prefix: prefix.to_string(), reason: format!("{e:?}") })?;

@@ -254,7 +254,7 @@ impl Runtime {
 
     /// Opens an input: a subscriber to `T::TOPIC` and a listener on its event.
     pub fn input<T: Sample>(&self) -> Result<Input<T>, RuntimeError> {
-        Input::open(&self.open_pubsub::<T>()?, &self.open_event(T::TOPIC)?, self.liveness)
+        Input::open(&self.open_pubsub::<T>()?, Some(&self.open_event(T::TOPIC)?), self.liveness)
     }
 
     /// Opens an output: a publisher on `T::TOPIC` and a notifier on its event.
@@ -298,7 +298,9 @@ pub fn type_name<T: ZeroCopySend>() -> String {
 /// A clocked input.
 pub struct Input<T: Sample> {
     subscriber: Subscriber<ipc::Service, T, FrameHeader>,
-    listener: Listener<ipc::Service>,
+    /// `None` for a passive input (polled only, never waited on): producers then do not spend a
+    /// notify syscall on it.
+    listener: Option<Listener<ipc::Service>>,
     liveness: Liveness,
 }
 
@@ -306,28 +308,45 @@ type PubSubFactory<T> = iceoryx2::service::port_factory::publish_subscribe::Port
 type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
 impl<T: Sample> Input<T> {
-    fn open(service: &PubSubFactory<T>, event: &EventFactory, liveness: Liveness) -> Result<Self, RuntimeError> {
+    fn open(
+        service: &PubSubFactory<T>,
+        event: Option<&EventFactory>,
+        liveness: Liveness,
+    ) -> Result<Self, RuntimeError> {
         let open = |e: String| RuntimeError::Open { topic: T::TOPIC, reason: e };
         let buffer = service.static_config().subscriber_max_buffer_size();
         let subscriber =
             service.subscriber_builder().buffer_size(buffer).create().map_err(|e| open(format!("{e:?}")))?;
-        let listener = event.listener_builder().create().map_err(|e| open(format!("{e:?}")))?;
+        let listener = match event {
+            Some(event) => Some(event.listener_builder().create().map_err(|e| open(format!("{e:?}")))?),
+            None => None,
+        };
         Ok(Input { subscriber, listener, liveness })
+    }
+
+    fn orchestrator_liveness() -> Liveness {
+        Liveness { parent_pid: None, poll: Duration::from_millis(200), wait: WaitStrategy::Block }
     }
 
     /// An input on a topic of the orchestrator's own [`Bus`](crate::Bus).
     pub fn on(topic: &crate::bus::Topic<T>) -> Result<Self, RuntimeError> {
-        Self::open(
-            &topic.pubsub,
-            &topic.event,
-            Liveness { parent_pid: None, poll: Duration::from_millis(200), wait: WaitStrategy::Block },
-        )
+        Self::open(&topic.pubsub, Some(&topic.event), Self::orchestrator_liveness())
     }
 
-    /// Waits for one event on this input, at most `timeout`; true if one came.
+    /// A passive input on a topic of the orchestrator's own bus: polled, never waited on.
+    pub fn passive(topic: &crate::bus::Topic<T>) -> Result<Self, RuntimeError> {
+        Self::open(&topic.pubsub, None, Self::orchestrator_liveness())
+    }
+
+    /// Waits for one event on this input, at most `timeout`; true if one came. A passive input
+    /// yields the core and returns false.
     pub fn wait_event(&mut self, timeout: Duration) -> Result<bool, RuntimeError> {
+        let Some(listener) = &self.listener else {
+            std::thread::yield_now();
+            return Ok(false);
+        };
         let mut woken = false;
-        match self.listener.timed_wait(|_| woken = true, timeout) {
+        match listener.timed_wait(|_| woken = true, timeout) {
             Ok(_) => Ok(woken),
             // A signal (e.g. the Ctrl-C the orchestrator handles) ends the wait early: not an error.
             Err(ListenerWaitError::InterruptSignal) => Ok(false),

@@ -302,9 +302,11 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
         let mut clock = Output::<TickSample>::on(&bus.tick)?;
         clock.set_wait(opts.wait);
         let cap = settings.buffer_size();
-        let mut states = Pending::new(Input::<StateSample>::on(&bus.state)?, cap);
-        let mut measurements = Pending::new(Input::<MeasurementSample>::on(&bus.measurement)?, cap);
-        let mut estimates = Pending::new(Input::<EstimateSample>::on(&bus.estimate)?, cap);
+        // Only the command (the last hop of a tick) wakes the orchestrator; the other topics are
+        // polled, so their producers spend no notify on the orchestrator.
+        let mut states = Pending::new(Input::<StateSample>::passive(&bus.state)?, cap);
+        let mut measurements = Pending::new(Input::<MeasurementSample>::passive(&bus.measurement)?, cap);
+        let mut estimates = Pending::new(Input::<EstimateSample>::passive(&bus.estimate)?, cap);
         let mut commands_in = Pending::new(Input::<CommandSample>::on(&bus.command)?, cap);
         let mut hello = Input::<HelloSample>::on(&bus.hello)?;
 

@@ -46,6 +46,9 @@ impl McapOut {
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(1 << 20))
+            // Floats barely compress: level 1 gives the size of the default level 3 (measured,
+            // 27 MB for 40 s at 1 kHz) at about half the CPU, which the writer thread needs.
+            .compression_level(1)
             .profile("")
             .library(format!("quadbench {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
