@@ -411,13 +411,14 @@ fn print_summary(s: &Summary, dir: &Path) {
     if let Some(reason) = &s.reason {
         println!("  reason: {reason}");
     }
-    println!("  error over {:.1} s .. end        x            y            z", s.settle_s);
+    let m = &s.metrics;
+    println!("  error over {:.1} s .. end        x            y            z", m.settle_s);
     let row = |name: &str, v: &trace::Xyz| println!("    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
-    row("RMS", &s.rms_error_m);
-    row("max", &s.max_error_m);
-    println!("  lateral RMS error        {:.6} m", s.lateral_rms_error_m);
-    println!("  max tilt                 {:.2} deg (settled: {:.2} deg)", s.max_tilt_deg, s.settled_max_tilt_deg);
-    let r = &s.max_command_rate;
+    row("RMS", &m.rms_error_m);
+    row("max", &m.max_error_m);
+    println!("  lateral RMS error        {:.6} m", m.lateral_rms_error_m);
+    println!("  max tilt                 {:.2} deg (settled: {:.2} deg)", m.max_tilt_deg, m.settled_max_tilt_deg);
+    let r = &m.max_command_rate;
     println!(
         "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
         r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s

@@ -5,7 +5,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::supervisor::{ComponentReport, Status};
-use crate::trace::{Channels, Metrics, Recorder, Xyz};
+use crate::trace::{Metrics, Recorder};
 
 /// The summary of one run.
 #[derive(Clone, Debug, Serialize)]
@@ -33,20 +33,11 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Ticks per wall second.
     pub ticks_per_s: f64,
-    /// Start of the settled window, s.
-    pub settle_s: f64,
-    /// RMS position error over the settled window, m.
-    pub rms_error_m: Xyz,
-    /// Max position error over the settled window, m.
-    pub max_error_m: Xyz,
-    /// RMS lateral error over the settled window, m.
-    pub lateral_rms_error_m: f64,
-    /// Max tilt over the whole run, degrees.
-    pub max_tilt_deg: f64,
-    /// Max tilt over the settled window, degrees.
-    pub settled_max_tilt_deg: f64,
-    /// Max change per second of each applied command.
-    pub max_command_rate: Channels,
+    /// Errors, tilt and command rates (flattened into the JSON: `settle_s`, `rms_error_m`,
+    /// `max_error_m`, `lateral_rms_error_m`, `max_tilt_deg`, `settled_max_tilt_deg`,
+    /// `max_command_rate`).
+    #[serde(flatten)]
+    pub metrics: Metrics,
     /// xxh3-128 over every sample of every tick, in tick order.
     pub trace_digest: String,
     /// The components (multi-process runs).
@@ -77,15 +68,6 @@ impl Summary {
         wall_time_s: f64,
         components: Vec<ComponentReport>,
     ) -> Self {
-        let Metrics {
-            settle_s,
-            rms_error_m,
-            max_error_m,
-            lateral_rms_error_m,
-            max_tilt_deg,
-            settled_max_tilt_deg,
-            max_command_rate,
-        } = recorder.metrics();
         let ticks = recorder.ticks();
         Self {
             scenario: scenario.name.clone(),
@@ -99,13 +81,7 @@ impl Summary {
             sim_time_s: ticks as f64 * scenario.period_ns() as f64 * 1e-9,
             wall_time_s,
             ticks_per_s: if wall_time_s > 0.0 { ticks as f64 / wall_time_s } else { 0.0 },
-            settle_s,
-            rms_error_m,
-            max_error_m,
-            lateral_rms_error_m,
-            max_tilt_deg,
-            settled_max_tilt_deg,
-            max_command_rate,
+            metrics: recorder.metrics(),
             trace_digest: recorder.digest(),
             components,
             fault_events: Vec::new(),
