@@ -424,6 +424,11 @@ pub fn apply_sets(scenario: &Scenario, sets: &[String]) -> Result<Scenario, Scen
                 .as_table_mut()
                 .ok_or_else(|| set_err(key, format!("`{}` is not a table", parts[..i].join("."))))?;
             if i + 1 == parts.len() {
+                // Switching a tagged table to another `kind` drops the old kind's fields, so the
+                // new kind starts from its own defaults.
+                if *part == "kind" && table.get("kind") != Some(&value) {
+                    table.clear();
+                }
                 table.insert((*part).to_string(), value.clone());
                 break;
             }
@@ -508,6 +513,12 @@ mod tests {
         assert!(e.message.contains("valid keys") && e.message.contains("controller.x.rho"), "{e}");
         let e = load("paper-calm", &["duration_s=-3".into()]).expect_err("invalid");
         assert_eq!(e.field, "duration_s");
+        // Another kind of a tagged table starts from that kind's defaults.
+        let l = load("paper-calm", &["reference.kind=figure_eight".into(), "reference.omega_rad_s=0.3".into()])
+            .expect("switch kind");
+        assert!(matches!(l.scenario.reference, ReferenceConfig::FigureEight { omega_rad_s, .. } if omega_rad_s == 0.3));
+        let l = load("paper-wind", &["wind.kind=none".into()]).expect("switch wind off");
+        assert_eq!(l.scenario.wind, WindConfig::None);
     }
 
     #[test]

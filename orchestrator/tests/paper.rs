@@ -95,3 +95,14 @@ fn same_scenario_twice_gives_a_bit_identical_trace() {
         .scenario;
     assert_ne!(run(&other).digest, a.digest);
 }
+
+#[test]
+fn the_readme_scenario_example_parses_and_flies() {
+    let readme = include_str!("../../README.md");
+    let start =
+        readme.find("```toml\nname = \"my-case\"").expect("README has the scenario example") + "```toml\n".len();
+    let end = start + readme[start..].find("```").expect("closed block");
+    let s = scenario::parse("README.md", &readme[start..end]).expect("the README example is a valid scenario");
+    let o = run(&s);
+    assert!(o.metrics.lateral_rms_error_m < 0.05, "README example: lateral RMS {}", o.metrics.lateral_rms_error_m);
+}
