@@ -18,6 +18,7 @@ use orchestrator::{sim, trace};
 mod bench;
 mod progress;
 mod recordings;
+mod sched;
 
 #[derive(Parser)]
 #[command(
@@ -57,6 +58,9 @@ enum Cmd {
         /// How processes wait: block, spin, hybrid or hybrid:<µs> (overrides run.wait).
         #[arg(long)]
         wait: Option<String>,
+        /// Run every process under SCHED_FIFO at this priority (needs root or CAP_SYS_NICE).
+        #[arg(long, value_name = "PRIORITY", num_args = 0..=1, default_missing_value = "10")]
+        sched_fifo: Option<i32>,
     },
     /// Rebuild the Rerun .rrd of a run from its MCAP alone.
     ExportRrd {
@@ -146,9 +150,14 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         no_record: false,
         realtime: None,
         wait: None,
+        sched_fifo: None,
     };
     match cli.command.unwrap_or(default_run) {
-        Cmd::Run { scenario, out, mut sets, inprocess, verbose, no_record, realtime, wait } => {
+        Cmd::Run { scenario, out, mut sets, inprocess, verbose, no_record, realtime, wait, sched_fifo } => {
+            if let Some(priority) = sched_fifo {
+                // Before any thread or process exists, so that all of them inherit it.
+                sched::set_fifo(priority)?;
+            }
             if let Some(w) = wait {
                 sets.push(format!("run.wait=\"{w}\""));
             }
@@ -164,7 +173,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 scenario.as_deref().unwrap_or(scenario::DEFAULT_SCENARIO),
                 out,
                 &sets,
-                RunFlags { inprocess, verbose, record: !no_record, realtime },
+                RunFlags { inprocess, verbose, record: !no_record, realtime, sched_fifo },
             )
         }
         Cmd::ExportRrd { mcap, output } => recordings::export_rrd(&mcap, output),
@@ -238,6 +247,7 @@ struct RunFlags {
     verbose: bool,
     record: bool,
     realtime: Option<f64>,
+    sched_fifo: Option<i32>,
 }
 
 /// Feeds the run's ticks and events to the recording and the progress bar.
@@ -317,6 +327,7 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
             report.components,
         );
         summary.realtime = realtime;
+        summary.sched = flags.sched_fifo.map_or_else(|| "other".to_string(), |p| format!("fifo:{p}"));
         summary
     };
     observer.bar.finish();

@@ -344,3 +344,46 @@ fn a_paced_run_reports_deadlines_and_latency_percentiles() {
     let free = run_ok(&["run", "paper-calm", "--set", "duration_s=2", "--no-record"], &tmp.path("free"));
     assert_eq!(s["trace_digest"], free["trace_digest"]);
 }
+
+#[test]
+fn sched_fifo_runs_every_process_real_time_or_says_why_not() {
+    let tmp = TempDir::new("fifo");
+    let out = tmp.path("fifo");
+    let o = quadbench(&[
+        "run",
+        "paper-calm",
+        "--set",
+        "duration_s=1",
+        "--realtime",
+        "4",
+        "--sched-fifo",
+        "10",
+        "--no-record",
+        "-v",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    let root = std::fs::read_to_string("/proc/self/status")
+        .map(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(2) == Some("0")))
+        .unwrap_or(false);
+    if root {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s = summary(&out);
+        assert_eq!(s["sched"], "fifo:10");
+        assert_eq!(s["status"], "completed");
+    } else {
+        assert_eq!(o.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&o.stderr).contains("CAP_SYS_NICE"));
+    }
+    let o = quadbench(&[
+        "run",
+        "paper-calm",
+        "--sched-fifo",
+        "0",
+        "--no-record",
+        "--out",
+        tmp.path("bad").to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("1..=99"));
+}

@@ -51,6 +51,8 @@ pub struct Summary {
     pub orchestrator_peak_rss_kib: Option<u64>,
     /// How the processes waited (`block`, `spin`, `hybrid:<µs>`).
     pub wait: String,
+    /// The scheduling policy of the run's processes (`other`, or `fifo:<priority>`).
+    pub sched: String,
     /// The recordings written (`mcap`, `rrd`), by kind.
     pub recordings: std::collections::BTreeMap<String, String>,
 }
@@ -88,6 +90,7 @@ impl Summary {
             realtime: None,
             orchestrator_peak_rss_kib: crate::supervisor::peak_rss_kib(std::process::id()),
             wait: scenario.run.wait_strategy().name(),
+            sched: "other".into(),
             recordings: Default::default(),
         }
     }
