@@ -414,7 +414,9 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
         };
         publish_upto(&mut published, window as u64, &mut tick_stamps)?;
         let mut realtime = paced_period_ns.map(|_| RealtimeStats::default());
-        let mut tick_latencies_ns: Vec<u64> = Vec::new();
+        // Preallocated: no allocation on the per-tick path of a paced run.
+        let mut tick_latencies_ns: Vec<u64> =
+            Vec::with_capacity(if paced_period_ns.is_some() { total as usize } else { 0 });
         let mut previous_command_ns = 0u64;
         let watchdog = Duration::from_secs_f64(scenario.run.watchdog_s);
         let mut last_progress = Instant::now();

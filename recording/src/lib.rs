@@ -113,8 +113,11 @@ pub struct RecordingFiles {
     pub rrd: Option<PathBuf>,
 }
 
+// A tick travels by value: the bounded channel's slots are preallocated, so recording a tick
+// allocates nothing on the orchestrator's thread (a Box would be one malloc per tick).
+#[allow(clippy::large_enum_variant)]
 enum Msg {
-    Tick(Box<TickRecord>),
+    Tick(TickRecord),
     Event(Event),
     Metadata(String, BTreeMap<String, String>),
 }
@@ -142,7 +145,7 @@ impl Recording {
 
     /// Records one completed tick. Blocks while the writer is a full queue behind.
     pub fn tick(&self, record: &TickRecord) -> Result<(), RecordingError> {
-        self.send(Msg::Tick(Box::new(*record)))
+        self.send(Msg::Tick(*record))
     }
 
     /// Records an event.
