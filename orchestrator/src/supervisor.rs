@@ -399,20 +399,23 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
         let paced_period_ns = opts.realtime.map(|factor| scenario.period_ns() as f64 / factor);
         let due = |k: u64| paced_period_ns.map(|p| Duration::from_nanos((k as f64 * p) as u64));
         let mut published = 0u64;
-        // When each tick in the window was published (wall clock), for the hop timing.
-        let mut tick_stamps = vec![0u64; window + 1];
-        let publish_upto = |published: &mut u64, upto: u64, stamps: &mut [u64]| -> Result<(), RuntimeError> {
-            while *published < upto.min(total) {
-                if due(*published).is_some_and(|d| started.elapsed() < d) {
-                    break;
+        // Each tick in the window as published, with its wall-clock publication time (for the hop
+        // timing): the record of a tick reuses it instead of evaluating the world a second time.
+        let mut in_flight = vec![(TickSample::default(), 0u64); window + 1];
+        let publish_upto =
+            |published: &mut u64, upto: u64, ring: &mut [(TickSample, u64)]| -> Result<(), RuntimeError> {
+                while *published < upto.min(total) {
+                    if due(*published).is_some_and(|d| started.elapsed() < d) {
+                        break;
+                    }
+                    let tick = world.tick(*published);
+                    ring[*published as usize % ring.len()] = (tick, lockstep::samples::wall_ns());
+                    clock.publish(&tick)?;
+                    *published += 1;
                 }
-                stamps[*published as usize % stamps.len()] = lockstep::samples::wall_ns();
-                clock.publish(&world.tick(*published))?;
-                *published += 1;
-            }
-            Ok(())
-        };
-        publish_upto(&mut published, window as u64, &mut tick_stamps)?;
+                Ok(())
+            };
+        publish_upto(&mut published, window as u64, &mut in_flight)?;
         let mut realtime = paced_period_ns.map(|_| RealtimeStats::default());
         // Preallocated: no allocation on the per-tick path of a paced run.
         let mut tick_latencies_ns: Vec<u64> =
@@ -445,7 +448,8 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 };
                 let ((state, _), (measurement, measurement_ns), (estimate, estimate_ns), (command, command_ns)) =
                     (state, measurement, estimate, command);
-                let start_ns = tick_stamps[next as usize % tick_stamps.len()].max(previous_command_ns);
+                let (tick, tick_ns) = in_flight[next as usize % in_flight.len()];
+                let start_ns = tick_ns.max(previous_command_ns);
                 previous_command_ns = command_ns;
                 let timing = HopTiming::from_stamps(start_ns, measurement_ns, estimate_ns, command_ns);
                 if let (Some(stats), Some(p)) = (realtime.as_mut(), paced_period_ns) {
@@ -456,7 +460,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                     }
                     tick_latencies_ns.push(timing.tick_ns);
                 }
-                let record = TickRecord { tick: world.tick(next), state, measurement, estimate, command, timing };
+                let record = TickRecord { tick, state, measurement, estimate, command, timing };
                 recorder.record(&record);
                 observer.tick(&record);
                 next += 1;
@@ -465,7 +469,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 }
             }
             let published_before = published;
-            publish_upto(&mut published, next + window as u64, &mut tick_stamps)?;
+            publish_upto(&mut published, next + window as u64, &mut in_flight)?;
             if next > before {
                 last_seen.set([states.last_tick, estimates.last_tick, commands_in.last_tick]);
                 last_progress = Instant::now();
