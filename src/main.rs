@@ -255,10 +255,18 @@ struct RunObserver<'a> {
     recording: Option<&'a recording::Recording>,
     bar: progress::Bar,
     error: Option<recording::RecordingError>,
+    ticks: u64,
+    /// Fault and restart events for the summary (the first [`MAX_SUMMARY_EVENTS`]).
+    fault_events: Vec<String>,
+    fault_events_total: u64,
 }
+
+/// The summary lists this many fault events at most; the recordings have all of them.
+const MAX_SUMMARY_EVENTS: usize = 1000;
 
 impl orchestrator::Observer for RunObserver<'_> {
     fn tick(&mut self, record: &trace::TickRecord) {
+        self.ticks += 1;
         if let (Some(r), None) = (self.recording, &self.error)
             && let Err(e) = r.tick(record)
         {
@@ -266,6 +274,12 @@ impl orchestrator::Observer for RunObserver<'_> {
         }
     }
     fn event(&mut self, event: recording::Event) {
+        if event.level != recording::Level::Info && event.source != "orchestrator" {
+            self.fault_events_total += 1;
+            if self.fault_events.len() < MAX_SUMMARY_EVENTS {
+                self.fault_events.push(format!("{}: [{}] {}", event.tick, event.source, event.message));
+            }
+        }
         if let (Some(r), None) = (self.recording, &self.error)
             && let Err(e) = r.event(event)
         {
@@ -301,8 +315,14 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
     } else {
         None
     };
-    let mut observer =
-        RunObserver { recording: recording.as_ref(), bar: progress::Bar::new(loaded.scenario.ticks()), error: None };
+    let mut observer = RunObserver {
+        recording: recording.as_ref(),
+        bar: progress::Bar::new(loaded.scenario.ticks()),
+        error: None,
+        ticks: 0,
+        fault_events: Vec::new(),
+        fault_events_total: 0,
+    };
     let mut summary = if flags.inprocess {
         run_inprocess(&loaded, &interrupted, &mut observer)?
     } else {
@@ -327,10 +347,17 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
             report.components,
         );
         summary.realtime = realtime;
+        summary.fault_counts = report.fault_counts;
         summary.sched = flags.sched_fifo.map_or_else(|| "other".to_string(), |p| format!("fifo:{p}"));
         summary
     };
     observer.bar.finish();
+    summary.fault_events = std::mem::take(&mut observer.fault_events);
+    if observer.fault_events_total > MAX_SUMMARY_EVENTS as u64 {
+        summary
+            .fault_events
+            .push(format!("... {} more in the recordings", observer.fault_events_total - MAX_SUMMARY_EVENTS as u64));
+    }
     let recording_error = observer.error.take();
     drop(observer);
     if let Some(r) = recording {
@@ -376,19 +403,21 @@ fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunOb
     let s = &loaded.scenario;
     let mut recorder = Recorder::new(s.settle_window_s());
     let started = Instant::now();
-    let mut k = 0u64;
-    let completed = sim::run_until(
-        s,
-        &mut recorder,
-        |r| {
-            observer.tick(r);
-            k += 1;
-            if k.is_multiple_of(1000) {
-                observer.progress(k);
+    struct Progress<'o, 'a>(&'o mut RunObserver<'a>);
+    impl orchestrator::Observer for Progress<'_, '_> {
+        fn tick(&mut self, record: &trace::TickRecord) {
+            self.0.tick(record);
+            if self.0.ticks.is_multiple_of(1000) {
+                self.0.progress(self.0.ticks);
             }
-        },
-        interrupted,
-    )?;
+        }
+        fn event(&mut self, event: recording::Event) {
+            self.0.event(event);
+        }
+    }
+    let end = sim::run_until(s, &mut recorder, &mut Progress(observer), interrupted)?;
+    let completed = end.completed;
+    let k = observer.ticks;
     let wall = started.elapsed().as_secs_f64();
     let (status, reason, level) = if completed {
         (Status::Completed, None, recording::Level::Info)
@@ -406,7 +435,9 @@ fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunOb
         source: "orchestrator".into(),
         message: reason.clone().unwrap_or_else(|| format!("completed {k} ticks in-process")),
     });
-    Ok(Summary::new(s, &loaded.origin, "inprocess", status, reason, &recorder, wall, Vec::new()))
+    let mut summary = Summary::new(s, &loaded.origin, "inprocess", status, reason, &recorder, wall, Vec::new());
+    summary.fault_counts = end.fault_counts;
+    Ok(summary)
 }
 
 fn print_summary(s: &Summary, dir: &Path) {

@@ -9,6 +9,8 @@
   tick and the same values as the MCAP.
 
 With --partial (a run that was stopped early) the numbers are checked for consistency only.
+With --expect-event=TEXT (repeatable), an event containing TEXT must be in the MCAP's
+`/events` and in the .rrd's `/events` text log.
 Exits non-zero with a message on the first mismatch.
 """
 
@@ -39,6 +41,7 @@ def read_mcap(path):
     counts = Counter()
     errors = {}  # tick -> (t_s, x, y, z)
     metadata = {}
+    events = []
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for record in reader.iter_metadata():
@@ -47,7 +50,9 @@ def read_mcap(path):
             counts[channel.topic] += 1
             if channel.topic == "/tracking_error":
                 errors[decoded.tick] = (message.log_time * 1e-9, decoded.x_m, decoded.y_m, decoded.z_m)
-    return counts, errors, metadata
+            elif channel.topic == "/events":
+                events.append(f"[{decoded.name}] {decoded.message}")
+    return counts, errors, metadata, events
 
 
 def main():
@@ -57,7 +62,11 @@ def main():
     with open(summary_path) as f:
         summary = json.load(f)
 
-    counts, errors, metadata = read_mcap(mcap_path)
+    expected_events = [a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith("--expect-event=")]
+    counts, errors, metadata, events = read_mcap(mcap_path)
+    for text in expected_events:
+        if not any(text in e for e in events):
+            fail(f"no MCAP event contains {text!r}; events: {events[:20]}")
     missing = EXPECTED_TOPICS - set(counts)
     if missing:
         fail(f"channels missing from the MCAP: {sorted(missing)}")
@@ -96,6 +105,16 @@ def main():
         rx, ry, rz = (float(v) for v in row)
         if (rx, ry, rz) != (x, y, z):
             fail(f".rrd row {(rx, ry, rz)} differs from MCAP {(x, y, z)}")
+    if expected_events:
+        logs = RrdReader(rrd_path).stream().collect().reader(index="sim_time", contents="/events").to_pandas()
+        text_columns = [c for c in logs.columns if c.endswith(":text")]
+        if not text_columns:
+            fail(f"no text column in the .rrd /events: {list(logs.columns)}")
+        lines = [str(v[0] if hasattr(v, "__len__") and not isinstance(v, str) else v)
+                 for v in logs[text_columns[0]].dropna()]
+        for text in expected_events:
+            if not any(text in line for line in lines):
+                fail(f"no .rrd event contains {text!r}; events: {lines[:20]}")
     print(f"ok: {sum(counts.values())} MCAP messages in {len(counts)} channels, {len(values)} .rrd rows")
 
 

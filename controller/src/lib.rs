@@ -336,7 +336,7 @@ impl ControllerRole for FlightController {
         let applied = self.smooth(&raw, tick.period_s());
         CommandSample {
             tick: tick.tick,
-            status: estimate.status & lockstep::samples::status::STALE_INPUT,
+            status: estimate.status & lockstep::samples::status::INPUT_FLAGS,
             reserved: 0,
             thrust_n: applied[0],
             torque_nm: [applied[1], applied[2], applied[3]],

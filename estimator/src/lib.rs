@@ -69,7 +69,7 @@ impl EstimatorRole for OutputEstimator {
         let [yaw1] = self.yaw.update(yaw, dt_s);
         EstimateSample {
             tick: tick.tick,
-            status: m.status & lockstep::samples::status::STALE_INPUT,
+            status: m.status & lockstep::samples::status::INPUT_FLAGS,
             reserved: 0,
             x_err: [x, x1, x2, x3],
             y_err: [y, y1, y2, y3],

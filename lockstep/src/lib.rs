@@ -13,7 +13,8 @@
 //!     let commands = rt.output::<CommandSample>()?;
 //!     rt.ready()?;
 //!     while let Some(tick) = clock.next_tick()? {
-//!         let e = estimates.wait_for(tick.tick)?;
+//!         // `receive` applies the scenario's link faults; with none it is this tick's estimate.
+//!         let e = estimates.receive(&tick)?;
 //!         commands.publish(&CommandSample { tick: tick.tick, thrust_n: 9.81, ..Default::default() })?;
 //!         let _ = e;
 //!     }
@@ -25,6 +26,7 @@
 #![warn(missing_docs)]
 
 pub mod bus;
+pub mod faults;
 pub mod record;
 pub mod ring;
 pub mod roles;

@@ -29,6 +29,24 @@ pub trait ControllerRole {
     fn step(&mut self, tick: &TickSample, estimate: &EstimateSample) -> CommandSample;
 }
 
+/// One tick of a plant: integrate over the previous tick with the command used for it, then
+/// output. The state says (in its status) when that command was stale or late. The process loop
+/// and the in-process loop both run this.
+pub fn plant_tick(
+    plant: &mut impl PlantRole,
+    previous: Option<(&TickSample, &CommandSample)>,
+    tick: &TickSample,
+) -> (StateSample, MeasurementSample) {
+    let mut flags = 0;
+    if let Some((prev, command)) = previous {
+        plant.advance(prev, command);
+        flags = command.status & (crate::samples::status::INPUT_FLAGS | crate::samples::status::DOWN);
+    }
+    let (mut state, measurement) = plant.output(tick);
+    state.status |= flags;
+    (state, measurement)
+}
+
 /// Runs a plant process until the clock stops.
 pub fn serve_plant(rt: &Runtime, plant: &mut impl PlantRole) -> Result<(), RuntimeError> {
     let mut clock = rt.clock()?;
@@ -38,11 +56,11 @@ pub fn serve_plant(rt: &Runtime, plant: &mut impl PlantRole) -> Result<(), Runti
     rt.ready()?;
     let mut previous: Option<TickSample> = None;
     while let Some(tick) = clock.next_tick()? {
-        if let Some(prev) = previous {
-            let command = commands.wait_for(prev.tick)?;
-            plant.advance(&prev, &command);
-        }
-        let (state, measurement) = plant.output(&tick);
+        let command = match &previous {
+            Some(prev) => Some(commands.receive(prev)?),
+            None => None,
+        };
+        let (state, measurement) = plant_tick(plant, previous.as_ref().zip(command.as_ref()), &tick);
         states.publish(&state)?;
         measurements.publish(&measurement)?;
         previous = Some(tick);
@@ -57,7 +75,7 @@ pub fn serve_estimator(rt: &Runtime, estimator: &mut impl EstimatorRole) -> Resu
     let estimates = rt.output::<EstimateSample>()?;
     rt.ready()?;
     while let Some(tick) = clock.next_tick()? {
-        let measurement = measurements.wait_for(tick.tick)?;
+        let measurement = measurements.receive(&tick)?;
         estimates.publish(&estimator.step(&tick, &measurement))?;
     }
     Ok(())
@@ -70,7 +88,7 @@ pub fn serve_controller(rt: &Runtime, controller: &mut impl ControllerRole) -> R
     let commands = rt.output::<CommandSample>()?;
     rt.ready()?;
     while let Some(tick) = clock.next_tick()? {
-        let estimate = estimates.wait_for(tick.tick)?;
+        let estimate = estimates.receive(&tick)?;
         commands.publish(&controller.step(&tick, &estimate))?;
     }
     Ok(())

@@ -16,7 +16,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 
 use crate::bus::{self, BusError};
-use crate::samples::{FrameHeader, HelloSample, LAYOUT_VERSION, Sample, TickSample};
+use crate::faults::{Link, Missing};
+use crate::samples::{FrameHeader, HelloSample, LAYOUT_VERSION, LinkSample, Sample, TickSample};
 use crate::{ENV_PREFIX, Role};
 
 /// What can go wrong in a component's runtime. Each variant names the topic where it matters.
@@ -171,6 +172,9 @@ impl Liveness {
 /// A component's connection to its run.
 pub struct Runtime {
     role: Role,
+    /// The tick the clock handed out last and this role's flags at it, shared with the outputs
+    /// (which repeat their last sample while the role is stalled).
+    current: std::rc::Rc<std::cell::Cell<(u64, u32)>>,
     prefix: String,
     config: Config,
     node: Node<ipc::Service>,
@@ -196,7 +200,8 @@ impl Runtime {
             poll: Duration::from_millis(200),
             wait: WaitStrategy::from_env()?,
         };
-        let mut rt = Self { role, prefix: prefix.to_string(), config, node, liveness, hello: None };
+        let mut rt =
+            Self { role, current: Default::default(), prefix: prefix.to_string(), config, node, liveness, hello: None };
         let mut hello = rt.output::<HelloSample>()?;
         // The orchestrator waits for hellos on the event, whatever the run's strategy.
         hello.set_wait(WaitStrategy::Block);
@@ -261,6 +266,7 @@ impl Runtime {
     pub fn output<T: Sample>(&self) -> Result<Output<T>, RuntimeError> {
         let mut output = Output::open(&self.open_pubsub::<T>()?, &self.open_event(T::TOPIC)?)?;
         output.set_wait(self.liveness.wait);
+        output.current = Some(std::rc::Rc::clone(&self.current));
         Ok(output)
     }
 
@@ -271,7 +277,12 @@ impl Runtime {
 
     /// Opens the clock (the tick topic).
     pub fn clock(&self) -> Result<Clock, RuntimeError> {
-        Ok(Clock { input: self.input::<TickSample>()?, next: 0 })
+        Ok(Clock {
+            input: self.input::<TickSample>()?,
+            next: None,
+            role: self.role,
+            current: std::rc::Rc::clone(&self.current),
+        })
     }
 
     /// Tells the orchestrator that every port is open. Call it once, after opening all ports:
@@ -302,6 +313,8 @@ pub struct Input<T: Sample> {
     /// notify syscall on it.
     listener: Option<Listener<ipc::Service>>,
     liveness: Liveness,
+    /// The consumer's end of the link, for [`Input::receive`] (created on first use).
+    link: Option<Box<Link<T>>>,
 }
 
 type PubSubFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, FrameHeader>;
@@ -321,7 +334,7 @@ impl<T: Sample> Input<T> {
             Some(event) => Some(event.listener_builder().create().map_err(|e| open(format!("{e:?}")))?),
             None => None,
         };
-        Ok(Input { subscriber, listener, liveness })
+        Ok(Input { subscriber, listener, liveness, link: None })
     }
 
     fn orchestrator_liveness() -> Liveness {
@@ -407,8 +420,39 @@ impl<T: Sample> Input<T> {
         self.liveness.wait = wait;
     }
 
+    /// The sample this consumer uses at `tick`, with the tick's link faults applied (delay,
+    /// jitter, late delivery, drop, producer down, sensor faults): what every built-in role
+    /// calls, and what a swapped-in component should call to get the scenario's faults. With no
+    /// fault it is [`Input::wait_for`]`(tick.tick)`. For the command link, pass the tick the
+    /// command is applied over (the plant's previous tick).
+    pub fn receive(&mut self, tick: &TickSample) -> Result<T, RuntimeError>
+    where
+        T: LinkSample,
+    {
+        let d = tick.faults.links[T::LINK];
+        let mut link = self.link.take().unwrap_or_else(|| Box::new(Link::new()));
+        let result = (|| {
+            if Link::<T>::drains(&d) {
+                while let Some(s) = self.try_receive()? {
+                    link.push(s);
+                }
+            }
+            loop {
+                match link.resolve(tick.tick, &d, &tick.faults.sensor) {
+                    Ok(s) => return Ok(s),
+                    Err(Missing::Wait(_)) => link.push(self.wait_next()?),
+                    Err(Missing::Lost { needed, found }) => {
+                        return Err(RuntimeError::Desync { topic: T::TOPIC, expected: needed, got: found });
+                    }
+                }
+            }
+        })();
+        self.link = Some(link);
+        result
+    }
+
     /// Blocks until the sample of `tick` arrives; older samples are dropped, a newer one is an
-    /// error (a tick was lost).
+    /// error (a tick was lost). Ignores faults: see [`Input::receive`].
     pub fn wait_for(&mut self, tick: u64) -> Result<T, RuntimeError> {
         loop {
             let sample = self.wait_next()?;
@@ -433,6 +477,9 @@ pub struct Output<T: Sample> {
     publisher: Publisher<ipc::Service, T, FrameHeader>,
     notifier: Notifier<ipc::Service>,
     notify: bool,
+    /// A component's current tick and role flags (from its clock); `None` in the orchestrator.
+    current: Option<std::rc::Rc<std::cell::Cell<(u64, u32)>>>,
+    repeat: std::cell::RefCell<crate::faults::Repeat<T>>,
 }
 
 impl<T: Sample> Output<T> {
@@ -440,7 +487,13 @@ impl<T: Sample> Output<T> {
         let open = |e: String| RuntimeError::Open { topic: T::TOPIC, reason: e };
         let publisher = service.publisher_builder().create().map_err(|e| open(format!("{e:?}")))?;
         let notifier = event.notifier_builder().create().map_err(|e| open(format!("{e:?}")))?;
-        Ok(Output { publisher, notifier, notify: true })
+        Ok(Output {
+            publisher,
+            notifier,
+            notify: true,
+            current: None,
+            repeat: std::cell::RefCell::new(crate::faults::Repeat::new()),
+        })
     }
 
     /// An output on a topic of the orchestrator's own [`Bus`](crate::Bus).
@@ -449,8 +502,17 @@ impl<T: Sample> Output<T> {
     }
 
     /// Publishes one sample (a zero-copy loan, stamped with the wall clock in its header) and
-    /// wakes the consumers.
+    /// wakes the consumers. While the scenario stalls this role, the previous sample goes out
+    /// again instead, restamped and flagged [`crate::samples::status::STALLED`].
     pub fn publish(&self, value: &T) -> Result<(), RuntimeError> {
+        let mut value = value;
+        let stalled_value;
+        if let Some(current) = &self.current {
+            let (k, flags) = current.get();
+            let stalled = flags & crate::faults::role_flags::STALLED != 0 && value.tick() == k;
+            stalled_value = self.repeat.borrow_mut().apply(value.tick(), stalled, *value);
+            value = &stalled_value;
+        }
         let io = |e: String| RuntimeError::Io { topic: T::TOPIC, reason: e };
         let mut sample = self.publisher.loan_uninit().map_err(|e| io(format!("{e:?}")))?;
         *sample.user_header_mut() = FrameHeader::now();
@@ -471,11 +533,16 @@ impl<T: Sample> Output<T> {
 /// The simulated clock as a component sees it.
 pub struct Clock {
     input: Input<TickSample>,
-    next: u64,
+    /// The tick expected next; `None` before the first (a component restarted mid-run starts
+    /// at whatever tick the orchestrator resumes with).
+    next: Option<u64>,
+    role: Role,
+    current: std::rc::Rc<std::cell::Cell<(u64, u32)>>,
 }
 
 impl Clock {
-    /// Waits for the next tick; `None` when the run is over.
+    /// Waits for the next tick, as this role sees it (its clock drift applied, see
+    /// [`crate::faults::view`]); `None` when the run is over.
     pub fn next_tick(&mut self) -> Result<Option<TickSample>, RuntimeError> {
         loop {
             let tick = self.input.wait_next()?;
@@ -483,13 +550,15 @@ impl Clock {
             if tick.is_stop() {
                 return Ok(None);
             }
+            let expected = self.next.unwrap_or(tick.tick);
             match tick.tick {
-                k if k == self.next => {
-                    self.next += 1;
-                    return Ok(Some(tick));
+                k if k == expected => {
+                    self.next = Some(k + 1);
+                    self.current.set((k, tick.faults.roles[self.role as usize].flags));
+                    return Ok(Some(crate::faults::view(&tick, self.role)));
                 }
-                k if k < self.next => continue,
-                k => return Err(RuntimeError::Desync { topic: TickSample::TOPIC, expected: self.next, got: k }),
+                k if k < expected => continue,
+                k => return Err(RuntimeError::Desync { topic: TickSample::TOPIC, expected, got: k }),
             }
         }
     }
@@ -525,7 +594,7 @@ mod tests {
         let err = rt.output::<OldCommand>().err().expect("must be refused");
         let msg = err.to_string();
         assert!(matches!(err, RuntimeError::LayoutMismatch { .. }), "{msg}");
-        assert!(msg.contains("quadbench.Command.v0") && msg.contains("quadbench.Command.v1"), "{msg}");
+        assert!(msg.contains("quadbench.Command.v0") && msg.contains("quadbench.Command.v2"), "{msg}");
         // The right layout connects, and samples flow with their tick.
         let out = rt.output::<CommandSample>().expect("same layout");
         let mut input = Input::on(&bus.command).expect("input");

@@ -12,7 +12,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// The version of the sample layouts below. Bump it on any change to a field's meaning,
 /// order or type, and in every `#[type_name]`.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// The iceoryx2 user header of every sample: when it was published, in wall-clock time.
 /// Timing lives here, outside the payload, so that it never enters the trace digest.
@@ -45,6 +45,27 @@ pub trait Sample: Copy + core::fmt::Debug + ZeroCopySend + 'static {
     const TOPIC: &'static str;
     /// The tick this sample belongs to.
     fn tick(&self) -> u64;
+    /// Turns this (earlier) output into the output of a stalled producer at tick `k`: restamped
+    /// and flagged [`status::STALLED`]. False for samples a stall does not freeze (the clock,
+    /// the plant's true state).
+    fn restamp_stalled(&mut self, k: u64) -> bool {
+        let _ = k;
+        false
+    }
+}
+
+/// A sample that travels on a faultable link (measurement, estimate, command).
+pub trait LinkSample: Sample + Default {
+    /// The link index, see [`crate::faults::link`].
+    const LINK: usize;
+    /// The `status` field.
+    fn status_mut(&mut self) -> &mut u32;
+    /// Re-labels the sample as belonging to tick `k`.
+    fn set_tick(&mut self, k: u64);
+    /// Applies sensor faults; `memory` is the consumer's last output per channel (stuck values).
+    fn corrupt(&mut self, sensor: &SensorDirective, memory: &mut [f64; 4]) {
+        let _ = (sensor, memory);
+    }
 }
 
 /// Bit flags shared by all samples' `status` fields.
@@ -53,6 +74,75 @@ pub mod status {
     pub const STALE_INPUT: u32 = 1 << 0;
     /// The producer restarted cold since its previous sample.
     pub const REBOOTED: u32 = 1 << 1;
+    /// The producer's input belonged to an earlier tick (a delayed, jittered or late link).
+    pub const DELAYED_INPUT: u32 = 1 << 2;
+    /// The producer was stalled: this is its previous output again, restamped.
+    pub const STALLED: u32 = 1 << 3;
+    /// The producer was down (crashed, not yet restarted): the orchestrator or the consumer
+    /// stood in for it.
+    pub const DOWN: u32 = 1 << 4;
+    /// The flags a component carries over from its input to its output.
+    pub const INPUT_FLAGS: u32 = STALE_INPUT | DELAYED_INPUT;
+}
+
+/// What the consumer of one link gets at one tick, decided by the orchestrator (see
+/// [`crate::faults`]). The default is the nominal lockstep: the producer's sample of this tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("quadbench.LinkDirective.v2")]
+#[repr(C)]
+pub struct LinkDirective {
+    /// With [`crate::faults::mode::DELIVER`]: use the producer's sample of tick `k − lag_ticks`.
+    pub lag_ticks: u32,
+    /// One of [`crate::faults::mode`].
+    pub mode: u32,
+    /// Bits of [`crate::faults::cause`]: which faults made this directive (for status and events).
+    pub cause: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+/// How one role runs at one tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.RoleDirective.v2")]
+#[repr(C)]
+pub struct RoleDirective {
+    /// The error of the role's idea of the period, ppm: its integrators use `T (1 + ppm·1e-6)`.
+    pub drift_ppm: f64,
+    /// Bits of [`crate::faults::role_flags`].
+    pub flags: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+/// Sensor faults on the measured outputs `(x, y, z, ψ)` at one tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.SensorDirective.v2")]
+#[repr(C)]
+pub struct SensorDirective {
+    /// Added to each channel (bias plus this tick's noise): m, m, m, rad.
+    pub offset: [f64; 4],
+    /// Quantization step of each channel (0: none): m, m, m, rad.
+    pub quantum: [f64; 4],
+    /// Bit `i` set: channel `i` repeats its previous value (stuck sensor).
+    pub stuck_mask: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+/// Every fault the orchestrator schedules for one tick. All zero is the nominal run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.Faults.v2")]
+#[repr(C)]
+pub struct FaultDirectives {
+    /// Per link, indexed by [`crate::faults::link`].
+    pub links: [LinkDirective; 3],
+    /// Per role, indexed by [`crate::Role`].
+    pub roles: [RoleDirective; 3],
+    /// Sensor faults on the measurement link.
+    pub sensor: SensorDirective,
+    /// The receiving role's `drift_ppm`, filled in by its [`crate::Clock`]: what
+    /// [`TickSample::period_s`] uses.
+    pub local_drift_ppm: f64,
 }
 
 /// Flags of [`TickSample::flags`].
@@ -63,7 +153,7 @@ pub mod tick_flags {
 
 /// The desired trajectory at one tick, with its analytic derivatives (what (23), (30), (36) need).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Reference.v1")]
+#[type_name("quadbench.Reference.v2")]
 #[repr(C)]
 pub struct ReferenceSample {
     /// `ξ_d`, world frame, m.
@@ -83,20 +173,32 @@ pub struct ReferenceSample {
 }
 
 /// External disturbances the orchestrator applies to the plant for one tick.
+///
+/// Force-based models act directly (`force_world_n`); velocity-based ones (gusts, turbulence,
+/// shear) give the air's velocity, which the plant turns into a force through its drag model
+/// from its own airspeed. The air velocity at the vehicle's altitude `z` is
+/// `wind_world_mps + wind_shear_per_s · (z − wind_ref_altitude_m)`: the orchestrator publishes
+/// ahead of the vehicle, so it linearizes the altitude profile around the reference altitude.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Disturbance.v1")]
+#[type_name("quadbench.Disturbance.v2")]
 #[repr(C)]
 pub struct DisturbanceSample {
     /// Force in the world frame (the paper's wind `d_F`), N.
     pub force_world_n: [f64; 3],
     /// Torque in the body frame (`d_τ`), N·m.
     pub torque_body_nm: [f64; 3],
+    /// Air velocity at `wind_ref_altitude_m`, world frame, m/s.
+    pub wind_world_mps: [f64; 3],
+    /// `∂v_wind/∂z`, world frame, 1/s.
+    pub wind_shear_per_s: [f64; 3],
+    /// The altitude `wind_world_mps` holds at, m.
+    pub wind_ref_altitude_m: f64,
 }
 
 /// The clock: published by the orchestrator ahead of time (a window of ticks), consumed by every
 /// component. It is the only source of simulated time: components never read the wall clock.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Tick.v1")]
+#[type_name("quadbench.Tick.v2")]
 #[repr(C)]
 pub struct TickSample {
     /// `k`.
@@ -113,6 +215,9 @@ pub struct TickSample {
     pub reference: ReferenceSample,
     /// The disturbance acting on the plant over `[t_k, t_{k+1})`.
     pub disturbance: DisturbanceSample,
+    /// The faults of this tick. Not part of the trace digest (their effects are): see
+    /// [`TickSample::digest_bytes`].
+    pub faults: FaultDirectives,
 }
 
 impl TickSample {
@@ -120,9 +225,14 @@ impl TickSample {
     pub fn t_s(&self) -> f64 {
         self.t_ns as f64 * 1e-9
     }
-    /// `T` in seconds.
+    /// `T` in seconds, as the receiving role sees it (with its clock drift, if any).
     pub fn period_s(&self) -> f64 {
-        self.period_ns as f64 * 1e-9
+        self.period_ns as f64 * 1e-9 * (1.0 + self.faults.local_drift_ppm * 1e-6)
+    }
+
+    /// The bytes the trace digest covers: clock, reference and disturbance, not the directives.
+    pub fn digest_bytes(&self) -> &[u8] {
+        &as_bytes(self)[..core::mem::offset_of!(TickSample, faults)]
     }
     /// Whether this is the end-of-run marker.
     pub fn is_stop(&self) -> bool {
@@ -132,7 +242,7 @@ impl TickSample {
 
 /// The plant's full true state at `t_k` (for recording and for full-state controllers).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.State.v1")]
+#[type_name("quadbench.State.v2")]
 #[repr(C)]
 pub struct StateSample {
     /// `k`.
@@ -159,7 +269,7 @@ pub struct StateSample {
 
 /// What the plant's sensors report at `t_k`: position and yaw only (the paper's output feedback).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Measurement.v1")]
+#[type_name("quadbench.Measurement.v2")]
 #[repr(C)]
 pub struct MeasurementSample {
     /// `k`.
@@ -176,7 +286,7 @@ pub struct MeasurementSample {
 
 /// The estimator's output (57)-(58): tracking errors and their estimated derivatives.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Estimate.v1")]
+#[type_name("quadbench.Estimate.v2")]
 #[repr(C)]
 pub struct EstimateSample {
     /// `k`.
@@ -197,7 +307,7 @@ pub struct EstimateSample {
 
 /// The controller's output for `[t_k, t_{k+1})`: raw law and smoothed (applied) command.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Command.v1")]
+#[type_name("quadbench.Command.v2")]
 #[repr(C)]
 pub struct CommandSample {
     /// `k`.
@@ -245,11 +355,78 @@ macro_rules! ticked {
     };
 }
 
+macro_rules! ticked_status {
+    ($ty:ty, $topic:expr) => {
+        impl Sample for $ty {
+            const TOPIC: &'static str = $topic;
+            #[inline]
+            fn tick(&self) -> u64 {
+                self.tick
+            }
+            fn restamp_stalled(&mut self, k: u64) -> bool {
+                self.tick = k;
+                self.status |= status::STALLED;
+                true
+            }
+        }
+    };
+}
+
 ticked!(TickSample, "quadbench/tick");
 ticked!(StateSample, "quadbench/state");
-ticked!(MeasurementSample, "quadbench/measurement");
-ticked!(EstimateSample, "quadbench/estimate");
-ticked!(CommandSample, "quadbench/command");
+ticked_status!(MeasurementSample, "quadbench/measurement");
+ticked_status!(EstimateSample, "quadbench/estimate");
+ticked_status!(CommandSample, "quadbench/command");
+
+macro_rules! linked {
+    ($ty:ty, $link:expr) => {
+        impl LinkSample for $ty {
+            const LINK: usize = $link;
+            fn status_mut(&mut self) -> &mut u32 {
+                &mut self.status
+            }
+            fn set_tick(&mut self, k: u64) {
+                self.tick = k;
+            }
+        }
+    };
+}
+
+linked!(EstimateSample, crate::faults::link::ESTIMATE);
+linked!(CommandSample, crate::faults::link::COMMAND);
+
+impl LinkSample for MeasurementSample {
+    const LINK: usize = crate::faults::link::MEASUREMENT;
+    fn status_mut(&mut self) -> &mut u32 {
+        &mut self.status
+    }
+    fn set_tick(&mut self, k: u64) {
+        self.tick = k;
+    }
+    fn corrupt(&mut self, sensor: &SensorDirective, memory: &mut [f64; 4]) {
+        let channels = [self.pos_world_m[0], self.pos_world_m[1], self.pos_world_m[2], self.yaw_rad];
+        let mut out = [0.0; 4];
+        for i in 0..4 {
+            out[i] = if sensor.stuck_mask & (1 << i) != 0 {
+                memory[i]
+            } else {
+                // Untouched channels keep their exact bits (no `+ 0.0`, which would turn −0 into +0).
+                let mut v = channels[i];
+                if sensor.offset[i] != 0.0 {
+                    v += sensor.offset[i];
+                }
+                let q = sensor.quantum[i];
+                if q > 0.0 {
+                    v = (v / q).round() * q;
+                }
+                v
+            };
+        }
+        *memory = out;
+        self.pos_world_m = [out[0], out[1], out[2]];
+        self.yaw_rad = out[3];
+    }
+}
 
 /// The service that carries [`HelloSample`]s.
 pub const HELLO_TOPIC: &str = "quadbench/hello";
@@ -284,8 +461,12 @@ mod tests {
     fn layouts_have_no_padding() {
         // Sum of field sizes equals the struct size: no padding bytes to hash or leak.
         assert_eq!(size_of::<ReferenceSample>(), 17 * 8);
-        assert_eq!(size_of::<DisturbanceSample>(), 6 * 8);
-        assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 6 * 8);
+        assert_eq!(size_of::<DisturbanceSample>(), 13 * 8);
+        assert_eq!(size_of::<LinkDirective>(), 4 * 4);
+        assert_eq!(size_of::<RoleDirective>(), 8 + 2 * 4);
+        assert_eq!(size_of::<SensorDirective>(), 8 * 8 + 2 * 4);
+        assert_eq!(size_of::<FaultDirectives>(), 3 * 16 + 3 * 16 + 72 + 8);
+        assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 13 * 8 + 176);
         assert_eq!(size_of::<StateSample>(), 8 + 2 * 4 + 19 * 8);
         assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 4 * 8);
         assert_eq!(size_of::<EstimateSample>(), 8 + 2 * 4 + 12 * 8);

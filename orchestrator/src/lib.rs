@@ -12,6 +12,8 @@
 //! Layering: the top of the stack. It depends on the contract, the role crates and nothing above.
 #![warn(missing_docs)]
 
+pub mod faults;
+pub mod random;
 pub mod reference;
 pub mod scenario;
 pub mod sim;

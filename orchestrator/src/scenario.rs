@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 use plant::{PlantParams, State};
 use serde::{Deserialize, Serialize};
 
+use crate::faults::FaultConfig;
 use crate::reference::ReferenceConfig;
 use crate::wind::WindConfig;
 
@@ -56,6 +57,12 @@ pub struct Scenario {
     /// Disturbance acting on the vehicle.
     #[serde(default)]
     pub wind: WindConfig,
+    /// More disturbances, added to `wind` (`[[disturbances]]`, same kinds).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub disturbances: Vec<WindConfig>,
+    /// Faults to inject (`[[faults]]`), scheduled in simulated time from `seed`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<FaultConfig>,
     /// The built-in estimator's parameters.
     #[serde(default)]
     pub estimator: EstimatorParams,
@@ -244,6 +251,25 @@ impl Scenario {
             .map_err(|plant::PlantError::Param { field, reason }| (format!("plant.{field}"), reason))?;
         self.reference.validate().map_err(|(f, m)| (format!("reference.{f}"), m))?;
         self.wind.validate().map_err(|(f, m)| (format!("wind.{f}"), m))?;
+        for (i, w) in self.disturbances.iter().enumerate() {
+            w.validate().map_err(|(f, m)| (format!("disturbances[{i}].{f}"), m))?;
+        }
+        let moving_air = std::iter::once(("wind".to_string(), &self.wind))
+            .chain(self.disturbances.iter().enumerate().map(|(i, w)| (format!("disturbances[{i}]"), w)))
+            .find(|(_, w)| w.moves_air());
+        if let Some((table, _)) = moving_air
+            && !self.plant.drag.is_active()
+        {
+            return err(
+                &format!("{table}.kind"),
+                "moves the air, which acts on the vehicle only through its drag: set plant.drag \
+                 (e.g. linear_n_s_per_m = [0.3, 0.3, 0.3])"
+                    .into(),
+            );
+        }
+        for (i, f) in self.faults.iter().enumerate() {
+            f.validate(self.duration_s).map_err(|(field, m)| (format!("faults[{i}].{field}"), m))?;
+        }
         self.estimator
             .differentiator
             .validate()
@@ -326,6 +352,20 @@ pub fn parse(origin: &str, source: &str) -> Result<Scenario, ScenarioError> {
 fn from_toml_error(origin: &str, source: &str, e: &toml::de::Error) -> ScenarioError {
     let line = e.span().map(|s| source[..s.start.min(source.len())].matches('\n').count() + 1);
     let message = e.message().trim().to_string();
+    // Inside an array of tables the span covers the whole array: find the unknown key itself.
+    if let (Some(start), Some(key)) = (line, message.strip_prefix("unknown field `").and_then(|r| r.split('`').next()))
+    {
+        let found = source
+            .lines()
+            .enumerate()
+            .skip(start - 1)
+            .find(|(_, l)| l.trim().split_once('=').is_some_and(|(k, _)| k.trim() == key));
+        if let Some((i, _)) = found {
+            let table = table_at(source, i + 1);
+            let field = if table.is_empty() { key.to_string() } else { format!("{table}.{key}") };
+            return ScenarioError { file: origin.to_string(), line: Some(i + 1), field, message };
+        }
+    }
     // serde names unknown fields in the message; the span points at the key.
     let field = e
         .span()
@@ -340,13 +380,24 @@ fn from_toml_error(origin: &str, source: &str, e: &toml::de::Error) -> ScenarioE
     ScenarioError { file: origin.to_string(), line, field, message }
 }
 
-/// The `[table]` header in force at 1-based `line`.
+/// The table a header line opens: `[a.b]` is `a.b`, the n-th `[[a]]` (from 0) is `a[n]`.
+fn header(t: &str, arrays: &mut std::collections::HashMap<String, usize>) -> Option<String> {
+    if let Some(name) = t.strip_prefix("[[").and_then(|r| r.split("]]").next()) {
+        let name = name.trim().to_string();
+        let n = arrays.entry(name.clone()).or_insert(0);
+        *n += 1;
+        return Some(format!("{name}[{}]", *n - 1));
+    }
+    t.strip_prefix('[').and_then(|r| r.split(']').next()).map(|n| n.trim().to_string())
+}
+
+/// The table header in force at 1-based `line`.
 fn table_at(source: &str, line: usize) -> String {
     let mut table = String::new();
+    let mut arrays = Default::default();
     for l in source.lines().take(line) {
-        let t = l.trim();
-        if t.starts_with('[') && !t.starts_with("[[") {
-            table = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+        if let Some(t) = header(l.trim(), &mut arrays) {
+            table = t;
         }
     }
     table
@@ -355,11 +406,12 @@ fn table_at(source: &str, line: usize) -> String {
 /// Finds the 1-based line that sets dotted `field` (or its closest enclosing table).
 fn locate(source: &str, field: &str) -> Option<usize> {
     let mut table = String::new();
+    let mut arrays = Default::default();
     let mut best: Option<(usize, usize)> = None; // (matched length, line)
     for (i, l) in source.lines().enumerate() {
         let t = l.trim();
-        if t.starts_with('[') {
-            table = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+        if let Some(h) = header(t, &mut arrays) {
+            table = h;
             if field == table || field.starts_with(&format!("{table}.")) {
                 let len = table.len();
                 if best.is_none_or(|(b, _)| len > b) {
@@ -519,6 +571,38 @@ mod tests {
         assert!(matches!(l.scenario.reference, ReferenceConfig::FigureEight { omega_rad_s, .. } if omega_rad_s == 0.3));
         let l = load("paper-wind", &["wind.kind=none".into()]).expect("switch wind off");
         assert_eq!(l.scenario.wind, WindConfig::None);
+    }
+
+    #[test]
+    fn bad_fault_declarations_name_the_fault_and_field() {
+        let base = "name = \"x\"\nduration_s = 5\n[[faults]]\nkind = \"delay\"\nlink = \"command\"\nticks = 2\n";
+        assert!(parse("f.toml", base).is_ok());
+        for (fault, line, field, says) in [
+            ("kind = \"drop\"\nlink = \"radio\"\nprobability = 0.1", 9, "faults[1].link", "unknown link"),
+            ("kind = \"delay\"\nlink = \"measurement\"\nticks = -1", 10, "faults[1].ticks", "0..=512"),
+            ("kind = \"drop\"\nlink = \"estimate\"\nprobability = 1.5", 10, "faults[1].probability", "[0, 1]"),
+            (
+                "kind = \"crash\"\nrole = \"gps\"\nat_s = 1\nrestart_after_ticks = 5",
+                9,
+                "faults[1].role",
+                "unknown role",
+            ),
+            (
+                "kind = \"crash\"\nrole = \"plant\"\nat_s = 1\nrestart_after_ticks = 5",
+                9,
+                "faults[1].role",
+                "cannot reboot",
+            ),
+            ("kind = \"jitter\"\nlink = \"command\"\nmax_ticks = 3\nbogus = 1", 11, "faults[1].bogus", "unknown field"),
+            ("kind = \"late\"\nlink = \"command\"\nat_s = [9.0]", 10, "faults[1].at_s", "duration_s"),
+        ] {
+            let src = format!("{base}[[faults]]\n{fault}\n");
+            let e = parse("f.toml", &src).expect_err(fault);
+            assert_eq!((e.line, e.field.as_str()), (Some(line), field), "{e}");
+            assert!(e.message.contains(says), "{e}");
+        }
+        let e = parse("w.toml", "name = \"x\"\n[wind]\nkind = \"dryden\"\n").expect_err("no drag");
+        assert_eq!((e.line, e.field.as_str()), (Some(3), "wind.kind"), "{e}");
     }
 
     #[test]

@@ -9,40 +9,83 @@ use std::time::Instant;
 
 use controller::FlightController;
 use estimator::OutputEstimator;
+use lockstep::faults::{Link, Repeat, down, link, stalled, view};
 use lockstep::record::HopTiming;
-use lockstep::samples::TickSample;
-use lockstep::{ControllerRole, EstimatorRole, PlantRole};
+use lockstep::samples::{
+    CommandSample, EstimateSample, LinkSample, MeasurementSample, Sample, SensorDirective, TickSample, status,
+};
+use lockstep::{ControllerRole, EstimatorRole, Role, roles};
 use plant::Plant;
 
+use crate::Observer;
+use crate::faults::{CrashPlan, FaultEvent, FaultSchedule};
 use crate::scenario::Scenario;
 use crate::trace::{Recorder, TickRecord};
+use crate::wind::Wind;
 
-/// The world as the orchestrator owns it: the clock, the reference and the disturbances.
+/// The world as the orchestrator owns it: the clock, the reference, the disturbances and the
+/// fault schedule. Ticks are evaluated in order from 0 (turbulence and jitter carry state).
 #[derive(Clone, Debug)]
 pub struct World {
     scenario: Scenario,
     period_ns: u64,
+    wind: Wind,
+    faults: FaultSchedule,
+    events: Vec<FaultEvent>,
 }
 
 impl World {
     /// The world of a scenario.
     pub fn new(scenario: &Scenario) -> Self {
-        Self { period_ns: scenario.period_ns(), scenario: scenario.clone() }
+        let period_ns = scenario.period_ns();
+        let models: Vec<&crate::wind::WindConfig> =
+            std::iter::once(&scenario.wind).chain(scenario.disturbances.iter()).collect();
+        Self {
+            period_ns,
+            wind: Wind::new(&models, scenario.seed, period_ns as f64 * 1e-9),
+            faults: FaultSchedule::new(&scenario.faults, scenario.rate_hz, scenario.seed),
+            events: Vec::new(),
+            scenario: scenario.clone(),
+        }
     }
 
-    /// The clock sample of tick `k`.
-    pub fn tick(&self, k: u64) -> TickSample {
+    /// The clock sample of tick `k` (the next one: ticks come in order).
+    pub fn tick(&mut self, k: u64) -> TickSample {
         let t_ns = k * self.period_ns;
         let t_s = t_ns as f64 * 1e-9;
+        let reference = self.scenario.reference.sample(t_s);
         TickSample {
             tick: k,
             t_ns,
             period_ns: self.period_ns,
             flags: 0,
             reserved: 0,
-            reference: self.scenario.reference.sample(t_s),
-            disturbance: self.scenario.wind.sample(t_s),
+            reference,
+            disturbance: self.wind.sample(k, t_s, reference.pos_m[2]),
+            faults: self.faults.directives(k, &mut self.events),
         }
+    }
+
+    /// The fault events of the ticks evaluated since the last call, as recording events.
+    pub fn take_events(&mut self) -> impl Iterator<Item = recording::Event> + '_ {
+        let period_ns = self.period_ns;
+        self.events.drain(..).map(move |e| recording::Event {
+            t_ns: e.tick * period_ns,
+            tick: e.tick,
+            level: recording::Level::Warning,
+            source: format!("fault/{}", e.kind),
+            message: e.message,
+        })
+    }
+
+    /// The crashes to carry out.
+    pub fn crashes(&self) -> &[CrashPlan] {
+        self.faults.crashes()
+    }
+
+    /// How many ticks each kind of fault affected so far.
+    pub fn fault_counts(&self) -> std::collections::BTreeMap<String, u64> {
+        self.faults.counts().iter().map(|(k, v)| (k.to_string(), *v)).collect()
     }
 
     /// The end-of-run marker, carried by tick `N`.
@@ -57,6 +100,18 @@ impl World {
     }
 }
 
+/// What the orchestrator records for a role that is down at tick `k`: its last output again
+/// (or zeros, when the plant cuts thrust), restamped and flagged [`status::DOWN`].
+pub fn stand_in<T: LinkSample>(last: Option<&T>, k: u64, cut: bool) -> T {
+    let mut s = match (last, cut) {
+        (Some(last), false) => *last,
+        _ => T::default(),
+    };
+    s.set_tick(k);
+    *s.status_mut() |= status::DOWN;
+    s
+}
+
 /// Why a run could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -69,6 +124,14 @@ pub enum SimError {
     /// The controller refused its parameters.
     #[error(transparent)]
     Controller(#[from] controller::ControllerError),
+    /// A link lost a sample (a bug: the in-process loop produces every sample it needs).
+    #[error("{link}: the sample needed at tick {tick} is not there")]
+    Link {
+        /// The link.
+        link: &'static str,
+        /// The tick.
+        tick: u64,
+    },
 }
 
 /// The built-in components of a scenario, cold.
@@ -94,33 +157,122 @@ impl Components {
 
 /// Runs a scenario in one process, tick by tick; `on_tick` sees every completed tick.
 pub fn run(scenario: &Scenario, recorder: &mut Recorder, on_tick: impl FnMut(&TickRecord)) -> Result<(), SimError> {
-    run_until(scenario, recorder, on_tick, &AtomicBool::new(false)).map(|_| ())
+    struct Ticks<F>(F);
+    impl<F: FnMut(&TickRecord)> Observer for Ticks<F> {
+        fn tick(&mut self, record: &TickRecord) {
+            (self.0)(record)
+        }
+    }
+    run_until(scenario, recorder, &mut Ticks(on_tick), &AtomicBool::new(false)).map(|_| ())
 }
 
-/// As [`run`], but stops early once `stop` is set; returns whether every tick ran.
+/// How an in-process run ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunEnd {
+    /// Whether every tick ran.
+    pub completed: bool,
+    /// Ticks each kind of fault affected.
+    pub fault_counts: std::collections::BTreeMap<String, u64>,
+}
+
+/// One role's consumer end and output in the in-process loop: what its process would hold.
+struct Ends<I, O> {
+    input: Link<I>,
+    output: Repeat<O>,
+}
+
+impl<I: LinkSample, O: Sample> Ends<I, O> {
+    fn new() -> Self {
+        Self { input: Link::new(), output: Repeat::new() }
+    }
+}
+
+/// As [`run`], but stops early once `stop` is set. The observer sees every tick and every
+/// fault event.
+///
+/// It runs what the processes run, in the same order, through the same fault code as the
+/// runtime (`lockstep::faults`): each role's consumer end of its input link, its stalled output,
+/// its view of the clock; a crashed role is dropped and rebuilt cold at its restart tick.
 pub fn run_until(
     scenario: &Scenario,
     recorder: &mut Recorder,
-    mut on_tick: impl FnMut(&TickRecord),
+    observer: &mut dyn Observer,
     stop: &AtomicBool,
-) -> Result<bool, SimError> {
-    let world = World::new(scenario);
+) -> Result<RunEnd, SimError> {
+    let mut world = World::new(scenario);
     let mut c = Components::new(scenario)?;
+    let crashes = world.crashes().to_vec();
+    let mut plant_ends = Ends::<CommandSample, MeasurementSample>::new();
+    // The estimator's measurement end is also what the record shows as the measurement.
+    let mut estimator_ends = Ends::<MeasurementSample, EstimateSample>::new();
+    let mut controller_ends = Ends::<EstimateSample, CommandSample>::new();
     let mut previous: Option<TickRecord> = None;
+    let lost = |link: &'static str, k: u64| SimError::Link { link, tick: k };
     for k in 0..scenario.ticks() {
         if k.is_multiple_of(1024) && stop.load(Ordering::Relaxed) {
-            return Ok(false);
+            return Ok(RunEnd { completed: false, fault_counts: world.fault_counts() });
         }
         let tick = world.tick(k);
-        let start = Instant::now();
-        if let Some(prev) = &previous {
-            c.plant.advance(&prev.tick, &prev.command);
+        for event in world.take_events() {
+            observer.event(event);
         }
-        let (state, measurement) = c.plant.output(&tick);
+        for crash in crashes.iter().filter(|c| c.restart_tick == k) {
+            // A cold process: filters at zero, nothing received, nothing published.
+            let fresh = Components::new(scenario)?;
+            match crash.role {
+                Role::Estimator => {
+                    c.estimator = fresh.estimator;
+                    estimator_ends = Ends::new();
+                }
+                Role::Controller => {
+                    c.controller = fresh.controller;
+                    controller_ends = Ends::new();
+                }
+                Role::Plant => {}
+            }
+        }
+        let start = Instant::now();
+        let command = match &previous {
+            Some(prev) => Some(
+                plant_ends
+                    .input
+                    .resolve(prev.tick.tick, &prev.tick.faults.links[link::COMMAND], &SensorDirective::default())
+                    .map_err(|_| lost("controller->plant", k))?,
+            ),
+            None => None,
+        };
+        let plant_view = view(&tick, Role::Plant);
+        let (state, measurement) =
+            roles::plant_tick(&mut c.plant, previous.as_ref().map(|p| &p.tick).zip(command.as_ref()), &plant_view);
+        let measurement = plant_ends.output.apply(k, stalled(&tick, Role::Plant), measurement);
+        estimator_ends.input.push(measurement);
+        let received = estimator_ends
+            .input
+            .resolve(k, &tick.faults.links[link::MEASUREMENT], &tick.faults.sensor)
+            .map_err(|_| lost("plant->estimator", k))?;
         let plant_done = Instant::now();
-        let estimate = c.estimator.step(&tick, &measurement);
+        let estimate = if down(&tick, Role::Estimator) {
+            stand_in(previous.as_ref().map(|p| &p.estimate), k, false)
+        } else {
+            let e = c.estimator.step(&view(&tick, Role::Estimator), &received);
+            let e = estimator_ends.output.apply(k, stalled(&tick, Role::Estimator), e);
+            controller_ends.input.push(e);
+            e
+        };
         let estimator_done = Instant::now();
-        let command = c.controller.step(&tick, &estimate);
+        let command = if down(&tick, Role::Controller) {
+            let cut = tick.faults.links[link::COMMAND].mode == lockstep::faults::mode::CUT;
+            stand_in(previous.as_ref().map(|p| &p.command), k, cut)
+        } else {
+            let e = controller_ends
+                .input
+                .resolve(k, &tick.faults.links[link::ESTIMATE], &SensorDirective::default())
+                .map_err(|_| lost("estimator->controller", k))?;
+            let u = c.controller.step(&view(&tick, Role::Controller), &e);
+            let u = controller_ends.output.apply(k, stalled(&tick, Role::Controller), u);
+            plant_ends.input.push(u);
+            u
+        };
         let done = Instant::now();
         let ns = |a: Instant, b: Instant| b.duration_since(a).as_nanos() as u64;
         let timing = HopTiming {
@@ -129,10 +281,10 @@ pub fn run_until(
             controller_ns: ns(estimator_done, done),
             tick_ns: ns(start, done),
         };
-        let record = TickRecord { tick, state, measurement, estimate, command, timing };
+        let record = TickRecord { tick, state, measurement: received, estimate, command, timing };
         recorder.record(&record);
-        on_tick(&record);
+        observer.tick(&record);
         previous = Some(record);
     }
-    Ok(true)
+    Ok(RunEnd { completed: true, fault_counts: world.fault_counts() })
 }

@@ -42,7 +42,10 @@ pub struct Summary {
     pub trace_digest: String,
     /// The components (multi-process runs).
     pub components: Vec<ComponentReport>,
-    /// Fault events (none yet: fault injection comes with its own issue).
+    /// Ticks each kind of fault affected (`delayed`, `drop`, `down`, `stall`, `sensor`).
+    pub fault_counts: std::collections::BTreeMap<String, u64>,
+    /// Fault and restart events, `tick: [source] message` (the first 1000; all of them are in
+    /// the recordings).
     pub fault_events: Vec<String>,
     /// Real-time mode: deadline misses and tick latency percentiles.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -86,6 +89,7 @@ impl Summary {
             metrics: recorder.metrics(),
             trace_digest: recorder.digest(),
             components,
+            fault_counts: Default::default(),
             fault_events: Vec::new(),
             realtime: None,
             orchestrator_peak_rss_kib: crate::supervisor::peak_rss_kib(std::process::id()),

@@ -22,9 +22,11 @@ use lockstep::samples::{
 use lockstep::{Bus, BusSettings, Input, Output, Role, RuntimeError, WaitStrategy};
 use serde::Serialize;
 
+use lockstep::faults::{Link, link};
+
 use crate::Observer;
 use crate::scenario::{ComponentSpec, Loaded};
-use crate::sim::World;
+use crate::sim::{World, stand_in};
 use crate::trace::{Recorder, TickRecord};
 use recording::{Event, Level};
 
@@ -57,6 +59,8 @@ pub struct ComponentReport {
     pub log: PathBuf,
     /// Its peak resident set size (VmHWM), KiB, read just before the end of the run.
     pub peak_rss_kib: Option<u64>,
+    /// How often it was restarted after a scheduled crash.
+    pub restarts: u32,
 }
 
 /// Peak resident set size (VmHWM) of a live process, KiB.
@@ -84,6 +88,8 @@ pub struct Report {
     pub components: Vec<ComponentReport>,
     /// Real-time mode only: deadline misses and tick latency percentiles.
     pub realtime: Option<RealtimeStats>,
+    /// Ticks each kind of fault affected.
+    pub fault_counts: std::collections::BTreeMap<String, u64>,
 }
 
 /// How a real-time (paced) run kept its deadlines.
@@ -199,6 +205,90 @@ struct Proc {
     exit: Option<ExitStatus>,
     log: PathBuf,
     peak_rss_kib: Option<u64>,
+    /// Restarts after scheduled crashes.
+    restarts: u32,
+}
+
+/// The clock as the orchestrator publishes it: the world, the ticks in the window (each with
+/// its wall-clock publication time, for the hop timing), real-time pacing.
+struct ClockOut {
+    world: World,
+    clock: Output<TickSample>,
+    published: u64,
+    in_flight: Vec<(TickSample, u64)>,
+    total: u64,
+    started: Instant,
+    paced_period_ns: Option<f64>,
+}
+
+impl ClockOut {
+    /// When tick `k` is due (wall time since the start), in real-time mode.
+    fn due(&self, k: u64) -> Option<Duration> {
+        self.paced_period_ns.map(|p| Duration::from_nanos((k as f64 * p) as u64))
+    }
+
+    /// Tick `k` as published (it must be in the window).
+    fn get(&self, k: u64) -> &(TickSample, u64) {
+        &self.in_flight[k as usize % self.in_flight.len()]
+    }
+
+    /// Publishes ticks up to (not including) `upto`, as far as pacing allows; fault events go
+    /// to the observer as their tick is published.
+    fn publish_upto(&mut self, upto: u64, observer: &mut dyn Observer) -> Result<(), RuntimeError> {
+        while self.published < upto.min(self.total) {
+            if self.due(self.published).is_some_and(|d| self.started.elapsed() < d) {
+                break;
+            }
+            let tick = self.world.tick(self.published);
+            for event in self.world.take_events() {
+                observer.event(event);
+            }
+            let n = self.in_flight.len();
+            self.in_flight[self.published as usize % n] = (tick, lockstep::samples::wall_ns());
+            self.clock.publish(&tick)?;
+            self.published += 1;
+        }
+        Ok(())
+    }
+}
+
+/// Waits until each of `roles` has said hello; the reason to abort if one cannot.
+fn await_hellos(
+    hello: &mut Input<HelloSample>,
+    procs: &mut [Proc],
+    roles: &[Role],
+    timeout_s: f64,
+    opts: &Options<'_>,
+) -> Result<Option<String>, SetupError> {
+    let deadline = Instant::now() + Duration::from_secs_f64(timeout_s);
+    let mut greeted = [true; 3];
+    for r in roles {
+        greeted[*r as usize] = false;
+    }
+    while !greeted.iter().all(|g| *g) {
+        if opts.interrupted.load(Ordering::Relaxed) {
+            return Ok(Some("interrupted during start-up".into()));
+        }
+        while let Some(h) = hello.try_receive()? {
+            let Some(role) = Role::from_index(h.role) else { continue };
+            if h.layout_version != LAYOUT_VERSION {
+                return Ok(Some(format!(
+                    "{role} (pid {}) was built against sample layout v{}, this testbench speaks v{LAYOUT_VERSION}: rebuild it against the contract crate",
+                    h.pid, h.layout_version
+                )));
+            }
+            greeted[role as usize] = true;
+        }
+        if let Some(reason) = check_exits(procs, "before connecting", &LastTicks::default()) {
+            return Ok(Some(reason));
+        }
+        if Instant::now() > deadline {
+            let missing: Vec<&str> = Role::ALL.iter().filter(|r| !greeted[**r as usize]).map(|r| r.name()).collect();
+            return Ok(Some(format!("start-up timeout: {} did not connect within {timeout_s} s", missing.join(", "))));
+        }
+        hello.wait_event(Duration::from_millis(20))?;
+    }
+    Ok(None)
 }
 
 fn describe_exit(status: &ExitStatus) -> String {
@@ -310,9 +400,16 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
         let mut commands_in = Pending::new(Input::<CommandSample>::on(&bus.command)?, cap);
         let mut hello = Input::<HelloSample>::on(&bus.hello)?;
 
-        for (role, command) in &commands {
+        let spawn = |role: Role, command: &[String], restart: bool| -> Result<Proc, SetupError> {
             let log = log_dir.join(format!("{}.log", role.name()));
-            let out = std::fs::File::create(&log).map_err(|e| io(&log, e))?;
+            // A restarted process appends to the log of the one it replaces.
+            let out = std::fs::OpenOptions::new()
+                .create(true)
+                .write(true)
+                .append(restart)
+                .truncate(!restart)
+                .open(&log)
+                .map_err(|e| io(&log, e))?;
             let err = out.try_clone().map_err(|e| io(&log, e))?;
             let child = Command::new(&command[0])
                 .args(&command[1..])
@@ -330,20 +427,24 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 .spawn()
                 .map_err(|e| SetupError::Command {
                     origin: loaded.origin.clone(),
-                    role: *role,
+                    role,
                     reason: format!("cannot start `{}`: {e}", command[0]),
                 })?;
             if opts.verbose {
                 eprintln!("started {role} (pid {}): {}", child.id(), command.join(" "));
             }
+            Ok(Proc { role, command: command.to_vec(), child, exit: None, log, peak_rss_kib: None, restarts: 0 })
+        };
+        for (role, command) in &commands {
+            let p = spawn(*role, command, false)?;
             observer.event(Event {
                 t_ns: 0,
                 tick: 0,
                 level: Level::Info,
                 source: role.name().into(),
-                message: format!("started (pid {}): {}", child.id(), command.join(" ")),
+                message: format!("started (pid {}): {}", p.child.id(), command.join(" ")),
             });
-            procs.push(Proc { role: *role, command: command.clone(), child, exit: None, log, peak_rss_kib: None });
+            procs.push(p);
         }
 
         let mut recorder = Recorder::new(scenario.settle_window_s());
@@ -356,66 +457,48 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             recorder,
             components: Vec::new(),
             realtime: None,
+            fault_counts: Default::default(),
         };
 
         // Start-up: every role says hello once all its ports are open.
-        let startup_deadline = Instant::now() + Duration::from_secs_f64(scenario.run.startup_timeout_s);
-        let mut greeted = [false; 3];
-        while !greeted.iter().all(|g| *g) {
-            if opts.interrupted.load(Ordering::Relaxed) {
-                return Ok(abort(Status::Interrupted, "interrupted during start-up".into(), recorder, 0, 0.0));
-            }
-            while let Some(h) = hello.try_receive()? {
-                let Some(role) = Role::from_index(h.role) else { continue };
-                if h.layout_version != LAYOUT_VERSION {
-                    let reason = format!(
-                        "{role} (pid {}) was built against sample layout v{}, this testbench speaks v{LAYOUT_VERSION}: rebuild it against the contract crate",
-                        h.pid, h.layout_version
-                    );
-                    return Ok(abort(Status::Aborted, reason, recorder, 0, 0.0));
-                }
-                greeted[role as usize] = true;
-            }
-            if let Some(reason) = check_exits(&mut procs, "before connecting", &LastTicks::default()) {
-                return Ok(abort(Status::Aborted, reason, recorder, 0, 0.0));
-            }
-            if Instant::now() > startup_deadline {
-                let missing: Vec<&str> =
-                    Role::ALL.iter().filter(|r| !greeted[**r as usize]).map(|r| r.name()).collect();
-                let reason = format!(
-                    "start-up timeout: {} did not connect within {} s",
-                    missing.join(", "),
-                    scenario.run.startup_timeout_s
-                );
-                return Ok(abort(Status::Aborted, reason, recorder, 0, 0.0));
-            }
-            hello.wait_event(Duration::from_millis(20))?;
+        if let Some(reason) = await_hellos(&mut hello, &mut procs, &Role::ALL, scenario.run.startup_timeout_s, opts)? {
+            let status = if opts.interrupted.load(Ordering::Relaxed) { Status::Interrupted } else { Status::Aborted };
+            return Ok(abort(status, reason, recorder, 0, 0.0));
         }
 
-        let world = World::new(scenario);
         let started = Instant::now();
         let started_wall_ns = lockstep::samples::wall_ns();
         // Real-time mode: tick k is due at start + k·T/factor of wall time.
         let paced_period_ns = opts.realtime.map(|factor| scenario.period_ns() as f64 / factor);
-        let due = |k: u64| paced_period_ns.map(|p| Duration::from_nanos((k as f64 * p) as u64));
-        let mut published = 0u64;
-        // Each tick in the window as published, with its wall-clock publication time (for the hop
-        // timing): the record of a tick reuses it instead of evaluating the world a second time.
-        let mut in_flight = vec![(TickSample::default(), 0u64); window + 1];
-        let publish_upto =
-            |published: &mut u64, upto: u64, ring: &mut [(TickSample, u64)]| -> Result<(), RuntimeError> {
-                while *published < upto.min(total) {
-                    if due(*published).is_some_and(|d| started.elapsed() < d) {
-                        break;
-                    }
-                    let tick = world.tick(*published);
-                    ring[*published as usize % ring.len()] = (tick, lockstep::samples::wall_ns());
-                    clock.publish(&tick)?;
-                    *published += 1;
-                }
-                Ok(())
-            };
-        publish_upto(&mut published, window as u64, &mut in_flight)?;
+        let mut out = ClockOut {
+            world: World::new(scenario),
+            clock,
+            published: 0,
+            in_flight: vec![(TickSample::default(), 0u64); window + 1],
+            total,
+            started,
+            paced_period_ns,
+        };
+        // Crashes: the clock stops at each kill and restart tick until the orchestrator has
+        // carried it out, so simulated time does not advance while a process restarts.
+        let mut barriers: Vec<(u64, Role, bool)> = out
+            .world
+            .crashes()
+            .iter()
+            .flat_map(|c| [(c.at_tick, c.role, false), (c.restart_tick, c.role, true)])
+            .filter(|(k, _, _)| *k < total)
+            .collect();
+        barriers.sort_by_key(|(k, _, restart)| (*k, !*restart));
+        let mut barrier = 0usize;
+        let limit = |next: u64, barrier: usize| {
+            let upto = next + window as u64;
+            barriers.get(barrier).map_or(upto, |(b, _, _)| upto.min(*b))
+        };
+        out.publish_upto(limit(0, barrier), observer)?;
+        // The measurement as the estimator receives it (link and sensor faults applied): what
+        // the record holds. Same code, same samples, same directives as the estimator's end.
+        let mut record_link = Link::<MeasurementSample>::new();
+        let mut last_outputs: Option<(EstimateSample, CommandSample)> = None;
         let mut realtime = paced_period_ns.map(|_| RealtimeStats::default());
         // Preallocated: no allocation on the per-tick path of a paced run.
         let mut tick_latencies_ns: Vec<u64> =
@@ -430,25 +513,99 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 let reason = format!("interrupted (SIGINT/SIGTERM) after tick {}", next.saturating_sub(1));
                 return Ok(abort(Status::Interrupted, reason, recorder, next, started.elapsed().as_secs_f64()));
             }
+            // A kill or restart due now: every earlier tick is complete, none later published.
+            while let Some(&(b, role, restart)) = barriers.get(barrier)
+                && b == next
+            {
+                let p = procs
+                    .iter_mut()
+                    .find(|p| p.role == role)
+                    .ok_or(SetupError::Io { path: log_dir.clone(), reason: format!("no process for {role}") })?;
+                let t_ns = next * scenario.period_ns();
+                if restart {
+                    let old_pid = p.child.id();
+                    let restarts = p.restarts + 1;
+                    *p = spawn(role, &p.command.clone(), true)?;
+                    p.restarts = restarts;
+                    observer.event(Event {
+                        t_ns,
+                        tick: next,
+                        level: Level::Warning,
+                        source: role.name().into(),
+                        message: format!("restarted cold (pid {}, was {old_pid})", p.child.id()),
+                    });
+                    if let Some(reason) =
+                        await_hellos(&mut hello, &mut procs, &[role], scenario.run.startup_timeout_s, opts)?
+                    {
+                        let reason = format!("restart of {role} at tick {next}: {reason}");
+                        return Ok(abort(Status::Aborted, reason, recorder, next, started.elapsed().as_secs_f64()));
+                    }
+                    if role == Role::Estimator {
+                        record_link = Link::new();
+                    }
+                } else {
+                    let _ = p.child.kill();
+                    p.exit = p.child.wait().ok();
+                    // Its ports are dead: free them for the process that replaces it.
+                    lockstep::bus::cleanup_dead_nodes(&bus.config);
+                    observer.event(Event {
+                        t_ns,
+                        tick: next,
+                        level: Level::Warning,
+                        source: role.name().into(),
+                        message: format!("killed (pid {}) by a scheduled crash", p.child.id()),
+                    });
+                }
+                barrier += 1;
+                last_progress = Instant::now();
+            }
+            out.publish_upto(limit(next, barrier), observer)?;
             states.drain()?;
             measurements.drain()?;
             estimates.drain()?;
             commands_in.drain()?;
             let before = next;
-            while next < total
-                && states.has(next)
-                && measurements.has(next)
-                && estimates.has(next)
-                && commands_in.has(next)
-            {
-                let (Some(state), Some(measurement), Some(estimate), Some(command)) =
-                    (states.take(next), measurements.take(next), estimates.take(next), commands_in.take(next))
+            while next < total && next < out.published {
+                let (tick, tick_ns) = *out.get(next);
+                let estimator_down = lockstep::faults::down(&tick, Role::Estimator);
+                let controller_down = lockstep::faults::down(&tick, Role::Controller);
+                if !(states.has(next)
+                    && measurements.has(next)
+                    && (estimator_down || estimates.has(next))
+                    && (controller_down || commands_in.has(next)))
+                {
+                    break;
+                }
+                let (Some((state, _)), Some((published_measurement, measurement_ns))) =
+                    (states.take(next), measurements.take(next))
                 else {
                     break;
                 };
-                let ((state, _), (measurement, measurement_ns), (estimate, estimate_ns), (command, command_ns)) =
-                    (state, measurement, estimate, command);
-                let (tick, tick_ns) = in_flight[next as usize % in_flight.len()];
+                record_link.push(published_measurement);
+                let Ok(measurement) =
+                    record_link.resolve(next, &tick.faults.links[link::MEASUREMENT], &tick.faults.sensor)
+                else {
+                    let reason = format!("plant->estimator: the measurement needed at tick {next} was lost");
+                    return Ok(abort(Status::Aborted, reason, recorder, next, started.elapsed().as_secs_f64()));
+                };
+                let (estimate, estimate_ns) = if estimator_down {
+                    (stand_in(last_outputs.as_ref().map(|l| &l.0), next, false), measurement_ns)
+                } else {
+                    match estimates.take(next) {
+                        Some(e) => e,
+                        None => break,
+                    }
+                };
+                let (command, command_ns) = if controller_down {
+                    let cut = tick.faults.links[link::COMMAND].mode == lockstep::faults::mode::CUT;
+                    (stand_in(last_outputs.as_ref().map(|l| &l.1), next, cut), estimate_ns)
+                } else {
+                    match commands_in.take(next) {
+                        Some(c) => c,
+                        None => break,
+                    }
+                };
+                last_outputs = Some((estimate, command));
                 let start_ns = tick_ns.max(previous_command_ns);
                 previous_command_ns = command_ns;
                 let timing = HopTiming::from_stamps(start_ns, measurement_ns, estimate_ns, command_ns);
@@ -468,20 +625,20 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                     observer.progress(next);
                 }
             }
-            let published_before = published;
-            publish_upto(&mut published, next + window as u64, &mut in_flight)?;
+            let published_before = out.published;
+            out.publish_upto(limit(next, barrier), observer)?;
             if next > before {
                 last_seen.set([states.last_tick, estimates.last_tick, commands_in.last_tick]);
                 last_progress = Instant::now();
                 continue;
             }
-            if published > published_before {
+            if out.published > published_before {
                 continue;
             }
             // Real-time mode paces with the high-resolution timer (an event wait's timeout has
             // scheduler-tick granularity, 4 ms here): sleep until shortly before the next tick is
             // due, then yield until it is.
-            if let Some(d) = due(published).filter(|_| published < total && published < next + window as u64) {
+            if let Some(d) = out.due(out.published).filter(|_| out.published < limit(next, barrier).min(total)) {
                 let until = d.saturating_sub(started.elapsed());
                 if until > REALTIME_SPIN {
                     std::thread::sleep(until - REALTIME_SPIN);
@@ -497,7 +654,13 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 controller: commands_in.last_tick,
             };
             last_seen.set([last.plant, last.estimator, last.controller]);
+            // No command comes while the controller is down: poll instead of waiting for one.
+            let controller_down = next < out.published && lockstep::faults::down(&out.get(next).0, Role::Controller);
             let woken = match opts.wait {
+                _ if controller_down => {
+                    std::thread::yield_now();
+                    false
+                }
                 WaitStrategy::Block => commands_in.input.wait_event(max_wait)?,
                 WaitStrategy::Spin => {
                     std::thread::yield_now();
@@ -543,7 +706,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             p.peak_rss_kib = peak_rss_kib(p.child.id());
         }
         // The end-of-run marker: every component leaves its loop and exits 0.
-        clock.publish(&world.stop(total))?;
+        out.clock.publish(&out.world.stop(total))?;
         if let Some(stats) = realtime.as_mut() {
             stats.factor = opts.realtime.unwrap_or(1.0);
             stats.fill_percentiles(&mut tick_latencies_ns);
@@ -556,6 +719,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             recorder,
             components: Vec::new(),
             realtime,
+            fault_counts: out.world.fault_counts(),
         })
     })();
 
@@ -611,6 +775,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             last_tick: last[p.role as usize],
             log: p.log,
             peak_rss_kib: p.peak_rss_kib,
+            restarts: p.restarts,
         })
         .collect();
     Ok(report)

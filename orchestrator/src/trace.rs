@@ -84,7 +84,7 @@ impl Recorder {
     /// Folds in one tick; ticks must come in order.
     pub fn record(&mut self, r: &TickRecord) {
         let h = &mut self.hasher;
-        h.update(samples::as_bytes(&r.tick));
+        h.update(r.tick.digest_bytes());
         h.update(samples::as_bytes(&r.state));
         h.update(samples::as_bytes(&r.measurement));
         h.update(samples::as_bytes(&r.estimate));

@@ -20,7 +20,7 @@
 pub mod model;
 pub mod node;
 
-pub use model::{Disturbance, Input, Model, PlantParams, RotorParams, State, StateDot};
+pub use model::{Disturbance, DragParams, Input, Model, PlantParams, RotorParams, State, StateDot};
 
 /// Why a plant cannot be built.
 #[derive(Debug, thiserror::Error, PartialEq)]

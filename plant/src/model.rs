@@ -80,6 +80,36 @@ pub struct PlantParams {
     pub substeps: u32,
     /// Rotor layer (9); off unless given.
     pub rotor: Option<RotorParams>,
+    /// Aerodynamic drag from the airspeed (how wind velocity becomes force). Default none: the
+    /// paper's model has no drag, its wind is a force.
+    pub drag: DragParams,
+}
+
+/// Drag on the airframe from the velocity relative to the air, `v_rel = ξ̇ − v_wind`, per world
+/// axis: `F_i = −(c_lin,i + c_quad,i |v_rel|) v_rel,i`. The linear part stands for rotor
+/// (induced) drag, which dominates at low speed; the quadratic part for the body's form drag.
+/// Axes are the world's (the airframe is treated as the same from every side, so attitude does
+/// not enter): good for the small tilts of tracking flight.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DragParams {
+    /// `c_lin`, N·s/m per axis. Default 0.
+    pub linear_n_s_per_m: [f64; 3],
+    /// `c_quad`, N·s²/m² per axis. Default 0.
+    pub quadratic_n_s2_per_m2: [f64; 3],
+}
+
+impl DragParams {
+    /// Whether any coefficient is non-zero.
+    pub fn is_active(&self) -> bool {
+        self.linear_n_s_per_m.iter().chain(&self.quadratic_n_s2_per_m2).any(|c| *c != 0.0)
+    }
+
+    /// The drag force for the velocity `v_rel_mps` relative to the air, world frame, N.
+    pub fn force_n(&self, v_rel_mps: &Vector3<f64>) -> Vector3<f64> {
+        let speed = v_rel_mps.norm();
+        Vector3::from_fn(|i, _| -(self.linear_n_s_per_m[i] + self.quadratic_n_s2_per_m2[i] * speed) * v_rel_mps[i])
+    }
 }
 
 impl Default for PlantParams {
@@ -91,6 +121,7 @@ impl Default for PlantParams {
             model: Model::Full,
             substeps: 4,
             rotor: None,
+            drag: DragParams::default(),
         }
     }
 }
@@ -118,6 +149,18 @@ impl PlantParams {
         }
         if self.substeps == 0 {
             return Err(PlantError::Param { field: "substeps", reason: "must be at least 1".into() });
+        }
+        if !self
+            .drag
+            .linear_n_s_per_m
+            .iter()
+            .chain(&self.drag.quadratic_n_s2_per_m2)
+            .all(|c| c.is_finite() && *c >= 0.0)
+        {
+            return Err(PlantError::Param {
+                field: "drag",
+                reason: "every coefficient must be finite and not negative".into(),
+            });
         }
         if let Some(r) = &self.rotor {
             positive("rotor.arm_length_m", r.arm_length_m)?;
@@ -219,6 +262,13 @@ pub struct Disturbance {
     pub force_world_n: Vector3<f64>,
     /// `d_τ`, body torques, N·m.
     pub torque_body_nm: Vector3<f64>,
+    /// Air velocity at `wind_ref_altitude_m`, world frame, m/s (acts through [`DragParams`]).
+    pub wind_world_mps: Vector3<f64>,
+    /// `∂v_wind/∂z`, 1/s: the air velocity at altitude `z` is
+    /// `wind_world_mps + wind_shear_per_s (z − wind_ref_altitude_m)`.
+    pub wind_shear_per_s: Vector3<f64>,
+    /// The altitude where the air moves at `wind_world_mps`, m.
+    pub wind_ref_altitude_m: f64,
 }
 
 /// `R = Rz(ψ) Ry(θ) Rx(φ)`, body to world; its third column is the thrust direction of (10).
@@ -248,7 +298,12 @@ pub fn derivative(params: &PlantParams, x: &State, u: &Input, d: &Disturbance) -
     let (spsi, cpsi) = x.euler_rad.z.sin_cos();
     // (10)-(11), translation: m ξ̈ = R (0, 0, u1)ᵀ − (0, 0, m g)ᵀ + d_F.
     let thrust_dir = Vector3::new(cpsi * sth * cphi + spsi * sphi, spsi * sth * cphi - cpsi * sphi, cphi * cth);
-    let d_vel = (thrust_dir * u.thrust_n + d.force_world_n) / m - Vector3::new(0.0, 0.0, params.gravity_mps2);
+    let mut force = thrust_dir * u.thrust_n + d.force_world_n;
+    if params.drag.is_active() {
+        let air = d.wind_world_mps + d.wind_shear_per_s * (x.pos_world_m.z - d.wind_ref_altitude_m);
+        force += params.drag.force_n(&(x.vel_world_mps - air));
+    }
+    let d_vel = force / m - Vector3::new(0.0, 0.0, params.gravity_mps2);
     let w = x.omega_body_rad_s;
     let tau = u.torque_body_nm + d.torque_body_nm;
     let (d_euler, d_omega) = match params.model {
@@ -281,6 +336,30 @@ pub fn derivative(params: &PlantParams, x: &State, u: &Input, d: &Disturbance) -
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn drag_opposes_the_airspeed_and_wind_pushes_a_still_vehicle() {
+        let drag = DragParams { linear_n_s_per_m: [0.3, 0.3, 0.5], quadratic_n_s2_per_m2: [0.02; 3] };
+        let params = PlantParams { drag, ..PlantParams::default() };
+        let hover = Input { thrust_n: 9.81, ..Default::default() };
+        let x = State::default();
+        // Still air, still vehicle: no drag. A 5 m/s wind along x pushes with 0.3·5 + 0.02·25 N.
+        assert_eq!(derivative(&params, &x, &hover, &Disturbance::default()).d_vel.norm(), 0.0);
+        let wind = Disturbance { wind_world_mps: Vector3::new(5.0, 0.0, 0.0), ..Default::default() };
+        let a = derivative(&params, &x, &hover, &wind).d_vel;
+        assert!((a.x - (0.3 * 5.0 + 0.02 * 25.0)).abs() < 1e-12 && a.y == 0.0, "{a}");
+        // Moving with the air: no drag. Shear: at 2 m above the reference altitude the air moves
+        // 2 · 0.5 m/s faster.
+        let moving = State { vel_world_mps: Vector3::new(5.0, 0.0, 0.0), ..State::default() };
+        assert!(derivative(&params, &moving, &hover, &wind).d_vel.norm() < 1e-12);
+        let sheared = Disturbance {
+            wind_shear_per_s: Vector3::new(0.5, 0.0, 0.0),
+            wind_ref_altitude_m: -2.0,
+            ..Disturbance::default()
+        };
+        let a = derivative(&params, &x, &hover, &sheared).d_vel;
+        assert!((a.x - (0.3 * 1.0 + 0.02 * 1.0)).abs() < 1e-12, "{a}");
+    }
 
     #[test]
     fn rotation_is_orthonormal_and_matches_thrust_direction() {

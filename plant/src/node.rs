@@ -37,6 +37,9 @@ impl PlantRole for Plant {
         let disturbance = Disturbance {
             force_world_n: Vector3::from(tick.disturbance.force_world_n),
             torque_body_nm: Vector3::from(tick.disturbance.torque_body_nm),
+            wind_world_mps: Vector3::from(tick.disturbance.wind_world_mps),
+            wind_shear_per_s: Vector3::from(tick.disturbance.wind_shear_per_s),
+            wind_ref_altitude_m: tick.disturbance.wind_ref_altitude_m,
         };
         self.step(&input, &disturbance, tick.period_s());
     }

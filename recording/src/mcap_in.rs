@@ -161,6 +161,9 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
                 let d = &mut ticks.entry(tick).or_default().tick.disturbance;
                 d.force_world_n = f.array("force_world_n");
                 d.torque_body_nm = f.array("torque_body_nm");
+                d.wind_world_mps = f.array("wind_world_mps");
+                d.wind_shear_per_s = f.array("wind_shear_per_s");
+                d.wind_ref_altitude_m = f.f64("wind_ref_altitude_m");
             }
             topics::STATE => {
                 let s = &mut ticks.entry(tick).or_default().state;

@@ -139,6 +139,12 @@ pub struct Disturbance {
     pub force_world_n: [f64; 3],
     /// N·m, body.
     pub torque_body_nm: [f64; 3],
+    /// Air velocity at `wind_ref_altitude_m`, m/s, world.
+    pub wind_world_mps: [f64; 3],
+    /// ∂v_wind/∂z, 1/s.
+    pub wind_shear_per_s: [f64; 3],
+    /// m.
+    pub wind_ref_altitude_m: f64,
 }
 
 /// True position minus reference.
@@ -257,6 +263,9 @@ impl TickMessages {
                 tick: t.tick,
                 force_world_n: t.disturbance.force_world_n,
                 torque_body_nm: t.disturbance.torque_body_nm,
+                wind_world_mps: t.disturbance.wind_world_mps,
+                wind_shear_per_s: t.disturbance.wind_shear_per_s,
+                wind_ref_altitude_m: t.disturbance.wind_ref_altitude_m,
             },
             tracking_error: TrackingError {
                 tick: t.tick,

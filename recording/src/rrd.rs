@@ -58,6 +58,7 @@ fn all_series() -> Vec<Series> {
         Series::new("estimator/z/d1", &["estimate (m/s)", "true (m/s)"]),
         Series::new("estimator/yaw/d1", &["estimate (rad/s)", "true (rad/s)"]),
         Series::new("wind", &["x (N)", "y (N)", "z (N)"]),
+        Series::new("air", &["x (m/s)", "y (m/s)", "z (m/s)"]),
         Series::new("timing", &["plant (µs)", "estimator (µs)", "controller (µs)", "tick (µs)"]),
     ]
 }
@@ -158,7 +159,7 @@ impl RrdOut {
         self.previous_acc = Some(s.acc_world_mps2);
         let yaw_rate = s.omega_body_rad_s[2]; // ψ̇ ≈ r near level flight; display only
         let us = |ns: u64| ns as f64 * 1e-3;
-        let rows: [&[f64]; 17] = [
+        let rows: [&[f64]; 18] = [
             &err,
             &[err[0].hypot(err[1])],
             &s.euler_rad.map(f64::to_degrees),
@@ -175,6 +176,7 @@ impl RrdOut {
             &[e.z_err[1], vel_err[2]],
             &[e.yaw_err[1], yaw_rate - reference.yaw_rate_rad_s],
             &t.disturbance.force_world_n,
+            &t.disturbance.wind_world_mps,
             &[us(r.timing.plant_ns), us(r.timing.estimator_ns), us(r.timing.controller_ns), us(r.timing.tick_ns)],
         ];
         for (series, row) in self.series.iter_mut().zip(rows) {

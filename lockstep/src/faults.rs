@@ -1,0 +1,308 @@
+//! Faults as the runtime applies them: between the wire and the component, so that a swapped-in
+//! component gets the same faults as a built-in one without knowing about them.
+//!
+//! The orchestrator decides every fault from the scenario's seed and puts the decision for tick
+//! `k` into tick `k`'s [`FaultDirectives`](crate::samples::FaultDirectives). The consumer side of
+//! each link ([`Link`], inside [`crate::Input::receive`]) turns the directive into the sample the
+//! component sees: this tick's, an earlier one (delay, jitter, late delivery), the last one again
+//! (drop, producer down), or a zero command (thrust cut). Sensor faults are applied there too, on
+//! the measurement link. A stalled role repeats its last output ([`Repeat`]); clock drift is the
+//! role's view of the period ([`view`]). The in-process loop runs the very same code.
+
+use crate::Role;
+use crate::samples::{LinkDirective, LinkSample, Sample, SensorDirective, TickSample, status};
+
+/// Link indices (of [`crate::samples::FaultDirectives::links`]).
+pub mod link {
+    /// plant → estimator (the measurement).
+    pub const MEASUREMENT: usize = 0;
+    /// estimator → controller (the estimate).
+    pub const ESTIMATE: usize = 1;
+    /// controller → plant (the command).
+    pub const COMMAND: usize = 2;
+    /// Names as used in scenarios and events.
+    pub const NAMES: [&str; 3] = ["plant->estimator", "estimator->controller", "controller->plant"];
+    /// The role that produces each link, and the one that consumes it.
+    pub const ENDS: [(crate::Role, crate::Role); 3] = [
+        (crate::Role::Plant, crate::Role::Estimator),
+        (crate::Role::Estimator, crate::Role::Controller),
+        (crate::Role::Controller, crate::Role::Plant),
+    ];
+}
+
+/// [`LinkDirective::mode`] values.
+pub mod mode {
+    /// Use the producer's sample of tick `k − lag_ticks`.
+    pub const DELIVER: u32 = 0;
+    /// Nothing new arrived: use the last sample again (marked stale).
+    pub const HOLD: u32 = 1;
+    /// Use an all-zero sample (marked stale and down): e.g. thrust cut while the controller is down.
+    pub const CUT: u32 = 2;
+}
+
+/// [`LinkDirective::cause`] bits.
+pub mod cause {
+    /// A dropped sample.
+    pub const DROP: u32 = 1 << 0;
+    /// A fixed delay.
+    pub const DELAY: u32 = 1 << 1;
+    /// A random, order-preserving delay.
+    pub const JITTER: u32 = 1 << 2;
+    /// One sample missed its deadline.
+    pub const LATE: u32 = 1 << 3;
+    /// The producer is down.
+    pub const DOWN: u32 = 1 << 4;
+}
+
+/// [`crate::samples::RoleDirective::flags`] bits.
+pub mod role_flags {
+    /// The role produces nothing new: it repeats its last output.
+    pub const STALLED: u32 = 1 << 0;
+    /// The role's process is down (killed, not yet restarted).
+    pub const DOWN: u32 = 1 << 1;
+}
+
+/// Samples a link keeps, by tick: at least the clock window (≤ 1024) plus the largest lag.
+pub const HISTORY_TICKS: usize = 2048;
+/// The largest delay a link can be given (delay plus jitter), ticks.
+pub const MAX_LAG_TICKS: u32 = 512;
+
+/// The role's view of a tick: its clock drift in [`TickSample::period_s`].
+pub fn view(tick: &TickSample, role: Role) -> TickSample {
+    let mut t = *tick;
+    t.faults.local_drift_ppm = tick.faults.roles[role as usize].drift_ppm;
+    t
+}
+
+/// Whether `role` is stalled at this tick.
+pub fn stalled(tick: &TickSample, role: Role) -> bool {
+    tick.faults.roles[role as usize].flags & role_flags::STALLED != 0
+}
+
+/// Whether `role` is down at this tick.
+pub fn down(tick: &TickSample, role: Role) -> bool {
+    tick.faults.roles[role as usize].flags & role_flags::DOWN != 0
+}
+
+/// The consumer's end of one link: the samples received so far (by tick) and the last one used.
+#[derive(Clone, Debug)]
+pub struct Link<T> {
+    ticks: Vec<u64>,
+    samples: Vec<T>,
+    /// The last sample handed to the consumer (after sensor faults).
+    last: Option<T>,
+    /// The last value of each sensor channel handed out (what a stuck channel repeats).
+    memory: [f64; 4],
+    /// The first tick this end was asked for: samples before it were never received (the
+    /// consumer started, or restarted, then).
+    first_tick: Option<u64>,
+}
+
+impl<T: LinkSample> Default for Link<T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// What a [`Link`] needs before it can resolve a tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Missing {
+    /// The producer's sample of this tick has not arrived yet.
+    Wait(u64),
+    /// The sample of this tick can never arrive: a newer one took its slot.
+    Lost {
+        /// The tick needed.
+        needed: u64,
+        /// The tick found in its slot.
+        found: u64,
+    },
+}
+
+impl<T: LinkSample> Link<T> {
+    /// An end that has received nothing.
+    pub fn new() -> Self {
+        Self {
+            ticks: vec![u64::MAX; HISTORY_TICKS],
+            samples: vec![T::default(); HISTORY_TICKS],
+            last: None,
+            memory: [0.0; 4],
+            first_tick: None,
+        }
+    }
+
+    /// Stores a sample as its producer published it.
+    pub fn push(&mut self, sample: T) {
+        let i = sample.tick() as usize % HISTORY_TICKS;
+        self.ticks[i] = sample.tick();
+        self.samples[i] = sample;
+    }
+
+    /// Whether a resolve of tick `k` with `d` may need samples that have not been drained yet
+    /// (a lagged or held link must drain everything that arrived, or the buffer would fill).
+    pub fn drains(d: &LinkDirective) -> bool {
+        d.mode != mode::DELIVER || d.lag_ticks > 0
+    }
+
+    /// The sample the consumer uses at tick `k` under directive `d`, with sensor faults applied
+    /// (they are all zero except on the measurement link).
+    pub fn resolve(&mut self, k: u64, d: &LinkDirective, sensor: &SensorDirective) -> Result<T, Missing> {
+        let first = *self.first_tick.get_or_insert(k);
+        let held = |last: Option<T>, extra: u32| {
+            let mut s = last.unwrap_or_else(|| {
+                let mut s = T::default();
+                s.set_tick(k);
+                s
+            });
+            *s.status_mut() |= status::STALE_INPUT | extra;
+            s
+        };
+        let down = if d.cause & cause::DOWN != 0 { status::DOWN } else { 0 };
+        match d.mode {
+            mode::CUT => {
+                let mut s = T::default();
+                s.set_tick(k);
+                *s.status_mut() = status::STALE_INPUT | status::DOWN;
+                Ok(s)
+            }
+            mode::DELIVER if k.saturating_sub(d.lag_ticks as u64) >= first => {
+                let src = k - d.lag_ticks as u64;
+                let i = src as usize % HISTORY_TICKS;
+                match self.ticks[i] {
+                    t if t == src => {}
+                    u64::MAX => return Err(Missing::Wait(src)),
+                    t if t < src => return Err(Missing::Wait(src)),
+                    t => return Err(Missing::Lost { needed: src, found: t }),
+                }
+                let mut s = self.samples[i];
+                if src != k {
+                    *s.status_mut() |= status::DELAYED_INPUT;
+                }
+                s.corrupt(sensor, &mut self.memory);
+                self.last = Some(s);
+                Ok(s)
+            }
+            // Held, or lagged to before this end started: nothing new to use.
+            _ => Ok(held(self.last, down)),
+        }
+    }
+}
+
+/// A role's output under stalls: while stalled, its previous output again, restamped. The role
+/// still computes (its state advances); only what it publishes is frozen. [`crate::Output`]
+/// applies this to every output of a component, so a swapped-in one is stalled the same way.
+#[derive(Clone, Debug)]
+pub struct Repeat<T> {
+    last: Option<T>,
+}
+
+impl<T: Sample> Default for Repeat<T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<T: Sample> Repeat<T> {
+    /// Nothing produced yet.
+    pub fn new() -> Self {
+        Self { last: None }
+    }
+
+    /// What is published at tick `k` when the role computed `fresh`.
+    pub fn apply(&mut self, k: u64, stalled: bool, fresh: T) -> T {
+        if stalled
+            && let Some(mut s) = self.last
+            && s.restamp_stalled(k)
+        {
+            return s;
+        }
+        self.last = Some(fresh);
+        fresh
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::samples::{CommandSample, MeasurementSample};
+
+    fn m(k: u64) -> MeasurementSample {
+        MeasurementSample { tick: k, pos_world_m: [k as f64, 0.0, 0.0], ..Default::default() }
+    }
+
+    #[test]
+    fn a_link_delivers_delays_holds_and_cuts() {
+        let mut link = Link::<MeasurementSample>::new();
+        let none = SensorDirective::default();
+        let nominal = LinkDirective::default();
+        assert_eq!(link.resolve(0, &nominal, &none), Err(Missing::Wait(0)));
+        for k in 0..10 {
+            link.push(m(k));
+        }
+        assert_eq!(link.resolve(9, &nominal, &none).map(|s| s.tick), Ok(9));
+        let delay = LinkDirective { lag_ticks: 3, ..Default::default() };
+        let s = link.resolve(9, &delay, &none).expect("in history");
+        assert_eq!((s.tick, s.status), (6, status::DELAYED_INPUT));
+        let hold = LinkDirective { mode: mode::HOLD, cause: cause::DROP, ..Default::default() };
+        let s = link.resolve(10, &hold, &none).expect("held");
+        assert_eq!((s.tick, s.status), (6, status::DELAYED_INPUT | status::STALE_INPUT));
+        assert_eq!(link.resolve(12, &nominal, &none), Err(Missing::Wait(12)));
+        link.push(m(12 + HISTORY_TICKS as u64));
+        assert!(matches!(link.resolve(12, &nominal, &none), Err(Missing::Lost { needed: 12, .. })));
+        let mut commands = Link::<CommandSample>::new();
+        commands.push(CommandSample { tick: 4, thrust_n: 9.0, ..Default::default() });
+        let cut = LinkDirective { mode: mode::CUT, cause: cause::DOWN, ..Default::default() };
+        let c = commands.resolve(5, &cut, &none).expect("cut");
+        assert_eq!((c.tick, c.thrust_n, c.status), (5, 0.0, status::STALE_INPUT | status::DOWN));
+    }
+
+    #[test]
+    fn a_lag_before_the_first_tick_holds_instead_of_waiting_forever() {
+        let mut link = Link::<MeasurementSample>::new();
+        let delay = LinkDirective { lag_ticks: 5, cause: cause::DELAY, ..Default::default() };
+        let s = link.resolve(100, &delay, &SensorDirective::default()).expect("restarted consumer");
+        assert_eq!((s.tick, s.status), (100, status::STALE_INPUT));
+    }
+
+    #[test]
+    fn sensor_faults_offset_quantize_and_stick() {
+        let mut link = Link::<MeasurementSample>::new();
+        let nominal = LinkDirective::default();
+        for k in 0..3 {
+            link.push(MeasurementSample { tick: k, pos_world_m: [1.26 + k as f64, -0.0, 2.0], yaw_rad: 0.1, ..m(k) });
+        }
+        let sensor =
+            SensorDirective { offset: [0.01, 0.0, 0.0, 0.0], quantum: [0.1, 0.0, 0.0, 0.0], ..Default::default() };
+        let s = link.resolve(0, &nominal, &sensor).expect("ok");
+        assert!((s.pos_world_m[0] - 1.3).abs() < 1e-12, "{}", s.pos_world_m[0]);
+        assert!(s.pos_world_m[1].is_sign_negative(), "untouched channels keep their bits");
+        let stuck = SensorDirective { stuck_mask: 0b0001, ..Default::default() };
+        let s = link.resolve(1, &nominal, &stuck).expect("ok");
+        assert!((s.pos_world_m[0] - 1.3).abs() < 1e-12 && s.yaw_rad == 0.1);
+        let s = link.resolve(2, &nominal, &SensorDirective::default()).expect("ok");
+        assert_eq!(s.pos_world_m[0], 3.26);
+    }
+
+    #[test]
+    fn a_stalled_role_repeats_its_last_output() {
+        let mut repeat = Repeat::<CommandSample>::new();
+        let mut tick = TickSample { tick: 1, ..Default::default() };
+        let a = repeat.apply(
+            1,
+            stalled(&tick, Role::Controller),
+            CommandSample { tick: 1, thrust_n: 2.0, ..Default::default() },
+        );
+        tick.tick = 2;
+        tick.faults.roles[Role::Controller as usize].flags = role_flags::STALLED;
+        let b = repeat.apply(
+            2,
+            stalled(&tick, Role::Controller),
+            CommandSample { tick: 2, thrust_n: 5.0, ..Default::default() },
+        );
+        assert_eq!((a.thrust_n, b.thrust_n, b.tick, b.status), (2.0, 2.0, 2, status::STALLED));
+        tick.faults.roles[Role::Controller as usize].drift_ppm = 100.0;
+        assert!((view(&tick, Role::Controller).period_s() - 0.0).abs() < 1e-18);
+        tick.period_ns = 1_000_000;
+        assert_eq!(view(&tick, Role::Controller).period_s(), 1e-3 * (1.0 + 1e-4));
+        assert_eq!(view(&tick, Role::Plant).period_s(), 1e-3);
+    }
+}
