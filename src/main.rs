@@ -116,6 +116,15 @@ enum Cmd {
         /// Scenarios (default: the paper's three cases).
         scenarios: Vec<String>,
     },
+    /// Fly a scenario in-process under one fault at a time and print the table (Markdown).
+    Sweep {
+        /// The scenario (default: the paper's headline case).
+        #[arg(default_value = scenario::DEFAULT_SCENARIO)]
+        scenario: String,
+        /// Overrides (`--set duration_s=25`).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+    },
     /// Run one built-in component (started by `quadbench run`; see README for the contract).
     Component {
         /// `plant`, `estimator` or `controller`.
@@ -203,6 +212,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Compare { scenarios } => compare(&scenarios),
+        Cmd::Sweep { scenario, sets } => sweep(&scenario, &sets),
         Cmd::Component { role, differentiator, lipschitz } => component(&role, differentiator.as_deref(), lipschitz),
     }
 }
@@ -476,6 +486,15 @@ fn print_summary(s: &Summary, dir: &Path) {
     for path in s.recordings.values() {
         println!("                           {path}");
     }
+}
+
+fn sweep(name: &str, sets: &[String]) -> Result<ExitCode> {
+    let loaded = scenario::load(name, sets)?;
+    let started = Instant::now();
+    let rows = orchestrator::sweep::fault_table(&loaded.scenario)?;
+    print!("{}", orchestrator::sweep::markdown(&rows));
+    eprintln!("{} runs of {} in {:.1} s (in-process)", rows.len(), loaded.origin, started.elapsed().as_secs_f64());
+    Ok(ExitCode::SUCCESS)
 }
 
 fn compare(names: &[String]) -> Result<ExitCode> {

@@ -106,7 +106,7 @@ def main():
         if (rx, ry, rz) != (x, y, z):
             fail(f".rrd row {(rx, ry, rz)} differs from MCAP {(x, y, z)}")
     if expected_events:
-        logs = RrdReader(rrd_path).stream().collect().reader(index="sim_time", contents="/events").to_pandas()
+        logs = RrdReader(rrd_path).stream().collect().reader(index="event", contents="/events").to_pandas()
         text_columns = [c for c in logs.columns if c.endswith(":text")]
         if not text_columns:
             fail(f"no text column in the .rrd /events: {list(logs.columns)}")

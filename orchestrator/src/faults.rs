@@ -125,6 +125,9 @@ pub enum FaultConfig {
         /// Standard deviation on ψ, rad.
         #[serde(default)]
         std_rad: f64,
+        /// Any of `x`, `y`, `z`, `yaw`. Default all four.
+        #[serde(default = "all_channels")]
+        channels: Vec<String>,
         /// Start, s.
         #[serde(default)]
         from_s: f64,
@@ -174,7 +177,23 @@ pub enum FaultConfig {
     },
 }
 
-fn all_channels() -> Vec<String> {
+fn check_channels(channels: &[String]) -> Result<(), (&'static str, String)> {
+    if channels.is_empty() {
+        return Err(("channels", format!("name at least one of {}", CHANNELS.join(", "))));
+    }
+    match channels.iter().find(|c| !CHANNELS.contains(&c.as_str())) {
+        Some(c) => Err(("channels", format!("unknown channel `{c}`; channels: {}", CHANNELS.join(", ")))),
+        None => Ok(()),
+    }
+}
+
+/// The bit mask of named sensor channels.
+fn channel_mask(channels: &[String]) -> u32 {
+    CHANNELS.iter().enumerate().filter(|(_, c)| channels.iter().any(|x| x == *c)).fold(0, |m, (i, _)| m | 1 << i)
+}
+
+/// Every sensor channel, by name.
+pub fn all_channels() -> Vec<String> {
     CHANNELS.iter().map(|c| c.to_string()).collect()
 }
 
@@ -227,7 +246,10 @@ impl FaultConfig {
         let window = |from: f64, until: Option<f64>| {
             time("from_s", from)?;
             if let Some(u) = until {
-                time("until_s", u)?;
+                // An interval may run past the end (a run shortened with --set).
+                if u.is_nan() {
+                    return Err(("until_s", "must be a number".into()));
+                }
                 if u <= from {
                     return Err(("until_s", format!("must be after from_s = {from}, got {u}")));
                 }
@@ -310,9 +332,10 @@ impl FaultConfig {
                 }
                 Ok(())
             }
-            FaultConfig::SensorNoise { std_m, std_rad, from_s, until_s } => {
+            FaultConfig::SensorNoise { std_m, std_rad, channels, from_s, until_s } => {
                 non_negative("std_m", *std_m)?;
                 non_negative("std_rad", *std_rad)?;
+                check_channels(channels)?;
                 window(*from_s, *until_s)
             }
             FaultConfig::SensorBias { offset_m, offset_rad, from_s, until_s } => {
@@ -327,14 +350,7 @@ impl FaultConfig {
                 window(*from_s, *until_s)
             }
             FaultConfig::SensorStuck { channels, from_s, duration_s: d } => {
-                if channels.is_empty() {
-                    return Err(("channels", format!("name at least one of {}", CHANNELS.join(", "))));
-                }
-                for c in channels {
-                    if !CHANNELS.contains(&c.as_str()) {
-                        return Err(("channels", format!("unknown channel `{c}`; channels: {}", CHANNELS.join(", "))));
-                    }
-                }
+                check_channels(channels)?;
                 time("from_s", *from_s)?;
                 if !(d.is_finite() && *d > 0.0) {
                     return Err(("duration_s", format!("must be positive, got {d}")));
@@ -560,11 +576,12 @@ impl FaultSchedule {
                     }
                 }
                 FaultConfig::Crash { .. } => {}
-                FaultConfig::SensorNoise { std_m, std_rad, .. } => {
+                FaultConfig::SensorNoise { std_m, std_rad, channels, .. } => {
                     if active {
+                        let mask = channel_mask(channels);
                         for i in 0..4 {
                             let sd = if i < 3 { *std_m } else { *std_rad };
-                            if sd > 0.0 {
+                            if sd > 0.0 && mask & (1 << i) != 0 {
                                 d.sensor.offset[i] += sd * f.stream.normal(k, i as u64);
                             }
                         }
@@ -606,11 +623,7 @@ impl FaultSchedule {
                 }
                 FaultConfig::SensorStuck { channels, .. } => {
                     if active {
-                        for (i, c) in CHANNELS.iter().enumerate() {
-                            if channels.iter().any(|x| x == c) {
-                                d.sensor.stuck_mask |= 1 << i;
-                            }
-                        }
+                        d.sensor.stuck_mask |= channel_mask(channels);
                     }
                     if starts {
                         say(format!("sensor channels {} stuck for {} ticks", channels.join(", "), f.until - f.from));

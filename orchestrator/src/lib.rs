@@ -19,6 +19,7 @@ pub mod scenario;
 pub mod sim;
 pub mod summary;
 pub mod supervisor;
+pub mod sweep;
 pub mod trace;
 pub mod wind;
 

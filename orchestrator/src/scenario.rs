@@ -18,6 +18,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("paper-calm", include_str!("../scenarios/paper-calm.toml")),
     ("paper-wind", include_str!("../scenarios/paper-wind.toml")),
     ("paper-wind-smc", include_str!("../scenarios/paper-wind-smc.toml")),
+    ("gusty-dryden", include_str!("../scenarios/gusty-dryden.toml")),
+    ("lossy-link", include_str!("../scenarios/lossy-link.toml")),
+    ("controller-reboot", include_str!("../scenarios/controller-reboot.toml")),
+    ("sensor-faults", include_str!("../scenarios/sensor-faults.toml")),
 ];
 
 /// The scenario `quadbench run` runs with no argument: the paper's headline case.
@@ -520,8 +524,13 @@ mod tests {
         for (name, _) in BUILTIN {
             let s = load(name, &[]).expect("builtin parses").scenario;
             assert_eq!(&s.name, name);
-            assert_eq!((s.duration_s, s.rate_hz, s.ticks()), (40.0, 1000.0, 40_000));
             assert_eq!(s.initial.pos_world_m, [0.5, 0.0, 0.0]);
+            if name.starts_with("paper-") {
+                assert_eq!((s.duration_s, s.rate_hz, s.ticks()), (40.0, 1000.0, 40_000));
+                assert!(s.faults.is_empty() && s.disturbances.is_empty(), "{name}");
+            } else {
+                assert!(!s.faults.is_empty() || !s.disturbances.is_empty(), "{name} shows off a fault family");
+            }
         }
         let calm = load("paper-calm", &[]).expect("ok").scenario;
         assert!(!calm.controller.sliding_mode);

@@ -179,7 +179,7 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
             }
             topics::MEASUREMENT => {
                 let m = &mut ticks.entry(tick).or_default().measurement;
-                m.tick = tick;
+                m.tick = f.u64("source_tick");
                 m.status = f.u32("status");
                 m.pos_world_m = f.array("pos_world_m");
                 m.yaw_rad = f.f64("yaw_rad");

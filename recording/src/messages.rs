@@ -56,11 +56,13 @@ pub struct TrueState {
     pub applied_torque_nm: [f64; 3],
 }
 
-/// What the sensors reported (`quadbench/measurement`).
+/// The measurement as the estimator received it (after link and sensor faults).
 #[derive(Clone, Debug, Default, PartialEq, Encode)]
 pub struct Measurement {
-    /// Tick.
+    /// The tick it was used at.
     pub tick: u64,
+    /// The tick the plant measured it at (earlier than `tick` on a delayed or held link).
+    pub source_tick: u64,
     /// Status flags.
     pub status: u32,
     /// m, world.
@@ -229,7 +231,13 @@ impl TickMessages {
                 applied_thrust_n: s.applied_thrust_n,
                 applied_torque_nm: s.applied_torque_nm,
             },
-            measurement: Measurement { tick: m.tick, status: m.status, pos_world_m: m.pos_world_m, yaw_rad: m.yaw_rad },
+            measurement: Measurement {
+                tick: t.tick,
+                source_tick: m.tick,
+                status: m.status,
+                pos_world_m: m.pos_world_m,
+                yaw_rad: m.yaw_rad,
+            },
             estimate: Estimate {
                 tick: e.tick,
                 status: e.status,

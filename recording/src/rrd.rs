@@ -73,6 +73,9 @@ pub struct RrdOut {
     scene_every: u64,
     trail: Vec<[f32; 3]>,
     previous_acc: Option<[f64; 3]>,
+    /// Events logged so far: the `event` timeline, one step per event, so that events at the
+    /// same simulated time stay separate rows.
+    events: i64,
 }
 
 fn blueprint() -> Blueprint {
@@ -114,6 +117,7 @@ impl RrdOut {
             scene_every: if config.scene_every_ticks == 0 { 20 } else { config.scene_every_ticks },
             trail: Vec::new(),
             previous_acc: None,
+            events: 0,
         };
         out.static_scene(config).map_err(|e| err(e.to_string()))?;
         Ok(out)
@@ -252,9 +256,13 @@ impl RrdOut {
         };
         self.rec.set_duration_secs("sim_time", e.t_ns as f64 * 1e-9);
         self.rec.set_time_sequence("tick", e.tick as i64);
+        self.rec.set_time_sequence("event", self.events);
+        self.events += 1;
         self.rec
             .log("events", &rerun::TextLog::new(format!("[{}] {}", e.source, e.message)).with_level(level))
-            .map_err(|err| self.error(err))
+            .map_err(|err| self.error(err))?;
+        self.rec.disable_timeline("event");
+        Ok(())
     }
 
     /// Sends what is buffered, the flown trail, and closes the file with its footer.

@@ -1,0 +1,351 @@
+//! End-to-end fault injection: one multi-process run with every fault type, read back from its
+//! MCAP, and each fault checked in the recorded samples against its schedule; the events in the
+//! MCAP and the .rrd; the digest reproducible, equal in-process, and seed-dependent.
+// Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
+#![allow(clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use lockstep::record::TickRecord;
+use lockstep::samples::status;
+use lockstep::{EstimatorRole, Role};
+use serde_json::Value;
+
+const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
+
+/// Every fault type, each in its own window of a 3 s run so that each can be seen alone.
+const ALL_FAULTS: &str = r#"
+name = "all-faults"
+duration_s = 3.0
+seed = 11
+
+[initial]
+pos_world_m = [0.5, 0.0, 0.0]
+
+[reference]
+kind = "helix"
+
+[wind]
+kind = "paper"
+
+[controller]
+sliding_mode = true
+
+[[faults]]
+kind = "delay"
+link = "plant->estimator"
+ticks = 3
+from_s = 0.5
+until_s = 1.0
+
+[[faults]]
+kind = "jitter"
+link = "estimator->controller"
+max_ticks = 3
+from_s = 1.0
+until_s = 1.5
+
+[[faults]]
+kind = "drop"
+link = "controller->plant"
+at_s = [1.6, 1.65]
+probability = 0.05
+from_s = 1.7
+until_s = 1.9
+
+[[faults]]
+kind = "late"
+link = "plant->estimator"
+at_s = [1.95]
+
+[[faults]]
+kind = "stall"
+role = "estimator"
+from_s = 2.0
+duration_s = 0.05
+
+[[faults]]
+kind = "drift"
+role = "controller"
+ppm = 500
+
+[[faults]]
+kind = "crash"
+role = "controller"
+at_s = 2.1
+restart_after_ticks = 100
+down_policy = "hold"
+
+[[faults]]
+kind = "crash"
+role = "estimator"
+at_s = 2.3
+restart_after_ticks = 50
+
+[[faults]]
+kind = "sensor_bias"
+offset_m = [0.0, 0.01, 0.0]
+from_s = 2.5
+until_s = 2.6
+
+[[faults]]
+kind = "sensor_quantization"
+step_m = 0.001
+from_s = 2.6
+until_s = 2.7
+
+[[faults]]
+kind = "sensor_stuck"
+channels = ["z"]
+from_s = 2.7
+duration_s = 0.05
+
+[[faults]]
+kind = "sensor_noise"
+std_m = 0.0001
+channels = ["x"]
+from_s = 2.8
+until_s = 2.9
+"#;
+
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("quadbench-faults-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        Self(dir)
+    }
+    fn path(&self, sub: &str) -> PathBuf {
+        self.0.join(sub)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+fn run(args: &[&str], out: &Path) -> Value {
+    let o = Command::new(EXE)
+        .args(args)
+        .args(["--out", out.to_str().expect("utf-8")])
+        .stdin(Stdio::null())
+        .output()
+        .expect("quadbench runs");
+    assert!(
+        o.status.success(),
+        "quadbench {args:?} failed:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary")).expect("json")
+}
+
+fn scenario_file(dir: &TempDir, text: &str) -> String {
+    let path = dir.path("all-faults.toml");
+    std::fs::write(&path, text).expect("write scenario");
+    path.display().to_string()
+}
+
+fn tick_of(t_s: f64) -> usize {
+    (t_s * 1000.0).round() as usize
+}
+
+/// The scenario's fault schedule, as the orchestrator computes it.
+fn directives(scenario: &str) -> Vec<lockstep::samples::FaultDirectives> {
+    let s = orchestrator::scenario::load(scenario, &[]).expect("loads").scenario;
+    let mut world = orchestrator::sim::World::new(&s);
+    (0..s.ticks()).map(|k| world.tick(k).faults).collect()
+}
+
+#[test]
+fn every_fault_happens_as_scheduled_in_the_recorded_samples() {
+    let dir = TempDir::new("all");
+    let file = scenario_file(&dir, ALL_FAULTS);
+    let out = dir.path("mp");
+    let summary = run(&["run", &file], &out);
+    let mcap = summary["recordings"]["mcap"].as_str().expect("mcap").to_string();
+    let rrd = summary["recordings"]["rrd"].as_str().expect("rrd").to_string();
+    let recorded = recording::mcap_in::read(Path::new(&mcap)).expect("MCAP reads back");
+    let r: &[TickRecord] = &recorded.ticks;
+    assert_eq!(r.len(), 3000);
+    let d = directives(&file);
+    let x_err = |k: usize, src: usize| r[src].state.pos_world_m[0] - r[k].tick.reference.pos_m[0];
+
+    // Delay 3 ticks on plant->estimator over [500, 1000): once caught up, the estimator's
+    // input at k is the measurement of k − 3 (its x̃ is that position minus this reference).
+    for k in 503..1000 {
+        assert_eq!(r[k].estimate.x_err[0], x_err(k, k - 3), "delay at tick {k}");
+        assert_eq!(r[k].measurement.pos_world_m, r[k - 3].state.pos_world_m, "recorded input at {k}");
+        assert_ne!(r[k].estimate.status & status::DELAYED_INPUT, 0);
+    }
+    assert_eq!(r[1001].estimate.x_err[0], x_err(1001, 1001), "no delay after the window");
+
+    // Jitter on estimator->controller over [1000, 1500): the controller said its input was
+    // late exactly at the ticks the schedule lagged, and the lags were bounded and varied.
+    let lags: Vec<u32> = (1000..1500).map(|k| d[k].links[1].lag_ticks).collect();
+    assert!(lags.iter().all(|l| *l <= 3) && lags.contains(&3) && lags.contains(&0));
+    for k in 1000..1500 {
+        let late = r[k].command.status & status::DELAYED_INPUT != 0;
+        assert_eq!(late, d[k].links[1].lag_ticks > 0, "jitter flag at tick {k}");
+    }
+
+    // Drops on controller->plant: at 1600 and 1650, and 5 % of [1700, 1900). A dropped command
+    // k is replaced by the last one delivered, which the plant then applies over [t_k, t_k+1).
+    let dropped: Vec<usize> = (1550..1950).filter(|&k| d[k].links[2].mode == lockstep::faults::mode::HOLD).collect();
+    assert!(dropped.contains(&1600) && dropped.contains(&1650) && dropped.len() > 4, "{dropped:?}");
+    for &k in &dropped {
+        let held = (0..k).rev().find(|j| !dropped.contains(j)).expect("an earlier command");
+        assert_eq!(r[k + 1].state.applied_thrust_n, r[held].command.thrust_n, "drop at tick {k}");
+        assert_ne!(r[k + 1].state.status & status::STALE_INPUT, 0);
+    }
+    let kept = 1601;
+    assert_eq!(r[kept + 1].state.applied_thrust_n, r[kept].command.thrust_n);
+
+    // Late measurement at 1950: the estimator still had 1949's.
+    assert_eq!(r[1950].estimate.x_err[0], x_err(1950, 1949));
+    assert_eq!(r[1951].estimate.x_err[0], x_err(1951, 1951));
+
+    // Estimator stalled over [2000, 2050): its output frozen at 1999's, restamped.
+    for k in 2000..2050 {
+        assert_eq!((r[k].estimate.x_err, r[k].estimate.tick), (r[1999].estimate.x_err, k as u64), "stall {k}");
+        assert_ne!(r[k].estimate.status & status::STALLED, 0);
+    }
+    assert_ne!(r[2050].estimate.x_err, r[1999].estimate.x_err);
+
+    // Controller crash over [2100, 2200), hold: the plant applies the last command throughout,
+    // then the restarted controller starts cold (its smoothing filter from zero thrust).
+    for k in 2100..2200 {
+        assert_ne!(r[k].command.status & status::DOWN, 0, "controller down at {k}");
+        assert_eq!(r[k + 1].state.applied_thrust_n, r[2099].command.thrust_n, "held at {k}");
+    }
+    let cold = controller::ControllerParams::default().smoothing.rate_limit_per_s[0] * 1e-3 * (1.0 + 500e-6);
+    assert!(r[2200].command.thrust_n <= cold + 1e-12, "cold restart: {}", r[2200].command.thrust_n);
+    assert_eq!(r[2200].command.status & status::DOWN, 0);
+    let controller_report =
+        summary["components"].as_array().expect("components").iter().find(|c| c["role"] == "controller");
+    assert_eq!(controller_report.expect("controller")["restarts"], 1);
+
+    // Estimator crash over [2300, 2350): the controller held the last estimate; the restarted
+    // estimator's first output is exactly that of a fresh estimator on its first measurement.
+    for k in 2300..2350 {
+        assert_ne!(r[k].estimate.status & status::DOWN, 0);
+        assert_ne!(r[k].command.status & status::STALE_INPUT, 0, "controller held its input at {k}");
+    }
+    let s = orchestrator::scenario::load(&file, &[]).expect("loads").scenario;
+    let mut fresh = estimator::OutputEstimator::new(&s.estimator).expect("estimator");
+    let view = lockstep::faults::view(&r[2350].tick, Role::Estimator);
+    let first = fresh.step(&view, &r[2350].measurement);
+    assert_eq!(
+        (first.x_err, first.y_err, first.z_err),
+        (r[2350].estimate.x_err, r[2350].estimate.y_err, r[2350].estimate.z_err)
+    );
+
+    // Sensor faults, seen in the measurement the estimator received against the true state.
+    for k in tick_of(2.5)..tick_of(2.6) {
+        let (m, p) = (r[k].measurement.pos_world_m, r[k].state.pos_world_m);
+        assert!((m[1] - p[1] - 0.01).abs() < 1e-12 && m[0] == p[0] && m[2] == p[2], "bias at {k}");
+    }
+    for k in tick_of(2.6)..tick_of(2.7) {
+        for i in 0..3 {
+            let q = (r[k].state.pos_world_m[i] / 1e-3).round() * 1e-3;
+            assert_eq!(r[k].measurement.pos_world_m[i], q, "quantized at {k}");
+        }
+    }
+    let stuck_z = r[tick_of(2.7) - 1].measurement.pos_world_m[2];
+    for k in tick_of(2.7)..tick_of(2.75) {
+        assert_eq!(r[k].measurement.pos_world_m[2], stuck_z, "stuck at {k}");
+    }
+    assert_ne!(r[tick_of(2.75)].measurement.pos_world_m[2], stuck_z);
+    let noise: Vec<f64> =
+        (tick_of(2.8)..tick_of(2.9)).map(|k| r[k].measurement.pos_world_m[0] - r[k].state.pos_world_m[0]).collect();
+    let sd = (noise.iter().map(|n| n * n).sum::<f64>() / noise.len() as f64).sqrt();
+    assert!((5e-5..2e-4).contains(&sd), "noise σ {sd}");
+    for k in tick_of(2.8)..tick_of(2.9) {
+        assert_eq!(r[k].measurement.pos_world_m[1], r[k].state.pos_world_m[1], "y untouched");
+    }
+
+    // Every kind of fault, the kill and the restart are events in both recordings.
+    let mut args = vec![verify_script(), mcap.clone(), rrd.clone(), out.join("summary.json").display().to_string()];
+    for text in [
+        "[fault/delay]",
+        "[fault/jitter]",
+        "[fault/drop]",
+        "[fault/late]",
+        "[fault/stall]",
+        "[fault/drift]",
+        "[fault/crash]",
+        "[fault/sensor_bias]",
+        "[fault/sensor_quantization]",
+        "[fault/sensor_stuck]",
+        "[fault/sensor_noise]",
+        "[controller] killed",
+        "[controller] restarted cold",
+        "[estimator] restarted cold",
+    ] {
+        args.push(format!("--expect-event={text}"));
+    }
+    let o = Command::new("python3").args(&args).output().expect("python3 runs");
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(summary["fault_events"].as_array().expect("events").len() > 10);
+    assert!(summary["fault_counts"]["down"].as_u64() == Some(150), "{}", summary["fault_counts"]);
+}
+
+fn verify_script() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/verify_recordings.py").display().to_string()
+}
+
+#[test]
+fn with_every_fault_the_digest_repeats_matches_in_process_and_follows_the_seed() {
+    let dir = TempDir::new("digest");
+    let file = scenario_file(&dir, ALL_FAULTS);
+    let a = run(&["run", &file, "--no-record"], &dir.path("a"));
+    let b = run(&["run", &file, "--no-record"], &dir.path("b"));
+    let inprocess = run(&["run", &file, "--no-record", "--inprocess"], &dir.path("c"));
+    let other_seed = run(&["run", &file, "--no-record", "--inprocess", "--set", "seed=12"], &dir.path("d"));
+    let no_drift = scenario_file(&dir, &ALL_FAULTS.replace("ppm = 500", "ppm = 0"));
+    let without = run(&["run", &no_drift, "--no-record", "--inprocess"], &dir.path("e"));
+    assert_eq!(a["trace_digest"], b["trace_digest"], "twice in a row");
+    assert_eq!(a["trace_digest"], inprocess["trace_digest"], "multi-process vs in-process");
+    assert_eq!(a["fault_counts"], inprocess["fault_counts"]);
+    assert_ne!(a["trace_digest"], other_seed["trace_digest"], "another seed, other faults");
+    // Clock drift reaches the process exactly as the in-process reference applies it.
+    assert_ne!(a["trace_digest"], without["trace_digest"], "drift changes the trace");
+}
+
+#[test]
+fn the_built_in_fault_scenarios_fly_and_match_in_process() {
+    let dir = TempDir::new("builtins");
+    for name in ["gusty-dryden", "lossy-link", "controller-reboot", "sensor-faults"] {
+        let mp = run(&["run", name, "--no-record"], &dir.path(&format!("{name}-mp")));
+        let ip = run(&["run", name, "--no-record", "--inprocess"], &dir.path(&format!("{name}-ip")));
+        assert_eq!(mp["trace_digest"], ip["trace_digest"], "{name}");
+        let lateral = mp["lateral_rms_error_m"].as_f64().expect("metric");
+        assert!(lateral < 0.5, "{name}: lateral RMS {lateral} m");
+    }
+}
+
+#[test]
+fn check_rejects_bad_fault_declarations_naming_the_field() {
+    let dir = TempDir::new("check");
+    for (fault, field) in [
+        ("kind = \"delay\"\nlink = \"radio\"\nticks = 1", "faults[0].link"),
+        ("kind = \"delay\"\nlink = \"command\"\nticks = -2", "faults[0].ticks"),
+        ("kind = \"drop\"\nlink = \"command\"\nprobability = 1.2", "faults[0].probability"),
+        ("kind = \"crash\"\nrole = \"navigator\"\nat_s = 1\nrestart_after_ticks = 3", "faults[0].role"),
+    ] {
+        let path = dir.path("bad.toml");
+        std::fs::write(&path, format!("name = \"bad\"\nduration_s = 2\n\n[[faults]]\n{fault}\n")).expect("write");
+        let o = Command::new(EXE).args(["check", path.to_str().expect("utf-8")]).output().expect("runs");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("bad.toml:") && err.contains(field), "{fault}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
