@@ -42,6 +42,8 @@ const RECOVERY_FACTOR: f64 = 2.0;
 const RECOVERY_FLOOR_M: f64 = 0.01;
 /// ...and staying there this long, s.
 const RECOVERY_HOLD_S: f64 = 1.0;
+/// The SMF boundary-layer gain of the low-bandwidth noise rows (the paper's is 20).
+const LOW_BANDWIDTH_K: f64 = 5.0;
 /// Drag of the turbulence rows: Dryden moves the air, which pushes through drag only.
 const TURBULENCE_DRAG_N_S_PER_M: f64 = 0.3;
 
@@ -129,16 +131,25 @@ pub fn fault_table(base: &Scenario) -> Result<Vec<Row>, SimError> {
             rows.push(row("drop", format!("{percent} % on {link}"), &f, outcome(&f)));
         }
     }
-    for std_m in [1e-4, 1e-3, 1e-2] {
-        let noise = FaultConfig::SensorNoise {
-            std_m,
-            std_rad: std_m,
-            channels: crate::faults::all_channels(),
-            from_s: 0.0,
-            until_s: None,
-        };
-        let f = fly(&with(vec![noise]))?;
-        rows.push(row("sensor noise", format!("σ = {std_m} m on x, y, z and {std_m} rad on ψ"), &f, outcome(&f)));
+    let noise = |std_m: f64| FaultConfig::SensorNoise {
+        std_m,
+        std_rad: std_m,
+        channels: crate::faults::all_channels(),
+        from_s: 0.0,
+        until_s: None,
+    };
+    for std_m in [1e-8, 1e-7, 1e-6, 1e-4] {
+        let f = fly(&with(vec![noise(std_m)]))?;
+        rows.push(row("sensor noise", format!("σ = {std_m:e} m on x, y, z and {std_m:e} rad on ψ"), &f, outcome(&f)));
+    }
+    // The same noise with a lower-bandwidth estimator: what K trades.
+    for std_m in [1e-7, 1e-6] {
+        let mut s = with(vec![noise(std_m)]);
+        if let differentiator::DifferentiatorConfig::Smf(p) = &mut s.estimator.differentiator {
+            p.k = LOW_BANDWIDTH_K;
+        }
+        let f = fly(&s)?;
+        rows.push(row("sensor noise", format!("σ = {std_m:e} m, estimator K = {LOW_BANDWIDTH_K}"), &f, outcome(&f)));
     }
     let mut dragged = base.clone();
     dragged.plant.drag.linear_n_s_per_m = [TURBULENCE_DRAG_N_S_PER_M; 3];
