@@ -320,7 +320,10 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
     }
     let mode = if flags.inprocess { "inprocess" } else { "multiprocess" };
     let recording = if flags.record {
-        let config = recordings::config(&loaded, &dir, mode, &commands);
+        let mut config = recordings::config(&loaded, &dir, mode, &commands);
+        // A paced run leaves the cores mostly idle: the writer takes only that idle time, so a
+        // writer burst never delays a tick. As fast as possible, it must keep up instead.
+        config.background = flags.realtime.is_some();
         Some(recording::Recording::start(config)?)
     } else {
         None

@@ -81,6 +81,11 @@ fn a_run_writes_an_mcap_and_an_rrd_that_independent_readers_accept() {
     assert_ok(&run(&["export-rrd", &mcap, "-o", &exported]), "quadbench export-rrd");
     rrd_verify(&exported);
     assert_ok(&python(&[&verify_script(), &mcap, &exported, &summary_path]), "verify exported rrd");
+
+    // Rerun's own MCAP importer reads the MCAP (LZ4 chunks, protobuf schemas) too.
+    let converted = out.join("converted.rrd").display().to_string();
+    assert_ok(&python(&["-m", "rerun", "mcap", "convert", &mcap, "-o", &converted]), "rerun mcap convert");
+    rrd_verify(&converted);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

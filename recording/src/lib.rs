@@ -70,6 +70,10 @@ pub struct RecordingConfig {
     pub scene_every_ticks: u64,
     /// Capacity of the channel to the writer thread, in ticks. 0 means 4096.
     pub queue_ticks: usize,
+    /// Write in the background: the writer thread (and the threads the writers start) run under
+    /// `SCHED_IDLE`, so they only ever get CPU time nothing in the testbench wants. For paced
+    /// (real-time) runs, where the cores are mostly idle and a writer burst must not delay a tick.
+    pub background: bool,
 }
 
 /// Why recording failed.
@@ -133,14 +137,42 @@ impl Recording {
     pub fn start(config: RecordingConfig) -> Result<Self, RecordingError> {
         let capacity = if config.queue_ticks == 0 { 4096 } else { config.queue_ticks };
         let (tx, rx) = crossbeam_channel::bounded(capacity);
-        // Open the files here, so that a bad path fails before the run starts.
-        let mcap = config.mcap.as_ref().map(|p| mcap_out::McapOut::create(p, &config)).transpose()?;
-        let rrd = config.rrd.as_ref().map(|p| rrd::RrdOut::create(p, &config)).transpose()?;
+        let (ready_tx, ready_rx) = crossbeam_channel::bounded(1);
         let handle = std::thread::Builder::new()
             .name("recording".into())
-            .spawn(move || write_loop(rx, mcap, rrd))
+            .spawn(move || {
+                if config.background {
+                    // Best effort: a writer at normal priority is still correct, only less polite.
+                    let _ = lower_to_idle();
+                }
+                // The writers are created on this thread, so that the threads they start
+                // (Rerun's batcher and file writer) inherit its scheduling policy.
+                let opened = (|| {
+                    let mcap = config.mcap.as_ref().map(|p| mcap_out::McapOut::create(p, &config)).transpose()?;
+                    let rrd = config.rrd.as_ref().map(|p| rrd::RrdOut::create(p, &config)).transpose()?;
+                    Ok::<_, RecordingError>((mcap, rrd))
+                })();
+                match opened {
+                    Ok((mcap, rrd)) => {
+                        let _ = ready_tx.send(Ok(()));
+                        write_loop(rx, mcap, rrd)
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e));
+                        Ok(RecordingFiles::default())
+                    }
+                }
+            })
             .map_err(|e| RecordingError::Thread(e.to_string()))?;
-        Ok(Self { tx: Some(tx), handle: Some(handle) })
+        // A bad path fails here, before the run starts.
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(Self { tx: Some(tx), handle: Some(handle) }),
+            Ok(Err(e)) => {
+                let _ = handle.join();
+                Err(e)
+            }
+            Err(_) => Err(RecordingError::Thread("the writer did not start".into())),
+        }
     }
 
     /// Records one completed tick. Blocks while the writer is a full queue behind.
@@ -184,6 +216,16 @@ impl Drop for Recording {
     fn drop(&mut self) {
         let _ = self.join();
     }
+}
+
+/// Puts the calling thread under `SCHED_IDLE`.
+fn lower_to_idle() -> std::io::Result<()> {
+    let param = libc::sched_param { sched_priority: 0 };
+    #[allow(unsafe_code)]
+    // SAFETY: `sched_setscheduler` only reads the `sched_param` passed by reference during the
+    // call; pid 0 is the calling thread. Lowering one's own policy needs no privilege.
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) };
+    if rc == 0 { Ok(()) } else { Err(std::io::Error::last_os_error()) }
 }
 
 fn write_loop(

@@ -44,11 +44,11 @@ impl McapOut {
         let file =
             File::create(path).map_err(|e| RecordingError::Io { path: path.to_path_buf(), reason: e.to_string() })?;
         let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
+            // LZ4, not zstd: the writer thread is the testbench's throughput limit, and floats
+            // barely compress. Measured on 40 s at 1 kHz: LZ4 31.2 MB, zstd level 1 27.9 MB, at
+            // 15 % less total CPU per tick. Foxglove, Rerun and the Python reader all read LZ4.
+            .compression(Some(mcap::Compression::Lz4))
             .chunk_size(Some(1 << 20))
-            // Floats barely compress: level 1 gives the size of the default level 3 (measured,
-            // 27 MB for 40 s at 1 kHz) at about half the CPU, which the writer thread needs.
-            .compression_level(1)
             .profile("")
             .library(format!("quadbench {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
