@@ -230,17 +230,18 @@ impl FaultConfig {
     }
 
     /// Checks the declaration; the error is `(field, reason)` relative to the fault's table.
-    pub fn validate(&self, duration_s: f64) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
         let links = || link::NAMES.join(", ");
         let check_link = |l: &str| match link_index(l) {
             Some(_) => Ok(()),
             None => Err(("link", format!("unknown link `{l}`; links: {}", links()))),
         };
+        // A time past the end is allowed (a run shortened with --set): that fault never happens.
         let time = |f: &'static str, t: f64| {
-            if t.is_finite() && t >= 0.0 && t <= duration_s {
+            if t.is_finite() && t >= 0.0 {
                 Ok(())
             } else {
-                Err((f, format!("must lie in [0, duration_s = {duration_s}] s, got {t}")))
+                Err((f, format!("must be a finite time, not negative, s; got {t}")))
             }
         };
         let window = |from: f64, until: Option<f64>| {

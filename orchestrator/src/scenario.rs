@@ -272,7 +272,28 @@ impl Scenario {
             );
         }
         for (i, f) in self.faults.iter().enumerate() {
-            f.validate(self.duration_s).map_err(|(field, m)| (format!("faults[{i}].{field}"), m))?;
+            f.validate().map_err(|(field, m)| (format!("faults[{i}].{field}"), m))?;
+        }
+        // A role cannot crash again before it is back.
+        let tick_of = |t: f64| (t * self.rate_hz).round() as u64;
+        let crashes: Vec<(usize, &str, u64, u64)> = self
+            .faults
+            .iter()
+            .enumerate()
+            .filter_map(|(i, f)| match f {
+                FaultConfig::Crash { role, at_s, restart_after_ticks, .. } => {
+                    let at = tick_of(*at_s);
+                    Some((i, role.as_str(), at, at + (*restart_after_ticks).max(0) as u64))
+                }
+                _ => None,
+            })
+            .collect();
+        for &(i, role, at, back) in &crashes {
+            if let Some(&(j, _, _, _)) =
+                crashes.iter().find(|(j, r, other_at, _)| *j != i && *r == role && (at..back).contains(other_at))
+            {
+                return err(&format!("faults[{j}].at_s"), format!("{role} is still down then (back at tick {back})"));
+            }
         }
         self.estimator
             .differentiator
@@ -603,7 +624,13 @@ mod tests {
                 "cannot reboot",
             ),
             ("kind = \"jitter\"\nlink = \"command\"\nmax_ticks = 3\nbogus = 1", 11, "faults[1].bogus", "unknown field"),
-            ("kind = \"late\"\nlink = \"command\"\nat_s = [9.0]", 10, "faults[1].at_s", "duration_s"),
+            ("kind = \"late\"\nlink = \"command\"\nat_s = [-9.0]", 10, "faults[1].at_s", "not negative"),
+            (
+                "kind = \"crash\"\nrole = \"controller\"\nat_s = 1\nrestart_after_ticks = 500\n[[faults]]\nkind = \"crash\"\nrole = \"controller\"\nat_s = 1.2\nrestart_after_ticks = 5",
+                15,
+                "faults[2].at_s",
+                "still down",
+            ),
         ] {
             let src = format!("{base}[[faults]]\n{fault}\n");
             let e = parse("f.toml", &src).expect_err(fault);

@@ -467,7 +467,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
         }
 
         let started = Instant::now();
-        let started_wall_ns = lockstep::samples::wall_ns();
+        let mut started_wall_ns = lockstep::samples::wall_ns();
         // Real-time mode: tick k is due at start + k·T/factor of wall time.
         let paced_period_ns = opts.realtime.map(|factor| scenario.period_ns() as f64 / factor);
         let mut out = ClockOut {
@@ -514,6 +514,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 return Ok(abort(Status::Interrupted, reason, recorder, next, started.elapsed().as_secs_f64()));
             }
             // A kill or restart due now: every earlier tick is complete, none later published.
+            let paused = Instant::now();
             while let Some(&(b, role, restart)) = barriers.get(barrier)
                 && b == next
             {
@@ -558,6 +559,10 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 }
                 barrier += 1;
                 last_progress = Instant::now();
+                // The clock stood still meanwhile: a paced run resumes its schedule from here.
+                let pause = paused.elapsed();
+                out.started += pause;
+                started_wall_ns += pause.as_nanos() as u64;
             }
             out.publish_upto(limit(next, barrier), observer)?;
             states.drain()?;
