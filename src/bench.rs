@@ -112,6 +112,8 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     for w in strategies() {
         add(format!("testbench, {}, recording on", w.name()), Kind::Testbench { wait: w, record: true });
     }
+    let steal_before = crate::host::steal_ticks();
+    let wall = std::time::Instant::now();
     for round in 0..repeat.max(1) {
         for (i, row) in rows.iter_mut().enumerate() {
             let out = tmp.join(format!("{i}-{round}"));
@@ -139,6 +141,8 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         }
     }
     let _ = std::fs::remove_dir_all(&tmp);
+    let wall_s = wall.elapsed().as_secs_f64();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
 
     println!(
         "scenario {scenario}, {ticks} ticks (ring: cycles) at 1 kHz, best of {repeat}; {} cores",
@@ -168,5 +172,16 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         find(&|k| matches!(k, Kind::InProcess { record: false })),
     );
     println!("| recording on / off, in-process | {:.3} |", rec_on / rec_off);
+    // On a virtual machine the hypervisor may run other guests on "our" cores: figures taken
+    // under steal are not comparable with figures taken without.
+    if let (Some(before), Some(after)) = (steal_before, crate::host::steal_ticks()) {
+        let steal_s = crate::host::ticks_to_s(after - before);
+        println!();
+        println!(
+            "CPU time stolen by the hypervisor during the benchmark: {steal_s:.1} s of {:.1} s ({:.1} % of the cores)",
+            wall_s * cores as f64,
+            100.0 * steal_s / (wall_s * cores as f64)
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -16,6 +16,7 @@ use orchestrator::trace::Recorder;
 use orchestrator::{sim, trace};
 
 mod bench;
+mod host;
 mod progress;
 mod recordings;
 mod sched;
@@ -336,6 +337,7 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
         fault_events: Vec::new(),
         fault_events_total: 0,
     };
+    let steal_before = host::steal_ticks();
     let mut summary = if flags.inprocess {
         run_inprocess(&loaded, &interrupted, &mut observer)?
     } else {
@@ -365,6 +367,9 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
         summary
     };
     observer.bar.finish();
+    if let (Some(before), Some(after)) = (steal_before, host::steal_ticks()) {
+        summary.cpu_steal_s = Some(host::ticks_to_s(after.saturating_sub(before)));
+    }
     summary.fault_events = std::mem::take(&mut observer.fault_events);
     if observer.fault_events_total > MAX_SUMMARY_EVENTS as u64 {
         summary
@@ -483,6 +488,9 @@ fn print_summary(s: &Summary, dir: &Path) {
             "  real time ×{}            {} deadline misses; tick latency p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
             rt.factor, rt.deadline_misses, rt.p50_us, rt.p99_us, rt.p999_us, rt.max_us
         );
+    }
+    if let Some(steal) = s.cpu_steal_s.filter(|st| *st > 0.0) {
+        println!("  CPU stolen by the host   {steal:.2} s (a virtual machine's neighbours: slower, and misses)");
     }
     println!("  trace digest             {}", s.trace_digest);
     println!("  files                    {}", dir.join("summary.json").display());

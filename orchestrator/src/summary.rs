@@ -50,6 +50,10 @@ pub struct Summary {
     /// Real-time mode: deadline misses and tick latency percentiles.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub realtime: Option<crate::supervisor::RealtimeStats>,
+    /// CPU time the hypervisor stole from this machine during the run (all cores), s: runs
+    /// under steal are slower and miss deadlines for reasons outside the testbench.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu_steal_s: Option<f64>,
     /// The orchestrator's own peak resident set size, KiB.
     pub orchestrator_peak_rss_kib: Option<u64>,
     /// How the processes waited (`block`, `spin`, `hybrid:<µs>`).
@@ -92,6 +96,7 @@ impl Summary {
             fault_counts: Default::default(),
             fault_events: Vec::new(),
             realtime: None,
+            cpu_steal_s: None,
             orchestrator_peak_rss_kib: crate::supervisor::peak_rss_kib(std::process::id()),
             wait: scenario.run.wait_strategy().name(),
             sched: "other".into(),
