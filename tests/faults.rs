@@ -349,3 +349,18 @@ fn check_rejects_bad_fault_declarations_naming_the_field() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+#[test]
+fn the_sweep_covers_every_fault_family_and_measures_recovery() {
+    let o = Command::new(EXE).args(["sweep", "--set", "duration_s=25"]).output().expect("runs");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    for family in ["| none | fault-free", "| delay |", "| drop |", "| sensor noise |", "| dryden |", "| crash |"] {
+        assert!(text.contains(family), "no {family} row:\n{text}");
+    }
+    let row = |needle: &str| text.lines().find(|l| l.contains(needle)).unwrap_or_else(|| panic!("no {needle}"));
+    assert!(row("fault-free").ends_with("| flies |"), "{text}");
+    assert!(row("1 ticks on controller->plant").ends_with("| flies |"), "{text}");
+    // A held command through a 200 ms crash comes back, and the sweep says how fast.
+    assert!(row("controller crash, hold").contains("recovered in"), "{text}");
+}
