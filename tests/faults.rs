@@ -304,12 +304,18 @@ fn verify_script() -> String {
 #[test]
 fn with_every_fault_the_digest_repeats_matches_in_process_and_follows_the_seed() {
     let dir = TempDir::new("digest");
-    let file = scenario_file(&dir, ALL_FAULTS);
+    // Every fault type and every seeded or stateful wind model at once.
+    let winds = "\n[plant.drag]\nlinear_n_s_per_m = [0.3, 0.3, 0.3]\n\n[[disturbances]]\nkind = \"dryden\"\n\
+                 intensity = \"light\"\n\n[[disturbances]]\nkind = \"gust\"\nstart_s = 0.5\nduration_s = 1.0\n\
+                 peak_wind_mps = [2.0, 0.0, 0.0]\npeak_torque_nm = [0.0, 0.0, 0.02]\n\n[[disturbances]]\n\
+                 kind = \"shear\"\nw20_mps = 3.0\n";
+    let all = ALL_FAULTS.replacen("[[faults]]", &format!("{winds}\n[[faults]]"), 1);
+    let file = scenario_file(&dir, &all);
     let a = run(&["run", &file, "--no-record"], &dir.path("a"));
     let b = run(&["run", &file, "--no-record"], &dir.path("b"));
     let inprocess = run(&["run", &file, "--no-record", "--inprocess"], &dir.path("c"));
     let other_seed = run(&["run", &file, "--no-record", "--inprocess", "--set", "seed=12"], &dir.path("d"));
-    let no_drift = scenario_file(&dir, &ALL_FAULTS.replace("ppm = 500", "ppm = 0"));
+    let no_drift = scenario_file(&dir, &all.replace("ppm = 500", "ppm = 0"));
     let without = run(&["run", &no_drift, "--no-record", "--inprocess"], &dir.path("e"));
     assert_eq!(a["trace_digest"], b["trace_digest"], "twice in a row");
     assert_eq!(a["trace_digest"], inprocess["trace_digest"], "multi-process vs in-process");
