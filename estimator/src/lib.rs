@@ -24,8 +24,15 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EstimatorParams {
-    /// The differentiator of every chain. Default: the paper's SMF, `ρ = 40`, `K = 20`, tanh.
+    /// The differentiator of every chain (x and y, three derivatives; z and ψ, one), unless
+    /// `z_yaw` says otherwise. Default: the paper's SMF, `ρ = 40`, `K = 20`, tanh.
     pub differentiator: DifferentiatorConfig,
+    /// The differentiator of the z and ψ chains, when it must differ. Levant's needs it: the
+    /// `L` that makes the third derivative of x and y converge fast from a cold start makes the
+    /// first derivative of z and ψ chatter by `λ₀ L T` (measured: L = 1000 everywhere, or L = 30
+    /// everywhere, diverge; L = 1000 on x, y with L = 5 on z, ψ flies). Default: `differentiator`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub z_yaw: Option<DifferentiatorConfig>,
 }
 
 /// The ten-filter block of the paper minus the `u1` chain (which lives in the controller).
@@ -41,7 +48,8 @@ impl OutputEstimator {
     /// A cold estimator (every filter state zero).
     pub fn new(params: &EstimatorParams) -> Result<Self, ParamsError> {
         let d = &params.differentiator;
-        Ok(Self { x: d.build()?, y: d.build()?, z: d.build()?, yaw: d.build()? })
+        let zy = params.z_yaw.as_ref().unwrap_or(d);
+        Ok(Self { x: d.build()?, y: d.build()?, z: zy.build()?, yaw: zy.build()? })
     }
 
     /// Back to the cold state, as after a reboot.
@@ -127,8 +135,10 @@ mod tests {
     #[test]
     fn both_differentiators_estimate_the_error_rate() {
         let smf = track(&EstimatorParams::default());
-        let levant =
-            track(&EstimatorParams { differentiator: DifferentiatorConfig::Levant(LevantParams { lipschitz: 10.0 }) });
+        let levant = track(&EstimatorParams {
+            differentiator: DifferentiatorConfig::Levant(LevantParams { lipschitz: 10.0 }),
+            z_yaw: None,
+        });
         assert!(smf < 5e-3, "{smf}");
         assert!(levant < 5e-3, "{levant}");
     }

@@ -299,6 +299,9 @@ impl Scenario {
             .differentiator
             .validate()
             .map_err(|e| ("estimator.differentiator".to_string(), e.to_string()))?;
+        if let Some(z_yaw) = &self.estimator.z_yaw {
+            z_yaw.validate().map_err(|e| ("estimator.z_yaw".to_string(), e.to_string()))?;
+        }
         self.controller
             .validate()
             .map_err(|controller::ControllerError::Param { field, reason }| (format!("controller.{field}"), reason))?;

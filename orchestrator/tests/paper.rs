@@ -106,3 +106,26 @@ fn the_readme_scenario_example_parses_and_flies() {
     let o = run(&s);
     assert!(o.metrics.lateral_rms_error_m < 0.05, "README example: lateral RMS {}", o.metrics.lateral_rms_error_m);
 }
+
+#[test]
+fn levant_flies_with_its_own_lipschitz_bound_on_z_and_yaw() {
+    let levant = |l: f64| format!("{{ kind = \"levant\", lipschitz = {l} }}");
+    let with = |z_yaw: Option<f64>| {
+        let mut sets = vec![
+            "duration_s=20".to_string(),
+            "estimator.differentiator.kind=levant".to_string(),
+            "estimator.differentiator.lipschitz=1000".to_string(),
+        ];
+        if let Some(l) = z_yaw {
+            sets.push(format!("estimator.z_yaw={}", levant(l)));
+        }
+        scenario::load("paper-calm", &sets).expect("loads").scenario
+    };
+    // One L for every chain: the first derivatives of z and ψ chatter by λ₀·L·T and it diverges.
+    let single = run(&with(None)).metrics;
+    assert!(!(single.lateral_rms_error_m < 1.0), "{}", single.lateral_rms_error_m);
+    // L = 5 on the once-differentiated chains: it tracks the helix.
+    let split = run(&with(Some(5.0))).metrics;
+    assert!(split.lateral_rms_error_m < 0.05, "{}", split.lateral_rms_error_m);
+    assert!(split.settled_max_tilt_deg < 10.0, "{}", split.settled_max_tilt_deg);
+}
