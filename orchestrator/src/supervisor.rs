@@ -514,10 +514,10 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 return Ok(abort(Status::Interrupted, reason, recorder, next, started.elapsed().as_secs_f64()));
             }
             // A kill or restart due now: every earlier tick is complete, none later published.
-            let paused = Instant::now();
             while let Some(&(b, role, restart)) = barriers.get(barrier)
                 && b == next
             {
+                let paused = Instant::now();
                 let p = procs
                     .iter_mut()
                     .find(|p| p.role == role)
