@@ -1,4 +1,4 @@
-//! The MCAP writer: one channel per stream, protobuf, zstd chunks, log time = simulated time.
+//! The MCAP writer: one channel per stream, protobuf, LZ4 chunks, log time = simulated time.
 
 use std::collections::BTreeMap;
 use std::fs::File;
