@@ -209,7 +209,11 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             for role in Role::ALL {
                 supervisor::resolve_command(&loaded, role, Path::new("quadbench"))?;
             }
-            println!("{}: ok ({} ticks at {} Hz)", loaded.origin, loaded.scenario.ticks(), loaded.scenario.rate_hz);
+            let s = &loaded.scenario;
+            println!("{}: ok ({} ticks at {} Hz)", loaded.origin, s.ticks(), s.rate_hz);
+            for (i, f) in s.faults.iter().enumerate() {
+                println!("  faults[{i}]: {}", f.describe(s.rate_hz));
+            }
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Compare { scenarios } => compare(&scenarios),

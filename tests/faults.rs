@@ -339,6 +339,13 @@ fn the_built_in_fault_scenarios_fly_and_match_in_process() {
 
 #[test]
 fn check_rejects_bad_fault_declarations_naming_the_field() {
+    // A good one is listed with its schedule in ticks.
+    let o = Command::new(EXE).args(["check", "lossy-link"]).output().expect("runs");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("faults[0]: drop on controller->plant with probability 0.1 per tick, from tick 0"), "{text}");
+    assert!(text.contains("faults[3]: delay of 2 ticks on estimator->controller, ticks 10000..20000"), "{text}");
+    assert!(text.contains("faults[4]: late plant->estimator sample at ticks 12000, 12500, 18250"), "{text}");
     let dir = TempDir::new("check");
     for (fault, field) in [
         ("kind = \"delay\"\nlink = \"radio\"\nticks = 1", "faults[0].link"),

@@ -229,6 +229,65 @@ impl FaultConfig {
         }
     }
 
+    /// One line on what the fault does when, in ticks at `rate_hz` (what `quadbench check` prints).
+    pub fn describe(&self, rate_hz: f64) -> String {
+        let tick = |t: f64| (t * rate_hz).round() as u64;
+        let span = |from: f64, until: Option<f64>| match until {
+            Some(u) => format!("ticks {}..{}", tick(from), tick(u)),
+            None => format!("from tick {}", tick(from)),
+        };
+        let ticks = |at: &[f64]| at.iter().map(|t| tick(*t).to_string()).collect::<Vec<_>>().join(", ");
+        match self {
+            FaultConfig::Drop { link, probability, at_s, from_s, until_s } => {
+                let mut parts = Vec::new();
+                if *probability > 0.0 {
+                    parts.push(format!("with probability {probability} per tick, {}", span(*from_s, *until_s)));
+                }
+                if !at_s.is_empty() {
+                    parts.push(format!("at ticks {}", ticks(at_s)));
+                }
+                format!("drop on {link} {}", parts.join("; and "))
+            }
+            FaultConfig::Delay { link, ticks: n, from_s, until_s } => {
+                format!("delay of {n} ticks on {link}, {}", span(*from_s, *until_s))
+            }
+            FaultConfig::Jitter { link, max_ticks, from_s, until_s } => {
+                format!("jitter of 0..={max_ticks} ticks on {link}, {}", span(*from_s, *until_s))
+            }
+            FaultConfig::Late { link, at_s } => format!("late {link} sample at ticks {}", ticks(at_s)),
+            FaultConfig::Stall { role, from_s, duration_s } => {
+                format!("{role} stalls, {}", span(*from_s, Some(from_s + duration_s)))
+            }
+            FaultConfig::Drift { role, ppm, from_s, until_s } => {
+                format!("{role} clock off by {ppm} ppm, {}", span(*from_s, *until_s))
+            }
+            FaultConfig::Crash { role, at_s, restart_after_ticks, down_policy } => format!(
+                "{role} crashes at tick {}, restarts cold at tick {} (meanwhile: {})",
+                tick(*at_s),
+                tick(*at_s) + (*restart_after_ticks).max(0) as u64,
+                match (role.as_str(), down_policy) {
+                    ("controller", DownPolicy::Cut) => "the plant cuts thrust",
+                    ("controller", DownPolicy::Hold) => "the plant holds the last command",
+                    _ => "the controller holds the last estimate",
+                }
+            ),
+            FaultConfig::SensorNoise { std_m, std_rad, channels, from_s, until_s } => format!(
+                "sensor noise σ = {std_m} m, {std_rad} rad on {}, {}",
+                channels.join(", "),
+                span(*from_s, *until_s)
+            ),
+            FaultConfig::SensorBias { offset_m, offset_rad, from_s, until_s } => {
+                format!("sensor bias {offset_m:?} m, {offset_rad} rad, {}", span(*from_s, *until_s))
+            }
+            FaultConfig::SensorQuantization { step_m, step_rad, from_s, until_s } => {
+                format!("sensor steps {step_m} m, {step_rad} rad, {}", span(*from_s, *until_s))
+            }
+            FaultConfig::SensorStuck { channels, from_s, duration_s } => {
+                format!("sensor {} stuck, {}", channels.join(", "), span(*from_s, Some(from_s + duration_s)))
+            }
+        }
+    }
+
     /// Checks the declaration; the error is `(field, reason)` relative to the fault's table.
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         let links = || link::NAMES.join(", ");
