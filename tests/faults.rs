@@ -4,13 +4,16 @@
 // Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
 #![allow(clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 
 use lockstep::record::TickRecord;
 use lockstep::samples::status;
 use lockstep::{EstimatorRole, Role};
 use serde_json::Value;
+
+mod common;
+use common::TempDir;
 
 const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
 
@@ -108,28 +111,6 @@ channels = ["x"]
 from_s = 2.8
 until_s = 2.9
 "#;
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("quadbench-faults-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        Self(dir)
-    }
-    fn path(&self, sub: &str) -> PathBuf {
-        self.0.join(sub)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
 
 fn run(args: &[&str], out: &Path) -> Value {
     let o = Command::new(EXE)

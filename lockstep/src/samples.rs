@@ -379,7 +379,7 @@ ticked_status!(EstimateSample, "quadbench/estimate");
 ticked_status!(CommandSample, "quadbench/command");
 
 macro_rules! linked {
-    ($ty:ty, $link:expr) => {
+    ($ty:ty, $link:expr $(, $corrupt:path)?) => {
         impl LinkSample for $ty {
             const LINK: usize = $link;
             fn status_mut(&mut self) -> &mut u32 {
@@ -388,44 +388,43 @@ macro_rules! linked {
             fn set_tick(&mut self, k: u64) {
                 self.tick = k;
             }
+            $(
+                fn corrupt(&mut self, sensor: &SensorDirective, memory: &mut [f64; 4]) {
+                    $corrupt(self, sensor, memory)
+                }
+            )?
         }
     };
 }
 
+linked!(MeasurementSample, crate::faults::link::MEASUREMENT, corrupt_measurement);
 linked!(EstimateSample, crate::faults::link::ESTIMATE);
 linked!(CommandSample, crate::faults::link::COMMAND);
 
-impl LinkSample for MeasurementSample {
-    const LINK: usize = crate::faults::link::MEASUREMENT;
-    fn status_mut(&mut self) -> &mut u32 {
-        &mut self.status
+/// Sensor faults on `(x, y, z, ψ)`; `memory` holds each channel's last value (what a stuck
+/// channel repeats) and is updated.
+fn corrupt_measurement(m: &mut MeasurementSample, sensor: &SensorDirective, memory: &mut [f64; 4]) {
+    let channels = [m.pos_world_m[0], m.pos_world_m[1], m.pos_world_m[2], m.yaw_rad];
+    let mut out = [0.0; 4];
+    for i in 0..4 {
+        out[i] = if sensor.stuck_mask & (1 << i) != 0 {
+            memory[i]
+        } else {
+            // Untouched channels keep their exact bits (no `+ 0.0`, which would turn −0 into +0).
+            let mut v = channels[i];
+            if sensor.offset[i] != 0.0 {
+                v += sensor.offset[i];
+            }
+            let q = sensor.quantum[i];
+            if q > 0.0 {
+                v = (v / q).round() * q;
+            }
+            v
+        };
     }
-    fn set_tick(&mut self, k: u64) {
-        self.tick = k;
-    }
-    fn corrupt(&mut self, sensor: &SensorDirective, memory: &mut [f64; 4]) {
-        let channels = [self.pos_world_m[0], self.pos_world_m[1], self.pos_world_m[2], self.yaw_rad];
-        let mut out = [0.0; 4];
-        for i in 0..4 {
-            out[i] = if sensor.stuck_mask & (1 << i) != 0 {
-                memory[i]
-            } else {
-                // Untouched channels keep their exact bits (no `+ 0.0`, which would turn −0 into +0).
-                let mut v = channels[i];
-                if sensor.offset[i] != 0.0 {
-                    v += sensor.offset[i];
-                }
-                let q = sensor.quantum[i];
-                if q > 0.0 {
-                    v = (v / q).round() * q;
-                }
-                v
-            };
-        }
-        *memory = out;
-        self.pos_world_m = [out[0], out[1], out[2]];
-        self.yaw_rad = out[3];
-    }
+    *memory = out;
+    m.pos_world_m = [out[0], out[1], out[2]];
+    m.yaw_rad = out[3];
 }
 
 /// The service that carries [`HelloSample`]s.

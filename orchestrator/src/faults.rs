@@ -458,6 +458,10 @@ struct Scheduled {
     stream: Stream,
     role: Option<Role>,
     link: Option<usize>,
+    /// Sensor channels it acts on (bits of `SensorDirective::stuck_mask` order).
+    channels: u32,
+    /// What it does when, for its start and end events.
+    description: String,
 }
 
 /// The schedule of every fault of a run. [`FaultSchedule::directives`] is called for ticks in
@@ -528,6 +532,13 @@ impl FaultSchedule {
                 stream: Stream::new(seed, stream_id(i)),
                 role,
                 link,
+                channels: match f {
+                    FaultConfig::SensorNoise { channels, .. } | FaultConfig::SensorStuck { channels, .. } => {
+                        channel_mask(channels)
+                    }
+                    _ => 0,
+                },
+                description: f.describe(rate_hz),
             });
         }
         crashes.sort_by_key(|c| c.at_tick);
@@ -560,50 +571,21 @@ impl FaultSchedule {
         };
         for f in &self.faults {
             let active = (f.from..f.until).contains(&k);
-            let starts = k == f.from && f.from < f.until;
-            let ends = k == f.until;
             let kind = f.config.kind();
             let link_name = f.link.map_or("", |l| link::NAMES[l]);
-            let role_name = f.role.map_or("", |r| r.name());
+            let l = f.link.unwrap_or(0);
             let mut say = |message: String| events.push(FaultEvent { tick: k, kind, message });
             match &f.config {
                 FaultConfig::Drop { probability, .. } => {
-                    let l = f.link.unwrap_or(0);
                     let scheduled = f.at.binary_search(&k).is_ok();
                     let random = active && *probability > 0.0 && f.stream.uniform(k, 0) < *probability;
                     if scheduled || random {
                         dropped[l] = true;
                         say(format!("dropped the {link_name} sample of tick {k}"));
                     }
-                }
-                FaultConfig::Delay { ticks, .. } => {
-                    let l = f.link.unwrap_or(0);
-                    if active {
-                        lag[l] += *ticks as u64;
-                        causes[l] |= cause::DELAY;
-                    }
-                    if starts {
-                        say(format!("{link_name} delayed by {ticks} ticks from tick {k}"));
-                    }
-                    if ends {
-                        say(format!("{link_name} delay of {ticks} ticks ends"));
-                    }
-                }
-                FaultConfig::Jitter { max_ticks, .. } => {
-                    let l = f.link.unwrap_or(0);
-                    if active {
-                        lag[l] += f.stream.below_or_equal(k, 1, *max_ticks as u64);
-                        causes[l] |= cause::JITTER;
-                    }
-                    if starts {
-                        say(format!("{link_name} jitter of 0..={max_ticks} ticks from tick {k}"));
-                    }
-                    if ends {
-                        say(format!("{link_name} jitter ends"));
-                    }
+                    continue;
                 }
                 FaultConfig::Late { .. } => {
-                    let l = f.link.unwrap_or(0);
                     if f.at.binary_search(&k).is_ok() {
                         lag[l] += 1;
                         causes[l] |= cause::LATE;
@@ -612,86 +594,63 @@ impl FaultSchedule {
                             k.saturating_sub(1)
                         ));
                     }
+                    continue;
+                }
+                // Carried out below, from `self.crashes`.
+                FaultConfig::Crash { .. } => continue,
+                _ => {}
+            }
+            // Interval faults: an event where each starts and ends, their effect while active.
+            if k == f.from && f.from < f.until {
+                say(f.description.clone());
+            }
+            if k == f.until {
+                say(format!("end of {}", f.description));
+            }
+            if !active {
+                continue;
+            }
+            match &f.config {
+                FaultConfig::Delay { ticks, .. } => {
+                    lag[l] += *ticks as u64;
+                    causes[l] |= cause::DELAY;
+                }
+                FaultConfig::Jitter { max_ticks, .. } => {
+                    lag[l] += f.stream.below_or_equal(k, 1, *max_ticks as u64);
+                    causes[l] |= cause::JITTER;
                 }
                 FaultConfig::Stall { .. } => {
-                    if let (true, Some(r)) = (active, f.role) {
+                    if let Some(r) = f.role {
                         d.roles[r as usize].flags |= role_flags::STALLED;
-                    }
-                    if starts {
-                        say(format!("{role_name} stalls for {} ticks", f.until - f.from));
-                    }
-                    if ends {
-                        say(format!("{role_name} produces again"));
                     }
                 }
                 FaultConfig::Drift { ppm, .. } => {
-                    if let (true, Some(r)) = (active, f.role) {
+                    if let Some(r) = f.role {
                         d.roles[r as usize].drift_ppm += ppm;
                     }
-                    if starts {
-                        say(format!("{role_name} clock off by {ppm} ppm"));
-                    }
-                    if ends {
-                        say(format!("{role_name} clock back on time"));
-                    }
                 }
-                FaultConfig::Crash { .. } => {}
-                FaultConfig::SensorNoise { std_m, std_rad, channels, .. } => {
-                    if active {
-                        let mask = channel_mask(channels);
-                        for i in 0..4 {
-                            let sd = if i < 3 { *std_m } else { *std_rad };
-                            if sd > 0.0 && mask & (1 << i) != 0 {
-                                d.sensor.offset[i] += sd * f.stream.normal(k, i as u64);
-                            }
+                FaultConfig::SensorNoise { std_m, std_rad, .. } => {
+                    for i in 0..4 {
+                        let sd = if i < 3 { *std_m } else { *std_rad };
+                        if sd > 0.0 && f.channels & (1 << i) != 0 {
+                            d.sensor.offset[i] += sd * f.stream.normal(k, i as u64);
                         }
-                    }
-                    if starts {
-                        say(format!("sensor noise σ = {std_m} m, {std_rad} rad"));
-                    }
-                    if ends {
-                        say("sensor noise ends".into());
                     }
                 }
                 FaultConfig::SensorBias { offset_m, offset_rad, .. } => {
-                    if active {
-                        for i in 0..3 {
-                            d.sensor.offset[i] += offset_m[i];
-                        }
-                        d.sensor.offset[3] += offset_rad;
+                    for i in 0..3 {
+                        d.sensor.offset[i] += offset_m[i];
                     }
-                    if starts {
-                        say(format!("sensor bias {offset_m:?} m, {offset_rad} rad"));
-                    }
-                    if ends {
-                        say("sensor bias ends".into());
-                    }
+                    d.sensor.offset[3] += offset_rad;
                 }
                 FaultConfig::SensorQuantization { step_m, step_rad, .. } => {
-                    if active {
-                        for i in 0..4 {
-                            let q = if i < 3 { *step_m } else { *step_rad };
-                            d.sensor.quantum[i] = d.sensor.quantum[i].max(q);
-                        }
-                    }
-                    if starts {
-                        say(format!("sensor quantized to {step_m} m, {step_rad} rad"));
-                    }
-                    if ends {
-                        say("sensor quantization ends".into());
+                    for i in 0..4 {
+                        let q = if i < 3 { *step_m } else { *step_rad };
+                        d.sensor.quantum[i] = d.sensor.quantum[i].max(q);
                     }
                 }
-                FaultConfig::SensorStuck { channels, .. } => {
-                    if active {
-                        d.sensor.stuck_mask |= channel_mask(channels);
-                    }
-                    if starts {
-                        say(format!("sensor channels {} stuck for {} ticks", channels.join(", "), f.until - f.from));
-                    }
-                    if ends {
-                        say("sensor channels free again".into());
-                    }
-                }
+                FaultConfig::SensorStuck { .. } => d.sensor.stuck_mask |= f.channels,
+                FaultConfig::Drop { .. } | FaultConfig::Late { .. } | FaultConfig::Crash { .. } => {}
             }
         }
         for c in &self.crashes {

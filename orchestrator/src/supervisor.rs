@@ -523,18 +523,19 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                     .find(|p| p.role == role)
                     .ok_or(SetupError::Io { path: log_dir.clone(), reason: format!("no process for {role}") })?;
                 let t_ns = next * scenario.period_ns();
+                let crash_event = |message: String| Event {
+                    t_ns,
+                    tick: next,
+                    level: Level::Warning,
+                    source: role.name().into(),
+                    message,
+                };
                 if restart {
                     let old_pid = p.child.id();
                     let restarts = p.restarts + 1;
                     *p = spawn(role, &p.command.clone(), true)?;
                     p.restarts = restarts;
-                    observer.event(Event {
-                        t_ns,
-                        tick: next,
-                        level: Level::Warning,
-                        source: role.name().into(),
-                        message: format!("restarted cold (pid {}, was {old_pid})", p.child.id()),
-                    });
+                    observer.event(crash_event(format!("restarted cold (pid {}, was {old_pid})", p.child.id())));
                     if let Some(reason) =
                         await_hellos(&mut hello, &mut procs, &[role], scenario.run.startup_timeout_s, opts)?
                     {
@@ -549,13 +550,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                     p.exit = p.child.wait().ok();
                     // Its ports are dead: free them for the process that replaces it.
                     lockstep::bus::cleanup_dead_nodes(&bus.config);
-                    observer.event(Event {
-                        t_ns,
-                        tick: next,
-                        level: Level::Warning,
-                        source: role.name().into(),
-                        message: format!("killed (pid {}) by a scheduled crash", p.child.id()),
-                    });
+                    observer.event(crash_event(format!("killed (pid {}) by a scheduled crash", p.child.id())));
                 }
                 barrier += 1;
                 last_progress = Instant::now();
