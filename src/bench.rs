@@ -20,6 +20,48 @@ enum Kind {
     InProcess { record: bool },
     Ring(WaitStrategy),
     Testbench { wait: WaitStrategy, record: bool },
+    /// A swapped-in controller (the PID examples), default wait strategy, recording off.
+    Plugin(Plugin),
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Plugin {
+    RustPid,
+    PythonPid,
+}
+
+impl Plugin {
+    fn scenario(self, repo: &Path) -> std::path::PathBuf {
+        match self {
+            Plugin::RustPid => repo.join("examples/pid-controller/pid.toml"),
+            Plugin::PythonPid => repo.join("examples/python-pid/pid.toml"),
+        }
+    }
+
+    /// Why this row cannot run here, if it cannot.
+    fn missing(self, repo: &Path) -> Option<String> {
+        match self {
+            Plugin::RustPid => (!repo.join("target/release/pid-controller").is_file())
+                .then(|| "target/release/pid-controller is not built (cargo build --release -p pid-controller)".into()),
+            Plugin::PythonPid => {
+                let ok = python_path(repo).is_some_and(|path| {
+                    Command::new("python3")
+                        .args(["-c", "import quadbench"])
+                        .env("PATH", path)
+                        .output()
+                        .is_ok_and(|o| o.status.success())
+                });
+                (!ok).then(|| "no python3 with the quadbench package (pip install ./python, or run the tests once)".into())
+            }
+        }
+    }
+}
+
+/// `PATH` with the tests' Python environment (`target/pyenv`) first, when it exists.
+fn python_path(repo: &Path) -> Option<std::ffi::OsString> {
+    let mut paths: Vec<std::path::PathBuf> = vec![repo.join("target/pyenv/bin")];
+    paths.extend(std::env::split_paths(&std::env::var_os("PATH")?));
+    std::env::join_paths(paths).ok()
 }
 
 struct Row {
@@ -34,7 +76,7 @@ fn strategies() -> [WaitStrategy; 3] {
 }
 
 fn run_ring(exe: &Path, cycles: u64, wait: WaitStrategy) -> Result<f64> {
-    let prefix = lockstep::bus::unique_prefix();
+    let prefix = orchestrator::bus::unique_prefix();
     let mut children = Vec::new();
     for index in (0..PROCESSES).rev() {
         let child = Command::new(exe)
@@ -57,9 +99,9 @@ fn run_ring(exe: &Path, cycles: u64, wait: WaitStrategy) -> Result<f64> {
             rate = v.trim().parse().ok();
         }
     }
-    if let Ok(config) = lockstep::bus::config(&prefix) {
-        lockstep::bus::cleanup_dead_nodes(&config);
-        lockstep::bus::remove_prefixed_files(&config, &prefix);
+    if let Ok(config) = lockstep::iox::config(&prefix) {
+        orchestrator::bus::cleanup_dead_nodes(&config);
+        orchestrator::bus::remove_prefixed_files(&config, &prefix);
     }
     rate.context("ring member 0 printed no rate")
 }
@@ -72,13 +114,12 @@ fn run_testbench(
     out: &Path,
 ) -> Result<(f64, Vec<(String, u64)>)> {
     let duration = format!("duration_s={}", ticks as f64 / 1000.0);
-    let o = Command::new(exe)
-        .args(["run", scenario, "--set", &duration, "--set", "rate_hz=1000", "--out"])
-        .arg(out)
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .context("cannot run quadbench")?;
+    let mut command = Command::new(exe);
+    command.args(["run", scenario, "--set", &duration, "--set", "rate_hz=1000", "--out"]).arg(out).args(args);
+    if let Some(path) = exe.parent().and_then(|d| d.parent()).and_then(|t| t.parent()).and_then(python_path) {
+        command.env("PATH", path);
+    }
+    let o = command.stdin(Stdio::null()).output().context("cannot run quadbench")?;
     if !o.status.success() {
         bail!("run {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
     }
@@ -112,6 +153,19 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     for w in strategies() {
         add(format!("testbench, {}, recording on", w.name()), Kind::Testbench { wait: w, record: true });
     }
+    // The executable is target/release/quadbench: the repository is three folders up.
+    let repo = exe.parent().and_then(|d| d.parent()).and_then(|t| t.parent()).map(Path::to_path_buf);
+    let mut skipped = Vec::new();
+    for (plugin, name) in [
+        (Plugin::RustPid, "swapped-in Rust PID controller (examples/pid-controller), hybrid:50, recording off"),
+        (Plugin::PythonPid, "swapped-in Python PID controller (examples/python-pid), hybrid:50, recording off"),
+    ] {
+        match repo.as_deref().map(|r| plugin.missing(r)) {
+            Some(None) => add(name.into(), Kind::Plugin(plugin)),
+            Some(Some(why)) => skipped.push(format!("{name}: skipped, {why}")),
+            None => skipped.push(format!("{name}: skipped, no repository around {}", exe.display())),
+        }
+    }
     let steal_before = crate::host::steal_ticks();
     let wall = std::time::Instant::now();
     for round in 0..repeat.max(1) {
@@ -132,6 +186,11 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
                         args.push("--no-record".into());
                     }
                     run_testbench(&exe, scenario, ticks, &args, &out)?
+                }
+                Kind::Plugin(plugin) => {
+                    let file = repo.as_deref().map(|r| plugin.scenario(r)).context("no repository")?;
+                    let file = file.to_str().context("non-UTF-8 path")?;
+                    run_testbench(&exe, file, ticks, &["--no-record".to_string()], &out)?
                 }
             };
             if rate > row.best {
@@ -172,6 +231,15 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         find(&|k| matches!(k, Kind::InProcess { record: false })),
     );
     println!("| recording on / off, in-process | {:.3} |", rec_on / rec_off);
+    let (rust_pid, python_pid) = (
+        find(&|k| matches!(k, Kind::Plugin(Plugin::RustPid))),
+        find(&|k| matches!(k, Kind::Plugin(Plugin::PythonPid))),
+    );
+    println!("| Python PID / Rust PID, swapped-in controller, hybrid:50 | {:.3} |", python_pid / rust_pid);
+    for s in &skipped {
+        println!();
+        println!("{s}");
+    }
     // On a virtual machine the hypervisor may run other guests on "our" cores: figures taken
     // under steal are not comparable with figures taken without.
     if let (Some(before), Some(after)) = (steal_before, crate::host::steal_ticks()) {

@@ -19,6 +19,7 @@ mod bench;
 mod host;
 mod progress;
 mod recordings;
+mod ring;
 mod sched;
 
 #[derive(Parser)]
@@ -104,6 +105,8 @@ enum Cmd {
     },
     /// List the built-in scenarios.
     Scenarios,
+    /// Print every wire sample's layout (type name, size, each field's offset and type) as JSON.
+    Layouts,
     /// Validate a scenario file (or built-in name) without running it.
     Check {
         /// Path to a scenario file, or a built-in name.
@@ -191,10 +194,14 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Cmd::Bench { scenario, ticks, repeat } => bench::run(&scenario, ticks, repeat),
         Cmd::RingMember { prefix, index, members, cycles, wait } => {
             let wait = lockstep::WaitStrategy::parse(&wait).context("bad --wait")?;
-            let rate = lockstep::ring::member(&prefix, index, members, cycles, wait)?;
+            let rate = ring::member(&prefix, index, members, cycles, wait)?;
             if index == 0 {
                 println!("cycles_per_s {rate}");
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Layouts => {
+            println!("{}", serde_json::to_string_pretty(&lockstep::layout::all())?);
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Scenarios => {
@@ -541,31 +548,39 @@ fn compare(names: &[String]) -> Result<ExitCode> {
 }
 
 fn component(role: &str, differentiator: Option<&str>, lipschitz: Option<f64>) -> Result<ExitCode> {
+    use lockstep::{ControllerRole, EstimatorRole, PlantRole, Runtime, role};
     let Some(role) = Role::from_name(role) else {
         bail!("unknown role `{role}`: expected plant, estimator or controller");
     };
-    let path = std::env::var(lockstep::ENV_SCENARIO).with_context(|| {
-        format!("{} is not set (components are started by `quadbench run`)", lockstep::ENV_SCENARIO)
-    })?;
-    let source = std::fs::read_to_string(&path).with_context(|| format!("cannot read {path}"))?;
-    let mut s = scenario::parse(&path, &source)?;
+    let mut params = lockstep::Params::from_env()?;
     match differentiator {
         None => {}
-        Some("smf") => s.estimator.differentiator = differentiator::DifferentiatorConfig::default(),
+        Some("smf") => {
+            params.table_mut().remove("differentiator");
+        }
         Some("levant") => {
             let mut p = differentiator::LevantParams::default();
             if let Some(l) = lipschitz {
                 p.lipschitz = l;
             }
-            s.estimator.differentiator = differentiator::DifferentiatorConfig::Levant(p);
+            let value = toml::Value::try_from(differentiator::DifferentiatorConfig::Levant(p))?;
+            params.table_mut().insert("differentiator".into(), value);
         }
         Some(other) => bail!("unknown differentiator `{other}`: expected smf or levant"),
     }
-    let rt = lockstep::Runtime::from_env(role)?;
     match role {
-        Role::Plant => plant::node::serve(&rt, &s.plant, s.initial.state())?,
-        Role::Estimator => estimator::serve(&rt, &s.estimator)?,
-        Role::Controller => controller::serve(&rt, &s.controller)?,
+        Role::Plant => {
+            let mut plant = plant::Plant::from_params(&params)?;
+            lockstep::roles::serve_plant(&Runtime::<role::Plant>::from_env()?, &mut plant)?;
+        }
+        Role::Estimator => {
+            let mut estimator = estimator::OutputEstimator::from_params(&params)?;
+            lockstep::roles::serve_estimator(&Runtime::<role::Estimator>::from_env()?, &mut estimator)?;
+        }
+        Role::Controller => {
+            let mut controller = controller::FlightController::from_params(&params)?;
+            lockstep::roles::serve_controller(&Runtime::<role::Controller>::from_env()?, &mut controller)?;
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -7,9 +7,9 @@
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use lockstep::record::TickRecord;
+use record::TickRecord;
 use lockstep::samples::status;
-use lockstep::{EstimatorRole, Role};
+use lockstep::{EstimatorRole, EstimatorTick, View};
 use serde_json::Value;
 
 mod common;
@@ -18,99 +18,7 @@ use common::TempDir;
 const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
 
 /// Every fault type, each in its own window of a 3 s run so that each can be seen alone.
-const ALL_FAULTS: &str = r#"
-name = "all-faults"
-duration_s = 3.0
-seed = 11
-
-[initial]
-pos_world_m = [0.5, 0.0, 0.0]
-
-[reference]
-kind = "helix"
-
-[wind]
-kind = "paper"
-
-[controller]
-sliding_mode = true
-
-[[faults]]
-kind = "delay"
-link = "plant->estimator"
-ticks = 3
-from_s = 0.5
-until_s = 1.0
-
-[[faults]]
-kind = "jitter"
-link = "estimator->controller"
-max_ticks = 3
-from_s = 1.0
-until_s = 1.5
-
-[[faults]]
-kind = "drop"
-link = "controller->plant"
-at_s = [1.6, 1.65]
-probability = 0.05
-from_s = 1.7
-until_s = 1.9
-
-[[faults]]
-kind = "late"
-link = "plant->estimator"
-at_s = [1.95]
-
-[[faults]]
-kind = "stall"
-role = "estimator"
-from_s = 2.0
-duration_s = 0.05
-
-[[faults]]
-kind = "drift"
-role = "controller"
-ppm = 500
-
-[[faults]]
-kind = "crash"
-role = "controller"
-at_s = 2.1
-restart_after_ticks = 100
-down_policy = "hold"
-
-[[faults]]
-kind = "crash"
-role = "estimator"
-at_s = 2.3
-restart_after_ticks = 50
-
-[[faults]]
-kind = "sensor_bias"
-offset_m = [0.0, 0.01, 0.0]
-from_s = 2.5
-until_s = 2.6
-
-[[faults]]
-kind = "sensor_quantization"
-step_m = 0.001
-from_s = 2.6
-until_s = 2.7
-
-[[faults]]
-kind = "sensor_stuck"
-channels = ["z"]
-from_s = 2.7
-duration_s = 0.05
-
-[[faults]]
-kind = "sensor_noise"
-std_m = 0.0001
-channels = ["x"]
-from_s = 2.8
-until_s = 2.9
-"#;
+const ALL_FAULTS: &str = include_str!("all-faults.toml");
 
 fn run(args: &[&str], out: &Path) -> Value {
     let o = Command::new(EXE)
@@ -179,7 +87,7 @@ fn every_fault_happens_as_scheduled_in_the_recorded_samples() {
 
     // Drops on controller->plant: at 1600 and 1650, and 5 % of [1700, 1900). A dropped command
     // k is replaced by the last one delivered, which the plant then applies over [t_k, t_k+1).
-    let dropped: Vec<usize> = (1550..1950).filter(|&k| d[k].links[2].mode == lockstep::faults::mode::HOLD).collect();
+    let dropped: Vec<usize> = (1550..1950).filter(|&k| d[k].links[2].mode() == Some(lockstep::samples::Mode::Hold)).collect();
     assert!(dropped.contains(&1600) && dropped.contains(&1650) && dropped.len() > 4, "{dropped:?}");
     for &k in &dropped {
         let held = (0..k).rev().find(|j| !dropped.contains(j)).expect("an earlier command");
@@ -221,7 +129,7 @@ fn every_fault_happens_as_scheduled_in_the_recorded_samples() {
     }
     let s = orchestrator::scenario::load(&file, &[]).expect("loads").scenario;
     let mut fresh = estimator::OutputEstimator::new(&s.estimator).expect("estimator");
-    let view = lockstep::faults::view(&r[2350].tick, Role::Estimator);
+    let view = EstimatorTick::from_wire(&r[2350].tick);
     let first = fresh.step(&view, &r[2350].measurement);
     assert_eq!(
         (first.x_err, first.y_err, first.z_err),
@@ -272,7 +180,7 @@ fn every_fault_happens_as_scheduled_in_the_recorded_samples() {
     ] {
         args.push(format!("--expect-event={text}"));
     }
-    let o = Command::new("python3").args(&args).output().expect("python3 runs");
+    let o = Command::new(common::python()).args(&args).output().expect("python runs");
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     assert!(summary["fault_events"].as_array().expect("events").len() > 10);
     assert!(summary["fault_counts"]["down"].as_u64() == Some(150), "{}", summary["fault_counts"]);

@@ -1,5 +1,6 @@
 //! Recordings read back with independent tools: the Python `mcap` reader with protobuf decoding,
-//! and rerun-sdk 0.36.3 (`rerun rrd verify` and a dataframe query). `.ci/run` installs them.
+//! and rerun-sdk 0.36.3 (`rerun rrd verify` and a dataframe query), from the tests' own Python
+//! environment (`common::python_env`).
 // Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
 #![allow(clippy::expect_used)]
 
@@ -8,6 +9,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+
+mod common;
 
 const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
 
@@ -27,7 +30,7 @@ fn run(args: &[&str]) -> std::process::Output {
 }
 
 fn python(args: &[&str]) -> std::process::Output {
-    Command::new("python3").args(args).output().expect("python3 runs")
+    Command::new(common::python()).args(args).output().expect("python runs")
 }
 
 fn assert_ok(o: &std::process::Output, what: &str) {

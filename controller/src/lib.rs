@@ -6,8 +6,9 @@
 //! use controller::{ControllerParams, FlightController};
 //! use lockstep::ControllerRole;
 //! use lockstep::samples::{EstimateSample, TickSample};
+//! use lockstep::{ControllerTick, View};
 //! let mut c = FlightController::new(&ControllerParams::default()).unwrap();
-//! let tick = TickSample { period_ns: 1_000_000, ..Default::default() };
+//! let tick = ControllerTick::from_wire(&TickSample { period_ns: 1_000_000, ..Default::default() });
 //! let cmd = c.step(&tick, &EstimateSample::default());
 //! // The smoothing filter starts at zero: the first command is at most ρ_u·T.
 //! assert!(cmd.thrust_n <= 80.0 * 1e-3);
@@ -16,7 +17,8 @@
 
 use differentiator::{Differentiator, ParamsError, SmfCascade, SmfParams};
 use lockstep::ControllerRole;
-use lockstep::samples::{CommandSample, EstimateSample, TickSample};
+use lockstep::samples::{CommandSample, EstimateSample};
+use lockstep::{ControllerTick, Params};
 use serde::{Deserialize, Serialize};
 
 /// The controller's model of the vehicle (it may differ from the plant's, to test robustness).
@@ -274,7 +276,7 @@ impl FlightController {
     }
 
     /// The raw control law `(u1, u2, u3, u4)` for one estimate; advances the `u1` chain by `dt_s`.
-    pub fn law(&mut self, tick: &TickSample, e: &EstimateSample) -> [f64; 4] {
+    pub fn law(&mut self, tick: &ControllerTick, e: &EstimateSample) -> [f64; 4] {
         let m = self.p.model.mass_kg;
         let [ix, iy, iz] = self.p.model.inertia_kg_m2;
         let g = self.p.model.gravity_mps2;
@@ -289,7 +291,7 @@ impl FlightController {
         let u1s = self.sliding(self.p.z.rho, z1 + self.p.z.alpha0 * z);
         let u1 = m * g + k_g * ((m / k_g) * (r.acc_mps2[2] - self.k_z[0] * z1 - self.k_z[1] * z) + u1s / k_g).tanh();
         // (57)-(58): u1 → u̇1ₑ → ü1ₑ, on the raw saturated u1.
-        let [u1_d1, u1_d2] = self.thrust_chain.update(u1, tick.period_s());
+        let [u1_d1, u1_d2] = self.thrust_chain.update(u1, tick.period_s);
 
         // Pitch drives x: θ, θ̇ reconstructed from the design model (13).
         let theta = m * (x2 + r.acc_mps2[0]) / u1;
@@ -331,9 +333,13 @@ impl FlightController {
 }
 
 impl ControllerRole for FlightController {
-    fn step(&mut self, tick: &TickSample, estimate: &EstimateSample) -> CommandSample {
+    fn from_params(params: &Params) -> Result<Self, lockstep::ParamsError> {
+        Self::new(&params.parse::<ControllerParams>()?).map_err(|e| lockstep::ParamsError::Invalid(e.to_string()))
+    }
+
+    fn step(&mut self, tick: &ControllerTick, estimate: &EstimateSample) -> CommandSample {
         let raw = self.law(tick, estimate);
-        let applied = self.smooth(&raw, tick.period_s());
+        let applied = self.smooth(&raw, tick.period_s);
         CommandSample {
             tick: tick.tick,
             status: estimate.status & lockstep::samples::status::INPUT_FLAGS,
@@ -344,24 +350,10 @@ impl ControllerRole for FlightController {
             raw_torque_nm: [raw[1], raw[2], raw[3]],
         }
     }
-}
 
-/// Why the controller process stopped.
-#[derive(Debug, thiserror::Error)]
-pub enum ServeError {
-    /// The configuration is invalid.
-    #[error(transparent)]
-    Params(#[from] ControllerError),
-    /// The runtime failed.
-    #[error(transparent)]
-    Runtime(#[from] lockstep::RuntimeError),
-}
-
-/// Runs the controller process until the clock stops.
-pub fn serve(rt: &lockstep::Runtime, params: &ControllerParams) -> Result<(), ServeError> {
-    let mut controller = FlightController::new(params)?;
-    lockstep::roles::serve_controller(rt, &mut controller)?;
-    Ok(())
+    fn reset(&mut self) {
+        FlightController::reset(self);
+    }
 }
 
 /// Convert a differentiator error for callers that build the chain themselves.
@@ -374,6 +366,8 @@ impl From<ParamsError> for ControllerError {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use lockstep::View;
+    use lockstep::samples::TickSample;
 
     fn poly_mul(a: &[f64], b: &[f64]) -> Vec<f64> {
         let mut out = vec![0.0; a.len() + b.len() - 1];
@@ -414,7 +408,7 @@ mod tests {
     #[test]
     fn hover_at_the_reference_holds_weight_and_zero_torque() {
         let mut c = FlightController::new(&ControllerParams::default()).expect("valid");
-        let tick = TickSample { period_ns: 1_000_000, ..Default::default() };
+        let tick = ControllerTick::from_wire(&TickSample { period_ns: 1_000_000, ..Default::default() });
         let mut raw = [0.0; 4];
         for _ in 0..2000 {
             raw = c.law(&tick, &EstimateSample::default());
@@ -444,7 +438,7 @@ mod tests {
     fn sliding_parts_off_is_the_flc_case() {
         let on = ControllerParams::default();
         let off = ControllerParams { sliding_mode: false, ..on };
-        let tick = TickSample { period_ns: 1_000_000, ..Default::default() };
+        let tick = ControllerTick::from_wire(&TickSample { period_ns: 1_000_000, ..Default::default() });
         let e = EstimateSample { x_err: [0.1, 0.0, 0.0, 0.0], ..Default::default() };
         let a = FlightController::new(&on).expect("valid").law(&tick, &e);
         let b = FlightController::new(&off).expect("valid").law(&tick, &e);

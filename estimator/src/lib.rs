@@ -7,17 +7,17 @@
 //! ```
 //! use estimator::{EstimatorParams, OutputEstimator};
 //! use lockstep::samples::{MeasurementSample, TickSample};
-//! use lockstep::EstimatorRole;
+//! use lockstep::{EstimatorRole, EstimatorTick, View};
 //! let mut est = OutputEstimator::new(&EstimatorParams::default()).unwrap();
-//! let tick = TickSample { period_ns: 1_000_000, ..Default::default() };
+//! let tick = EstimatorTick::from_wire(&TickSample { period_ns: 1_000_000, ..Default::default() });
 //! let e = est.step(&tick, &MeasurementSample { pos_world_m: [0.5, 0.0, 0.0], ..Default::default() });
 //! assert_eq!(e.x_err[0], 0.5);
 //! ```
 #![warn(missing_docs)]
 
 use differentiator::{AnyDifferentiator, Differentiator, DifferentiatorConfig, ParamsError};
-use lockstep::EstimatorRole;
-use lockstep::samples::{EstimateSample, MeasurementSample, TickSample};
+use lockstep::samples::{EstimateSample, MeasurementSample};
+use lockstep::{EstimatorRole, EstimatorTick, Params, ParamsError as ContractParamsError};
 use serde::{Deserialize, Serialize};
 
 /// The estimator's configuration.
@@ -62,8 +62,17 @@ impl OutputEstimator {
 }
 
 impl EstimatorRole for OutputEstimator {
-    fn step(&mut self, tick: &TickSample, m: &MeasurementSample) -> EstimateSample {
-        let dt_s = tick.period_s();
+    fn from_params(params: &Params) -> Result<Self, ContractParamsError> {
+        Self::new(&params.parse::<EstimatorParams>()?)
+            .map_err(|e| ContractParamsError::Invalid(format!("estimator.differentiator: {e}")))
+    }
+
+    fn reset(&mut self) {
+        OutputEstimator::reset(self);
+    }
+
+    fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
+        let dt_s = tick.period_s;
         let r = &tick.reference;
         // (15): tracking errors of the measured outputs.
         let x = m.pos_world_m[0] - r.pos_m[0];
@@ -87,29 +96,12 @@ impl EstimatorRole for OutputEstimator {
     }
 }
 
-/// Runs the estimator process until the clock stops.
-pub fn serve(rt: &lockstep::Runtime, params: &EstimatorParams) -> Result<(), ServeError> {
-    let mut estimator = OutputEstimator::new(params)?;
-    lockstep::roles::serve_estimator(rt, &mut estimator)?;
-    Ok(())
-}
-
-/// Why the estimator process stopped.
-#[derive(Debug, thiserror::Error)]
-pub enum ServeError {
-    /// The configuration is invalid.
-    #[error("estimator.differentiator: {0}")]
-    Params(#[from] ParamsError),
-    /// The runtime failed.
-    #[error(transparent)]
-    Runtime(#[from] lockstep::RuntimeError),
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use differentiator::LevantParams;
-    use lockstep::samples::ReferenceSample;
+    use lockstep::View;
+    use lockstep::samples::{ReferenceSample, TickSample};
 
     fn track(params: &EstimatorParams) -> f64 {
         // Vehicle on x = 0.3 sin(2t), reference at rest: x̃ = 0.3 sin 2t, x̃''' = −2.4 cos 2t.
@@ -117,12 +109,12 @@ mod tests {
         let mut worst = 0.0f64;
         for k in 0..8000u64 {
             let t = k as f64 * 1e-3;
-            let tick = TickSample {
+            let tick = EstimatorTick::from_wire(&TickSample {
                 tick: k,
                 period_ns: 1_000_000,
                 reference: ReferenceSample::default(),
                 ..Default::default()
-            };
+            });
             let m = MeasurementSample { tick: k, pos_world_m: [0.3 * (2.0 * t).sin(), 0.0, 0.0], ..Default::default() };
             let e = est.step(&tick, &m);
             if t > 4.0 {
@@ -147,7 +139,7 @@ mod tests {
     fn errors_are_measured_minus_reference() {
         let mut est = OutputEstimator::new(&EstimatorParams::default()).expect("valid");
         let reference = ReferenceSample { pos_m: [1.0, 2.0, 3.0], yaw_rad: 0.5, ..Default::default() };
-        let tick = TickSample { period_ns: 1_000_000, reference, ..Default::default() };
+        let tick = EstimatorTick::from_wire(&TickSample { period_ns: 1_000_000, reference, ..Default::default() });
         let e =
             est.step(&tick, &MeasurementSample { pos_world_m: [1.5, 1.0, 3.25], yaw_rad: 0.25, ..Default::default() });
         assert_eq!((e.x_err[0], e.y_err[0], e.z_err[0], e.yaw_err[0]), (0.5, -1.0, 0.25, -0.25));

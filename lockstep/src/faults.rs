@@ -7,81 +7,24 @@
 //! component sees: this tick's, an earlier one (delay, jitter, late delivery), the last one again
 //! (drop, producer down), or a zero command (thrust cut). Sensor faults are applied there too, on
 //! the measurement link. A stalled role repeats its last output ([`Repeat`]); clock drift is the
-//! role's view of the period ([`view`]). The in-process loop runs the very same code.
+//! role's view of the period ([`crate::view`]). The in-process loop runs the very same code.
 
 use crate::Role;
-use crate::samples::{LinkDirective, LinkSample, Sample, SensorDirective, TickSample, status};
-
-/// Link indices (of [`crate::samples::FaultDirectives::links`]).
-pub mod link {
-    /// plant → estimator (the measurement).
-    pub const MEASUREMENT: usize = 0;
-    /// estimator → controller (the estimate).
-    pub const ESTIMATE: usize = 1;
-    /// controller → plant (the command).
-    pub const COMMAND: usize = 2;
-    /// Names as used in scenarios and events.
-    pub const NAMES: [&str; 3] = ["plant->estimator", "estimator->controller", "controller->plant"];
-    /// The role that produces each link, and the one that consumes it.
-    pub const ENDS: [(crate::Role, crate::Role); 3] = [
-        (crate::Role::Plant, crate::Role::Estimator),
-        (crate::Role::Estimator, crate::Role::Controller),
-        (crate::Role::Controller, crate::Role::Plant),
-    ];
-}
-
-/// [`LinkDirective::mode`] values.
-pub mod mode {
-    /// Use the producer's sample of tick `k − lag_ticks`.
-    pub const DELIVER: u32 = 0;
-    /// Nothing new arrived: use the last sample again (marked stale).
-    pub const HOLD: u32 = 1;
-    /// Use an all-zero sample (marked stale and down): e.g. thrust cut while the controller is down.
-    pub const CUT: u32 = 2;
-}
-
-/// [`LinkDirective::cause`] bits.
-pub mod cause {
-    /// A dropped sample.
-    pub const DROP: u32 = 1 << 0;
-    /// A fixed delay.
-    pub const DELAY: u32 = 1 << 1;
-    /// A random, order-preserving delay.
-    pub const JITTER: u32 = 1 << 2;
-    /// One sample missed its deadline.
-    pub const LATE: u32 = 1 << 3;
-    /// The producer is down.
-    pub const DOWN: u32 = 1 << 4;
-}
-
-/// [`crate::samples::RoleDirective::flags`] bits.
-pub mod role_flags {
-    /// The role produces nothing new: it repeats its last output.
-    pub const STALLED: u32 = 1 << 0;
-    /// The role's process is down (killed, not yet restarted).
-    pub const DOWN: u32 = 1 << 1;
-}
+use crate::samples::{Cause, LinkDirective, LinkSample, Mode, RoleFlag, Sample, SensorDirective, TickSample, status};
 
 /// Samples a link keeps, by tick: at least the clock window (≤ 1024) plus the largest lag.
 pub const HISTORY_TICKS: usize = 2048;
 /// The largest delay a link can be given (delay plus jitter), ticks.
 pub const MAX_LAG_TICKS: u32 = 512;
 
-/// The role's view of a tick: its clock drift in [`TickSample::period_s`].
-pub fn view(tick: &TickSample, role: Role) -> TickSample {
-    let mut t = *tick;
-    t.faults.local_drift_ppm = tick.faults.roles[role as usize].drift_ppm;
-    t
-}
-
 /// Whether `role` is stalled at this tick.
 pub fn stalled(tick: &TickSample, role: Role) -> bool {
-    tick.faults.roles[role as usize].flags & role_flags::STALLED != 0
+    tick.faults.role(role).has(RoleFlag::Stalled)
 }
 
 /// Whether `role` is down at this tick.
 pub fn down(tick: &TickSample, role: Role) -> bool {
-    tick.faults.roles[role as usize].flags & role_flags::DOWN != 0
+    tick.faults.role(role).has(RoleFlag::Down)
 }
 
 /// The consumer's end of one link: the samples received so far (by tick) and the last one used.
@@ -140,7 +83,7 @@ impl<T: LinkSample> Link<T> {
     /// Whether a resolve of tick `k` with `d` may need samples that have not been drained yet
     /// (a lagged or held link must drain everything that arrived, or the buffer would fill).
     pub fn drains(d: &LinkDirective) -> bool {
-        d.mode != mode::DELIVER || d.lag_ticks > 0
+        d.mode() != Some(Mode::Deliver) || d.lag_ticks > 0
     }
 
     /// The sample the consumer uses at tick `k` under directive `d`, with sensor faults applied
@@ -156,15 +99,15 @@ impl<T: LinkSample> Link<T> {
             *s.status_mut() |= status::STALE_INPUT | extra;
             s
         };
-        let down = if d.cause & cause::DOWN != 0 { status::DOWN } else { 0 };
-        match d.mode {
-            mode::CUT => {
+        let down = if d.has(Cause::Down) { status::DOWN } else { 0 };
+        match d.mode() {
+            Some(Mode::Cut) => {
                 let mut s = T::default();
                 s.set_tick(k);
                 *s.status_mut() = status::STALE_INPUT | status::DOWN;
                 Ok(s)
             }
-            mode::DELIVER if k.saturating_sub(d.lag_ticks as u64) >= first => {
+            Some(Mode::Deliver) if k.saturating_sub(d.lag_ticks as u64) >= first => {
                 let src = k - d.lag_ticks as u64;
                 let i = src as usize % HISTORY_TICKS;
                 match self.ticks[i] {
@@ -181,7 +124,8 @@ impl<T: LinkSample> Link<T> {
                 self.last = Some(s);
                 Ok(s)
             }
-            // Held, or lagged to before this end started: nothing new to use.
+            // Held, or lagged to before this end started: nothing new to use. (A mode this layout
+            // does not define cannot arrive: the layout version is checked at connection.)
             _ => Ok(held(self.last, down)),
         }
     }
@@ -242,7 +186,7 @@ mod tests {
         let delay = LinkDirective { lag_ticks: 3, ..Default::default() };
         let s = link.resolve(9, &delay, &none).expect("in history");
         assert_eq!((s.tick, s.status), (6, status::DELAYED_INPUT));
-        let hold = LinkDirective { mode: mode::HOLD, cause: cause::DROP, ..Default::default() };
+        let hold = LinkDirective { mode: Mode::Hold as u32, cause: Cause::Drop as u32, ..Default::default() };
         let s = link.resolve(10, &hold, &none).expect("held");
         assert_eq!((s.tick, s.status), (6, status::DELAYED_INPUT | status::STALE_INPUT));
         assert_eq!(link.resolve(12, &nominal, &none), Err(Missing::Wait(12)));
@@ -250,7 +194,7 @@ mod tests {
         assert!(matches!(link.resolve(12, &nominal, &none), Err(Missing::Lost { needed: 12, .. })));
         let mut commands = Link::<CommandSample>::new();
         commands.push(CommandSample { tick: 4, thrust_n: 9.0, ..Default::default() });
-        let cut = LinkDirective { mode: mode::CUT, cause: cause::DOWN, ..Default::default() };
+        let cut = LinkDirective { mode: Mode::Cut as u32, cause: Cause::Down as u32, ..Default::default() };
         let c = commands.resolve(5, &cut, &none).expect("cut");
         assert_eq!((c.tick, c.thrust_n, c.status), (5, 0.0, status::STALE_INPUT | status::DOWN));
     }
@@ -258,7 +202,7 @@ mod tests {
     #[test]
     fn a_lag_before_the_first_tick_holds_instead_of_waiting_forever() {
         let mut link = Link::<MeasurementSample>::new();
-        let delay = LinkDirective { lag_ticks: 5, cause: cause::DELAY, ..Default::default() };
+        let delay = LinkDirective { lag_ticks: 5, cause: Cause::Delay as u32, ..Default::default() };
         let s = link.resolve(100, &delay, &SensorDirective::default()).expect("restarted consumer");
         assert_eq!((s.tick, s.status), (100, status::STALE_INPUT));
     }
@@ -292,17 +236,12 @@ mod tests {
             CommandSample { tick: 1, thrust_n: 2.0, ..Default::default() },
         );
         tick.tick = 2;
-        tick.faults.roles[Role::Controller as usize].flags = role_flags::STALLED;
+        tick.faults.roles[Role::Controller as usize].flags = RoleFlag::Stalled as u32;
         let b = repeat.apply(
             2,
             stalled(&tick, Role::Controller),
             CommandSample { tick: 2, thrust_n: 5.0, ..Default::default() },
         );
         assert_eq!((a.thrust_n, b.thrust_n, b.tick, b.status), (2.0, 2.0, 2, status::STALLED));
-        tick.faults.roles[Role::Controller as usize].drift_ppm = 100.0;
-        assert!((view(&tick, Role::Controller).period_s() - 0.0).abs() < 1e-18);
-        tick.period_ns = 1_000_000;
-        assert_eq!(view(&tick, Role::Controller).period_s(), 1e-3 * (1.0 + 1e-4));
-        assert_eq!(view(&tick, Role::Plant).period_s(), 1e-3);
     }
 }

@@ -1,13 +1,17 @@
-//! The testbench's contract: the samples every process exchanges, the services they travel on,
-//! and the clocked-component runtime that every role (built-in or swapped-in) runs on.
+//! The testbench's contract: what a component depends on, and nothing else. The samples every
+//! process exchanges (with their layout version), the services they travel on, each role's view
+//! of the clock, its parameter table, and the clocked-component runtime that every role
+//! (built-in or swapped-in) runs on, which applies the scenario's faults on the way in and out.
 //!
 //! A component is a loop: wait for the tick of the simulated clock, wait for the sample of that
-//! tick on every input, compute, publish the sample of that tick, repeat until the clock says stop.
+//! tick on every input, compute, publish the sample of that tick, repeat until the clock says
+//! stop. The role traits ([`ControllerRole`], ...) with [`main_controller`] (...) write that loop
+//! for you; the runtime below is what they use.
 //!
 //! ```no_run
-//! use lockstep::{Role, Runtime, samples::{EstimateSample, CommandSample}};
+//! use lockstep::{Runtime, role, samples::{EstimateSample, CommandSample}};
 //! fn main() -> Result<(), lockstep::RuntimeError> {
-//!     let rt = Runtime::from_env(Role::Controller)?;
+//!     let rt = Runtime::<role::Controller>::from_env()?;
 //!     let mut clock = rt.clock()?;
 //!     let mut estimates = rt.input::<EstimateSample>()?;
 //!     let commands = rt.output::<CommandSample>()?;
@@ -25,24 +29,25 @@
 //! Layering: this crate depends on no other workspace crate. Everything else depends on it.
 #![warn(missing_docs)]
 
-pub mod bus;
 pub mod faults;
-pub mod record;
-pub mod ring;
+pub mod iox;
+pub mod layout;
+pub mod params;
 pub mod roles;
 pub mod runtime;
 pub mod samples;
+pub mod view;
 
-pub use bus::{Bus, BusError, BusSettings};
-pub use roles::{ControllerRole, EstimatorRole, PlantRole};
-pub use runtime::{Clock, Input, Output, Runtime, RuntimeError, WaitStrategy};
+pub use iox::BusError;
+pub use params::{ENV_PARAMS, Params, ParamsError};
+pub use roles::{ControllerRole, EstimatorRole, PlantRole, ServeError, main_controller, main_estimator, main_plant};
+pub use runtime::{Clock, InputOf, Input, Output, OutputOf, RoleKind, Runtime, RuntimeError, WaitStrategy, role};
+pub use view::{ControllerTick, EstimatorTick, PlantTick, View};
 
 /// Environment variable: the iceoryx2 prefix that isolates one run's shared memory.
 pub const ENV_PREFIX: &str = "QUADBENCH_IOX_PREFIX";
 /// Environment variable: the role a component process plays (`plant`, `estimator`, `controller`).
 pub const ENV_ROLE: &str = "QUADBENCH_ROLE";
-/// Environment variable: path of the resolved scenario (TOML) of the run.
-pub const ENV_SCENARIO: &str = "QUADBENCH_SCENARIO";
 /// Environment variable: how components wait (`block`, `spin`, `hybrid`, `hybrid:<µs>`).
 pub const ENV_WAIT: &str = "QUADBENCH_WAIT";
 /// Environment variable: the run's output folder.

@@ -1,32 +1,71 @@
-//! The three roles as traits over the wire samples, and the loops that serve them.
+//! The three roles as traits: the plug-in contract. A component implements one, and the shared
+//! serve loop ([`main_plant`], [`main_estimator`], [`main_controller`]) does the rest: connect,
+//! read its parameter table, open its ports, say ready, answer every tick until the clock stops.
 //!
-//! The same trait implementations run in the role processes (through [`serve_plant`],
-//! [`serve_estimator`], [`serve_controller`]) and in the in-process reference loop, so the two
-//! compute the same numbers in the same order. The tick schedule both follow: at tick `k` the
-//! plant has integrated up to `t_k` with the command of tick `k−1`, then the estimator, then the
-//! controller run on the samples of `t_k`.
+//! The same trait implementations run in the role processes and in the orchestrator's
+//! in-process reference loop, so the two compute the same numbers in the same order. The tick
+//! schedule both follow: at tick `k` the plant has integrated up to `t_k` with the command of
+//! tick `k−1`, then the estimator, then the controller run on the samples of `t_k`.
+//!
+//! ```no_run
+//! use lockstep::samples::{CommandSample, EstimateSample};
+//! use lockstep::{ControllerRole, ControllerTick, Params, ParamsError};
+//!
+//! struct Hover { mass_kg: f64 }
+//!
+//! impl ControllerRole for Hover {
+//!     fn from_params(params: &Params) -> Result<Self, ParamsError> {
+//!         Ok(Hover { mass_kg: params.get("mass_kg")?.unwrap_or(1.0) })
+//!     }
+//!     fn step(&mut self, tick: &ControllerTick, e: &EstimateSample) -> CommandSample {
+//!         let thrust_n = self.mass_kg * (9.81 - 4.0 * e.z_err[0] - 4.0 * e.z_err[1]);
+//!         CommandSample { tick: tick.tick, thrust_n, raw_thrust_n: thrust_n, ..Default::default() }
+//!     }
+//!     fn reset(&mut self) {}
+//! }
+//!
+//! fn main() -> std::process::ExitCode {
+//!     lockstep::main_controller::<Hover>()
+//! }
+//! ```
 
-use crate::runtime::{Runtime, RuntimeError};
-use crate::samples::{CommandSample, EstimateSample, MeasurementSample, StateSample, TickSample};
+use std::process::ExitCode;
+
+use crate::params::{Params, ParamsError};
+use crate::runtime::{Runtime, RuntimeError, role};
+use crate::samples::{CommandSample, EstimateSample, MeasurementSample, StateSample, status};
+use crate::view::{ControllerTick, EstimatorTick, PlantTick};
 
 /// The vehicle.
-pub trait PlantRole {
+pub trait PlantRole: Sized {
+    /// A plant at its initial state, from its parameter table.
+    fn from_params(params: &Params) -> Result<Self, ParamsError>;
     /// The true state and the measurement at `t_k` (the plant has integrated up to `t_k`).
-    fn output(&mut self, tick: &TickSample) -> (StateSample, MeasurementSample);
+    fn output(&mut self, tick: &PlantTick) -> (StateSample, MeasurementSample);
     /// Integrates over `[t_k, t_{k+1})` with the command of tick `k` and the disturbance of `tick`.
-    fn advance(&mut self, tick: &TickSample, command: &CommandSample);
+    fn advance(&mut self, tick: &PlantTick, command: &CommandSample);
+    /// Back to the initial state.
+    fn reset(&mut self);
 }
 
 /// The derivative estimator.
-pub trait EstimatorRole {
+pub trait EstimatorRole: Sized {
+    /// A cold estimator, from its parameter table.
+    fn from_params(params: &Params) -> Result<Self, ParamsError>;
     /// Estimates from the measurement of tick `k`.
-    fn step(&mut self, tick: &TickSample, measurement: &MeasurementSample) -> EstimateSample;
+    fn step(&mut self, tick: &EstimatorTick, measurement: &MeasurementSample) -> EstimateSample;
+    /// Back to the cold state, as after a restart.
+    fn reset(&mut self);
 }
 
 /// The flight controller (output feedback: it sees estimates only).
-pub trait ControllerRole {
+pub trait ControllerRole: Sized {
+    /// A cold controller, from its parameter table.
+    fn from_params(params: &Params) -> Result<Self, ParamsError>;
     /// The command for `[t_k, t_{k+1})` from the estimate of tick `k`.
-    fn step(&mut self, tick: &TickSample, estimate: &EstimateSample) -> CommandSample;
+    fn step(&mut self, tick: &ControllerTick, estimate: &EstimateSample) -> CommandSample;
+    /// Back to the cold state, as after a restart.
+    fn reset(&mut self);
 }
 
 /// One tick of a plant: integrate over the previous tick with the command used for it, then
@@ -34,13 +73,13 @@ pub trait ControllerRole {
 /// and the in-process loop both run this.
 pub fn plant_tick(
     plant: &mut impl PlantRole,
-    previous: Option<(&TickSample, &CommandSample)>,
-    tick: &TickSample,
+    previous: Option<(&PlantTick, &CommandSample)>,
+    tick: &PlantTick,
 ) -> (StateSample, MeasurementSample) {
     let mut flags = 0;
     if let Some((prev, command)) = previous {
         plant.advance(prev, command);
-        flags = command.status & (crate::samples::status::INPUT_FLAGS | crate::samples::status::DOWN);
+        flags = command.status & (status::INPUT_FLAGS | status::DOWN);
     }
     let (mut state, measurement) = plant.output(tick);
     state.status |= flags;
@@ -48,13 +87,13 @@ pub fn plant_tick(
 }
 
 /// Runs a plant process until the clock stops.
-pub fn serve_plant(rt: &Runtime, plant: &mut impl PlantRole) -> Result<(), RuntimeError> {
+pub fn serve_plant(rt: &Runtime<role::Plant>, plant: &mut impl PlantRole) -> Result<(), RuntimeError> {
     let mut clock = rt.clock()?;
     let mut commands = rt.input::<CommandSample>()?;
     let states = rt.output::<StateSample>()?;
     let measurements = rt.output::<MeasurementSample>()?;
     rt.ready()?;
-    let mut previous: Option<TickSample> = None;
+    let mut previous: Option<PlantTick> = None;
     while let Some(tick) = clock.next_tick()? {
         let command = match &previous {
             Some(prev) => Some(commands.receive(prev)?),
@@ -69,7 +108,7 @@ pub fn serve_plant(rt: &Runtime, plant: &mut impl PlantRole) -> Result<(), Runti
 }
 
 /// Runs an estimator process until the clock stops.
-pub fn serve_estimator(rt: &Runtime, estimator: &mut impl EstimatorRole) -> Result<(), RuntimeError> {
+pub fn serve_estimator(rt: &Runtime<role::Estimator>, estimator: &mut impl EstimatorRole) -> Result<(), RuntimeError> {
     let mut clock = rt.clock()?;
     let mut measurements = rt.input::<MeasurementSample>()?;
     let estimates = rt.output::<EstimateSample>()?;
@@ -82,7 +121,10 @@ pub fn serve_estimator(rt: &Runtime, estimator: &mut impl EstimatorRole) -> Resu
 }
 
 /// Runs a controller process until the clock stops.
-pub fn serve_controller(rt: &Runtime, controller: &mut impl ControllerRole) -> Result<(), RuntimeError> {
+pub fn serve_controller(
+    rt: &Runtime<role::Controller>,
+    controller: &mut impl ControllerRole,
+) -> Result<(), RuntimeError> {
     let mut clock = rt.clock()?;
     let mut estimates = rt.input::<EstimateSample>()?;
     let commands = rt.output::<CommandSample>()?;
@@ -92,4 +134,61 @@ pub fn serve_controller(rt: &Runtime, controller: &mut impl ControllerRole) -> R
         commands.publish(&controller.step(&tick, &estimate))?;
     }
     Ok(())
+}
+
+/// Why a component's main loop stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// Its parameters.
+    #[error(transparent)]
+    Params(#[from] ParamsError),
+    /// The runtime.
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+}
+
+fn exit(role: crate::Role, result: Result<(), ServeError>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{role}: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// A plant process: connect, build `P` from its parameter table, serve until the clock stops.
+pub fn main_plant<P: PlantRole>() -> ExitCode {
+    exit(
+        crate::Role::Plant,
+        (|| {
+            let rt = Runtime::<role::Plant>::from_env()?;
+            let mut plant = P::from_params(&Params::from_env()?)?;
+            Ok(serve_plant(&rt, &mut plant)?)
+        })(),
+    )
+}
+
+/// An estimator process: connect, build `E` from its parameter table, serve until the clock stops.
+pub fn main_estimator<E: EstimatorRole>() -> ExitCode {
+    exit(
+        crate::Role::Estimator,
+        (|| {
+            let rt = Runtime::<role::Estimator>::from_env()?;
+            let mut estimator = E::from_params(&Params::from_env()?)?;
+            Ok(serve_estimator(&rt, &mut estimator)?)
+        })(),
+    )
+}
+
+/// A controller process: connect, build `C` from its parameter table, serve until the clock stops.
+pub fn main_controller<C: ControllerRole>() -> ExitCode {
+    exit(
+        crate::Role::Controller,
+        (|| {
+            let rt = Runtime::<role::Controller>::from_env()?;
+            let mut controller = C::from_params(&Params::from_env()?)?;
+            Ok(serve_controller(&rt, &mut controller)?)
+        })(),
+    )
 }

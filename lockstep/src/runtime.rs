@@ -15,10 +15,63 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 
-use crate::bus::{self, BusError};
 use crate::faults::{Link, Missing};
-use crate::samples::{FrameHeader, HelloSample, LAYOUT_VERSION, LinkSample, Sample, TickSample};
+use crate::iox::{self as bus, BusError, EventFactory, PubSubFactory};
+use crate::samples::{
+    CommandSample, EstimateSample, FrameHeader, HelloSample, LAYOUT_VERSION, LinkSample, MeasurementSample, Sample,
+    StateSample, TickSample,
+};
+use crate::view::{ControllerTick, EstimatorTick, PlantTick, View};
 use crate::{ENV_PREFIX, Role};
+
+/// The roles as types, so that what a component may open is checked when it compiles.
+pub mod role {
+    /// The plant.
+    #[derive(Debug)]
+    pub struct Plant;
+    /// The estimator.
+    #[derive(Debug)]
+    pub struct Estimator;
+    /// The controller.
+    #[derive(Debug)]
+    pub struct Controller;
+}
+
+/// A role, as a type: its [`Role`] and the view of the clock its code gets.
+pub trait RoleKind: 'static {
+    /// The role.
+    const ROLE: Role;
+    /// What its code reads of each tick.
+    type Tick: View;
+}
+
+impl RoleKind for role::Plant {
+    const ROLE: Role = Role::Plant;
+    type Tick = PlantTick;
+}
+impl RoleKind for role::Estimator {
+    const ROLE: Role = Role::Estimator;
+    type Tick = EstimatorTick;
+}
+impl RoleKind for role::Controller {
+    const ROLE: Role = Role::Controller;
+    type Tick = ControllerTick;
+}
+
+/// A sample role `R` may receive: the plant its commands; the estimator its measurements; the
+/// controller its estimates and, if it asks, the measurements. The true state is no one's input.
+pub trait InputOf<R: RoleKind>: LinkSample {}
+impl InputOf<role::Plant> for CommandSample {}
+impl InputOf<role::Estimator> for MeasurementSample {}
+impl InputOf<role::Controller> for EstimateSample {}
+impl InputOf<role::Controller> for MeasurementSample {}
+
+/// A sample role `R` publishes.
+pub trait OutputOf<R: RoleKind>: Sample {}
+impl OutputOf<role::Plant> for StateSample {}
+impl OutputOf<role::Plant> for MeasurementSample {}
+impl OutputOf<role::Estimator> for EstimateSample {}
+impl OutputOf<role::Controller> for CommandSample {}
 
 /// What can go wrong in a component's runtime. Each variant names the topic where it matters.
 #[derive(Debug, thiserror::Error)]
@@ -169,9 +222,25 @@ impl Liveness {
     }
 }
 
-/// A component's connection to its run.
-pub struct Runtime {
-    role: Role,
+/// A component's connection to its run, as role `R`.
+///
+/// ```compile_fail
+/// // A controller cannot open the true state: it is not one of its inputs.
+/// # fn f() -> Result<(), lockstep::RuntimeError> {
+/// let rt = lockstep::Runtime::<lockstep::role::Controller>::from_env()?;
+/// let states = rt.input::<lockstep::samples::StateSample>()?;
+/// # Ok(()) }
+/// ```
+/// ```no_run
+/// // (Its estimates and measurements it can: the failure above is the state.)
+/// # fn f() -> Result<(), lockstep::RuntimeError> {
+/// let rt = lockstep::Runtime::<lockstep::role::Controller>::from_env()?;
+/// let estimates = rt.input::<lockstep::samples::EstimateSample>()?;
+/// let measurements = rt.input::<lockstep::samples::MeasurementSample>()?;
+/// # Ok(()) }
+/// ```
+pub struct Runtime<R: RoleKind> {
+    role: core::marker::PhantomData<R>,
     /// The tick the clock handed out last and this role's flags at it, shared with the outputs
     /// (which repeat their last sample while the role is stalled).
     current: std::rc::Rc<std::cell::Cell<(u64, u32)>>,
@@ -183,16 +252,26 @@ pub struct Runtime {
     hello: Option<Output<HelloSample>>,
 }
 
-impl Runtime {
-    /// Connects as `role` to the run named by `QUADBENCH_IOX_PREFIX`.
-    pub fn from_env(role: Role) -> Result<Self, RuntimeError> {
+impl<R: RoleKind> Runtime<R> {
+    /// Connects as `R` to the run named by `QUADBENCH_IOX_PREFIX`; refuses to if the
+    /// orchestrator started this process as another role (`QUADBENCH_ROLE`).
+    pub fn from_env() -> Result<Self, RuntimeError> {
         let prefix =
             std::env::var(ENV_PREFIX).map_err(|e| RuntimeError::Env { var: ENV_PREFIX, reason: e.to_string() })?;
-        Self::connect(&prefix, role)
+        if let Ok(role) = std::env::var(crate::ENV_ROLE)
+            && role != R::ROLE.name()
+        {
+            return Err(RuntimeError::Env {
+                var: crate::ENV_ROLE,
+                reason: format!("this component plays the {}, but was started as the {role}", R::ROLE),
+            });
+        }
+        Self::connect(&prefix)
     }
 
-    /// Connects as `role` to the run with iceoryx2 prefix `prefix`.
-    pub fn connect(prefix: &str, role: Role) -> Result<Self, RuntimeError> {
+    /// Connects as `R` to the run with iceoryx2 prefix `prefix`.
+    pub fn connect(prefix: &str) -> Result<Self, RuntimeError> {
+        let role = R::ROLE;
         let config = bus::config(prefix)?;
         let node = bus::node(&config, role.name())?;
         let liveness = Liveness {
@@ -200,9 +279,16 @@ impl Runtime {
             poll: Duration::from_millis(200),
             wait: WaitStrategy::from_env()?,
         };
-        let mut rt =
-            Self { role, current: Default::default(), prefix: prefix.to_string(), config, node, liveness, hello: None };
-        let mut hello = rt.output::<HelloSample>()?;
+        let mut rt = Self {
+            role: core::marker::PhantomData,
+            current: Default::default(),
+            prefix: prefix.to_string(),
+            config,
+            node,
+            liveness,
+            hello: None,
+        };
+        let mut hello = rt.open_output::<HelloSample>()?;
         // The orchestrator waits for hellos on the event, whatever the run's strategy.
         hello.set_wait(WaitStrategy::Block);
         rt.hello = Some(hello);
@@ -211,7 +297,7 @@ impl Runtime {
 
     /// The role this component plays.
     pub fn role(&self) -> Role {
-        self.role
+        R::ROLE
     }
 
     /// The run's iceoryx2 prefix.
@@ -258,12 +344,16 @@ impl Runtime {
     }
 
     /// Opens an input: a subscriber to `T::TOPIC` and a listener on its event.
-    pub fn input<T: Sample>(&self) -> Result<Input<T>, RuntimeError> {
+    pub fn input<T: InputOf<R>>(&self) -> Result<Input<T>, RuntimeError> {
         Input::open(&self.open_pubsub::<T>()?, Some(&self.open_event(T::TOPIC)?), self.liveness)
     }
 
     /// Opens an output: a publisher on `T::TOPIC` and a notifier on its event.
-    pub fn output<T: Sample>(&self) -> Result<Output<T>, RuntimeError> {
+    pub fn output<T: OutputOf<R>>(&self) -> Result<Output<T>, RuntimeError> {
+        self.open_output()
+    }
+
+    fn open_output<T: Sample>(&self) -> Result<Output<T>, RuntimeError> {
         let mut output = Output::open(&self.open_pubsub::<T>()?, &self.open_event(T::TOPIC)?)?;
         output.set_wait(self.liveness.wait);
         output.current = Some(std::rc::Rc::clone(&self.current));
@@ -275,12 +365,16 @@ impl Runtime {
         self.liveness.wait
     }
 
-    /// Opens the clock (the tick topic).
-    pub fn clock(&self) -> Result<Clock, RuntimeError> {
+    /// Opens the clock (the tick topic), which hands out this role's view of each tick.
+    pub fn clock(&self) -> Result<Clock<R>, RuntimeError> {
         Ok(Clock {
-            input: self.input::<TickSample>()?,
+            input: Input::open(
+                &self.open_pubsub::<TickSample>()?,
+                Some(&self.open_event(TickSample::TOPIC)?),
+                self.liveness,
+            )?,
             next: None,
-            role: self.role,
+            role: core::marker::PhantomData,
             current: std::rc::Rc::clone(&self.current),
         })
     }
@@ -290,7 +384,7 @@ impl Runtime {
     pub fn ready(&self) -> Result<(), RuntimeError> {
         let Some(hello) = &self.hello else { return Ok(()) };
         hello.publish(&HelloSample {
-            role: self.role as u32,
+            role: R::ROLE as u32,
             layout_version: LAYOUT_VERSION,
             pid: std::process::id(),
             reserved: 0,
@@ -317,8 +411,6 @@ pub struct Input<T: Sample> {
     link: Option<Box<Link<T>>>,
 }
 
-type PubSubFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, FrameHeader>;
-type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
 impl<T: Sample> Input<T> {
     fn open(
@@ -341,14 +433,10 @@ impl<T: Sample> Input<T> {
         Liveness { parent_pid: None, poll: Duration::from_millis(200), wait: WaitStrategy::Block }
     }
 
-    /// An input on a topic of the orchestrator's own [`Bus`](crate::Bus).
-    pub fn on(topic: &crate::bus::Topic<T>) -> Result<Self, RuntimeError> {
-        Self::open(&topic.pubsub, Some(&topic.event), Self::orchestrator_liveness())
-    }
-
-    /// A passive input on a topic of the orchestrator's own bus: polled, never waited on.
-    pub fn passive(topic: &crate::bus::Topic<T>) -> Result<Self, RuntimeError> {
-        Self::open(&topic.pubsub, None, Self::orchestrator_liveness())
+    /// The orchestrator's input on a service it created: any topic (the orchestrator sees
+    /// everything). Without an event service it is passive: polled, never waited on.
+    pub fn host(pubsub: &PubSubFactory<T>, event: Option<&EventFactory>) -> Result<Self, RuntimeError> {
+        Self::open(pubsub, event, Self::orchestrator_liveness())
     }
 
     /// Waits for one event on this input, at most `timeout`; true if one came. A passive input
@@ -425,11 +513,13 @@ impl<T: Sample> Input<T> {
     /// calls, and what a swapped-in component should call to get the scenario's faults. With no
     /// fault it is [`Input::wait_for`]`(tick.tick)`. For the command link, pass the tick the
     /// command is applied over (the plant's previous tick).
-    pub fn receive(&mut self, tick: &TickSample) -> Result<T, RuntimeError>
+    pub fn receive(&mut self, tick: &impl View) -> Result<T, RuntimeError>
     where
         T: LinkSample,
     {
-        let d = tick.faults.links[T::LINK];
+        let faults = tick.directives();
+        let d = *faults.link(T::LINK);
+        let k = tick.tick();
         let mut link = self.link.take().unwrap_or_else(|| Box::new(Link::new()));
         let result = (|| {
             if Link::<T>::drains(&d) {
@@ -438,7 +528,7 @@ impl<T: Sample> Input<T> {
                 }
             }
             loop {
-                match link.resolve(tick.tick, &d, &tick.faults.sensor) {
+                match link.resolve(k, &d, &faults.sensor) {
                     Ok(s) => return Ok(s),
                     Err(Missing::Wait(_)) => link.push(self.wait_next()?),
                     Err(Missing::Lost { needed, found }) => {
@@ -496,9 +586,9 @@ impl<T: Sample> Output<T> {
         })
     }
 
-    /// An output on a topic of the orchestrator's own [`Bus`](crate::Bus).
-    pub fn on(topic: &crate::bus::Topic<T>) -> Result<Self, RuntimeError> {
-        Self::open(&topic.pubsub, &topic.event)
+    /// The orchestrator's output on a service it created.
+    pub fn host(pubsub: &PubSubFactory<T>, event: &EventFactory) -> Result<Self, RuntimeError> {
+        Self::open(pubsub, event)
     }
 
     /// Publishes one sample (a zero-copy loan, stamped with the wall clock in its header) and
@@ -509,7 +599,7 @@ impl<T: Sample> Output<T> {
         let stalled_value;
         if let Some(current) = &self.current {
             let (k, flags) = current.get();
-            let stalled = flags & crate::faults::role_flags::STALLED != 0 && value.tick() == k;
+            let stalled = flags & crate::samples::RoleFlag::Stalled as u32 != 0 && value.tick() == k;
             stalled_value = self.repeat.borrow_mut().apply(value.tick(), stalled, *value);
             value = &stalled_value;
         }
@@ -530,20 +620,20 @@ impl<T: Sample> Output<T> {
     }
 }
 
-/// The simulated clock as a component sees it.
-pub struct Clock {
+/// The simulated clock as a component of role `R` sees it.
+pub struct Clock<R: RoleKind> {
     input: Input<TickSample>,
     /// The tick expected next; `None` before the first (a component restarted mid-run starts
     /// at whatever tick the orchestrator resumes with).
     next: Option<u64>,
-    role: Role,
+    role: core::marker::PhantomData<R>,
     current: std::rc::Rc<std::cell::Cell<(u64, u32)>>,
 }
 
-impl Clock {
-    /// Waits for the next tick, as this role sees it (its clock drift applied, see
-    /// [`crate::faults::view`]); `None` when the run is over.
-    pub fn next_tick(&mut self) -> Result<Option<TickSample>, RuntimeError> {
+impl<R: RoleKind> Clock<R> {
+    /// Waits for the next tick and returns this role's view of it (its clock drift applied, see
+    /// [`crate::view`]); `None` when the run is over.
+    pub fn next_tick(&mut self) -> Result<Option<R::Tick>, RuntimeError> {
         loop {
             let tick = self.input.wait_next()?;
             // A stop marker ends the run whatever its tick (an aborted run sends one early).
@@ -554,8 +644,8 @@ impl Clock {
             match tick.tick {
                 k if k == expected => {
                     self.next = Some(k + 1);
-                    self.current.set((k, tick.faults.roles[self.role as usize].flags));
-                    return Ok(Some(crate::faults::view(&tick, self.role)));
+                    self.current.set((k, tick.faults.role(R::ROLE).flags));
+                    return Ok(Some(R::Tick::from_wire(&tick)));
                 }
                 k if k < expected => continue,
                 k => return Err(RuntimeError::Desync { topic: TickSample::TOPIC, expected, got: k }),
@@ -567,48 +657,6 @@ impl Clock {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bus::{Bus, BusSettings, unique_prefix};
-    use crate::samples::CommandSample;
-
-    /// A command sample as a component built against an older contract would declare it.
-    #[derive(Clone, Copy, Debug, Default, ZeroCopySend)]
-    #[type_name("quadbench.Command.v0")]
-    #[repr(C)]
-    struct OldCommand {
-        tick: u64,
-        thrust_n: f64,
-    }
-
-    impl Sample for OldCommand {
-        const TOPIC: &'static str = CommandSample::TOPIC;
-        fn tick(&self) -> u64 {
-            self.tick
-        }
-    }
-
-    #[test]
-    fn a_component_built_against_another_layout_is_refused_naming_both_versions() {
-        let prefix = unique_prefix();
-        let bus = Bus::create(&prefix, BusSettings::default()).expect("bus");
-        let rt = Runtime::connect(&prefix, Role::Controller).expect("connect");
-        let err = rt.output::<OldCommand>().err().expect("must be refused");
-        let msg = err.to_string();
-        assert!(matches!(err, RuntimeError::LayoutMismatch { .. }), "{msg}");
-        assert!(msg.contains("quadbench.Command.v0") && msg.contains("quadbench.Command.v2"), "{msg}");
-        // The right layout connects, and samples flow with their tick.
-        let out = rt.output::<CommandSample>().expect("same layout");
-        let mut input = Input::on(&bus.command).expect("input");
-        out.publish(&CommandSample { tick: 3, thrust_n: 1.5, ..Default::default() }).expect("send");
-        assert_eq!(input.wait_for(3).expect("receive").thrust_n, 1.5);
-        out.publish(&CommandSample { tick: 9, ..Default::default() }).expect("send");
-        assert!(matches!(input.wait_for(4), Err(RuntimeError::Desync { expected: 4, got: 9, .. })));
-        drop((out, input, rt));
-        bus.close();
-        let left: Vec<_> = std::fs::read_dir("/dev/shm")
-            .map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(&prefix)).collect())
-            .unwrap_or_default();
-        assert!(left.is_empty(), "{left:?}");
-    }
 
     #[test]
     fn wait_strategies_parse_and_print_back() {
@@ -619,13 +667,5 @@ mod tests {
         assert_eq!(WaitStrategy::parse("busy"), None);
         assert_eq!(WaitStrategy::parse("hybrid:x"), None);
         assert!(!WaitStrategy::Spin.notifies() && WaitStrategy::Block.notifies());
-    }
-
-    #[test]
-    fn a_component_without_a_testbench_is_told_so() {
-        let prefix = unique_prefix();
-        let rt = Runtime::connect(&prefix, Role::Plant).err().expect("no bus");
-        assert!(matches!(rt, RuntimeError::NoSuchTopic { .. }), "{rt}");
-        crate::bus::remove_prefixed_files(&crate::bus::config(&prefix).expect("config"), &prefix);
     }
 }

@@ -10,6 +10,8 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+use crate::Role;
+
 /// The version of the sample layouts below. Bump it on any change to a field's meaning,
 /// order or type, and in every `#[type_name]`.
 pub const LAYOUT_VERSION: u32 = 2;
@@ -56,8 +58,8 @@ pub trait Sample: Copy + core::fmt::Debug + ZeroCopySend + 'static {
 
 /// A sample that travels on a faultable link (measurement, estimate, command).
 pub trait LinkSample: Sample + Default {
-    /// The link index, see [`crate::faults::link`].
-    const LINK: usize;
+    /// The link it travels on.
+    const LINK: LinkId;
     /// The `status` field.
     fn status_mut(&mut self) -> &mut u32;
     /// Re-labels the sample as belonging to tick `k`.
@@ -91,11 +93,11 @@ pub mod status {
 #[type_name("quadbench.LinkDirective.v2")]
 #[repr(C)]
 pub struct LinkDirective {
-    /// With [`crate::faults::mode::DELIVER`]: use the producer's sample of tick `k − lag_ticks`.
+    /// With [`Mode::Deliver`]: use the producer's sample of tick `k − lag_ticks`.
     pub lag_ticks: u32,
-    /// One of [`crate::faults::mode`].
+    /// A [`Mode`], as `u32`.
     pub mode: u32,
-    /// Bits of [`crate::faults::cause`]: which faults made this directive (for status and events).
+    /// A set of [`Cause`] bits: which faults made this directive (for status and events).
     pub cause: u32,
     /// Reserved, zero.
     pub reserved: u32,
@@ -108,7 +110,7 @@ pub struct LinkDirective {
 pub struct RoleDirective {
     /// The error of the role's idea of the period, ppm: its integrators use `T (1 + ppm·1e-6)`.
     pub drift_ppm: f64,
-    /// Bits of [`crate::faults::role_flags`].
+    /// A set of [`RoleFlag`] bits.
     pub flags: u32,
     /// Reserved, zero.
     pub reserved: u32,
@@ -134,7 +136,7 @@ pub struct SensorDirective {
 #[type_name("quadbench.Faults.v2")]
 #[repr(C)]
 pub struct FaultDirectives {
-    /// Per link, indexed by [`crate::faults::link`].
+    /// Per link, indexed by [`LinkId::index`].
     pub links: [LinkDirective; 3],
     /// Per role, indexed by [`crate::Role`].
     pub roles: [RoleDirective; 3],
@@ -143,6 +145,150 @@ pub struct FaultDirectives {
     /// The receiving role's `drift_ppm`, filled in by its [`crate::Clock`]: what
     /// [`TickSample::period_s`] uses.
     pub local_drift_ppm: f64,
+}
+
+/// A faultable link: the index of [`FaultDirectives::links`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum LinkId {
+    /// plant → estimator (the measurement).
+    Measurement = 0,
+    /// estimator → controller (the estimate).
+    Estimate = 1,
+    /// controller → plant (the command).
+    Command = 2,
+}
+
+impl LinkId {
+    /// Every link, in tick order.
+    pub const ALL: [LinkId; 3] = [LinkId::Measurement, LinkId::Estimate, LinkId::Command];
+
+    /// The index into [`FaultDirectives::links`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The name used in scenarios and events (`plant->estimator`, ...).
+    pub const fn name(self) -> &'static str {
+        match self {
+            LinkId::Measurement => "plant->estimator",
+            LinkId::Estimate => "estimator->controller",
+            LinkId::Command => "controller->plant",
+        }
+    }
+
+    /// Parses a link's name or the name of what it carries (`measurement`, `estimate`, `command`).
+    pub fn from_name(name: &str) -> Option<LinkId> {
+        LinkId::ALL.into_iter().find(|l| l.name() == name || l.carries() == name)
+    }
+
+    /// What the link carries: `measurement`, `estimate`, `command`.
+    pub const fn carries(self) -> &'static str {
+        match self {
+            LinkId::Measurement => "measurement",
+            LinkId::Estimate => "estimate",
+            LinkId::Command => "command",
+        }
+    }
+
+    /// The role that publishes on the link.
+    pub const fn producer(self) -> Role {
+        match self {
+            LinkId::Measurement => Role::Plant,
+            LinkId::Estimate => Role::Estimator,
+            LinkId::Command => Role::Controller,
+        }
+    }
+
+    /// The role whose input the link is.
+    pub const fn consumer(self) -> Role {
+        match self {
+            LinkId::Measurement => Role::Estimator,
+            LinkId::Estimate => Role::Controller,
+            LinkId::Command => Role::Plant,
+        }
+    }
+}
+
+impl core::fmt::Display for LinkId {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What the consumer of a link gets ([`LinkDirective::mode`] on the wire).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Use the producer's sample of tick `k − lag_ticks`.
+    Deliver = 0,
+    /// Nothing new arrived: use the last sample again (marked stale).
+    Hold = 1,
+    /// Use an all-zero sample (marked stale and down): e.g. thrust cut while the controller is down.
+    Cut = 2,
+}
+
+impl Mode {
+    /// The mode with wire value `v`, if it is one.
+    pub const fn from_wire(v: u32) -> Option<Mode> {
+        match v {
+            0 => Some(Mode::Deliver),
+            1 => Some(Mode::Hold),
+            2 => Some(Mode::Cut),
+            _ => None,
+        }
+    }
+}
+
+/// Which fault made a link directive ([`LinkDirective::cause`] is a set of these bits).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cause {
+    /// A dropped sample.
+    Drop = 1 << 0,
+    /// A fixed delay.
+    Delay = 1 << 1,
+    /// A random, order-preserving delay.
+    Jitter = 1 << 2,
+    /// One sample missed its deadline.
+    Late = 1 << 3,
+    /// The producer is down.
+    Down = 1 << 4,
+}
+
+/// How a role runs at a tick ([`RoleDirective::flags`] is a set of these bits).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RoleFlag {
+    /// The role produces nothing new: it repeats its last output.
+    Stalled = 1 << 0,
+    /// The role's process is down (killed, not yet restarted).
+    Down = 1 << 1,
+}
+
+impl LinkDirective {
+    /// The directive's mode; `None` for a value this layout does not define.
+    pub const fn mode(&self) -> Option<Mode> {
+        Mode::from_wire(self.mode)
+    }
+    /// Whether `cause` contributed to this directive.
+    pub const fn has(&self, cause: Cause) -> bool {
+        self.cause & cause as u32 != 0
+    }
+}
+
+impl RoleDirective {
+    /// Whether `flag` is set.
+    pub const fn has(&self, flag: RoleFlag) -> bool {
+        self.flags & flag as u32 != 0
+    }
+}
+
+impl FaultDirectives {
+    /// The directive of one link.
+    pub const fn link(&self, link: LinkId) -> &LinkDirective {
+        &self.links[link.index()]
+    }
+    /// The directive of one role.
+    pub const fn role(&self, role: Role) -> &RoleDirective {
+        &self.roles[role as usize]
+    }
 }
 
 /// Flags of [`TickSample::flags`].
@@ -381,7 +527,7 @@ ticked_status!(CommandSample, "quadbench/command");
 macro_rules! linked {
     ($ty:ty, $link:expr $(, $corrupt:path)?) => {
         impl LinkSample for $ty {
-            const LINK: usize = $link;
+            const LINK: LinkId = $link;
             fn status_mut(&mut self) -> &mut u32 {
                 &mut self.status
             }
@@ -397,9 +543,9 @@ macro_rules! linked {
     };
 }
 
-linked!(MeasurementSample, crate::faults::link::MEASUREMENT, corrupt_measurement);
-linked!(EstimateSample, crate::faults::link::ESTIMATE);
-linked!(CommandSample, crate::faults::link::COMMAND);
+linked!(MeasurementSample, LinkId::Measurement, corrupt_measurement);
+linked!(EstimateSample, LinkId::Estimate);
+linked!(CommandSample, LinkId::Command);
 
 /// Sensor faults on `(x, y, z, ψ)`; `memory` holds each channel's last value (what a stuck
 /// channel repeats) and is updated.

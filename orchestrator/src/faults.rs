@@ -9,8 +9,8 @@
 //! component on the runtime gets every one of them without knowing.
 
 use lockstep::Role;
-use lockstep::faults::{MAX_LAG_TICKS, cause, link, mode, role_flags};
-use lockstep::samples::FaultDirectives;
+use lockstep::faults::MAX_LAG_TICKS;
+use lockstep::samples::{Cause, FaultDirectives, LinkId, Mode, RoleFlag};
 use serde::{Deserialize, Serialize};
 
 use crate::random::Stream;
@@ -203,12 +203,7 @@ pub const CHANNELS: [&str; 4] = ["x", "y", "z", "yaw"];
 /// A link by its scenario name (`plant->estimator`, or the topic: `measurement`, `estimate`,
 /// `command`).
 pub fn link_index(name: &str) -> Option<usize> {
-    match name {
-        "plant->estimator" | "measurement" => Some(link::MEASUREMENT),
-        "estimator->controller" | "estimate" => Some(link::ESTIMATE),
-        "controller->plant" | "command" => Some(link::COMMAND),
-        _ => None,
-    }
+    LinkId::from_name(name).map(LinkId::index)
 }
 
 impl FaultConfig {
@@ -290,7 +285,7 @@ impl FaultConfig {
 
     /// Checks the declaration; the error is `(field, reason)` relative to the fault's table.
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        let links = || link::NAMES.join(", ");
+        let links = || LinkId::ALL.map(LinkId::name).join(", ");
         let check_link = |l: &str| match link_index(l) {
             Some(_) => Ok(()),
             None => Err(("link", format!("unknown link `{l}`; links: {}", links()))),
@@ -556,7 +551,7 @@ impl FaultSchedule {
     }
 
     fn producer_down(&self, link: usize, tick: u64) -> Option<&CrashPlan> {
-        let producer = link::ENDS[link].0;
+        let producer = LinkId::ALL[link].producer();
         self.crashes.iter().find(|c| c.role == producer && (c.at_tick..c.restart_tick).contains(&tick))
     }
 
@@ -572,7 +567,7 @@ impl FaultSchedule {
         for f in &self.faults {
             let active = (f.from..f.until).contains(&k);
             let kind = f.config.kind();
-            let link_name = f.link.map_or("", |l| link::NAMES[l]);
+            let link_name = f.link.map_or("", |l| LinkId::ALL[l].name());
             let l = f.link.unwrap_or(0);
             let mut say = |message: String| events.push(FaultEvent { tick: k, kind, message });
             match &f.config {
@@ -588,7 +583,7 @@ impl FaultSchedule {
                 FaultConfig::Late { .. } => {
                     if f.at.binary_search(&k).is_ok() {
                         lag[l] += 1;
-                        causes[l] |= cause::LATE;
+                        causes[l] |= Cause::Late as u32;
                         say(format!(
                             "the {link_name} sample of tick {k} is late: its consumer still has tick {}",
                             k.saturating_sub(1)
@@ -613,15 +608,15 @@ impl FaultSchedule {
             match &f.config {
                 FaultConfig::Delay { ticks, .. } => {
                     lag[l] += *ticks as u64;
-                    causes[l] |= cause::DELAY;
+                    causes[l] |= Cause::Delay as u32;
                 }
                 FaultConfig::Jitter { max_ticks, .. } => {
                     lag[l] += f.stream.below_or_equal(k, 1, *max_ticks as u64);
-                    causes[l] |= cause::JITTER;
+                    causes[l] |= Cause::Jitter as u32;
                 }
                 FaultConfig::Stall { .. } => {
                     if let Some(r) = f.role {
-                        d.roles[r as usize].flags |= role_flags::STALLED;
+                        d.roles[r as usize].flags |= RoleFlag::Stalled as u32;
                     }
                 }
                 FaultConfig::Drift { ppm, .. } => {
@@ -655,7 +650,7 @@ impl FaultSchedule {
         }
         for c in &self.crashes {
             if (c.at_tick..c.restart_tick).contains(&k) {
-                d.roles[c.role as usize].flags |= role_flags::DOWN;
+                d.roles[c.role as usize].flags |= RoleFlag::Down as u32;
             }
             if k == c.at_tick {
                 let policy = match (c.role, c.policy) {
@@ -680,14 +675,14 @@ impl FaultSchedule {
         for l in 0..3 {
             let ld = &mut d.links[l];
             if let Some(crash) = self.producer_down(l, k) {
-                ld.mode = if l == link::COMMAND && crash.policy == DownPolicy::Cut { mode::CUT } else { mode::HOLD };
-                ld.cause = cause::DOWN;
+                ld.mode = if l == LinkId::Command.index() && crash.policy == DownPolicy::Cut { Mode::Cut as u32 } else { Mode::Hold as u32 };
+                ld.cause = Cause::Down as u32;
                 count(&mut self.counts, "down");
                 continue;
             }
             if dropped[l] {
-                ld.mode = mode::HOLD;
-                ld.cause = cause::DROP;
+                ld.mode = Mode::Hold as u32;
+                ld.cause = Cause::Drop as u32;
                 count(&mut self.counts, "drop");
                 continue;
             }
@@ -699,8 +694,8 @@ impl FaultSchedule {
             }
             // A source the producer never published (it was down then) has not arrived.
             if source < k && self.producer_down(l, source).is_some() {
-                ld.mode = mode::HOLD;
-                ld.cause = causes[l] | cause::DOWN;
+                ld.mode = Mode::Hold as u32;
+                ld.cause = causes[l] | Cause::Down as u32;
                 continue;
             }
             ld.lag_ticks = (k - source) as u32;
@@ -711,7 +706,7 @@ impl FaultSchedule {
             self.last_source[l] = Some(source);
         }
         for (kind, any) in [
-            ("stall", d.roles.iter().any(|r| r.flags & role_flags::STALLED != 0)),
+            ("stall", d.roles.iter().any(|r| r.flags & RoleFlag::Stalled as u32 != 0)),
             ("sensor", d.sensor != Default::default()),
         ] {
             if any {
@@ -766,9 +761,9 @@ mod tests {
     #[test]
     fn drops_follow_their_probability_and_schedule() {
         let (d, events) = run(&[link_fault("drop", "probability = 0.1\nat_s = [0.0005, 1.5]")], 20_000);
-        let held = d.iter().filter(|d| d.links[0].mode == mode::HOLD).count();
+        let held = d.iter().filter(|d| d.links[0].mode == Mode::Hold as u32).count();
         assert!((1800..2200).contains(&held), "{held}");
-        assert_eq!(d[1500].links[0].mode, mode::HOLD);
+        assert_eq!(d[1500].links[0].mode, Mode::Hold as u32);
         assert_eq!(events.len(), held);
     }
 
@@ -779,9 +774,9 @@ mod tests {
         )
         .expect("parses");
         let (d, events) = run(&[crash], 20);
-        assert_eq!(d[9].links[2].mode, mode::DELIVER);
+        assert_eq!(d[9].links[2].mode, Mode::Deliver as u32);
         for k in 10..15 {
-            assert_eq!((d[k].links[2].mode, d[k].roles[2].flags), (mode::CUT, role_flags::DOWN));
+            assert_eq!((d[k].links[2].mode, d[k].roles[2].flags), (Mode::Cut as u32, RoleFlag::Down as u32));
         }
         assert_eq!(d[15].links[2], Default::default());
         assert_eq!(events.iter().map(|e| e.tick).collect::<Vec<_>>(), vec![10, 15]);

@@ -12,6 +12,7 @@
 //! Layering: the top of the stack. It depends on the contract, the role crates and nothing above.
 #![warn(missing_docs)]
 
+pub mod bus;
 pub mod faults;
 pub mod random;
 pub mod reference;
@@ -30,7 +31,7 @@ pub trait Observer {
     /// A completed tick.
     fn tick(&mut self, record: &TickRecord);
     /// A component or fault event.
-    fn event(&mut self, event: recording::Event) {
+    fn event(&mut self, event: record::Event) {
         let _ = event;
     }
     /// Ticks completed so far (called now and then).

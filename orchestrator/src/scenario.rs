@@ -5,8 +5,7 @@ use std::path::{Path, PathBuf};
 
 use controller::ControllerParams;
 use estimator::EstimatorParams;
-use nalgebra::Vector3;
-use plant::{PlantParams, State};
+use plant::{InitialState, PlantParams};
 use serde::{Deserialize, Serialize};
 
 use crate::faults::FaultConfig;
@@ -88,32 +87,6 @@ fn default_rate() -> f64 {
     1000.0
 }
 
-/// The vehicle's state at `t = 0`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct InitialState {
-    /// m, world frame.
-    pub pos_world_m: [f64; 3],
-    /// m/s, world frame.
-    pub vel_world_mps: [f64; 3],
-    /// `(φ, θ, ψ)`, rad.
-    pub euler_rad: [f64; 3],
-    /// body rates, rad/s.
-    pub omega_body_rad_s: [f64; 3],
-}
-
-impl InitialState {
-    /// As the plant's state type.
-    pub fn state(&self) -> State {
-        State {
-            pos_world_m: Vector3::from(self.pos_world_m),
-            vel_world_mps: Vector3::from(self.vel_world_mps),
-            euler_rad: Vector3::from(self.euler_rad),
-            omega_body_rad_s: Vector3::from(self.omega_body_rad_s),
-        }
-    }
-}
-
 /// One role's program: the built-in, or any command line.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -122,6 +95,10 @@ pub struct ComponentSpec {
     /// folder; a bare name is looked up in `PATH`. Absent: the built-in component.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub command: Option<Vec<String>>,
+    /// Parameters of a swapped-in component, merged on top of its role's section in the
+    /// parameter table it is handed (`params/<role>.toml`, see [`Scenario::role_params`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params: Option<toml::Table>,
 }
 
 /// The program of each role.
@@ -212,7 +189,31 @@ impl Scenario {
         }
     }
 
-    /// The resolved scenario as TOML (what the components and the recordings get).
+    /// What `role` is handed as its parameter table: its own section of the scenario (the
+    /// plant's with `initial`), with its component's `params` on top. Nothing else of the
+    /// scenario: not the plant's true parameters for the controller, not the faults, not the wind.
+    pub fn role_params(&self, role: lockstep::Role) -> lockstep::Params {
+        fn table(v: &impl Serialize) -> toml::Table {
+            toml::Table::try_from(v).unwrap_or_default()
+        }
+        let (mut t, spec) = match role {
+            lockstep::Role::Plant => {
+                let mut t = table(&self.plant);
+                t.insert(plant::node::INITIAL_KEY.into(), toml::Value::Table(table(&self.initial)));
+                (t, &self.components.plant)
+            }
+            lockstep::Role::Estimator => (table(&self.estimator), &self.components.estimator),
+            lockstep::Role::Controller => (table(&self.controller), &self.components.controller),
+        };
+        if let Some(extra) = &spec.params {
+            for (k, v) in extra {
+                t.insert(k.clone(), v.clone());
+            }
+        }
+        lockstep::Params::new(t)
+    }
+
+    /// The resolved scenario as TOML (what the recordings get).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialize scenario: {e}\n"))
     }

@@ -9,13 +9,16 @@ use std::time::Instant;
 
 use controller::FlightController;
 use estimator::OutputEstimator;
-use lockstep::faults::{Link, Repeat, down, link, stalled, view};
-use lockstep::record::HopTiming;
+use lockstep::faults::{Link, Repeat, down, stalled};
 use lockstep::samples::{
-    CommandSample, EstimateSample, LinkSample, MeasurementSample, Sample, SensorDirective, TickSample, status,
+    CommandSample, EstimateSample, LinkId, LinkSample, MeasurementSample, Mode, Sample, SensorDirective, TickSample,
+    status,
 };
-use lockstep::{ControllerRole, EstimatorRole, Role, roles};
+use lockstep::{
+    ControllerRole, ControllerTick, EstimatorRole, EstimatorTick, ParamsError, PlantRole, PlantTick, Role, View, roles,
+};
 use plant::Plant;
+use record::HopTiming;
 
 use crate::Observer;
 use crate::faults::{CrashPlan, FaultEvent, FaultSchedule};
@@ -67,12 +70,12 @@ impl World {
     }
 
     /// The fault events of the ticks evaluated since the last call, as recording events.
-    pub fn take_events(&mut self) -> impl Iterator<Item = recording::Event> + '_ {
+    pub fn take_events(&mut self) -> impl Iterator<Item = record::Event> + '_ {
         let period_ns = self.period_ns;
-        self.events.drain(..).map(move |e| recording::Event {
+        self.events.drain(..).map(move |e| record::Event {
             t_ns: e.tick * period_ns,
             tick: e.tick,
-            level: recording::Level::Warning,
+            level: record::Level::Warning,
             source: format!("fault/{}", e.kind),
             message: e.message,
         })
@@ -115,20 +118,19 @@ pub fn stand_in<T: LinkSample>(last: Option<&T>, k: u64, cut: bool) -> T {
 /// Why a run could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
-    /// The plant refused its parameters.
-    #[error(transparent)]
-    Plant(#[from] plant::PlantError),
-    /// The estimator refused its parameters.
-    #[error("estimator: {0}")]
-    Estimator(#[from] differentiator::ParamsError),
-    /// The controller refused its parameters.
-    #[error(transparent)]
-    Controller(#[from] controller::ControllerError),
+    /// A role refused its parameters.
+    #[error("{role}: {error}")]
+    Params {
+        /// The role.
+        role: Role,
+        /// What it said.
+        error: ParamsError,
+    },
     /// A link lost a sample (a bug: the in-process loop produces every sample it needs).
     #[error("{link}: the sample needed at tick {tick} is not there")]
     Link {
         /// The link.
-        link: &'static str,
+        link: LinkId,
         /// The tick.
         tick: u64,
     },
@@ -145,12 +147,14 @@ pub struct Components {
 }
 
 impl Components {
-    /// Builds the three built-ins from a scenario.
+    /// Builds the three built-ins from their parameter tables, as their processes do.
     pub fn new(s: &Scenario) -> Result<Self, SimError> {
+        let err = |role: Role| move |error: ParamsError| SimError::Params { role, error };
         Ok(Self {
-            plant: Plant::new(s.plant.clone(), s.initial.state())?,
-            estimator: OutputEstimator::new(&s.estimator)?,
-            controller: FlightController::new(&s.controller)?,
+            plant: Plant::from_params(&s.role_params(Role::Plant)).map_err(err(Role::Plant))?,
+            estimator: OutputEstimator::from_params(&s.role_params(Role::Estimator)).map_err(err(Role::Estimator))?,
+            controller: FlightController::from_params(&s.role_params(Role::Controller))
+                .map_err(err(Role::Controller))?,
         })
     }
 }
@@ -207,7 +211,7 @@ pub fn run_until(
     let mut estimator_ends = Ends::<MeasurementSample, EstimateSample>::new();
     let mut controller_ends = Ends::<EstimateSample, CommandSample>::new();
     let mut previous: Option<TickRecord> = None;
-    let lost = |link: &'static str, k: u64| SimError::Link { link, tick: k };
+    let lost = |link: LinkId, k: u64| SimError::Link { link, tick: k };
     for k in 0..scenario.ticks() {
         if k.is_multiple_of(1024) && stop.load(Ordering::Relaxed) {
             return Ok(RunEnd { completed: false, fault_counts: world.fault_counts() });
@@ -218,14 +222,13 @@ pub fn run_until(
         }
         for crash in crashes.iter().filter(|c| c.restart_tick == k) {
             // A cold process: filters at zero, nothing received, nothing published.
-            let fresh = Components::new(scenario)?;
             match crash.role {
                 Role::Estimator => {
-                    c.estimator = fresh.estimator;
+                    c.estimator.reset();
                     estimator_ends = Ends::new();
                 }
                 Role::Controller => {
-                    c.controller = fresh.controller;
+                    c.controller.reset();
                     controller_ends = Ends::new();
                 }
                 Role::Plant => {}
@@ -236,39 +239,39 @@ pub fn run_until(
             Some(prev) => Some(
                 plant_ends
                     .input
-                    .resolve(prev.tick.tick, &prev.tick.faults.links[link::COMMAND], &SensorDirective::default())
-                    .map_err(|_| lost("controller->plant", k))?,
+                    .resolve(prev.tick.tick, prev.tick.faults.link(LinkId::Command), &SensorDirective::default())
+                    .map_err(|_| lost(LinkId::Command, k))?,
             ),
             None => None,
         };
-        let plant_view = view(&tick, Role::Plant);
-        let (state, measurement) =
-            roles::plant_tick(&mut c.plant, previous.as_ref().map(|p| &p.tick).zip(command.as_ref()), &plant_view);
+        let plant_view = PlantTick::from_wire(&tick);
+        let previous_view = previous.as_ref().map(|p| PlantTick::from_wire(&p.tick));
+        let (state, measurement) = roles::plant_tick(&mut c.plant, previous_view.as_ref().zip(command.as_ref()), &plant_view);
         let measurement = plant_ends.output.apply(k, stalled(&tick, Role::Plant), measurement);
         estimator_ends.input.push(measurement);
         let received = estimator_ends
             .input
-            .resolve(k, &tick.faults.links[link::MEASUREMENT], &tick.faults.sensor)
-            .map_err(|_| lost("plant->estimator", k))?;
+            .resolve(k, tick.faults.link(LinkId::Measurement), &tick.faults.sensor)
+            .map_err(|_| lost(LinkId::Measurement, k))?;
         let plant_done = Instant::now();
         let estimate = if down(&tick, Role::Estimator) {
             stand_in(previous.as_ref().map(|p| &p.estimate), k, false)
         } else {
-            let e = c.estimator.step(&view(&tick, Role::Estimator), &received);
+            let e = c.estimator.step(&EstimatorTick::from_wire(&tick), &received);
             let e = estimator_ends.output.apply(k, stalled(&tick, Role::Estimator), e);
             controller_ends.input.push(e);
             e
         };
         let estimator_done = Instant::now();
         let command = if down(&tick, Role::Controller) {
-            let cut = tick.faults.links[link::COMMAND].mode == lockstep::faults::mode::CUT;
+            let cut = tick.faults.link(LinkId::Command).mode() == Some(Mode::Cut);
             stand_in(previous.as_ref().map(|p| &p.command), k, cut)
         } else {
             let e = controller_ends
                 .input
-                .resolve(k, &tick.faults.links[link::ESTIMATE], &SensorDirective::default())
-                .map_err(|_| lost("estimator->controller", k))?;
-            let u = c.controller.step(&view(&tick, Role::Controller), &e);
+                .resolve(k, tick.faults.link(LinkId::Estimate), &SensorDirective::default())
+                .map_err(|_| lost(LinkId::Estimate, k))?;
+            let u = c.controller.step(&ControllerTick::from_wire(&tick), &e);
             let u = controller_ends.output.apply(k, stalled(&tick, Role::Controller), u);
             plant_ends.input.push(u);
             u

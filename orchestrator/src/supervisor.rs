@@ -15,20 +15,23 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use lockstep::record::HopTiming;
+use record::HopTiming;
 use lockstep::samples::{
-    CommandSample, EstimateSample, HelloSample, LAYOUT_VERSION, MeasurementSample, Sample, StateSample, TickSample,
+    CommandSample, EstimateSample, HelloSample, LAYOUT_VERSION, MeasurementSample, Sample, TickSample,
 };
-use lockstep::{Bus, BusSettings, Input, Output, Role, RuntimeError, WaitStrategy};
+use lockstep::{Input, Output, Role, RuntimeError, WaitStrategy};
+
+use crate::bus::{Bus, BusSettings};
 use serde::Serialize;
 
-use lockstep::faults::{Link, link};
+use lockstep::faults::Link;
+use lockstep::samples::{LinkId, Mode};
 
 use crate::Observer;
 use crate::scenario::{ComponentSpec, Loaded};
 use crate::sim::{World, stand_in};
 use crate::trace::{Recorder, TickRecord};
-use recording::{Event, Level};
+use record::{Event, Level};
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -195,7 +198,56 @@ pub fn resolve_command(loaded: &Loaded, role: Role, builtin_exe: &Path) -> Resul
     }
     let mut resolved = vec![path.display().to_string()];
     resolved.extend(command[1..].iter().cloned());
+    if is_python(&path) {
+        check_python(&mut resolved, &loaded.base_dir).map_err(err)?;
+    }
     Ok(resolved)
+}
+
+/// Whether a component's program is a Python interpreter (`python`, `python3`, `python3.11`).
+fn is_python(program: &Path) -> bool {
+    program.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+        n.strip_prefix("python").is_some_and(|v| v.chars().all(|c| c.is_ascii_digit() || c == '.'))
+    })
+}
+
+/// A Python component, checked before anything starts: its script (the first `.py` argument,
+/// relative to the scenario file's folder) exists, the interpreter runs, the `quadbench`
+/// package is installed for it, and every module the script imports can be found.
+fn check_python(command: &mut [String], base_dir: &Path) -> Result<(), String> {
+    let script = command[1..].iter_mut().find(|a| !a.starts_with('-') && a.ends_with(".py"));
+    let script = match script {
+        Some(arg) => {
+            let p = Path::new(arg.as_str());
+            let p = if p.is_absolute() { p.to_path_buf() } else { base_dir.join(p) };
+            if !p.is_file() {
+                return Err(format!("the Python script `{}` does not exist", p.display()));
+            }
+            *arg = p.display().to_string();
+            Some(p)
+        }
+        None => None,
+    };
+    let mut check = Command::new(&command[0]);
+    match &script {
+        Some(script) => check.args(["-m", "quadbench.check"]).arg(script),
+        None => check.args(["-c", "import quadbench"]),
+    };
+    let out = check
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("cannot run the Python interpreter `{}`: {e}", command[0]))?;
+    if out.status.success() {
+        return Ok(());
+    }
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if stderr.contains("No module named quadbench") || stderr.contains("No module named 'quadbench'") {
+        return Err(format!(
+            "the `quadbench` Python package is not installed for `{}` (pip install ./python from the repository)",
+            command[0]
+        ));
+    }
+    Err(stderr.trim().lines().last().unwrap_or("the Python check failed").to_string())
 }
 
 struct Proc {
@@ -379,26 +431,33 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
     std::fs::write(&scenario_path, scenario.to_toml()).map_err(|e| io(&scenario_path, e))?;
     let log_dir = opts.run_dir.join("logs");
     std::fs::create_dir_all(&log_dir).map_err(|e| io(&log_dir, e))?;
+    // Each role is handed its own parameter table, not the scenario.
+    let params_dir = opts.run_dir.join("params");
+    std::fs::create_dir_all(&params_dir).map_err(|e| io(&params_dir, e))?;
+    for role in Role::ALL {
+        let path = params_dir.join(format!("{}.toml", role.name()));
+        std::fs::write(&path, scenario.role_params(role).to_toml()).map_err(|e| io(&path, e))?;
+    }
 
-    let prefix = lockstep::bus::unique_prefix();
+    let prefix = crate::bus::unique_prefix();
     let window = scenario.run.window_ticks as usize;
     let settings = BusSettings { window_ticks: window, ..BusSettings::default() };
     let bus = Bus::create(&prefix, settings)?;
-    lockstep::bus::sweep_dead_runs(&bus.config);
+    crate::bus::sweep_dead_runs(&bus.config);
 
     let mut procs: Vec<Proc> = Vec::new();
     let last_seen = std::cell::Cell::new([None::<u64>; 3]);
     let outcome = (|| -> Result<Report, SetupError> {
-        let mut clock = Output::<TickSample>::on(&bus.tick)?;
+        let mut clock = bus.tick.output()?;
         clock.set_wait(opts.wait);
         let cap = settings.buffer_size();
         // Only the command (the last hop of a tick) wakes the orchestrator; the other topics are
         // polled, so their producers spend no notify on the orchestrator.
-        let mut states = Pending::new(Input::<StateSample>::passive(&bus.state)?, cap);
-        let mut measurements = Pending::new(Input::<MeasurementSample>::passive(&bus.measurement)?, cap);
-        let mut estimates = Pending::new(Input::<EstimateSample>::passive(&bus.estimate)?, cap);
-        let mut commands_in = Pending::new(Input::<CommandSample>::on(&bus.command)?, cap);
-        let mut hello = Input::<HelloSample>::on(&bus.hello)?;
+        let mut states = Pending::new(bus.state.passive()?, cap);
+        let mut measurements = Pending::new(bus.measurement.passive()?, cap);
+        let mut estimates = Pending::new(bus.estimate.passive()?, cap);
+        let mut commands_in = Pending::new(bus.command.input()?, cap);
+        let mut hello = bus.hello.input()?;
 
         let spawn = |role: Role, command: &[String], restart: bool| -> Result<Proc, SetupError> {
             let log = log_dir.join(format!("{}.log", role.name()));
@@ -415,7 +474,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 .args(&command[1..])
                 .env(lockstep::ENV_PREFIX, &prefix)
                 .env(lockstep::ENV_ROLE, role.name())
-                .env(lockstep::ENV_SCENARIO, &scenario_path)
+                .env(lockstep::ENV_PARAMS, params_dir.join(format!("{}.toml", role.name())))
                 .env(lockstep::ENV_RUN_DIR, opts.run_dir)
                 .env(lockstep::ENV_WAIT, opts.wait.name())
                 .stdin(Stdio::null())
@@ -549,7 +608,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                     let _ = p.child.kill();
                     p.exit = p.child.wait().ok();
                     // Its ports are dead: free them for the process that replaces it.
-                    lockstep::bus::cleanup_dead_nodes(&bus.config);
+                    crate::bus::cleanup_dead_nodes(&bus.config);
                     observer.event(crash_event(format!("killed (pid {}) by a scheduled crash", p.child.id())));
                 }
                 barrier += 1;
@@ -583,7 +642,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 };
                 record_link.push(published_measurement);
                 let Ok(measurement) =
-                    record_link.resolve(next, &tick.faults.links[link::MEASUREMENT], &tick.faults.sensor)
+                    record_link.resolve(next, tick.faults.link(LinkId::Measurement), &tick.faults.sensor)
                 else {
                     let reason = format!("plant->estimator: the measurement needed at tick {next} was lost");
                     return Ok(abort(Status::Aborted, reason, recorder, next, started.elapsed().as_secs_f64()));
@@ -597,7 +656,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                     }
                 };
                 let (command, command_ns) = if controller_down {
-                    let cut = tick.faults.links[link::COMMAND].mode == lockstep::faults::mode::CUT;
+                    let cut = tick.faults.link(LinkId::Command).mode() == Some(Mode::Cut);
                     (stand_in(last_outputs.as_ref().map(|l| &l.1), next, cut), estimate_ns)
                 } else {
                     match commands_in.take(next) {
@@ -731,7 +790,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
         Duration::from_millis(300)
     };
     if !matches!(&outcome, Ok(r) if r.status == Status::Completed)
-        && let Ok(clock) = Output::<TickSample>::on(&bus.tick)
+        && let Ok(clock) = bus.tick.output()
     {
         let _ = clock.publish(&World::new(scenario).stop(u64::MAX));
     }

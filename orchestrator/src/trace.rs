@@ -5,7 +5,7 @@ use lockstep::samples;
 use serde::Serialize;
 use xxhash_rust::xxh3::Xxh3;
 
-pub use lockstep::record::TickRecord;
+pub use record::TickRecord;
 
 /// Per-axis numbers.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]

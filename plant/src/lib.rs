@@ -20,6 +20,7 @@
 pub mod model;
 pub mod node;
 
+pub use node::InitialState;
 pub use model::{Disturbance, DragParams, Input, Model, PlantParams, RotorParams, State, StateDot};
 
 /// Why a plant cannot be built.
@@ -40,6 +41,8 @@ pub enum PlantError {
 pub struct Plant {
     params: PlantParams,
     state: State,
+    /// Where [`lockstep::PlantRole::reset`] puts it back.
+    initial: State,
     /// The input actually applied during the last step, after the rotor layer.
     applied: Input,
 }
@@ -48,7 +51,7 @@ impl Plant {
     /// A plant at `initial` state; parameters are validated.
     pub fn new(params: PlantParams, initial: State) -> Result<Self, PlantError> {
         params.validate()?;
-        Ok(Self { params, state: initial, applied: Input::default() })
+        Ok(Self { params, state: initial, initial, applied: Input::default() })
     }
 
     /// The parameters in use.

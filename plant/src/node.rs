@@ -1,13 +1,59 @@
-//! The plant on the wire: [`Plant`] behind the [`PlantRole`] trait, and the process loop.
+//! The plant on the wire: [`Plant`] behind the [`PlantRole`] trait.
 
-use lockstep::PlantRole;
-use lockstep::samples::{CommandSample, MeasurementSample, StateSample, TickSample};
+use lockstep::samples::{CommandSample, MeasurementSample, StateSample};
+use lockstep::{Params, ParamsError, PlantRole, PlantTick};
 use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
 
-use crate::{Disturbance, Input, Plant, PlantError, PlantParams, State, model};
+use crate::{Disturbance, Input, Plant, PlantParams, State, model};
+
+/// The vehicle's state at `t = 0` (the `initial` key of the plant's parameter table).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialState {
+    /// m, world frame.
+    pub pos_world_m: [f64; 3],
+    /// m/s, world frame.
+    pub vel_world_mps: [f64; 3],
+    /// `(φ, θ, ψ)`, rad.
+    pub euler_rad: [f64; 3],
+    /// body rates, rad/s.
+    pub omega_body_rad_s: [f64; 3],
+}
+
+impl InitialState {
+    /// As the plant's state type.
+    pub fn state(&self) -> State {
+        State {
+            pos_world_m: Vector3::from(self.pos_world_m),
+            vel_world_mps: Vector3::from(self.vel_world_mps),
+            euler_rad: Vector3::from(self.euler_rad),
+            omega_body_rad_s: Vector3::from(self.omega_body_rad_s),
+        }
+    }
+}
+
+/// The key of the plant's parameter table that holds its [`InitialState`]; the rest is
+/// [`PlantParams`].
+pub const INITIAL_KEY: &str = "initial";
 
 impl PlantRole for Plant {
-    fn output(&mut self, tick: &TickSample) -> (StateSample, MeasurementSample) {
+    fn from_params(params: &Params) -> Result<Self, ParamsError> {
+        let mut table = params.table().clone();
+        let initial: InitialState = match table.remove(INITIAL_KEY) {
+            None => InitialState::default(),
+            Some(v) => v.try_into().map_err(|e| ParamsError::Invalid(format!("{INITIAL_KEY}: {e}")))?,
+        };
+        let plant: PlantParams = Params::new(table).parse()?;
+        Plant::new(plant, initial.state()).map_err(|e| ParamsError::Invalid(e.to_string()))
+    }
+
+    fn reset(&mut self) {
+        self.state = self.initial;
+        self.applied = Input::default();
+    }
+
+    fn output(&mut self, tick: &PlantTick) -> (StateSample, MeasurementSample) {
         let x = self.state();
         let acc = model::derivative(self.params(), x, self.applied(), &Disturbance::default()).d_vel;
         let state = StateSample {
@@ -32,7 +78,7 @@ impl PlantRole for Plant {
         (state, measurement)
     }
 
-    fn advance(&mut self, tick: &TickSample, command: &CommandSample) {
+    fn advance(&mut self, tick: &PlantTick, command: &CommandSample) {
         let input = Input { thrust_n: command.thrust_n, torque_body_nm: Vector3::from(command.torque_nm) };
         let disturbance = Disturbance {
             force_world_n: Vector3::from(tick.disturbance.force_world_n),
@@ -41,24 +87,6 @@ impl PlantRole for Plant {
             wind_shear_per_s: Vector3::from(tick.disturbance.wind_shear_per_s),
             wind_ref_altitude_m: tick.disturbance.wind_ref_altitude_m,
         };
-        self.step(&input, &disturbance, tick.period_s());
+        self.step(&input, &disturbance, tick.period_s);
     }
-}
-
-/// Why the plant process stopped.
-#[derive(Debug, thiserror::Error)]
-pub enum ServeError {
-    /// The configuration is invalid.
-    #[error(transparent)]
-    Params(#[from] PlantError),
-    /// The runtime failed.
-    #[error(transparent)]
-    Runtime(#[from] lockstep::RuntimeError),
-}
-
-/// Runs the plant process until the clock stops.
-pub fn serve(rt: &lockstep::Runtime, params: &PlantParams, initial: State) -> Result<(), ServeError> {
-    let mut plant = Plant::new(params.clone(), initial)?;
-    lockstep::roles::serve_plant(rt, &mut plant)?;
-    Ok(())
 }

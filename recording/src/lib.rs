@@ -25,33 +25,9 @@ use std::path::PathBuf;
 use std::thread::JoinHandle;
 
 use crossbeam_channel::{Receiver, Sender};
-use lockstep::record::TickRecord;
+use record::TickRecord;
 
-/// How bad an event is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Level {
-    /// Informational (a component started, the run ended).
-    Info,
-    /// Something the user should notice (a fault was injected).
-    Warning,
-    /// Something failed (a component crashed).
-    Error,
-}
-
-/// A fault or component event at a simulated time.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Event {
-    /// Simulated time, ns.
-    pub t_ns: u64,
-    /// The tick it belongs to.
-    pub tick: u64,
-    /// How bad.
-    pub level: Level,
-    /// Who (a role, `orchestrator`, `fault`).
-    pub source: String,
-    /// What happened.
-    pub message: String,
-}
+pub use record::{Event, Level};
 
 /// What to write.
 #[derive(Clone, Debug, Default)]

@@ -4,7 +4,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use lockstep::record::{HopTiming, TickRecord};
+use record::{HopTiming, TickRecord};
 use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, Value};
 
 use crate::messages::topics;

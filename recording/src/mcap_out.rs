@@ -6,7 +6,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use foxglove::Encode;
-use lockstep::record::TickRecord;
+use record::TickRecord;
 
 use crate::messages::{self, TickMessages, topics};
 use crate::{Event, Level, RecordingConfig, RecordingError};

@@ -7,7 +7,7 @@
 //! MCAP alone, down to its trace digest.
 
 use foxglove::Encode;
-use lockstep::record::TickRecord;
+use record::TickRecord;
 
 /// Topics, in the order the channels are created.
 pub mod topics {

@@ -11,7 +11,7 @@
 
 use std::path::{Path, PathBuf};
 
-use lockstep::record::TickRecord;
+use record::TickRecord;
 use rerun::blueprint::{Blueprint, Horizontal, Tabs, TextLogView, TimeSeriesView, Vertical};
 use rerun::{RecordingStream, TimeColumn};
 

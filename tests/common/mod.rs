@@ -1,6 +1,8 @@
 //! Helpers shared by the end-to-end test files.
+#![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 /// A fresh output folder per test, removed when the test passes.
 pub struct TempDir(PathBuf);
@@ -23,4 +25,62 @@ impl Drop for TempDir {
             let _ = std::fs::remove_dir_all(&self.0);
         }
     }
+}
+
+/// What the tests' Python environment holds: the repository's `quadbench` package (editable,
+/// so it is always the checked-out one) and the independent readers the recording tests use.
+const REQUIREMENTS: &[&str] = &["-e", "python", "rerun-sdk[datafusion]==0.36.3", "mcap", "mcap-protobuf-support"];
+
+/// The repository's root.
+pub fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The project-local Python environment (`target/pyenv`), made on first use: the test command
+/// does its own set-up, so nothing has to be installed by hand first. Test binaries run one
+/// after another and tests in threads, so making it is serialized by a lock file, and a stamp
+/// says which requirements it holds.
+pub fn python_env() -> PathBuf {
+    let env = root().join("target/pyenv");
+    let stamp = env.join("quadbench-requirements");
+    let wanted = REQUIREMENTS.join(" ");
+    std::fs::create_dir_all(root().join("target")).expect("target folder");
+    let lock = std::fs::File::create(root().join("target/pyenv.lock")).expect("lock file");
+    lock.lock().expect("lock the Python environment");
+    if std::fs::read_to_string(&stamp).ok().as_deref() != Some(wanted.as_str()) {
+        let run = |cmd: &mut Command, what: &str| {
+            let o = cmd.current_dir(root()).output().unwrap_or_else(|e| panic!("{what}: {e}"));
+            assert!(
+                o.status.success(),
+                "{what} failed (the tests need python3 with venv, and PyPI):\n{}\n{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+        };
+        run(Command::new("python3").args(["-m", "venv", "--clear"]).arg(&env), "python3 -m venv target/pyenv");
+        run(
+            Command::new(env.join("bin/python"))
+                .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])
+                .args(REQUIREMENTS),
+            "pip install into target/pyenv",
+        );
+        std::fs::write(&stamp, &wanted).expect("stamp");
+    }
+    drop(lock);
+    env
+}
+
+/// The environment's interpreter.
+pub fn python() -> PathBuf {
+    python_env().join("bin/python")
+}
+
+/// `PATH` with the environment's `bin` first, so that a scenario's `python3` is its interpreter.
+pub fn path_with_python() -> std::ffi::OsString {
+    let bin = python_env().join("bin");
+    let mut paths = vec![bin];
+    if let Some(path) = std::env::var_os("PATH") {
+        paths.extend(std::env::split_paths(&path));
+    }
+    std::env::join_paths(paths).expect("PATH")
 }

@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 
-use crate::WaitStrategy;
-use crate::bus::{self, BusError};
+use lockstep::WaitStrategy;
+use lockstep::iox::{self as bus, BusError};
 
 /// The token.
 #[derive(Clone, Copy, Debug, Default, ZeroCopySend)]

@@ -11,30 +11,11 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 
-use crate::samples::{
+use lockstep::iox::{BusError, EventFactory, PubSubFactory, config, node, service_name};
+use lockstep::samples::{
     CommandSample, EstimateSample, FrameHeader, HelloSample, MeasurementSample, Sample, StateSample, TickSample,
 };
-
-/// Why the run's services could not be set up.
-#[derive(Debug, thiserror::Error)]
-pub enum BusError {
-    /// The prefix is not a valid file name part.
-    #[error("invalid iceoryx2 prefix `{prefix}`: {reason}")]
-    Prefix {
-        /// The prefix.
-        prefix: String,
-        /// What iceoryx2 said.
-        reason: String,
-    },
-    /// iceoryx2 refused to create a node, service or port.
-    #[error("cannot set up `{what}`: {reason}")]
-    Create {
-        /// The node, service or port.
-        what: String,
-        /// What iceoryx2 said.
-        reason: String,
-    },
-}
+use lockstep::{Input, Output, RuntimeError};
 
 /// Sizes of the run's services.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -60,49 +41,13 @@ impl BusSettings {
     }
 }
 
-/// Lets iceoryx2 log only errors: its warnings (e.g. that no config file was found, which is on
-/// purpose here) would otherwise land in every component's log.
-pub fn quiet_logs() {
-    set_log_level(LogLevel::Error);
-}
-
-/// The iceoryx2 configuration of a run: defaults (no config file is read, so a machine-wide
-/// file cannot change a run) with the run's prefix.
-pub fn config(prefix: &str) -> Result<Config, BusError> {
-    quiet_logs();
-    let mut config = Config::default();
-    config.global.prefix = FileName::new(prefix.as_bytes())
-        .map_err(|e| BusError::Prefix { prefix: prefix.to_string(), reason: format!("{e:?}") })?;
-    Ok(config)
-}
-
-/// A node on the run's bus.
-pub fn node(config: &Config, name: &str) -> Result<Node<ipc::Service>, BusError> {
-    let node_name: NodeName = name
-        .try_into()
-        .map_err(|e| BusError::Create { what: format!("node name {name}"), reason: format!("{e:?}") })?;
-    NodeBuilder::new()
-        .name(&node_name)
-        .config(config)
-        // Components get SIGTERM only from the orchestrator, which then cleans up after them.
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| BusError::Create { what: format!("node {name}"), reason: format!("{e:?}") })
-}
-
-pub(crate) fn service_name(topic: &str) -> Result<ServiceName, BusError> {
-    topic.try_into().map_err(|e| BusError::Create { what: format!("service name {topic}"), reason: format!("{e:?}") })
-}
-
-type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, FrameHeader>;
-type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
 /// One topic: its pub-sub service and its event service, kept alive by the orchestrator.
 pub struct Topic<T: Sample> {
     /// The pub-sub service.
-    pub pubsub: PubSub<T>,
+    pub pubsub: PubSubFactory<T>,
     /// The paired event service.
-    pub event: Event,
+    pub event: EventFactory,
 }
 
 impl<T: Sample> Topic<T> {
@@ -127,6 +72,21 @@ impl<T: Sample> Topic<T> {
             .create()
             .map_err(|e| err(format!("{e:?}")))?;
         Ok(Self { pubsub, event })
+    }
+
+    /// An input that waits on the topic's event (the orchestrator's inputs block).
+    pub fn input(&self) -> Result<Input<T>, RuntimeError> {
+        Input::host(&self.pubsub, Some(&self.event))
+    }
+
+    /// A passive input: polled, never waited on, so producers spend no notify on it.
+    pub fn passive(&self) -> Result<Input<T>, RuntimeError> {
+        Input::host(&self.pubsub, None)
+    }
+
+    /// An output on the topic.
+    pub fn output(&self) -> Result<Output<T>, RuntimeError> {
+        Output::host(&self.pubsub, &self.event)
     }
 
     /// How many subscribers are connected right now.

@@ -1,6 +1,12 @@
-//! One tick as the orchestrator records it: every sample of the tick plus its wall-clock timing.
+//! What a run produces, as plain data: every sample of one tick with its wall-clock timing
+//! ([`TickRecord`]), and the run's events ([`Event`]). The orchestrator produces both; the
+//! recordings consume them. Nothing here encodes anything, so describing an event needs no
+//! recording library.
+//!
+//! Layering: depends on the contract (`lockstep`) only.
+#![warn(missing_docs)]
 
-use crate::samples::{CommandSample, EstimateSample, MeasurementSample, StateSample, TickSample};
+use lockstep::samples::{CommandSample, EstimateSample, MeasurementSample, StateSample, TickSample};
 
 /// Wall-clock latencies of one tick, ns (zero where unknown). Never part of the trace digest.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -43,4 +49,30 @@ pub struct TickRecord {
     pub command: CommandSample,
     /// Wall-clock latencies (not hashed).
     pub timing: HopTiming,
+}
+
+/// How bad an event is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Level {
+    /// Informational (a component started, the run ended).
+    Info,
+    /// Something the user should notice (a fault was injected).
+    Warning,
+    /// Something failed (a component crashed).
+    Error,
+}
+
+/// A fault or component event at a simulated time.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Event {
+    /// Simulated time, ns.
+    pub t_ns: u64,
+    /// The tick it belongs to.
+    pub tick: u64,
+    /// How bad.
+    pub level: Level,
+    /// Who (a role, `orchestrator`, `fault`).
+    pub source: String,
+    /// What happened.
+    pub message: String,
 }

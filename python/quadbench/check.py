@@ -1,0 +1,43 @@
+"""`python -m quadbench.check SCRIPT`: what the orchestrator runs before it starts a Python
+component, so that a missing interpreter, package or module is reported before the run starts
+rather than as a crash at tick 0. Exit 0 and nothing printed when the script can start."""
+
+import ast
+import importlib.util
+import sys
+
+
+def missing_modules(path):
+    """The top-level modules `path` imports that this interpreter cannot find."""
+    with open(path, encoding="utf-8") as f:
+        tree = ast.parse(f.read(), filename=path)
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    sys.path.insert(0, __import__("os").path.dirname(__import__("os").path.abspath(path)))
+    return sorted(n for n in names if importlib.util.find_spec(n) is None)
+
+
+def main(argv):
+    if len(argv) != 2:
+        print("usage: python -m quadbench.check SCRIPT", file=sys.stderr)
+        return 2
+    try:
+        missing = missing_modules(argv[1])
+    except OSError as e:
+        print(f"cannot read {argv[1]}: {e.strerror}", file=sys.stderr)
+        return 1
+    except SyntaxError as e:
+        print(f"{argv[1]}:{e.lineno}: {e.msg}", file=sys.stderr)
+        return 1
+    if missing:
+        print(f"{argv[1]} imports {', '.join(missing)}, which {sys.executable} cannot find", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

@@ -1,0 +1,165 @@
+"""The role base classes (the plug-in contract) and the serve loops that run them.
+
+Subclass `Controller` (or `Estimator`, `Plant`), build yourself from your parameter table in
+`__init__`, compute in `step`, go cold in `reset`, and hand the class to `serve`:
+
+    class Hover(quadbench.Controller):
+        def __init__(self, params):
+            self.mass_kg = params.number("model.mass_kg", 1.0)
+        def step(self, tick, estimate):
+            thrust = self.mass_kg * (9.81 - 4.0 * estimate.z_err[0] - 4.0 * estimate.z_err[1])
+            return quadbench.CommandSample(tick=tick.tick, thrust_n=thrust, raw_thrust_n=thrust)
+        def reset(self):
+            pass
+
+    quadbench.serve(Hover)
+"""
+
+import os
+import sys
+import tomllib
+import traceback
+
+from .runtime import ENV_PARAMS, Runtime
+from .wire import CommandSample, EstimateSample, MeasurementSample, StateSample, status
+
+
+class Params:
+    """A role's parameter table (`QUADBENCH_PARAMS`): its own section of the scenario, with the
+    component's `[components.<role>] params` on top."""
+
+    def __init__(self, table):
+        self.table = table
+
+    @staticmethod
+    def from_env():
+        path = os.environ.get(ENV_PARAMS)
+        if path is None:
+            raise RuntimeError(f"environment variable {ENV_PARAMS} is not set (components are started by `quadbench run`)")
+        with open(path, "rb") as f:
+            return Params(tomllib.load(f))
+
+    def get(self, key, default=None):
+        """A value by dotted key (`model.mass_kg`), or `default`."""
+        v = self.table
+        for part in key.split("."):
+            if not isinstance(v, dict) or part not in v:
+                return default
+            v = v[part]
+        return v
+
+    def number(self, key, default):
+        v = self.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"parameters: {key}: expected a number, got `{v!r}`")
+        return float(v)
+
+
+class Controller:
+    """The flight controller: the command for `[t_k, t_{k+1})` from the estimate of tick `k`."""
+
+    ROLE = "controller"
+
+    def __init__(self, params):
+        pass
+
+    def step(self, tick, estimate):
+        raise NotImplementedError
+
+    def reset(self):
+        raise NotImplementedError
+
+
+class Estimator:
+    """The estimator: the estimate of tick `k` from its measurement."""
+
+    ROLE = "estimator"
+
+    def __init__(self, params):
+        pass
+
+    def step(self, tick, measurement):
+        raise NotImplementedError
+
+    def reset(self):
+        raise NotImplementedError
+
+
+class Plant:
+    """The vehicle: `output(tick) -> (state, measurement)` at `t_k`, `advance(tick, command)`
+    over `[t_k, t_{k+1})`."""
+
+    ROLE = "plant"
+
+    def __init__(self, params):
+        pass
+
+    def output(self, tick):
+        raise NotImplementedError
+
+    def advance(self, tick, command):
+        raise NotImplementedError
+
+    def reset(self):
+        raise NotImplementedError
+
+
+def serve_controller(rt, controller):
+    clock = rt.clock()
+    estimates = rt.input(EstimateSample)
+    commands = rt.output(CommandSample)
+    rt.ready()
+    while (tick := clock.next_tick()) is not None:
+        commands.publish(controller.step(tick, estimates.receive(tick)))
+
+
+def serve_estimator(rt, estimator):
+    clock = rt.clock()
+    measurements = rt.input(MeasurementSample)
+    estimates = rt.output(EstimateSample)
+    rt.ready()
+    while (tick := clock.next_tick()) is not None:
+        estimates.publish(estimator.step(tick, measurements.receive(tick)))
+
+
+def serve_plant(rt, plant):
+    clock = rt.clock()
+    commands = rt.input(CommandSample)
+    states = rt.output(StateSample)
+    measurements = rt.output(MeasurementSample)
+    rt.ready()
+    previous = None
+    while (tick := clock.next_tick()) is not None:
+        flags = 0
+        if previous is not None:
+            command = commands.receive(previous)
+            plant.advance(previous, command)
+            flags = command.status & (status.INPUT_FLAGS | status.DOWN)
+        state, measurement = plant.output(tick)
+        state.status |= flags
+        states.publish(state)
+        measurements.publish(measurement)
+        previous = tick
+
+
+_SERVE = {"controller": serve_controller, "estimator": serve_estimator, "plant": serve_plant}
+
+
+def serve(cls):
+    """Runs a component of class `cls` (a `Controller`, `Estimator` or `Plant` subclass) until
+    the clock stops: connect, build it from its parameter table, answer every tick. An exception
+    ends the process with exit status 1 and its traceback on stderr (the run's log), which the
+    orchestrator reports with the role and the tick."""
+    role = cls.ROLE
+    try:
+        rt = Runtime.from_env(role)
+        component = cls(Params.from_env())
+        _SERVE[role](rt, component)
+    except KeyboardInterrupt:
+        sys.exit(130)
+    except BaseException as e:
+        if isinstance(e, SystemExit):
+            raise
+        traceback.print_exc()
+        sys.stderr.flush()
+        sys.exit(1)

@@ -1,0 +1,205 @@
+"""The samples on the wire, as ctypes mirrors of the Rust `lockstep::samples` types.
+
+Every class names its iceoryx2 type with `type_name()`, the same string as the Rust
+`#[type_name]`; iceoryx2 then also checks size and alignment. `quadbench layouts` prints the Rust
+side's layouts (every field's name, offset and type) and the tests compare these mirrors with it,
+so the two cannot drift apart unnoticed.
+"""
+
+import ctypes
+
+#: The version of the sample layouts (Rust: `lockstep::samples::LAYOUT_VERSION`).
+LAYOUT_VERSION = 2
+
+u32 = ctypes.c_uint32
+u64 = ctypes.c_uint64
+f64 = ctypes.c_double
+
+
+def _named(name):
+    def wrap(cls):
+        cls.type_name = staticmethod(lambda: name)
+        return cls
+
+    return wrap
+
+
+@_named("quadbench.Header.v1")
+class FrameHeader(ctypes.Structure):
+    """The user header of every sample: its wall-clock publication time (never simulated time)."""
+
+    _fields_ = [("publish_wall_ns", u64)]
+
+
+@_named("quadbench.LinkDirective.v2")
+class LinkDirective(ctypes.Structure):
+    _fields_ = [("lag_ticks", u32), ("mode", u32), ("cause", u32), ("reserved", u32)]
+
+
+@_named("quadbench.RoleDirective.v2")
+class RoleDirective(ctypes.Structure):
+    _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
+
+
+@_named("quadbench.SensorDirective.v2")
+class SensorDirective(ctypes.Structure):
+    _fields_ = [("offset", f64 * 4), ("quantum", f64 * 4), ("stuck_mask", u32), ("reserved", u32)]
+
+
+@_named("quadbench.Faults.v2")
+class FaultDirectives(ctypes.Structure):
+    _fields_ = [
+        ("links", LinkDirective * 3),
+        ("roles", RoleDirective * 3),
+        ("sensor", SensorDirective),
+        ("local_drift_ppm", f64),
+    ]
+
+
+@_named("quadbench.Reference.v2")
+class ReferenceSample(ctypes.Structure):
+    _fields_ = [
+        ("pos_m", f64 * 3),
+        ("vel_mps", f64 * 3),
+        ("acc_mps2", f64 * 3),
+        ("jerk_mps3", f64 * 3),
+        ("snap_mps4", f64 * 3),
+        ("yaw_rad", f64),
+        ("yaw_rate_rad_s", f64),
+    ]
+
+
+@_named("quadbench.Disturbance.v2")
+class DisturbanceSample(ctypes.Structure):
+    _fields_ = [
+        ("force_world_n", f64 * 3),
+        ("torque_body_nm", f64 * 3),
+        ("wind_world_mps", f64 * 3),
+        ("wind_shear_per_s", f64 * 3),
+        ("wind_ref_altitude_m", f64),
+    ]
+
+
+@_named("quadbench.Tick.v2")
+class TickSample(ctypes.Structure):
+    TOPIC = "quadbench/tick"
+    _fields_ = [
+        ("tick", u64),
+        ("t_ns", u64),
+        ("period_ns", u64),
+        ("flags", u32),
+        ("reserved", u32),
+        ("reference", ReferenceSample),
+        ("disturbance", DisturbanceSample),
+        ("faults", FaultDirectives),
+    ]
+
+
+@_named("quadbench.State.v2")
+class StateSample(ctypes.Structure):
+    TOPIC = "quadbench/state"
+    _fields_ = [
+        ("tick", u64),
+        ("status", u32),
+        ("reserved", u32),
+        ("pos_world_m", f64 * 3),
+        ("vel_world_mps", f64 * 3),
+        ("euler_rad", f64 * 3),
+        ("omega_body_rad_s", f64 * 3),
+        ("acc_world_mps2", f64 * 3),
+        ("applied_thrust_n", f64),
+        ("applied_torque_nm", f64 * 3),
+    ]
+
+
+@_named("quadbench.Measurement.v2")
+class MeasurementSample(ctypes.Structure):
+    TOPIC = "quadbench/measurement"
+    LINK = 0
+    _fields_ = [("tick", u64), ("status", u32), ("reserved", u32), ("pos_world_m", f64 * 3), ("yaw_rad", f64)]
+
+
+@_named("quadbench.Estimate.v2")
+class EstimateSample(ctypes.Structure):
+    TOPIC = "quadbench/estimate"
+    LINK = 1
+    _fields_ = [
+        ("tick", u64),
+        ("status", u32),
+        ("reserved", u32),
+        ("x_err", f64 * 4),
+        ("y_err", f64 * 4),
+        ("z_err", f64 * 2),
+        ("yaw_err", f64 * 2),
+    ]
+
+
+@_named("quadbench.Command.v2")
+class CommandSample(ctypes.Structure):
+    TOPIC = "quadbench/command"
+    LINK = 2
+    _fields_ = [
+        ("tick", u64),
+        ("status", u32),
+        ("reserved", u32),
+        ("thrust_n", f64),
+        ("torque_nm", f64 * 3),
+        ("raw_thrust_n", f64),
+        ("raw_torque_nm", f64 * 3),
+    ]
+
+
+@_named("quadbench.Hello")
+class HelloSample(ctypes.Structure):
+    TOPIC = "quadbench/hello"
+    _fields_ = [("role", u32), ("layout_version", u32), ("pid", u32), ("reserved", u32)]
+
+
+#: Every type on the wire, in the order `quadbench layouts` prints them.
+ALL = [
+    FrameHeader,
+    LinkDirective,
+    RoleDirective,
+    SensorDirective,
+    FaultDirectives,
+    ReferenceSample,
+    DisturbanceSample,
+    TickSample,
+    StateSample,
+    MeasurementSample,
+    EstimateSample,
+    CommandSample,
+    HelloSample,
+]
+
+
+class status:
+    """Bit flags of every sample's `status` (Rust: `lockstep::samples::status`)."""
+
+    STALE_INPUT = 1 << 0
+    REBOOTED = 1 << 1
+    DELAYED_INPUT = 1 << 2
+    STALLED = 1 << 3
+    DOWN = 1 << 4
+    INPUT_FLAGS = STALE_INPUT | DELAYED_INPUT
+
+
+#: `TickSample.flags`: no more ticks.
+TICK_STOP = 1 << 0
+
+#: Link modes (`LinkDirective.mode`).
+MODE_DELIVER, MODE_HOLD, MODE_CUT = 0, 1, 2
+#: `LinkDirective.cause` bit of a producer that is down.
+CAUSE_DOWN = 1 << 4
+#: `RoleDirective.flags` bits.
+ROLE_STALLED, ROLE_DOWN = 1 << 0, 1 << 1
+
+#: Roles, by index (the order of `FaultDirectives.roles`).
+ROLES = ["plant", "estimator", "controller"]
+
+
+def copy(sample):
+    """A detached copy of a ctypes sample (not a view into shared memory)."""
+    out = type(sample)()
+    ctypes.memmove(ctypes.addressof(out), ctypes.addressof(sample), ctypes.sizeof(sample))
+    return out

@@ -1,0 +1,246 @@
+//! Bring your own controller: the Python runtime and the Rust PID example against each other,
+//! end to end (real processes, real shared memory), and every way a Python component can fail.
+// Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
+#![allow(clippy::expect_used)]
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+
+use serde_json::Value;
+
+mod common;
+use common::TempDir;
+
+const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
+
+/// Runs `quadbench` with the tests' Python environment first in `PATH`; the orchestrator's pid
+/// too, to look for its leftovers in shared memory.
+fn quadbench(args: &[&str]) -> (Output, u32) {
+    let child = Command::new(EXE)
+        .args(args)
+        .env("PATH", common::path_with_python())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("quadbench starts");
+    let pid = child.id();
+    (child.wait_with_output().expect("quadbench runs"), pid)
+}
+
+fn text(o: &Output) -> String {
+    format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn summary(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json")).expect("json")
+}
+
+/// Files in /dev/shm of runs of the orchestrator with this pid.
+fn shm_leftovers(pid: u32) -> Vec<String> {
+    let prefix = format!("qb{pid}_");
+    std::fs::read_dir("/dev/shm")
+        .map(|d| d.flatten().map(|e| e.file_name().to_string_lossy().to_string()).filter(|n| n.starts_with(&prefix)).collect())
+        .unwrap_or_default()
+}
+
+/// A run that must complete; its summary.
+fn fly(scenario: &str, out: &Path, sets: &[&str]) -> Value {
+    let mut args = vec!["run", scenario, "--no-record", "--out", out.to_str().expect("utf-8")];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    let (o, pid) = quadbench(&args);
+    assert!(o.status.success(), "quadbench {args:?}:\n{}", text(&o));
+    assert!(shm_leftovers(pid).is_empty(), "{:?}", shm_leftovers(pid));
+    summary(out)
+}
+
+/// A run that must end before or during the flight with exit status `code`.
+fn fail(scenario: &str, out: &Path, code: i32) -> (String, Option<Value>) {
+    let (o, pid) = quadbench(&["run", scenario, "--no-record", "--out", out.to_str().expect("utf-8")]);
+    assert_eq!(o.status.code(), Some(code), "{}", text(&o));
+    assert!(shm_leftovers(pid).is_empty(), "{:?}", shm_leftovers(pid));
+    let summary = std::fs::read_to_string(out.join("summary.json")).ok().map(|t| serde_json::from_str(&t).expect("json"));
+    (text(&o), summary)
+}
+
+fn build_rust_pid() {
+    let o = Command::new(env!("CARGO"))
+        .args(["build", "--release", "--quiet", "-p", "pid-controller"])
+        .current_dir(common::root())
+        .output()
+        .expect("cargo runs");
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+fn example(path: &str) -> String {
+    common::root().join(path).display().to_string()
+}
+
+/// A scenario in `dir` whose controller is `script` (a Python file written next to it).
+fn python_scenario(dir: &TempDir, name: &str, script: &str, extra: &str) -> String {
+    std::fs::write(dir.path(&format!("{name}.py")), script).expect("script");
+    let toml = format!(
+        "name = \"{name}\"\nduration_s = 2.0\n{extra}\n[components.controller]\ncommand = [\"python3\", \"{name}.py\"]\n"
+    );
+    let path = dir.path(&format!("{name}.toml"));
+    std::fs::write(&path, toml).expect("scenario");
+    path.display().to_string()
+}
+
+#[test]
+fn the_python_mirrors_views_and_fault_arithmetic_agree_with_rust() {
+    let dir = TempDir::new("py-contract");
+    let (o, _) = quadbench(&["layouts"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let layouts = dir.path("layouts.json");
+    std::fs::write(&layouts, &o.stdout).expect("layouts");
+    let script = common::root().join("tests/python_contract.py");
+    let o = Command::new(common::python()).arg(&script).arg(&layouts).output().expect("python runs");
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+#[test]
+fn the_python_pid_flies_bit_for_bit_as_the_rust_pid() {
+    build_rust_pid();
+    let dir = TempDir::new("py-pid");
+    let rust = fly(&example("examples/pid-controller/pid.toml"), &dir.path("rust"), &[]);
+    let python = fly(&example("examples/python-pid/pid.toml"), &dir.path("python"), &[]);
+    let again = fly(&example("examples/python-pid/pid.toml"), &dir.path("again"), &[]);
+    assert_eq!(rust["trace_digest"], python["trace_digest"], "Rust PID vs Python PID");
+    assert_eq!(python["trace_digest"], again["trace_digest"], "twice in a row");
+    // It flies on estimates, not on the true state: the helix is tracked to within centimetres.
+    let lateral = python["lateral_rms_error_m"].as_f64().expect("metric");
+    assert!(lateral < 0.05, "lateral RMS {lateral} m");
+    // The controller was handed its own parameter table, not the scenario.
+    let params = std::fs::read_to_string(dir.path("python/params/controller.toml")).expect("params");
+    assert!(params.contains("pos_omega_rad_s") && !params.contains("[plant") && !params.contains("wind"), "{params}");
+}
+
+#[test]
+fn with_every_fault_and_a_controller_restart_the_python_pid_matches_the_rust_pid() {
+    build_rust_pid();
+    let dir = TempDir::new("py-faults");
+    let faults = std::fs::read_to_string(common::root().join("tests/all-faults.toml")).expect("scenario");
+    let write = |name: &str, command: &str| {
+        let path = dir.path(&format!("{name}.toml"));
+        let body = faults.replacen("name = \"all-faults\"", &format!("name = \"{name}\""), 1);
+        std::fs::write(&path, format!("{body}\n[components.controller]\ncommand = {command}\n")).expect("scenario");
+        path.display().to_string()
+    };
+    let rust = write("rust", &format!("[\"{}\"]", example("target/release/pid-controller")));
+    let python = write("python", &format!("[\"python3\", \"{}\"]", example("examples/python-pid/pid.py")));
+    let a = fly(&rust, &dir.path("a"), &[]);
+    let b = fly(&python, &dir.path("b"), &[]);
+    let c = fly(&python, &dir.path("c"), &[]);
+    assert_eq!(a["trace_digest"], b["trace_digest"], "Rust PID vs Python PID, every fault on");
+    assert_eq!(b["trace_digest"], c["trace_digest"], "twice in a row");
+    assert_eq!(a["fault_counts"], b["fault_counts"]);
+    let restarts = |s: &Value| s["components"].as_array().expect("components")[2]["restarts"].as_u64();
+    assert_eq!((restarts(&a), restarts(&b)), (Some(1), Some(1)), "the controller crashed and came back");
+    for (kind, n) in b["fault_counts"].as_object().expect("counts") {
+        assert!(n.as_u64().unwrap_or(0) > 0, "{kind} never happened");
+    }
+}
+
+#[test]
+fn a_python_mirror_with_a_field_missing_is_refused_at_connection_naming_both_types() {
+    let dir = TempDir::new("py-layout");
+    let script = r#"
+import ctypes, quadbench
+from quadbench import wire
+class Estimate(ctypes.Structure):
+    TOPIC = "quadbench/estimate"
+    LINK = 1
+    _fields_ = [f for f in wire.EstimateSample._fields_ if f[0] != "yaw_err"]
+    @staticmethod
+    def type_name():
+        return "quadbench.Estimate.v2"
+quadbench.runtime.INPUTS["controller"] = (Estimate,)
+rt = quadbench.Runtime.from_env("controller")
+rt.input(Estimate)
+"#;
+    let file = python_scenario(&dir, "layout", script, "");
+    let (out, summary) = fail(&file, &dir.path("run"), 1);
+    let summary = summary.expect("summary");
+    assert_eq!(summary["status"], "aborted");
+    let reason = summary["reason"].as_str().expect("reason");
+    assert!(reason.contains("controller") && reason.contains("before connecting"), "{reason}");
+    // Both type names and both sizes.
+    assert!(reason.contains("carries `quadbench.Estimate.v2` (112 bytes)"), "{reason}\n{out}");
+    assert!(reason.contains("declares `quadbench.Estimate.v2` (96 bytes"), "{reason}\n{out}");
+}
+
+#[test]
+fn a_python_controller_that_raises_is_reported_with_its_role_tick_and_traceback() {
+    let dir = TempDir::new("py-raise");
+    let script = r#"
+import quadbench
+class Boom(quadbench.Controller):
+    def step(self, tick, estimate):
+        if tick.tick == 500:
+            raise ValueError("gain schedule ran out at tick 500")
+        return quadbench.CommandSample(tick=tick.tick, thrust_n=9.81)
+    def reset(self):
+        pass
+quadbench.serve(Boom)
+"#;
+    let file = python_scenario(&dir, "raise", script, "");
+    let (_, summary) = fail(&file, &dir.path("run"), 1);
+    let summary = summary.expect("summary");
+    assert_eq!(summary["status"], "aborted");
+    let reason = summary["reason"].as_str().expect("reason");
+    assert!(reason.contains("controller") && reason.contains("exited with status 1"), "{reason}");
+    assert!(reason.contains("last tick it completed: 499"), "{reason}");
+    assert!(reason.contains("ValueError: gain schedule ran out at tick 500"), "{reason}");
+    assert!(reason.contains("in step"), "the traceback's tail: {reason}");
+}
+
+#[test]
+fn a_python_controller_that_never_says_ready_is_named_by_the_start_up_timeout() {
+    let dir = TempDir::new("py-ready");
+    let script = r#"
+import time, quadbench
+rt = quadbench.Runtime.from_env("controller")
+rt.clock()
+rt.input(quadbench.EstimateSample)
+time.sleep(600)
+"#;
+    let file = python_scenario(&dir, "ready", script, "[run]\nstartup_timeout_s = 3.0\n");
+    let (_, summary) = fail(&file, &dir.path("run"), 1);
+    let reason = summary.expect("summary")["reason"].as_str().expect("reason").to_string();
+    assert!(reason.contains("start-up timeout: controller did not connect within 3 s"), "{reason}");
+}
+
+#[test]
+fn a_missing_interpreter_package_or_module_is_reported_before_the_run_starts() {
+    let dir = TempDir::new("py-missing");
+    // A module the script imports that the environment does not have.
+    let file = python_scenario(&dir, "module", "import quadbench\nimport no_such_module_here\n", "");
+    let (out, summary) = fail(&file, &dir.path("module-run"), 2);
+    assert!(summary.is_none(), "nothing ran");
+    assert!(out.contains("components.controller.command") && out.contains("no_such_module_here"), "{out}");
+    // An interpreter that is not there.
+    let file = python_scenario(&dir, "interp", "import quadbench\n", "");
+    let toml = std::fs::read_to_string(&file).expect("scenario").replace("\"python3\"", "\"python3.99\"");
+    std::fs::write(&file, toml).expect("scenario");
+    let (out, _) = fail(&file, &dir.path("interp-run"), 2);
+    assert!(out.contains("`python3.99` is not in PATH"), "{out}");
+    // An interpreter without the quadbench package.
+    let bare = dir.path("bare");
+    let o = Command::new("python3").args(["-m", "venv", "--without-pip"]).arg(&bare).output().expect("venv");
+    assert!(o.status.success(), "{}", text(&o));
+    let file = python_scenario(&dir, "bare", "import quadbench\n", "");
+    let toml = std::fs::read_to_string(&file)
+        .expect("scenario")
+        .replace("\"python3\"", &format!("\"{}\"", bare.join("bin/python3").display()));
+    std::fs::write(&file, toml).expect("scenario");
+    let (out, _) = fail(&file, &dir.path("bare-run"), 2);
+    assert!(out.contains("the `quadbench` Python package is not installed"), "{out}");
+    // A script that is not there.
+    let file = python_scenario(&dir, "gone", "", "");
+    std::fs::remove_file(dir.path("gone.py")).expect("rm");
+    let (out, _) = fail(&file, &dir.path("gone-run"), 2);
+    assert!(out.contains("gone.py") && out.contains("does not exist"), "{out}");
+}

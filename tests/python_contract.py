@@ -1,0 +1,121 @@
+"""The Python runtime against the Rust contract, without processes.
+
+usage: python tests/python_contract.py LAYOUTS.json
+
+LAYOUTS.json is what `quadbench layouts` prints: the Rust side's every wire type with each
+field's name, offset, size and type. Each ctypes mirror of `quadbench.wire` must agree on all of
+it; a mirror with a field missing must be caught by the same comparison. Then the role views, and
+the fault arithmetic that must round as Rust does.
+"""
+
+import ctypes
+import json
+import sys
+
+from quadbench import faults, wire
+from quadbench.runtime import Tick
+
+SCALARS = {"u64": ctypes.c_uint64, "u32": ctypes.c_uint32, "f64": ctypes.c_double}
+BY_RUST_NAME = {cls.__name__: cls for cls in wire.ALL}
+BY_RUST_NAME["FrameHeader"] = wire.FrameHeader
+
+
+def ctype_of(rust):
+    """The ctypes type a Rust field type must be mirrored by."""
+    if rust.startswith("["):
+        inner, n = rust[1:-1].split(";")
+        return ctype_of(inner.strip()) * int(n)
+    if rust in SCALARS:
+        return SCALARS[rust]
+    return BY_RUST_NAME[rust]
+
+
+def same_type(a, b):
+    if a is b:
+        return True
+    if hasattr(a, "_length_") and hasattr(b, "_length_"):
+        return a._length_ == b._length_ and same_type(a._type_, b._type_)
+    return False
+
+
+def differences(cls, layout):
+    """What differs between a mirror and the Rust layout (empty when they agree)."""
+    out = []
+    if cls.type_name() != layout["type_name"]:
+        out.append(f"type name {cls.type_name()} != {layout['type_name']}")
+    if ctypes.sizeof(cls) != layout["size"]:
+        out.append(f"size {ctypes.sizeof(cls)} != {layout['size']}")
+    if ctypes.alignment(cls) > layout["align"]:
+        out.append(f"alignment {ctypes.alignment(cls)} > {layout['align']}")
+    names = [f[0] for f in cls._fields_]
+    if names != [f["name"] for f in layout["fields"]]:
+        out.append(f"fields {names} != {[f['name'] for f in layout['fields']]}")
+    for f in layout["fields"]:
+        ours = getattr(cls, f["name"], None)
+        if ours is None:
+            continue
+        if ours.offset != f["offset"] or ours.size != f["size"]:
+            out.append(f"{f['name']}: offset/size {ours.offset}/{ours.size} != {f['offset']}/{f['size']}")
+        declared = dict(cls._fields_)[f["name"]]
+        if not same_type(declared, ctype_of(f["type"])):
+            out.append(f"{f['name']}: type {declared} does not mirror {f['type']}")
+    return out
+
+
+def main(path):
+    with open(path) as f:
+        layouts = json.load(f)
+    assert [t["rust"] for t in layouts] == [c.__name__ for c in wire.ALL], "the same types, in the same order"
+    for cls, layout in zip(wire.ALL, layouts):
+        d = differences(cls, layout)
+        assert not d, f"{cls.__name__}: {d}"
+    print(f"{len(layouts)} wire types agree with the Rust layouts")
+
+    # The comparison catches a mirror with a field missing (and so does iceoryx2: the size).
+    class Broken(ctypes.Structure):
+        _fields_ = [f for f in wire.EstimateSample._fields_ if f[0] != "yaw_err"]
+
+        @staticmethod
+        def type_name():
+            return "quadbench.Estimate.v2"
+
+    estimate = next(t for t in layouts if t["rust"] == "EstimateSample")
+    d = differences(Broken, estimate)
+    assert any("size" in x for x in d) and any("fields" in x for x in d), d
+
+    # Views: the controller's has the reference and no disturbance; the plant's the reverse;
+    # the drifted period is computed as Rust computes it.
+    t = wire.TickSample(tick=7, t_ns=7_000_000, period_ns=1_000_000)
+    t.reference.pos_m[0] = 1.0
+    t.disturbance.force_world_n[0] = 0.5
+    t.faults.roles[2].drift_ppm = 100.0
+    c = Tick(t, 2)
+    p = Tick(t, 0)
+    assert c.disturbance is None and c.reference.pos_m[0] == 1.0, repr(c)
+    assert p.reference is None and p.disturbance.force_world_n[0] == 0.5, repr(p)
+    assert c.period_s == 1e-3 * (1.0 + 1e-4) and p.period_s == 1e-3
+    assert "disturbance" not in repr(c) and "faults" not in repr(c)
+
+    # Rust's f64::round: halves away from zero, and no double rounding below a half.
+    for x, r in [(2.5, 3.0), (-2.5, -3.0), (0.49999999999999994, 0.0), (1.4999999999999998, 1.0), (-0.5, -1.0)]:
+        assert faults._round_half_away(x) == r, (x, faults._round_half_away(x))
+
+    # A link delays, holds and cuts as the Rust one does.
+    link = faults.Link(wire.MeasurementSample)
+    nominal, sensor = wire.LinkDirective(), wire.SensorDirective()
+    for k in range(10):
+        link.push(wire.MeasurementSample(tick=k))
+    s = link.resolve(9, wire.LinkDirective(lag_ticks=3), sensor)
+    assert (s.tick, s.status) == (6, wire.status.DELAYED_INPUT)
+    s = link.resolve(10, wire.LinkDirective(mode=wire.MODE_HOLD, cause=1), sensor)
+    assert (s.tick, s.status) == (6, wire.status.DELAYED_INPUT | wire.status.STALE_INPUT)
+    try:
+        link.resolve(12, nominal, sensor)
+        raise AssertionError("must wait")
+    except faults.Wait:
+        pass
+    print("views, rounding and links agree with the Rust runtime")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
