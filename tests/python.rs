@@ -67,7 +67,7 @@ fn fail(scenario: &str, out: &Path, code: i32) -> (String, Option<Value>) {
 
 fn build_rust_pid() {
     let o = Command::new(env!("CARGO"))
-        .args(["build", "--release", "--quiet", "-p", "pid-controller"])
+        .args(["build", "--release", "--quiet", "--workspace", "--bins"])
         .current_dir(common::root())
         .output()
         .expect("cargo runs");

@@ -103,6 +103,11 @@ def main(path):
     # A link delays, holds and cuts as the Rust one does.
     link = faults.Link(wire.MeasurementSample)
     nominal, sensor = wire.LinkDirective(), wire.SensorDirective()
+    try:
+        link.resolve(0, nominal, sensor)
+        raise AssertionError("must wait")
+    except faults.Wait:
+        pass
     for k in range(10):
         link.push(wire.MeasurementSample(tick=k))
     s = link.resolve(9, wire.LinkDirective(lag_ticks=3), sensor)

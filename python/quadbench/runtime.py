@@ -110,7 +110,7 @@ def _served_type(name, config):
         details = iox2.Service.details(name, config, iox2.MessagingPattern.PublishSubscribe, iox2.ServiceType.Ipc)
     except Exception:
         details = None
-    m = re.search(r'payload: TypeDetail \{.*?data: "([^"]*)".*?size: (\d+)', repr(details), re.S)
+    m = re.search(r'payload: TypeDetail \{.*?data: "([^"]*)".*?size: (\d+)', str(details), re.S)
     return (m.group(1), int(m.group(2))) if m else ("an unknown type", 0)
 
 
