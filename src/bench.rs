@@ -17,9 +17,14 @@ const PROCESSES: usize = 4;
 
 #[derive(Clone, Copy)]
 enum Kind {
-    InProcess { record: bool },
+    InProcess {
+        record: bool,
+    },
     Ring(WaitStrategy),
-    Testbench { wait: WaitStrategy, record: bool },
+    Testbench {
+        wait: WaitStrategy,
+        record: bool,
+    },
     /// A swapped-in controller (the PID examples), default wait strategy, recording off.
     Plugin(Plugin),
 }
@@ -51,7 +56,9 @@ impl Plugin {
                         .output()
                         .is_ok_and(|o| o.status.success())
                 });
-                (!ok).then(|| "no python3 with the quadbench package (pip install ./python, or run the tests once)".into())
+                (!ok).then(|| {
+                    "no python3 with the quadbench package (pip install ./python, or run the tests once)".into()
+                })
             }
         }
     }

@@ -7,9 +7,9 @@
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use record::TickRecord;
 use lockstep::samples::status;
 use lockstep::{EstimatorRole, EstimatorTick, View};
+use record::TickRecord;
 use serde_json::Value;
 
 mod common;
@@ -87,7 +87,8 @@ fn every_fault_happens_as_scheduled_in_the_recorded_samples() {
 
     // Drops on controller->plant: at 1600 and 1650, and 5 % of [1700, 1900). A dropped command
     // k is replaced by the last one delivered, which the plant then applies over [t_k, t_k+1).
-    let dropped: Vec<usize> = (1550..1950).filter(|&k| d[k].links[2].mode() == Some(lockstep::samples::Mode::Hold)).collect();
+    let dropped: Vec<usize> =
+        (1550..1950).filter(|&k| d[k].links[2].mode() == Some(lockstep::samples::Mode::Hold)).collect();
     assert!(dropped.contains(&1600) && dropped.contains(&1650) && dropped.len() > 4, "{dropped:?}");
     for &k in &dropped {
         let held = (0..k).rev().find(|j| !dropped.contains(j)).expect("an earlier command");

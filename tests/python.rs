@@ -40,7 +40,12 @@ fn summary(dir: &Path) -> Value {
 fn shm_leftovers(pid: u32) -> Vec<String> {
     let prefix = format!("qb{pid}_");
     std::fs::read_dir("/dev/shm")
-        .map(|d| d.flatten().map(|e| e.file_name().to_string_lossy().to_string()).filter(|n| n.starts_with(&prefix)).collect())
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
         .unwrap_or_default()
 }
 
@@ -61,7 +66,8 @@ fn fail(scenario: &str, out: &Path, code: i32) -> (String, Option<Value>) {
     let (o, pid) = quadbench(&["run", scenario, "--no-record", "--out", out.to_str().expect("utf-8")]);
     assert_eq!(o.status.code(), Some(code), "{}", text(&o));
     assert!(shm_leftovers(pid).is_empty(), "{:?}", shm_leftovers(pid));
-    let summary = std::fs::read_to_string(out.join("summary.json")).ok().map(|t| serde_json::from_str(&t).expect("json"));
+    let summary =
+        std::fs::read_to_string(out.join("summary.json")).ok().map(|t| serde_json::from_str(&t).expect("json"));
     (text(&o), summary)
 }
 
@@ -243,4 +249,34 @@ fn a_missing_interpreter_package_or_module_is_reported_before_the_run_starts() {
     std::fs::remove_file(dir.path("gone.py")).expect("rm");
     let (out, _) = fail(&file, &dir.path("gone-run"), 2);
     assert!(out.contains("gone.py") && out.contains("does not exist"), "{out}");
+}
+
+/// The code block of `lang` that follows `heading` in the README.
+fn readme_block(heading: &str, lang: &str, nth: usize) -> String {
+    let readme = std::fs::read_to_string(common::root().join("README.md")).expect("README");
+    let section = &readme[readme.find(heading).expect("heading")..];
+    let fence = format!("```{lang}\n");
+    let mut rest = section;
+    for _ in 0..nth {
+        rest = &rest[rest.find(&fence).expect("block") + fence.len()..];
+    }
+    let start = rest.find(&fence).expect("block") + fence.len();
+    let end = start + rest[start..].find("```").expect("end of block");
+    rest[start..end].to_string()
+}
+
+#[test]
+fn the_readme_python_controller_runs_as_written_in_under_40_lines() {
+    let dir = TempDir::new("py-readme");
+    let script = readme_block("### Write a controller in Python", "python", 0);
+    let scenario = readme_block("### Write a controller in Python", "toml", 0);
+    assert!(script.lines().count() < 40, "{} lines", script.lines().count());
+    std::fs::write(dir.path("hover.py"), &script).expect("script");
+    std::fs::write(dir.path("hover.toml"), &scenario).expect("scenario");
+    let s = fly(dir.path("hover.toml").to_str().expect("utf-8"), &dir.path("run"), &[]);
+    assert_eq!(s["status"], "completed");
+    // It holds the hover altitude on the estimates (and, with no roll or pitch torque, the spot).
+    let z = s["rms_error_m"]["z"].as_f64().expect("metric");
+    assert!(z < 0.01, "altitude RMS {z} m");
+    assert!(s["lateral_rms_error_m"].as_f64().expect("metric") < 1e-3);
 }

@@ -41,7 +41,7 @@ pub mod view;
 pub use iox::BusError;
 pub use params::{ENV_PARAMS, Params, ParamsError};
 pub use roles::{ControllerRole, EstimatorRole, PlantRole, ServeError, main_controller, main_estimator, main_plant};
-pub use runtime::{Clock, InputOf, Input, Output, OutputOf, RoleKind, Runtime, RuntimeError, WaitStrategy, role};
+pub use runtime::{Clock, Input, InputOf, Output, OutputOf, RoleKind, Runtime, RuntimeError, WaitStrategy, role};
 pub use view::{ControllerTick, EstimatorTick, PlantTick, View};
 
 /// Environment variable: the iceoryx2 prefix that isolates one run's shared memory.

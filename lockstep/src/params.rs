@@ -45,8 +45,8 @@ impl Params {
             path: ENV_PARAMS.into(),
             reason: format!("{e} (components are started by `quadbench run`)"),
         })?;
-        let text =
-            std::fs::read_to_string(&path).map_err(|e| ParamsError::Read { path: path.clone(), reason: e.to_string() })?;
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| ParamsError::Read { path: path.clone(), reason: e.to_string() })?;
         let table = text.parse::<toml::Table>().map_err(|e| ParamsError::Read { path, reason: e.to_string() })?;
         Ok(Self { table })
     }

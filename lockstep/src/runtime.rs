@@ -411,7 +411,6 @@ pub struct Input<T: Sample> {
     link: Option<Box<Link<T>>>,
 }
 
-
 impl<T: Sample> Input<T> {
     fn open(
         service: &PubSubFactory<T>,

@@ -41,7 +41,6 @@ impl BusSettings {
     }
 }
 
-
 /// One topic: its pub-sub service and its event service, kept alive by the orchestrator.
 pub struct Topic<T: Sample> {
     /// The pub-sub service.

@@ -675,7 +675,11 @@ impl FaultSchedule {
         for l in 0..3 {
             let ld = &mut d.links[l];
             if let Some(crash) = self.producer_down(l, k) {
-                ld.mode = if l == LinkId::Command.index() && crash.policy == DownPolicy::Cut { Mode::Cut as u32 } else { Mode::Hold as u32 };
+                ld.mode = if l == LinkId::Command.index() && crash.policy == DownPolicy::Cut {
+                    Mode::Cut as u32
+                } else {
+                    Mode::Hold as u32
+                };
                 ld.cause = Cause::Down as u32;
                 count(&mut self.counts, "down");
                 continue;

@@ -246,7 +246,8 @@ pub fn run_until(
         };
         let plant_view = PlantTick::from_wire(&tick);
         let previous_view = previous.as_ref().map(|p| PlantTick::from_wire(&p.tick));
-        let (state, measurement) = roles::plant_tick(&mut c.plant, previous_view.as_ref().zip(command.as_ref()), &plant_view);
+        let (state, measurement) =
+            roles::plant_tick(&mut c.plant, previous_view.as_ref().zip(command.as_ref()), &plant_view);
         let measurement = plant_ends.output.apply(k, stalled(&tick, Role::Plant), measurement);
         estimator_ends.input.push(measurement);
         let received = estimator_ends

@@ -15,11 +15,11 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use record::HopTiming;
 use lockstep::samples::{
     CommandSample, EstimateSample, HelloSample, LAYOUT_VERSION, MeasurementSample, Sample, TickSample,
 };
 use lockstep::{Input, Output, Role, RuntimeError, WaitStrategy};
+use record::HopTiming;
 
 use crate::bus::{Bus, BusSettings};
 use serde::Serialize;
@@ -206,9 +206,10 @@ pub fn resolve_command(loaded: &Loaded, role: Role, builtin_exe: &Path) -> Resul
 
 /// Whether a component's program is a Python interpreter (`python`, `python3`, `python3.11`).
 fn is_python(program: &Path) -> bool {
-    program.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
-        n.strip_prefix("python").is_some_and(|v| v.chars().all(|c| c.is_ascii_digit() || c == '.'))
-    })
+    program
+        .file_name()
+        .and_then(|n| n.to_str())
+        .is_some_and(|n| n.strip_prefix("python").is_some_and(|v| v.chars().all(|c| c.is_ascii_digit() || c == '.')))
 }
 
 /// A Python component, checked before anything starts: its script (the first `.py` argument,

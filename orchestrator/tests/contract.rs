@@ -26,7 +26,9 @@ impl OutputOf<role::Controller> for OldCommand {}
 
 fn leftovers(prefix: &str) -> Vec<String> {
     std::fs::read_dir("/dev/shm")
-        .map(|d| d.flatten().map(|e| e.file_name().to_string_lossy().to_string()).filter(|n| n.starts_with(prefix)).collect())
+        .map(|d| {
+            d.flatten().map(|e| e.file_name().to_string_lossy().to_string()).filter(|n| n.starts_with(prefix)).collect()
+        })
         .unwrap_or_default()
 }
 

@@ -20,8 +20,8 @@
 pub mod model;
 pub mod node;
 
-pub use node::InitialState;
 pub use model::{Disturbance, DragParams, Input, Model, PlantParams, RotorParams, State, StateDot};
+pub use node::InitialState;
 
 /// Why a plant cannot be built.
 #[derive(Debug, thiserror::Error, PartialEq)]

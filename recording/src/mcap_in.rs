@@ -4,8 +4,8 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use record::{HopTiming, TickRecord};
 use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, Value};
+use record::{HopTiming, TickRecord};
 
 use crate::messages::topics;
 use crate::{Event, Level};
