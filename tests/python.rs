@@ -129,9 +129,11 @@ fn with_every_fault_and_a_controller_restart_the_python_pid_matches_the_rust_pid
     build_rust_pid();
     let dir = TempDir::new("py-faults");
     let faults = std::fs::read_to_string(common::root().join("tests/all-faults.toml")).expect("scenario");
+    // The controller stalls too, so that the Python output's stall path is exercised.
+    let stall = "\n[[faults]]\nkind = \"stall\"\nrole = \"controller\"\nfrom_s = 1.2\nduration_s = 0.05\n";
     let write = |name: &str, command: &str| {
         let path = dir.path(&format!("{name}.toml"));
-        let body = faults.replacen("name = \"all-faults\"", &format!("name = \"{name}\""), 1);
+        let body = faults.replacen("name = \"all-faults\"", &format!("name = \"{name}\""), 1) + stall;
         std::fs::write(&path, format!("{body}\n[components.controller]\ncommand = {command}\n")).expect("scenario");
         path.display().to_string()
     };
@@ -279,4 +281,64 @@ fn the_readme_python_controller_runs_as_written_in_under_40_lines() {
     let z = s["rms_error_m"]["z"].as_f64().expect("metric");
     assert!(z < 0.01, "altitude RMS {z} m");
     assert!(s["lateral_rms_error_m"].as_f64().expect("metric") < 1e-3);
+}
+
+#[test]
+fn a_python_controller_that_asks_for_measurements_gets_what_the_rust_estimator_got() {
+    let dir = TempDir::new("py-probe");
+    let probe_log = dir.path("probe.txt");
+    // The Python PID, which also opens the measurement input and writes down what it received.
+    let script = format!(
+        r#"
+import sys, quadbench
+sys.path.insert(0, {examples:?})
+from pid import Pid
+rt = quadbench.Runtime.from_env("controller")
+clock = rt.clock()
+estimates = rt.input(quadbench.EstimateSample)
+measurements = rt.input(quadbench.MeasurementSample)
+commands = rt.output(quadbench.CommandSample)
+pid = Pid(quadbench.Params.from_env())
+rt.ready()
+with open({log:?}, "a", buffering=1) as f:
+    while (tick := clock.next_tick()) is not None:
+        m = measurements.receive(tick)
+        p = m.pos_world_m
+        f.write(f"{{tick.tick}} {{m.tick}} {{m.status}} {{p[0]!r}} {{p[1]!r}} {{p[2]!r}} {{m.yaw_rad!r}}\n")
+        commands.publish(pid.step(tick, estimates.receive(tick)))
+"#,
+        examples = example("examples/python-pid"),
+        log = probe_log.display().to_string(),
+    );
+    std::fs::write(dir.path("probe.py"), script).expect("script");
+    let faults = std::fs::read_to_string(common::root().join("tests/all-faults.toml")).expect("scenario");
+    let file = dir.path("probe.toml");
+    std::fs::write(&file, format!("{faults}\n[components.controller]\ncommand = [\"python3\", \"probe.py\"]\n"))
+        .expect("scenario");
+    let out = dir.path("run");
+    let (o, pid) = quadbench(&["run", file.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8")]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(shm_leftovers(pid).is_empty());
+    let mcap = summary(&out)["recordings"]["mcap"].as_str().expect("mcap").to_string();
+    let recorded = recording::mcap_in::read(Path::new(&mcap)).expect("MCAP reads back");
+    let log = std::fs::read_to_string(&probe_log).expect("probe log");
+    let mut seen = Vec::new();
+    for line in log.lines() {
+        let f: Vec<&str> = line.split(' ').collect();
+        let k: usize = f[0].parse().expect("tick");
+        let m = &recorded.ticks[k].measurement;
+        let num = |i: usize| f[i].parse::<f64>().expect("number");
+        // Bit for bit: delays, late samples, sensor bias, quantization, stuck and noise alike.
+        assert_eq!(f[1].parse::<u64>().ok(), Some(m.tick), "source tick at {k}");
+        assert_eq!(f[2].parse::<u32>().ok(), Some(m.status), "status at {k}");
+        let got = [num(3), num(4), num(5), num(6)].map(f64::to_bits);
+        let want = [m.pos_world_m[0], m.pos_world_m[1], m.pos_world_m[2], m.yaw_rad].map(f64::to_bits);
+        assert_eq!(got, want, "measurement at tick {k}");
+        seen.push(k);
+    }
+    // Every window of a measurement fault was seen (the controller was down over [2100, 2200)).
+    for k in [503, 999, 1950, 2550, 2650, 2720, 2850] {
+        assert!(seen.contains(&k), "tick {k} not received");
+    }
+    assert!(!seen.contains(&2150), "a killed controller receives nothing");
 }

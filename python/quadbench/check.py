@@ -4,21 +4,30 @@ rather than as a crash at tick 0. Exit 0 and nothing printed when the script can
 
 import ast
 import importlib.util
+import os
 import sys
 
 
 def missing_modules(path):
-    """The top-level modules `path` imports that this interpreter cannot find."""
+    """The modules `path` imports at its top level that this interpreter cannot find.
+
+    Only unconditional imports count (an import inside `try`, `if` or a function may be
+    optional), and only those before the script first touches `sys.path` (after that, where
+    a module comes from is decided at run time)."""
     with open(path, encoding="utf-8") as f:
-        tree = ast.parse(f.read(), filename=path)
-    names = set()
-    for node in ast.walk(tree):
+        source = f.read()
+    tree = ast.parse(source, filename=path)
+    names = []
+    for node in tree.body:
+        if "sys.path" in (ast.get_source_segment(source, node) or ""):
+            break
         if isinstance(node, ast.Import):
-            names.update(alias.name.split(".")[0] for alias in node.names)
+            names.extend(alias.name.split(".")[0] for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module.split(".")[0])
-    sys.path.insert(0, __import__("os").path.dirname(__import__("os").path.abspath(path)))
-    return sorted(n for n in names if importlib.util.find_spec(n) is None)
+            names.append(node.module.split(".")[0])
+    # The script's own folder is on sys.path when it runs.
+    sys.path.insert(0, os.path.dirname(os.path.abspath(path)))
+    return sorted({n for n in names if importlib.util.find_spec(n) is None})
 
 
 def main(argv):
