@@ -9,7 +9,7 @@ use std::process::{Command, Output, Stdio};
 use serde_json::Value;
 
 mod common;
-use common::TempDir;
+use common::{TempDir, shm_leftovers};
 
 const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
 
@@ -34,19 +34,6 @@ fn text(o: &Output) -> String {
 
 fn summary(dir: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json")).expect("json")
-}
-
-/// Files in /dev/shm of runs of the orchestrator with this pid.
-fn shm_leftovers(pid: u32) -> Vec<String> {
-    let prefix = format!("qb{pid}_");
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.file_name().to_string_lossy().to_string())
-                .filter(|n| n.starts_with(&prefix))
-                .collect()
-        })
-        .unwrap_or_default()
 }
 
 /// A run that must complete; its summary.
@@ -341,4 +328,84 @@ with open({log:?}, "a", buffering=1) as f:
         assert!(seen.contains(&k), "tick {k} not received");
     }
     assert!(!seen.contains(&2150), "a killed controller receives nothing");
+}
+
+#[test]
+fn a_python_estimator_and_a_python_plant_run_on_the_shared_serve_loops() {
+    let dir = TempDir::new("py-roles");
+    // An estimator that only forms the tracking errors (57), and a plant that stands still and
+    // writes down the command it was given each tick.
+    let estimator = r#"
+import quadbench
+class Errors(quadbench.Estimator):
+    def step(self, tick, m):
+        r = tick.reference
+        return quadbench.EstimateSample(
+            tick=tick.tick,
+            status=m.status & quadbench.status.INPUT_FLAGS,
+            x_err=(m.pos_world_m[0] - r.pos_m[0], 0.0, 0.0, 0.0),
+            y_err=(m.pos_world_m[1] - r.pos_m[1], 0.0, 0.0, 0.0),
+            z_err=(m.pos_world_m[2] - r.pos_m[2], 0.0),
+            yaw_err=(m.yaw_rad - r.yaw_rad, 0.0),
+        )
+    def reset(self):
+        pass
+quadbench.serve(Errors)
+"#;
+    let plant = format!(
+        r#"
+import quadbench
+class Still(quadbench.Plant):
+    def __init__(self, params):
+        self.pos = [float(v) for v in params.get("initial.pos_world_m", [0.0, 0.0, 0.0])]
+        self.log = open({log:?}, "w", buffering=1)
+    def output(self, tick):
+        s = quadbench.StateSample(tick=tick.tick, pos_world_m=self.pos)
+        m = quadbench.MeasurementSample(tick=tick.tick, pos_world_m=self.pos)
+        return s, m
+    def advance(self, tick, command):
+        self.log.write(f"{{tick.tick}} {{command.tick}} {{command.thrust_n!r}}\n")
+    def reset(self):
+        pass
+quadbench.serve(Still)
+"#,
+        log = dir.path("plant.txt").display().to_string()
+    );
+    std::fs::write(dir.path("errors.py"), estimator).expect("script");
+    std::fs::write(dir.path("still.py"), plant).expect("script");
+    let file = dir.path("roles.toml");
+    std::fs::write(
+        &file,
+        "name = \"roles\"\nduration_s = 0.5\n[initial]\npos_world_m = [0.5, 0.0, 0.0]\n\
+         [[faults]]\nkind = \"stall\"\nrole = \"estimator\"\nfrom_s = 0.2\nduration_s = 0.01\n\
+         [components.estimator]\ncommand = [\"python3\", \"errors.py\"]\n\
+         [components.plant]\ncommand = [\"python3\", \"still.py\"]\n",
+    )
+    .expect("scenario");
+    let out = dir.path("run");
+    let (o, pid) = quadbench(&["run", file.to_str().expect("utf-8"), "--out", out.to_str().expect("utf-8")]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(shm_leftovers(pid).is_empty());
+    let mcap = summary(&out)["recordings"]["mcap"].as_str().expect("mcap").to_string();
+    let r = recording::mcap_in::read(Path::new(&mcap)).expect("MCAP reads back").ticks;
+    assert_eq!(r.len(), 500);
+    for (k, t) in r.iter().enumerate() {
+        assert_eq!(t.state.pos_world_m, [0.5, 0.0, 0.0], "the Python plant's state at {k}");
+        let stalled = (200..210).contains(&k);
+        // Stalled: the estimate of tick 199 again, restamped and flagged.
+        let src = if stalled { 199 } else { k };
+        let want = r[src].measurement.pos_world_m[0] - r[src].tick.reference.pos_m[0];
+        assert_eq!(t.estimate.x_err[0].to_bits(), want.to_bits(), "the Python estimate at {k}");
+        assert_eq!(t.estimate.status & lockstep::samples::status::STALLED != 0, stalled, "stall flag at {k}");
+    }
+    // The plant integrates over tick k−1 with the command of tick k−1, as the contract says.
+    let log = std::fs::read_to_string(dir.path("plant.txt")).expect("plant log");
+    let lines: Vec<&str> = log.lines().collect();
+    assert_eq!(lines.len(), 499);
+    for line in lines {
+        let f: Vec<&str> = line.split(' ').collect();
+        let k: usize = f[0].parse().expect("tick");
+        assert_eq!(f[1].parse::<usize>().ok(), Some(k), "command of the tick advanced over");
+        assert_eq!(f[2].parse::<f64>().ok(), Some(r[k].command.thrust_n), "command at {k}");
+    }
 }

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 mod common;
-use common::TempDir;
+use common::{TempDir, shm_leftovers};
 
 const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
 
@@ -45,19 +45,6 @@ fn run_ok(args: &[&str], out: &Path) -> Value {
         String::from_utf8_lossy(&o.stderr)
     );
     summary(out)
-}
-
-/// Files in /dev/shm that belong to runs of the orchestrator with this pid.
-fn shm_leftovers(orchestrator_pid: u32) -> Vec<String> {
-    let prefix = format!("qb{orchestrator_pid}_");
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.file_name().to_string_lossy().to_string())
-                .filter(|n| n.starts_with(&prefix))
-                .collect()
-        })
-        .unwrap_or_default()
 }
 
 fn process_alive(pid: u32) -> bool {

@@ -32,7 +32,7 @@
 use std::process::ExitCode;
 
 use crate::params::{Params, ParamsError};
-use crate::runtime::{Runtime, RuntimeError, role};
+use crate::runtime::{RoleKind, Runtime, RuntimeError, role};
 use crate::samples::{CommandSample, EstimateSample, MeasurementSample, StateSample, status};
 use crate::view::{ControllerTick, EstimatorTick, PlantTick};
 
@@ -147,11 +147,21 @@ pub enum ServeError {
     Runtime(#[from] RuntimeError),
 }
 
-fn exit(role: crate::Role, result: Result<(), ServeError>) -> ExitCode {
+/// Connects as `R`, builds the component from its parameter table with `build`, serves it
+/// with `serve`; the exit code, with the error on stderr (the run's log) if there is one.
+fn main_of<R: RoleKind, C>(
+    build: impl FnOnce(&Params) -> Result<C, ParamsError>,
+    serve: impl FnOnce(&Runtime<R>, &mut C) -> Result<(), RuntimeError>,
+) -> ExitCode {
+    let result = (|| -> Result<(), ServeError> {
+        let rt = Runtime::<R>::from_env()?;
+        let mut component = build(&Params::from_env()?)?;
+        Ok(serve(&rt, &mut component)?)
+    })();
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{role}: {e}");
+            eprintln!("{}: {e}", R::ROLE);
             ExitCode::FAILURE
         }
     }
@@ -159,36 +169,15 @@ fn exit(role: crate::Role, result: Result<(), ServeError>) -> ExitCode {
 
 /// A plant process: connect, build `P` from its parameter table, serve until the clock stops.
 pub fn main_plant<P: PlantRole>() -> ExitCode {
-    exit(
-        crate::Role::Plant,
-        (|| {
-            let rt = Runtime::<role::Plant>::from_env()?;
-            let mut plant = P::from_params(&Params::from_env()?)?;
-            Ok(serve_plant(&rt, &mut plant)?)
-        })(),
-    )
+    main_of::<role::Plant, P>(P::from_params, serve_plant)
 }
 
 /// An estimator process: connect, build `E` from its parameter table, serve until the clock stops.
 pub fn main_estimator<E: EstimatorRole>() -> ExitCode {
-    exit(
-        crate::Role::Estimator,
-        (|| {
-            let rt = Runtime::<role::Estimator>::from_env()?;
-            let mut estimator = E::from_params(&Params::from_env()?)?;
-            Ok(serve_estimator(&rt, &mut estimator)?)
-        })(),
-    )
+    main_of::<role::Estimator, E>(E::from_params, serve_estimator)
 }
 
 /// A controller process: connect, build `C` from its parameter table, serve until the clock stops.
 pub fn main_controller<C: ControllerRole>() -> ExitCode {
-    exit(
-        crate::Role::Controller,
-        (|| {
-            let rt = Runtime::<role::Controller>::from_env()?;
-            let mut controller = C::from_params(&Params::from_env()?)?;
-            Ok(serve_controller(&rt, &mut controller)?)
-        })(),
-    )
+    main_of::<role::Controller, C>(C::from_params, serve_controller)
 }

@@ -16,6 +16,16 @@ u64 = ctypes.c_uint64
 f64 = ctypes.c_double
 
 
+class _Struct(ctypes.Structure):
+    """A ctypes structure whose array fields may also be given as lists."""
+
+    def __init__(self, *args, **fields):
+        for k, v in fields.items():
+            if type(v) is list:
+                fields[k] = tuple(v)
+        super().__init__(*args, **fields)
+
+
 def _named(name):
     def wrap(cls):
         cls.type_name = staticmethod(lambda: name)
@@ -25,29 +35,29 @@ def _named(name):
 
 
 @_named("quadbench.Header.v1")
-class FrameHeader(ctypes.Structure):
+class FrameHeader(_Struct):
     """The user header of every sample: its wall-clock publication time (never simulated time)."""
 
     _fields_ = [("publish_wall_ns", u64)]
 
 
 @_named("quadbench.LinkDirective.v2")
-class LinkDirective(ctypes.Structure):
+class LinkDirective(_Struct):
     _fields_ = [("lag_ticks", u32), ("mode", u32), ("cause", u32), ("reserved", u32)]
 
 
 @_named("quadbench.RoleDirective.v2")
-class RoleDirective(ctypes.Structure):
+class RoleDirective(_Struct):
     _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
 
 
 @_named("quadbench.SensorDirective.v2")
-class SensorDirective(ctypes.Structure):
+class SensorDirective(_Struct):
     _fields_ = [("offset", f64 * 4), ("quantum", f64 * 4), ("stuck_mask", u32), ("reserved", u32)]
 
 
 @_named("quadbench.Faults.v2")
-class FaultDirectives(ctypes.Structure):
+class FaultDirectives(_Struct):
     _fields_ = [
         ("links", LinkDirective * 3),
         ("roles", RoleDirective * 3),
@@ -57,7 +67,7 @@ class FaultDirectives(ctypes.Structure):
 
 
 @_named("quadbench.Reference.v2")
-class ReferenceSample(ctypes.Structure):
+class ReferenceSample(_Struct):
     _fields_ = [
         ("pos_m", f64 * 3),
         ("vel_mps", f64 * 3),
@@ -70,7 +80,7 @@ class ReferenceSample(ctypes.Structure):
 
 
 @_named("quadbench.Disturbance.v2")
-class DisturbanceSample(ctypes.Structure):
+class DisturbanceSample(_Struct):
     _fields_ = [
         ("force_world_n", f64 * 3),
         ("torque_body_nm", f64 * 3),
@@ -81,7 +91,7 @@ class DisturbanceSample(ctypes.Structure):
 
 
 @_named("quadbench.Tick.v2")
-class TickSample(ctypes.Structure):
+class TickSample(_Struct):
     TOPIC = "quadbench/tick"
     _fields_ = [
         ("tick", u64),
@@ -96,7 +106,7 @@ class TickSample(ctypes.Structure):
 
 
 @_named("quadbench.State.v2")
-class StateSample(ctypes.Structure):
+class StateSample(_Struct):
     TOPIC = "quadbench/state"
     _fields_ = [
         ("tick", u64),
@@ -113,14 +123,14 @@ class StateSample(ctypes.Structure):
 
 
 @_named("quadbench.Measurement.v2")
-class MeasurementSample(ctypes.Structure):
+class MeasurementSample(_Struct):
     TOPIC = "quadbench/measurement"
     LINK = 0
     _fields_ = [("tick", u64), ("status", u32), ("reserved", u32), ("pos_world_m", f64 * 3), ("yaw_rad", f64)]
 
 
 @_named("quadbench.Estimate.v2")
-class EstimateSample(ctypes.Structure):
+class EstimateSample(_Struct):
     TOPIC = "quadbench/estimate"
     LINK = 1
     _fields_ = [
@@ -135,7 +145,7 @@ class EstimateSample(ctypes.Structure):
 
 
 @_named("quadbench.Command.v2")
-class CommandSample(ctypes.Structure):
+class CommandSample(_Struct):
     TOPIC = "quadbench/command"
     LINK = 2
     _fields_ = [
@@ -150,7 +160,7 @@ class CommandSample(ctypes.Structure):
 
 
 @_named("quadbench.Hello")
-class HelloSample(ctypes.Structure):
+class HelloSample(_Struct):
     TOPIC = "quadbench/hello"
     _fields_ = [("role", u32), ("layout_version", u32), ("pid", u32), ("reserved", u32)]
 

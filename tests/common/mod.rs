@@ -84,3 +84,16 @@ pub fn path_with_python() -> std::ffi::OsString {
     }
     std::env::join_paths(paths).expect("PATH")
 }
+
+/// Files in /dev/shm that belong to runs of the orchestrator with this pid.
+pub fn shm_leftovers(orchestrator_pid: u32) -> Vec<String> {
+    let prefix = format!("qb{orchestrator_pid}_");
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
