@@ -374,6 +374,7 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
         );
         summary.realtime = realtime;
         summary.fault_counts = report.fault_counts;
+        summary.lost = report.lost;
         summary.sched = flags.sched_fifo.map_or_else(|| "other".to_string(), |p| format!("fifo:{p}"));
         summary
     };
@@ -420,11 +421,7 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
     }
     summary.write(&dir).with_context(|| format!("cannot write {}/summary.json", dir.display()))?;
     print_summary(&summary, &dir);
-    Ok(match summary.status {
-        Status::Completed => ExitCode::SUCCESS,
-        Status::Aborted => ExitCode::from(1),
-        Status::Interrupted => ExitCode::from(130),
-    })
+    Ok(ExitCode::from(summary.status.exit_code()))
 }
 
 fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunObserver<'_>) -> Result<Summary> {
@@ -448,14 +445,14 @@ fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunOb
     let completed = end.completed;
     let k = observer.ticks;
     let wall = started.elapsed().as_secs_f64();
-    let (status, reason, level) = if completed {
-        (Status::Completed, None, recording::Level::Info)
-    } else {
-        (
+    let (status, reason, level) = match (&end.lost, completed) {
+        (Some(lost), _) => (Status::Diverged, Some(lost.to_string()), recording::Level::Error),
+        (None, true) => (Status::Completed, None, recording::Level::Info),
+        (None, false) => (
             Status::Interrupted,
             Some(format!("interrupted after tick {}", k.saturating_sub(1))),
             recording::Level::Warning,
-        )
+        ),
     };
     observer.event(recording::Event {
         t_ns: k * s.period_ns(),
@@ -466,6 +463,7 @@ fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunOb
     });
     let mut summary = Summary::new(s, &loaded.origin, "inprocess", status, reason, &recorder, wall, Vec::new());
     summary.fault_counts = end.fault_counts;
+    summary.lost = end.lost;
     Ok(summary)
 }
 
@@ -474,6 +472,7 @@ fn print_summary(s: &Summary, dir: &Path) {
         Status::Completed => "completed",
         Status::Aborted => "ABORTED",
         Status::Interrupted => "INTERRUPTED",
+        Status::Diverged => "DIVERGED",
     };
     println!(
         "{} ({}): {status}, {}/{} ticks, {:.3} s simulated in {:.3} s wall ({:.0} ticks/s, {})",
@@ -482,18 +481,23 @@ fn print_summary(s: &Summary, dir: &Path) {
     if let Some(reason) = &s.reason {
         println!("  reason: {reason}");
     }
-    let m = &s.metrics;
-    println!("  error over {:.1} s .. end        x            y            z", m.settle_s);
-    let row = |name: &str, v: &trace::Xyz| println!("    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
-    row("RMS", &m.rms_error_m);
-    row("max", &m.max_error_m);
-    println!("  lateral RMS error        {:.6} m", m.lateral_rms_error_m);
-    println!("  max tilt                 {:.2} deg (settled: {:.2} deg)", m.max_tilt_deg, m.settled_max_tilt_deg);
-    let r = &m.max_command_rate;
-    println!(
-        "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
-        r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s
-    );
+    if s.lost.is_some() {
+        println!("  metrics                  lost (the vehicle left the envelope: no flight to measure)");
+    } else {
+        let m = &s.metrics;
+        println!("  error over {:.1} s .. end        x            y            z", m.settle_s);
+        let row =
+            |name: &str, v: &trace::Xyz| println!("    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
+        row("RMS", &m.rms_error_m);
+        row("max", &m.max_error_m);
+        println!("  lateral RMS error        {:.6} m", m.lateral_rms_error_m);
+        println!("  max tilt                 {:.2} deg (settled: {:.2} deg)", m.max_tilt_deg, m.settled_max_tilt_deg);
+        let r = &m.max_command_rate;
+        println!(
+            "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
+            r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s
+        );
+    }
     if let Some(rt) = &s.realtime {
         println!(
             "  real time ×{}            {} deadline misses; tick latency p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
@@ -529,7 +533,10 @@ fn compare(names: &[String]) -> Result<ExitCode> {
     for name in names {
         let loaded = scenario::load(name, &[])?;
         let mut recorder = Recorder::new(loaded.scenario.settle_window_s());
-        sim::run(&loaded.scenario, &mut recorder, |_| {})?;
+        if let Some(lost) = sim::run(&loaded.scenario, &mut recorder, |_| {})? {
+            println!("| {name} | {lost} | | | | | | | | |");
+            continue;
+        }
         let m = recorder.metrics();
         println!(
             "| {name} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2e} | {:.2} | {:.2} |",

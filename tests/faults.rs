@@ -267,3 +267,47 @@ fn the_sweep_covers_every_fault_family_and_measures_recovery() {
     // A held command through a 200 ms crash comes back, and the sweep says how fast.
     assert!(row("controller crash, hold").contains("recovered in"), "{text}");
 }
+
+#[test]
+fn a_lost_vehicle_ends_the_run_as_diverged_with_the_tick_and_quantity_and_finalized_recordings() {
+    let dir = TempDir::new("lost");
+    // The paper's estimator and 1 µm of measurement noise: the sweep's finding, lost within 2 s.
+    let file = dir.path("noisy.toml");
+    std::fs::write(
+        &file,
+        "name = \"noisy\"\nduration_s = 10.0\n[initial]\npos_world_m = [0.5, 0.0, 0.0]\n[reference]\nkind = \"helix\"\n\
+         [wind]\nkind = \"paper\"\n[[faults]]\nkind = \"sensor_noise\"\nstd_m = 1e-6\nstd_rad = 1e-6\n",
+    )
+    .expect("scenario");
+    let file = file.to_str().expect("utf-8");
+    let mut ends = Vec::new();
+    for (name, extra) in [("mp", None), ("ip", Some("--inprocess"))] {
+        let out = dir.path(name);
+        let mut args = vec!["run", file, "--out", out.to_str().expect("utf-8")];
+        args.extend(extra);
+        let o = Command::new(EXE).args(&args).stdin(Stdio::null()).output().expect("runs");
+        assert_eq!(o.status.code(), Some(3), "diverged is exit code 3:\n{}", String::from_utf8_lossy(&o.stdout));
+        let s: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary")).expect("json");
+        assert_eq!(s["status"], "diverged");
+        let reason = s["reason"].as_str().expect("reason");
+        let tick = s["lost"]["tick"].as_u64().expect("lost tick");
+        assert!(reason.starts_with(&format!("diverged at tick {tick} (t = ")), "{reason}");
+        assert_eq!(s["lost"]["quantity"], "tilt", "{reason}");
+        assert!(s["lost"]["value"].as_f64().expect("value") > 90.0);
+        assert_eq!(s["ticks"].as_u64(), Some(tick + 1), "stopped at the tick it was lost");
+        // Its metrics say lost, never null.
+        for key in orchestrator::summary::LOST_METRICS {
+            assert_eq!(s[key], "lost", "{key}");
+        }
+        // The recordings hold every tick up to the lost one, and are finalized.
+        let mcap = s["recordings"]["mcap"].as_str().expect("mcap");
+        let recorded = recording::mcap_in::read(Path::new(mcap)).expect("MCAP reads back");
+        assert_eq!(recorded.ticks.len() as u64, tick + 1);
+        let rrd = s["recordings"]["rrd"].as_str().expect("rrd");
+        let o = Command::new(common::python()).args(["-m", "rerun", "rrd", "verify", rrd]).output().expect("rerun");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        ends.push((tick, s["trace_digest"].clone()));
+    }
+    assert_eq!(ends[0], ends[1], "multi-process and in-process are lost at the same tick, same digest");
+}

@@ -13,6 +13,7 @@
 #![warn(missing_docs)]
 
 pub mod bus;
+pub mod envelope;
 pub mod faults;
 pub mod random;
 pub mod reference;

@@ -127,11 +127,20 @@ pub struct RunSettings {
     /// How every process waits for its inputs: `block` (iceoryx2 events only), `spin` (poll and
     /// yield), `hybrid` (spin up to 50 µs, then block) or `hybrid:<µs>`. Default `hybrid`.
     pub wait: String,
+    /// The envelope the flight must stay in: a run whose true state leaves it (or is not
+    /// finite) stops there as `diverged`.
+    pub abort_if: crate::envelope::AbortIf,
 }
 
 impl Default for RunSettings {
     fn default() -> Self {
-        Self { watchdog_s: 5.0, startup_timeout_s: 20.0, window_ticks: 32, wait: "hybrid".into() }
+        Self {
+            watchdog_s: 5.0,
+            startup_timeout_s: 20.0,
+            window_ticks: 32,
+            wait: "hybrid".into(),
+            abort_if: Default::default(),
+        }
     }
 }
 
@@ -325,6 +334,9 @@ impl Scenario {
         }
         if lockstep::WaitStrategy::parse(&self.run.wait).is_none() {
             return err("run.wait", format!("must be block, spin, hybrid or hybrid:<µs>, got {:?}", self.run.wait));
+        }
+        if let Err((field, message)) = self.run.abort_if.validate() {
+            return err(&format!("run.abort_if.{field}"), message);
         }
         if !(1..=1024).contains(&self.run.window_ticks) {
             return err("run.window_ticks", format!("must lie in 1..=1024, got {}", self.run.window_ticks));

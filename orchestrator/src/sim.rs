@@ -159,15 +159,20 @@ impl Components {
     }
 }
 
-/// Runs a scenario in one process, tick by tick; `on_tick` sees every completed tick.
-pub fn run(scenario: &Scenario, recorder: &mut Recorder, on_tick: impl FnMut(&TickRecord)) -> Result<(), SimError> {
+/// Runs a scenario in one process, tick by tick; `on_tick` sees every completed tick. A lost
+/// vehicle ends the run at the tick it was lost, which is returned.
+pub fn run(
+    scenario: &Scenario,
+    recorder: &mut Recorder,
+    on_tick: impl FnMut(&TickRecord),
+) -> Result<Option<crate::envelope::Lost>, SimError> {
     struct Ticks<F>(F);
     impl<F: FnMut(&TickRecord)> Observer for Ticks<F> {
         fn tick(&mut self, record: &TickRecord) {
             (self.0)(record)
         }
     }
-    run_until(scenario, recorder, &mut Ticks(on_tick), &AtomicBool::new(false)).map(|_| ())
+    run_until(scenario, recorder, &mut Ticks(on_tick), &AtomicBool::new(false)).map(|end| end.lost)
 }
 
 /// How an in-process run ended.
@@ -175,6 +180,8 @@ pub fn run(scenario: &Scenario, recorder: &mut Recorder, on_tick: impl FnMut(&Ti
 pub struct RunEnd {
     /// Whether every tick ran.
     pub completed: bool,
+    /// Where and why the vehicle was lost, if it was: the run stopped at that tick.
+    pub lost: Option<crate::envelope::Lost>,
     /// Ticks each kind of fault affected.
     pub fault_counts: std::collections::BTreeMap<String, u64>,
 }
@@ -214,7 +221,7 @@ pub fn run_until(
     let lost = |link: LinkId, k: u64| SimError::Link { link, tick: k };
     for k in 0..scenario.ticks() {
         if k.is_multiple_of(1024) && stop.load(Ordering::Relaxed) {
-            return Ok(RunEnd { completed: false, fault_counts: world.fault_counts() });
+            return Ok(RunEnd { completed: false, lost: None, fault_counts: world.fault_counts() });
         }
         let tick = world.tick(k);
         for event in world.take_events() {
@@ -288,7 +295,10 @@ pub fn run_until(
         let record = TickRecord { tick, state, measurement: received, estimate, command, timing };
         recorder.record(&record);
         observer.tick(&record);
+        if let Some(lost) = scenario.run.abort_if.check(&record) {
+            return Ok(RunEnd { completed: false, lost: Some(lost), fault_counts: world.fault_counts() });
+        }
         previous = Some(record);
     }
-    Ok(RunEnd { completed: true, fault_counts: world.fault_counts() })
+    Ok(RunEnd { completed: true, lost: None, fault_counts: world.fault_counts() })
 }

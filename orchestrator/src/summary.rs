@@ -7,6 +7,10 @@ use serde::Serialize;
 use crate::supervisor::{ComponentReport, Status};
 use crate::trace::{Metrics, Recorder};
 
+/// The metrics of `summary.json` that a lost run reports as `"lost"`.
+pub const LOST_METRICS: [&str; 6] =
+    ["rms_error_m", "max_error_m", "lateral_rms_error_m", "max_tilt_deg", "settled_max_tilt_deg", "max_command_rate"];
+
 /// The summary of one run.
 #[derive(Clone, Debug, Serialize)]
 pub struct Summary {
@@ -16,11 +20,14 @@ pub struct Summary {
     pub origin: String,
     /// `multiprocess` or `inprocess`.
     pub mode: &'static str,
-    /// `completed`, `aborted` or `interrupted`.
+    /// `completed`, `aborted`, `interrupted` or `diverged`.
     pub status: Status,
-    /// Why the run ended early, naming the role and the tick.
+    /// Why the run ended early, naming the role (or the quantity) and the tick.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
+    /// A `diverged` run: the tick, time, quantity, value and bound at which it was lost.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lost: Option<crate::envelope::Lost>,
     /// The scenario's seed.
     pub seed: u64,
     /// Ticks completed.
@@ -84,6 +91,7 @@ impl Summary {
             mode,
             status,
             reason,
+            lost: None,
             seed: scenario.seed,
             ticks,
             ticks_planned: scenario.ticks(),
@@ -104,9 +112,23 @@ impl Summary {
         }
     }
 
+    /// The summary as JSON. A lost run's error metrics say `"lost"`: they are not the
+    /// metrics of a flight (and never `null`).
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(self).unwrap_or_default();
+        if self.lost.is_some() {
+            for key in LOST_METRICS {
+                if let Some(x) = v.get_mut(key) {
+                    *x = "lost".into();
+                }
+            }
+        }
+        v
+    }
+
     /// Writes `summary.json` into `dir`.
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
-        let json = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        let json = serde_json::to_string_pretty(&self.to_json()).map_err(std::io::Error::other)?;
         std::fs::write(dir.join("summary.json"), json + "\n")
     }
 }

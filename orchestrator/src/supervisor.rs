@@ -43,6 +43,20 @@ pub enum Status {
     Aborted,
     /// SIGINT or SIGTERM.
     Interrupted,
+    /// The vehicle was lost: its true state left `run.abort_if` (or was not finite).
+    Diverged,
+}
+
+impl Status {
+    /// The process exit code `quadbench run` ends with.
+    pub fn exit_code(self) -> u8 {
+        match self {
+            Status::Completed => 0,
+            Status::Aborted => 1,
+            Status::Diverged => 3,
+            Status::Interrupted => 130,
+        }
+    }
 }
 
 /// One component of a run, as reported in the summary.
@@ -93,6 +107,8 @@ pub struct Report {
     pub realtime: Option<RealtimeStats>,
     /// Ticks each kind of fault affected.
     pub fault_counts: std::collections::BTreeMap<String, u64>,
+    /// Where and why the vehicle was lost, for a `diverged` run.
+    pub lost: Option<crate::envelope::Lost>,
 }
 
 /// How a real-time (paced) run kept its deadlines.
@@ -518,6 +534,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             components: Vec::new(),
             realtime: None,
             fault_counts: Default::default(),
+            lost: None,
         };
 
         // Start-up: every role says hello once all its ports are open.
@@ -681,6 +698,13 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
                 recorder.record(&record);
                 observer.tick(&record);
                 next += 1;
+                if let Some(lost) = scenario.run.abort_if.check(&record) {
+                    let wall = started.elapsed().as_secs_f64();
+                    let mut report = abort(Status::Diverged, lost.to_string(), recorder, next, wall);
+                    report.fault_counts = out.world.fault_counts();
+                    report.lost = Some(lost);
+                    return Ok(report);
+                }
                 if next.is_multiple_of(1000) {
                     observer.progress(next);
                 }
@@ -780,6 +804,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
             components: Vec::new(),
             realtime,
             fault_counts: out.world.fault_counts(),
+            lost: None,
         })
     })();
 
@@ -816,6 +841,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
         Status::Completed => (Level::Info, format!("completed {} ticks", report.ticks)),
         Status::Aborted => (Level::Error, report.reason.clone().unwrap_or_default()),
         Status::Interrupted => (Level::Warning, report.reason.clone().unwrap_or_default()),
+        Status::Diverged => (Level::Error, report.reason.clone().unwrap_or_default()),
     };
     observer.event(Event {
         t_ns: report.ticks * period_ns,

@@ -26,16 +26,16 @@ pub struct Row {
     pub max_lateral_m: f64,
     /// Largest tilt over the run, degrees.
     pub max_tilt_deg: f64,
-    /// `flies`, `diverged`, `recovered in … s`, `not recovered`.
+    /// `flies`, `diverged at … s (quantity)`, `recovered in … s`, `not recovered`.
     pub outcome: String,
+    /// Whether the vehicle was lost (its metrics are then not those of a flight).
+    pub lost: bool,
 }
 
 /// When the crash rows crash the controller, s into the run (inside the settled window).
 const CRASH_AT_S: f64 = 20.0;
 /// How long the crashed controller is down, s.
 const CRASH_DOWN_S: f64 = 0.2;
-/// A vehicle tilted beyond this is lost.
-const LOST_TILT_DEG: f64 = 80.0;
 /// Recovered: back within this factor of the fault-free run's worst settled lateral error...
 const RECOVERY_FACTOR: f64 = 2.0;
 /// ...(but at least this, m)...
@@ -48,6 +48,8 @@ const LOW_BANDWIDTH_K: f64 = 5.0;
 const TURBULENCE_DRAG_N_S_PER_M: f64 = 0.3;
 
 struct Flight {
+    /// Where the vehicle was lost, if it was (the flight stopped there).
+    lost: Option<crate::envelope::Lost>,
     lateral_rms_m: f64,
     max_lateral_m: f64,
     max_tilt_deg: f64,
@@ -60,7 +62,7 @@ fn fly(s: &Scenario) -> Result<Flight, SimError> {
     let settle = s.settle_window_s();
     let mut lateral = Vec::with_capacity(s.ticks() as usize);
     let mut max_lateral_m = 0.0f64;
-    sim::run(s, &mut recorder, |r| {
+    let lost = sim::run(s, &mut recorder, |r| {
         let e = (r.state.pos_world_m[0] - r.tick.reference.pos_m[0])
             .hypot(r.state.pos_world_m[1] - r.tick.reference.pos_m[1]);
         let e = if e.is_finite() { e } else { f64::INFINITY };
@@ -70,14 +72,13 @@ fn fly(s: &Scenario) -> Result<Flight, SimError> {
         lateral.push((r.tick.t_s(), e));
     })?;
     let m = recorder.metrics();
-    Ok(Flight { lateral_rms_m: m.lateral_rms_error_m, max_lateral_m, max_tilt_deg: m.max_tilt_deg, lateral })
+    Ok(Flight { lost, lateral_rms_m: m.lateral_rms_error_m, max_lateral_m, max_tilt_deg: m.max_tilt_deg, lateral })
 }
 
 fn outcome(f: &Flight) -> String {
-    if !(f.max_tilt_deg.is_finite() && f.max_tilt_deg < LOST_TILT_DEG && f.lateral_rms_m.is_finite()) {
-        "diverged".into()
-    } else {
-        "flies".into()
+    match &f.lost {
+        Some(lost) => format!("diverged at {:.2} s ({})", lost.t_s, lost.quantity),
+        None => "flies".into(),
     }
 }
 
@@ -107,6 +108,7 @@ pub fn fault_table(base: &Scenario) -> Result<Vec<Row>, SimError> {
         max_lateral_m: f.max_lateral_m,
         max_tilt_deg: f.max_tilt_deg,
         outcome,
+        lost: f.lost.is_some(),
     };
     rows.push(row("none", "fault-free".into(), &nominal, outcome(&nominal)));
     let with = |faults: Vec<FaultConfig>| {
@@ -182,8 +184,8 @@ pub fn fault_table(base: &Scenario) -> Result<Vec<Row>, SimError> {
         };
         let f = fly(&with(vec![crash]))?;
         let restart_s = CRASH_AT_S + CRASH_DOWN_S;
-        let verdict = match (outcome(&f).as_str(), recovery_s(&f, restart_s, bound_m)) {
-            ("diverged", _) => "diverged".to_string(),
+        let verdict = match (&f.lost, recovery_s(&f, restart_s, bound_m)) {
+            (Some(_), _) => outcome(&f),
             (_, Some(t)) => format!("recovered in {t:.2} s (within {:.1} cm)", bound_m * 100.0),
             (_, None) => format!("not recovered (not back within {:.1} cm)", bound_m * 100.0),
         };
@@ -198,6 +200,10 @@ pub fn markdown(rows: &[Row]) -> String {
     let mut out = String::from("| fault | variant | lateral RMS (m) | max lateral (m) | max tilt (deg) | outcome |\n");
     out.push_str("|---|---|---|---|---|---|\n");
     for r in rows {
+        if r.lost {
+            out.push_str(&format!("| {} | {} | lost | lost | lost | {} |\n", r.family, r.variant, r.outcome));
+            continue;
+        }
         out.push_str(&format!(
             "| {} | {} | {:.2e} | {:.2e} | {:.1} | {} |\n",
             r.family, r.variant, r.lateral_rms_m, r.max_lateral_m, r.max_tilt_deg, r.outcome
@@ -215,7 +221,7 @@ mod tests {
         let lateral: Vec<(f64, f64)> = (0..4000)
             .map(|k| (k as f64 * 1e-3, if (1000..1500).contains(&k) || k == 2000 { 1.0 } else { 0.0 }))
             .collect();
-        let f = Flight { lateral_rms_m: 0.0, max_lateral_m: 0.0, max_tilt_deg: 0.0, lateral };
+        let f = Flight { lost: None, lateral_rms_m: 0.0, max_lateral_m: 0.0, max_tilt_deg: 0.0, lateral };
         // Out from 1.0 to 1.5 s and once at 2.0 s: inside for good from 2.001 s.
         let t = recovery_s(&f, 1.0, 0.5).expect("recovers");
         assert!((t - 1.001).abs() < 1e-9, "{t}");
