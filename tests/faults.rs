@@ -21,6 +21,11 @@ const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
 const ALL_FAULTS: &str = include_str!("all-faults.toml");
 
 fn run(args: &[&str], out: &Path) -> Value {
+    run_until_end(args, out, &[0])
+}
+
+/// A run that ends with one of `codes` (0 completed, 3 diverged); its summary.
+fn run_until_end(args: &[&str], out: &Path, codes: &[i32]) -> Value {
     let o = Command::new(EXE)
         .args(args)
         .args(["--out", out.to_str().expect("utf-8")])
@@ -28,7 +33,7 @@ fn run(args: &[&str], out: &Path) -> Value {
         .output()
         .expect("quadbench runs");
     assert!(
-        o.status.success(),
+        o.status.code().is_some_and(|c| codes.contains(&c)),
         "quadbench {args:?} failed:\n{}\n{}",
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
@@ -204,7 +209,10 @@ fn with_every_fault_the_digest_repeats_matches_in_process_and_follows_the_seed()
     let a = run(&["run", &file, "--no-record"], &dir.path("a"));
     let b = run(&["run", &file, "--no-record"], &dir.path("b"));
     let inprocess = run(&["run", &file, "--no-record", "--inprocess"], &dir.path("c"));
-    let other_seed = run(&["run", &file, "--no-record", "--inprocess", "--set", "seed=12"], &dir.path("d"));
+    // This seed, with every wind model on top of every fault, loses the vehicle before the end:
+    // that is an outcome too, with a digest.
+    let other_seed =
+        run_until_end(&["run", &file, "--no-record", "--inprocess", "--set", "seed=12"], &dir.path("d"), &[0, 3]);
     let no_drift = scenario_file(&dir, &all.replace("ppm = 500", "ppm = 0"));
     let without = run(&["run", &no_drift, "--no-record", "--inprocess"], &dir.path("e"));
     assert_eq!(a["trace_digest"], b["trace_digest"], "twice in a row");

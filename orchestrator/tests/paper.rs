@@ -5,6 +5,8 @@ use orchestrator::sim;
 use orchestrator::trace::{Metrics, Recorder, TickRecord};
 
 struct Outcome {
+    /// Where the vehicle was lost, if it was.
+    lost: Option<orchestrator::envelope::Lost>,
     metrics: Metrics,
     digest: String,
     /// Largest |Δ applied command| per tick over the run, per channel.
@@ -18,7 +20,7 @@ fn run(s: &Scenario) -> Outcome {
     let mut prev = [0.0f64; 4];
     let mut max_step = [0.0f64; 4];
     let (mut z_sum, mut z_n) = (0.0, 0u64);
-    sim::run(s, &mut recorder, |r: &TickRecord| {
+    let lost = sim::run(s, &mut recorder, |r: &TickRecord| {
         let u = [r.command.thrust_n, r.command.torque_nm[0], r.command.torque_nm[1], r.command.torque_nm[2]];
         for i in 0..4 {
             max_step[i] = max_step[i].max((u[i] - prev[i]).abs());
@@ -30,7 +32,13 @@ fn run(s: &Scenario) -> Outcome {
         }
     })
     .expect("scenario runs");
-    Outcome { metrics: recorder.metrics(), digest: recorder.digest(), max_step, mean_z_error_m: z_sum / z_n as f64 }
+    Outcome {
+        lost,
+        metrics: recorder.metrics(),
+        digest: recorder.digest(),
+        max_step,
+        mean_z_error_m: z_sum / z_n as f64,
+    }
 }
 
 fn builtin(name: &str) -> Scenario {
@@ -41,6 +49,7 @@ fn builtin(name: &str) -> Scenario {
 fn paper_calm_converges_with_a_small_altitude_offset() {
     let s = builtin("paper-calm");
     let o = run(&s);
+    assert_eq!(o.lost, None);
     let m = &o.metrics;
     assert!(m.lateral_rms_error_m < 1e-3, "lateral RMS {} m", m.lateral_rms_error_m);
     // The model simplification (cos φ cos θ < 1) leaves a small altitude offset: not zero.
@@ -61,6 +70,7 @@ fn paper_calm_converges_with_a_small_altitude_offset() {
 fn paper_wind_does_not_converge_and_smc_fixes_it() {
     let wind = run(&builtin("paper-wind"));
     let smc = run(&builtin("paper-wind-smc"));
+    assert_eq!((&wind.lost, &smc.lost), (&None, &None));
     assert!(wind.metrics.lateral_rms_error_m > 0.02, "FLC+SMF in wind: {}", wind.metrics.lateral_rms_error_m);
     assert!(
         smc.metrics.lateral_rms_error_m * 3.0 <= wind.metrics.lateral_rms_error_m,
@@ -75,6 +85,8 @@ fn applied_commands_never_change_faster_than_rho_u() {
     for name in ["paper-calm", "paper-wind", "paper-wind-smc"] {
         let s = builtin(name);
         let o = run(&s);
+        assert_eq!(o.lost, None);
+        assert_eq!(o.lost, None);
         let dt = 1.0 / s.rate_hz;
         for (i, step) in o.max_step.iter().enumerate() {
             let limit = s.controller.smoothing.rate_limit_per_s[i] * dt;
@@ -104,6 +116,7 @@ fn the_readme_scenario_example_parses_and_flies() {
     let end = start + readme[start..].find("```").expect("closed block");
     let s = scenario::parse("README.md", &readme[start..end]).expect("the README example is a valid scenario");
     let o = run(&s);
+    assert_eq!(o.lost, None);
     assert!(o.metrics.lateral_rms_error_m < 0.05, "README example: lateral RMS {}", o.metrics.lateral_rms_error_m);
 }
 
@@ -122,10 +135,12 @@ fn levant_flies_with_its_own_lipschitz_bound_on_z_and_yaw() {
         scenario::load("paper-calm", &sets).expect("loads").scenario
     };
     // One L for every chain: the first derivatives of z and ψ chatter by λ₀·L·T and it diverges.
-    let single = run(&with(None)).metrics;
-    assert!(!(single.lateral_rms_error_m < 1.0), "{}", single.lateral_rms_error_m);
+    let single = run(&with(None));
+    assert!(single.lost.is_some(), "one L for all chains: {}", single.metrics.lateral_rms_error_m);
     // L = 5 on the once-differentiated chains: it tracks the helix.
-    let split = run(&with(Some(5.0))).metrics;
+    let split = run(&with(Some(5.0)));
+    assert_eq!(split.lost, None);
+    let split = split.metrics;
     assert!(split.lateral_rms_error_m < 0.05, "{}", split.lateral_rms_error_m);
     assert!(split.settled_max_tilt_deg < 10.0, "{}", split.settled_max_tilt_deg);
 }
