@@ -12,7 +12,7 @@ import ctypes
 import json
 import sys
 
-from quadbench import faults, wire
+from quadbench import faults, runtime, wire
 from quadbench.runtime import Tick
 
 SCALARS = {"u64": ctypes.c_uint64, "u32": ctypes.c_uint32, "f64": ctypes.c_double}
@@ -119,7 +119,18 @@ def main(path):
         raise AssertionError("must wait")
     except faults.Wait:
         pass
-    print("views, rounding and links agree with the Rust runtime")
+    # A controller cannot open the true state (nor publish as the plant): refused before
+    # anything is opened, like the Rust runtime's InputOf/OutputOf bounds.
+    rt = runtime.Runtime.__new__(runtime.Runtime)  # the policy alone: no bus is needed to refuse
+    rt.role = "controller"
+    for attempt in (lambda: rt.input(wire.StateSample), lambda: rt.output(wire.MeasurementSample)):
+        try:
+            attempt()
+            raise AssertionError("must be refused")
+        except runtime.RuntimeError as e:
+            assert "the controller cannot" in str(e), e
+    del rt
+    print("views, rounding and links agree with the Rust runtime; the controller cannot open the state")
 
 
 if __name__ == "__main__":
