@@ -147,12 +147,11 @@ import ctypes, quadbench
 from quadbench import wire
 class Estimate(ctypes.Structure):
     TOPIC = "quadbench/estimate"
-    LINK = 1
     _fields_ = [f for f in wire.EstimateSample._fields_ if f[0] != "yaw_err"]
     @staticmethod
     def type_name():
-        return "quadbench.Estimate.v2"
-quadbench.runtime.INPUTS["controller"] = (Estimate,)
+        return "quadbench.Estimate.v3"
+quadbench.runtime.INPUTS["controller"] = {Estimate: 1}
 rt = quadbench.Runtime.from_env("controller")
 rt.input(Estimate)
 "#;
@@ -163,8 +162,8 @@ rt.input(Estimate)
     let reason = summary["reason"].as_str().expect("reason");
     assert!(reason.contains("controller") && reason.contains("before connecting"), "{reason}");
     // Both type names and both sizes.
-    assert!(reason.contains("carries `quadbench.Estimate.v2` (112 bytes)"), "{reason}\n{out}");
-    assert!(reason.contains("declares `quadbench.Estimate.v2` (96 bytes"), "{reason}\n{out}");
+    assert!(reason.contains("carries `quadbench.Estimate.v3` (112 bytes)"), "{reason}\n{out}");
+    assert!(reason.contains("declares `quadbench.Estimate.v3` (96 bytes"), "{reason}\n{out}");
 }
 
 #[test]
@@ -331,13 +330,19 @@ with open({log:?}, "a", buffering=1) as f:
 }
 
 #[test]
-fn a_python_estimator_and_a_python_plant_run_on_the_shared_serve_loops() {
+fn a_python_estimator_fed_back_the_command_and_a_python_plant_run_on_the_shared_serve_loops() {
     let dir = TempDir::new("py-roles");
-    // An estimator that only forms the tracking errors (57), and a plant that stands still and
-    // writes down the command it was given each tick.
-    let estimator = r#"
+    // An estimator that only forms the tracking errors (57) and writes down the command it is
+    // fed back, and a plant that stands still and writes down the command it was given.
+    let estimator = format!(
+        r#"
 import quadbench
 class Errors(quadbench.Estimator):
+    FEEDBACK = True
+    def __init__(self, params):
+        self.log = open({log:?}, "w", buffering=1)
+    def feedback(self, tick, c):
+        self.log.write(f"{{tick.tick}} {{c.tick}} {{c.status}} {{c.thrust_n!r}}\n")
     def step(self, tick, m):
         r = tick.reference
         return quadbench.EstimateSample(
@@ -351,7 +356,9 @@ class Errors(quadbench.Estimator):
     def reset(self):
         pass
 quadbench.serve(Errors)
-"#;
+"#,
+        log = dir.path("feedback.txt").display().to_string()
+    );
     let plant = format!(
         r#"
 import quadbench
@@ -378,6 +385,8 @@ quadbench.serve(Still)
         &file,
         "name = \"roles\"\nduration_s = 0.5\n[initial]\npos_world_m = [0.5, 0.0, 0.0]\n\
          [[faults]]\nkind = \"stall\"\nrole = \"estimator\"\nfrom_s = 0.2\nduration_s = 0.01\n\
+         [[faults]]\nkind = \"delay\"\nlink = \"controller->estimator\"\nticks = 3\nfrom_s = 0.1\nuntil_s = 0.2\n\
+         [[faults]]\nkind = \"drop\"\nlink = \"controller->estimator\"\nat_s = [0.3]\n\
          [components.estimator]\ncommand = [\"python3\", \"errors.py\"]\n\
          [components.plant]\ncommand = [\"python3\", \"still.py\"]\n",
     )
@@ -407,5 +416,33 @@ quadbench.serve(Still)
         let k: usize = f[0].parse().expect("tick");
         assert_eq!(f[1].parse::<usize>().ok(), Some(k), "command of the tick advanced over");
         assert_eq!(f[2].parse::<f64>().ok(), Some(r[k].command.thrust_n), "command at {k}");
+    }
+    // The estimator was fed back the command of the tick before, through its own link's faults:
+    // three ticks late over [100, 200), the one dropped at 300 held (stale).
+    let log = std::fs::read_to_string(dir.path("feedback.txt")).expect("feedback log");
+    let fed: Vec<(usize, usize, u32, f64)> = log
+        .lines()
+        .map(|l| {
+            let f: Vec<&str> = l.split(' ').collect();
+            (
+                f[0].parse().expect("tick"),
+                f[1].parse().expect("tick"),
+                f[2].parse().expect("status"),
+                f[3].parse().expect("thrust"),
+            )
+        })
+        .collect();
+    assert_eq!(fed.len(), 499);
+    let status = lockstep::samples::status::DELAYED_INPUT;
+    for &(j, src, flags, thrust) in &fed {
+        assert_eq!(thrust.to_bits(), r[src].command.thrust_n.to_bits(), "fed back at {j}");
+        match j {
+            103..=199 => assert_eq!((src, flags & status != 0), (j - 3, true), "delayed at {j}"),
+            300 => {
+                assert_eq!((src, flags & lockstep::samples::status::STALE_INPUT != 0), (299, true), "dropped at {j}")
+            }
+            200..=299 | 301.. | 0..=99 => assert_eq!((src, flags), (j, 0), "nominal at {j}"),
+            _ => {}
+        }
     }
 }

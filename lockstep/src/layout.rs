@@ -63,7 +63,7 @@ pub fn all() -> Vec<TypeLayout> {
         layout!(RoleDirective { drift_ppm: f64, flags: u32, reserved: u32 }),
         layout!(SensorDirective { offset: [f64; 4], quantum: [f64; 4], stuck_mask: u32, reserved: u32 }),
         layout!(FaultDirectives {
-            links: [LinkDirective; 3],
+            links: [LinkDirective; 4],
             roles: [RoleDirective; 3],
             sensor: SensorDirective,
             local_drift_ppm: f64,

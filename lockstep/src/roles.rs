@@ -50,8 +50,17 @@ pub trait PlantRole: Sized {
 
 /// The derivative estimator.
 pub trait EstimatorRole: Sized {
+    /// Whether it is driven by the controller's command too (a model-based estimator): the
+    /// serve loop then hands it, before each tick's measurement, the command of the tick before
+    /// (on the controller→estimator link, faultable like every other).
+    const FEEDBACK: bool = false;
     /// A cold estimator, from its parameter table.
     fn from_params(params: &Params) -> Result<Self, ParamsError>;
+    /// The command that was applied over `[t_{k−1}, t_k)`, with `tick` the view of tick `k−1`
+    /// (only called when [`EstimatorRole::FEEDBACK`] is set).
+    fn feedback(&mut self, tick: &EstimatorTick, command: &CommandSample) {
+        let _ = (tick, command);
+    }
     /// Estimates from the measurement of tick `k`.
     fn step(&mut self, tick: &EstimatorTick, measurement: &MeasurementSample) -> EstimateSample;
     /// Back to the cold state, as after a restart.
@@ -108,14 +117,20 @@ pub fn serve_plant(rt: &Runtime<role::Plant>, plant: &mut impl PlantRole) -> Res
 }
 
 /// Runs an estimator process until the clock stops.
-pub fn serve_estimator(rt: &Runtime<role::Estimator>, estimator: &mut impl EstimatorRole) -> Result<(), RuntimeError> {
+pub fn serve_estimator<E: EstimatorRole>(rt: &Runtime<role::Estimator>, estimator: &mut E) -> Result<(), RuntimeError> {
     let mut clock = rt.clock()?;
     let mut measurements = rt.input::<MeasurementSample>()?;
+    let mut commands = if E::FEEDBACK { Some(rt.input::<CommandSample>()?) } else { None };
     let estimates = rt.output::<EstimateSample>()?;
     rt.ready()?;
+    let mut previous: Option<EstimatorTick> = None;
     while let Some(tick) = clock.next_tick()? {
+        if let (Some(commands), Some(prev)) = (commands.as_mut(), previous.as_ref()) {
+            estimator.feedback(prev, &commands.receive(prev)?);
+        }
         let measurement = measurements.receive(&tick)?;
         estimates.publish(&estimator.step(&tick, &measurement))?;
+        previous = Some(tick);
     }
     Ok(())
 }

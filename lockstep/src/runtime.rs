@@ -18,8 +18,8 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use crate::faults::{Link, Missing};
 use crate::iox::{self as bus, BusError, EventFactory, PubSubFactory};
 use crate::samples::{
-    CommandSample, EstimateSample, FrameHeader, HelloSample, LAYOUT_VERSION, LinkSample, MeasurementSample, Sample,
-    StateSample, TickSample,
+    CommandSample, EstimateSample, FrameHeader, HelloSample, LAYOUT_VERSION, LinkId, LinkSample, MeasurementSample,
+    Sample, StateSample, TickSample,
 };
 use crate::view::{ControllerTick, EstimatorTick, PlantTick, View};
 use crate::{ENV_PREFIX, Role};
@@ -58,13 +58,29 @@ impl RoleKind for role::Controller {
     type Tick = ControllerTick;
 }
 
-/// A sample role `R` may receive: the plant its commands; the estimator its measurements; the
-/// controller its estimates and, if it asks, the measurements. The true state is no one's input.
-pub trait InputOf<R: RoleKind>: LinkSample {}
-impl InputOf<role::Plant> for CommandSample {}
-impl InputOf<role::Estimator> for MeasurementSample {}
-impl InputOf<role::Controller> for EstimateSample {}
-impl InputOf<role::Controller> for MeasurementSample {}
+/// A sample role `R` may receive, and the link it arrives on: the plant its commands; the
+/// estimator its measurements and, if it asks, the commands (one tick late, on their own link);
+/// the controller its estimates and, if it asks, the measurements (on the measurement link: it
+/// sees what the estimator sees). The true state is no one's input.
+pub trait InputOf<R: RoleKind>: LinkSample {
+    /// The link whose faults [`Input::receive`] applies.
+    const LINK: LinkId;
+}
+impl InputOf<role::Plant> for CommandSample {
+    const LINK: LinkId = LinkId::Command;
+}
+impl InputOf<role::Estimator> for MeasurementSample {
+    const LINK: LinkId = LinkId::Measurement;
+}
+impl InputOf<role::Estimator> for CommandSample {
+    const LINK: LinkId = LinkId::Feedback;
+}
+impl InputOf<role::Controller> for EstimateSample {
+    const LINK: LinkId = LinkId::Estimate;
+}
+impl InputOf<role::Controller> for MeasurementSample {
+    const LINK: LinkId = LinkId::Measurement;
+}
 
 /// A sample role `R` publishes.
 pub trait OutputOf<R: RoleKind>: Sample {}
@@ -345,7 +361,9 @@ impl<R: RoleKind> Runtime<R> {
 
     /// Opens an input: a subscriber to `T::TOPIC` and a listener on its event.
     pub fn input<T: InputOf<R>>(&self) -> Result<Input<T>, RuntimeError> {
-        Input::open(&self.open_pubsub::<T>()?, Some(&self.open_event(T::TOPIC)?), self.liveness)
+        let mut input = Input::open(&self.open_pubsub::<T>()?, Some(&self.open_event(T::TOPIC)?), self.liveness)?;
+        input.link_id = Some(<T as InputOf<R>>::LINK);
+        Ok(input)
     }
 
     /// Opens an output: a publisher on `T::TOPIC` and a notifier on its event.
@@ -409,6 +427,8 @@ pub struct Input<T: Sample> {
     liveness: Liveness,
     /// The consumer's end of the link, for [`Input::receive`] (created on first use).
     link: Option<Box<Link<T>>>,
+    /// The link this input is the end of (a component's inputs; the orchestrator's have none).
+    link_id: Option<LinkId>,
 }
 
 impl<T: Sample> Input<T> {
@@ -425,7 +445,7 @@ impl<T: Sample> Input<T> {
             Some(event) => Some(event.listener_builder().create().map_err(|e| open(format!("{e:?}")))?),
             None => None,
         };
-        Ok(Input { subscriber, listener, liveness, link: None })
+        Ok(Input { subscriber, listener, liveness, link: None, link_id: None })
     }
 
     fn orchestrator_liveness() -> Liveness {
@@ -516,8 +536,14 @@ impl<T: Sample> Input<T> {
     where
         T: LinkSample,
     {
+        let Some(link_id) = self.link_id else {
+            return Err(RuntimeError::Io {
+                topic: T::TOPIC,
+                reason: "not a component's input: no link to receive on".into(),
+            });
+        };
         let faults = tick.directives();
-        let d = *faults.link(T::LINK);
+        let d = *faults.link(link_id);
         let k = tick.tick();
         let mut link = self.link.take().unwrap_or_else(|| Box::new(Link::new()));
         let result = (|| {

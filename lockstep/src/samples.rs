@@ -14,7 +14,7 @@ use crate::Role;
 
 /// The version of the sample layouts below. Bump it on any change to a field's meaning,
 /// order or type, and in every `#[type_name]`.
-pub const LAYOUT_VERSION: u32 = 2;
+pub const LAYOUT_VERSION: u32 = 3;
 
 /// The iceoryx2 user header of every sample: when it was published, in wall-clock time.
 /// Timing lives here, outside the payload, so that it never enters the trace digest.
@@ -56,10 +56,10 @@ pub trait Sample: Copy + core::fmt::Debug + ZeroCopySend + 'static {
     }
 }
 
-/// A sample that travels on a faultable link (measurement, estimate, command).
+/// A sample that travels on a faultable link (measurement, estimate, command). Which link is
+/// the consumer's: see [`crate::InputOf::LINK`] (the command reaches the plant and the estimator
+/// on two links).
 pub trait LinkSample: Sample + Default {
-    /// The link it travels on.
-    const LINK: LinkId;
     /// The `status` field.
     fn status_mut(&mut self) -> &mut u32;
     /// Re-labels the sample as belonging to tick `k`.
@@ -90,7 +90,7 @@ pub mod status {
 /// What the consumer of one link gets at one tick, decided by the orchestrator (see
 /// [`crate::faults`]). The default is the nominal lockstep: the producer's sample of this tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("quadbench.LinkDirective.v2")]
+#[type_name("quadbench.LinkDirective.v3")]
 #[repr(C)]
 pub struct LinkDirective {
     /// With [`Mode::Deliver`]: use the producer's sample of tick `k − lag_ticks`.
@@ -105,7 +105,7 @@ pub struct LinkDirective {
 
 /// How one role runs at one tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.RoleDirective.v2")]
+#[type_name("quadbench.RoleDirective.v3")]
 #[repr(C)]
 pub struct RoleDirective {
     /// The error of the role's idea of the period, ppm: its integrators use `T (1 + ppm·1e-6)`.
@@ -118,7 +118,7 @@ pub struct RoleDirective {
 
 /// Sensor faults on the measured outputs `(x, y, z, ψ)` at one tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.SensorDirective.v2")]
+#[type_name("quadbench.SensorDirective.v3")]
 #[repr(C)]
 pub struct SensorDirective {
     /// Added to each channel (bias plus this tick's noise): m, m, m, rad.
@@ -133,11 +133,11 @@ pub struct SensorDirective {
 
 /// Every fault the orchestrator schedules for one tick. All zero is the nominal run.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Faults.v2")]
+#[type_name("quadbench.Faults.v3")]
 #[repr(C)]
 pub struct FaultDirectives {
     /// Per link, indexed by [`LinkId::index`].
-    pub links: [LinkDirective; 3],
+    pub links: [LinkDirective; 4],
     /// Per role, indexed by [`crate::Role`].
     pub roles: [RoleDirective; 3],
     /// Sensor faults on the measurement link.
@@ -156,11 +156,14 @@ pub enum LinkId {
     Estimate = 1,
     /// controller → plant (the command).
     Command = 2,
+    /// controller → estimator (the command, one tick late: what a model-based estimator is
+    /// driven by).
+    Feedback = 3,
 }
 
 impl LinkId {
     /// Every link, in tick order.
-    pub const ALL: [LinkId; 3] = [LinkId::Measurement, LinkId::Estimate, LinkId::Command];
+    pub const ALL: [LinkId; 4] = [LinkId::Measurement, LinkId::Estimate, LinkId::Command, LinkId::Feedback];
 
     /// The index into [`FaultDirectives::links`].
     pub const fn index(self) -> usize {
@@ -173,6 +176,7 @@ impl LinkId {
             LinkId::Measurement => "plant->estimator",
             LinkId::Estimate => "estimator->controller",
             LinkId::Command => "controller->plant",
+            LinkId::Feedback => "controller->estimator",
         }
     }
 
@@ -187,6 +191,7 @@ impl LinkId {
             LinkId::Measurement => "measurement",
             LinkId::Estimate => "estimate",
             LinkId::Command => "command",
+            LinkId::Feedback => "feedback",
         }
     }
 
@@ -195,7 +200,7 @@ impl LinkId {
         match self {
             LinkId::Measurement => Role::Plant,
             LinkId::Estimate => Role::Estimator,
-            LinkId::Command => Role::Controller,
+            LinkId::Command | LinkId::Feedback => Role::Controller,
         }
     }
 
@@ -205,6 +210,7 @@ impl LinkId {
             LinkId::Measurement => Role::Estimator,
             LinkId::Estimate => Role::Controller,
             LinkId::Command => Role::Plant,
+            LinkId::Feedback => Role::Estimator,
         }
     }
 }
@@ -299,7 +305,7 @@ pub mod tick_flags {
 
 /// The desired trajectory at one tick, with its analytic derivatives (what (23), (30), (36) need).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Reference.v2")]
+#[type_name("quadbench.Reference.v3")]
 #[repr(C)]
 pub struct ReferenceSample {
     /// `ξ_d`, world frame, m.
@@ -326,7 +332,7 @@ pub struct ReferenceSample {
 /// `wind_world_mps + wind_shear_per_s · (z − wind_ref_altitude_m)`: the orchestrator publishes
 /// ahead of the vehicle, so it linearizes the altitude profile around the reference altitude.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Disturbance.v2")]
+#[type_name("quadbench.Disturbance.v3")]
 #[repr(C)]
 pub struct DisturbanceSample {
     /// Force in the world frame (the paper's wind `d_F`), N.
@@ -344,7 +350,7 @@ pub struct DisturbanceSample {
 /// The clock: published by the orchestrator ahead of time (a window of ticks), consumed by every
 /// component. It is the only source of simulated time: components never read the wall clock.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Tick.v2")]
+#[type_name("quadbench.Tick.v3")]
 #[repr(C)]
 pub struct TickSample {
     /// `k`.
@@ -388,7 +394,7 @@ impl TickSample {
 
 /// The plant's full true state at `t_k` (for recording and for full-state controllers).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.State.v2")]
+#[type_name("quadbench.State.v3")]
 #[repr(C)]
 pub struct StateSample {
     /// `k`.
@@ -415,7 +421,7 @@ pub struct StateSample {
 
 /// What the plant's sensors report at `t_k`: position and yaw only (the paper's output feedback).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Measurement.v2")]
+#[type_name("quadbench.Measurement.v3")]
 #[repr(C)]
 pub struct MeasurementSample {
     /// `k`.
@@ -432,7 +438,7 @@ pub struct MeasurementSample {
 
 /// The estimator's output (57)-(58): tracking errors and their estimated derivatives.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Estimate.v2")]
+#[type_name("quadbench.Estimate.v3")]
 #[repr(C)]
 pub struct EstimateSample {
     /// `k`.
@@ -453,7 +459,7 @@ pub struct EstimateSample {
 
 /// The controller's output for `[t_k, t_{k+1})`: raw law and smoothed (applied) command.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Command.v2")]
+#[type_name("quadbench.Command.v3")]
 #[repr(C)]
 pub struct CommandSample {
     /// `k`.
@@ -525,9 +531,8 @@ ticked_status!(EstimateSample, "quadbench/estimate");
 ticked_status!(CommandSample, "quadbench/command");
 
 macro_rules! linked {
-    ($ty:ty, $link:expr $(, $corrupt:path)?) => {
+    ($ty:ty $(, $corrupt:path)?) => {
         impl LinkSample for $ty {
-            const LINK: LinkId = $link;
             fn status_mut(&mut self) -> &mut u32 {
                 &mut self.status
             }
@@ -543,9 +548,9 @@ macro_rules! linked {
     };
 }
 
-linked!(MeasurementSample, LinkId::Measurement, corrupt_measurement);
-linked!(EstimateSample, LinkId::Estimate);
-linked!(CommandSample, LinkId::Command);
+linked!(MeasurementSample, corrupt_measurement);
+linked!(EstimateSample);
+linked!(CommandSample);
 
 /// Sensor faults on `(x, y, z, ψ)`; `memory` holds each channel's last value (what a stuck
 /// channel repeats) and is updated.
@@ -610,8 +615,8 @@ mod tests {
         assert_eq!(size_of::<LinkDirective>(), 4 * 4);
         assert_eq!(size_of::<RoleDirective>(), 8 + 2 * 4);
         assert_eq!(size_of::<SensorDirective>(), 8 * 8 + 2 * 4);
-        assert_eq!(size_of::<FaultDirectives>(), 3 * 16 + 3 * 16 + 72 + 8);
-        assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 13 * 8 + 176);
+        assert_eq!(size_of::<FaultDirectives>(), 4 * 16 + 3 * 16 + 72 + 8);
+        assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 13 * 8 + 192);
         assert_eq!(size_of::<StateSample>(), 8 + 2 * 4 + 19 * 8);
         assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 4 * 8);
         assert_eq!(size_of::<EstimateSample>(), 8 + 2 * 4 + 12 * 8);

@@ -11,6 +11,9 @@
 use lockstep::Role;
 use lockstep::faults::MAX_LAG_TICKS;
 use lockstep::samples::{Cause, FaultDirectives, LinkId, Mode, RoleFlag};
+
+/// How many faultable links there are.
+const LINKS: usize = LinkId::ALL.len();
 use serde::{Deserialize, Serialize};
 
 use crate::random::Stream;
@@ -466,7 +469,7 @@ pub struct FaultSchedule {
     faults: Vec<Scheduled>,
     crashes: Vec<CrashPlan>,
     /// The source tick each link delivered last (order preservation).
-    last_source: [Option<u64>; 3],
+    last_source: [Option<u64>; LINKS],
     /// Ticks each kind affected, for the summary.
     counts: std::collections::BTreeMap<&'static str, u64>,
 }
@@ -537,7 +540,7 @@ impl FaultSchedule {
             });
         }
         crashes.sort_by_key(|c| c.at_tick);
-        Self { faults: scheduled, crashes, last_source: [None; 3], counts: Default::default() }
+        Self { faults: scheduled, crashes, last_source: [None; LINKS], counts: Default::default() }
     }
 
     /// The crashes, by time.
@@ -558,9 +561,9 @@ impl FaultSchedule {
     /// The directives of tick `k`, and the events it starts or ends.
     pub fn directives(&mut self, k: u64, events: &mut Vec<FaultEvent>) -> FaultDirectives {
         let mut d = FaultDirectives::default();
-        let mut lag = [0u64; 3];
-        let mut causes = [0u32; 3];
-        let mut dropped = [false; 3];
+        let mut lag = [0u64; LINKS];
+        let mut causes = [0u32; LINKS];
+        let mut dropped = [false; LINKS];
         let count = |counts: &mut std::collections::BTreeMap<&'static str, u64>, kind| {
             *counts.entry(kind).or_insert(0) += 1;
         };
@@ -672,7 +675,9 @@ impl FaultSchedule {
                 events.push(FaultEvent { tick: k, kind: "crash", message: format!("{} restarted cold", c.role) });
             }
         }
-        for l in 0..3 {
+        // Counted once per tick, however many links a kind touches.
+        let (mut any_down, mut any_drop, mut any_delay) = (false, false, false);
+        for l in 0..LINKS {
             let ld = &mut d.links[l];
             if let Some(crash) = self.producer_down(l, k) {
                 ld.mode = if l == LinkId::Command.index() && crash.policy == DownPolicy::Cut {
@@ -681,13 +686,13 @@ impl FaultSchedule {
                     Mode::Hold as u32
                 };
                 ld.cause = Cause::Down as u32;
-                count(&mut self.counts, "down");
+                any_down = true;
                 continue;
             }
             if dropped[l] {
                 ld.mode = Mode::Hold as u32;
                 ld.cause = Cause::Drop as u32;
-                count(&mut self.counts, "drop");
+                any_drop = true;
                 continue;
             }
             // Samples never overtake each other: a longer delay than the last tick's holds the
@@ -704,12 +709,13 @@ impl FaultSchedule {
             }
             ld.lag_ticks = (k - source) as u32;
             ld.cause = causes[l];
-            if ld.lag_ticks > 0 {
-                count(&mut self.counts, "delayed");
-            }
+            any_delay |= ld.lag_ticks > 0;
             self.last_source[l] = Some(source);
         }
         for (kind, any) in [
+            ("down", any_down),
+            ("drop", any_drop),
+            ("delayed", any_delay),
             ("stall", d.roles.iter().any(|r| r.flags & RoleFlag::Stalled as u32 != 0)),
             ("sensor", d.sensor != Default::default()),
         ] {

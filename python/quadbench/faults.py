@@ -10,7 +10,10 @@ every fault without knowing, bit for bit as a Rust one does.
 
 import math
 
-from .wire import MODE_CUT, MODE_DELIVER, CAUSE_DOWN, MeasurementSample, copy, status
+from .wire import CAUSE_DOWN, MODE_CUT, MODE_DELIVER, CommandSample, EstimateSample, MeasurementSample, copy, status
+
+#: What a stalled producer repeats, restamped (Rust: `Sample::restamp_stalled`); the state is not.
+_RESTAMPED = (MeasurementSample, EstimateSample, CommandSample)
 
 #: Samples a link keeps, by tick (Rust: `HISTORY_TICKS`).
 HISTORY_TICKS = 2048
@@ -124,7 +127,7 @@ class Repeat:
         self.last = None
 
     def apply(self, k, stalled, fresh):
-        if stalled and self.last is not None and hasattr(type(self.last), "LINK"):
+        if stalled and self.last is not None and type(self.last) in _RESTAMPED:
             s = copy(self.last)
             s.tick = k
             s.status |= status.STALLED

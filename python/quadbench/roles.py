@@ -71,9 +71,15 @@ class Controller:
 
 
 class Estimator:
-    """The estimator: the estimate of tick `k` from its measurement."""
+    """The estimator: the estimate of tick `k` from its measurement. With `FEEDBACK = True` the
+    serve loop also calls `feedback(tick, command)` before each tick's measurement, with the
+    command applied over the tick before (controller->estimator link, faultable)."""
 
     ROLE = "estimator"
+    FEEDBACK = False
+
+    def feedback(self, tick, command):
+        pass
 
     def __init__(self, params):
         pass
@@ -116,10 +122,15 @@ def serve_controller(rt, controller):
 def serve_estimator(rt, estimator):
     clock = rt.clock()
     measurements = rt.input(MeasurementSample)
+    commands = rt.input(CommandSample) if estimator.FEEDBACK else None
     estimates = rt.output(EstimateSample)
     rt.ready()
+    previous = None
     while (tick := clock.next_tick()) is not None:
+        if commands is not None and previous is not None:
+            estimator.feedback(previous, commands.receive(previous))
         estimates.publish(estimator.step(tick, measurements.receive(tick)))
+        previous = tick
 
 
 def serve_plant(rt, plant):

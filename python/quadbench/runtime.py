@@ -37,11 +37,12 @@ ENV_WAIT = "QUADBENCH_WAIT"
 ENV_PARAMS = "QUADBENCH_PARAMS"
 ENV_RUN_DIR = "QUADBENCH_RUN_DIR"
 
-#: What each role may open (Rust: the `InputOf` / `OutputOf` impls).
+#: What each role may receive, and on which link (Rust: the `InputOf` impls): the estimator may
+#: also take the command (one tick late, on its own link), the controller the measurement.
 INPUTS = {
-    "plant": (CommandSample,),
-    "estimator": (MeasurementSample,),
-    "controller": (EstimateSample, MeasurementSample),
+    "plant": {CommandSample: wire.LINK_COMMAND},
+    "estimator": {MeasurementSample: wire.LINK_MEASUREMENT, CommandSample: wire.LINK_FEEDBACK},
+    "controller": {EstimateSample: wire.LINK_ESTIMATE, MeasurementSample: wire.LINK_MEASUREMENT},
 }
 OUTPUTS = {
     "plant": (StateSample, MeasurementSample),
@@ -127,13 +128,14 @@ class _Liveness:
 class Input:
     """A clocked input: a subscriber and the listener on its topic's event."""
 
-    def __init__(self, sample_type, subscriber, listener, liveness):
+    def __init__(self, sample_type, subscriber, listener, liveness, link_index=None):
         self.type = sample_type
         self.topic = sample_type.TOPIC
         self.subscriber = subscriber
         self.listener = listener
         self.liveness = liveness
         self.link = None
+        self.link_index = link_index
 
     def try_receive(self):
         """The oldest pending sample (a copy), or None."""
@@ -188,11 +190,13 @@ class Input:
         """The sample this consumer uses at `tick`, with the tick's link (and sensor) faults
         applied: delay, jitter, late delivery, drop, producer down. For the command link, pass
         the tick the command is applied over (the plant's previous tick)."""
+        if self.link_index is None:
+            raise RuntimeError(f"`{self.topic}`: not a component's input: no link to receive on")
         if self.link is None:
             self.link = faults.Link(self.type)
         link = self.link
         directives = tick._directives
-        d = directives.links[self.type.LINK]
+        d = directives.links[self.link_index]
         k = tick.tick
         if faults.Link.drains(d):
             while (s := self.try_receive()) is not None:
@@ -338,12 +342,12 @@ class Runtime:
         event = self.node.service_builder(name).event().open()
         return service, event
 
-    def _input(self, sample_type):
+    def _input(self, sample_type, link_index=None):
         service, event = self._open(sample_type)
         buffer = service.static_config.subscriber_max_buffer_size
         subscriber = service.subscriber_builder().buffer_size(buffer).create()
         listener = event.listener_builder().create()
-        return Input(sample_type, subscriber, listener, self.liveness)
+        return Input(sample_type, subscriber, listener, self.liveness, link_index)
 
     def _output(self, sample_type, notify, current):
         service, event = self._open(sample_type)
@@ -354,7 +358,7 @@ class Runtime:
         if sample_type not in INPUTS[self.role]:
             raise RuntimeError(f"the {self.role} cannot receive `{sample_type.__name__}`: its inputs are "
                                + ", ".join(t.__name__ for t in INPUTS[self.role]))
-        return self._input(sample_type)
+        return self._input(sample_type, INPUTS[self.role][sample_type])
 
     def output(self, sample_type):
         """Opens one of this role's outputs."""

@@ -9,7 +9,7 @@ so the two cannot drift apart unnoticed.
 import ctypes
 
 #: The version of the sample layouts (Rust: `lockstep::samples::LAYOUT_VERSION`).
-LAYOUT_VERSION = 2
+LAYOUT_VERSION = 3
 
 u32 = ctypes.c_uint32
 u64 = ctypes.c_uint64
@@ -41,32 +41,32 @@ class FrameHeader(_Struct):
     _fields_ = [("publish_wall_ns", u64)]
 
 
-@_named("quadbench.LinkDirective.v2")
+@_named("quadbench.LinkDirective.v3")
 class LinkDirective(_Struct):
     _fields_ = [("lag_ticks", u32), ("mode", u32), ("cause", u32), ("reserved", u32)]
 
 
-@_named("quadbench.RoleDirective.v2")
+@_named("quadbench.RoleDirective.v3")
 class RoleDirective(_Struct):
     _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
 
 
-@_named("quadbench.SensorDirective.v2")
+@_named("quadbench.SensorDirective.v3")
 class SensorDirective(_Struct):
     _fields_ = [("offset", f64 * 4), ("quantum", f64 * 4), ("stuck_mask", u32), ("reserved", u32)]
 
 
-@_named("quadbench.Faults.v2")
+@_named("quadbench.Faults.v3")
 class FaultDirectives(_Struct):
     _fields_ = [
-        ("links", LinkDirective * 3),
+        ("links", LinkDirective * 4),
         ("roles", RoleDirective * 3),
         ("sensor", SensorDirective),
         ("local_drift_ppm", f64),
     ]
 
 
-@_named("quadbench.Reference.v2")
+@_named("quadbench.Reference.v3")
 class ReferenceSample(_Struct):
     _fields_ = [
         ("pos_m", f64 * 3),
@@ -79,7 +79,7 @@ class ReferenceSample(_Struct):
     ]
 
 
-@_named("quadbench.Disturbance.v2")
+@_named("quadbench.Disturbance.v3")
 class DisturbanceSample(_Struct):
     _fields_ = [
         ("force_world_n", f64 * 3),
@@ -90,7 +90,7 @@ class DisturbanceSample(_Struct):
     ]
 
 
-@_named("quadbench.Tick.v2")
+@_named("quadbench.Tick.v3")
 class TickSample(_Struct):
     TOPIC = "quadbench/tick"
     _fields_ = [
@@ -105,7 +105,7 @@ class TickSample(_Struct):
     ]
 
 
-@_named("quadbench.State.v2")
+@_named("quadbench.State.v3")
 class StateSample(_Struct):
     TOPIC = "quadbench/state"
     _fields_ = [
@@ -122,17 +122,15 @@ class StateSample(_Struct):
     ]
 
 
-@_named("quadbench.Measurement.v2")
+@_named("quadbench.Measurement.v3")
 class MeasurementSample(_Struct):
     TOPIC = "quadbench/measurement"
-    LINK = 0
     _fields_ = [("tick", u64), ("status", u32), ("reserved", u32), ("pos_world_m", f64 * 3), ("yaw_rad", f64)]
 
 
-@_named("quadbench.Estimate.v2")
+@_named("quadbench.Estimate.v3")
 class EstimateSample(_Struct):
     TOPIC = "quadbench/estimate"
-    LINK = 1
     _fields_ = [
         ("tick", u64),
         ("status", u32),
@@ -144,10 +142,9 @@ class EstimateSample(_Struct):
     ]
 
 
-@_named("quadbench.Command.v2")
+@_named("quadbench.Command.v3")
 class CommandSample(_Struct):
     TOPIC = "quadbench/command"
-    LINK = 2
     _fields_ = [
         ("tick", u64),
         ("status", u32),
@@ -203,6 +200,9 @@ MODE_DELIVER, MODE_HOLD, MODE_CUT = 0, 1, 2
 CAUSE_DOWN = 1 << 4
 #: `RoleDirective.flags` bits.
 ROLE_STALLED, ROLE_DOWN = 1 << 0, 1 << 1
+
+#: Links, by index (the order of `FaultDirectives.links`; Rust: `LinkId`).
+LINK_MEASUREMENT, LINK_ESTIMATE, LINK_COMMAND, LINK_FEEDBACK = 0, 1, 2, 3
 
 #: Roles, by index (the order of `FaultDirectives.roles`).
 ROLES = ["plant", "estimator", "controller"]
