@@ -50,14 +50,17 @@ pub trait PlantRole: Sized {
 
 /// The derivative estimator.
 pub trait EstimatorRole: Sized {
-    /// Whether it is driven by the controller's command too (a model-based estimator): the
-    /// serve loop then hands it, before each tick's measurement, the command of the tick before
-    /// (on the controller→estimator link, faultable like every other).
-    const FEEDBACK: bool = false;
     /// A cold estimator, from its parameter table.
     fn from_params(params: &Params) -> Result<Self, ParamsError>;
+    /// Whether it is driven by the controller's command too (a model-based estimator): the
+    /// serve loop then hands it, before each tick's measurement, the command of the tick before
+    /// (on the controller→estimator link, faultable like every other). Asked once, after
+    /// [`EstimatorRole::from_params`].
+    fn wants_feedback(&self) -> bool {
+        false
+    }
     /// The command that was applied over `[t_{k−1}, t_k)`, with `tick` the view of tick `k−1`
-    /// (only called when [`EstimatorRole::FEEDBACK`] is set).
+    /// (only called when [`EstimatorRole::wants_feedback`]).
     fn feedback(&mut self, tick: &EstimatorTick, command: &CommandSample) {
         let _ = (tick, command);
     }
@@ -117,10 +120,10 @@ pub fn serve_plant(rt: &Runtime<role::Plant>, plant: &mut impl PlantRole) -> Res
 }
 
 /// Runs an estimator process until the clock stops.
-pub fn serve_estimator<E: EstimatorRole>(rt: &Runtime<role::Estimator>, estimator: &mut E) -> Result<(), RuntimeError> {
+pub fn serve_estimator(rt: &Runtime<role::Estimator>, estimator: &mut impl EstimatorRole) -> Result<(), RuntimeError> {
     let mut clock = rt.clock()?;
     let mut measurements = rt.input::<MeasurementSample>()?;
-    let mut commands = if E::FEEDBACK { Some(rt.input::<CommandSample>()?) } else { None };
+    let mut commands = if estimator.wants_feedback() { Some(rt.input::<CommandSample>()?) } else { None };
     let estimates = rt.output::<EstimateSample>()?;
     rt.ready()?;
     let mut previous: Option<EstimatorTick> = None;
