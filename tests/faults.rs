@@ -319,3 +319,35 @@ fn a_lost_vehicle_ends_the_run_as_diverged_with_the_tick_and_quantity_and_finali
     }
     assert_eq!(ends[0], ends[1], "multi-process and in-process are lost at the same tick, same digest");
 }
+
+#[test]
+fn the_observer_is_fed_back_the_command_alike_in_process_and_multi_process_and_survives_noise_and_drops() {
+    let dir = TempDir::new("observer");
+    let base = "name = \"observer\"\nduration_s = 20.0\n[initial]\npos_world_m = [0.5, 0.0, 0.0]\n\
+                [reference]\nkind = \"helix\"\n[wind]\nkind = \"paper\"\n";
+    let noisy = "[[faults]]\nkind = \"sensor_noise\"\nstd_m = 1e-6\nstd_rad = 1e-6\n";
+    let drops = "[[faults]]\nkind = \"drop\"\nlink = \"plant->estimator\"\nprobability = 0.05\n\
+                 [[faults]]\nkind = \"delay\"\nlink = \"controller->estimator\"\nticks = 2\nfrom_s = 3.0\nuntil_s = 4.0\n\
+                 [[faults]]\nkind = \"crash\"\nrole = \"estimator\"\nat_s = 5.0\nrestart_after_ticks = 20\n";
+    // The observer's poles are set for the noise it is told of.
+    for (name, faults, noise, bound_m) in [("noisy", noisy, 1e-6, 0.015), ("drops", drops, 0.0, 0.003)] {
+        let observer = dir.path(&format!("{name}-observer.toml"));
+        let estimator = format!("[estimator]\nkind = \"observer\"\nobserver = {{ noise_std_m = {noise:e} }}\n");
+        std::fs::write(&observer, format!("{base}{estimator}{faults}")).expect("scenario");
+        let observer = observer.to_str().expect("utf-8");
+        let mp = run(&["run", observer, "--no-record"], &dir.path(&format!("{name}-mp")));
+        let ip = run(&["run", observer, "--no-record", "--inprocess"], &dir.path(&format!("{name}-ip")));
+        assert_eq!(mp["trace_digest"], ip["trace_digest"], "{name}: the feedback path is the same code");
+        let lateral = ip["lateral_rms_error_m"].as_f64().expect("metric");
+        assert!(lateral < bound_m, "{name}: the observer flies, lateral RMS {lateral} m");
+        // The paper's differentiator is lost on the same faults.
+        let paper = dir.path(&format!("{name}-paper.toml"));
+        std::fs::write(&paper, format!("{base}{faults}")).expect("scenario");
+        let s = run_until_end(
+            &["run", paper.to_str().expect("utf-8"), "--no-record", "--inprocess"],
+            &dir.path(&format!("{name}-p")),
+            &[3],
+        );
+        assert_eq!(s["status"], "diverged", "{name}");
+    }
+}

@@ -15,6 +15,8 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod observer;
+
 use differentiator::{AnyDifferentiator, Differentiator, DifferentiatorConfig, ParamsError};
 use lockstep::samples::{EstimateSample, MeasurementSample};
 use lockstep::{EstimatorRole, EstimatorTick, Params, ParamsError as ContractParamsError};
@@ -24,6 +26,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EstimatorParams {
+    /// Which estimator: `differentiator` (the paper's, the default: each chain differentiated
+    /// from the measurement alone) or `observer` (model-based, driven by the fed-back command,
+    /// see [`observer`]).
+    pub kind: EstimatorKind,
+    /// The observer's parameters (`kind = "observer"`).
+    pub observer: observer::ObserverParams,
     /// The differentiator of every chain (x and y, three derivatives; z and ψ, one), unless
     /// `z_yaw` says otherwise. Default: the paper's SMF, `ρ = 40`, `K = 20`, tanh.
     pub differentiator: DifferentiatorConfig,
@@ -35,13 +43,26 @@ pub struct EstimatorParams {
     pub z_yaw: Option<DifferentiatorConfig>,
 }
 
-/// The ten-filter block of the paper minus the `u1` chain (which lives in the controller).
+/// Which estimator runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EstimatorKind {
+    /// The paper's differentiator cascades (57)-(58).
+    #[default]
+    Differentiator,
+    /// One extended-state observer per chain, driven by the applied command.
+    Observer,
+}
+
+/// The ten-filter block of the paper minus the `u1` chain (which lives in the controller), or
+/// the observer.
 #[derive(Clone, Debug)]
 pub struct OutputEstimator {
     x: AnyDifferentiator<3>,
     y: AnyDifferentiator<3>,
     z: AnyDifferentiator<1>,
     yaw: AnyDifferentiator<1>,
+    observer: Option<observer::Observer>,
 }
 
 impl OutputEstimator {
@@ -49,7 +70,8 @@ impl OutputEstimator {
     pub fn new(params: &EstimatorParams) -> Result<Self, ParamsError> {
         let d = &params.differentiator;
         let zy = params.z_yaw.as_ref().unwrap_or(d);
-        Ok(Self { x: d.build()?, y: d.build()?, z: zy.build()?, yaw: zy.build()? })
+        let observer = (params.kind == EstimatorKind::Observer).then(|| observer::Observer::new(&params.observer));
+        Ok(Self { x: d.build()?, y: d.build()?, z: zy.build()?, yaw: zy.build()?, observer })
     }
 
     /// Back to the cold state, as after a reboot.
@@ -58,6 +80,9 @@ impl OutputEstimator {
         self.y.reset();
         self.z.reset();
         self.yaw.reset();
+        if let Some(o) = &mut self.observer {
+            o.reset();
+        }
     }
 }
 
@@ -71,6 +96,16 @@ impl EstimatorRole for OutputEstimator {
         OutputEstimator::reset(self);
     }
 
+    fn wants_feedback(&self) -> bool {
+        self.observer.is_some()
+    }
+
+    fn feedback(&mut self, _tick: &EstimatorTick, c: &lockstep::samples::CommandSample) {
+        if let Some(o) = &mut self.observer {
+            o.feedback([c.thrust_n, c.torque_nm[0], c.torque_nm[1], c.torque_nm[2]]);
+        }
+    }
+
     fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
         let dt_s = tick.period_s;
         let r = &tick.reference;
@@ -79,6 +114,21 @@ impl EstimatorRole for OutputEstimator {
         let y = m.pos_world_m[1] - r.pos_m[1];
         let z = m.pos_world_m[2] - r.pos_m[2];
         let yaw = m.yaw_rad - r.yaw_rad;
+        if let Some(o) = &mut self.observer {
+            // A measurement the runtime held (dropped, late, producer down) is not a new sample.
+            let fresh = m.status & lockstep::samples::status::STALE_INPUT == 0;
+            let errors = fresh.then_some([x, y, z, yaw]);
+            let (x_err, y_err, z_err, yaw_err) = o.step(errors, [r.snap_mps4[0], r.snap_mps4[1]], r.acc_mps2[2], dt_s);
+            return EstimateSample {
+                tick: tick.tick,
+                status: m.status & lockstep::samples::status::INPUT_FLAGS,
+                reserved: 0,
+                x_err,
+                y_err,
+                z_err,
+                yaw_err,
+            };
+        }
         // (57)-(58): x̃ → x̃'ₑ → x̃''ₑ → x̃'''ₑ, the same for ỹ; z̃ → z̃'ₑ; ψ → ψ̇ₑ.
         let [x1, x2, x3] = self.x.update(x, dt_s);
         let [y1, y2, y3] = self.y.update(y, dt_s);

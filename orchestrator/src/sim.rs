@@ -217,6 +217,11 @@ pub fn run_until(
     // The estimator's measurement end is also what the record shows as the measurement.
     let mut estimator_ends = Ends::<MeasurementSample, EstimateSample>::new();
     let mut controller_ends = Ends::<EstimateSample, CommandSample>::new();
+    // A model-based estimator's end of the controller->estimator link, and the last tick its
+    // process saw (a restarted one has none before its first).
+    let feedback = c.estimator.wants_feedback();
+    let mut feedback_end = Link::<CommandSample>::new();
+    let mut estimator_previous: Option<TickSample> = None;
     let mut previous: Option<TickRecord> = None;
     let lost = |link: LinkId, k: u64| SimError::Link { link, tick: k };
     for k in 0..scenario.ticks() {
@@ -233,6 +238,8 @@ pub fn run_until(
                 Role::Estimator => {
                     c.estimator.reset();
                     estimator_ends = Ends::new();
+                    feedback_end = Link::new();
+                    estimator_previous = None;
                 }
                 Role::Controller => {
                     c.controller.reset();
@@ -265,6 +272,13 @@ pub fn run_until(
         let estimate = if down(&tick, Role::Estimator) {
             stand_in(previous.as_ref().map(|p| &p.estimate), k, false)
         } else {
+            if let (true, Some(prev)) = (feedback, &estimator_previous) {
+                let u = feedback_end
+                    .resolve(prev.tick, prev.faults.link(LinkId::Feedback), &SensorDirective::default())
+                    .map_err(|_| lost(LinkId::Feedback, k))?;
+                c.estimator.feedback(&EstimatorTick::from_wire(prev), &u);
+            }
+            estimator_previous = Some(tick);
             let e = c.estimator.step(&EstimatorTick::from_wire(&tick), &received);
             let e = estimator_ends.output.apply(k, stalled(&tick, Role::Estimator), e);
             controller_ends.input.push(e);
@@ -282,6 +296,9 @@ pub fn run_until(
             let u = c.controller.step(&ControllerTick::from_wire(&tick), &e);
             let u = controller_ends.output.apply(k, stalled(&tick, Role::Controller), u);
             plant_ends.input.push(u);
+            if feedback {
+                feedback_end.push(u);
+            }
             u
         };
         let done = Instant::now();
