@@ -180,6 +180,7 @@ mod tests {
         let levant = track(&EstimatorParams {
             differentiator: DifferentiatorConfig::Levant(LevantParams { lipschitz: 10.0 }),
             z_yaw: None,
+            ..Default::default()
         });
         assert!(smf < 5e-3, "{smf}");
         assert!(levant < 5e-3, "{levant}");
