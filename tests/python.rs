@@ -58,6 +58,14 @@ fn fail(scenario: &str, out: &Path, code: i32) -> (String, Option<Value>) {
     (text(&o), summary)
 }
 
+/// A run that must end `aborted` (exit 1): its reason, and what it printed.
+fn aborted(scenario: &str, dir: &TempDir) -> (String, String) {
+    let (out, summary) = fail(scenario, &dir.path("run"), 1);
+    let summary = summary.expect("summary");
+    assert_eq!(summary["status"], "aborted");
+    (summary["reason"].as_str().expect("reason").to_string(), out)
+}
+
 fn build_rust_pid() {
     let o = Command::new(env!("CARGO"))
         .args(["build", "--release", "--quiet", "--workspace", "--bins"])
@@ -156,10 +164,7 @@ rt = quadbench.Runtime.from_env("controller")
 rt.input(Estimate)
 "#;
     let file = python_scenario(&dir, "layout", script, "");
-    let (out, summary) = fail(&file, &dir.path("run"), 1);
-    let summary = summary.expect("summary");
-    assert_eq!(summary["status"], "aborted");
-    let reason = summary["reason"].as_str().expect("reason");
+    let (reason, out) = aborted(&file, &dir);
     assert!(reason.contains("controller") && reason.contains("before connecting"), "{reason}");
     // Both type names and both sizes.
     assert!(reason.contains("carries `quadbench.Estimate.v3` (112 bytes)"), "{reason}\n{out}");
@@ -181,10 +186,7 @@ class Boom(quadbench.Controller):
 quadbench.serve(Boom)
 "#;
     let file = python_scenario(&dir, "raise", script, "");
-    let (_, summary) = fail(&file, &dir.path("run"), 1);
-    let summary = summary.expect("summary");
-    assert_eq!(summary["status"], "aborted");
-    let reason = summary["reason"].as_str().expect("reason");
+    let (reason, _) = aborted(&file, &dir);
     assert!(reason.contains("controller") && reason.contains("exited with status 1"), "{reason}");
     assert!(reason.contains("last tick it completed: 499"), "{reason}");
     assert!(reason.contains("ValueError: gain schedule ran out at tick 500"), "{reason}");
@@ -202,8 +204,7 @@ rt.input(quadbench.EstimateSample)
 time.sleep(600)
 "#;
     let file = python_scenario(&dir, "ready", script, "[run]\nstartup_timeout_s = 3.0\n");
-    let (_, summary) = fail(&file, &dir.path("run"), 1);
-    let reason = summary.expect("summary")["reason"].as_str().expect("reason").to_string();
+    let (reason, _) = aborted(&file, &dir);
     assert!(reason.contains("start-up timeout: controller did not connect within 3 s"), "{reason}");
 }
 
