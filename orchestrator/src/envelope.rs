@@ -89,8 +89,7 @@ impl AbortIf {
         if e > self.position_error_m {
             return Some(lost("position error", Some(e), Some(self.position_error_m), "m"));
         }
-        let [phi, theta, _] = s.euler_rad;
-        let tilt_deg = (phi.cos() * theta.cos()).clamp(-1.0, 1.0).acos().to_degrees();
+        let tilt_deg = crate::trace::tilt_rad(&s.euler_rad).to_degrees();
         if tilt_deg > self.tilt_deg {
             return Some(lost("tilt", Some(tilt_deg), Some(self.tilt_deg), "deg"));
         }

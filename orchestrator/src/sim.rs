@@ -219,8 +219,7 @@ pub fn run_until(
     let mut controller_ends = Ends::<EstimateSample, CommandSample>::new();
     // A model-based estimator's end of the controller->estimator link, and the last tick its
     // process saw (a restarted one has none before its first).
-    let feedback = c.estimator.wants_feedback();
-    let mut feedback_end = Link::<CommandSample>::new();
+    let mut feedback_end = c.estimator.wants_feedback().then(Link::<CommandSample>::new);
     let mut estimator_previous: Option<TickSample> = None;
     let mut previous: Option<TickRecord> = None;
     let lost = |link: LinkId, k: u64| SimError::Link { link, tick: k };
@@ -238,7 +237,9 @@ pub fn run_until(
                 Role::Estimator => {
                     c.estimator.reset();
                     estimator_ends = Ends::new();
-                    feedback_end = Link::new();
+                    if let Some(end) = &mut feedback_end {
+                        *end = Link::new();
+                    }
                     estimator_previous = None;
                 }
                 Role::Controller => {
@@ -272,8 +273,8 @@ pub fn run_until(
         let estimate = if down(&tick, Role::Estimator) {
             stand_in(previous.as_ref().map(|p| &p.estimate), k, false)
         } else {
-            if let (true, Some(prev)) = (feedback, &estimator_previous) {
-                let u = feedback_end
+            if let (Some(end), Some(prev)) = (&mut feedback_end, &estimator_previous) {
+                let u = end
                     .resolve(prev.tick, prev.faults.link(LinkId::Feedback), &SensorDirective::default())
                     .map_err(|_| lost(LinkId::Feedback, k))?;
                 c.estimator.feedback(&EstimatorTick::from_wire(prev), &u);
@@ -296,8 +297,8 @@ pub fn run_until(
             let u = c.controller.step(&ControllerTick::from_wire(&tick), &e);
             let u = controller_ends.output.apply(k, stalled(&tick, Role::Controller), u);
             plant_ends.input.push(u);
-            if feedback {
-                feedback_end.push(u);
+            if let Some(end) = &mut feedback_end {
+                end.push(u);
             }
             u
         };

@@ -142,7 +142,7 @@ class Input:
         s = self.subscriber.receive()
         if s is None:
             return None
-        out = self.type()
+        out = wire.blank(self.type)
         ctypes.memmove(ctypes.addressof(out), s.payload_ptr, ctypes.sizeof(out))
         s.delete()
         return out

@@ -208,8 +208,13 @@ LINK_MEASUREMENT, LINK_ESTIMATE, LINK_COMMAND, LINK_FEEDBACK = 0, 1, 2, 3
 ROLES = ["plant", "estimator", "controller"]
 
 
+def blank(cls):
+    """A zeroed sample of `cls`, without the list-accepting `__init__` (the per-tick paths)."""
+    return cls.__new__(cls)
+
+
 def copy(sample):
     """A detached copy of a ctypes sample (not a view into shared memory)."""
-    out = type(sample)()
+    out = blank(type(sample))
     ctypes.memmove(ctypes.addressof(out), ctypes.addressof(sample), ctypes.sizeof(sample))
     return out
