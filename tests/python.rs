@@ -365,7 +365,7 @@ quadbench.serve(Errors)
 import quadbench
 class Still(quadbench.Plant):
     def __init__(self, params):
-        self.pos = [float(v) for v in params.get("initial.pos_world_m", [0.0, 0.0, 0.0])]
+        self.pos = tuple(float(v) for v in params.get("initial.pos_world_m", [0.0, 0.0, 0.0]))
         self.log = open({log:?}, "w", buffering=1)
     def output(self, tick):
         s = quadbench.StateSample(tick=tick.tick, pos_world_m=self.pos)

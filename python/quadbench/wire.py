@@ -16,16 +16,6 @@ u64 = ctypes.c_uint64
 f64 = ctypes.c_double
 
 
-class _Struct(ctypes.Structure):
-    """A ctypes structure whose array fields may also be given as lists."""
-
-    def __init__(self, *args, **fields):
-        for k, v in fields.items():
-            if type(v) is list:
-                fields[k] = tuple(v)
-        super().__init__(*args, **fields)
-
-
 def _named(name):
     def wrap(cls):
         cls.type_name = staticmethod(lambda: name)
@@ -35,29 +25,29 @@ def _named(name):
 
 
 @_named("quadbench.Header.v1")
-class FrameHeader(_Struct):
+class FrameHeader(ctypes.Structure):
     """The user header of every sample: its wall-clock publication time (never simulated time)."""
 
     _fields_ = [("publish_wall_ns", u64)]
 
 
 @_named("quadbench.LinkDirective.v3")
-class LinkDirective(_Struct):
+class LinkDirective(ctypes.Structure):
     _fields_ = [("lag_ticks", u32), ("mode", u32), ("cause", u32), ("reserved", u32)]
 
 
 @_named("quadbench.RoleDirective.v3")
-class RoleDirective(_Struct):
+class RoleDirective(ctypes.Structure):
     _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
 
 
 @_named("quadbench.SensorDirective.v3")
-class SensorDirective(_Struct):
+class SensorDirective(ctypes.Structure):
     _fields_ = [("offset", f64 * 4), ("quantum", f64 * 4), ("stuck_mask", u32), ("reserved", u32)]
 
 
 @_named("quadbench.Faults.v3")
-class FaultDirectives(_Struct):
+class FaultDirectives(ctypes.Structure):
     _fields_ = [
         ("links", LinkDirective * 4),
         ("roles", RoleDirective * 3),
@@ -67,7 +57,7 @@ class FaultDirectives(_Struct):
 
 
 @_named("quadbench.Reference.v3")
-class ReferenceSample(_Struct):
+class ReferenceSample(ctypes.Structure):
     _fields_ = [
         ("pos_m", f64 * 3),
         ("vel_mps", f64 * 3),
@@ -80,7 +70,7 @@ class ReferenceSample(_Struct):
 
 
 @_named("quadbench.Disturbance.v3")
-class DisturbanceSample(_Struct):
+class DisturbanceSample(ctypes.Structure):
     _fields_ = [
         ("force_world_n", f64 * 3),
         ("torque_body_nm", f64 * 3),
@@ -91,7 +81,7 @@ class DisturbanceSample(_Struct):
 
 
 @_named("quadbench.Tick.v3")
-class TickSample(_Struct):
+class TickSample(ctypes.Structure):
     TOPIC = "quadbench/tick"
     _fields_ = [
         ("tick", u64),
@@ -106,7 +96,7 @@ class TickSample(_Struct):
 
 
 @_named("quadbench.State.v3")
-class StateSample(_Struct):
+class StateSample(ctypes.Structure):
     TOPIC = "quadbench/state"
     _fields_ = [
         ("tick", u64),
@@ -123,13 +113,13 @@ class StateSample(_Struct):
 
 
 @_named("quadbench.Measurement.v3")
-class MeasurementSample(_Struct):
+class MeasurementSample(ctypes.Structure):
     TOPIC = "quadbench/measurement"
     _fields_ = [("tick", u64), ("status", u32), ("reserved", u32), ("pos_world_m", f64 * 3), ("yaw_rad", f64)]
 
 
 @_named("quadbench.Estimate.v3")
-class EstimateSample(_Struct):
+class EstimateSample(ctypes.Structure):
     TOPIC = "quadbench/estimate"
     _fields_ = [
         ("tick", u64),
@@ -143,7 +133,7 @@ class EstimateSample(_Struct):
 
 
 @_named("quadbench.Command.v3")
-class CommandSample(_Struct):
+class CommandSample(ctypes.Structure):
     TOPIC = "quadbench/command"
     _fields_ = [
         ("tick", u64),
@@ -157,7 +147,7 @@ class CommandSample(_Struct):
 
 
 @_named("quadbench.Hello")
-class HelloSample(_Struct):
+class HelloSample(ctypes.Structure):
     TOPIC = "quadbench/hello"
     _fields_ = [("role", u32), ("layout_version", u32), ("pid", u32), ("reserved", u32)]
 
@@ -209,8 +199,9 @@ ROLES = ["plant", "estimator", "controller"]
 
 
 def blank(cls):
-    """A zeroed sample of `cls`, without the list-accepting `__init__` (the per-tick paths)."""
-    return cls.__new__(cls)
+    """A zeroed sample of `cls`. (Array fields are set from tuples, as ctypes wants: a Python
+    `__init__` that also took lists cost 2.8 µs per sample, half a Python controller's budget.)"""
+    return cls()
 
 
 def copy(sample):
