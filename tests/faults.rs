@@ -323,14 +323,14 @@ fn a_lost_vehicle_ends_the_run_as_diverged_with_the_tick_and_quantity_and_finali
 #[test]
 fn the_observer_is_fed_back_the_command_alike_in_process_and_multi_process_and_survives_noise_and_drops() {
     let dir = TempDir::new("observer");
-    let base = "name = \"observer\"\nduration_s = 20.0\n[initial]\npos_world_m = [0.5, 0.0, 0.0]\n\
+    let base = "name = \"observer\"\nduration_s = 40.0\n[initial]\npos_world_m = [0.5, 0.0, 0.0]\n\
                 [reference]\nkind = \"helix\"\n[wind]\nkind = \"paper\"\n";
     let noisy = "[[faults]]\nkind = \"sensor_noise\"\nstd_m = 1e-6\nstd_rad = 1e-6\n";
     let drops = "[[faults]]\nkind = \"drop\"\nlink = \"plant->estimator\"\nprobability = 0.05\n\
                  [[faults]]\nkind = \"delay\"\nlink = \"controller->estimator\"\nticks = 2\nfrom_s = 3.0\nuntil_s = 4.0\n\
                  [[faults]]\nkind = \"crash\"\nrole = \"estimator\"\nat_s = 5.0\nrestart_after_ticks = 20\n";
-    // The observer's poles are set for the noise it is told of.
-    for (name, faults, noise, bound_m) in [("noisy", noisy, 1e-6, 0.015), ("drops", drops, 0.0, 0.003)] {
+    // The issue's bar: 3 mm of lateral RMS over 10-40 s with 1 µm of noise and with 5 % drops.
+    for (name, faults, noise) in [("noisy", noisy, 1e-6), ("drops", drops, 0.0)] {
         let observer = dir.path(&format!("{name}-observer.toml"));
         let estimator = format!("[estimator]\nkind = \"observer\"\nobserver = {{ noise_std_m = {noise:e} }}\n");
         std::fs::write(&observer, format!("{base}{estimator}{faults}")).expect("scenario");
@@ -339,7 +339,7 @@ fn the_observer_is_fed_back_the_command_alike_in_process_and_multi_process_and_s
         let ip = run(&["run", observer, "--no-record", "--inprocess"], &dir.path(&format!("{name}-ip")));
         assert_eq!(mp["trace_digest"], ip["trace_digest"], "{name}: the feedback path is the same code");
         let lateral = ip["lateral_rms_error_m"].as_f64().expect("metric");
-        assert!(lateral < bound_m, "{name}: the observer flies, lateral RMS {lateral} m");
+        assert!(lateral <= 3e-3, "{name}: the observer flies, lateral RMS {lateral} m");
         // The paper's differentiator is lost on the same faults.
         let paper = dir.path(&format!("{name}-paper.toml"));
         std::fs::write(&paper, format!("{base}{faults}")).expect("scenario");
@@ -350,4 +350,66 @@ fn the_observer_is_fed_back_the_command_alike_in_process_and_multi_process_and_s
         );
         assert_eq!(s["status"], "diverged", "{name}");
     }
+}
+
+/// One in-process run of a built-in with `--set`s; its summary.
+fn fly(dir: &TempDir, name: &str, scenario: &str, sets: &[&str]) -> Value {
+    let mut args = vec!["run", scenario, "--no-record", "--inprocess"];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    run(&args, &dir.path(name))
+}
+
+fn metric(s: &Value, path: &[&str]) -> f64 {
+    path.iter().fold(s, |v, k| &v[k]).as_f64().unwrap_or_else(|| panic!("{path:?} in {s}"))
+}
+
+#[test]
+fn the_observer_preset_meets_the_issue_figures_in_calm_wind_noise_and_altitude() {
+    let dir = TempDir::new("observer-figures");
+    let observer = ["estimator.kind=observer"];
+    // Calm: within 2x of the paper's differentiator (about 1e-6 m).
+    let paper = metric(&fly(&dir, "calm-paper", "paper-calm", &[]), &["lateral_rms_error_m"]);
+    let calm = metric(&fly(&dir, "calm", "paper-calm", &observer), &["lateral_rms_error_m"]);
+    assert!(calm <= 2.0 * paper && paper < 2e-6, "calm: observer {calm} m against the paper's {paper} m");
+    // Wind with SMC, no noise: lateral at most 3 mm (the paper's: 14 mm), altitude at most 5 mm;
+    // multi-process the same flight.
+    let wind = fly(&dir, "wind", "paper-wind-smc", &observer);
+    let mp = run(&["run", "paper-wind-smc", "--no-record", "--set", observer[0]], &dir.path("wind-mp"));
+    assert_eq!(wind["trace_digest"], mp["trace_digest"]);
+    let paper = fly(&dir, "wind-paper", "paper-wind-smc", &[]);
+    assert!(metric(&wind, &["lateral_rms_error_m"]) <= 3e-3, "{wind}");
+    assert!(metric(&paper, &["lateral_rms_error_m"]) > 1e-2, "the paper's estimator in the wind: {paper}");
+    assert!(metric(&wind, &["rms_error_m", "z"]) <= 5e-3, "altitude: {wind}");
+    assert!(metric(&paper, &["rms_error_m", "z"]) > 5e-2, "the paper's ρ1 = 0 leaves cm of altitude: {paper}");
+    // The preset reached the controller process: its table has the preset's boundary layer and
+    // altitude term, and the recorded scenario says so too.
+    let params: toml::Table = std::fs::read_to_string(dir.path("wind-mp").join("params/controller.toml"))
+        .expect("params")
+        .parse()
+        .expect("toml");
+    assert_eq!(params["switching_gain"].as_float(), Some(4.0), "{params}");
+    assert_eq!(params["z"]["rho"].as_float(), Some(2.0), "{params}");
+    assert_eq!(params["z"]["switching_gain"].as_float(), Some(30.0), "{params}");
+    let recorded = std::fs::read_to_string(dir.path("wind-mp").join("scenario.toml")).expect("scenario");
+    assert!(recorded.contains("switching_gain = 4.0"), "{recorded}");
+    // 0.1 mm of noise (and 0.1 mrad on ψ), three seeds: at most 3 cm.
+    let noise = "faults=[{kind=\"sensor_noise\",std_m=1e-4,std_rad=1e-4}]";
+    let mut digests = std::collections::BTreeSet::new();
+    for seed in ["seed=1", "seed=2", "seed=3"] {
+        let s = fly(
+            &dir,
+            &format!("noise-{seed}"),
+            "paper-wind-smc",
+            &["estimator.kind=observer", "estimator.observer.noise_std_m=1e-4", noise, seed],
+        );
+        assert_eq!(s["status"], "completed", "{s}");
+        assert!(metric(&s, &["lateral_rms_error_m"]) <= 3e-2, "σ = 0.1 mm, {seed}: {s}");
+        digests.insert(s["trace_digest"].to_string());
+    }
+    assert_eq!(digests.len(), 3, "each seed draws its own noise");
+    // Opting out keeps the paper's controller (K = 20, ρ1 = 0): the altitude error comes back.
+    let own = fly(&dir, "own", "paper-wind-smc", &["estimator.kind=observer", "estimator.observer.tune_controller=false"]);
+    assert!(metric(&own, &["rms_error_m", "z"]) > 5e-2, "{own}");
 }

@@ -49,11 +49,14 @@ pub struct SecondOrderGains {
     pub alpha0: f64,
     /// `ρ`, the sliding-mode gain (N for altitude, N·m for yaw). Default 0 (Section 4).
     pub rho: f64,
+    /// This loop's `K` of `tanh(K s)` (59), when it should differ from the controller's
+    /// `switching_gain`. Default: unset (the controller's).
+    pub switching_gain: Option<f64>,
 }
 
 impl Default for SecondOrderGains {
     fn default() -> Self {
-        Self { lambda: 3.0, alpha0: 3.0, rho: 0.0 }
+        Self { lambda: 3.0, alpha0: 3.0, rho: 0.0, switching_gain: None }
     }
 }
 
@@ -78,11 +81,14 @@ pub struct FourthOrderGains {
     pub alpha0: f64,
     /// `ρ`, the sliding-mode torque gain, N·m. Default 4 (Section 4).
     pub rho: f64,
+    /// This loop's `K` of `tanh(K s)` (59), when it should differ from the controller's
+    /// `switching_gain`. Default: unset (the controller's).
+    pub switching_gain: Option<f64>,
 }
 
 impl Default for FourthOrderGains {
     fn default() -> Self {
-        Self { lambda: 3.0, alpha2: 9.0, alpha1: 27.0, alpha0: 27.0, rho: 4.0 }
+        Self { lambda: 3.0, alpha2: 9.0, alpha1: 27.0, alpha0: 27.0, rho: 4.0, switching_gain: None }
     }
 }
 
@@ -205,6 +211,9 @@ impl ControllerParams {
             positive(&format!("{name}.lambda"), g.lambda)?;
             positive(&format!("{name}.alpha0"), g.alpha0)?;
             not_negative(&format!("{name}.rho"), g.rho)?;
+            if let Some(k) = g.switching_gain {
+                positive(&format!("{name}.switching_gain"), k)?;
+            }
         }
         for (name, g) in [("x", &self.x), ("y", &self.y)] {
             positive(&format!("{name}.lambda"), g.lambda)?;
@@ -212,6 +221,9 @@ impl ControllerParams {
             positive(&format!("{name}.alpha1"), g.alpha1)?;
             positive(&format!("{name}.alpha0"), g.alpha0)?;
             not_negative(&format!("{name}.rho"), g.rho)?;
+            if let Some(k) = g.switching_gain {
+                positive(&format!("{name}.switching_gain"), k)?;
+            }
             if g.alpha2 * g.alpha1 <= g.alpha0 {
                 return Err(param(
                     format!("{name}.alpha0"),
@@ -269,10 +281,12 @@ impl FlightController {
         self.smoothed = [0.0; 4];
     }
 
-    /// `−ρ tanh(K s)`, or zero when the sliding-mode parts are off (the FLC+SMF case).
+    /// `−ρ tanh(K s)` with the loop's `K` (or the controller's), or zero when the sliding-mode
+    /// parts are off (the FLC+SMF case).
     #[inline]
-    fn sliding(&self, rho: f64, s: f64) -> f64 {
-        if self.p.sliding_mode { -rho * (self.p.switching_gain * s).tanh() } else { 0.0 }
+    fn sliding(&self, rho: f64, loop_k: Option<f64>, s: f64) -> f64 {
+        let k = loop_k.unwrap_or(self.p.switching_gain);
+        if self.p.sliding_mode { -rho * (k * s).tanh() } else { 0.0 }
     }
 
     /// The raw control law `(u1, u2, u3, u4)` for one estimate; advances the `u1` chain by `dt_s`.
@@ -288,7 +302,7 @@ impl FlightController {
 
         // Thrust (36) with u1s = −ρ1 sign(s1), s1 = z̃'ₑ + α_z0 z̃ (38), (40).
         let k_g = self.p.thrust_authority * m * g;
-        let u1s = self.sliding(self.p.z.rho, z1 + self.p.z.alpha0 * z);
+        let u1s = self.sliding(self.p.z.rho, self.p.z.switching_gain, z1 + self.p.z.alpha0 * z);
         let u1 = m * g + k_g * ((m / k_g) * (r.acc_mps2[2] - self.k_z[0] * z1 - self.k_z[1] * z) + u1s / k_g).tanh();
         // (57)-(58): u1 → u̇1ₑ → ü1ₑ, on the raw saturated u1.
         let [u1_d1, u1_d2] = self.thrust_chain.update(u1, tick.period_s);
@@ -299,7 +313,7 @@ impl FlightController {
         let [kx3, kx2, kx1, kx0] = self.k_x;
         let u_x = -kx3 * x3 - kx2 * x2 - kx1 * x1 - kx0 * x; // (24)
         let s3 = x3 + self.p.x.alpha2 * x2 + self.p.x.alpha1 * x1 + self.p.x.alpha0 * x; // (50)
-        let u3s = self.sliding(self.p.x.rho, s3); // (52)
+        let u3s = self.sliding(self.p.x.rho, self.p.x.switching_gain, s3); // (52)
         let u3 = (iy / u1) * (m * r.snap_mps4[0] - 2.0 * theta_d1 * u1_d1 - theta * u1_d2 + m * u_x) + u3s; // (23)
 
         // Roll drives y, from (29) (signs as in control-law.md).
@@ -308,11 +322,11 @@ impl FlightController {
         let [ky3, ky2, ky1, ky0] = self.k_y;
         let u_y = -ky3 * y3 - ky2 * y2 - ky1 * y1 - ky0 * y; // (31)
         let s2 = y3 + self.p.y.alpha2 * y2 + self.p.y.alpha1 * y1 + self.p.y.alpha0 * y; // (54)
-        let u2s = self.sliding(self.p.y.rho, s2); // (54)
+        let u2s = self.sliding(self.p.y.rho, self.p.y.switching_gain, s2); // (54)
         let u2 = -(ix / u1) * (m * r.snap_mps4[1] + 2.0 * phi_d1 * u1_d1 + phi * u1_d2 + m * u_y) - u2s; // (30)
 
         // Yaw PD (34) with u4s = −ρ4 sign(s4), s4 = ψ̇ₑ + α_ψ0 ψ (45)-(46).
-        let u4s = self.sliding(self.p.yaw.rho, psi1 + self.p.yaw.alpha0 * psi);
+        let u4s = self.sliding(self.p.yaw.rho, self.p.yaw.switching_gain, psi1 + self.p.yaw.alpha0 * psi);
         let u4 = -iz * self.k_yaw[0] * psi1 - iz * self.k_yaw[1] * psi + u4s;
         [u1, u2, u3, u4]
     }
@@ -387,7 +401,7 @@ mod tests {
         let expanded = poly_mul(&poly_mul(&[1.0, 3.0], &[1.0, 3.0]), &poly_mul(&[1.0, 3.0], &[1.0, 3.0]));
         assert_eq!(vec![1.0, k[0], k[1], k[2], k[3]], expanded);
         // And in general (s + λ)(s³ + α₂ s² + α₁ s + α₀).
-        let g = FourthOrderGains { lambda: 2.0, alpha2: 5.0, alpha1: 7.0, alpha0: 3.0, rho: 0.0 };
+        let g = FourthOrderGains { lambda: 2.0, alpha2: 5.0, alpha1: 7.0, alpha0: 3.0, rho: 0.0, switching_gain: None };
         let k = g.k();
         let expanded = poly_mul(&[1.0, 2.0], &[1.0, 5.0, 7.0, 3.0]);
         assert_eq!(vec![1.0, k[0], k[1], k[2], k[3]], expanded);

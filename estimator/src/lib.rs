@@ -43,6 +43,17 @@ pub struct EstimatorParams {
     pub z_yaw: Option<DifferentiatorConfig>,
 }
 
+/// Why an estimator configuration is refused.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum EstimatorError {
+    /// A differentiator parameter.
+    #[error("estimator.differentiator: {0}")]
+    Differentiator(#[from] ParamsError),
+    /// An observer parameter.
+    #[error(transparent)]
+    Observer(#[from] observer::ObserverError),
+}
+
 /// Which estimator runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -67,9 +78,10 @@ pub struct OutputEstimator {
 
 impl OutputEstimator {
     /// A cold estimator (every filter state zero).
-    pub fn new(params: &EstimatorParams) -> Result<Self, ParamsError> {
+    pub fn new(params: &EstimatorParams) -> Result<Self, EstimatorError> {
         let d = &params.differentiator;
         let zy = params.z_yaw.as_ref().unwrap_or(d);
+        params.observer.validate(None)?;
         let observer = (params.kind == EstimatorKind::Observer).then(|| observer::Observer::new(&params.observer));
         Ok(Self { x: d.build()?, y: d.build()?, z: zy.build()?, yaw: zy.build()?, observer })
     }
@@ -89,7 +101,7 @@ impl OutputEstimator {
 impl EstimatorRole for OutputEstimator {
     fn from_params(params: &Params) -> Result<Self, ContractParamsError> {
         Self::new(&params.parse::<EstimatorParams>()?)
-            .map_err(|e| ContractParamsError::Invalid(format!("estimator.differentiator: {e}")))
+            .map_err(|e| ContractParamsError::Invalid(e.to_string()))
     }
 
     fn reset(&mut self) {

@@ -222,6 +222,21 @@ impl Scenario {
         lockstep::Params::new(t)
     }
 
+    /// The observer's preset (`estimator.observer.tune_controller`, on by default): with
+    /// `estimator.kind = "observer"` the controller's boundary layer and altitude sliding term
+    /// are the ones the observer was tuned with, for the noise it is told of. Applied to the
+    /// scenario itself, so the resolved scenario (recorded with every run) says what flew.
+    pub fn apply_presets(&mut self) {
+        if self.estimator.kind != estimator::EstimatorKind::Observer {
+            return;
+        }
+        if let Some(t) = self.estimator.observer.controller_tuning() {
+            self.controller.switching_gain = t.switching_gain;
+            self.controller.z.rho = t.z_rho;
+            self.controller.z.switching_gain = Some(t.z_switching_gain);
+        }
+    }
+
     /// The resolved scenario as TOML (what the recordings get).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialize scenario: {e}\n"))
@@ -312,6 +327,10 @@ impl Scenario {
         if let Some(z_yaw) = &self.estimator.z_yaw {
             z_yaw.validate().map_err(|e| ("estimator.z_yaw".to_string(), e.to_string()))?;
         }
+        self.estimator
+            .observer
+            .validate(Some(1.0 / self.rate_hz))
+            .map_err(|e| (format!("estimator.observer.{}", e.field), e.reason))?;
         self.controller
             .validate()
             .map_err(|controller::ControllerError::Param { field, reason }| (format!("controller.{field}"), reason))?;
@@ -380,7 +399,8 @@ pub fn load(name_or_path: &str, sets: &[String]) -> Result<Loaded, ScenarioError
 
 /// Parses and validates scenario TOML; `origin` names it in errors.
 pub fn parse(origin: &str, source: &str) -> Result<Scenario, ScenarioError> {
-    let scenario: Scenario = toml::from_str(source).map_err(|e| from_toml_error(origin, source, &e))?;
+    let mut scenario: Scenario = toml::from_str(source).map_err(|e| from_toml_error(origin, source, &e))?;
+    scenario.apply_presets();
     scenario.validate().map_err(|(field, message)| ScenarioError {
         file: origin.to_string(),
         line: locate(source, &field),
@@ -538,8 +558,9 @@ pub fn apply_sets(scenario: &Scenario, sets: &[String]) -> Result<Scenario, Scen
             return Err(set_err(key, hint));
         }
     }
-    let scenario: Scenario =
+    let mut scenario: Scenario =
         root.try_into().map_err(|e: toml::de::Error| set_err("(scenario)", e.message().to_string()))?;
+    scenario.apply_presets();
     scenario.validate().map_err(|(field, message)| set_err(&field, message))?;
     Ok(scenario)
 }

@@ -1,36 +1,20 @@
 //! The fault sweep behind README's table: one scenario, flown in-process under one fault at a
-//! time (delays, drops, sensor noise, Dryden turbulence, a controller crash with each down
-//! policy), with its lateral error and whether and how fast it recovers.
+//! time (delays, drops, a noise series, Dryden turbulence, a controller crash with each down
+//! policy), each with the paper's differentiator and with the observer, with its lateral error
+//! and whether and how fast it recovers.
 //!
 //! In-process on purpose: the multi-process run gives the same trace bit for bit (the end-to-end
 //! tests hold it to that), and a sweep of forty runs then takes seconds.
 
 use lockstep::Role;
 
+use estimator::EstimatorKind;
+
 use crate::faults::{DownPolicy, FaultConfig};
 use crate::scenario::Scenario;
 use crate::sim::{self, SimError};
 use crate::trace::Recorder;
 use crate::wind::{Intensity, WindConfig};
-
-/// One row of the table.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Row {
-    /// The fault family (`delay`, `drop`, ...).
-    pub family: &'static str,
-    /// The variant (`3 ticks on controller->plant`, ...).
-    pub variant: String,
-    /// Lateral RMS error over the settled window, m.
-    pub lateral_rms_m: f64,
-    /// Largest lateral error over the settled window, m.
-    pub max_lateral_m: f64,
-    /// Largest tilt over the run, degrees.
-    pub max_tilt_deg: f64,
-    /// `flies`, `diverged at … s (quantity)`, `recovered in … s`, `not recovered`.
-    pub outcome: String,
-    /// Whether the vehicle was lost (its metrics are then not those of a flight).
-    pub lost: bool,
-}
 
 /// When the crash rows crash the controller, s into the run (inside the settled window).
 const CRASH_AT_S: f64 = 20.0;
@@ -42,6 +26,9 @@ const RECOVERY_FACTOR: f64 = 2.0;
 const RECOVERY_FLOOR_M: f64 = 0.01;
 /// ...and staying there this long, s.
 const RECOVERY_HOLD_S: f64 = 1.0;
+/// The noise series, m (and rad on ψ): from where the paper's differentiator is lost to where
+/// the observer is.
+const NOISE_SERIES_M: [f64; 7] = [1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3];
 /// The SMF boundary-layer gain of the low-bandwidth noise rows (the paper's is 20).
 const LOW_BANDWIDTH_K: f64 = 5.0;
 /// Drag of the turbulence rows: Dryden moves the air, which pushes through drag only.
@@ -75,7 +62,7 @@ fn fly(s: &Scenario) -> Result<Flight, SimError> {
     Ok(Flight { lost, lateral_rms_m: m.lateral_rms_error_m, max_lateral_m, max_tilt_deg: m.max_tilt_deg, lateral })
 }
 
-fn outcome(f: &Flight) -> String {
+fn verdict(f: &Flight) -> String {
     match &f.lost {
         Some(lost) => format!("diverged at {:.2} s ({})", lost.t_s, lost.quantity),
         None => "flies".into(),
@@ -97,116 +84,189 @@ fn recovery_s(f: &Flight, from_s: f64, bound_m: f64) -> Option<f64> {
     None
 }
 
-/// Flies `base` under each fault of the table, one at a time.
-pub fn fault_table(base: &Scenario) -> Result<Vec<Row>, SimError> {
-    let mut rows = Vec::new();
-    let nominal = fly(base)?;
-    let row = |family, variant: String, f: &Flight, outcome: String| Row {
-        family,
-        variant,
-        lateral_rms_m: f.lateral_rms_m,
-        max_lateral_m: f.max_lateral_m,
-        max_tilt_deg: f.max_tilt_deg,
-        outcome,
-        lost: f.lost.is_some(),
-    };
-    rows.push(row("none", "fault-free".into(), &nominal, outcome(&nominal)));
-    let with = |faults: Vec<FaultConfig>| {
-        let mut s = base.clone();
-        s.faults.extend(faults);
-        s
-    };
-    let window = |link: &str| (link.to_string(), 0.0, None);
+/// How one estimator fared on one row.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outcome {
+    /// Lateral RMS error over the settled window, m.
+    pub lateral_rms_m: f64,
+    /// Largest lateral error over the settled window, m.
+    pub max_lateral_m: f64,
+    /// Largest tilt over the run, degrees.
+    pub max_tilt_deg: f64,
+    /// `flies`, `diverged at … s (quantity)`, `recovered in … s`, `not recovered`.
+    pub verdict: String,
+    /// Whether the vehicle was lost (its metrics are then not those of a flight).
+    pub lost: bool,
+}
+
+/// One row of the table: a fault, flown with the paper's differentiator and with the observer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// The fault family (`delay`, `drop`, ...).
+    pub family: &'static str,
+    /// The variant (`3 ticks on controller->plant`, ...).
+    pub variant: String,
+    /// With the scenario's own estimator settings, `estimator.kind = "differentiator"`.
+    pub differentiator: Outcome,
+    /// With `estimator.kind = "observer"` and its preset (told the row's noise, if any);
+    /// `None` where the row is about the differentiator alone.
+    pub observer: Option<Outcome>,
+}
+
+/// A row to fly: how it changes the base scenario.
+struct Case {
+    family: &'static str,
+    variant: String,
+    edit: Box<dyn Fn(&mut Scenario)>,
+    /// Only meaningful for the differentiator (its own gains).
+    differentiator_only: bool,
+    /// A crash row: when the crashed role is back, s.
+    restart_s: Option<f64>,
+}
+
+fn case(family: &'static str, variant: String, edit: impl Fn(&mut Scenario) + 'static) -> Case {
+    Case { family, variant, edit: Box::new(edit), differentiator_only: false, restart_s: None }
+}
+
+/// The cases of the table, in order.
+fn cases(base: &Scenario) -> Vec<Case> {
+    let mut cases = vec![case("none", "fault-free".into(), |_| {})];
     for link in ["controller->plant", "plant->estimator"] {
         for ticks in 1..=5 {
-            let (link, from_s, until_s) = window(link);
-            let f = fly(&with(vec![FaultConfig::Delay { link: link.clone(), ticks, from_s, until_s }]))?;
-            rows.push(row("delay", format!("{ticks} ticks on {link}"), &f, outcome(&f)));
+            cases.push(case("delay", format!("{ticks} ticks on {link}"), move |s| {
+                s.faults.push(FaultConfig::Delay { link: link.into(), ticks, from_s: 0.0, until_s: None });
+            }));
         }
     }
     for link in ["controller->plant", "plant->estimator", "estimator->controller"] {
         for percent in [1.0, 5.0, 10.0, 20.0] {
-            let (link, from_s, until_s) = window(link);
-            let drop =
-                FaultConfig::Drop { link: link.clone(), probability: percent / 100.0, at_s: vec![], from_s, until_s };
-            let f = fly(&with(vec![drop]))?;
-            rows.push(row("drop", format!("{percent} % on {link}"), &f, outcome(&f)));
+            cases.push(case("drop", format!("{percent} % on {link}"), move |s| {
+                let probability = percent / 100.0;
+                s.faults.push(FaultConfig::Drop { link: link.into(), probability, at_s: vec![], from_s: 0.0, until_s: None });
+            }));
         }
     }
-    let noise = |std_m: f64| FaultConfig::SensorNoise {
-        std_m,
-        std_rad: std_m,
-        channels: crate::faults::all_channels(),
-        from_s: 0.0,
-        until_s: None,
-    };
-    for std_m in [1e-8, 1e-7, 1e-6, 1e-4] {
-        let f = fly(&with(vec![noise(std_m)]))?;
-        rows.push(row("sensor noise", format!("σ = {std_m:e} m on x, y, z and {std_m:e} rad on ψ"), &f, outcome(&f)));
+    for std_m in NOISE_SERIES_M {
+        cases.push(case("sensor noise", format!("σ = {std_m:e} m on x, y, z and {std_m:e} rad on ψ"), move |s| {
+            s.faults.push(noise(std_m));
+            // The observer is told the noise it gets (its preset follows it); the
+            // differentiator has no such knob.
+            s.estimator.observer.noise_std_m = std_m;
+        }));
     }
-    // The same noise with a lower-bandwidth estimator: what K trades.
+    // The same noise with a lower-bandwidth differentiator: what its K trades.
     for std_m in [1e-7, 1e-6] {
-        let mut s = with(vec![noise(std_m)]);
-        if let differentiator::DifferentiatorConfig::Smf(p) = &mut s.estimator.differentiator {
-            p.k = LOW_BANDWIDTH_K;
-        }
-        let f = fly(&s)?;
-        rows.push(row("sensor noise", format!("σ = {std_m:e} m, estimator K = {LOW_BANDWIDTH_K}"), &f, outcome(&f)));
-    }
-    let mut dragged = base.clone();
-    dragged.plant.drag.linear_n_s_per_m = [TURBULENCE_DRAG_N_S_PER_M; 3];
-    let f = fly(&dragged)?;
-    rows.push(row("dryden", format!("none (drag {TURBULENCE_DRAG_N_S_PER_M} N·s/m only)"), &f, outcome(&f)));
-    for intensity in [Intensity::Light, Intensity::Moderate, Intensity::Severe] {
-        let mut s = dragged.clone();
-        s.disturbances.push(WindConfig::Dryden {
-            intensity,
-            w20_mps: None,
-            origin_agl_m: 10.0,
-            direction_deg: 0.0,
-            airspeed_mps: None,
+        let mut c = case("sensor noise", format!("σ = {std_m:e} m, differentiator K = {LOW_BANDWIDTH_K}"), move |s| {
+            s.faults.push(noise(std_m));
+            if let differentiator::DifferentiatorConfig::Smf(p) = &mut s.estimator.differentiator {
+                p.k = LOW_BANDWIDTH_K;
+            }
         });
-        let f = fly(&s)?;
-        let name = format!("{intensity:?} (W20 = {:.1} m/s)", intensity.w20_mps()).to_lowercase();
-        rows.push(row("dryden", name, &f, outcome(&f)));
+        c.differentiator_only = true;
+        cases.push(c);
     }
-    let bound_m = (RECOVERY_FACTOR * nominal.max_lateral_m).max(RECOVERY_FLOOR_M);
+    let drag = |s: &mut Scenario| s.plant.drag.linear_n_s_per_m = [TURBULENCE_DRAG_N_S_PER_M; 3];
+    cases.push(case("dryden", format!("none (drag {TURBULENCE_DRAG_N_S_PER_M} N·s/m only)"), drag));
+    for intensity in [Intensity::Light, Intensity::Moderate, Intensity::Severe] {
+        let name = format!("{intensity:?} (W20 = {:.1} m/s)", intensity.w20_mps()).to_lowercase();
+        cases.push(case("dryden", name, move |s| {
+            drag(s);
+            s.disturbances.push(WindConfig::Dryden {
+                intensity,
+                w20_mps: None,
+                origin_agl_m: 10.0,
+                direction_deg: 0.0,
+                airspeed_mps: None,
+            });
+        }));
+    }
     let down_ticks = (CRASH_DOWN_S * base.rate_hz).round() as i64;
     for policy in [DownPolicy::Hold, DownPolicy::Cut] {
         if CRASH_AT_S + CRASH_DOWN_S >= base.duration_s {
             break;
         }
-        let crash = FaultConfig::Crash {
-            role: Role::Controller.name().into(),
-            at_s: CRASH_AT_S,
-            restart_after_ticks: down_ticks,
-            down_policy: policy,
-        };
-        let f = fly(&with(vec![crash]))?;
-        let restart_s = CRASH_AT_S + CRASH_DOWN_S;
-        let verdict = match (&f.lost, recovery_s(&f, restart_s, bound_m)) {
-            (Some(_), _) => outcome(&f),
-            (_, Some(t)) => format!("recovered in {t:.2} s (within {:.1} cm)", bound_m * 100.0),
-            (_, None) => format!("not recovered (not back within {:.1} cm)", bound_m * 100.0),
-        };
         let name = format!("{} ms controller crash, {policy:?}", (CRASH_DOWN_S * 1e3).round()).to_lowercase();
-        rows.push(row("crash", name, &f, verdict));
+        let mut c = case("crash", name, move |s| {
+            s.faults.push(FaultConfig::Crash {
+                role: Role::Controller.name().into(),
+                at_s: CRASH_AT_S,
+                restart_after_ticks: down_ticks,
+                down_policy: policy,
+            });
+        });
+        c.restart_s = Some(CRASH_AT_S + CRASH_DOWN_S);
+        cases.push(c);
+    }
+    cases
+}
+
+fn noise(std_m: f64) -> FaultConfig {
+    FaultConfig::SensorNoise { std_m, std_rad: std_m, channels: crate::faults::all_channels(), from_s: 0.0, until_s: None }
+}
+
+/// Flies `base` under each fault of the table, one at a time, once with the paper's
+/// differentiator and once with the observer and its preset.
+pub fn fault_table(base: &Scenario) -> Result<Vec<Row>, SimError> {
+    let mut paper = base.clone();
+    paper.estimator.kind = EstimatorKind::Differentiator;
+    let mut observer = base.clone();
+    observer.estimator.kind = EstimatorKind::Observer;
+    let nominal = [fly(&paper)?, fly(&{
+        let mut s = observer.clone();
+        s.apply_presets();
+        s
+    })?];
+    let mut rows = Vec::new();
+    for c in cases(base) {
+        let mut results = Vec::with_capacity(2);
+        for (i, base) in [&paper, &observer].into_iter().enumerate() {
+            if i == 1 && c.differentiator_only {
+                results.push(None);
+                continue;
+            }
+            let mut s = base.clone();
+            (c.edit)(&mut s);
+            s.apply_presets();
+            let f = fly(&s)?;
+            let bound_m = (RECOVERY_FACTOR * nominal[i].max_lateral_m).max(RECOVERY_FLOOR_M);
+            let verdict = match (&f.lost, c.restart_s.map(|t| recovery_s(&f, t, bound_m))) {
+                (Some(_), _) | (None, None) => verdict(&f),
+                (None, Some(Some(t))) => format!("recovered in {t:.2} s (within {:.1} cm)", bound_m * 100.0),
+                (None, Some(None)) => format!("not recovered (not back within {:.1} cm)", bound_m * 100.0),
+            };
+            results.push(Some(Outcome {
+                lateral_rms_m: f.lateral_rms_m,
+                max_lateral_m: f.max_lateral_m,
+                max_tilt_deg: f.max_tilt_deg,
+                verdict,
+                lost: f.lost.is_some(),
+            }));
+        }
+        let observer = results.pop().flatten();
+        let differentiator = results.pop().flatten().expect("the differentiator flies every row");
+        rows.push(Row { family: c.family, variant: c.variant, differentiator, observer });
     }
     Ok(rows)
 }
 
 /// The rows as a Markdown table.
 pub fn markdown(rows: &[Row]) -> String {
-    let mut out = String::from("| fault | variant | lateral RMS (m) | max lateral (m) | max tilt (deg) | outcome |\n");
-    out.push_str("|---|---|---|---|---|---|\n");
+    let mut out = String::from(
+        "| fault | variant | differentiator: lateral RMS (m) | max tilt (deg) | outcome | observer: lateral RMS (m) | max tilt (deg) | outcome |\n",
+    );
+    out.push_str("|---|---|---|---|---|---|---|---|\n");
+    let cells = |o: Option<&Outcome>| match o {
+        None => "| — | — | — ".to_string(),
+        Some(o) if o.lost => format!("| lost | lost | {} ", o.verdict),
+        Some(o) => format!("| {:.2e} | {:.1} | {} ", o.lateral_rms_m, o.max_tilt_deg, o.verdict),
+    };
     for r in rows {
-        if r.lost {
-            out.push_str(&format!("| {} | {} | lost | lost | lost | {} |\n", r.family, r.variant, r.outcome));
-            continue;
-        }
         out.push_str(&format!(
-            "| {} | {} | {:.2e} | {:.2e} | {:.1} | {} |\n",
-            r.family, r.variant, r.lateral_rms_m, r.max_lateral_m, r.max_tilt_deg, r.outcome
+            "| {} | {} {}{}|\n",
+            r.family,
+            r.variant,
+            cells(Some(&r.differentiator)),
+            cells(r.observer.as_ref())
         ));
     }
     out
