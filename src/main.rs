@@ -519,7 +519,13 @@ fn sweep(name: &str, sets: &[String]) -> Result<ExitCode> {
     let started = Instant::now();
     let rows = orchestrator::sweep::fault_table(&loaded.scenario)?;
     print!("{}", orchestrator::sweep::markdown(&rows));
-    eprintln!("{} runs of {} in {:.1} s (in-process)", rows.len(), loaded.origin, started.elapsed().as_secs_f64());
+    let flights = rows.iter().map(|r| 1 + usize::from(r.observer.is_some())).sum::<usize>();
+    eprintln!(
+        "{} rows, {flights} flights of {} in {:.1} s (in-process)",
+        rows.len(),
+        loaded.origin,
+        started.elapsed().as_secs_f64()
+    );
     Ok(ExitCode::SUCCESS)
 }
 

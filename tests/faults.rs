@@ -274,6 +274,14 @@ fn the_sweep_covers_every_fault_family_and_measures_recovery() {
     assert!(row("1 ticks on controller->plant").ends_with("| flies |"), "{text}");
     // A held command through a 200 ms crash comes back, and the sweep says how fast.
     assert!(row("controller crash, hold").contains("recovered in"), "{text}");
+    // Both estimators on every row: the paper's is lost on 5 % dropped measurements (the tick
+    // and the quantity named), the observer flies them.
+    let drops: Vec<&str> = row("5 % on plant->estimator").split('|').map(str::trim).collect();
+    assert!(drops[5].starts_with("diverged at tick ") && drops[5].ends_with("tilt)"), "{drops:?}");
+    assert_eq!(drops[8], "flies", "{drops:?}");
+    for std_m in ["1e-9", "1e-8", "1e-7", "1e-6", "1e-5", "1e-4", "1e-3"] {
+        row(&format!("σ = {std_m} m on x, y, z"));
+    }
 }
 
 #[test]
@@ -410,6 +418,7 @@ fn the_observer_preset_meets_the_issue_figures_in_calm_wind_noise_and_altitude()
     }
     assert_eq!(digests.len(), 3, "each seed draws its own noise");
     // Opting out keeps the paper's controller (K = 20, ρ1 = 0): the altitude error comes back.
-    let own = fly(&dir, "own", "paper-wind-smc", &["estimator.kind=observer", "estimator.observer.tune_controller=false"]);
+    let own =
+        fly(&dir, "own", "paper-wind-smc", &["estimator.kind=observer", "estimator.observer.tune_controller=false"]);
     assert!(metric(&own, &["rms_error_m", "z"]) > 5e-2, "{own}");
 }

@@ -100,8 +100,7 @@ impl OutputEstimator {
 
 impl EstimatorRole for OutputEstimator {
     fn from_params(params: &Params) -> Result<Self, ContractParamsError> {
-        Self::new(&params.parse::<EstimatorParams>()?)
-            .map_err(|e| ContractParamsError::Invalid(e.to_string()))
+        Self::new(&params.parse::<EstimatorParams>()?).map_err(|e| ContractParamsError::Invalid(e.to_string()))
     }
 
     fn reset(&mut self) {

@@ -108,8 +108,8 @@ impl Preset {
 
     /// The controller's keys for noise σ.
     pub fn controller(&self, noise_std_m: f64) -> ControllerTuning {
-        let k = self.switching_gain
-            * noise_factor(noise_std_m, self.switching_gain_knee_m, self.switching_gain_exponent);
+        let k =
+            self.switching_gain * noise_factor(noise_std_m, self.switching_gain_knee_m, self.switching_gain_exponent);
         ControllerTuning {
             switching_gain: k.max(self.min_switching_gain),
             z_rho: self.z_rho,
@@ -245,7 +245,10 @@ impl ObserverParams {
             ("yaw_bandwidth_rad_s", self.yaw_bandwidth_rad_s),
         ] {
             if let Some(t) = period_s.filter(|t| w * t >= 1.0) {
-                return bad(field, format!("{w} rad/s is too fast for forward Euler at a {t} s period (ω T must be < 1)"));
+                return bad(
+                    field,
+                    format!("{w} rad/s is too fast for forward Euler at a {t} s period (ω T must be < 1)"),
+                );
             }
         }
         Ok(())

@@ -64,7 +64,7 @@ fn fly(s: &Scenario) -> Result<Flight, SimError> {
 
 fn verdict(f: &Flight) -> String {
     match &f.lost {
-        Some(lost) => format!("diverged at {:.2} s ({})", lost.t_s, lost.quantity),
+        Some(lost) => format!("diverged at tick {} ({:.2} s, {})", lost.tick, lost.t_s, lost.quantity),
         None => "flies".into(),
     }
 }
@@ -142,7 +142,13 @@ fn cases(base: &Scenario) -> Vec<Case> {
         for percent in [1.0, 5.0, 10.0, 20.0] {
             cases.push(case("drop", format!("{percent} % on {link}"), move |s| {
                 let probability = percent / 100.0;
-                s.faults.push(FaultConfig::Drop { link: link.into(), probability, at_s: vec![], from_s: 0.0, until_s: None });
+                s.faults.push(FaultConfig::Drop {
+                    link: link.into(),
+                    probability,
+                    at_s: vec![],
+                    from_s: 0.0,
+                    until_s: None,
+                });
             }));
         }
     }
@@ -201,7 +207,13 @@ fn cases(base: &Scenario) -> Vec<Case> {
 }
 
 fn noise(std_m: f64) -> FaultConfig {
-    FaultConfig::SensorNoise { std_m, std_rad: std_m, channels: crate::faults::all_channels(), from_s: 0.0, until_s: None }
+    FaultConfig::SensorNoise {
+        std_m,
+        std_rad: std_m,
+        channels: crate::faults::all_channels(),
+        from_s: 0.0,
+        until_s: None,
+    }
 }
 
 /// Flies `base` under each fault of the table, one at a time, once with the paper's
@@ -211,39 +223,37 @@ pub fn fault_table(base: &Scenario) -> Result<Vec<Row>, SimError> {
     paper.estimator.kind = EstimatorKind::Differentiator;
     let mut observer = base.clone();
     observer.estimator.kind = EstimatorKind::Observer;
-    let nominal = [fly(&paper)?, fly(&{
-        let mut s = observer.clone();
+    let nominal = [
+        fly(&paper)?,
+        fly(&{
+            let mut s = observer.clone();
+            s.apply_presets();
+            s
+        })?,
+    ];
+    let fly_case = |c: &Case, i: usize, base: &Scenario| -> Result<Outcome, SimError> {
+        let mut s = base.clone();
+        (c.edit)(&mut s);
         s.apply_presets();
-        s
-    })?];
+        let f = fly(&s)?;
+        let bound_m = (RECOVERY_FACTOR * nominal[i].max_lateral_m).max(RECOVERY_FLOOR_M);
+        let verdict = match (&f.lost, c.restart_s.map(|t| recovery_s(&f, t, bound_m))) {
+            (Some(_), _) | (None, None) => verdict(&f),
+            (None, Some(Some(t))) => format!("recovered in {t:.2} s (within {:.1} cm)", bound_m * 100.0),
+            (None, Some(None)) => format!("not recovered (not back within {:.1} cm)", bound_m * 100.0),
+        };
+        Ok(Outcome {
+            lateral_rms_m: f.lateral_rms_m,
+            max_lateral_m: f.max_lateral_m,
+            max_tilt_deg: f.max_tilt_deg,
+            verdict,
+            lost: f.lost.is_some(),
+        })
+    };
     let mut rows = Vec::new();
     for c in cases(base) {
-        let mut results = Vec::with_capacity(2);
-        for (i, base) in [&paper, &observer].into_iter().enumerate() {
-            if i == 1 && c.differentiator_only {
-                results.push(None);
-                continue;
-            }
-            let mut s = base.clone();
-            (c.edit)(&mut s);
-            s.apply_presets();
-            let f = fly(&s)?;
-            let bound_m = (RECOVERY_FACTOR * nominal[i].max_lateral_m).max(RECOVERY_FLOOR_M);
-            let verdict = match (&f.lost, c.restart_s.map(|t| recovery_s(&f, t, bound_m))) {
-                (Some(_), _) | (None, None) => verdict(&f),
-                (None, Some(Some(t))) => format!("recovered in {t:.2} s (within {:.1} cm)", bound_m * 100.0),
-                (None, Some(None)) => format!("not recovered (not back within {:.1} cm)", bound_m * 100.0),
-            };
-            results.push(Some(Outcome {
-                lateral_rms_m: f.lateral_rms_m,
-                max_lateral_m: f.max_lateral_m,
-                max_tilt_deg: f.max_tilt_deg,
-                verdict,
-                lost: f.lost.is_some(),
-            }));
-        }
-        let observer = results.pop().flatten();
-        let differentiator = results.pop().flatten().expect("the differentiator flies every row");
+        let differentiator = fly_case(&c, 0, &paper)?;
+        let observer = if c.differentiator_only { None } else { Some(fly_case(&c, 1, &observer)?) };
         rows.push(Row { family: c.family, variant: c.variant, differentiator, observer });
     }
     Ok(rows)
