@@ -1,6 +1,6 @@
 //! The paper's robust output tracking controller: feedback linearization (FLC) with optional
 //! sliding-mode parts (SMC), an SMF chain on its own thrust, and the smoothing filter (60) on
-//! every command. See `shared/design/control-law.md` for the equations as read.
+//! every command. See `docs/control-law.md` for the equations as read.
 //!
 //! ```
 //! use controller::{ControllerParams, FlightController};
@@ -316,7 +316,7 @@ impl FlightController {
         let u3s = self.sliding(self.p.x.rho, self.p.x.switching_gain, s3); // (52)
         let u3 = (iy / u1) * (m * r.snap_mps4[0] - 2.0 * theta_d1 * u1_d1 - theta * u1_d2 + m * u_x) + u3s; // (23)
 
-        // Roll drives y, from (29) (signs as in control-law.md).
+        // Roll drives y, from (29) (signs as in docs/control-law.md).
         let phi = -m * (y2 + r.acc_mps2[1]) / u1;
         let phi_d1 = -(m * (y3 + r.jerk_mps3[1]) + phi * u1_d1) / u1;
         let [ky3, ky2, ky1, ky0] = self.k_y;

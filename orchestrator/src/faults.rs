@@ -229,7 +229,7 @@ impl FaultConfig {
 
     /// One line on what the fault does when, in ticks at `rate_hz` (what `quadbench check` prints).
     pub fn describe(&self, rate_hz: f64) -> String {
-        let tick = |t: f64| (t * rate_hz).round() as u64;
+        let tick = |t: f64| crate::time::tick_at(t, rate_hz);
         let span = |from: f64, until: Option<f64>| match until {
             Some(u) => format!("ticks {}..{}", tick(from), tick(u)),
             None => format!("from tick {}", tick(from)),
@@ -481,7 +481,7 @@ fn stream_id(i: usize) -> u64 {
 impl FaultSchedule {
     /// The schedule of validated `faults` at `rate_hz`, seeded with `seed`.
     pub fn new(faults: &[FaultConfig], rate_hz: f64, seed: u64) -> Self {
-        let tick_of = |t: f64| (t * rate_hz).round() as u64;
+        let tick_of = |t: f64| crate::time::tick_at(t, rate_hz);
         let mut scheduled = Vec::new();
         let mut crashes = Vec::new();
         for (i, f) in faults.iter().enumerate() {

@@ -22,6 +22,7 @@ pub mod sim;
 pub mod summary;
 pub mod supervisor;
 pub mod sweep;
+pub mod time;
 pub mod trace;
 pub mod wind;
 

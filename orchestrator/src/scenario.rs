@@ -181,12 +181,12 @@ pub struct Loaded {
 impl Scenario {
     /// The control period, ns (rounded to the nearest ns).
     pub fn period_ns(&self) -> u64 {
-        (1e9 / self.rate_hz).round() as u64
+        crate::time::period_ns(self.rate_hz)
     }
 
     /// The number of ticks `N = round(duration · rate)`; tick `k` is at `t_k = k·T`.
     pub fn ticks(&self) -> u64 {
-        (self.duration_s * self.rate_hz).round() as u64
+        crate::time::tick_at(self.duration_s, self.rate_hz)
     }
 
     /// Start of the settled window, s.
@@ -300,7 +300,7 @@ impl Scenario {
             f.validate().map_err(|(field, m)| (format!("faults[{i}].{field}"), m))?;
         }
         // A role cannot crash again before it is back.
-        let tick_of = |t: f64| (t * self.rate_hz).round() as u64;
+        let tick_of = |t: f64| crate::time::tick_at(t, self.rate_hz);
         let crashes: Vec<(usize, &str, u64, u64)> = self
             .faults
             .iter()

@@ -186,7 +186,7 @@ fn cases(base: &Scenario) -> Vec<Case> {
             });
         }));
     }
-    let down_ticks = (CRASH_DOWN_S * base.rate_hz).round() as i64;
+    let down_ticks = i64::try_from(crate::time::tick_at(CRASH_DOWN_S, base.rate_hz)).unwrap_or(i64::MAX);
     for policy in [DownPolicy::Hold, DownPolicy::Cut] {
         if CRASH_AT_S + CRASH_DOWN_S >= base.duration_s {
             break;
