@@ -144,3 +144,36 @@ fn levant_flies_with_its_own_lipschitz_bound_on_z_and_yaw() {
     assert!(split.lateral_rms_error_m < 0.05, "{}", split.lateral_rms_error_m);
     assert!(split.settled_max_tilt_deg < 10.0, "{}", split.settled_max_tilt_deg);
 }
+
+/// The share of settled ticks where the x loop's sliding term is saturated, `|tanh(K s3)| > 0.9`,
+/// with `s3` of (50) computed from the estimate the controller got, and the median `|s3|`.
+fn x_sliding_saturation(s: &Scenario) -> (f64, f64) {
+    let g = &s.controller.x;
+    let k = g.switching_gain.unwrap_or(s.controller.switching_gain);
+    let mut abs_s = Vec::new();
+    let mut recorder = Recorder::new(s.settle_window_s());
+    let lost = sim::run(s, &mut recorder, |r: &TickRecord| {
+        if r.tick.t_s() >= s.settle_window_s() {
+            let [x, x1, x2, x3] = r.estimate.x_err;
+            abs_s.push((x3 + g.alpha2 * x2 + g.alpha1 * x1 + g.alpha0 * x).abs()); // (50)
+        }
+    })
+    .expect("runs");
+    assert!(lost.is_none(), "{lost:?}");
+    let saturated = abs_s.iter().filter(|v| (k * **v).tanh() > 0.9).count() as f64 / abs_s.len() as f64;
+    abs_s.sort_by(f64::total_cmp);
+    (saturated, abs_s[abs_s.len() / 2])
+}
+
+#[test]
+fn with_the_papers_k_the_sliding_term_is_a_switch_and_the_observer_preset_keeps_it_in_the_layer() {
+    // README's finding: with K = 20 the sliding variable is outside the boundary layer nearly all
+    // the time (the SMC acts as a rate-limited switch); the observer's preset (K = 4) keeps it in.
+    let (paper, paper_median) = x_sliding_saturation(&builtin("paper-wind-smc"));
+    assert!(paper > 0.9, "saturated {:.1} % of the ticks, median |s| {paper_median}", paper * 100.0);
+    assert!(paper_median > 1.0 / 20.0, "median |s| {paper_median} is outside the 1/K layer");
+    let observer = scenario::load("paper-wind-smc", &["estimator.kind=observer".into()]).expect("loads").scenario;
+    assert_eq!(observer.controller.switching_gain, 4.0, "the preset applied");
+    let (preset, preset_median) = x_sliding_saturation(&observer);
+    assert!(preset < 0.05, "saturated {:.1} % with the preset, median |s| {preset_median}", preset * 100.0);
+}
