@@ -326,6 +326,17 @@ fn run(name: &str, out: Option<PathBuf>, sets: &[String], flags: RunFlags) -> Re
             .collect::<Result<_, _>>()?
     };
     let dir = run_dir(out, &loaded.scenario.name)?;
+    let s = &loaded.scenario;
+    if s.estimator.kind == estimator::EstimatorKind::Observer
+        && let Some(t) = s.estimator.observer.controller_tuning()
+    {
+        // The preset overrides the scenario's controller gains: say so before the run.
+        println!(
+            "observer preset for σ = {:e} m: controller.switching_gain = {:.3}, controller.z.rho = {}, \
+             controller.z.switching_gain = {} (estimator.observer.tune_controller = false keeps your own)",
+            s.estimator.observer.noise_std_m, t.switching_gain, t.z_rho, t.z_switching_gain
+        );
+    }
     let interrupted = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, Arc::clone(&interrupted)).context("cannot install signal handler")?;
