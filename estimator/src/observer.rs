@@ -35,8 +35,9 @@ use serde::{Deserialize, Serialize};
 ///   more than it removes lag (at σ = 1e-5 with ω = 38: diverged against 13 mm with one).
 /// - The paper sets ρ1 = 0 (no sliding term on z), which leaves 7 cm of altitude error in the
 ///   wind: the tilt costs vertical thrust that (36) does not restore. `ρ1 = 2` with its own
-///   `K = 40` gives 3 mm; the altitude and yaw observers stay at 40 rad/s at every σ (lowering
-///   them at σ = 1e-4 made the runs diverge).
+///   `K = 30` gives 3.9 mm (`K = 40`: 3.0 mm, but diverged through a cold controller restart,
+///   `controller-reboot`; `ρ1 ≥ 4` diverges at the start); the altitude and yaw observers stay at
+///   40 rad/s at every σ (lowering them at σ = 1e-4 made the runs diverge).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Preset {

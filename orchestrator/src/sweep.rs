@@ -223,14 +223,9 @@ pub fn fault_table(base: &Scenario) -> Result<Vec<Row>, SimError> {
     paper.estimator.kind = EstimatorKind::Differentiator;
     let mut observer = base.clone();
     observer.estimator.kind = EstimatorKind::Observer;
-    let nominal = [
-        fly(&paper)?,
-        fly(&{
-            let mut s = observer.clone();
-            s.apply_presets();
-            s
-        })?,
-    ];
+    // The preset is applied again after each row's edit: the noise rows change what it gives.
+    observer.apply_presets();
+    let nominal = [fly(&paper)?, fly(&observer)?];
     let fly_case = |c: &Case, i: usize, base: &Scenario| -> Result<Outcome, SimError> {
         let mut s = base.clone();
         (c.edit)(&mut s);
