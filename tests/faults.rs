@@ -54,7 +54,7 @@ fn tick_of(t_s: f64) -> usize {
 /// The scenario's fault schedule, as the orchestrator computes it.
 fn directives(scenario: &str) -> Vec<lockstep::samples::FaultDirectives> {
     let s = orchestrator::scenario::load(scenario, &[]).expect("loads").scenario;
-    let mut world = orchestrator::sim::World::new(&s);
+    let mut world = orchestrator::world::World::new(&s);
     (0..s.ticks()).map(|k| world.tick(k).faults).collect()
 }
 

@@ -12,6 +12,7 @@
 //! Layering: the top of the stack. It depends on the contract, the role crates and nothing above.
 #![warn(missing_docs)]
 
+pub mod assemble;
 pub mod bus;
 pub mod envelope;
 pub mod faults;
@@ -25,6 +26,7 @@ pub mod sweep;
 pub mod time;
 pub mod trace;
 pub mod wind;
+pub mod world;
 
 use trace::TickRecord;
 

@@ -3,16 +3,20 @@
 //! Schedule of tick `k` (the same in [`crate::supervisor`]): the plant has integrated up to `t_k`
 //! with the command of tick `k−1` and the disturbance of tick `k−1`; it outputs state and
 //! measurement of `t_k`; the estimator runs on that measurement; the controller on that estimate.
+//!
+//! It runs what the processes run, in the same order, through the same fault code as their
+//! runtime (`lockstep::faults`): each role's consumer end of its input link, its stalled output,
+//! its view of the clock; a crashed role is rebuilt cold at its restart tick. What the record
+//! holds is decided by the same [`TickAssembler`] as in the supervisor.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use controller::FlightController;
 use estimator::OutputEstimator;
-use lockstep::faults::{Link, Repeat, down, stalled};
+use lockstep::faults::{Link, Repeat, stalled};
 use lockstep::samples::{
-    CommandSample, EstimateSample, LinkId, LinkSample, MeasurementSample, Mode, Sample, SensorDirective, TickSample,
-    status,
+    CommandSample, EstimateSample, LinkId, MeasurementSample, SensorDirective, StateSample, TickSample,
 };
 use lockstep::{
     ControllerRole, ControllerTick, EstimatorRole, EstimatorTick, ParamsError, PlantRole, PlantTick, Role, View, roles,
@@ -21,99 +25,10 @@ use plant::Plant;
 use record::HopTiming;
 
 use crate::Observer;
-use crate::faults::{CrashPlan, FaultEvent, FaultSchedule};
+use crate::assemble::TickAssembler;
 use crate::scenario::Scenario;
 use crate::trace::{Recorder, TickRecord};
-use crate::wind::Wind;
-
-/// The world as the orchestrator owns it: the clock, the reference, the disturbances and the
-/// fault schedule. Ticks are evaluated in order from 0 (turbulence and jitter carry state).
-#[derive(Clone, Debug)]
-pub struct World {
-    scenario: Scenario,
-    period_ns: u64,
-    wind: Wind,
-    faults: FaultSchedule,
-    events: Vec<FaultEvent>,
-}
-
-impl World {
-    /// The world of a scenario.
-    pub fn new(scenario: &Scenario) -> Self {
-        let period_ns = scenario.period_ns();
-        let models: Vec<&crate::wind::WindConfig> =
-            std::iter::once(&scenario.wind).chain(scenario.disturbances.iter()).collect();
-        Self {
-            period_ns,
-            wind: Wind::new(&models, scenario.seed, period_ns as f64 * 1e-9),
-            faults: FaultSchedule::new(&scenario.faults, scenario.rate_hz, scenario.seed),
-            events: Vec::new(),
-            scenario: scenario.clone(),
-        }
-    }
-
-    /// The clock sample of tick `k` (the next one: ticks come in order).
-    pub fn tick(&mut self, k: u64) -> TickSample {
-        let t_ns = k * self.period_ns;
-        let t_s = t_ns as f64 * 1e-9;
-        let reference = self.scenario.reference.sample(t_s);
-        TickSample {
-            tick: k,
-            t_ns,
-            period_ns: self.period_ns,
-            flags: 0,
-            reserved: 0,
-            reference,
-            disturbance: self.wind.sample(k, t_s, reference.pos_m[2]),
-            faults: self.faults.directives(k, &mut self.events),
-        }
-    }
-
-    /// The fault events of the ticks evaluated since the last call, as recording events.
-    pub fn take_events(&mut self) -> impl Iterator<Item = record::Event> + '_ {
-        let period_ns = self.period_ns;
-        self.events.drain(..).map(move |e| record::Event {
-            t_ns: e.tick * period_ns,
-            tick: e.tick,
-            level: record::Level::Warning,
-            source: format!("fault/{}", e.kind),
-            message: e.message,
-        })
-    }
-
-    /// The crashes to carry out.
-    pub fn crashes(&self) -> &[CrashPlan] {
-        self.faults.crashes()
-    }
-
-    /// How many ticks each kind of fault affected so far.
-    pub fn fault_counts(&self) -> std::collections::BTreeMap<String, u64> {
-        self.faults.counts().iter().map(|(k, v)| (k.to_string(), *v)).collect()
-    }
-
-    /// The end-of-run marker, carried by tick `N`.
-    pub fn stop(&self, k: u64) -> TickSample {
-        TickSample {
-            tick: k,
-            t_ns: k * self.period_ns,
-            period_ns: self.period_ns,
-            flags: lockstep::samples::tick_flags::STOP,
-            ..Default::default()
-        }
-    }
-}
-
-/// What the orchestrator records for a role that is down at tick `k`: its last output again
-/// (or zeros, when the plant cuts thrust), restamped and flagged [`status::DOWN`].
-pub fn stand_in<T: LinkSample>(last: Option<&T>, k: u64, cut: bool) -> T {
-    let mut s = match (last, cut) {
-        (Some(last), false) => *last,
-        _ => T::default(),
-    };
-    s.set_tick(k);
-    *s.status_mut() |= status::DOWN;
-    s
-}
+use crate::world::World;
 
 /// Why a run could not start.
 #[derive(Debug, thiserror::Error)]
@@ -137,7 +52,7 @@ pub enum SimError {
 }
 
 /// The built-in components of a scenario, cold.
-pub struct Components {
+pub struct BuiltIns {
     /// The plant at its initial state.
     pub plant: Plant,
     /// The estimator.
@@ -146,7 +61,7 @@ pub struct Components {
     pub controller: FlightController,
 }
 
-impl Components {
+impl BuiltIns {
     /// Builds the three built-ins from their parameter tables, as their processes do.
     pub fn new(s: &Scenario) -> Result<Self, SimError> {
         let err = |role: Role| move |error: ParamsError| SimError::Params { role, error };
@@ -156,6 +71,111 @@ impl Components {
             controller: FlightController::from_params(&s.role_params(Role::Controller))
                 .map_err(err(Role::Controller))?,
         })
+    }
+}
+
+/// The three roles as their processes hold them: each component with its runtime's ends (the
+/// consumer end of each input link, the stall-repeat of each output). The estimator's
+/// measurement end is the assembler's.
+struct Processes {
+    components: BuiltIns,
+    /// The plant's end of controller→plant, and its measurement output.
+    command_in: Link<CommandSample>,
+    measurement_out: Repeat<MeasurementSample>,
+    /// A model-based estimator's end of controller→estimator, the last tick its process saw (a
+    /// restarted one has none before its first), and its estimate output.
+    feedback_in: Option<Link<CommandSample>>,
+    estimator_previous: Option<TickSample>,
+    estimate_out: Repeat<EstimateSample>,
+    /// The controller's end of estimator→controller, and its command output.
+    estimate_in: Link<EstimateSample>,
+    command_out: Repeat<CommandSample>,
+}
+
+impl Processes {
+    fn new(s: &Scenario) -> Result<Self, SimError> {
+        let components = BuiltIns::new(s)?;
+        Ok(Self {
+            feedback_in: components.estimator.wants_feedback().then(Link::new),
+            components,
+            command_in: Link::new(),
+            measurement_out: Repeat::new(),
+            estimator_previous: None,
+            estimate_out: Repeat::new(),
+            estimate_in: Link::new(),
+            command_out: Repeat::new(),
+        })
+    }
+
+    /// A cold process: filters at zero, nothing received, nothing published.
+    fn restart(&mut self, role: Role) {
+        match role {
+            Role::Estimator => {
+                self.components.estimator.reset();
+                self.estimate_out = Repeat::new();
+                if let Some(end) = &mut self.feedback_in {
+                    *end = Link::new();
+                }
+                self.estimator_previous = None;
+            }
+            Role::Controller => {
+                self.components.controller.reset();
+                self.estimate_in = Link::new();
+                self.command_out = Repeat::new();
+            }
+            Role::Plant => {}
+        }
+    }
+
+    /// The plant's tick: the command of the previous tick in, state and measurement out.
+    fn plant(
+        &mut self,
+        tick: &TickSample,
+        previous: Option<&TickSample>,
+    ) -> Result<(StateSample, MeasurementSample), SimError> {
+        let command = match previous {
+            Some(prev) => Some(
+                self.command_in
+                    .resolve(prev.tick, prev.faults.link(LinkId::Command), &SensorDirective::default())
+                    .map_err(|_| SimError::Link { link: LinkId::Command, tick: tick.tick })?,
+            ),
+            None => None,
+        };
+        let view = PlantTick::from_wire(tick);
+        let previous_view = previous.map(PlantTick::from_wire);
+        let (state, measurement) =
+            roles::plant_tick(&mut self.components.plant, previous_view.as_ref().zip(command.as_ref()), &view);
+        Ok((state, self.measurement_out.apply(tick.tick, stalled(tick, Role::Plant), measurement)))
+    }
+
+    /// The estimator's tick on the measurement it received (after the command it fed back).
+    fn estimator(&mut self, tick: &TickSample, received: &MeasurementSample) -> Result<EstimateSample, SimError> {
+        if let (Some(end), Some(prev)) = (&mut self.feedback_in, &self.estimator_previous) {
+            let u = end
+                .resolve(prev.tick, prev.faults.link(LinkId::Feedback), &SensorDirective::default())
+                .map_err(|_| SimError::Link { link: LinkId::Feedback, tick: tick.tick })?;
+            self.components.estimator.feedback(&EstimatorTick::from_wire(prev), &u);
+        }
+        self.estimator_previous = Some(*tick);
+        let e = self.components.estimator.step(&EstimatorTick::from_wire(tick), received);
+        let e = self.estimate_out.apply(tick.tick, stalled(tick, Role::Estimator), e);
+        self.estimate_in.push(e);
+        Ok(e)
+    }
+
+    /// The controller's tick on the estimate it received.
+    fn controller(&mut self, tick: &TickSample) -> Result<CommandSample, SimError> {
+        let e = self
+            .estimate_in
+            .resolve(tick.tick, tick.faults.link(LinkId::Estimate), &SensorDirective::default())
+            .map_err(|_| SimError::Link { link: LinkId::Estimate, tick: tick.tick })?;
+        let u = self.components.controller.step(&ControllerTick::from_wire(tick), &e);
+        let u = self.command_out.apply(tick.tick, stalled(tick, Role::Controller), u);
+        self.command_in.push(u);
+        if let Some(end) = &mut self.feedback_in {
+            end.push(u);
+        }
+        Ok(u)
     }
 }
 
@@ -186,24 +206,8 @@ pub struct RunEnd {
     pub fault_counts: std::collections::BTreeMap<String, u64>,
 }
 
-/// One role's consumer end and output in the in-process loop: what its process would hold.
-struct Ends<I, O> {
-    input: Link<I>,
-    output: Repeat<O>,
-}
-
-impl<I: LinkSample, O: Sample> Ends<I, O> {
-    fn new() -> Self {
-        Self { input: Link::new(), output: Repeat::new() }
-    }
-}
-
 /// As [`run`], but stops early once `stop` is set. The observer sees every tick and every
 /// fault event.
-///
-/// It runs what the processes run, in the same order, through the same fault code as the
-/// runtime (`lockstep::faults`): each role's consumer end of its input link, its stalled output,
-/// its view of the clock; a crashed role is dropped and rebuilt cold at its restart tick.
 pub fn run_until(
     scenario: &Scenario,
     recorder: &mut Recorder,
@@ -211,18 +215,10 @@ pub fn run_until(
     stop: &AtomicBool,
 ) -> Result<RunEnd, SimError> {
     let mut world = World::new(scenario);
-    let mut c = Components::new(scenario)?;
+    let mut processes = Processes::new(scenario)?;
+    let mut assembler = TickAssembler::new();
     let crashes = world.crashes().to_vec();
-    let mut plant_ends = Ends::<CommandSample, MeasurementSample>::new();
-    // The estimator's measurement end is also what the record shows as the measurement.
-    let mut estimator_ends = Ends::<MeasurementSample, EstimateSample>::new();
-    let mut controller_ends = Ends::<EstimateSample, CommandSample>::new();
-    // A model-based estimator's end of the controller->estimator link, and the last tick its
-    // process saw (a restarted one has none before its first).
-    let mut feedback_end = c.estimator.wants_feedback().then(Link::<CommandSample>::new);
-    let mut estimator_previous: Option<TickSample> = None;
-    let mut previous: Option<TickRecord> = None;
-    let lost = |link: LinkId, k: u64| SimError::Link { link, tick: k };
+    let mut previous: Option<TickSample> = None;
     for k in 0..scenario.ticks() {
         if k.is_multiple_of(1024) && stop.load(Ordering::Relaxed) {
             return Ok(RunEnd { completed: false, lost: None, fault_counts: world.fault_counts() });
@@ -232,91 +228,50 @@ pub fn run_until(
             observer.event(event);
         }
         for crash in crashes.iter().filter(|c| c.restart_tick == k) {
-            // A cold process: filters at zero, nothing received, nothing published.
-            match crash.role {
-                Role::Estimator => {
-                    c.estimator.reset();
-                    estimator_ends = Ends::new();
-                    if let Some(end) = &mut feedback_end {
-                        *end = Link::new();
-                    }
-                    estimator_previous = None;
-                }
-                Role::Controller => {
-                    c.controller.reset();
-                    controller_ends = Ends::new();
-                }
-                Role::Plant => {}
-            }
+            processes.restart(crash.role);
+            assembler.restart(crash.role);
         }
-        let start = Instant::now();
-        let command = match &previous {
-            Some(prev) => Some(
-                plant_ends
-                    .input
-                    .resolve(prev.tick.tick, prev.tick.faults.link(LinkId::Command), &SensorDirective::default())
-                    .map_err(|_| lost(LinkId::Command, k))?,
-            ),
-            None => None,
-        };
-        let plant_view = PlantTick::from_wire(&tick);
-        let previous_view = previous.as_ref().map(|p| PlantTick::from_wire(&p.tick));
-        let (state, measurement) =
-            roles::plant_tick(&mut c.plant, previous_view.as_ref().zip(command.as_ref()), &plant_view);
-        let measurement = plant_ends.output.apply(k, stalled(&tick, Role::Plant), measurement);
-        estimator_ends.input.push(measurement);
-        let received = estimator_ends
-            .input
-            .resolve(k, tick.faults.link(LinkId::Measurement), &tick.faults.sensor)
-            .map_err(|_| lost(LinkId::Measurement, k))?;
-        let plant_done = Instant::now();
-        let estimate = if down(&tick, Role::Estimator) {
-            stand_in(previous.as_ref().map(|p| &p.estimate), k, false)
-        } else {
-            if let (Some(end), Some(prev)) = (&mut feedback_end, &estimator_previous) {
-                let u = end
-                    .resolve(prev.tick, prev.faults.link(LinkId::Feedback), &SensorDirective::default())
-                    .map_err(|_| lost(LinkId::Feedback, k))?;
-                c.estimator.feedback(&EstimatorTick::from_wire(prev), &u);
-            }
-            estimator_previous = Some(tick);
-            let e = c.estimator.step(&EstimatorTick::from_wire(&tick), &received);
-            let e = estimator_ends.output.apply(k, stalled(&tick, Role::Estimator), e);
-            controller_ends.input.push(e);
-            e
-        };
-        let estimator_done = Instant::now();
-        let command = if down(&tick, Role::Controller) {
-            let cut = tick.faults.link(LinkId::Command).mode() == Some(Mode::Cut);
-            stand_in(previous.as_ref().map(|p| &p.command), k, cut)
-        } else {
-            let e = controller_ends
-                .input
-                .resolve(k, tick.faults.link(LinkId::Estimate), &SensorDirective::default())
-                .map_err(|_| lost(LinkId::Estimate, k))?;
-            let u = c.controller.step(&ControllerTick::from_wire(&tick), &e);
-            let u = controller_ends.output.apply(k, stalled(&tick, Role::Controller), u);
-            plant_ends.input.push(u);
-            if let Some(end) = &mut feedback_end {
-                end.push(u);
-            }
-            u
-        };
-        let done = Instant::now();
-        let ns = |a: Instant, b: Instant| b.duration_since(a).as_nanos() as u64;
-        let timing = HopTiming {
-            plant_ns: ns(start, plant_done),
-            estimator_ns: ns(plant_done, estimator_done),
-            controller_ns: ns(estimator_done, done),
-            tick_ns: ns(start, done),
-        };
-        let record = TickRecord { tick, state, measurement: received, estimate, command, timing };
+        let record = step(&mut processes, &mut assembler, tick, previous.as_ref())?;
         recorder.record(&record);
         observer.tick(&record);
         if let Some(lost) = scenario.run.abort_if.check(&record) {
             return Ok(RunEnd { completed: false, lost: Some(lost), fault_counts: world.fault_counts() });
         }
-        previous = Some(record);
+        previous = Some(tick);
     }
     Ok(RunEnd { completed: true, lost: None, fault_counts: world.fault_counts() })
+}
+
+/// One tick of the three roles in order; a down role is not run (the assembler's stand-in is
+/// recorded for it).
+fn step(
+    p: &mut Processes,
+    assembler: &mut TickAssembler,
+    tick: TickSample,
+    previous: Option<&TickSample>,
+) -> Result<TickRecord, SimError> {
+    let start = Instant::now();
+    let (state, published) = p.plant(&tick, previous)?;
+    let measurement = assembler
+        .measurement(&tick, published)
+        .map_err(|_| SimError::Link { link: LinkId::Measurement, tick: tick.tick })?;
+    let plant_done = Instant::now();
+    let estimate = match assembler.estimate_stand_in(&tick) {
+        Some(stand_in) => stand_in,
+        None => p.estimator(&tick, &measurement)?,
+    };
+    let estimator_done = Instant::now();
+    let command = match assembler.command_stand_in(&tick) {
+        Some(stand_in) => stand_in,
+        None => p.controller(&tick)?,
+    };
+    let done = Instant::now();
+    let ns = |a: Instant, b: Instant| b.duration_since(a).as_nanos() as u64;
+    let timing = HopTiming {
+        plant_ns: ns(start, plant_done),
+        estimator_ns: ns(plant_done, estimator_done),
+        controller_ns: ns(estimator_done, done),
+        tick_ns: ns(start, done),
+    };
+    Ok(assembler.finish(tick, state, measurement, estimate, command, timing))
 }

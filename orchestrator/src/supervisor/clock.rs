@@ -1,0 +1,168 @@
+//! The clock as the supervisor publishes it: the world's tick samples, up to a window ahead of
+//! the last complete tick, stopped at each crash barrier, paced in real-time mode.
+
+use std::time::{Duration, Instant};
+
+use lockstep::samples::TickSample;
+use lockstep::{Output, Role, RuntimeError};
+
+use crate::Observer;
+use crate::faults::CrashPlan;
+use crate::world::World;
+
+/// What the supervisor does to a process at a barrier.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Action {
+    /// Start it again, cold.
+    Restart,
+    /// Kill it (a scheduled crash).
+    Kill,
+}
+
+/// A tick the clock stops at until the supervisor has acted on a process: every earlier tick
+/// complete, none later published, so simulated time does not advance while a process restarts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Barrier {
+    /// The tick.
+    pub tick: u64,
+    /// Whose process.
+    pub role: Role,
+    /// What happens to it.
+    pub action: Action,
+}
+
+/// The run's barriers in the order they are carried out.
+#[derive(Clone, Debug, Default)]
+pub struct Barriers {
+    list: Vec<Barrier>,
+    next: usize,
+}
+
+impl Barriers {
+    /// A kill at each crash's first tick and a restart at its restart tick, within `total` ticks.
+    /// At one tick a restart comes first: a role restarted at `k` may be killed again at `k`.
+    pub fn new(crashes: &[CrashPlan], total: u64) -> Self {
+        let mut list: Vec<Barrier> = crashes
+            .iter()
+            .flat_map(|c| {
+                [
+                    Barrier { tick: c.at_tick, role: c.role, action: Action::Kill },
+                    Barrier { tick: c.restart_tick, role: c.role, action: Action::Restart },
+                ]
+            })
+            .filter(|b| b.tick < total)
+            .collect();
+        list.sort_by_key(|b| (b.tick, b.action != Action::Restart));
+        Self { list, next: 0 }
+    }
+
+    /// The barrier due at tick `next`, if any (each one is handed out once).
+    pub fn due(&mut self, next: u64) -> Option<Barrier> {
+        let b = *self.list.get(self.next).filter(|b| b.tick == next)?;
+        self.next += 1;
+        Some(b)
+    }
+
+    /// How far the clock may be published (exclusive) with `next` the first incomplete tick.
+    pub fn limit(&self, next: u64, window_ticks: u64) -> u64 {
+        let upto = next + window_ticks;
+        self.list.get(self.next).map_or(upto, |b| upto.min(b.tick))
+    }
+}
+
+/// The published clock: the world, the ticks in the window (each with its wall-clock
+/// publication time, for the hop timing), and real-time pacing.
+pub(super) struct ClockOut {
+    pub world: World,
+    pub clock: Output<TickSample>,
+    pub published: u64,
+    in_flight: Vec<(TickSample, u64)>,
+    total: u64,
+    /// When tick 0 was due (moved on by every pause at a barrier).
+    pub started: Instant,
+    paced_period_ns: Option<f64>,
+}
+
+impl ClockOut {
+    pub fn new(
+        world: World,
+        clock: Output<TickSample>,
+        window_ticks: usize,
+        total: u64,
+        paced_period_ns: Option<f64>,
+    ) -> Self {
+        Self {
+            world,
+            clock,
+            published: 0,
+            in_flight: vec![(TickSample::default(), 0u64); window_ticks + 1],
+            total,
+            started: Instant::now(),
+            paced_period_ns,
+        }
+    }
+
+    /// When tick `k` is due (wall time since the start), in real-time mode.
+    pub fn due(&self, k: u64) -> Option<Duration> {
+        self.paced_period_ns.map(|p| Duration::from_nanos((k as f64 * p) as u64))
+    }
+
+    /// Tick `k` as published (it must be in the window).
+    pub fn get(&self, k: u64) -> &(TickSample, u64) {
+        &self.in_flight[k as usize % self.in_flight.len()]
+    }
+
+    /// Publishes ticks up to (not including) `upto`, as far as pacing allows; fault events go
+    /// to the observer as their tick is published. Returns whether any was.
+    pub fn publish_upto(&mut self, upto: u64, observer: &mut dyn Observer) -> Result<bool, RuntimeError> {
+        let before = self.published;
+        while self.published < upto.min(self.total) {
+            if self.due(self.published).is_some_and(|d| self.started.elapsed() < d) {
+                break;
+            }
+            let tick = self.world.tick(self.published);
+            for event in self.world.take_events() {
+                observer.event(event);
+            }
+            let n = self.in_flight.len();
+            self.in_flight[self.published as usize % n] = (tick, lockstep::samples::wall_ns());
+            self.clock.publish(&tick)?;
+            self.published += 1;
+        }
+        Ok(self.published > before)
+    }
+
+    /// The end-of-run marker: every component leaves its loop and exits 0.
+    pub fn stop(&self) -> Result<(), RuntimeError> {
+        self.clock.publish(&self.world.stop(self.total))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::faults::DownPolicy;
+
+    fn crash(role: Role, at_tick: u64, restart_tick: u64) -> CrashPlan {
+        CrashPlan { role, at_tick, restart_tick, policy: DownPolicy::Hold }
+    }
+
+    #[test]
+    fn barriers_come_in_tick_order_restart_first_and_bound_the_window() {
+        let crashes =
+            [crash(Role::Controller, 100, 150), crash(Role::Estimator, 150, 400), crash(Role::Estimator, 900, 1200)];
+        let mut b = Barriers::new(&crashes, 1000);
+        assert_eq!(b.limit(0, 32), 32);
+        assert_eq!(b.limit(90, 32), 100, "the clock stops at the kill");
+        assert_eq!(b.due(99), None);
+        assert_eq!(b.due(100), Some(Barrier { tick: 100, role: Role::Controller, action: Action::Kill }));
+        assert_eq!(b.due(100), None, "handed out once");
+        assert_eq!(b.limit(100, 32), 132);
+        assert_eq!(b.due(150).map(|b| (b.role, b.action)), Some((Role::Controller, Action::Restart)));
+        assert_eq!(b.due(150).map(|b| (b.role, b.action)), Some((Role::Estimator, Action::Kill)));
+        assert_eq!(b.due(400).map(|b| b.action), Some(Action::Restart));
+        assert_eq!(b.due(900).map(|b| b.action), Some(Action::Kill));
+        assert_eq!(b.limit(990, 32), 1022, "a restart after the end is no barrier");
+        assert_eq!(b.due(1200), None);
+    }
+}

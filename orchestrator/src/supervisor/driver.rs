@@ -1,0 +1,337 @@
+//! The supervisor's loop over ticks: carry out the crash barrier due, publish the clock, collect
+//! and record the ticks that completed, then wait (or pace), checking the processes and the
+//! watchdog when nothing moves.
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use lockstep::faults::down;
+use lockstep::samples::{HelloSample, TickSample};
+use lockstep::{Input, Output, Role, WaitStrategy};
+use record::{Event, Level};
+
+use super::clock::{Action, Barrier, Barriers, ClockOut};
+use super::collect::{Arrivals, Inputs, LastTicks, MeasurementLost};
+use super::launch::Launcher;
+use super::realtime::{Deadlines, REALTIME_SPIN};
+use super::{Options, Report, SetupError, Status};
+use crate::Observer;
+use crate::bus::Bus;
+use crate::envelope::Lost;
+use crate::scenario::Scenario;
+use crate::trace::Recorder;
+use crate::world::World;
+
+/// How long the supervisor waits for a command before it looks around (child exits, the
+/// watchdog, the interrupt flag).
+const LOOK_AROUND: Duration = Duration::from_millis(20);
+
+/// How the lockstep ended.
+pub(super) enum Ending {
+    /// Every tick ran.
+    Completed,
+    /// It stopped early.
+    Ended {
+        /// Aborted, interrupted or diverged.
+        status: Status,
+        /// Why, naming the role and the tick.
+        reason: String,
+        /// Where the vehicle was lost, for a diverged run.
+        lost: Option<Lost>,
+    },
+}
+
+impl Ending {
+    fn aborted(reason: String) -> Self {
+        Ending::Ended { status: Status::Aborted, reason, lost: None }
+    }
+}
+
+/// When the run last moved, and the watchdog's limit.
+struct Watchdog {
+    limit: Duration,
+    last_progress: Instant,
+    last_check: Instant,
+}
+
+impl Watchdog {
+    fn progress(&mut self) {
+        self.last_progress = Instant::now();
+    }
+
+    fn idle(&self) -> Duration {
+        self.last_progress.elapsed()
+    }
+
+    /// Whether to look at the processes now: idle for a while, and not looked at for a while.
+    fn look_around(&mut self) -> bool {
+        let due = self.idle() > LOOK_AROUND && self.last_check.elapsed() > LOOK_AROUND;
+        if due {
+            self.last_check = Instant::now();
+        }
+        due
+    }
+}
+
+/// The state of the loop over ticks.
+pub(super) struct Driver<'a> {
+    scenario: &'a Scenario,
+    opts: &'a Options<'a>,
+    bus: &'a Bus,
+    out: ClockOut,
+    barriers: Barriers,
+    arrivals: Arrivals,
+    tally: Recorder,
+    deadlines: Option<Deadlines>,
+    watchdog: Watchdog,
+    /// The first tick not yet complete.
+    next: u64,
+    total: u64,
+    /// When the first tick was published, for the wall time.
+    started: Instant,
+}
+
+impl<'a> Driver<'a> {
+    pub fn new(
+        scenario: &'a Scenario,
+        opts: &'a Options<'a>,
+        bus: &'a Bus,
+        clock: Output<TickSample>,
+        tally: Recorder,
+    ) -> Self {
+        let total = scenario.ticks();
+        let window = bus.settings.window_ticks;
+        // Real-time mode: tick k is due at start + k·T/factor of wall time.
+        let paced_period_ns = opts.realtime.map(|factor| scenario.period_ns() as f64 / factor);
+        let world = World::new(scenario);
+        let barriers = Barriers::new(world.crashes(), total);
+        let now = Instant::now();
+        Self {
+            scenario,
+            opts,
+            bus,
+            out: ClockOut::new(world, clock, window, total, paced_period_ns),
+            barriers,
+            arrivals: Arrivals::new(bus.settings.buffer_size()),
+            tally,
+            deadlines: paced_period_ns.map(|p| Deadlines::new(p, total, lockstep::samples::wall_ns())),
+            watchdog: Watchdog {
+                limit: Duration::from_secs_f64(scenario.run.watchdog_s),
+                last_progress: now,
+                last_check: now,
+            },
+            next: 0,
+            total,
+            started: now,
+        }
+    }
+
+    /// The last tick each role published.
+    pub fn last_ticks(&self) -> LastTicks {
+        self.arrivals.last_ticks()
+    }
+
+    /// Runs every tick, or until the run must end.
+    pub fn run(
+        &mut self,
+        inputs: &mut Inputs,
+        hello: &mut Input<HelloSample>,
+        launcher: &mut Launcher<'_>,
+        observer: &mut dyn Observer,
+    ) -> Result<Ending, SetupError> {
+        self.publish(observer)?;
+        while self.next < self.total {
+            if self.opts.interrupted.load(Ordering::Relaxed) {
+                let reason = format!("interrupted (SIGINT/SIGTERM) after tick {}", self.next.saturating_sub(1));
+                return Ok(Ending::Ended { status: Status::Interrupted, reason, lost: None });
+            }
+            // A kill or restart due now: every earlier tick is complete, none later published.
+            while let Some(barrier) = self.barriers.due(self.next) {
+                if let Some(reason) = self.carry_out(barrier, launcher, hello, observer)? {
+                    return Ok(Ending::aborted(reason));
+                }
+            }
+            self.publish(observer)?;
+            inputs.drain_into(&mut self.arrivals)?;
+            let before = self.next;
+            if let Some(ending) = self.record_complete_ticks(observer) {
+                return Ok(ending);
+            }
+            let published = self.publish(observer)?;
+            if self.next > before {
+                self.watchdog.progress();
+                continue;
+            }
+            if published || self.pace() {
+                continue;
+            }
+            if !self.wait(inputs)?
+                && self.watchdog.look_around()
+                && let Some(reason) = self.check_health(launcher)
+            {
+                return Ok(Ending::aborted(reason));
+            }
+        }
+        observer.progress(self.next);
+        launcher.sample_peak_rss();
+        self.out.stop()?;
+        Ok(Ending::Completed)
+    }
+
+    /// Publishes the clock as far as the window, the next barrier and pacing allow.
+    fn publish(&mut self, observer: &mut dyn Observer) -> Result<bool, SetupError> {
+        let upto = self.barriers.limit(self.next, self.bus.settings.window_ticks as u64);
+        Ok(self.out.publish_upto(upto, observer)?)
+    }
+
+    /// Kills or restarts a process at its barrier; the reason to abort if a restarted one does
+    /// not come up. The clock stands still meanwhile.
+    fn carry_out(
+        &mut self,
+        b: Barrier,
+        launcher: &mut Launcher<'_>,
+        hello: &mut Input<HelloSample>,
+        observer: &mut dyn Observer,
+    ) -> Result<Option<String>, SetupError> {
+        let paused = Instant::now();
+        let event = |message: String| Event {
+            t_ns: b.tick * self.scenario.period_ns(),
+            tick: b.tick,
+            level: Level::Warning,
+            source: b.role.name().into(),
+            message,
+        };
+        match b.action {
+            Action::Restart => {
+                let (old_pid, pid) = launcher.restart(b.role)?;
+                observer.event(event(format!("restarted cold (pid {pid}, was {old_pid})")));
+                let timeout_s = self.scenario.run.startup_timeout_s;
+                if let Some(reason) = launcher.await_hellos(hello, &[b.role], timeout_s)? {
+                    return Ok(Some(format!("restart of {} at tick {}: {reason}", b.role, b.tick)));
+                }
+                self.arrivals.restart(b.role);
+            }
+            Action::Kill => {
+                let pid = launcher.kill(b.role)?;
+                // Its ports are dead: free them for the process that replaces it.
+                crate::bus::cleanup_dead_nodes(&self.bus.config);
+                observer.event(event(format!("killed (pid {pid}) by a scheduled crash")));
+            }
+        }
+        self.watchdog.progress();
+        // A paced run resumes its schedule from here.
+        let pause = paused.elapsed();
+        self.out.started += pause;
+        if let Some(d) = &mut self.deadlines {
+            d.pause(pause);
+        }
+        Ok(None)
+    }
+
+    /// Records every published tick whose samples have all arrived, in order; the ending if the
+    /// vehicle was lost or a measurement can never arrive.
+    fn record_complete_ticks(&mut self, observer: &mut dyn Observer) -> Option<Ending> {
+        while self.next < self.total && self.next < self.out.published {
+            let (tick, tick_ns) = *self.out.get(self.next);
+            let (record, command_ns) = match self.arrivals.assemble(&tick, tick_ns) {
+                Ok(Some(complete)) => complete,
+                Ok(None) => break,
+                Err(MeasurementLost) => {
+                    let k = self.next;
+                    return Some(Ending::aborted(format!(
+                        "plant->estimator: the measurement needed at tick {k} was lost"
+                    )));
+                }
+            };
+            if let Some(d) = &mut self.deadlines {
+                d.complete(self.next, command_ns, record.timing.tick_ns);
+            }
+            self.tally.record(&record);
+            observer.tick(&record);
+            self.next += 1;
+            if let Some(lost) = self.scenario.run.abort_if.check(&record) {
+                return Some(Ending::Ended { status: Status::Diverged, reason: lost.to_string(), lost: Some(lost) });
+            }
+            if self.next.is_multiple_of(1000) {
+                observer.progress(self.next);
+            }
+        }
+        None
+    }
+
+    /// Real-time mode, the next tick not due yet: sleeps with the high-resolution timer (an
+    /// event wait's timeout has scheduler-tick granularity, 4 ms here) until shortly before it
+    /// is, then yields. Whether it paced.
+    fn pace(&self) -> bool {
+        let limit = self.barriers.limit(self.next, self.bus.settings.window_ticks as u64).min(self.total);
+        let Some(due) = self.out.due(self.out.published).filter(|_| self.out.published < limit) else {
+            return false;
+        };
+        let until = due.saturating_sub(self.out.started.elapsed());
+        if until > REALTIME_SPIN {
+            std::thread::sleep(until - REALTIME_SPIN);
+        } else {
+            std::thread::yield_now();
+        }
+        true
+    }
+
+    /// Waits for the next command with the run's strategy; whether one woke it.
+    fn wait(&self, inputs: &mut Inputs) -> Result<bool, SetupError> {
+        // No command comes while the controller is down: poll instead of waiting for one.
+        let controller_down = self.next < self.out.published && down(&self.out.get(self.next).0, Role::Controller);
+        let block = match self.opts.wait {
+            _ if controller_down => false,
+            WaitStrategy::Block => true,
+            WaitStrategy::Spin => false,
+            WaitStrategy::Hybrid { spin } => self.watchdog.idle() >= spin,
+        };
+        if block {
+            return Ok(inputs.wait_for_command(LOOK_AROUND)?);
+        }
+        std::thread::yield_now();
+        Ok(false)
+    }
+
+    /// The reason to abort if a process exited or the ring stalled past the watchdog.
+    fn check_health(&self, launcher: &mut Launcher<'_>) -> Option<String> {
+        let last = self.arrivals.last_ticks();
+        if let Some(reason) = launcher.check_exits("mid-run", &last) {
+            return Some(reason);
+        }
+        if self.watchdog.idle() <= self.watchdog.limit {
+            return None;
+        }
+        let stalled = self.arrivals.waiting_for(self.next);
+        Some(format!(
+            "watchdog: {stalled} produced nothing for tick {} within {} s (wall); last tick it completed: {}",
+            self.next,
+            self.scenario.run.watchdog_s,
+            last.of(stalled).map_or("none".into(), |k| k.to_string())
+        ))
+    }
+
+    /// The report of the run, however it ended.
+    pub fn into_report(self, ending: Ending) -> Report {
+        let wall_time_s = self.started.elapsed().as_secs_f64();
+        let fault_counts = self.out.world.fault_counts();
+        let (status, reason, lost, realtime) = match ending {
+            Ending::Completed => {
+                let factor = self.opts.realtime.unwrap_or(1.0);
+                (Status::Completed, None, None, self.deadlines.map(|d| d.stats(factor)))
+            }
+            Ending::Ended { status, reason, lost } => (status, Some(reason), lost, None),
+        };
+        Report {
+            status,
+            reason,
+            ticks: self.next,
+            wall_time_s,
+            recorder: self.tally,
+            components: Vec::new(),
+            realtime,
+            fault_counts,
+            lost,
+        }
+    }
+}

@@ -1,0 +1,241 @@
+//! The multi-process testbench: launch the role processes, run the clock, supervise, clean up.
+//!
+//! The supervisor owns the clock. It publishes tick samples (clock, reference, disturbance) up
+//! to `window_ticks` ahead of the last tick it has seen complete, so it is not a hop on the
+//! critical path: the plant → estimator → controller → plant ring runs on its own, and the
+//! supervisor only gates how far it may run ahead of the recording. A tick is complete when the
+//! supervisor holds its state, measurement, estimate and command; its record is assembled by
+//! the same [`crate::assemble::TickAssembler`] as the in-process loop's.
+//!
+//! - [`launch`]: the processes (command lines, start, kill, restart, hellos, exits);
+//! - [`clock`]: publication within the window, crash barriers, pacing;
+//! - [`collect`]: what arrived, per tick, until the tick is complete;
+//! - [`driver`]: the loop over ticks that ties them together, with the watchdog;
+//! - [`realtime`]: deadlines of a paced run.
+
+mod clock;
+mod collect;
+mod driver;
+mod launch;
+mod realtime;
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use lockstep::{Role, RuntimeError, WaitStrategy};
+use record::{Event, Level};
+use serde::Serialize;
+
+use crate::Observer;
+use crate::bus::{Bus, BusSettings};
+use crate::scenario::{Loaded, Scenario};
+use crate::trace::Recorder;
+use crate::world::World;
+
+pub use clock::{Action, Barrier, Barriers};
+pub use collect::{Arrivals, LastTicks, MeasurementLost, Queue};
+pub use launch::{ComponentReport, peak_rss_kib, resolve_command};
+pub use realtime::RealtimeStats;
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Every tick ran.
+    Completed,
+    /// A component crashed, exited early, stalled or misbehaved.
+    Aborted,
+    /// SIGINT or SIGTERM.
+    Interrupted,
+    /// The vehicle was lost: its true state left `run.abort_if` (or was not finite).
+    Diverged,
+}
+
+impl Status {
+    /// The process exit code `quadbench run` ends with.
+    pub fn exit_code(self) -> u8 {
+        match self {
+            Status::Completed => 0,
+            Status::Aborted => 1,
+            Status::Diverged => 3,
+            Status::Interrupted => 130,
+        }
+    }
+}
+
+/// What a supervised run produced.
+pub struct Report {
+    /// How it ended.
+    pub status: Status,
+    /// Why it ended early, naming the role and the tick.
+    pub reason: Option<String>,
+    /// Ticks completed (recorded).
+    pub ticks: u64,
+    /// Wall time from the first tick to the last, s.
+    pub wall_time_s: f64,
+    /// Digest and metrics of the recorded ticks.
+    pub recorder: Recorder,
+    /// The components.
+    pub components: Vec<ComponentReport>,
+    /// Real-time mode only: deadline misses and tick latency percentiles.
+    pub realtime: Option<RealtimeStats>,
+    /// Ticks each kind of fault affected.
+    pub fault_counts: std::collections::BTreeMap<String, u64>,
+    /// Where and why the vehicle was lost, for a `diverged` run.
+    pub lost: Option<crate::envelope::Lost>,
+}
+
+/// Errors found before anything was started.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// A component command is missing or not executable.
+    #[error("{origin}: components.{role}.command: {reason}")]
+    Command {
+        /// Where the scenario came from.
+        origin: String,
+        /// The role.
+        role: Role,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The run folder or a log file cannot be written.
+    #[error("{path}: {reason}")]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// What failed.
+        reason: String,
+    },
+    /// iceoryx2 could not be set up.
+    #[error("shared memory: {0}")]
+    Bus(#[from] lockstep::BusError),
+    /// A port of the orchestrator could not be opened.
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+}
+
+/// Options of a supervised run.
+#[derive(Debug)]
+pub struct Options<'a> {
+    /// The run's output folder (exists).
+    pub run_dir: &'a Path,
+    /// The executable whose `component <role>` subcommand runs the built-ins.
+    pub builtin_exe: &'a Path,
+    /// Print each component's pid and command line on stderr.
+    pub verbose: bool,
+    /// Set by a SIGINT/SIGTERM handler: stop the run, clean up, report.
+    pub interrupted: &'a AtomicBool,
+    /// How every process of the run waits for its inputs.
+    pub wait: WaitStrategy,
+    /// Pace the clock to the wall clock at this factor (1.0 = real time); `None`: as fast as possible.
+    pub realtime: Option<f64>,
+}
+
+/// Runs a scenario with each role in its own process. The observer sees every completed tick in
+/// order, the run's events, and the progress now and then.
+pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> Result<Report, SetupError> {
+    let scenario = &loaded.scenario;
+    // Everything that can be checked is checked before anything starts.
+    let commands: Vec<(Role, Vec<String>)> = Role::ALL
+        .iter()
+        .map(|&role| resolve_command(loaded, role, opts.builtin_exe).map(|c| (role, c)))
+        .collect::<Result<_, _>>()?;
+    let (log_dir, params_dir) = prepare_run_dir(scenario, opts.run_dir)?;
+    let prefix = crate::bus::unique_prefix();
+    let settings = BusSettings { window_ticks: scenario.run.window_ticks as usize, ..BusSettings::default() };
+    let bus = Bus::create(&prefix, settings)?;
+    crate::bus::sweep_dead_runs(&bus.config);
+
+    let mut launcher =
+        launch::Launcher { opts, origin: loaded.origin.clone(), prefix, log_dir, params_dir, procs: Vec::new() };
+    let mut last = LastTicks::default();
+    let outcome = supervise(scenario, &bus, &commands, &mut launcher, &mut last, observer);
+
+    // Shut down: healthy components exit on STOP; whoever is still running after the grace
+    // period is killed. Then nothing of the run may remain in shared memory.
+    let completed = matches!(&outcome, Ok(r) if r.status == Status::Completed);
+    if !completed && let Ok(clock) = bus.tick.output() {
+        let _ = clock.publish(&World::new(scenario).stop(u64::MAX));
+    }
+    launcher.reap(if completed { Duration::from_secs(5) } else { Duration::from_millis(300) });
+    bus.close();
+
+    let mut report = outcome?;
+    let level = match report.status {
+        Status::Completed => Level::Info,
+        Status::Interrupted => Level::Warning,
+        Status::Aborted | Status::Diverged => Level::Error,
+    };
+    observer.event(Event {
+        t_ns: report.ticks * scenario.period_ns(),
+        tick: report.ticks,
+        level,
+        source: "orchestrator".into(),
+        message: report.reason.clone().unwrap_or_else(|| format!("completed {} ticks", report.ticks)),
+    });
+    report.components = launcher.reports(&last);
+    Ok(report)
+}
+
+/// Writes what the run folder holds before the run: the resolved scenario and each role's own
+/// parameter table (a role is handed its table, not the scenario); makes the log folder.
+fn prepare_run_dir(scenario: &Scenario, run_dir: &Path) -> Result<(PathBuf, PathBuf), SetupError> {
+    let io = |path: &Path, e: std::io::Error| SetupError::Io { path: path.to_path_buf(), reason: e.to_string() };
+    let scenario_path = run_dir.join("scenario.toml");
+    std::fs::write(&scenario_path, scenario.to_toml()).map_err(|e| io(&scenario_path, e))?;
+    let log_dir = run_dir.join("logs");
+    std::fs::create_dir_all(&log_dir).map_err(|e| io(&log_dir, e))?;
+    let params_dir = run_dir.join("params");
+    std::fs::create_dir_all(&params_dir).map_err(|e| io(&params_dir, e))?;
+    for role in Role::ALL {
+        let path = params_dir.join(format!("{}.toml", role.name()));
+        std::fs::write(&path, scenario.role_params(role).to_toml()).map_err(|e| io(&path, e))?;
+    }
+    Ok((log_dir, params_dir))
+}
+
+/// Starts the processes, waits for their hellos and runs the lockstep; `last` gets the last
+/// tick each role published, however the run ends.
+fn supervise(
+    scenario: &Scenario,
+    bus: &Bus,
+    commands: &[(Role, Vec<String>)],
+    launcher: &mut launch::Launcher<'_>,
+    last: &mut LastTicks,
+    observer: &mut dyn Observer,
+) -> Result<Report, SetupError> {
+    let opts = launcher.opts;
+    let mut clock = bus.tick.output()?;
+    clock.set_wait(opts.wait);
+    let mut inputs = collect::Inputs {
+        states: bus.state.passive()?,
+        measurements: bus.measurement.passive()?,
+        estimates: bus.estimate.passive()?,
+        commands: bus.command.input()?,
+    };
+    let mut hello = bus.hello.input()?;
+    for (role, command) in commands {
+        let p = launcher.spawn(*role, command, false)?;
+        observer.event(Event {
+            t_ns: 0,
+            tick: 0,
+            level: Level::Info,
+            source: role.name().into(),
+            message: format!("started (pid {}): {}", p.child.id(), command.join(" ")),
+        });
+        launcher.procs.push(p);
+    }
+    let tally = Recorder::new(scenario.settle_window_s());
+    // Start-up: every role says hello once all its ports are open.
+    if let Some(reason) = launcher.await_hellos(&mut hello, &Role::ALL, scenario.run.startup_timeout_s)? {
+        let interrupted = opts.interrupted.load(std::sync::atomic::Ordering::Relaxed);
+        let status = if interrupted { Status::Interrupted } else { Status::Aborted };
+        let ending = driver::Ending::Ended { status, reason, lost: None };
+        return Ok(driver::Driver::new(scenario, opts, bus, clock, tally).into_report(ending));
+    }
+    let mut run = driver::Driver::new(scenario, opts, bus, clock, tally);
+    let ending = run.run(&mut inputs, &mut hello, launcher, observer);
+    *last = run.last_ticks();
+    Ok(run.into_report(ending?))
+}
