@@ -88,6 +88,22 @@ impl Role {
     }
 }
 
+/// By name (`plant`, `estimator`, `controller`), as scenarios write it.
+impl serde::Serialize for Role {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Role {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        Role::from_name(&name).ok_or_else(|| {
+            serde::de::Error::custom(format!("unknown role `{name}`; roles: plant, estimator, controller"))
+        })
+    }
+}
+
 impl core::fmt::Display for Role {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(self.name())

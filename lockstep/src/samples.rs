@@ -161,6 +161,24 @@ pub enum LinkId {
     Feedback = 3,
 }
 
+/// By name (`plant->estimator`, ...), as scenarios write it; what the link carries
+/// (`measurement`, ...) is read too.
+impl serde::Serialize for LinkId {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for LinkId {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        LinkId::from_name(&name).ok_or_else(|| {
+            let links = LinkId::ALL.map(LinkId::name).join(", ");
+            serde::de::Error::custom(format!("unknown link `{name}`; links: {links}"))
+        })
+    }
+}
+
 impl LinkId {
     /// Every link, in tick order.
     pub const ALL: [LinkId; 4] = [LinkId::Measurement, LinkId::Estimate, LinkId::Command, LinkId::Feedback];

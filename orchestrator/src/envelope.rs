@@ -56,12 +56,13 @@ impl core::fmt::Display for Lost {
 
 impl AbortIf {
     /// Checks that the bounds are usable.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), crate::field::FieldError> {
+        use crate::field::fail;
         for (field, v) in
             [("position_error_m", self.position_error_m), ("tilt_deg", self.tilt_deg), ("speed_mps", self.speed_mps)]
         {
             if !(v.is_finite() && v > 0.0) {
-                return Err((field, format!("must be positive, got {v}")));
+                return fail(field, format!("must be positive, got {v}"));
             }
         }
         Ok(())

@@ -16,6 +16,7 @@ pub mod assemble;
 pub mod bus;
 pub mod envelope;
 pub mod faults;
+pub mod field;
 pub mod random;
 pub mod reference;
 pub mod scenario;

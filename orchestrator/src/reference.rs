@@ -125,9 +125,10 @@ fn smoothstep9(tau: f64) -> [f64; 5] {
 
 impl ReferenceConfig {
     /// Checks the parameters; the error is `(field, reason)` relative to `[reference]`.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), crate::field::FieldError> {
+        use crate::field::fail;
         let finite = |field: &'static str, v: &[f64]| {
-            if v.iter().all(|x| x.is_finite()) { Ok(()) } else { Err((field, "must be finite".to_string())) }
+            if v.iter().all(|x| x.is_finite()) { Ok(()) } else { fail(field, "must be finite".to_string()) }
         };
         match self {
             ReferenceConfig::Helix { center_m, radius_m, omega_rad_s, climb_mps, yaw_rad } => {
@@ -143,7 +144,7 @@ impl ReferenceConfig {
                 finite("to_m", to_m)?;
                 finite("start_s", &[*start_s, *yaw_rad])?;
                 if !(duration_s.is_finite() && *duration_s > 0.0) {
-                    return Err(("duration_s", format!("must be positive, got {duration_s}")));
+                    return fail("duration_s", format!("must be positive, got {duration_s}"));
                 }
                 Ok(())
             }

@@ -7,6 +7,7 @@
 //! tests hold it to that), and a sweep of forty runs then takes seconds.
 
 use lockstep::Role;
+use lockstep::samples::LinkId;
 
 use estimator::EstimatorKind;
 
@@ -131,24 +132,18 @@ fn case(family: &'static str, variant: String, edit: impl Fn(&mut Scenario) + 's
 /// The cases of the table, in order.
 fn cases(base: &Scenario) -> Vec<Case> {
     let mut cases = vec![case("none", "fault-free".into(), |_| {})];
-    for link in ["controller->plant", "plant->estimator"] {
+    for link in [LinkId::Command, LinkId::Measurement] {
         for ticks in 1..=5 {
             cases.push(case("delay", format!("{ticks} ticks on {link}"), move |s| {
-                s.faults.push(FaultConfig::Delay { link: link.into(), ticks, from_s: 0.0, until_s: None });
+                s.faults.push(FaultConfig::Delay { link, ticks, from_s: 0.0, until_s: None });
             }));
         }
     }
-    for link in ["controller->plant", "plant->estimator", "estimator->controller"] {
+    for link in [LinkId::Command, LinkId::Measurement, LinkId::Estimate] {
         for percent in [1.0, 5.0, 10.0, 20.0] {
             cases.push(case("drop", format!("{percent} % on {link}"), move |s| {
                 let probability = percent / 100.0;
-                s.faults.push(FaultConfig::Drop {
-                    link: link.into(),
-                    probability,
-                    at_s: vec![],
-                    from_s: 0.0,
-                    until_s: None,
-                });
+                s.faults.push(FaultConfig::Drop { link, probability, at_s: vec![], from_s: 0.0, until_s: None });
             }));
         }
     }
@@ -194,7 +189,7 @@ fn cases(base: &Scenario) -> Vec<Case> {
         let name = format!("{} ms controller crash, {policy:?}", (CRASH_DOWN_S * 1e3).round()).to_lowercase();
         let mut c = case("crash", name, move |s| {
             s.faults.push(FaultConfig::Crash {
-                role: Role::Controller.name().into(),
+                role: Role::Controller,
                 at_s: CRASH_AT_S,
                 restart_after_ticks: down_ticks,
                 down_policy: policy,

@@ -172,13 +172,14 @@ impl WindConfig {
     }
 
     /// Checks the parameters; the error is `(field, reason)` relative to the model's table.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), crate::field::FieldError> {
+        use crate::field::fail;
         let all_finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         let finite = |f: &'static str, v: &[f64]| {
-            if all_finite(v) { Ok(()) } else { Err((f, "every number must be finite".to_string())) }
+            if all_finite(v) { Ok(()) } else { fail(f, "every number must be finite".to_string()) }
         };
         let positive = |f: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err((f, format!("must be positive, got {v}"))) }
+            if v.is_finite() && v > 0.0 { Ok(()) } else { fail(f, format!("must be positive, got {v}")) }
         };
         match self {
             WindConfig::None => Ok(()),
@@ -194,7 +195,7 @@ impl WindConfig {
             }
             WindConfig::Gust { start_s, duration_s, peak_wind_mps, peak_force_n, peak_torque_nm } => {
                 if !(start_s.is_finite() && *start_s >= 0.0) {
-                    return Err(("start_s", format!("must be finite and not negative, got {start_s}")));
+                    return fail("start_s", format!("must be finite and not negative, got {start_s}"));
                 }
                 positive("duration_s", *duration_s)?;
                 finite("peak_wind_mps", peak_wind_mps)?;
@@ -214,13 +215,13 @@ impl WindConfig {
             }
             WindConfig::Shear { w20_mps, direction_deg, origin_agl_m, roughness_m } => {
                 if !(w20_mps.is_finite() && *w20_mps >= 0.0) {
-                    return Err(("w20_mps", format!("must be finite and not negative, got {w20_mps}")));
+                    return fail("w20_mps", format!("must be finite and not negative, got {w20_mps}"));
                 }
                 finite("direction_deg", &[*direction_deg])?;
                 positive("origin_agl_m", *origin_agl_m)?;
                 positive("roughness_m", *roughness_m)?;
                 if *roughness_m >= H20_M {
-                    return Err(("roughness_m", format!("must be below 20 ft ({H20_M} m), got {roughness_m}")));
+                    return fail("roughness_m", format!("must be below 20 ft ({H20_M} m), got {roughness_m}"));
                 }
                 Ok(())
             }

@@ -1,0 +1,405 @@
+//! Fault declarations (`[[faults]]` in a scenario) and their schedule: for every tick, the
+//! [`FaultDirectives`] the orchestrator puts on the clock, decided from simulated time and the
+//! scenario's seed only, and the events that say what happened.
+//!
+//! Where each fault is applied (see `lockstep::faults`): link faults and sensor faults on the
+//! consumer's side of the link, inside the runtime's `Input::receive`; stalls on the producer's
+//! side, inside `Output::publish`; clock drift in the role's view of the tick, inside `Clock`;
+//! crashes by the orchestrator itself, which kills and restarts the process. A swapped-in
+//! component on the runtime gets every one of them without knowing.
+
+mod schedule;
+
+use lockstep::Role;
+use lockstep::faults::MAX_LAG_TICKS;
+use lockstep::samples::LinkId;
+use serde::{Deserialize, Serialize};
+
+use crate::field::{FieldError, fail};
+
+pub use schedule::{CrashPlan, FaultEvent, FaultSchedule};
+
+/// What the plant does while the controller is down.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DownPolicy {
+    /// Keep applying the last command received.
+    #[default]
+    Hold,
+    /// Zero thrust and torques (motors cut).
+    Cut,
+}
+
+/// One declared fault. Times are simulated seconds; an interval is `[from_s, until_s)` (to the
+/// end of the run when `until_s` is absent).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum FaultConfig {
+    /// The consumer does not get the sample of a tick and holds its last one: at the ticks of
+    /// `at_s`, and/or with `probability` per tick over the interval.
+    Drop {
+        /// `plant->estimator`, `estimator->controller`, `controller->plant` or
+        /// `controller->estimator` (or what it carries: `measurement`, `estimate`, `command`).
+        link: LinkId,
+        /// Chance per tick, in [0, 1]. Default 0.
+        #[serde(default)]
+        probability: f64,
+        /// Times of single drops, s.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        at_s: Vec<f64>,
+        /// Start of the interval, s. Default 0.
+        #[serde(default)]
+        from_s: f64,
+        /// End of the interval, s.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        until_s: Option<f64>,
+    },
+    /// The consumer gets the sample of tick `k − ticks` at tick `k`.
+    Delay {
+        /// The link.
+        link: LinkId,
+        /// `N`, ticks (0..=512).
+        ticks: i64,
+        /// Start, s.
+        #[serde(default)]
+        from_s: f64,
+        /// End, s.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        until_s: Option<f64>,
+    },
+    /// A seeded random delay of 0..=`max_ticks` per tick; samples never overtake each other.
+    Jitter {
+        /// The link.
+        link: LinkId,
+        /// Largest delay, ticks (0..=512).
+        max_ticks: i64,
+        /// Start, s.
+        #[serde(default)]
+        from_s: f64,
+        /// End, s.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        until_s: Option<f64>,
+    },
+    /// A single sample misses its deadline: at that tick the consumer still has the previous one.
+    Late {
+        /// The link.
+        link: LinkId,
+        /// Times, s.
+        at_s: Vec<f64>,
+    },
+    /// The role produces nothing new: its consumers see its last output again.
+    Stall {
+        /// `plant` (its measurement freezes), `estimator` or `controller`.
+        role: Role,
+        /// Start, s.
+        from_s: f64,
+        /// Length, s.
+        duration_s: f64,
+    },
+    /// The role's idea of the period is off: its integrators use `T (1 + ppm·1e-6)`.
+    Drift {
+        /// `estimator` or `controller` (the plant is the physics: its clock is the truth).
+        role: Role,
+        /// Clock error, ppm (|ppm| < 1e6).
+        ppm: f64,
+        /// Start, s.
+        #[serde(default)]
+        from_s: f64,
+        /// End, s.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        until_s: Option<f64>,
+    },
+    /// The orchestrator kills the role's process at `at_s` and restarts it, cold, after
+    /// `restart_after_ticks`. Simulated time does not advance while it restarts.
+    Crash {
+        /// `estimator` or `controller`.
+        role: Role,
+        /// When it dies, s (> 0).
+        at_s: f64,
+        /// Ticks it is down (≥ 1).
+        restart_after_ticks: i64,
+        /// While the controller is down: `hold` the last command or `cut` thrust. Default hold.
+        #[serde(default)]
+        down_policy: DownPolicy,
+    },
+    /// Gaussian noise on the measured outputs.
+    SensorNoise {
+        /// Standard deviation on x, y, z, m.
+        #[serde(default)]
+        std_m: f64,
+        /// Standard deviation on ψ, rad.
+        #[serde(default)]
+        std_rad: f64,
+        /// Any of `x`, `y`, `z`, `yaw`. Default all four.
+        #[serde(default = "all_channels")]
+        channels: Vec<String>,
+        /// Start, s.
+        #[serde(default)]
+        from_s: f64,
+        /// End, s.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        until_s: Option<f64>,
+    },
+    /// A constant offset on the measured outputs.
+    SensorBias {
+        /// On (x, y, z), m.
+        #[serde(default)]
+        offset_m: [f64; 3],
+        /// On ψ, rad.
+        #[serde(default)]
+        offset_rad: f64,
+        /// Start, s.
+        #[serde(default)]
+        from_s: f64,
+        /// End, s.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        until_s: Option<f64>,
+    },
+    /// Measured outputs rounded to a step.
+    SensorQuantization {
+        /// Step on x, y, z, m (0: none).
+        #[serde(default)]
+        step_m: f64,
+        /// Step on ψ, rad (0: none).
+        #[serde(default)]
+        step_rad: f64,
+        /// Start, s.
+        #[serde(default)]
+        from_s: f64,
+        /// End, s.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        until_s: Option<f64>,
+    },
+    /// Channels repeat their last value.
+    SensorStuck {
+        /// Any of `x`, `y`, `z`, `yaw`. Default all four.
+        #[serde(default = "all_channels")]
+        channels: Vec<String>,
+        /// Start, s.
+        from_s: f64,
+        /// Length, s.
+        duration_s: f64,
+    },
+}
+
+fn check_channels(channels: &[String]) -> Result<(), FieldError> {
+    if channels.is_empty() {
+        return fail("channels", format!("name at least one of {}", CHANNELS.join(", ")));
+    }
+    match channels.iter().find(|c| !CHANNELS.contains(&c.as_str())) {
+        Some(c) => fail("channels", format!("unknown channel `{c}`; channels: {}", CHANNELS.join(", "))),
+        None => Ok(()),
+    }
+}
+
+/// The bit mask of named sensor channels.
+pub(crate) fn channel_mask(channels: &[String]) -> u32 {
+    CHANNELS.iter().enumerate().filter(|(_, c)| channels.iter().any(|x| x == *c)).fold(0, |m, (i, _)| m | 1 << i)
+}
+
+/// Every sensor channel, by name.
+pub fn all_channels() -> Vec<String> {
+    CHANNELS.iter().map(|c| c.to_string()).collect()
+}
+
+/// Sensor channel names, in [`lockstep::samples::SensorDirective`] order.
+pub const CHANNELS: [&str; 4] = ["x", "y", "z", "yaw"];
+
+impl FaultConfig {
+    /// The kind, as written in the scenario.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            FaultConfig::Drop { .. } => "drop",
+            FaultConfig::Delay { .. } => "delay",
+            FaultConfig::Jitter { .. } => "jitter",
+            FaultConfig::Late { .. } => "late",
+            FaultConfig::Stall { .. } => "stall",
+            FaultConfig::Drift { .. } => "drift",
+            FaultConfig::Crash { .. } => "crash",
+            FaultConfig::SensorNoise { .. } => "sensor_noise",
+            FaultConfig::SensorBias { .. } => "sensor_bias",
+            FaultConfig::SensorQuantization { .. } => "sensor_quantization",
+            FaultConfig::SensorStuck { .. } => "sensor_stuck",
+        }
+    }
+
+    /// One line on what the fault does when, in ticks at `rate_hz` (what `quadbench check` prints).
+    pub fn describe(&self, rate_hz: f64) -> String {
+        let tick = |t: f64| crate::time::tick_at(t, rate_hz);
+        let span = |from: f64, until: Option<f64>| match until {
+            Some(u) => format!("ticks {}..{}", tick(from), tick(u)),
+            None => format!("from tick {}", tick(from)),
+        };
+        let ticks = |at: &[f64]| at.iter().map(|t| tick(*t).to_string()).collect::<Vec<_>>().join(", ");
+        match self {
+            FaultConfig::Drop { link, probability, at_s, from_s, until_s } => {
+                let mut parts = Vec::new();
+                if *probability > 0.0 {
+                    parts.push(format!("with probability {probability} per tick, {}", span(*from_s, *until_s)));
+                }
+                if !at_s.is_empty() {
+                    parts.push(format!("at ticks {}", ticks(at_s)));
+                }
+                format!("drop on {link} {}", parts.join("; and "))
+            }
+            FaultConfig::Delay { link, ticks: n, from_s, until_s } => {
+                format!("delay of {n} ticks on {link}, {}", span(*from_s, *until_s))
+            }
+            FaultConfig::Jitter { link, max_ticks, from_s, until_s } => {
+                format!("jitter of 0..={max_ticks} ticks on {link}, {}", span(*from_s, *until_s))
+            }
+            FaultConfig::Late { link, at_s } => format!("late {link} sample at ticks {}", ticks(at_s)),
+            FaultConfig::Stall { role, from_s, duration_s } => {
+                format!("{role} stalls, {}", span(*from_s, Some(from_s + duration_s)))
+            }
+            FaultConfig::Drift { role, ppm, from_s, until_s } => {
+                format!("{role} clock off by {ppm} ppm, {}", span(*from_s, *until_s))
+            }
+            FaultConfig::Crash { role, at_s, restart_after_ticks, down_policy } => format!(
+                "{role} crashes at tick {}, restarts cold at tick {} (meanwhile: {})",
+                tick(*at_s),
+                tick(*at_s) + (*restart_after_ticks).max(0) as u64,
+                match (role, down_policy) {
+                    (Role::Controller, DownPolicy::Cut) => "the plant cuts thrust",
+                    (Role::Controller, DownPolicy::Hold) => "the plant holds the last command",
+                    _ => "the controller holds the last estimate",
+                }
+            ),
+            FaultConfig::SensorNoise { std_m, std_rad, channels, from_s, until_s } => format!(
+                "sensor noise σ = {std_m} m, {std_rad} rad on {}, {}",
+                channels.join(", "),
+                span(*from_s, *until_s)
+            ),
+            FaultConfig::SensorBias { offset_m, offset_rad, from_s, until_s } => {
+                format!("sensor bias {offset_m:?} m, {offset_rad} rad, {}", span(*from_s, *until_s))
+            }
+            FaultConfig::SensorQuantization { step_m, step_rad, from_s, until_s } => {
+                format!("sensor steps {step_m} m, {step_rad} rad, {}", span(*from_s, *until_s))
+            }
+            FaultConfig::SensorStuck { channels, from_s, duration_s } => {
+                format!("sensor {} stuck, {}", channels.join(", "), span(*from_s, Some(from_s + duration_s)))
+            }
+        }
+    }
+
+    /// Checks the declaration; the error's field is relative to the fault's table.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        // A time past the end is allowed (a run shortened with --set): that fault never happens.
+        let time = |f: &'static str, t: f64| {
+            if t.is_finite() && t >= 0.0 {
+                Ok(())
+            } else {
+                fail(f, format!("must be a finite time, not negative, s; got {t}"))
+            }
+        };
+        let window = |from: f64, until: Option<f64>| {
+            time("from_s", from)?;
+            if let Some(u) = until {
+                // An interval may run past the end (a run shortened with --set).
+                if u.is_nan() {
+                    return fail("until_s", "must be a number");
+                }
+                if u <= from {
+                    return fail("until_s", format!("must be after from_s = {from}, got {u}"));
+                }
+            }
+            Ok(())
+        };
+        let lag = |f: &'static str, n: i64| {
+            if (0..=MAX_LAG_TICKS as i64).contains(&n) {
+                Ok(())
+            } else {
+                fail(f, format!("must lie in 0..={MAX_LAG_TICKS} ticks, got {n}"))
+            }
+        };
+        let role = |r: Role, allowed: &[Role], why: &str| {
+            if allowed.contains(&r) { Ok(()) } else { fail("role", format!("`{r}` cannot have this fault: {why}")) }
+        };
+        let non_negative = |f: &'static str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                fail(f, format!("must be finite and not negative, got {v}"))
+            }
+        };
+        match self {
+            FaultConfig::Drop { probability, at_s, from_s, until_s, .. } => {
+                if !(0.0..=1.0).contains(probability) {
+                    return fail("probability", format!("must lie in [0, 1], got {probability}"));
+                }
+                if *probability == 0.0 && at_s.is_empty() {
+                    return fail("probability", "give a probability > 0 or drop times in at_s");
+                }
+                for t in at_s {
+                    time("at_s", *t)?;
+                }
+                window(*from_s, *until_s)
+            }
+            FaultConfig::Delay { ticks, from_s, until_s, .. } => {
+                lag("ticks", *ticks)?;
+                window(*from_s, *until_s)
+            }
+            FaultConfig::Jitter { max_ticks, from_s, until_s, .. } => {
+                lag("max_ticks", *max_ticks)?;
+                window(*from_s, *until_s)
+            }
+            FaultConfig::Late { at_s, .. } => {
+                if at_s.is_empty() {
+                    return fail("at_s", "give at least one time");
+                }
+                at_s.iter().try_for_each(|t| time("at_s", *t))
+            }
+            FaultConfig::Stall { role: r, from_s, duration_s: d } => {
+                role(*r, &Role::ALL, "")?;
+                time("from_s", *from_s)?;
+                if !(d.is_finite() && *d > 0.0) {
+                    return fail("duration_s", format!("must be positive, got {d}"));
+                }
+                Ok(())
+            }
+            FaultConfig::Drift { role: r, ppm, from_s, until_s } => {
+                role(*r, &[Role::Estimator, Role::Controller], "the plant is the physics, its clock is the truth")?;
+                if !(ppm.is_finite() && ppm.abs() < 1e6) {
+                    return fail("ppm", format!("must be finite with |ppm| < 1e6, got {ppm}"));
+                }
+                window(*from_s, *until_s)
+            }
+            FaultConfig::Crash { role: r, at_s, restart_after_ticks, .. } => {
+                role(*r, &[Role::Estimator, Role::Controller], "the plant is the vehicle, it cannot reboot")?;
+                time("at_s", *at_s)?;
+                if *at_s <= 0.0 {
+                    return fail("at_s", "must be after the start of the run");
+                }
+                if *restart_after_ticks < 1 {
+                    return fail("restart_after_ticks", format!("must be at least 1, got {restart_after_ticks}"));
+                }
+                Ok(())
+            }
+            FaultConfig::SensorNoise { std_m, std_rad, channels, from_s, until_s } => {
+                non_negative("std_m", *std_m)?;
+                non_negative("std_rad", *std_rad)?;
+                check_channels(channels)?;
+                window(*from_s, *until_s)
+            }
+            FaultConfig::SensorBias { offset_m, offset_rad, from_s, until_s } => {
+                if !(offset_m.iter().all(|v| v.is_finite()) && offset_rad.is_finite()) {
+                    return fail("offset_m", "every number must be finite");
+                }
+                window(*from_s, *until_s)
+            }
+            FaultConfig::SensorQuantization { step_m, step_rad, from_s, until_s } => {
+                non_negative("step_m", *step_m)?;
+                non_negative("step_rad", *step_rad)?;
+                window(*from_s, *until_s)
+            }
+            FaultConfig::SensorStuck { channels, from_s, duration_s: d } => {
+                check_channels(channels)?;
+                time("from_s", *from_s)?;
+                if !(d.is_finite() && *d > 0.0) {
+                    return fail("duration_s", format!("must be positive, got {d}"));
+                }
+                Ok(())
+            }
+        }
+    }
+}

@@ -1,0 +1,384 @@
+//! The fault schedule: every declared fault resolved to ticks and seeded streams, and for each
+//! tick the directives the clock carries and the events that say what happened.
+
+use lockstep::Role;
+use lockstep::samples::{Cause, FaultDirectives, LinkId, Mode, RoleFlag};
+
+use super::{DownPolicy, FaultConfig, channel_mask};
+use crate::random::Stream;
+
+/// How many faultable links there are.
+const LINKS: usize = LinkId::ALL.len();
+
+/// A crash as scheduled: the process of `role` is killed at the start of tick `at_tick` and is
+/// back (cold) from tick `restart_tick`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CrashPlan {
+    /// The role.
+    pub role: Role,
+    /// First tick it is down.
+    pub at_tick: u64,
+    /// First tick it is up again.
+    pub restart_tick: u64,
+    /// What the plant does meanwhile (controller crashes).
+    pub policy: DownPolicy,
+}
+
+/// A fault event: what happened at which tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FaultEvent {
+    /// The tick.
+    pub tick: u64,
+    /// The fault's kind (`drop`, `delay`, ...).
+    pub kind: &'static str,
+    /// What happened, for people.
+    pub message: String,
+}
+
+/// A fault resolved to ticks.
+#[derive(Clone, Debug)]
+struct Scheduled {
+    config: FaultConfig,
+    /// `[from, until)`, ticks.
+    from: u64,
+    until: u64,
+    /// Single-tick times (drop, late), ticks, sorted.
+    at: Vec<u64>,
+    stream: Stream,
+    role: Option<Role>,
+    link: Option<LinkId>,
+    /// Sensor channels it acts on (bits of `SensorDirective::stuck_mask` order).
+    channels: u32,
+    /// What it does when, for its start and end events.
+    description: String,
+}
+
+/// The schedule of every fault of a run. [`FaultSchedule::directives`] is called for ticks in
+/// order from 0 (jitter keeps samples in order, which needs the previous tick's decision).
+#[derive(Clone, Debug)]
+pub struct FaultSchedule {
+    faults: Vec<Scheduled>,
+    crashes: Vec<CrashPlan>,
+    /// The source tick each link delivered last (order preservation).
+    last_source: [Option<u64>; LINKS],
+    /// Ticks each kind affected, for the summary.
+    counts: std::collections::BTreeMap<&'static str, u64>,
+}
+
+fn stream_id(i: usize) -> u64 {
+    0x4641_554c_5400_0000 + i as u64
+}
+
+impl FaultSchedule {
+    /// The schedule of validated `faults` at `rate_hz`, seeded with `seed`.
+    pub fn new(faults: &[FaultConfig], rate_hz: f64, seed: u64) -> Self {
+        let tick_of = |t: f64| crate::time::tick_at(t, rate_hz);
+        let mut scheduled = Vec::new();
+        let mut crashes = Vec::new();
+        for (i, f) in faults.iter().enumerate() {
+            let (from, until, at, role, link) = match f {
+                FaultConfig::Drop { link, at_s, from_s, until_s, .. } => {
+                    (*from_s, *until_s, at_s.clone(), None, Some(*link))
+                }
+                FaultConfig::Delay { link, from_s, until_s, .. }
+                | FaultConfig::Jitter { link, from_s, until_s, .. } => {
+                    (*from_s, *until_s, Vec::new(), None, Some(*link))
+                }
+                FaultConfig::Late { link, at_s } => (0.0, None, at_s.clone(), None, Some(*link)),
+                FaultConfig::Stall { role, from_s, duration_s } => {
+                    (*from_s, Some(from_s + duration_s), Vec::new(), Some(*role), None)
+                }
+                FaultConfig::Drift { role, from_s, until_s, .. } => (*from_s, *until_s, Vec::new(), Some(*role), None),
+                FaultConfig::Crash { role, at_s, restart_after_ticks, down_policy } => {
+                    let role = *role;
+                    let at_tick = tick_of(*at_s).max(1);
+                    crashes.push(CrashPlan {
+                        role,
+                        at_tick,
+                        restart_tick: at_tick + (*restart_after_ticks).max(1) as u64,
+                        policy: *down_policy,
+                    });
+                    continue;
+                }
+                FaultConfig::SensorNoise { from_s, until_s, .. }
+                | FaultConfig::SensorBias { from_s, until_s, .. }
+                | FaultConfig::SensorQuantization { from_s, until_s, .. } => {
+                    (*from_s, *until_s, Vec::new(), None, None)
+                }
+                FaultConfig::SensorStuck { from_s, duration_s, .. } => {
+                    (*from_s, Some(from_s + duration_s), Vec::new(), None, None)
+                }
+            };
+            let mut at: Vec<u64> = at.iter().map(|t| tick_of(*t)).collect();
+            at.sort_unstable();
+            scheduled.push(Scheduled {
+                config: f.clone(),
+                from: tick_of(from),
+                until: until.map_or(u64::MAX, tick_of),
+                at,
+                stream: Stream::new(seed, stream_id(i)),
+                role,
+                link,
+                channels: match f {
+                    FaultConfig::SensorNoise { channels, .. } | FaultConfig::SensorStuck { channels, .. } => {
+                        channel_mask(channels)
+                    }
+                    _ => 0,
+                },
+                description: f.describe(rate_hz),
+            });
+        }
+        crashes.sort_by_key(|c| c.at_tick);
+        Self { faults: scheduled, crashes, last_source: [None; LINKS], counts: Default::default() }
+    }
+
+    /// The crashes, by time.
+    pub fn crashes(&self) -> &[CrashPlan] {
+        &self.crashes
+    }
+
+    /// How many ticks (or samples) each kind of fault affected so far.
+    pub fn counts(&self) -> &std::collections::BTreeMap<&'static str, u64> {
+        &self.counts
+    }
+
+    fn producer_down(&self, link: usize, tick: u64) -> Option<&CrashPlan> {
+        let producer = LinkId::ALL[link].producer();
+        self.crashes.iter().find(|c| c.role == producer && (c.at_tick..c.restart_tick).contains(&tick))
+    }
+
+    /// The directives of tick `k`, and the events it starts or ends.
+    pub fn directives(&mut self, k: u64, events: &mut Vec<FaultEvent>) -> FaultDirectives {
+        let mut d = FaultDirectives::default();
+        let mut lag = [0u64; LINKS];
+        let mut causes = [0u32; LINKS];
+        let mut dropped = [false; LINKS];
+        let count = |counts: &mut std::collections::BTreeMap<&'static str, u64>, kind| {
+            *counts.entry(kind).or_insert(0) += 1;
+        };
+        for f in &self.faults {
+            let active = (f.from..f.until).contains(&k);
+            let kind = f.config.kind();
+            let link_name = f.link.map_or("", LinkId::name);
+            // Only link faults write to `lag`, `causes` and `dropped`: they all have a link.
+            let l = f.link.map_or(0, LinkId::index);
+            let mut say = |message: String| events.push(FaultEvent { tick: k, kind, message });
+            match &f.config {
+                FaultConfig::Drop { probability, .. } => {
+                    let scheduled = f.at.binary_search(&k).is_ok();
+                    let random = active && *probability > 0.0 && f.stream.uniform(k, 0) < *probability;
+                    if scheduled || random {
+                        dropped[l] = true;
+                        say(format!("dropped the {link_name} sample of tick {k}"));
+                    }
+                    continue;
+                }
+                FaultConfig::Late { .. } => {
+                    if f.at.binary_search(&k).is_ok() {
+                        lag[l] += 1;
+                        causes[l] |= Cause::Late as u32;
+                        say(format!(
+                            "the {link_name} sample of tick {k} is late: its consumer still has tick {}",
+                            k.saturating_sub(1)
+                        ));
+                    }
+                    continue;
+                }
+                // Carried out below, from `self.crashes`.
+                FaultConfig::Crash { .. } => continue,
+                _ => {}
+            }
+            // Interval faults: an event where each starts and ends, their effect while active.
+            if k == f.from && f.from < f.until {
+                say(f.description.clone());
+            }
+            if k == f.until {
+                say(format!("end of {}", f.description));
+            }
+            if !active {
+                continue;
+            }
+            match &f.config {
+                FaultConfig::Delay { ticks, .. } => {
+                    lag[l] += *ticks as u64;
+                    causes[l] |= Cause::Delay as u32;
+                }
+                FaultConfig::Jitter { max_ticks, .. } => {
+                    lag[l] += f.stream.below_or_equal(k, 1, *max_ticks as u64);
+                    causes[l] |= Cause::Jitter as u32;
+                }
+                FaultConfig::Stall { .. } => {
+                    if let Some(r) = f.role {
+                        d.roles[r as usize].flags |= RoleFlag::Stalled as u32;
+                    }
+                }
+                FaultConfig::Drift { ppm, .. } => {
+                    if let Some(r) = f.role {
+                        d.roles[r as usize].drift_ppm += ppm;
+                    }
+                }
+                FaultConfig::SensorNoise { std_m, std_rad, .. } => {
+                    for i in 0..4 {
+                        let sd = if i < 3 { *std_m } else { *std_rad };
+                        if sd > 0.0 && f.channels & (1 << i) != 0 {
+                            d.sensor.offset[i] += sd * f.stream.normal(k, i as u64);
+                        }
+                    }
+                }
+                FaultConfig::SensorBias { offset_m, offset_rad, .. } => {
+                    for i in 0..3 {
+                        d.sensor.offset[i] += offset_m[i];
+                    }
+                    d.sensor.offset[3] += offset_rad;
+                }
+                FaultConfig::SensorQuantization { step_m, step_rad, .. } => {
+                    for i in 0..4 {
+                        let q = if i < 3 { *step_m } else { *step_rad };
+                        d.sensor.quantum[i] = d.sensor.quantum[i].max(q);
+                    }
+                }
+                FaultConfig::SensorStuck { .. } => d.sensor.stuck_mask |= f.channels,
+                FaultConfig::Drop { .. } | FaultConfig::Late { .. } | FaultConfig::Crash { .. } => {}
+            }
+        }
+        for c in &self.crashes {
+            if (c.at_tick..c.restart_tick).contains(&k) {
+                d.roles[c.role as usize].flags |= RoleFlag::Down as u32;
+            }
+            if k == c.at_tick {
+                let policy = match (c.role, c.policy) {
+                    (Role::Controller, DownPolicy::Hold) => ", the plant holds the last command",
+                    (Role::Controller, DownPolicy::Cut) => ", the plant cuts thrust",
+                    _ => ", the controller holds the last estimate",
+                };
+                events.push(FaultEvent {
+                    tick: k,
+                    kind: "crash",
+                    message: format!(
+                        "{} crashes (killed), restarts in {} ticks{policy}",
+                        c.role,
+                        c.restart_tick - c.at_tick
+                    ),
+                });
+            }
+            if k == c.restart_tick {
+                events.push(FaultEvent { tick: k, kind: "crash", message: format!("{} restarted cold", c.role) });
+            }
+        }
+        // Counted once per tick, however many links a kind touches.
+        let (mut any_down, mut any_drop, mut any_delay) = (false, false, false);
+        for l in 0..LINKS {
+            let ld = &mut d.links[l];
+            if let Some(crash) = self.producer_down(l, k) {
+                ld.mode = if l == LinkId::Command.index() && crash.policy == DownPolicy::Cut {
+                    Mode::Cut as u32
+                } else {
+                    Mode::Hold as u32
+                };
+                ld.cause = Cause::Down as u32;
+                any_down = true;
+                continue;
+            }
+            if dropped[l] {
+                ld.mode = Mode::Hold as u32;
+                ld.cause = Cause::Drop as u32;
+                any_drop = true;
+                continue;
+            }
+            // Samples never overtake each other: a longer delay than the last tick's holds the
+            // last source until the delay is caught up.
+            let mut source = k.saturating_sub(lag[l]);
+            if let Some(last) = self.last_source[l] {
+                source = source.max(last);
+            }
+            // A source the producer never published (it was down then) has not arrived.
+            if source < k && self.producer_down(l, source).is_some() {
+                ld.mode = Mode::Hold as u32;
+                ld.cause = causes[l] | Cause::Down as u32;
+                continue;
+            }
+            ld.lag_ticks = (k - source) as u32;
+            ld.cause = causes[l];
+            any_delay |= ld.lag_ticks > 0;
+            self.last_source[l] = Some(source);
+        }
+        for (kind, any) in [
+            ("down", any_down),
+            ("drop", any_drop),
+            ("delayed", any_delay),
+            ("stall", d.roles.iter().any(|r| r.flags & RoleFlag::Stalled as u32 != 0)),
+            ("sensor", d.sensor != Default::default()),
+        ] {
+            if any {
+                count(&mut self.counts, kind);
+            }
+        }
+        d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn link_fault(kind: &str, extra: &str) -> FaultConfig {
+        toml::from_str(&format!("kind = \"{kind}\"\nlink = \"plant->estimator\"\n{extra}")).expect("parses")
+    }
+
+    fn run(faults: &[FaultConfig], ticks: u64) -> (Vec<FaultDirectives>, Vec<FaultEvent>) {
+        let mut s = FaultSchedule::new(faults, 1000.0, 42);
+        let mut events = Vec::new();
+        let d = (0..ticks).map(|k| s.directives(k, &mut events)).collect();
+        (d, events)
+    }
+
+    #[test]
+    fn a_delay_lags_by_n_after_holding_while_it_catches_up() {
+        let (d, events) = run(&[link_fault("delay", "ticks = 3\nfrom_s = 0.010\nuntil_s = 0.020")], 30);
+        let lags: Vec<u32> = d.iter().map(|d| d.links[0].lag_ticks).collect();
+        // Tick 10 onwards wants k − 3, which is older than tick 9's source: held at 9 until 12.
+        assert_eq!(&lags[8..14], &[0, 0, 1, 2, 3, 3]);
+        assert_eq!(&lags[19..22], &[3, 0, 0]);
+        assert!(d.iter().all(|d| d.links[1] == Default::default() && d.links[2] == Default::default()));
+        assert_eq!(events.iter().map(|e| e.tick).collect::<Vec<_>>(), vec![10, 20]);
+    }
+
+    #[test]
+    fn jitter_is_bounded_seeded_and_keeps_order() {
+        let f = link_fault("jitter", "max_ticks = 4");
+        let (a, _) = run(std::slice::from_ref(&f), 2000);
+        let (b, _) = run(std::slice::from_ref(&f), 2000);
+        assert_eq!(a, b);
+        let sources: Vec<u64> = a.iter().enumerate().map(|(k, d)| k as u64 - d.links[0].lag_ticks as u64).collect();
+        assert!(sources.windows(2).all(|w| w[1] >= w[0]), "order preserved");
+        assert!(a.iter().all(|d| d.links[0].lag_ticks <= 4));
+        assert!(a.iter().any(|d| d.links[0].lag_ticks == 4) && a.iter().any(|d| d.links[0].lag_ticks == 0));
+        let mut other = FaultSchedule::new(&[f], 1000.0, 43);
+        let c: Vec<_> = (0..2000).map(|k| other.directives(k, &mut Vec::new())).collect();
+        assert_ne!(a, c, "another seed, other delays");
+    }
+
+    #[test]
+    fn drops_follow_their_probability_and_schedule() {
+        let (d, events) = run(&[link_fault("drop", "probability = 0.1\nat_s = [0.0005, 1.5]")], 20_000);
+        let held = d.iter().filter(|d| d.links[0].mode == Mode::Hold as u32).count();
+        assert!((1800..2200).contains(&held), "{held}");
+        assert_eq!(d[1500].links[0].mode, Mode::Hold as u32);
+        assert_eq!(events.len(), held);
+    }
+
+    #[test]
+    fn a_crash_holds_or_cuts_what_the_dead_role_produced() {
+        let crash: FaultConfig = toml::from_str(
+            "kind = \"crash\"\nrole = \"controller\"\nat_s = 0.01\nrestart_after_ticks = 5\ndown_policy = \"cut\"",
+        )
+        .expect("parses");
+        let (d, events) = run(&[crash], 20);
+        assert_eq!(d[9].links[2].mode, Mode::Deliver as u32);
+        for k in 10..15 {
+            assert_eq!((d[k].links[2].mode, d[k].roles[2].flags), (Mode::Cut as u32, RoleFlag::Down as u32));
+        }
+        assert_eq!(d[15].links[2], Default::default());
+        assert_eq!(events.iter().map(|e| e.tick).collect::<Vec<_>>(), vec![10, 15]);
+    }
+}

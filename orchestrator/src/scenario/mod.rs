@@ -1,0 +1,298 @@
+//! Scenarios: everything a run needs, as TOML. Unknown fields are refused; every error names the
+//! file, the line (where there is one) and the field.
+
+use std::path::{Path, PathBuf};
+
+use controller::ControllerParams;
+use estimator::EstimatorParams;
+use plant::{InitialState, PlantParams};
+use serde::{Deserialize, Serialize};
+
+use crate::faults::FaultConfig;
+use crate::reference::ReferenceConfig;
+use crate::wind::WindConfig;
+
+mod locate;
+mod sets;
+#[cfg(test)]
+mod tests;
+mod validate;
+
+pub use sets::{apply_sets, settable_keys};
+
+/// The built-in scenarios, embedded in the binary: `(name, TOML)`.
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("paper-calm", include_str!("../../scenarios/paper-calm.toml")),
+    ("paper-wind", include_str!("../../scenarios/paper-wind.toml")),
+    ("paper-wind-smc", include_str!("../../scenarios/paper-wind-smc.toml")),
+    ("gusty-dryden", include_str!("../../scenarios/gusty-dryden.toml")),
+    ("lossy-link", include_str!("../../scenarios/lossy-link.toml")),
+    ("controller-reboot", include_str!("../../scenarios/controller-reboot.toml")),
+    ("sensor-faults", include_str!("../../scenarios/sensor-faults.toml")),
+];
+
+/// The scenario `quadbench run` runs with no argument: the paper's headline case.
+pub const DEFAULT_SCENARIO: &str = "paper-wind-smc";
+
+/// A complete run description.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, used for the output folder.
+    pub name: String,
+    /// One line on what the scenario shows.
+    #[serde(default)]
+    pub description: String,
+    /// Simulated duration, s. Default 40.
+    #[serde(default = "default_duration")]
+    pub duration_s: f64,
+    /// Control rate (one tick per period), Hz. Default 1000.
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+    /// Seed of every random process of the run (faults, noise). Default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// Start of the window over which the summary's errors are computed, s. Default 10 s, or
+    /// half the run when it is shorter than 20 s (see [`Scenario::settle_window_s`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settle_s: Option<f64>,
+    /// The vehicle.
+    #[serde(default)]
+    pub plant: PlantParams,
+    /// Initial state of the vehicle (every filter starts at zero).
+    #[serde(default)]
+    pub initial: InitialState,
+    /// Desired trajectory.
+    #[serde(default)]
+    pub reference: ReferenceConfig,
+    /// Disturbance acting on the vehicle.
+    #[serde(default)]
+    pub wind: WindConfig,
+    /// More disturbances, added to `wind` (`[[disturbances]]`, same kinds).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub disturbances: Vec<WindConfig>,
+    /// Faults to inject (`[[faults]]`), scheduled in simulated time from `seed`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<FaultConfig>,
+    /// The built-in estimator's parameters.
+    #[serde(default)]
+    pub estimator: EstimatorParams,
+    /// The built-in controller's parameters.
+    #[serde(default)]
+    pub controller: ControllerParams,
+    /// Which program plays each role.
+    #[serde(default)]
+    pub components: Components,
+    /// Supervision settings.
+    #[serde(default)]
+    pub run: RunSettings,
+}
+
+fn default_duration() -> f64 {
+    40.0
+}
+fn default_rate() -> f64 {
+    1000.0
+}
+
+/// One role's program: the built-in, or any command line.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ComponentSpec {
+    /// The program and its arguments. A path containing `/` is relative to the scenario file's
+    /// folder; a bare name is looked up in `PATH`. Absent: the built-in component.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command: Option<Vec<String>>,
+    /// Parameters of a swapped-in component, merged on top of its role's section in the
+    /// parameter table it is handed (`params/<role>.toml`, see [`Scenario::role_params`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params: Option<toml::Table>,
+}
+
+/// The program of each role.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Components {
+    /// The plant.
+    pub plant: ComponentSpec,
+    /// The estimator.
+    pub estimator: ComponentSpec,
+    /// The controller.
+    pub controller: ComponentSpec,
+}
+
+/// How the orchestrator supervises a multi-process run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunSettings {
+    /// A component that makes no progress for this long (wall time) is declared stalled, s.
+    /// Default 5.
+    pub watchdog_s: f64,
+    /// How long the components may take to start and connect, s. Default 20.
+    pub startup_timeout_s: f64,
+    /// Ticks the orchestrator publishes ahead of the last completed tick. Default 32.
+    pub window_ticks: u32,
+    /// How every process waits for its inputs: `block` (iceoryx2 events only), `spin` (poll and
+    /// yield), `hybrid` (spin up to 50 µs, then block) or `hybrid:<µs>`. Default `hybrid`.
+    pub wait: String,
+    /// The envelope the flight must stay in: a run whose true state leaves it (or is not
+    /// finite) stops there as `diverged`.
+    pub abort_if: crate::envelope::AbortIf,
+}
+
+impl Default for RunSettings {
+    fn default() -> Self {
+        Self {
+            watchdog_s: 5.0,
+            startup_timeout_s: 20.0,
+            window_ticks: 32,
+            wait: "hybrid".into(),
+            abort_if: Default::default(),
+        }
+    }
+}
+
+impl RunSettings {
+    /// The parsed wait strategy (validated with the scenario).
+    pub fn wait_strategy(&self) -> lockstep::WaitStrategy {
+        lockstep::WaitStrategy::parse(&self.wait).unwrap_or_default()
+    }
+}
+
+/// A scenario that could not be loaded: where and what.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}{}: {field}: {message}", line.map(|l| format!(":{l}")).unwrap_or_default())]
+pub struct ScenarioError {
+    /// The file (or `builtin:<name>`, or `--set`).
+    pub file: String,
+    /// 1-based line, where known.
+    pub line: Option<usize>,
+    /// The dotted field path, or `(syntax)`.
+    pub field: String,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+/// A scenario with where it came from.
+#[derive(Clone, Debug)]
+pub struct Loaded {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// `builtin:<name>` or the file path.
+    pub origin: String,
+    /// The folder relative command paths resolve against.
+    pub base_dir: PathBuf,
+    /// The source text as given (before `--set`).
+    pub source: String,
+}
+
+impl Scenario {
+    /// The control period, ns (rounded to the nearest ns).
+    pub fn period_ns(&self) -> u64 {
+        crate::time::period_ns(self.rate_hz)
+    }
+
+    /// The number of ticks `N = round(duration · rate)`; tick `k` is at `t_k = k·T`.
+    pub fn ticks(&self) -> u64 {
+        crate::time::tick_at(self.duration_s, self.rate_hz)
+    }
+
+    /// Start of the settled window, s.
+    pub fn settle_window_s(&self) -> f64 {
+        match self.settle_s {
+            Some(s) => s,
+            None if self.duration_s >= 20.0 => 10.0,
+            None => 0.5 * self.duration_s,
+        }
+    }
+
+    /// What `role` is handed as its parameter table: its own section of the scenario (the
+    /// plant's with `initial`), with its component's `params` on top. Nothing else of the
+    /// scenario: not the plant's true parameters for the controller, not the faults, not the wind.
+    pub fn role_params(&self, role: lockstep::Role) -> lockstep::Params {
+        fn table(v: &impl Serialize) -> toml::Table {
+            toml::Table::try_from(v).unwrap_or_default()
+        }
+        let (mut t, spec) = match role {
+            lockstep::Role::Plant => {
+                let mut t = table(&self.plant);
+                t.insert(plant::node::INITIAL_KEY.into(), toml::Value::Table(table(&self.initial)));
+                (t, &self.components.plant)
+            }
+            lockstep::Role::Estimator => (table(&self.estimator), &self.components.estimator),
+            lockstep::Role::Controller => (table(&self.controller), &self.components.controller),
+        };
+        if let Some(extra) = &spec.params {
+            for (k, v) in extra {
+                t.insert(k.clone(), v.clone());
+            }
+        }
+        lockstep::Params::new(t)
+    }
+
+    /// The observer's preset (`estimator.observer.tune_controller`, on by default): with
+    /// `estimator.kind = "observer"` the controller's boundary layer and altitude sliding term
+    /// are the ones the observer was tuned with, for the noise it is told of. Applied to the
+    /// scenario itself, so the resolved scenario (recorded with every run) says what flew.
+    pub fn apply_presets(&mut self) {
+        if self.estimator.kind != estimator::EstimatorKind::Observer {
+            return;
+        }
+        if let Some(t) = self.estimator.observer.controller_tuning() {
+            self.controller.switching_gain = t.switching_gain;
+            self.controller.z.rho = t.z_rho;
+            self.controller.z.switching_gain = Some(t.z_switching_gain);
+        }
+    }
+
+    /// The resolved scenario as TOML (what the recordings get).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialize scenario: {e}\n"))
+    }
+}
+
+/// Names of the built-in scenarios.
+pub fn builtin_names() -> impl Iterator<Item = &'static str> {
+    BUILTIN.iter().map(|(n, _)| *n)
+}
+
+/// Loads a built-in scenario by name, or a file by path, then applies `--set key=value`s.
+pub fn load(name_or_path: &str, sets: &[String]) -> Result<Loaded, ScenarioError> {
+    let (origin, source, base_dir) = match BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
+        Some((name, src)) => (format!("builtin:{name}"), (*src).to_string(), PathBuf::from(".")),
+        None => {
+            let path = Path::new(name_or_path);
+            let source = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+                file: name_or_path.to_string(),
+                line: None,
+                field: "(file)".into(),
+                message: if path.extension().is_none() && !name_or_path.contains('/') {
+                    format!(
+                        "no built-in scenario or file of that name ({e}); built-ins: {}",
+                        builtin_names().collect::<Vec<_>>().join(", ")
+                    )
+                } else {
+                    e.to_string()
+                },
+            })?;
+            let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+            (name_or_path.to_string(), source, base_dir)
+        }
+    };
+    let scenario = parse(&origin, &source)?;
+    let scenario = if sets.is_empty() { scenario } else { apply_sets(&scenario, sets)? };
+    Ok(Loaded { scenario, origin, base_dir, source })
+}
+
+/// Parses and validates scenario TOML; `origin` names it in errors.
+pub fn parse(origin: &str, source: &str) -> Result<Scenario, ScenarioError> {
+    let mut scenario: Scenario = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
+    scenario.apply_presets();
+    scenario.validate().map_err(|e| ScenarioError {
+        file: origin.to_string(),
+        line: locate::locate(source, &e.field),
+        field: e.field,
+        message: e.reason,
+    })?;
+    Ok(scenario)
+}

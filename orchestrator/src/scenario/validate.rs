@@ -1,0 +1,154 @@
+//! Checking a scenario: every value, with the dotted path of the field that is wrong. Each part
+//! of the scenario is checked by the type that owns it; this file puts them in their tables and
+//! checks what spans tables (moving air needs drag, a role cannot crash while it is down).
+
+use crate::faults::FaultConfig;
+use crate::field::{FieldError, fail};
+
+use super::Scenario;
+
+impl Scenario {
+    /// Checks every value; the error's field is the dotted path from the scenario's root.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        self.validate_basics()?;
+        self.validate_world()?;
+        self.validate_faults()?;
+        self.validate_roles()?;
+        self.validate_run()
+    }
+
+    /// Name, duration, rate, settled window, initial state.
+    fn validate_basics(&self) -> Result<(), FieldError> {
+        if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+            return fail(
+                "name",
+                format!("must be non-empty and use only letters, digits, - and _, got {:?}", self.name),
+            );
+        }
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+            return fail("duration_s", format!("must be positive, got {}", self.duration_s));
+        }
+        if !(self.rate_hz.is_finite() && self.rate_hz >= 1.0 && self.rate_hz <= 1e6) {
+            return fail("rate_hz", format!("must lie in [1, 1e6] Hz, got {}", self.rate_hz));
+        }
+        if self.ticks() == 0 {
+            return fail("duration_s", "is shorter than one control period");
+        }
+        let settle = self.settle_window_s();
+        if !(settle.is_finite() && settle >= 0.0 && settle < self.duration_s) {
+            return fail("settle_s", format!("must lie in [0, duration_s = {}), got {settle}", self.duration_s));
+        }
+        for (f, v) in [
+            ("initial.pos_world_m", &self.initial.pos_world_m),
+            ("initial.vel_world_mps", &self.initial.vel_world_mps),
+            ("initial.euler_rad", &self.initial.euler_rad),
+            ("initial.omega_body_rad_s", &self.initial.omega_body_rad_s),
+        ] {
+            if !v.iter().all(|x| x.is_finite()) {
+                return fail(f, "every number must be finite");
+            }
+        }
+        Ok(())
+    }
+
+    /// The vehicle, the reference and the air it flies in.
+    fn validate_world(&self) -> Result<(), FieldError> {
+        self.plant.validate().map_err(|plant::PlantError::Param { field, reason }| FieldError {
+            field: format!("plant.{field}"),
+            reason,
+        })?;
+        self.reference.validate().map_err(|e| e.within("reference"))?;
+        self.wind.validate().map_err(|e| e.within("wind"))?;
+        for (i, w) in self.disturbances.iter().enumerate() {
+            w.validate().map_err(|e| e.within(&format!("disturbances[{i}]")))?;
+        }
+        let moving_air = std::iter::once(("wind".to_string(), &self.wind))
+            .chain(self.disturbances.iter().enumerate().map(|(i, w)| (format!("disturbances[{i}]"), w)))
+            .find(|(_, w)| w.moves_air());
+        if let Some((table, _)) = moving_air
+            && !self.plant.drag.is_active()
+        {
+            return fail(
+                format!("{table}.kind"),
+                "moves the air, which acts on the vehicle only through its drag: set plant.drag \
+                 (e.g. linear_n_s_per_m = [0.3, 0.3, 0.3])",
+            );
+        }
+        Ok(())
+    }
+
+    /// Each fault, and crashes against each other: a role cannot crash again before it is back.
+    fn validate_faults(&self) -> Result<(), FieldError> {
+        for (i, f) in self.faults.iter().enumerate() {
+            f.validate().map_err(|e| e.within(&format!("faults[{i}]")))?;
+        }
+        let crashes: Vec<(usize, lockstep::Role, u64, u64)> = self
+            .faults
+            .iter()
+            .enumerate()
+            .filter_map(|(i, f)| match f {
+                FaultConfig::Crash { role, at_s, restart_after_ticks, .. } => {
+                    let at = crate::time::tick_at(*at_s, self.rate_hz);
+                    Some((i, *role, at, at + (*restart_after_ticks).max(0) as u64))
+                }
+                _ => None,
+            })
+            .collect();
+        for &(i, role, at, back) in &crashes {
+            if let Some(&(j, ..)) =
+                crashes.iter().find(|(j, r, other_at, _)| *j != i && *r == role && (at..back).contains(other_at))
+            {
+                return fail(format!("faults[{j}].at_s"), format!("{role} is still down then (back at tick {back})"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The estimator's and the controller's parameters, and the components' commands.
+    fn validate_roles(&self) -> Result<(), FieldError> {
+        let differentiator = &self.estimator.differentiator;
+        differentiator.validate().map_err(|e| FieldError::new("estimator.differentiator", e.to_string()))?;
+        if let Some(z_yaw) = &self.estimator.z_yaw {
+            z_yaw.validate().map_err(|e| FieldError::new("estimator.z_yaw", e.to_string()))?;
+        }
+        self.estimator
+            .observer
+            .validate(Some(1.0 / self.rate_hz))
+            .map_err(|e| FieldError::new(format!("estimator.observer.{}", e.field), e.reason))?;
+        self.controller.validate().map_err(|controller::ControllerError::Param { field, reason }| FieldError {
+            field: format!("controller.{field}"),
+            reason,
+        })?;
+        for (role, spec) in [
+            ("plant", &self.components.plant),
+            ("estimator", &self.components.estimator),
+            ("controller", &self.components.controller),
+        ] {
+            if let Some(cmd) = &spec.command
+                && (cmd.is_empty() || cmd[0].is_empty())
+            {
+                return fail(format!("components.{role}.command"), "must name a program");
+            }
+        }
+        Ok(())
+    }
+
+    /// How the run is carried out.
+    fn validate_run(&self) -> Result<(), FieldError> {
+        let run = &self.run;
+        if !(run.watchdog_s.is_finite() && run.watchdog_s > 0.0) {
+            return fail("run.watchdog_s", format!("must be positive, got {}", run.watchdog_s));
+        }
+        if !(run.startup_timeout_s.is_finite() && run.startup_timeout_s > 0.0) {
+            return fail("run.startup_timeout_s", format!("must be positive, got {}", run.startup_timeout_s));
+        }
+        if lockstep::WaitStrategy::parse(&run.wait).is_none() {
+            return fail("run.wait", format!("must be block, spin, hybrid or hybrid:<µs>, got {:?}", run.wait));
+        }
+        run.abort_if.validate().map_err(|e| e.within("run.abort_if"))?;
+        if !(1..=1024).contains(&run.window_ticks) {
+            return fail("run.window_ticks", format!("must lie in 1..=1024, got {}", run.window_ticks));
+        }
+        Ok(())
+    }
+}
