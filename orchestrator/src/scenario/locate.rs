@@ -15,9 +15,9 @@ pub(super) fn from_toml_error(origin: &str, source: &str, e: &toml::de::Error) -
         .or_else(|| backticked("unknown link `").map(|v| ("link", Some(v))));
     if let (Some(start), Some((key, value))) = (line, target) {
         let found = source.lines().enumerate().skip(start - 1).find(|(_, l)| {
-            l.trim().split_once('=').is_some_and(|(k, v)| {
-                k.trim() == key && value.is_none_or(|value| v.trim().trim_matches('"') == value)
-            })
+            l.trim()
+                .split_once('=')
+                .is_some_and(|(k, v)| k.trim() == key && value.is_none_or(|value| v.trim().trim_matches('"') == value))
         });
         if let Some((i, _)) = found {
             let table = table_at(source, i + 1);

@@ -1,0 +1,9 @@
+//! The commands, one module each.
+
+pub mod bench;
+pub mod component;
+pub mod info;
+pub mod inspect;
+pub mod run;
+pub mod study;
+pub mod summary;

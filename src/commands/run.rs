@@ -1,0 +1,357 @@
+//! `quadbench run`: one scenario, in-process or with each role in its own process, recorded to
+//! MCAP and `.rrd`, summarized in `summary.json` and on the terminal.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use lockstep::Role;
+use orchestrator::scenario::{self, Loaded, Scenario};
+use orchestrator::summary::Summary;
+use orchestrator::supervisor::{self, Status};
+use orchestrator::trace::Recorder;
+use orchestrator::{Observer, sim, trace};
+use recording::{Recording, RecordingConfig, RecordingError};
+
+/// The summary lists this many fault events at most; the recordings have all of them.
+const MAX_SUMMARY_EVENTS: usize = 1000;
+
+/// How to run, from the command line.
+pub struct Flags {
+    /// Every role in this process (the reference loop).
+    pub inprocess: bool,
+    /// Print each component's pid and command line.
+    pub verbose: bool,
+    /// Write the MCAP and the `.rrd`.
+    pub record: bool,
+    /// Pace the clock at this factor of real time.
+    pub realtime: Option<f64>,
+    /// The wait strategy, overriding `run.wait`.
+    pub wait: Option<String>,
+    /// Run every process under SCHED_FIFO at this priority.
+    pub sched_fifo: Option<i32>,
+}
+
+/// `quadbench run`.
+pub fn run(name: &str, out: Option<PathBuf>, mut sets: Vec<String>, flags: Flags) -> Result<ExitCode> {
+    if let Some(priority) = flags.sched_fifo {
+        // Before any thread or process exists, so that all of them inherit it.
+        crate::sched::set_fifo(priority)?;
+    }
+    if let Some(w) = &flags.wait {
+        sets.push(format!("run.wait=\"{w}\""));
+    }
+    if let Some(f) = flags.realtime
+        && !(f.is_finite() && f > 0.0)
+    {
+        bail!("--realtime: the factor must be positive, got {f}");
+    }
+    if flags.inprocess && flags.realtime.is_some() {
+        bail!("--realtime paces the multi-process testbench; it cannot be combined with --inprocess");
+    }
+    let loaded = scenario::load(name, &sets)?;
+    let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
+    // Bad component commands are reported before anything is created or started.
+    let commands: Vec<(Role, Vec<String>)> = if flags.inprocess {
+        Vec::new()
+    } else {
+        Role::ALL
+            .iter()
+            .map(|&r| supervisor::resolve_command(&loaded, r, &exe).map(|c| (r, c)))
+            .collect::<Result<_, _>>()?
+    };
+    let dir = output_folder(out, &loaded.scenario.name)?;
+    say_presets(&loaded.scenario);
+    let interrupted = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&interrupted)).context("cannot install signal handler")?;
+    }
+    let mode = if flags.inprocess { "inprocess" } else { "multiprocess" };
+    let recording = if flags.record {
+        let mut config = recording_config(&loaded, &dir, mode, &commands);
+        // A paced run leaves the cores mostly idle: the writer takes only that idle time, so a
+        // writer burst never delays a tick. As fast as possible, it must keep up instead.
+        config.background = flags.realtime.is_some();
+        Some(Recording::start(config)?)
+    } else {
+        None
+    };
+    let mut observer = RunObserver::new(recording.as_ref(), loaded.scenario.ticks());
+    let steal_before = crate::host::steal_ticks();
+    let mut summary = if flags.inprocess {
+        run_inprocess(&loaded, &interrupted, &mut observer)?
+    } else {
+        let opts = supervisor::Options {
+            run_dir: &dir,
+            builtin_exe: &exe,
+            verbose: flags.verbose,
+            interrupted: &interrupted,
+            wait: loaded.scenario.run.wait_strategy(),
+            realtime: flags.realtime,
+        };
+        run_multiprocess(&loaded, &opts, &mut observer, flags.sched_fifo)?
+    };
+    observer.bar.finish();
+    if let (Some(before), Some(after)) = (steal_before, crate::host::steal_ticks()) {
+        summary.cpu_steal_s = Some(crate::host::ticks_to_s(after.saturating_sub(before)));
+    }
+    let recording_error = observer.into_summary(&mut summary);
+    if let Some(r) = recording {
+        finish_recording(r, recording_error, &mut summary);
+    }
+    summary.write(&dir).with_context(|| format!("cannot write {}/summary.json", dir.display()))?;
+    super::summary::print(&summary, &dir);
+    Ok(ExitCode::from(summary.status.exit_code()))
+}
+
+/// The preset overrides the scenario's controller gains: say so before the run.
+fn say_presets(s: &Scenario) {
+    if s.estimator.kind == estimator::EstimatorKind::Observer
+        && let Some(t) = s.estimator.observer.controller_tuning()
+    {
+        println!(
+            "observer preset for σ = {:e} m: controller.switching_gain = {:.3}, controller.z.rho = {}, \
+             controller.z.switching_gain = {} (estimator.observer.tune_controller = false keeps your own)",
+            s.estimator.observer.noise_std_m, t.switching_gain, t.z_rho, t.z_switching_gain
+        );
+    }
+}
+
+/// Feeds the run's ticks and events to the recording and the progress bar.
+struct RunObserver<'a> {
+    recording: Option<&'a Recording>,
+    bar: crate::progress::Bar,
+    error: Option<RecordingError>,
+    ticks: u64,
+    /// Fault and restart events for the summary (the first [`MAX_SUMMARY_EVENTS`]).
+    fault_events: Vec<String>,
+    fault_events_total: u64,
+}
+
+impl<'a> RunObserver<'a> {
+    fn new(recording: Option<&'a Recording>, ticks: u64) -> Self {
+        Self {
+            recording,
+            bar: crate::progress::Bar::new(ticks),
+            error: None,
+            ticks: 0,
+            fault_events: Vec::new(),
+            fault_events_total: 0,
+        }
+    }
+
+    /// Hands the fault events to the summary; the recording's first error, if it had one.
+    fn into_summary(self, summary: &mut Summary) -> Option<RecordingError> {
+        summary.fault_events = self.fault_events;
+        if self.fault_events_total > MAX_SUMMARY_EVENTS as u64 {
+            let more = self.fault_events_total - MAX_SUMMARY_EVENTS as u64;
+            summary.fault_events.push(format!("... {more} more in the recordings"));
+        }
+        self.error
+    }
+}
+
+impl Observer for RunObserver<'_> {
+    fn tick(&mut self, record: &trace::TickRecord) {
+        self.ticks += 1;
+        if let (Some(r), None) = (self.recording, &self.error)
+            && let Err(e) = r.tick(record)
+        {
+            self.error = Some(e);
+        }
+    }
+    fn event(&mut self, event: recording::Event) {
+        if event.level != recording::Level::Info && event.source != "orchestrator" {
+            self.fault_events_total += 1;
+            if self.fault_events.len() < MAX_SUMMARY_EVENTS {
+                self.fault_events.push(format!("{}: [{}] {}", event.tick, event.source, event.message));
+            }
+        }
+        if let (Some(r), None) = (self.recording, &self.error)
+            && let Err(e) = r.event(event)
+        {
+            self.error = Some(e);
+        }
+    }
+    fn progress(&mut self, ticks: u64) {
+        self.bar.set(ticks);
+    }
+}
+
+/// Each role in its own process, supervised.
+fn run_multiprocess(
+    loaded: &Loaded,
+    opts: &supervisor::Options<'_>,
+    observer: &mut RunObserver<'_>,
+    sched_fifo: Option<i32>,
+) -> Result<Summary> {
+    let report = supervisor::run(loaded, opts, observer)?;
+    let mut summary = Summary::new(
+        &loaded.scenario,
+        &loaded.origin,
+        "multiprocess",
+        report.status,
+        report.reason,
+        &report.recorder,
+        report.wall_time_s,
+        report.components,
+    );
+    summary.realtime = report.realtime;
+    summary.fault_counts = report.fault_counts;
+    summary.lost = report.lost;
+    summary.sched = sched_fifo.map_or_else(|| "other".to_string(), |p| format!("fifo:{p}"));
+    Ok(summary)
+}
+
+/// Every role in this process: the reference loop.
+fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunObserver<'_>) -> Result<Summary> {
+    let s = &loaded.scenario;
+    let mut recorder = Recorder::new(s.settle_window_s());
+    let started = Instant::now();
+    struct Progress<'o, 'a>(&'o mut RunObserver<'a>);
+    impl Observer for Progress<'_, '_> {
+        fn tick(&mut self, record: &trace::TickRecord) {
+            self.0.tick(record);
+            if self.0.ticks.is_multiple_of(1000) {
+                self.0.progress(self.0.ticks);
+            }
+        }
+        fn event(&mut self, event: recording::Event) {
+            self.0.event(event);
+        }
+    }
+    let end = sim::run_until(s, &mut recorder, &mut Progress(observer), interrupted)?;
+    let k = observer.ticks;
+    let wall = started.elapsed().as_secs_f64();
+    let (status, reason, level) = match (&end.lost, end.completed) {
+        (Some(lost), _) => (Status::Diverged, Some(lost.to_string()), recording::Level::Error),
+        (None, true) => (Status::Completed, None, recording::Level::Info),
+        (None, false) => (
+            Status::Interrupted,
+            Some(format!("interrupted after tick {}", k.saturating_sub(1))),
+            recording::Level::Warning,
+        ),
+    };
+    observer.event(recording::Event {
+        t_ns: k * s.period_ns(),
+        tick: k,
+        level,
+        source: "orchestrator".into(),
+        message: reason.clone().unwrap_or_else(|| format!("completed {k} ticks in-process")),
+    });
+    let mut summary = Summary::new(s, &loaded.origin, "inprocess", status, reason, &recorder, wall, Vec::new());
+    summary.fault_counts = end.fault_counts;
+    summary.lost = end.lost;
+    Ok(summary)
+}
+
+/// Finalizes the recording whatever the run's outcome (summary section, CRCs, footer), with the
+/// outcome in its metadata; the files go into the summary.
+fn finish_recording(r: Recording, error: Option<RecordingError>, summary: &mut Summary) {
+    let status = serde_json::to_value(summary.status).map(|v| v.as_str().unwrap_or("").to_string()).unwrap_or_default();
+    let result: BTreeMap<String, String> = [
+        ("status", status),
+        ("reason", summary.reason.clone().unwrap_or_default()),
+        ("ticks", summary.ticks.to_string()),
+        ("wall_time_s", summary.wall_time_s.to_string()),
+        ("ticks_per_s", summary.ticks_per_s.to_string()),
+        ("trace_digest", summary.trace_digest.clone()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let _ = r.metadata("quadbench.result", result);
+    match (r.finish(), error) {
+        (Ok(files), None) => {
+            if let Some((path, _)) = files.mcap {
+                summary.recordings.insert("mcap".into(), path.display().to_string());
+            }
+            if let Some(path) = files.rrd {
+                summary.recordings.insert("rrd".into(), path.display().to_string());
+            }
+        }
+        (Err(e), _) | (Ok(_), Some(e)) => eprintln!("warning: recording incomplete: {e}"),
+    }
+}
+
+/// Versions of what shaped a recording, for its metadata.
+fn versions() -> String {
+    format!(
+        "quadbench {}; git {}; iceoryx2 0.10.0; mcap 0.26; foxglove 0.30; rerun 0.36.3",
+        env!("CARGO_PKG_VERSION"),
+        env!("QUADBENCH_GIT_REV")
+    )
+}
+
+/// The desired path, sampled at 20 Hz, for the 3D view.
+pub fn reference_path(s: &Scenario) -> Vec<[f64; 3]> {
+    let samples = (s.duration_s * 20.0).ceil() as u64;
+    (0..=samples).map(|i| s.reference.sample(i as f64 / 20.0).pos_m).collect()
+}
+
+/// The recording of a run into `dir`: `<scenario>.mcap` and `<scenario>.rrd`.
+fn recording_config(loaded: &Loaded, dir: &Path, mode: &str, commands: &[(Role, Vec<String>)]) -> RecordingConfig {
+    let s = &loaded.scenario;
+    let mut metadata = BTreeMap::new();
+    metadata.insert("scenario".into(), s.name.clone());
+    metadata.insert("origin".into(), loaded.origin.clone());
+    metadata.insert("scenario_toml".into(), s.to_toml());
+    metadata.insert("seed".into(), s.seed.to_string());
+    metadata.insert("mode".into(), mode.to_string());
+    metadata.insert("versions".into(), versions());
+    metadata.insert("git_revision".into(), env!("QUADBENCH_GIT_REV").to_string());
+    for (role, command) in commands {
+        metadata.insert(format!("command.{role}"), command.join(" "));
+    }
+    RecordingConfig {
+        mcap: Some(dir.join(format!("{}.mcap", s.name))),
+        rrd: Some(dir.join(format!("{}.rrd", s.name))),
+        metadata,
+        attachments: vec![
+            ("scenario.toml".into(), "application/toml".into(), loaded.source.clone().into_bytes()),
+            ("scenario.resolved.toml".into(), "application/toml".into(), s.to_toml().into_bytes()),
+        ],
+        reference_path: reference_path(s),
+        ..RecordingConfig::default()
+    }
+}
+
+/// The run's folder: `--out`, or `recordings/<scenario>-<UTC time>/` (made unique).
+fn output_folder(out: Option<PathBuf>, name: &str) -> Result<PathBuf> {
+    let dir = match out {
+        Some(dir) => dir,
+        None => {
+            let base = PathBuf::from("recordings").join(format!("{name}-{}", utc_stamp()));
+            let mut dir = base.clone();
+            let mut n = 2;
+            while dir.exists() {
+                dir = PathBuf::from(format!("{}-{n}", base.display()));
+                n += 1;
+            }
+            dir
+        }
+    };
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create output folder {}", dir.display()))?;
+    Ok(dir)
+}
+
+/// `YYYYMMDDTHHMMSSZ` from the system clock (only for naming the output folder).
+fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}{month:02}{day:02}T{:02}{:02}{:02}Z", rem / 3600, (rem / 60) % 60, rem % 60)
+}

@@ -1,0 +1,55 @@
+//! The summary of a run as printed on the terminal (by `run` and by `inspect`).
+
+use std::path::Path;
+
+use orchestrator::summary::Summary;
+use orchestrator::supervisor::Status;
+use orchestrator::trace;
+
+/// Prints the summary of a run whose files are in `dir`.
+pub fn print(s: &Summary, dir: &Path) {
+    let status = match s.status {
+        Status::Completed => "completed",
+        Status::Aborted => "ABORTED",
+        Status::Interrupted => "INTERRUPTED",
+        Status::Diverged => "DIVERGED",
+    };
+    println!(
+        "{} ({}): {status}, {}/{} ticks, {:.3} s simulated in {:.3} s wall ({:.0} ticks/s, {})",
+        s.scenario, s.origin, s.ticks, s.ticks_planned, s.sim_time_s, s.wall_time_s, s.ticks_per_s, s.mode
+    );
+    if let Some(reason) = &s.reason {
+        println!("  reason: {reason}");
+    }
+    if s.lost.is_some() {
+        println!("  metrics                  lost (the vehicle left the envelope: no flight to measure)");
+    } else {
+        let m = &s.metrics;
+        println!("  error over {:.1} s .. end        x            y            z", m.settle_s);
+        let row =
+            |name: &str, v: &trace::Xyz| println!("    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
+        row("RMS", &m.rms_error_m);
+        row("max", &m.max_error_m);
+        println!("  lateral RMS error        {:.6} m", m.lateral_rms_error_m);
+        println!("  max tilt                 {:.2} deg (settled: {:.2} deg)", m.max_tilt_deg, m.settled_max_tilt_deg);
+        let r = &m.max_command_rate;
+        println!(
+            "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
+            r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s
+        );
+    }
+    if let Some(rt) = &s.realtime {
+        println!(
+            "  real time ×{}            {} deadline misses; tick latency p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
+            rt.factor, rt.deadline_misses, rt.p50_us, rt.p99_us, rt.p999_us, rt.max_us
+        );
+    }
+    if let Some(steal) = s.cpu_steal_s.filter(|st| *st > 0.0) {
+        println!("  CPU stolen by the host   {steal:.2} s (a virtual machine's neighbours: slower, and misses)");
+    }
+    println!("  trace digest             {}", s.trace_digest);
+    println!("  files                    {}", dir.join("summary.json").display());
+    for path in s.recordings.values() {
+        println!("                           {path}");
+    }
+}
