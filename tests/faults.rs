@@ -9,8 +9,8 @@ use std::process::{Command, Stdio};
 
 use lockstep::samples::status;
 use lockstep::{EstimatorRole, EstimatorTick, View};
-use record::TickRecord;
 use serde_json::Value;
+use trace::TickRecord;
 
 mod common;
 use common::TempDir;

@@ -13,7 +13,7 @@ use lockstep::faults::{Link, Missing, down};
 use lockstep::samples::{
     CommandSample, EstimateSample, LinkId, LinkSample, MeasurementSample, Mode, StateSample, TickSample, status,
 };
-use record::{HopTiming, TickRecord};
+use trace::{HopTiming, TickRecord};
 
 /// Assembles each tick's record from what the roles published; ticks come in order.
 #[derive(Clone, Debug, Default)]

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::trace::TickRecord;
+use trace::TickRecord;
 
 /// The envelope a flight must stay in (`[run.abort_if]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -90,7 +90,7 @@ impl AbortIf {
         if e > self.position_error_m {
             return Some(lost("position error", Some(e), Some(self.position_error_m), "m"));
         }
-        let tilt_deg = crate::trace::tilt_rad(&s.euler_rad).to_degrees();
+        let tilt_deg = crate::tally::tilt_rad(&s.euler_rad).to_degrees();
         if tilt_deg > self.tilt_deg {
             return Some(lost("tilt", Some(tilt_deg), Some(self.tilt_deg), "deg"));
         }

@@ -2,11 +2,11 @@
 //! loop, the multi-process supervisor, and what a run leaves behind (metrics, digest, summary).
 //!
 //! ```
-//! use orchestrator::{scenario, sim, trace::Recorder};
+//! use orchestrator::{scenario, sim, trace::Tally};
 //! let s = scenario::load("paper-calm", &["duration_s=0.5".to_string()]).unwrap().scenario;
-//! let mut recorder = Recorder::new(s.settle_window_s());
-//! sim::run(&s, &mut recorder, |_| {}).unwrap();
-//! assert_eq!(recorder.ticks(), 500);
+//! let mut tally = Tally::new(s.settle_window_s());
+//! sim::run(&s, &mut tally, |_| {}).unwrap();
+//! assert_eq!(tally.ticks(), 500);
 //! ```
 //!
 //! Layering: the top of the stack. It depends on the contract, the role crates and nothing above.
@@ -24,8 +24,8 @@ pub mod sim;
 pub mod summary;
 pub mod supervisor;
 pub mod sweep;
+pub mod tally;
 pub mod time;
-pub mod trace;
 pub mod wind;
 pub mod world;
 
@@ -36,7 +36,7 @@ pub trait Observer {
     /// A completed tick.
     fn tick(&mut self, record: &TickRecord);
     /// A component or fault event.
-    fn event(&mut self, event: record::Event) {
+    fn event(&mut self, event: trace::Event) {
         let _ = event;
     }
     /// Ticks completed so far (called now and then).

@@ -22,13 +22,14 @@ use lockstep::{
     ControllerRole, ControllerTick, EstimatorRole, EstimatorTick, ParamsError, PlantRole, PlantTick, Role, View, roles,
 };
 use plant::Plant;
-use record::HopTiming;
+use trace::HopTiming;
 
 use crate::Observer;
 use crate::assemble::TickAssembler;
 use crate::scenario::Scenario;
-use crate::trace::{Recorder, TickRecord};
+use crate::tally::Tally;
 use crate::world::World;
+use trace::TickRecord;
 
 /// Why a run could not start.
 #[derive(Debug, thiserror::Error)]
@@ -183,7 +184,7 @@ impl Processes {
 /// vehicle ends the run at the tick it was lost, which is returned.
 pub fn run(
     scenario: &Scenario,
-    recorder: &mut Recorder,
+    tally: &mut Tally,
     on_tick: impl FnMut(&TickRecord),
 ) -> Result<Option<crate::envelope::Lost>, SimError> {
     struct Ticks<F>(F);
@@ -192,7 +193,7 @@ pub fn run(
             (self.0)(record)
         }
     }
-    run_until(scenario, recorder, &mut Ticks(on_tick), &AtomicBool::new(false)).map(|end| end.lost)
+    run_until(scenario, tally, &mut Ticks(on_tick), &AtomicBool::new(false)).map(|end| end.lost)
 }
 
 /// How an in-process run ended.
@@ -210,7 +211,7 @@ pub struct RunEnd {
 /// fault event.
 pub fn run_until(
     scenario: &Scenario,
-    recorder: &mut Recorder,
+    tally: &mut Tally,
     observer: &mut dyn Observer,
     stop: &AtomicBool,
 ) -> Result<RunEnd, SimError> {
@@ -232,7 +233,7 @@ pub fn run_until(
             assembler.restart(crash.role);
         }
         let record = step(&mut processes, &mut assembler, tick, previous.as_ref())?;
-        recorder.record(&record);
+        tally.add(&record);
         observer.tick(&record);
         if let Some(lost) = scenario.run.abort_if.check(&record) {
             return Ok(RunEnd { completed: false, lost: Some(lost), fault_counts: world.fault_counts() });

@@ -5,7 +5,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::supervisor::{ComponentReport, Status};
-use crate::trace::{Metrics, Recorder};
+use crate::tally::{Metrics, Tally};
 
 /// The metrics of `summary.json` that a lost run reports as `"lost"`.
 pub const LOST_METRICS: [&str; 6] =
@@ -72,7 +72,7 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// Builds a summary from a recorder and the run's facts.
+    /// Builds a summary from a tally and the run's facts.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         scenario: &crate::scenario::Scenario,
@@ -80,11 +80,11 @@ impl Summary {
         mode: &'static str,
         status: Status,
         reason: Option<String>,
-        recorder: &Recorder,
+        tally: &Tally,
         wall_time_s: f64,
         components: Vec<ComponentReport>,
     ) -> Self {
-        let ticks = recorder.ticks();
+        let ticks = tally.ticks();
         Self {
             scenario: scenario.name.clone(),
             origin: origin.to_string(),
@@ -98,8 +98,8 @@ impl Summary {
             sim_time_s: ticks as f64 * scenario.period_ns() as f64 * 1e-9,
             wall_time_s,
             ticks_per_s: if wall_time_s > 0.0 { ticks as f64 / wall_time_s } else { 0.0 },
-            metrics: recorder.metrics(),
-            trace_digest: recorder.digest(),
+            metrics: tally.metrics(),
+            trace_digest: tally.digest(),
             components,
             fault_counts: Default::default(),
             fault_events: Vec::new(),

@@ -14,7 +14,7 @@ use estimator::EstimatorKind;
 use crate::faults::{DownPolicy, FaultConfig};
 use crate::scenario::Scenario;
 use crate::sim::{self, SimError};
-use crate::trace::Recorder;
+use crate::tally::Tally;
 use crate::wind::{Intensity, WindConfig};
 
 /// When the crash rows crash the controller, s into the run (inside the settled window).
@@ -46,11 +46,11 @@ struct Flight {
 }
 
 fn fly(s: &Scenario) -> Result<Flight, SimError> {
-    let mut recorder = Recorder::new(s.settle_window_s());
+    let mut tally = Tally::new(s.settle_window_s());
     let settle = s.settle_window_s();
     let mut lateral = Vec::with_capacity(s.ticks() as usize);
     let mut max_lateral_m = 0.0f64;
-    let lost = sim::run(s, &mut recorder, |r| {
+    let lost = sim::run(s, &mut tally, |r| {
         let e = (r.state.pos_world_m[0] - r.tick.reference.pos_m[0])
             .hypot(r.state.pos_world_m[1] - r.tick.reference.pos_m[1]);
         let e = if e.is_finite() { e } else { f64::INFINITY };
@@ -59,7 +59,7 @@ fn fly(s: &Scenario) -> Result<Flight, SimError> {
         }
         lateral.push((r.tick.t_s(), e));
     })?;
-    let m = recorder.metrics();
+    let m = tally.metrics();
     Ok(Flight { lost, lateral_rms_m: m.lateral_rms_error_m, max_lateral_m, max_tilt_deg: m.max_tilt_deg, lateral })
 }
 

@@ -52,12 +52,12 @@ impl World {
     }
 
     /// The fault events of the ticks evaluated since the last call, as recording events.
-    pub fn take_events(&mut self) -> impl Iterator<Item = record::Event> + '_ {
+    pub fn take_events(&mut self) -> impl Iterator<Item = trace::Event> + '_ {
         let period_ns = self.period_ns;
-        self.events.drain(..).map(move |e| record::Event {
+        self.events.drain(..).map(move |e| trace::Event {
             t_ns: e.tick * period_ns,
             tick: e.tick,
-            level: record::Level::Warning,
+            level: trace::Level::Warning,
             source: format!("fault/{}", e.kind),
             message: e.message,
         })

@@ -2,7 +2,8 @@
 
 use orchestrator::scenario::{self, Scenario};
 use orchestrator::sim;
-use orchestrator::trace::{Metrics, Recorder, TickRecord};
+use orchestrator::tally::{Metrics, Tally};
+use trace::TickRecord;
 
 struct Outcome {
     /// Where the vehicle was lost, if it was.
@@ -16,11 +17,11 @@ struct Outcome {
 }
 
 fn run(s: &Scenario) -> Outcome {
-    let mut recorder = Recorder::new(s.settle_window_s());
+    let mut tally = Tally::new(s.settle_window_s());
     let mut prev = [0.0f64; 4];
     let mut max_step = [0.0f64; 4];
     let (mut z_sum, mut z_n) = (0.0, 0u64);
-    let lost = sim::run(s, &mut recorder, |r: &TickRecord| {
+    let lost = sim::run(s, &mut tally, |r: &TickRecord| {
         let u = [r.command.thrust_n, r.command.torque_nm[0], r.command.torque_nm[1], r.command.torque_nm[2]];
         for i in 0..4 {
             max_step[i] = max_step[i].max((u[i] - prev[i]).abs());
@@ -32,13 +33,7 @@ fn run(s: &Scenario) -> Outcome {
         }
     })
     .expect("scenario runs");
-    Outcome {
-        lost,
-        metrics: recorder.metrics(),
-        digest: recorder.digest(),
-        max_step,
-        mean_z_error_m: z_sum / z_n as f64,
-    }
+    Outcome { lost, metrics: tally.metrics(), digest: tally.digest(), max_step, mean_z_error_m: z_sum / z_n as f64 }
 }
 
 fn builtin(name: &str) -> Scenario {
@@ -151,8 +146,8 @@ fn x_sliding_saturation(s: &Scenario) -> (f64, f64) {
     let g = &s.controller.x;
     let k = g.switching_gain.unwrap_or(s.controller.switching_gain);
     let mut abs_s = Vec::new();
-    let mut recorder = Recorder::new(s.settle_window_s());
-    let lost = sim::run(s, &mut recorder, |r: &TickRecord| {
+    let mut tally = Tally::new(s.settle_window_s());
+    let lost = sim::run(s, &mut tally, |r: &TickRecord| {
         if r.tick.t_s() >= s.settle_window_s() {
             let [x, x1, x2, x3] = r.estimate.x_err;
             abs_s.push((x3 + g.alpha2 * x2 + g.alpha1 * x1 + g.alpha0 * x).abs()); // (50)

@@ -25,9 +25,9 @@ use std::path::PathBuf;
 use std::thread::JoinHandle;
 
 use crossbeam_channel::{Receiver, Sender};
-use record::TickRecord;
+use trace::TickRecord;
 
-pub use record::{Event, Level};
+pub use trace::{Event, Level};
 
 /// What to write.
 #[derive(Clone, Debug, Default)]

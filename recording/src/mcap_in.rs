@@ -5,7 +5,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, Value};
-use record::{HopTiming, TickRecord};
+use trace::{HopTiming, TickRecord};
 
 use crate::messages::topics;
 use crate::{Event, Level};

@@ -6,7 +6,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use foxglove::Encode;
-use record::TickRecord;
+use trace::TickRecord;
 
 use crate::messages::{self, TickMessages, topics};
 use crate::{Event, Level, RecordingConfig, RecordingError};

@@ -7,7 +7,7 @@
 //! MCAP alone, down to its trace digest.
 
 use foxglove::Encode;
-use record::TickRecord;
+use trace::TickRecord;
 
 /// Topics, in the order the channels are created.
 pub mod topics {

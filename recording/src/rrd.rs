@@ -11,9 +11,9 @@
 
 use std::path::{Path, PathBuf};
 
-use record::TickRecord;
 use rerun::blueprint::{Blueprint, Horizontal, Tabs, TextLogView, TimeSeriesView, Vertical};
 use rerun::{RecordingStream, TimeColumn};
+use trace::TickRecord;
 
 use crate::{Event, Level, RecordingConfig, RecordingError};
 

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use orchestrator::scenario::{self, Scenario};
 use orchestrator::summary::Summary;
 use orchestrator::supervisor::Status;
-use orchestrator::trace::Recorder;
+use orchestrator::tally::Tally;
 use recording::RecordingConfig;
 
 fn scenario_of(run: &recording::mcap_in::McapRun, mcap: &Path) -> Result<Scenario> {
@@ -61,9 +61,9 @@ pub fn inspect(mcap: &Path) -> Result<ExitCode> {
     for (topic, count) in &run.message_counts {
         println!("  {topic:<20} {count} messages");
     }
-    let mut recorder = Recorder::new(s.settle_window_s());
+    let mut tally = Tally::new(s.settle_window_s());
     for r in &run.ticks {
-        recorder.record(r);
+        tally.add(r);
     }
     let status = match run.result.get("status").map(String::as_str) {
         Some("completed") => Status::Completed,
@@ -74,7 +74,7 @@ pub fn inspect(mcap: &Path) -> Result<ExitCode> {
     let wall_time_s = run.result.get("wall_time_s").and_then(|w| w.parse().ok()).unwrap_or(0.0);
     let mode = if run.metadata.get("mode").is_some_and(|m| m == "inprocess") { "inprocess" } else { "multiprocess" };
     let origin = run.metadata.get("origin").cloned().unwrap_or_default();
-    let summary = Summary::new(&s, &origin, mode, status, reason, &recorder, wall_time_s, Vec::new());
+    let summary = Summary::new(&s, &origin, mode, status, reason, &tally, wall_time_s, Vec::new());
     super::summary::print(&summary, mcap.parent().unwrap_or(Path::new(".")));
     match run.result.get("trace_digest") {
         Some(d) if *d == summary.trace_digest => println!("  digest recomputed from the MCAP matches the run's"),

@@ -13,8 +13,8 @@ use lockstep::Role;
 use orchestrator::scenario::{self, Loaded, Scenario};
 use orchestrator::summary::Summary;
 use orchestrator::supervisor::{self, Status};
-use orchestrator::trace::Recorder;
-use orchestrator::{Observer, sim, trace};
+use orchestrator::tally::Tally;
+use orchestrator::{Observer, sim};
 use recording::{Recording, RecordingConfig, RecordingError};
 
 /// The summary lists this many fault events at most; the recordings have all of them.
@@ -196,7 +196,7 @@ fn run_multiprocess(
         "multiprocess",
         report.status,
         report.reason,
-        &report.recorder,
+        &report.tally,
         report.wall_time_s,
         report.components,
     );
@@ -210,7 +210,7 @@ fn run_multiprocess(
 /// Every role in this process: the reference loop.
 fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunObserver<'_>) -> Result<Summary> {
     let s = &loaded.scenario;
-    let mut recorder = Recorder::new(s.settle_window_s());
+    let mut tally = Tally::new(s.settle_window_s());
     let started = Instant::now();
     struct Progress<'o, 'a>(&'o mut RunObserver<'a>);
     impl Observer for Progress<'_, '_> {
@@ -224,7 +224,7 @@ fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunOb
             self.0.event(event);
         }
     }
-    let end = sim::run_until(s, &mut recorder, &mut Progress(observer), interrupted)?;
+    let end = sim::run_until(s, &mut tally, &mut Progress(observer), interrupted)?;
     let k = observer.ticks;
     let wall = started.elapsed().as_secs_f64();
     let (status, reason, level) = match (&end.lost, end.completed) {
@@ -243,7 +243,7 @@ fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunOb
         source: "orchestrator".into(),
         message: reason.clone().unwrap_or_else(|| format!("completed {k} ticks in-process")),
     });
-    let mut summary = Summary::new(s, &loaded.origin, "inprocess", status, reason, &recorder, wall, Vec::new());
+    let mut summary = Summary::new(s, &loaded.origin, "inprocess", status, reason, &tally, wall, Vec::new());
     summary.fault_counts = end.fault_counts;
     summary.lost = end.lost;
     Ok(summary)

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::Result;
 use orchestrator::scenario;
 use orchestrator::sim;
-use orchestrator::trace::Recorder;
+use orchestrator::tally::Tally;
 
 /// `quadbench sweep`: one fault at a time, with both estimators.
 pub fn sweep(name: &str, sets: &[String]) -> Result<ExitCode> {
@@ -34,7 +34,7 @@ pub fn compare(names: &[String]) -> Result<ExitCode> {
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for name in names {
         let loaded = scenario::load(name, &[])?;
-        let mut recorder = Recorder::new(loaded.scenario.settle_window_s());
+        let mut recorder = Tally::new(loaded.scenario.settle_window_s());
         if let Some(lost) = sim::run(&loaded.scenario, &mut recorder, |_| {})? {
             println!("| {name} | {lost} | | | | | | | | |");
             continue;

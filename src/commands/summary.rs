@@ -4,7 +4,7 @@ use std::path::Path;
 
 use orchestrator::summary::Summary;
 use orchestrator::supervisor::Status;
-use orchestrator::trace;
+use orchestrator::tally;
 
 /// Prints the summary of a run whose files are in `dir`.
 pub fn print(s: &Summary, dir: &Path) {
@@ -27,7 +27,7 @@ pub fn print(s: &Summary, dir: &Path) {
         let m = &s.metrics;
         println!("  error over {:.1} s .. end        x            y            z", m.settle_s);
         let row =
-            |name: &str, v: &trace::Xyz| println!("    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
+            |name: &str, v: &tally::Xyz| println!("    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
         row("RMS", &m.rms_error_m);
         row("max", &m.max_error_m);
         println!("  lateral RMS error        {:.6} m", m.lateral_rms_error_m);

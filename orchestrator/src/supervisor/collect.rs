@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use lockstep::samples::{CommandSample, EstimateSample, MeasurementSample, Sample, StateSample, TickSample};
 use lockstep::{Input, Role, RuntimeError};
-use record::{HopTiming, TickRecord};
+use trace::{HopTiming, TickRecord};
 
 use crate::assemble::TickAssembler;
 

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use lockstep::faults::down;
 use lockstep::samples::{HelloSample, TickSample};
 use lockstep::{Input, Output, Role, WaitStrategy};
-use record::{Event, Level};
+use trace::{Event, Level};
 
 use super::clock::{Action, Barrier, Barriers, ClockOut};
 use super::collect::{Arrivals, Inputs, LastTicks, MeasurementLost};
@@ -19,7 +19,7 @@ use crate::Observer;
 use crate::bus::Bus;
 use crate::envelope::Lost;
 use crate::scenario::Scenario;
-use crate::trace::Recorder;
+use crate::tally::Tally;
 use crate::world::World;
 
 /// How long the supervisor waits for a command before it looks around (child exits, the
@@ -81,7 +81,7 @@ pub(super) struct Driver<'a> {
     out: ClockOut,
     barriers: Barriers,
     arrivals: Arrivals,
-    tally: Recorder,
+    tally: Tally,
     deadlines: Option<Deadlines>,
     watchdog: Watchdog,
     /// The first tick not yet complete.
@@ -97,7 +97,7 @@ impl<'a> Driver<'a> {
         opts: &'a Options<'a>,
         bus: &'a Bus,
         clock: Output<TickSample>,
-        tally: Recorder,
+        tally: Tally,
     ) -> Self {
         let total = scenario.ticks();
         let window = bus.settings.window_ticks;
@@ -246,7 +246,7 @@ impl<'a> Driver<'a> {
             if let Some(d) = &mut self.deadlines {
                 d.complete(self.next, command_ns, record.timing.tick_ns);
             }
-            self.tally.record(&record);
+            self.tally.add(&record);
             observer.tick(&record);
             self.next += 1;
             if let Some(lost) = self.scenario.run.abort_if.check(&record) {
@@ -327,7 +327,7 @@ impl<'a> Driver<'a> {
             reason,
             ticks: self.next,
             wall_time_s,
-            recorder: self.tally,
+            tally: self.tally,
             components: Vec::new(),
             realtime,
             fault_counts,

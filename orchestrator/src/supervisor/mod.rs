@@ -24,13 +24,13 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use lockstep::{Role, RuntimeError, WaitStrategy};
-use record::{Event, Level};
 use serde::Serialize;
+use trace::{Event, Level};
 
 use crate::Observer;
 use crate::bus::{Bus, BusSettings};
 use crate::scenario::{Loaded, Scenario};
-use crate::trace::Recorder;
+use crate::tally::Tally;
 use crate::world::World;
 
 pub use clock::{Action, Barrier, Barriers};
@@ -75,7 +75,7 @@ pub struct Report {
     /// Wall time from the first tick to the last, s.
     pub wall_time_s: f64,
     /// Digest and metrics of the recorded ticks.
-    pub recorder: Recorder,
+    pub tally: Tally,
     /// The components.
     pub components: Vec<ComponentReport>,
     /// Real-time mode only: deadline misses and tick latency percentiles.
@@ -226,7 +226,7 @@ fn supervise(
         });
         launcher.procs.push(p);
     }
-    let tally = Recorder::new(scenario.settle_window_s());
+    let tally = Tally::new(scenario.settle_window_s());
     // Start-up: every role says hello once all its ports are open.
     if let Some(reason) = launcher.await_hellos(&mut hello, &Role::ALL, scenario.run.startup_timeout_s)? {
         let interrupted = opts.interrupted.load(std::sync::atomic::Ordering::Relaxed);

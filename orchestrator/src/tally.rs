@@ -5,7 +5,7 @@ use lockstep::samples;
 use serde::Serialize;
 use xxhash_rust::xxh3::Xxh3;
 
-pub use record::TickRecord;
+use trace::TickRecord;
 
 /// Per-axis numbers.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -57,7 +57,7 @@ pub fn tilt_rad(euler_rad: &[f64; 3]) -> f64 {
 }
 
 /// Folds ticks into the digest and the metrics.
-pub struct Recorder {
+pub struct Tally {
     hasher: Xxh3,
     settle_s: f64,
     sum_sq: [f64; 3],
@@ -70,8 +70,8 @@ pub struct Recorder {
     ticks: u64,
 }
 
-impl Recorder {
-    /// A recorder whose settled window starts at `settle_s`.
+impl Tally {
+    /// A tally whose settled window starts at `settle_s`.
     pub fn new(settle_s: f64) -> Self {
         Self {
             hasher: Xxh3::new(),
@@ -88,7 +88,7 @@ impl Recorder {
     }
 
     /// Folds in one tick; ticks must come in order.
-    pub fn record(&mut self, r: &TickRecord) {
+    pub fn add(&mut self, r: &TickRecord) {
         let h = &mut self.hasher;
         h.update(r.tick.digest_bytes());
         h.update(samples::as_bytes(&r.state));
@@ -159,18 +159,18 @@ mod tests {
 
     #[test]
     fn digest_changes_with_any_bit_and_metrics_use_the_window() {
-        let mut a = Recorder::new(0.5);
-        let mut b = Recorder::new(0.5);
+        let mut a = Tally::new(0.5);
+        let mut b = Tally::new(0.5);
         let mut r = TickRecord::default();
         r.tick.period_ns = 1_000_000_000;
         r.state.pos_world_m = [3.0, 4.0, 0.0];
-        a.record(&r); // t = 0: outside the window
-        b.record(&r);
+        a.add(&r); // t = 0: outside the window
+        b.add(&r);
         r.tick.t_ns = 1_000_000_000;
         r.state.pos_world_m = [1.0, -2.0, 0.5];
-        a.record(&r);
+        a.add(&r);
         r.state.pos_world_m[2] = f64::from_bits(0.5f64.to_bits() + 1);
-        b.record(&r);
+        b.add(&r);
         assert_ne!(a.digest(), b.digest());
         let m = a.metrics();
         assert_eq!((m.rms_error_m.x, m.max_error_m.y, m.rms_error_m.z), (1.0, 2.0, 0.5));
