@@ -37,6 +37,7 @@ pub mod roles;
 pub mod runtime;
 pub mod samples;
 pub mod view;
+mod wait;
 
 pub use iox::BusError;
 pub use params::{ENV_PARAMS, Params, ParamsError};

@@ -284,44 +284,8 @@ impl FaultConfig {
 
     /// Checks the declaration; the error's field is relative to the fault's table.
     pub fn validate(&self) -> Result<(), FieldError> {
-        // A time past the end is allowed (a run shortened with --set): that fault never happens.
-        let time = |f: &'static str, t: f64| {
-            if t.is_finite() && t >= 0.0 {
-                Ok(())
-            } else {
-                fail(f, format!("must be a finite time, not negative, s; got {t}"))
-            }
-        };
-        let window = |from: f64, until: Option<f64>| {
-            time("from_s", from)?;
-            if let Some(u) = until {
-                // An interval may run past the end (a run shortened with --set).
-                if u.is_nan() {
-                    return fail("until_s", "must be a number");
-                }
-                if u <= from {
-                    return fail("until_s", format!("must be after from_s = {from}, got {u}"));
-                }
-            }
-            Ok(())
-        };
-        let lag = |f: &'static str, n: i64| {
-            if (0..=MAX_LAG_TICKS as i64).contains(&n) {
-                Ok(())
-            } else {
-                fail(f, format!("must lie in 0..={MAX_LAG_TICKS} ticks, got {n}"))
-            }
-        };
-        let role = |r: Role, allowed: &[Role], why: &str| {
-            if allowed.contains(&r) { Ok(()) } else { fail("role", format!("`{r}` cannot have this fault: {why}")) }
-        };
-        let non_negative = |f: &'static str, v: f64| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                fail(f, format!("must be finite and not negative, got {v}"))
-            }
-        };
+        let (time, window, lag, role, non_negative) =
+            (check_time, check_window, check_lag, check_role, check_non_negative);
         match self {
             FaultConfig::Drop { probability, at_s, from_s, until_s, .. } => {
                 if !(0.0..=1.0).contains(probability) {
@@ -351,11 +315,7 @@ impl FaultConfig {
             }
             FaultConfig::Stall { role: r, from_s, duration_s: d } => {
                 role(*r, &Role::ALL, "")?;
-                time("from_s", *from_s)?;
-                if !(d.is_finite() && *d > 0.0) {
-                    return fail("duration_s", format!("must be positive, got {d}"));
-                }
-                Ok(())
+                check_span(*from_s, *d)
             }
             FaultConfig::Drift { role: r, ppm, from_s, until_s } => {
                 role(*r, &[Role::Estimator, Role::Controller], "the plant is the physics, its clock is the truth")?;
@@ -394,12 +354,53 @@ impl FaultConfig {
             }
             FaultConfig::SensorStuck { channels, from_s, duration_s: d } => {
                 check_channels(channels)?;
-                time("from_s", *from_s)?;
-                if !(d.is_finite() && *d > 0.0) {
-                    return fail("duration_s", format!("must be positive, got {d}"));
-                }
-                Ok(())
+                check_span(*from_s, *d)
             }
         }
+    }
+}
+
+// A time past the end is allowed (a run shortened with --set): that fault never happens.
+fn check_time(field: &'static str, t: f64) -> Result<(), FieldError> {
+    if t.is_finite() && t >= 0.0 {
+        Ok(())
+    } else {
+        fail(field, format!("must be a finite time, not negative, s; got {t}"))
+    }
+}
+
+/// `[from_s, until_s)`; an interval may run past the end (a run shortened with --set).
+fn check_window(from: f64, until: Option<f64>) -> Result<(), FieldError> {
+    check_time("from_s", from)?;
+    match until {
+        Some(u) if u.is_nan() => fail("until_s", "must be a number"),
+        Some(u) if u <= from => fail("until_s", format!("must be after from_s = {from}, got {u}")),
+        _ => Ok(()),
+    }
+}
+
+fn check_lag(field: &'static str, n: i64) -> Result<(), FieldError> {
+    if (0..=MAX_LAG_TICKS as i64).contains(&n) {
+        Ok(())
+    } else {
+        fail(field, format!("must lie in 0..={MAX_LAG_TICKS} ticks, got {n}"))
+    }
+}
+
+fn check_role(r: Role, allowed: &[Role], why: &str) -> Result<(), FieldError> {
+    if allowed.contains(&r) { Ok(()) } else { fail("role", format!("`{r}` cannot have this fault: {why}")) }
+}
+
+fn check_non_negative(field: &'static str, v: f64) -> Result<(), FieldError> {
+    if v.is_finite() && v >= 0.0 { Ok(()) } else { fail(field, format!("must be finite and not negative, got {v}")) }
+}
+
+/// A start and a positive length, s.
+fn check_span(from_s: f64, duration_s: f64) -> Result<(), FieldError> {
+    check_time("from_s", from_s)?;
+    if duration_s.is_finite() && duration_s > 0.0 {
+        Ok(())
+    } else {
+        fail("duration_s", format!("must be positive, got {duration_s}"))
     }
 }

@@ -45,7 +45,6 @@ struct Scheduled {
     /// Single-tick times (drop, late), ticks, sorted.
     at: Vec<u64>,
     stream: Stream,
-    role: Option<Role>,
     link: Option<LinkId>,
     /// Sensor channels it acts on (bits of `SensorDirective::stuck_mask` order).
     channels: u32,
@@ -76,19 +75,13 @@ impl FaultSchedule {
         let mut scheduled = Vec::new();
         let mut crashes = Vec::new();
         for (i, f) in faults.iter().enumerate() {
-            let (from, until, at, role, link) = match f {
-                FaultConfig::Drop { link, at_s, from_s, until_s, .. } => {
-                    (*from_s, *until_s, at_s.clone(), None, Some(*link))
-                }
+            let (from, until, at, link) = match f {
+                FaultConfig::Drop { link, at_s, from_s, until_s, .. } => (*from_s, *until_s, at_s.clone(), Some(*link)),
                 FaultConfig::Delay { link, from_s, until_s, .. }
-                | FaultConfig::Jitter { link, from_s, until_s, .. } => {
-                    (*from_s, *until_s, Vec::new(), None, Some(*link))
-                }
-                FaultConfig::Late { link, at_s } => (0.0, None, at_s.clone(), None, Some(*link)),
-                FaultConfig::Stall { role, from_s, duration_s } => {
-                    (*from_s, Some(from_s + duration_s), Vec::new(), Some(*role), None)
-                }
-                FaultConfig::Drift { role, from_s, until_s, .. } => (*from_s, *until_s, Vec::new(), Some(*role), None),
+                | FaultConfig::Jitter { link, from_s, until_s, .. } => (*from_s, *until_s, Vec::new(), Some(*link)),
+                FaultConfig::Late { link, at_s } => (0.0, None, at_s.clone(), Some(*link)),
+                FaultConfig::Stall { from_s, duration_s, .. } => (*from_s, Some(from_s + duration_s), Vec::new(), None),
+                FaultConfig::Drift { from_s, until_s, .. } => (*from_s, *until_s, Vec::new(), None),
                 FaultConfig::Crash { role, at_s, restart_after_ticks, down_policy } => {
                     let role = *role;
                     let at_tick = tick_of(*at_s).max(1);
@@ -102,11 +95,9 @@ impl FaultSchedule {
                 }
                 FaultConfig::SensorNoise { from_s, until_s, .. }
                 | FaultConfig::SensorBias { from_s, until_s, .. }
-                | FaultConfig::SensorQuantization { from_s, until_s, .. } => {
-                    (*from_s, *until_s, Vec::new(), None, None)
-                }
+                | FaultConfig::SensorQuantization { from_s, until_s, .. } => (*from_s, *until_s, Vec::new(), None),
                 FaultConfig::SensorStuck { from_s, duration_s, .. } => {
-                    (*from_s, Some(from_s + duration_s), Vec::new(), None, None)
+                    (*from_s, Some(from_s + duration_s), Vec::new(), None)
                 }
             };
             let mut at: Vec<u64> = at.iter().map(|t| tick_of(*t)).collect();
@@ -117,7 +108,6 @@ impl FaultSchedule {
                 until: until.map_or(u64::MAX, tick_of),
                 at,
                 stream: Stream::new(seed, stream_id(i)),
-                role,
                 link,
                 channels: match f {
                     FaultConfig::SensorNoise { channels, .. } | FaultConfig::SensorStuck { channels, .. } => {
@@ -149,98 +139,30 @@ impl FaultSchedule {
 
     /// The directives of tick `k`, and the events it starts or ends.
     pub fn directives(&mut self, k: u64, events: &mut Vec<FaultEvent>) -> FaultDirectives {
-        let mut d = FaultDirectives::default();
-        let mut lag = [0u64; LINKS];
-        let mut causes = [0u32; LINKS];
-        let mut dropped = [false; LINKS];
-        let count = |counts: &mut std::collections::BTreeMap<&'static str, u64>, kind| {
-            *counts.entry(kind).or_insert(0) += 1;
-        };
+        let mut fx = TickEffects::default();
         for f in &self.faults {
-            let active = (f.from..f.until).contains(&k);
-            let kind = f.config.kind();
-            let link_name = f.link.map_or("", LinkId::name);
-            // Only link faults write to `lag`, `causes` and `dropped`: they all have a link.
-            let l = f.link.map_or(0, LinkId::index);
-            let mut say = |message: String| events.push(FaultEvent { tick: k, kind, message });
-            match &f.config {
-                FaultConfig::Drop { probability, .. } => {
-                    let scheduled = f.at.binary_search(&k).is_ok();
-                    let random = active && *probability > 0.0 && f.stream.uniform(k, 0) < *probability;
-                    if scheduled || random {
-                        dropped[l] = true;
-                        say(format!("dropped the {link_name} sample of tick {k}"));
-                    }
-                    continue;
-                }
-                FaultConfig::Late { .. } => {
-                    if f.at.binary_search(&k).is_ok() {
-                        lag[l] += 1;
-                        causes[l] |= Cause::Late as u32;
-                        say(format!(
-                            "the {link_name} sample of tick {k} is late: its consumer still has tick {}",
-                            k.saturating_sub(1)
-                        ));
-                    }
-                    continue;
-                }
-                // Carried out below, from `self.crashes`.
-                FaultConfig::Crash { .. } => continue,
-                _ => {}
-            }
-            // Interval faults: an event where each starts and ends, their effect while active.
-            if k == f.from && f.from < f.until {
-                say(f.description.clone());
-            }
-            if k == f.until {
-                say(format!("end of {}", f.description));
-            }
-            if !active {
-                continue;
-            }
-            match &f.config {
-                FaultConfig::Delay { ticks, .. } => {
-                    lag[l] += *ticks as u64;
-                    causes[l] |= Cause::Delay as u32;
-                }
-                FaultConfig::Jitter { max_ticks, .. } => {
-                    lag[l] += f.stream.below_or_equal(k, 1, *max_ticks as u64);
-                    causes[l] |= Cause::Jitter as u32;
-                }
-                FaultConfig::Stall { .. } => {
-                    if let Some(r) = f.role {
-                        d.roles[r as usize].flags |= RoleFlag::Stalled as u32;
-                    }
-                }
-                FaultConfig::Drift { ppm, .. } => {
-                    if let Some(r) = f.role {
-                        d.roles[r as usize].drift_ppm += ppm;
-                    }
-                }
-                FaultConfig::SensorNoise { std_m, std_rad, .. } => {
-                    for i in 0..4 {
-                        let sd = if i < 3 { *std_m } else { *std_rad };
-                        if sd > 0.0 && f.channels & (1 << i) != 0 {
-                            d.sensor.offset[i] += sd * f.stream.normal(k, i as u64);
-                        }
-                    }
-                }
-                FaultConfig::SensorBias { offset_m, offset_rad, .. } => {
-                    for i in 0..3 {
-                        d.sensor.offset[i] += offset_m[i];
-                    }
-                    d.sensor.offset[3] += offset_rad;
-                }
-                FaultConfig::SensorQuantization { step_m, step_rad, .. } => {
-                    for i in 0..4 {
-                        let q = if i < 3 { *step_m } else { *step_rad };
-                        d.sensor.quantum[i] = d.sensor.quantum[i].max(q);
-                    }
-                }
-                FaultConfig::SensorStuck { .. } => d.sensor.stuck_mask |= f.channels,
-                FaultConfig::Drop { .. } | FaultConfig::Late { .. } | FaultConfig::Crash { .. } => {}
+            f.apply(k, &mut fx, events);
+        }
+        self.apply_crashes(k, &mut fx.d, events);
+        let touched = self.resolve_links(k, &mut fx);
+        let d = fx.d;
+        // Counted once per tick, however many links a kind touches.
+        for (kind, any) in [
+            ("down", touched.down),
+            ("drop", touched.drop),
+            ("delayed", touched.delay),
+            ("stall", d.roles.iter().any(|r| r.flags & RoleFlag::Stalled as u32 != 0)),
+            ("sensor", d.sensor != Default::default()),
+        ] {
+            if any {
+                *self.counts.entry(kind).or_insert(0) += 1;
             }
         }
+        d
+    }
+
+    /// Marks the crashed roles down, with an event where each crash starts and ends.
+    fn apply_crashes(&self, k: u64, d: &mut FaultDirectives, events: &mut Vec<FaultEvent>) {
         for c in &self.crashes {
             if (c.at_tick..c.restart_tick).contains(&k) {
                 d.roles[c.role as usize].flags |= RoleFlag::Down as u32;
@@ -251,24 +173,22 @@ impl FaultSchedule {
                     (Role::Controller, DownPolicy::Cut) => ", the plant cuts thrust",
                     _ => ", the controller holds the last estimate",
                 };
-                events.push(FaultEvent {
-                    tick: k,
-                    kind: "crash",
-                    message: format!(
-                        "{} crashes (killed), restarts in {} ticks{policy}",
-                        c.role,
-                        c.restart_tick - c.at_tick
-                    ),
-                });
+                let down = c.restart_tick - c.at_tick;
+                let message = format!("{} crashes (killed), restarts in {down} ticks{policy}", c.role);
+                events.push(FaultEvent { tick: k, kind: "crash", message });
             }
             if k == c.restart_tick {
                 events.push(FaultEvent { tick: k, kind: "crash", message: format!("{} restarted cold", c.role) });
             }
         }
-        // Counted once per tick, however many links a kind touches.
-        let (mut any_down, mut any_drop, mut any_delay) = (false, false, false);
+    }
+
+    /// Each link's directive from the tick's lags, drops and crashes. Samples never overtake
+    /// each other, and a sample its producer never published (it was down) never arrives.
+    fn resolve_links(&mut self, k: u64, fx: &mut TickEffects) -> Touched {
+        let mut touched = Touched::default();
         for l in 0..LINKS {
-            let ld = &mut d.links[l];
+            let ld = &mut fx.d.links[l];
             if let Some(crash) = self.producer_down(l, k) {
                 ld.mode = if l == LinkId::Command.index() && crash.policy == DownPolicy::Cut {
                     Mode::Cut as u32
@@ -276,44 +196,132 @@ impl FaultSchedule {
                     Mode::Hold as u32
                 };
                 ld.cause = Cause::Down as u32;
-                any_down = true;
+                touched.down = true;
                 continue;
             }
-            if dropped[l] {
+            if fx.dropped[l] {
                 ld.mode = Mode::Hold as u32;
                 ld.cause = Cause::Drop as u32;
-                any_drop = true;
+                touched.drop = true;
                 continue;
             }
-            // Samples never overtake each other: a longer delay than the last tick's holds the
-            // last source until the delay is caught up.
-            let mut source = k.saturating_sub(lag[l]);
+            // A longer delay than the last tick's holds the last source until it is caught up.
+            let mut source = k.saturating_sub(fx.lag[l]);
             if let Some(last) = self.last_source[l] {
                 source = source.max(last);
             }
-            // A source the producer never published (it was down then) has not arrived.
             if source < k && self.producer_down(l, source).is_some() {
                 ld.mode = Mode::Hold as u32;
-                ld.cause = causes[l] | Cause::Down as u32;
+                ld.cause = fx.causes[l] | Cause::Down as u32;
                 continue;
             }
             ld.lag_ticks = (k - source) as u32;
-            ld.cause = causes[l];
-            any_delay |= ld.lag_ticks > 0;
+            ld.cause = fx.causes[l];
+            touched.delay |= ld.lag_ticks > 0;
             self.last_source[l] = Some(source);
         }
-        for (kind, any) in [
-            ("down", any_down),
-            ("drop", any_drop),
-            ("delayed", any_delay),
-            ("stall", d.roles.iter().any(|r| r.flags & RoleFlag::Stalled as u32 != 0)),
-            ("sensor", d.sensor != Default::default()),
-        ] {
-            if any {
-                count(&mut self.counts, kind);
+        touched
+    }
+}
+
+/// What the faults of one tick add up to before the links are resolved.
+#[derive(Default)]
+struct TickEffects {
+    d: FaultDirectives,
+    /// Ticks of lag per link (delays, jitter, late samples add up).
+    lag: [u64; LINKS],
+    causes: [u32; LINKS],
+    dropped: [bool; LINKS],
+}
+
+/// Which kinds of link fault touched a tick.
+#[derive(Default)]
+struct Touched {
+    down: bool,
+    drop: bool,
+    delay: bool,
+}
+
+impl Scheduled {
+    /// Adds this fault's effect at tick `k`, with an event where it starts or ends.
+    fn apply(&self, k: u64, fx: &mut TickEffects, events: &mut Vec<FaultEvent>) {
+        let kind = self.config.kind();
+        let link_name = self.link.map_or("", LinkId::name);
+        // Only link faults touch `lag`, `causes` and `dropped`, and they all have a link.
+        let l = self.link.map_or(0, LinkId::index);
+        let mut say = |message: String| events.push(FaultEvent { tick: k, kind, message });
+        match &self.config {
+            FaultConfig::Drop { probability, .. } => {
+                let scheduled = self.at.binary_search(&k).is_ok();
+                let active = (self.from..self.until).contains(&k);
+                if scheduled || (active && *probability > 0.0 && self.stream.uniform(k, 0) < *probability) {
+                    fx.dropped[l] = true;
+                    say(format!("dropped the {link_name} sample of tick {k}"));
+                }
+                return;
             }
+            FaultConfig::Late { .. } => {
+                if self.at.binary_search(&k).is_ok() {
+                    fx.lag[l] += 1;
+                    fx.causes[l] |= Cause::Late as u32;
+                    let previous = k.saturating_sub(1);
+                    say(format!("the {link_name} sample of tick {k} is late: its consumer still has tick {previous}"));
+                }
+                return;
+            }
+            // Carried out from the schedule's crash plans.
+            FaultConfig::Crash { .. } => return,
+            _ => {}
         }
-        d
+        // Interval faults: an event where each starts and ends, their effect while active.
+        if k == self.from && self.from < self.until {
+            say(self.description.clone());
+        }
+        if k == self.until {
+            say(format!("end of {}", self.description));
+        }
+        if (self.from..self.until).contains(&k) {
+            self.apply_interval(k, l, fx);
+        }
+    }
+
+    /// An interval fault's effect at tick `k`, while it is active.
+    fn apply_interval(&self, k: u64, l: usize, fx: &mut TickEffects) {
+        let d = &mut fx.d;
+        match &self.config {
+            FaultConfig::Delay { ticks, .. } => {
+                fx.lag[l] += *ticks as u64;
+                fx.causes[l] |= Cause::Delay as u32;
+            }
+            FaultConfig::Jitter { max_ticks, .. } => {
+                fx.lag[l] += self.stream.below_or_equal(k, 1, *max_ticks as u64);
+                fx.causes[l] |= Cause::Jitter as u32;
+            }
+            FaultConfig::Stall { role, .. } => d.roles[*role as usize].flags |= RoleFlag::Stalled as u32,
+            FaultConfig::Drift { role, ppm, .. } => d.roles[*role as usize].drift_ppm += ppm,
+            FaultConfig::SensorNoise { std_m, std_rad, .. } => {
+                for i in 0..4 {
+                    let sd = if i < 3 { *std_m } else { *std_rad };
+                    if sd > 0.0 && self.channels & (1 << i) != 0 {
+                        d.sensor.offset[i] += sd * self.stream.normal(k, i as u64);
+                    }
+                }
+            }
+            FaultConfig::SensorBias { offset_m, offset_rad, .. } => {
+                for i in 0..3 {
+                    d.sensor.offset[i] += offset_m[i];
+                }
+                d.sensor.offset[3] += offset_rad;
+            }
+            FaultConfig::SensorQuantization { step_m, step_rad, .. } => {
+                for i in 0..4 {
+                    let q = if i < 3 { *step_m } else { *step_rad };
+                    d.sensor.quantum[i] = d.sensor.quantum[i].max(q);
+                }
+            }
+            FaultConfig::SensorStuck { .. } => d.sensor.stuck_mask |= self.channels,
+            FaultConfig::Drop { .. } | FaultConfig::Late { .. } | FaultConfig::Crash { .. } => {}
+        }
     }
 }
 

@@ -22,7 +22,12 @@ use crate::samples::{
     Sample, StateSample, TickSample,
 };
 use crate::view::{ControllerTick, EstimatorTick, PlantTick, View};
+pub use crate::wait::WaitStrategy;
+use crate::wait::{Liveness, SPIN_POLLS_PER_CHECK};
 use crate::{ENV_PREFIX, Role};
+
+mod output;
+pub use output::{Clock, Output};
 
 /// The roles as types, so that what a component may open is checked when it compiles.
 pub mod role {
@@ -153,89 +158,6 @@ pub enum RuntimeError {
     /// The orchestrator that started this component is gone.
     #[error("the orchestrator (pid {0}) is gone; stopping")]
     OrchestratorGone(u32),
-}
-
-/// How a consumer waits for its next sample.
-///
-/// On a machine with fewer cores than busy processes, a pure busy-wait would starve the process
-/// that holds the token, so every spinning wait yields the core (`sched_yield`) between polls.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum WaitStrategy {
-    /// Sleep on the topic's iceoryx2 event until the producer notifies. Lowest CPU, highest latency.
-    Block,
-    /// Poll the subscriber, yielding the core between polls; producers skip the notify syscall.
-    Spin,
-    /// Poll and yield for up to `spin` (wall time), then sleep on the event.
-    Hybrid {
-        /// How long to spin before blocking.
-        spin: Duration,
-    },
-}
-
-impl Default for WaitStrategy {
-    fn default() -> Self {
-        WaitStrategy::Hybrid { spin: Duration::from_micros(50) }
-    }
-}
-
-impl WaitStrategy {
-    /// Parses `block`, `spin`, `hybrid` or `hybrid:<µs>`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "block" => Some(WaitStrategy::Block),
-            "spin" => Some(WaitStrategy::Spin),
-            "hybrid" => Some(WaitStrategy::default()),
-            _ => s
-                .strip_prefix("hybrid:")
-                .and_then(|us| us.parse::<u64>().ok())
-                .map(|us| WaitStrategy::Hybrid { spin: Duration::from_micros(us) }),
-        }
-    }
-
-    /// The inverse of [`WaitStrategy::parse`].
-    pub fn name(&self) -> String {
-        match self {
-            WaitStrategy::Block => "block".into(),
-            WaitStrategy::Spin => "spin".into(),
-            WaitStrategy::Hybrid { spin } => format!("hybrid:{}", spin.as_micros()),
-        }
-    }
-
-    /// From `QUADBENCH_WAIT`, the default (hybrid) when unset.
-    pub fn from_env() -> Result<Self, RuntimeError> {
-        match std::env::var(crate::ENV_WAIT) {
-            Err(_) => Ok(Self::default()),
-            Ok(v) => Self::parse(&v).ok_or(RuntimeError::Env {
-                var: crate::ENV_WAIT,
-                reason: format!("`{v}` is not block, spin, hybrid or hybrid:<µs>"),
-            }),
-        }
-    }
-
-    /// Whether producers must notify (someone may be asleep on the event).
-    fn notifies(&self) -> bool {
-        !matches!(self, WaitStrategy::Spin)
-    }
-}
-
-/// Polls between liveness checks when spinning.
-const SPIN_POLLS_PER_CHECK: u32 = 1 << 14;
-
-#[derive(Clone, Copy, Debug)]
-struct Liveness {
-    /// The orchestrator's pid; `None` in the orchestrator itself.
-    parent_pid: Option<u32>,
-    poll: Duration,
-    wait: WaitStrategy,
-}
-
-impl Liveness {
-    fn check(&self) -> Result<(), RuntimeError> {
-        match self.parent_pid {
-            Some(pid) if std::os::unix::process::parent_id() != pid => Err(RuntimeError::OrchestratorGone(pid)),
-            _ => Ok(()),
-        }
-    }
 }
 
 /// A component's connection to its run, as role `R`.
@@ -584,98 +506,6 @@ impl<T: Sample> Input<T> {
             self.liveness.check()?;
         }
         Ok(())
-    }
-}
-
-/// A clocked output.
-pub struct Output<T: Sample> {
-    publisher: Publisher<ipc::Service, T, FrameHeader>,
-    notifier: Notifier<ipc::Service>,
-    notify: bool,
-    /// A component's current tick and role flags (from its clock); `None` in the orchestrator.
-    current: Option<std::rc::Rc<std::cell::Cell<(u64, u32)>>>,
-    repeat: std::cell::RefCell<crate::faults::Repeat<T>>,
-}
-
-impl<T: Sample> Output<T> {
-    fn open(service: &PubSubFactory<T>, event: &EventFactory) -> Result<Self, RuntimeError> {
-        let open = |e: String| RuntimeError::Open { topic: T::TOPIC, reason: e };
-        let publisher = service.publisher_builder().create().map_err(|e| open(format!("{e:?}")))?;
-        let notifier = event.notifier_builder().create().map_err(|e| open(format!("{e:?}")))?;
-        Ok(Output {
-            publisher,
-            notifier,
-            notify: true,
-            current: None,
-            repeat: std::cell::RefCell::new(crate::faults::Repeat::new()),
-        })
-    }
-
-    /// The orchestrator's output on a service it created.
-    pub fn host(pubsub: &PubSubFactory<T>, event: &EventFactory) -> Result<Self, RuntimeError> {
-        Self::open(pubsub, event)
-    }
-
-    /// Publishes one sample (a zero-copy loan, stamped with the wall clock in its header) and
-    /// wakes the consumers. While the scenario stalls this role, the previous sample goes out
-    /// again instead, restamped and flagged [`crate::samples::status::STALLED`].
-    pub fn publish(&self, value: &T) -> Result<(), RuntimeError> {
-        let mut value = value;
-        let stalled_value;
-        if let Some(current) = &self.current {
-            let (k, flags) = current.get();
-            let stalled = flags & crate::samples::RoleFlag::Stalled as u32 != 0 && value.tick() == k;
-            stalled_value = self.repeat.borrow_mut().apply(value.tick(), stalled, *value);
-            value = &stalled_value;
-        }
-        let io = |e: String| RuntimeError::Io { topic: T::TOPIC, reason: e };
-        let mut sample = self.publisher.loan_uninit().map_err(|e| io(format!("{e:?}")))?;
-        *sample.user_header_mut() = FrameHeader::now();
-        sample.write_payload(*value).send().map_err(|e| io(format!("{e:?}")))?;
-        if self.notify {
-            self.notifier.notify().map_err(|e| io(format!("{e:?}")))?;
-        }
-        Ok(())
-    }
-
-    /// Sets whether each send also notifies the topic's event (not needed when every consumer
-    /// spins).
-    pub fn set_wait(&mut self, wait: WaitStrategy) {
-        self.notify = wait.notifies();
-    }
-}
-
-/// The simulated clock as a component of role `R` sees it.
-pub struct Clock<R: RoleKind> {
-    input: Input<TickSample>,
-    /// The tick expected next; `None` before the first (a component restarted mid-run starts
-    /// at whatever tick the orchestrator resumes with).
-    next: Option<u64>,
-    role: core::marker::PhantomData<R>,
-    current: std::rc::Rc<std::cell::Cell<(u64, u32)>>,
-}
-
-impl<R: RoleKind> Clock<R> {
-    /// Waits for the next tick and returns this role's view of it (its clock drift applied, see
-    /// [`crate::view`]); `None` when the run is over.
-    pub fn next_tick(&mut self) -> Result<Option<R::Tick>, RuntimeError> {
-        loop {
-            let tick = self.input.wait_next()?;
-            // A stop marker ends the run whatever its tick (an aborted run sends one early).
-            if tick.is_stop() {
-                return Ok(None);
-            }
-            let expected = self.next.unwrap_or(tick.tick);
-            match tick.tick {
-                k if k == expected => {
-                    self.next = Some(k + 1);
-                    self.current.set((k, tick.faults.role(R::ROLE).flags));
-                    return Ok(Some(R::Tick::from_wire(&tick)));
-                }
-                k if k < expected => continue,
-                k => return Err(RuntimeError::Desync { topic: TickSample::TOPIC, expected, got: k }),
-            }
-        }
     }
 }
 

@@ -1,0 +1,95 @@
+//! A component's outputs, and its view of the clock.
+
+use super::*;
+
+/// A clocked output.
+pub struct Output<T: Sample> {
+    publisher: Publisher<ipc::Service, T, FrameHeader>,
+    notifier: Notifier<ipc::Service>,
+    notify: bool,
+    /// A component's current tick and role flags (from its clock); `None` in the orchestrator.
+    pub(super) current: Option<std::rc::Rc<std::cell::Cell<(u64, u32)>>>,
+    repeat: std::cell::RefCell<crate::faults::Repeat<T>>,
+}
+
+impl<T: Sample> Output<T> {
+    pub(super) fn open(service: &PubSubFactory<T>, event: &EventFactory) -> Result<Self, RuntimeError> {
+        let open = |e: String| RuntimeError::Open { topic: T::TOPIC, reason: e };
+        let publisher = service.publisher_builder().create().map_err(|e| open(format!("{e:?}")))?;
+        let notifier = event.notifier_builder().create().map_err(|e| open(format!("{e:?}")))?;
+        Ok(Output {
+            publisher,
+            notifier,
+            notify: true,
+            current: None,
+            repeat: std::cell::RefCell::new(crate::faults::Repeat::new()),
+        })
+    }
+
+    /// The orchestrator's output on a service it created.
+    pub fn host(pubsub: &PubSubFactory<T>, event: &EventFactory) -> Result<Self, RuntimeError> {
+        Self::open(pubsub, event)
+    }
+
+    /// Publishes one sample (a zero-copy loan, stamped with the wall clock in its header) and
+    /// wakes the consumers. While the scenario stalls this role, the previous sample goes out
+    /// again instead, restamped and flagged [`crate::samples::status::STALLED`].
+    pub fn publish(&self, value: &T) -> Result<(), RuntimeError> {
+        let mut value = value;
+        let stalled_value;
+        if let Some(current) = &self.current {
+            let (k, flags) = current.get();
+            let stalled = flags & crate::samples::RoleFlag::Stalled as u32 != 0 && value.tick() == k;
+            stalled_value = self.repeat.borrow_mut().apply(value.tick(), stalled, *value);
+            value = &stalled_value;
+        }
+        let io = |e: String| RuntimeError::Io { topic: T::TOPIC, reason: e };
+        let mut sample = self.publisher.loan_uninit().map_err(|e| io(format!("{e:?}")))?;
+        *sample.user_header_mut() = FrameHeader::now();
+        sample.write_payload(*value).send().map_err(|e| io(format!("{e:?}")))?;
+        if self.notify {
+            self.notifier.notify().map_err(|e| io(format!("{e:?}")))?;
+        }
+        Ok(())
+    }
+
+    /// Sets whether each send also notifies the topic's event (not needed when every consumer
+    /// spins).
+    pub fn set_wait(&mut self, wait: WaitStrategy) {
+        self.notify = wait.notifies();
+    }
+}
+
+/// The simulated clock as a component of role `R` sees it.
+pub struct Clock<R: RoleKind> {
+    pub(super) input: Input<TickSample>,
+    /// The tick expected next; `None` before the first (a component restarted mid-run starts
+    /// at whatever tick the orchestrator resumes with).
+    pub(super) next: Option<u64>,
+    pub(super) role: core::marker::PhantomData<R>,
+    pub(super) current: std::rc::Rc<std::cell::Cell<(u64, u32)>>,
+}
+
+impl<R: RoleKind> Clock<R> {
+    /// Waits for the next tick and returns this role's view of it (its clock drift applied, see
+    /// [`crate::view`]); `None` when the run is over.
+    pub fn next_tick(&mut self) -> Result<Option<R::Tick>, RuntimeError> {
+        loop {
+            let tick = self.input.wait_next()?;
+            // A stop marker ends the run whatever its tick (an aborted run sends one early).
+            if tick.is_stop() {
+                return Ok(None);
+            }
+            let expected = self.next.unwrap_or(tick.tick);
+            match tick.tick {
+                k if k == expected => {
+                    self.next = Some(k + 1);
+                    self.current.set((k, tick.faults.role(R::ROLE).flags));
+                    return Ok(Some(R::Tick::from_wire(&tick)));
+                }
+                k if k < expected => continue,
+                k => return Err(RuntimeError::Desync { topic: TickSample::TOPIC, expected, got: k }),
+            }
+        }
+    }
+}
