@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde_json::Value;
 
@@ -103,13 +103,8 @@ fn an_interrupted_run_still_leaves_finalized_recordings() {
         .stderr(Stdio::null())
         .spawn()
         .expect("spawn");
-    // Wait until the MCAP exists and the run has ticked a while.
-    let mcap_path = out.join("paper-calm.mcap");
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while !mcap_path.exists() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    std::thread::sleep(Duration::from_millis(1500));
+    // Interrupt once the run has recorded a few chunks of ticks.
+    common::wait_until_recording_grows(&out.join("paper-calm.mcap"), 3, Duration::from_secs(60));
     assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().expect("kill").success());
     let status = child.wait().expect("wait");
     assert_eq!(status.code(), Some(130));

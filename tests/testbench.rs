@@ -80,8 +80,8 @@ fn start_long_run(out: &Path, extra: &[&str]) -> (Guard, Vec<(String, u32)>) {
     assert_eq!(pids.len(), 3, "all three components started");
     // Keep reading stderr so the orchestrator never writes into a closed pipe.
     std::thread::spawn(move || lines.map_while(Result::ok).for_each(drop));
-    // Let it tick for a while.
-    std::thread::sleep(Duration::from_millis(800));
+    // Until it ticks: its recording grows.
+    common::wait_until_recording_grows(&out.join("paper-calm.mcap"), 2, Duration::from_secs(60));
     (Guard(child), pids)
 }
 

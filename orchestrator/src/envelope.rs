@@ -90,7 +90,7 @@ impl AbortIf {
         if e > self.position_error_m {
             return Some(lost("position error", Some(e), Some(self.position_error_m), "m"));
         }
-        let tilt_deg = crate::tally::tilt_rad(&s.euler_rad).to_degrees();
+        let tilt_deg = tilt_rad(&s.euler_rad).to_degrees();
         if tilt_deg > self.tilt_deg {
             return Some(lost("tilt", Some(tilt_deg), Some(self.tilt_deg), "deg"));
         }
@@ -101,6 +101,12 @@ impl AbortIf {
         }
         None
     }
+}
+
+/// The tilt of the thrust axis from the vertical, `acos(cos φ cos θ)`, rad (the metrics and the
+/// envelope of `run.abort_if` use the same one).
+pub fn tilt_rad(euler_rad: &[f64; 3]) -> f64 {
+    (euler_rad[0].cos() * euler_rad[1].cos()).clamp(-1.0, 1.0).acos()
 }
 
 #[cfg(test)]

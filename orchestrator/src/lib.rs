@@ -1,15 +1,25 @@
-//! The orchestrator: scenarios, the world (clock, reference, wind), the in-process reference
-//! loop, the multi-process supervisor, and what a run leaves behind (metrics, digest, summary).
+//! The orchestrator: what happens in a run (the world), and running it (in one process or
+//! with each role in its own), and what a run leaves behind.
 //!
 //! ```
-//! use orchestrator::{scenario, sim, trace::Tally};
+//! use orchestrator::{scenario, sim, tally::Tally};
 //! let s = scenario::load("paper-calm", &["duration_s=0.5".to_string()]).unwrap().scenario;
 //! let mut tally = Tally::new(s.settle_window_s());
 //! sim::run(&s, &mut tally, |_| {}).unwrap();
 //! assert_eq!(tally.ticks(), 500);
 //! ```
 //!
-//! Layering: the top of the stack. It depends on the contract, the role crates and nothing above.
+//! **The world** (what happens, from the scenario and its seed alone): [`scenario`] (the file,
+//! its checks, `--set`), [`world`] (the clock samples tick by tick), [`reference`], [`wind`],
+//! [`faults`] (declarations and their schedule), [`envelope`] (when the vehicle is lost),
+//! [`random`], [`time`] (seconds to ticks), [`field`] (the validation error).
+//!
+//! **Running it**: [`sim`] (the in-process loop), [`supervisor`] (the processes), both building
+//! each tick's record with [`assemble`]; [`bus`] (the iceoryx2 services), [`tally`] (digest and
+//! metrics), [`summary`] (`summary.json`), [`sweep`] (the fault table).
+//!
+//! Layering: the top of the stack; it depends on the contract, the role crates and nothing
+//! above. Inside it the world never uses the modules that run it (`tests/layout.rs` checks).
 #![warn(missing_docs)]
 
 pub mod assemble;

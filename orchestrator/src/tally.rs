@@ -50,12 +50,6 @@ pub struct Metrics {
     pub max_command_rate: Channels,
 }
 
-/// The tilt of the thrust axis from the vertical, `acos(cos φ cos θ)`, rad (the metrics and the
-/// envelope of `run.abort_if` use the same one).
-pub fn tilt_rad(euler_rad: &[f64; 3]) -> f64 {
-    (euler_rad[0].cos() * euler_rad[1].cos()).clamp(-1.0, 1.0).acos()
-}
-
 /// Folds ticks into the digest and the metrics.
 pub struct Tally {
     hasher: Xxh3,
@@ -106,7 +100,7 @@ impl Tally {
             }
             self.settled += 1;
         }
-        let tilt = tilt_rad(&r.state.euler_rad);
+        let tilt = crate::envelope::tilt_rad(&r.state.euler_rad);
         self.max_tilt_rad = self.max_tilt_rad.max(tilt);
         if t_s >= self.settle_s {
             self.settled_max_tilt_rad = self.settled_max_tilt_rad.max(tilt);

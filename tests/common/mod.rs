@@ -97,3 +97,23 @@ pub fn shm_leftovers(orchestrator_pid: u32) -> Vec<String> {
         })
         .unwrap_or_default()
 }
+
+/// Waits until a run's MCAP has grown `chunks` times after it appeared: the run is ticking
+/// (the writer flushes a chunk every few hundred ticks). Panics after `timeout`.
+pub fn wait_until_recording_grows(mcap: &Path, chunks: usize, timeout: std::time::Duration) {
+    let deadline = std::time::Instant::now() + timeout;
+    let size = || std::fs::metadata(mcap).map(|m| m.len()).ok();
+    let mut last = None;
+    let mut grown = 0;
+    while grown < chunks {
+        assert!(std::time::Instant::now() < deadline, "{} did not grow {chunks} times in {timeout:?}", mcap.display());
+        let now = size();
+        if now.is_some() && last.is_some() && now > last {
+            grown += 1;
+        }
+        if now.is_some() {
+            last = last.max(now);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}

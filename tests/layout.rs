@@ -1,0 +1,187 @@
+//! The code's shape, as ARCHITECTURE.md promises it: no source file over 600 lines, no function
+//! of the orchestrator over 80, and the orchestrator's world (what happens) never reaching into
+//! the code that runs it.
+
+use std::path::{Path, PathBuf};
+
+const MAX_FILE_LINES: usize = 600;
+const MAX_ORCHESTRATOR_FN_LINES: usize = 80;
+
+/// The orchestrator's world: what happens in a run, decided from the scenario and its seed.
+const WORLD: &[&str] = &["world", "scenario", "reference", "wind", "faults", "envelope", "random", "time", "field"];
+/// The orchestrator's running of it.
+const RUNNING: &[&str] = &["sim", "supervisor", "assemble", "bus", "tally", "summary", "sweep"];
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.map_while(Result::ok) {
+        let path = entry.path();
+        let name = entry.file_name();
+        if path.is_dir() {
+            if name != "target" && !name.to_string_lossy().starts_with('.') {
+                rust_files(&path, out);
+            }
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+/// Every `fn` in a source file with its name, first line and length in lines (signature to
+/// closing brace; strings, characters and comments do not count as braces).
+fn functions(source: &str) -> Vec<(String, usize, usize)> {
+    let lines: Vec<&str> = source.lines().collect();
+    let mut out = Vec::new();
+    for (i, line) in lines.iter().enumerate() {
+        let t = line.trim_start();
+        let Some(name) = fn_name(t) else { continue };
+        let (mut depth, mut opened) = (0i32, false);
+        for (j, l) in lines.iter().enumerate().skip(i) {
+            let code = strip_literals(l);
+            for c in code.chars() {
+                match c {
+                    '{' => {
+                        depth += 1;
+                        opened = true;
+                    }
+                    '}' => depth -= 1,
+                    _ => {}
+                }
+            }
+            if (opened && depth == 0) || (!opened && code.trim_end().ends_with(';')) {
+                out.push((name.clone(), i + 1, j - i + 1));
+                break;
+            }
+        }
+    }
+    out
+}
+
+fn fn_name(t: &str) -> Option<String> {
+    if t.starts_with("//") {
+        return None;
+    }
+    let mut words = t.split_whitespace().peekable();
+    while let Some(w) = words.peek() {
+        if *w == "pub" || w.starts_with("pub(") || *w == "const" || *w == "async" || *w == "unsafe" {
+            words.next();
+        } else {
+            break;
+        }
+    }
+    if words.next()? != "fn" {
+        return None;
+    }
+    let rest = words.next()?;
+    Some(rest.split(['(', '<']).next().unwrap_or(rest).to_string())
+}
+
+/// The line without string and character literals and without its comment.
+fn strip_literals(line: &str) -> String {
+    let mut out = String::new();
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match c {
+            '"' => {
+                while let Some(d) = chars.next() {
+                    match d {
+                        '\\' => {
+                            chars.next();
+                        }
+                        '"' => break,
+                        _ => {}
+                    }
+                }
+            }
+            '\'' => {
+                // A character literal ('{', '\n') or a lifetime ('a): skip only the former.
+                let rest: String = chars.clone().take(3).collect();
+                if rest.starts_with('\\') {
+                    for d in chars.by_ref() {
+                        if d == '\'' {
+                            break;
+                        }
+                    }
+                } else if rest.chars().nth(1) == Some('\'') {
+                    chars.next();
+                    chars.next();
+                }
+            }
+            '/' if chars.peek() == Some(&'/') => break,
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
+#[test]
+fn the_function_scanner_measures_what_it_should() {
+    let src = "fn a() {\n    let s = \"}\";\n    let c = '{';\n}\npub(crate) fn b<'x>(v: &'x str) -> &'x str {\n    // }\n    v\n}\nfn c();\n";
+    assert_eq!(functions(src), vec![("a".to_string(), 1, 4), ("b".to_string(), 5, 4), ("c".to_string(), 9, 1)]);
+}
+
+#[test]
+fn no_source_file_is_over_600_lines() {
+    let mut files = Vec::new();
+    rust_files(root(), &mut files);
+    assert!(files.len() > 50, "found only {} source files under {}", files.len(), root().display());
+    let long: Vec<String> = files
+        .iter()
+        .filter_map(|p| {
+            let n = std::fs::read_to_string(p).ok()?.lines().count();
+            (n > MAX_FILE_LINES).then(|| format!("{} ({n} lines)", p.display()))
+        })
+        .collect();
+    assert!(long.is_empty(), "over {MAX_FILE_LINES} lines:\n  {}", long.join("\n  "));
+}
+
+#[test]
+fn no_orchestrator_function_is_over_80_lines() {
+    let mut files = Vec::new();
+    rust_files(&root().join("orchestrator/src"), &mut files);
+    let mut long = Vec::new();
+    let mut seen = 0;
+    for p in &files {
+        let source = std::fs::read_to_string(p).expect("readable");
+        for (name, line, n) in functions(&source) {
+            seen += 1;
+            if n > MAX_ORCHESTRATOR_FN_LINES {
+                long.push(format!("{}:{line} fn {name} ({n} lines)", p.display()));
+            }
+        }
+    }
+    assert!(seen > 100, "found only {seen} functions");
+    assert!(long.is_empty(), "over {MAX_ORCHESTRATOR_FN_LINES} lines:\n  {}", long.join("\n  "));
+}
+
+#[test]
+fn the_orchestrators_world_does_not_reach_into_the_code_that_runs_it() {
+    let src = root().join("orchestrator/src");
+    let mut checked = 0;
+    for module in WORLD {
+        let mut files = Vec::new();
+        let file = src.join(format!("{module}.rs"));
+        if file.is_file() {
+            files.push(file);
+        }
+        rust_files(&src.join(module), &mut files);
+        assert!(!files.is_empty(), "no source for the world module `{module}`");
+        for p in files {
+            let source = std::fs::read_to_string(&p).expect("readable");
+            for running in RUNNING {
+                let needle = format!("crate::{running}");
+                assert!(
+                    !source.contains(&needle),
+                    "{} uses {needle}: the world must not depend on running it",
+                    p.display()
+                );
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= WORLD.len());
+}
