@@ -33,8 +33,8 @@ pub enum RingError {
     Timeout,
 }
 
-fn io(e: impl core::fmt::Debug) -> RingError {
-    RingError::Io(format!("{e:?}"))
+fn io(e: impl core::fmt::Display) -> RingError {
+    RingError::Io(e.to_string())
 }
 
 /// Runs member `index` of an `members`-process ring under `prefix` for `cycles` cycles; member 0

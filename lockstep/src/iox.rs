@@ -37,27 +37,27 @@ pub fn config(prefix: &str) -> Result<Config, BusError> {
     quiet_logs();
     let mut config = Config::default();
     config.global.prefix = FileName::new(prefix.as_bytes())
-        .map_err(|e| BusError::Prefix { prefix: prefix.to_string(), reason: format!("{e:?}") })?;
+        .map_err(|e| BusError::Prefix { prefix: prefix.to_string(), reason: e.to_string() })?;
     Ok(config)
 }
 
 /// A node on the run's bus.
 pub fn node(config: &Config, name: &str) -> Result<Node<ipc::Service>, BusError> {
-    let node_name: NodeName = name
-        .try_into()
-        .map_err(|e| BusError::Create { what: format!("node name {name}"), reason: format!("{e:?}") })?;
+    let node_name = NodeName::new(name)
+        .map_err(|e| BusError::Create { what: format!("node name {name}"), reason: e.to_string() })?;
     NodeBuilder::new()
         .name(&node_name)
         .config(config)
         // Components get SIGTERM only from the orchestrator, which then cleans up after them.
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| BusError::Create { what: format!("node {name}"), reason: format!("{e:?}") })
+        .map_err(|e| BusError::Create { what: format!("node {name}"), reason: e.to_string() })
 }
 
 /// The iceoryx2 service name of a topic.
 pub fn service_name(topic: &str) -> Result<ServiceName, BusError> {
-    topic.try_into().map_err(|e| BusError::Create { what: format!("service name {topic}"), reason: format!("{e:?}") })
+    ServiceName::new(topic)
+        .map_err(|e| BusError::Create { what: format!("service name {topic}"), reason: e.to_string() })
 }
 
 /// A pub-sub service of the run (every sample carries a [`crate::samples::FrameHeader`]).

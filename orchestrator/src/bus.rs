@@ -62,14 +62,14 @@ impl<T: Sample> Topic<T> {
             .history_size(0)
             .subscriber_max_buffer_size(settings.buffer_size())
             .create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err(e.to_string()))?;
         let event = node
             .service_builder(&name)
             .event()
             .max_notifiers(settings.max_publishers)
             .max_listeners(settings.max_subscribers)
             .create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err(e.to_string()))?;
         Ok(Self { pubsub, event })
     }
 

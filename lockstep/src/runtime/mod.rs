@@ -255,7 +255,7 @@ impl<R: RoleKind> Runtime<R> {
                 ours: type_name::<T>(),
                 theirs: self.served_type(&name),
             }),
-            Err(e) => Err(RuntimeError::Open { topic: T::TOPIC, reason: format!("{e:?}") }),
+            Err(e) => Err(RuntimeError::Open { topic: T::TOPIC, reason: e.to_string() }),
         }
     }
 
@@ -274,11 +274,7 @@ impl<R: RoleKind> Runtime<R> {
         topic: &'static str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, RuntimeError> {
         let name = bus::service_name(topic)?;
-        self.node
-            .service_builder(&name)
-            .event()
-            .open()
-            .map_err(|e| RuntimeError::Open { topic, reason: format!("{e:?}") })
+        self.node.service_builder(&name).event().open().map_err(|e| RuntimeError::Open { topic, reason: e.to_string() })
     }
 
     /// Opens an input: a subscriber to `T::TOPIC` and a listener on its event.
@@ -361,10 +357,9 @@ impl<T: Sample> Input<T> {
     ) -> Result<Self, RuntimeError> {
         let open = |e: String| RuntimeError::Open { topic: T::TOPIC, reason: e };
         let buffer = service.static_config().subscriber_max_buffer_size();
-        let subscriber =
-            service.subscriber_builder().buffer_size(buffer).create().map_err(|e| open(format!("{e:?}")))?;
+        let subscriber = service.subscriber_builder().buffer_size(buffer).create().map_err(|e| open(e.to_string()))?;
         let listener = match event {
-            Some(event) => Some(event.listener_builder().create().map_err(|e| open(format!("{e:?}")))?),
+            Some(event) => Some(event.listener_builder().create().map_err(|e| open(e.to_string()))?),
             None => None,
         };
         Ok(Input { subscriber, listener, liveness, link: None, link_id: None })
@@ -392,7 +387,7 @@ impl<T: Sample> Input<T> {
             Ok(_) => Ok(woken),
             // A signal (e.g. the Ctrl-C the orchestrator handles) ends the wait early: not an error.
             Err(ListenerWaitError::InterruptSignal) => Ok(false),
-            Err(e) => Err(RuntimeError::Io { topic: T::TOPIC, reason: format!("{e:?}") }),
+            Err(e) => Err(RuntimeError::Io { topic: T::TOPIC, reason: e.to_string() }),
         }
     }
 
@@ -406,7 +401,7 @@ impl<T: Sample> Input<T> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some((*sample, sample.user_header().publish_wall_ns))),
             Ok(None) => Ok(None),
-            Err(e) => Err(RuntimeError::Io { topic: T::TOPIC, reason: format!("{e:?}") }),
+            Err(e) => Err(RuntimeError::Io { topic: T::TOPIC, reason: e.to_string() }),
         }
     }
 

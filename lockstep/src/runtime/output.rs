@@ -15,8 +15,8 @@ pub struct Output<T: Sample> {
 impl<T: Sample> Output<T> {
     pub(super) fn open(service: &PubSubFactory<T>, event: &EventFactory) -> Result<Self, RuntimeError> {
         let open = |e: String| RuntimeError::Open { topic: T::TOPIC, reason: e };
-        let publisher = service.publisher_builder().create().map_err(|e| open(format!("{e:?}")))?;
-        let notifier = event.notifier_builder().create().map_err(|e| open(format!("{e:?}")))?;
+        let publisher = service.publisher_builder().create().map_err(|e| open(e.to_string()))?;
+        let notifier = event.notifier_builder().create().map_err(|e| open(e.to_string()))?;
         Ok(Output {
             publisher,
             notifier,
@@ -44,11 +44,11 @@ impl<T: Sample> Output<T> {
             value = &stalled_value;
         }
         let io = |e: String| RuntimeError::Io { topic: T::TOPIC, reason: e };
-        let mut sample = self.publisher.loan_uninit().map_err(|e| io(format!("{e:?}")))?;
+        let mut sample = self.publisher.loan_uninit().map_err(|e| io(e.to_string()))?;
         *sample.user_header_mut() = FrameHeader::now();
-        sample.write_payload(*value).send().map_err(|e| io(format!("{e:?}")))?;
+        sample.write_payload(*value).send().map_err(|e| io(e.to_string()))?;
         if self.notify {
-            self.notifier.notify().map_err(|e| io(format!("{e:?}")))?;
+            self.notifier.notify().map_err(|e| io(e.to_string()))?;
         }
         Ok(())
     }

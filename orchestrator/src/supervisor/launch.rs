@@ -254,7 +254,12 @@ impl Launcher<'_> {
                 return Ok(Some("interrupted during start-up".into()));
             }
             while let Some(h) = hello.try_receive()? {
-                let Some(role) = Role::from_index(h.role) else { continue };
+                let Some(role) = Role::from_index(h.role) else {
+                    return Ok(Some(format!(
+                        "a component (pid {}) said hello as role {}, which is none of plant (0), estimator (1), controller (2)",
+                        h.pid, h.role
+                    )));
+                };
                 if h.layout_version != LAYOUT_VERSION {
                     return Ok(Some(format!(
                         "{role} (pid {}) was built against sample layout v{}, this testbench speaks v{LAYOUT_VERSION}: rebuild it against the contract crate",
