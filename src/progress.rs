@@ -8,6 +8,8 @@ pub struct Bar {
     bar: ProgressBar,
     started: Instant,
     shown: bool,
+    /// Never drawn (a run inside a campaign, which has its own bar).
+    off: bool,
 }
 
 impl Bar {
@@ -16,11 +18,16 @@ impl Bar {
         if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} ticks  {per_sec}  eta {eta}") {
             bar.set_style(style);
         }
-        Self { bar, started: Instant::now(), shown: false }
+        Self { bar, started: Instant::now(), shown: false, off: false }
+    }
+
+    /// A bar that is never drawn.
+    pub fn off() -> Self {
+        Self { off: true, ..Self::new(0) }
     }
 
     pub fn set(&mut self, ticks: u64) {
-        if !self.shown && self.started.elapsed() > Duration::from_secs(1) {
+        if !self.off && !self.shown && self.started.elapsed() > Duration::from_secs(1) {
             self.bar.set_draw_target(ProgressDrawTarget::stderr());
             self.shown = true;
         }

@@ -24,6 +24,7 @@
 
 pub mod assemble;
 pub mod bus;
+pub mod campaign;
 pub mod envelope;
 pub mod faults;
 pub mod field;

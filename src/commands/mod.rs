@@ -1,6 +1,7 @@
 //! The commands, one module each.
 
 pub mod bench;
+pub mod campaign;
 pub mod component;
 pub mod info;
 pub mod inspect;

@@ -54,25 +54,45 @@ pub fn run(name: &str, out: Option<PathBuf>, mut sets: Vec<String>, flags: Flags
         bail!("--realtime paces the multi-process testbench; it cannot be combined with --inprocess");
     }
     let loaded = scenario::load(name, &sets)?;
-    let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
     // Bad component commands are reported before anything is created or started.
-    let commands: Vec<(Role, Vec<String>)> = if flags.inprocess {
-        Vec::new()
-    } else {
-        Role::ALL
-            .iter()
-            .map(|&r| supervisor::resolve_command(&loaded, r, &exe).map(|c| (r, c)))
-            .collect::<Result<_, _>>()?
-    };
+    let commands = resolve_commands(&loaded, flags.inprocess)?;
     let dir = output_folder(out, &loaded.scenario.name)?;
     say_presets(&loaded.scenario);
     let interrupted = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, Arc::clone(&interrupted)).context("cannot install signal handler")?;
     }
+    let summary = fly(&loaded, &dir, &commands, &flags, &interrupted, true)?;
+    summary.write(&dir).with_context(|| format!("cannot write {}/summary.json", dir.display()))?;
+    super::summary::print(&summary, &dir);
+    Ok(ExitCode::from(summary.status.exit_code()))
+}
+
+/// Each role's command line (none in-process), checked before anything starts.
+pub fn resolve_commands(loaded: &Loaded, inprocess: bool) -> Result<Vec<(Role, Vec<String>)>> {
+    if inprocess {
+        return Ok(Vec::new());
+    }
+    let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
+    Ok(Role::ALL
+        .iter()
+        .map(|&r| supervisor::resolve_command(loaded, r, &exe).map(|c| (r, c)))
+        .collect::<Result<_, _>>()?)
+}
+
+/// One flight of `loaded` into `dir` (recorded there if `flags.record`), stopped early once
+/// `interrupted` is set; its summary, not yet written.
+pub fn fly(
+    loaded: &Loaded,
+    dir: &Path,
+    commands: &[(Role, Vec<String>)],
+    flags: &Flags,
+    interrupted: &AtomicBool,
+    show_progress: bool,
+) -> Result<Summary> {
     let mode = if flags.inprocess { "inprocess" } else { "multiprocess" };
     let recording = if flags.record {
-        let mut config = recording_config(&loaded, &dir, mode, &commands);
+        let mut config = recording_config(loaded, dir, mode, commands);
         // A paced run leaves the cores mostly idle: the writer takes only that idle time, so a
         // writer burst never delays a tick. As fast as possible, it must keep up instead.
         config.background = flags.realtime.is_some();
@@ -80,20 +100,22 @@ pub fn run(name: &str, out: Option<PathBuf>, mut sets: Vec<String>, flags: Flags
     } else {
         None
     };
-    let mut observer = RunObserver::new(recording.as_ref(), loaded.scenario.ticks());
+    let bar = if show_progress { crate::progress::Bar::new(loaded.scenario.ticks()) } else { crate::progress::Bar::off() };
+    let mut observer = RunObserver::new(recording.as_ref(), bar);
     let steal_before = crate::host::steal_ticks();
     let mut summary = if flags.inprocess {
-        run_inprocess(&loaded, &interrupted, &mut observer)?
+        run_inprocess(loaded, interrupted, &mut observer)?
     } else {
+        let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
         let opts = supervisor::Options {
-            run_dir: &dir,
+            run_dir: dir,
             builtin_exe: &exe,
             verbose: flags.verbose,
-            interrupted: &interrupted,
+            interrupted,
             wait: loaded.scenario.run.wait_strategy(),
             realtime: flags.realtime,
         };
-        run_multiprocess(&loaded, &opts, &mut observer, flags.sched_fifo)?
+        run_multiprocess(loaded, &opts, &mut observer, flags.sched_fifo)?
     };
     observer.bar.finish();
     if let (Some(before), Some(after)) = (steal_before, crate::host::steal_ticks()) {
@@ -103,9 +125,7 @@ pub fn run(name: &str, out: Option<PathBuf>, mut sets: Vec<String>, flags: Flags
     if let Some(r) = recording {
         finish_recording(r, recording_error, &mut summary);
     }
-    summary.write(&dir).with_context(|| format!("cannot write {}/summary.json", dir.display()))?;
-    super::summary::print(&summary, &dir);
-    Ok(ExitCode::from(summary.status.exit_code()))
+    Ok(summary)
 }
 
 /// The preset overrides the scenario's controller gains: say so before the run.
@@ -133,10 +153,10 @@ struct RunObserver<'a> {
 }
 
 impl<'a> RunObserver<'a> {
-    fn new(recording: Option<&'a Recording>, ticks: u64) -> Self {
+    fn new(recording: Option<&'a Recording>, bar: crate::progress::Bar) -> Self {
         Self {
             recording,
-            bar: crate::progress::Bar::new(ticks),
+            bar,
             error: None,
             ticks: 0,
             fault_events: Vec::new(),

@@ -3,7 +3,7 @@
 
 use super::ScenarioError;
 
-pub(super) fn from_toml_error(origin: &str, source: &str, e: &toml::de::Error) -> ScenarioError {
+pub(crate) fn from_toml_error(origin: &str, source: &str, e: &toml::de::Error) -> ScenarioError {
     let line = e.span().map(|s| source[..s.start.min(source.len())].matches('\n').count() + 1);
     let message = e.message().trim().to_string();
     // Inside an array of tables the span covers the whole array: find the offending line
@@ -63,7 +63,7 @@ fn table_at(source: &str, line: usize) -> String {
 }
 
 /// Finds the 1-based line that sets dotted `field` (or its closest enclosing table).
-pub(super) fn locate(source: &str, field: &str) -> Option<usize> {
+pub(crate) fn locate(source: &str, field: &str) -> Option<usize> {
     let mut table = String::new();
     let mut arrays = Default::default();
     let mut best: Option<(usize, usize)> = None; // (matched length, line)

@@ -12,7 +12,7 @@ use crate::faults::FaultConfig;
 use crate::reference::ReferenceConfig;
 use crate::wind::WindConfig;
 
-mod locate;
+pub(crate) mod locate;
 mod sets;
 #[cfg(test)]
 mod tests;

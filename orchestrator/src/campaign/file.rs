@@ -1,0 +1,231 @@
+//! The campaign file: TOML, unknown keys refused, every error naming the file, the line and the
+//! field, and every value checked against the base scenario before anything runs.
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use super::{Campaign, Draw, Mode, Vary};
+use crate::scenario::{self, ScenarioError, locate};
+
+/// The built-in campaigns, embedded in the binary: `(name, TOML)`.
+pub const BUILTIN: &[(&str, &str)] = &[("paper-robustness", include_str!("../../campaigns/paper-robustness.toml"))];
+
+/// Names of the built-in campaigns.
+pub fn builtin_names() -> impl Iterator<Item = &'static str> {
+    BUILTIN.iter().map(|(n, _)| *n)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CampaignFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    scenario: String,
+    #[serde(default)]
+    seed: u64,
+    runs: Option<u64>,
+    #[serde(default)]
+    grid: bool,
+    repeat: Option<u64>,
+    #[serde(default)]
+    sets: Vec<String>,
+    #[serde(default)]
+    vary: Vec<VaryFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct VaryFile {
+    key: String,
+    values: Option<Vec<toml::Value>>,
+    uniform: Option<Vec<f64>>,
+    log_uniform: Option<Vec<f64>>,
+    normal: Option<NormalFile>,
+    seeds: Option<bool>,
+    #[serde(default)]
+    relative: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NormalFile {
+    mean: f64,
+    std: f64,
+    min: Option<f64>,
+    max: Option<f64>,
+}
+
+pub(super) fn load(name_or_path: &str) -> Result<Campaign, ScenarioError> {
+    if let Some((name, src)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
+        return parse(&format!("builtin:{name}"), src);
+    }
+    let source = std::fs::read_to_string(name_or_path).map_err(|e| ScenarioError {
+        file: name_or_path.to_string(),
+        line: None,
+        field: "(file)".into(),
+        message: if Path::new(name_or_path).extension().is_none() && !name_or_path.contains('/') {
+            format!(
+                "no built-in campaign or file of that name ({e}); built-ins: {}",
+                builtin_names().collect::<Vec<_>>().join(", ")
+            )
+        } else {
+            e.to_string()
+        },
+    })?;
+    parse(name_or_path, &source)
+}
+
+pub(super) fn parse(origin: &str, source: &str) -> Result<Campaign, ScenarioError> {
+    let f: CampaignFile = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
+    let err = |field: &str, message: String| ScenarioError {
+        file: origin.to_string(),
+        line: locate::locate(source, field),
+        field: field.to_string(),
+        message,
+    };
+    if f.name.is_empty() || !f.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+        return Err(err("name", format!("must be non-empty and use only letters, digits, - and _, got {:?}", f.name)));
+    }
+    let base_dir = match origin.strip_prefix("builtin:") {
+        Some(_) => Path::new(".").to_path_buf(),
+        None => Path::new(origin).parent().map(Path::to_path_buf).unwrap_or_else(|| ".".into()),
+    };
+    let scenario_ref = if scenario::builtin_names().any(|n| n == f.scenario) || Path::new(&f.scenario).is_absolute() {
+        f.scenario.clone()
+    } else {
+        let p = base_dir.join(&f.scenario);
+        std::fs::canonicalize(&p).unwrap_or(p).display().to_string()
+    };
+    let base = scenario::load(&scenario_ref, &f.sets).map_err(|e| ScenarioError {
+        message: format!("{} (the campaign's base scenario, with its sets)", e.message),
+        ..e
+    })?;
+    let mut vary = Vec::with_capacity(f.vary.len());
+    for (i, v) in f.vary.iter().enumerate() {
+        vary.push(check_vary(i, v, &base.scenario).map_err(|(field, m)| err(&field, m))?);
+    }
+    let values_entries = vary.iter().filter(|v| matches!(v.draw, Draw::Values(_))).count();
+    let mode = match (f.grid, f.runs, f.repeat) {
+        (true, Some(_), _) => return Err(err("runs", "a grid has as many runs as points: drop runs, or grid".into())),
+        (true, None, _) if values_entries == 0 => {
+            return Err(err("grid", "a grid needs at least one [[vary]] entry with values".into()));
+        }
+        (true, None, repeat) => Mode::Grid { repeat: repeat.unwrap_or(1) },
+        (false, _, Some(_)) => return Err(err("repeat", "only a grid repeats its points".into())),
+        (false, None, _) => return Err(err("runs", "give the number of runs, or grid = true".into())),
+        (false, Some(runs), None) => Mode::MonteCarlo { runs },
+    };
+    let campaign = Campaign {
+        name: f.name,
+        description: f.description,
+        origin: origin.to_string(),
+        source: source.to_string(),
+        scenario_ref,
+        base,
+        seed: f.seed,
+        mode,
+        sets: f.sets,
+        vary,
+    };
+    if campaign.is_empty() {
+        let field = if f.grid { "repeat" } else { "runs" };
+        return Err(err(field, "the campaign has no runs".into()));
+    }
+    Ok(campaign)
+}
+
+/// Checks one `[[vary]]` entry against the base scenario; the error is `(field, message)`.
+fn check_vary(i: usize, v: &VaryFile, base: &scenario::Scenario) -> Result<Vary, (String, String)> {
+    let field = |name: &str| format!("vary[{i}].{name}");
+    let (set_key, element) = match v.key.strip_suffix(']').and_then(|k| k.rsplit_once('[')) {
+        Some((k, n)) => match n.parse::<usize>() {
+            Ok(n) => (k.to_string(), Some(n)),
+            Err(_) => return Err((field("key"), format!("`[{n}]` is not an element index"))),
+        },
+        None => (v.key.clone(), None),
+    };
+    let root = toml::Value::try_from(base).map_err(|e| (field("key"), e.to_string()))?;
+    let base_value = set_key.split('.').try_fold(&root, |node, part| node.get(part)).cloned();
+    let Some(base_value) = base_value else {
+        let keys = scenario::settable_keys(base);
+        return Err((field("key"), format!("`{set_key}` is not a key of the base scenario; keys:\n  {}", keys.join("\n  "))));
+    };
+    if let Some(n) = element {
+        match base_value.as_array() {
+            Some(items) if n < items.len() => {}
+            Some(items) => return Err((field("key"), format!("`{set_key}` has {} elements, not {}", items.len(), n + 1))),
+            None => return Err((field("key"), format!("`{set_key}` is not an array"))),
+        }
+    }
+    let draws = [v.values.is_some(), v.uniform.is_some(), v.log_uniform.is_some(), v.normal.is_some(), v.seeds.is_some()];
+    if draws.iter().filter(|d| **d).count() != 1 {
+        return Err((field("key"), "give exactly one of values, uniform, log_uniform, normal, seeds".into()));
+    }
+    let bounds = |name: &str, b: &[f64]| match b {
+        [lo, hi] if lo.is_finite() && hi.is_finite() && lo < hi => Ok((*lo, *hi)),
+        _ => Err((field(name), format!("needs its bounds [low, high], finite, low < high; got {b:?}"))),
+    };
+    let draw = if let Some(values) = &v.values {
+        if values.is_empty() {
+            return Err((field("values"), "is empty: a grid axis needs at least one value".into()));
+        }
+        Draw::Values(values.clone())
+    } else if let Some(b) = &v.uniform {
+        let (lo, hi) = bounds("uniform", b)?;
+        Draw::Uniform { lo, hi }
+    } else if let Some(b) = &v.log_uniform {
+        let (lo, hi) = bounds("log_uniform", b)?;
+        if lo <= 0.0 {
+            return Err((field("log_uniform"), format!("needs positive bounds, got {b:?}")));
+        }
+        Draw::LogUniform { lo, hi }
+    } else if let Some(n) = &v.normal {
+        let (Some(lo), Some(hi)) = (n.min, n.max) else {
+            return Err((field("normal"), "needs its bounds: min and max (the draw is truncated to them)".into()));
+        };
+        let (lo, hi) = bounds("normal", &[lo, hi])?;
+        if !(n.std.is_finite() && n.std > 0.0 && n.mean.is_finite()) {
+            return Err((field("normal"), format!("needs a finite mean and a positive std, got {} and {}", n.mean, n.std)));
+        }
+        Draw::Normal { mean: n.mean, std: n.std, lo, hi }
+    } else if v.seeds == Some(true) {
+        Draw::Seeds
+    } else {
+        return Err((field("seeds"), "must be true".into()));
+    };
+    let numeric = |x: &toml::Value| x.is_float() || x.is_integer();
+    let numeric_base = match (&base_value, element) {
+        (toml::Value::Array(items), Some(n)) => numeric(&items[n]),
+        (toml::Value::Array(items), None) => items.iter().all(numeric),
+        (x, _) => numeric(x),
+    };
+    if v.relative && (!numeric_base || matches!(draw, Draw::Values(_) | Draw::Seeds)) {
+        return Err((field("relative"), format!("scales a drawn number by the base value: `{}` is not one", v.key)));
+    }
+    let vary = Vary { key: v.key.clone(), set_key, element, draw, relative: v.relative, base: base_value };
+    check_values(&vary, base).map_err(|(name, m)| (field(&name), m))?;
+    Ok(vary)
+}
+
+/// Every value the entry can give (each value, each bound) is one the scenario accepts.
+fn check_values(v: &Vary, base: &scenario::Scenario) -> Result<(), (String, String)> {
+    let candidates: Vec<(&str, super::Drawn)> = match &v.draw {
+        Draw::Values(values) => values.iter().map(|x| ("values", super::Drawn::Value(x.clone()))).collect(),
+        Draw::Uniform { lo, hi } => vec![("uniform", super::Drawn::Number(*lo)), ("uniform", super::Drawn::Number(*hi))],
+        Draw::LogUniform { lo, hi } => {
+            vec![("log_uniform", super::Drawn::Number(*lo)), ("log_uniform", super::Drawn::Number(*hi))]
+        }
+        Draw::Normal { lo, hi, .. } => vec![("normal", super::Drawn::Number(*lo)), ("normal", super::Drawn::Number(*hi))],
+        Draw::Seeds => Vec::new(),
+    };
+    for (name, drawn) in candidates {
+        let value = v.value_of(drawn).to_string();
+        let set = format!("{}={value}", v.set_key);
+        if let Err(e) = scenario::apply_sets(base, std::slice::from_ref(&set)) {
+            return Err((name.to_string(), format!("{} = {value} is refused: {}: {}", v.key, e.field, e.message)));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,241 @@
+//! `quadbench campaign collect DIR`: one row per run in `results.csv`, the missing indices with
+//! the command that reruns each, and `report.md` with its pictures.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use orchestrator::campaign::{Campaign, shell_quote, store};
+use serde_json::Value;
+
+use super::plots;
+
+/// The metrics of `summary.json` a row carries, by their path in it, and their column name.
+pub const METRICS: &[(&str, &str)] = &[
+    ("/lateral_rms_error_m", "lateral_rms_error_m"),
+    ("/rms_error_m/x", "rms_error_x_m"),
+    ("/rms_error_m/y", "rms_error_y_m"),
+    ("/rms_error_m/z", "rms_error_z_m"),
+    ("/max_error_m/x", "max_error_x_m"),
+    ("/max_error_m/y", "max_error_y_m"),
+    ("/max_error_m/z", "max_error_z_m"),
+    ("/max_tilt_deg", "max_tilt_deg"),
+    ("/settled_max_tilt_deg", "settled_max_tilt_deg"),
+    ("/max_command_rate/thrust_n_per_s", "max_thrust_rate_n_per_s"),
+    ("/max_command_rate/roll_torque_nm_per_s", "max_roll_torque_rate_nm_per_s"),
+    ("/max_command_rate/pitch_torque_nm_per_s", "max_pitch_torque_rate_nm_per_s"),
+    ("/max_command_rate/yaw_torque_nm_per_s", "max_yaw_torque_rate_nm_per_s"),
+];
+
+/// Columns that differ from run to run of the same index (wall-clock timing), last in a row.
+pub const TIMING: &[&str] = &["wall_time_s", "ticks_per_s"];
+
+/// One run, as collected.
+#[derive(Clone, Debug)]
+pub struct Row {
+    /// Its index.
+    pub index: u64,
+    /// Its value per varied key, as set (TOML).
+    pub values: Vec<String>,
+    /// `completed`, `diverged`, `aborted`, `timeout`, `failed`.
+    pub status: String,
+    /// Why it did not complete.
+    pub reason: String,
+    /// Ticks flown.
+    pub ticks: Option<u64>,
+    /// Per [`METRICS`] entry; `None` where there is none (a lost or failed run).
+    pub metrics: Vec<Option<f64>>,
+    /// Where it was lost.
+    pub lost_tick: Option<u64>,
+    /// What left the envelope.
+    pub lost_quantity: String,
+    /// The trace digest.
+    pub digest: String,
+    /// Wall time, s, and ticks per second.
+    pub timing: [Option<f64>; 2],
+    /// The command that flies it alone.
+    pub reproduce: String,
+}
+
+impl Row {
+    fn from_record(c: &Campaign, index: u64, v: &Value) -> Self {
+        let text = |p: &str| v.pointer(p).and_then(Value::as_str).unwrap_or_default().to_string();
+        let values = c
+            .vary
+            .iter()
+            .map(|x| v.pointer("/campaign/values").and_then(|m| m.get(&x.key)).and_then(Value::as_str).unwrap_or("").to_string())
+            .collect();
+        Self {
+            index,
+            values,
+            status: text("/status"),
+            reason: text("/reason"),
+            ticks: v.get("ticks").and_then(Value::as_u64),
+            metrics: METRICS.iter().map(|(p, _)| v.pointer(p).and_then(Value::as_f64)).collect(),
+            lost_tick: v.pointer("/lost/tick").and_then(Value::as_u64),
+            lost_quantity: text("/lost/quantity"),
+            digest: text("/trace_digest"),
+            timing: [v.get("wall_time_s").and_then(Value::as_f64), v.get("ticks_per_s").and_then(Value::as_f64)],
+            reproduce: text("/campaign/reproduce"),
+        }
+    }
+
+    /// The metric of column `name`.
+    pub fn metric(&self, name: &str) -> Option<f64> {
+        METRICS.iter().position(|(_, n)| *n == name).and_then(|i| self.metrics[i])
+    }
+
+    /// A varied value as a number, if it is one (an array counts by its first element).
+    pub fn number(&self, i: usize) -> Option<f64> {
+        let v = self.values.get(i)?;
+        let first = v.trim_start_matches('[').split(',').next()?.trim().trim_end_matches(']');
+        first.parse().ok()
+    }
+}
+
+/// Every run's row (in index order) and the indices without a result.
+pub fn rows(c: &Campaign, out: &Path) -> (Vec<Row>, Vec<u64>) {
+    let mut rows = Vec::new();
+    let mut missing = Vec::new();
+    for i in 0..c.len() {
+        match store::read_run(out, i) {
+            Some(v) => rows.push(Row::from_record(c, i, &v)),
+            None => missing.push(i),
+        }
+    }
+    (rows, missing)
+}
+
+/// The header of `results.csv`.
+pub fn header(c: &Campaign) -> Vec<String> {
+    let mut h = vec!["index".to_string()];
+    h.extend(c.vary.iter().map(|v| v.key.clone()));
+    h.extend(["status", "reason", "ticks"].map(String::from));
+    h.extend(METRICS.iter().map(|(_, n)| n.to_string()));
+    h.extend(["lost_tick", "lost_quantity", "trace_digest"].map(String::from));
+    h.extend(TIMING.iter().map(|t| t.to_string()));
+    h
+}
+
+fn record(r: &Row) -> Vec<String> {
+    let num = |x: Option<f64>| x.map(|x| format!("{x:e}")).unwrap_or_default();
+    let mut out = vec![r.index.to_string()];
+    out.extend(r.values.iter().cloned());
+    out.extend([r.status.clone(), r.reason.clone(), r.ticks.map(|t| t.to_string()).unwrap_or_default()]);
+    out.extend(r.metrics.iter().map(|m| num(*m)));
+    out.extend([r.lost_tick.map(|t| t.to_string()).unwrap_or_default(), r.lost_quantity.clone(), r.digest.clone()]);
+    out.extend(r.timing.iter().map(|t| num(*t)));
+    out
+}
+
+/// `quadbench campaign collect`.
+pub fn collect(out: &Path) -> Result<ExitCode> {
+    let c = store::read_manifest(out)?;
+    let (rows, missing) = rows(&c, out);
+    let csv_path = out.join("results.csv");
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(header(&c))?;
+    for r in &rows {
+        w.write_record(record(r))?;
+    }
+    let bytes = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
+    store::write_atomic(&csv_path, &bytes).with_context(|| format!("cannot write {}", csv_path.display()))?;
+    let pictures = plots::draw(&c, &rows, out)?;
+    let report = report(&c, out, &rows, &missing, &pictures);
+    let report_path = out.join("report.md");
+    store::write_atomic(&report_path, report.as_bytes()).with_context(|| format!("cannot write {}", report_path.display()))?;
+    let ok = rows.iter().filter(|r| r.status == "completed").count();
+    println!(
+        "{}: {} of {} runs collected, {ok} completed ({:.1} %), {} missing",
+        c.name,
+        rows.len(),
+        c.len(),
+        100.0 * ok as f64 / rows.len().max(1) as f64,
+        missing.len()
+    );
+    println!("  {}\n  {}", csv_path.display(), report_path.display());
+    for i in missing.iter().take(20) {
+        println!("  missing {i}: {}", rerun_command(&c, out, *i));
+    }
+    if missing.len() > 20 {
+        println!("  ... {} more missing (all listed in report.md)", missing.len() - 20);
+    }
+    Ok(ExitCode::from(if missing.is_empty() { 0 } else { 4 }))
+}
+
+fn rerun_command(c: &Campaign, out: &Path, i: u64) -> String {
+    let file = if c.origin.starts_with("builtin:") { c.name.clone() } else { c.origin.clone() };
+    format!("quadbench campaign run {} --out {} --index {i}", shell_quote(&file), shell_quote(&out.display().to_string()))
+}
+
+/// Quantile `q` of sorted `x` (nearest rank).
+pub fn quantile(x: &[f64], q: f64) -> f64 {
+    if x.is_empty() {
+        return f64::NAN;
+    }
+    x[((x.len() - 1) as f64 * q).round() as usize]
+}
+
+fn report(c: &Campaign, out: &Path, rows: &[Row], missing: &[u64], pictures: &plots::Pictures) -> String {
+    let mut s = format!("# Campaign `{}`\n\n{}\n\n", c.name, c.description);
+    s.push_str(&format!(
+        "Base scenario `{}`, campaign seed {}, {} runs ({}), varied: {}.\n\n",
+        c.scenario_ref,
+        c.seed,
+        c.len(),
+        match c.mode {
+            orchestrator::campaign::Mode::MonteCarlo { .. } => "Monte Carlo".to_string(),
+            orchestrator::campaign::Mode::Grid { repeat } => format!("full grid, each point {repeat}×"),
+        },
+        c.vary.iter().map(|v| format!("`{}`", v.key)).collect::<Vec<_>>().join(", ")
+    ));
+    let mut by_status: std::collections::BTreeMap<&str, usize> = Default::default();
+    for r in rows {
+        *by_status.entry(r.status.as_str()).or_default() += 1;
+    }
+    let ok = by_status.get("completed").copied().unwrap_or(0);
+    s.push_str(&format!(
+        "**Success rate: {:.1} %** ({ok} of {} collected runs completed; {}).\n\n",
+        100.0 * ok as f64 / rows.len().max(1) as f64,
+        rows.len(),
+        by_status.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
+    ));
+    for (metric, file, q) in &pictures.histograms {
+        s.push_str(&format!(
+            "![{metric}]({file})\n\n`{metric}` over the completed runs: p50 {:.3e}, p95 {:.3e}, max {:.3e}.\n\n",
+            q[0], q[1], q[2]
+        ));
+    }
+    for (key, file) in &pictures.success {
+        s.push_str(&format!("![success rate against {key}]({file})\n\n"));
+    }
+    for (key, metric, file) in &pictures.scatters {
+        s.push_str(&format!("![{metric} against {key}]({file})\n\n"));
+    }
+    s.push_str("## Worst runs\n\nEach command flies the run alone, with the same trace digest.\n\n");
+    s.push_str("| index | status | lateral RMS (m) | max tilt (deg) | values | reproduce |\n|---|---|---|---|---|---|\n");
+    let mut worst: Vec<&Row> = rows.iter().collect();
+    let badness = |r: &Row| if r.status == "completed" { r.metric("lateral_rms_error_m").unwrap_or(f64::INFINITY) } else { f64::INFINITY };
+    worst.sort_by(|a, b| badness(b).total_cmp(&badness(a)).then(a.index.cmp(&b.index)));
+    for r in worst.iter().take(10) {
+        let values: Vec<String> = c.vary.iter().zip(&r.values).map(|(v, x)| format!("{}={x}", v.key)).collect();
+        let cell = |m: Option<f64>| m.map(|x| format!("{x:.3e}")).unwrap_or_else(|| "—".into());
+        s.push_str(&format!(
+            "| {} | {}{} | {} | {} | {} | `{}` |\n",
+            r.index,
+            r.status,
+            if r.reason.is_empty() { String::new() } else { format!(": {}", r.reason.replace('|', "/")) },
+            cell(r.metric("lateral_rms_error_m")),
+            cell(r.metric("max_tilt_deg")),
+            values.join(", ").replace('|', "/"),
+            r.reproduce
+        ));
+    }
+    if !missing.is_empty() {
+        s.push_str(&format!("\n## Missing runs ({})\n\n", missing.len()));
+        for i in missing {
+            s.push_str(&format!("- {i}: `{}`\n", rerun_command(c, out, *i)));
+        }
+    }
+    s
+}
