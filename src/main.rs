@@ -244,7 +244,11 @@ struct CampaignRunArgs {
 
 impl CampaignRunArgs {
     fn options(&self) -> commands::campaign::RunOptions {
-        commands::campaign::RunOptions { multiprocess: self.multiprocess, record: self.record, timeout_s: self.timeout_s }
+        commands::campaign::RunOptions {
+            multiprocess: self.multiprocess,
+            record: self.record,
+            timeout_s: self.timeout_s,
+        }
     }
 }
 
@@ -252,7 +256,9 @@ fn campaign(cmd: CampaignCmd) -> Result<ExitCode> {
     use commands::campaign as c;
     match cmd {
         CampaignCmd::Plan { file, out } => c::plan(&file, out.as_deref()),
-        CampaignCmd::Run { file, out, index, shard, opts } => c::run(&file, &out, index, shard.as_deref(), &opts.options()),
+        CampaignCmd::Run { file, out, index, shard, opts } => {
+            c::run(&file, &out, index, shard.as_deref(), &opts.options())
+        }
         CampaignCmd::Local { file, out, jobs, opts } => {
             let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             c::local(&file, &out, jobs, &opts.options())

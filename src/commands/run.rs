@@ -100,7 +100,8 @@ pub fn fly(
     } else {
         None
     };
-    let bar = if show_progress { crate::progress::Bar::new(loaded.scenario.ticks()) } else { crate::progress::Bar::off() };
+    let bar =
+        if show_progress { crate::progress::Bar::new(loaded.scenario.ticks()) } else { crate::progress::Bar::off() };
     let mut observer = RunObserver::new(recording.as_ref(), bar);
     let steal_before = crate::host::steal_ticks();
     let mut summary = if flags.inprocess {
@@ -154,14 +155,7 @@ struct RunObserver<'a> {
 
 impl<'a> RunObserver<'a> {
     fn new(recording: Option<&'a Recording>, bar: crate::progress::Bar) -> Self {
-        Self {
-            recording,
-            bar,
-            error: None,
-            ticks: 0,
-            fault_events: Vec::new(),
-            fault_events_total: 0,
-        }
+        Self { recording, bar, error: None, ticks: 0, fault_events: Vec::new(), fault_events_total: 0 }
     }
 
     /// Hands the fault events to the summary; the recording's first error, if it had one.

@@ -150,16 +150,22 @@ fn check_vary(i: usize, v: &VaryFile, base: &scenario::Scenario) -> Result<Vary,
     let base_value = set_key.split('.').try_fold(&root, |node, part| node.get(part)).cloned();
     let Some(base_value) = base_value else {
         let keys = scenario::settable_keys(base);
-        return Err((field("key"), format!("`{set_key}` is not a key of the base scenario; keys:\n  {}", keys.join("\n  "))));
+        return Err((
+            field("key"),
+            format!("`{set_key}` is not a key of the base scenario; keys:\n  {}", keys.join("\n  ")),
+        ));
     };
     if let Some(n) = element {
         match base_value.as_array() {
             Some(items) if n < items.len() => {}
-            Some(items) => return Err((field("key"), format!("`{set_key}` has {} elements, not {}", items.len(), n + 1))),
+            Some(items) => {
+                return Err((field("key"), format!("`{set_key}` has {} elements, not {}", items.len(), n + 1)));
+            }
             None => return Err((field("key"), format!("`{set_key}` is not an array"))),
         }
     }
-    let draws = [v.values.is_some(), v.uniform.is_some(), v.log_uniform.is_some(), v.normal.is_some(), v.seeds.is_some()];
+    let draws =
+        [v.values.is_some(), v.uniform.is_some(), v.log_uniform.is_some(), v.normal.is_some(), v.seeds.is_some()];
     if draws.iter().filter(|d| **d).count() != 1 {
         return Err((field("key"), "give exactly one of values, uniform, log_uniform, normal, seeds".into()));
     }
@@ -187,7 +193,10 @@ fn check_vary(i: usize, v: &VaryFile, base: &scenario::Scenario) -> Result<Vary,
         };
         let (lo, hi) = bounds("normal", &[lo, hi])?;
         if !(n.std.is_finite() && n.std > 0.0 && n.mean.is_finite()) {
-            return Err((field("normal"), format!("needs a finite mean and a positive std, got {} and {}", n.mean, n.std)));
+            return Err((
+                field("normal"),
+                format!("needs a finite mean and a positive std, got {} and {}", n.mean, n.std),
+            ));
         }
         Draw::Normal { mean: n.mean, std: n.std, lo, hi }
     } else if v.seeds == Some(true) {
@@ -213,11 +222,15 @@ fn check_vary(i: usize, v: &VaryFile, base: &scenario::Scenario) -> Result<Vary,
 fn check_values(v: &Vary, base: &scenario::Scenario) -> Result<(), (String, String)> {
     let candidates: Vec<(&str, super::Drawn)> = match &v.draw {
         Draw::Values(values) => values.iter().map(|x| ("values", super::Drawn::Value(x.clone()))).collect(),
-        Draw::Uniform { lo, hi } => vec![("uniform", super::Drawn::Number(*lo)), ("uniform", super::Drawn::Number(*hi))],
+        Draw::Uniform { lo, hi } => {
+            vec![("uniform", super::Drawn::Number(*lo)), ("uniform", super::Drawn::Number(*hi))]
+        }
         Draw::LogUniform { lo, hi } => {
             vec![("log_uniform", super::Drawn::Number(*lo)), ("log_uniform", super::Drawn::Number(*hi))]
         }
-        Draw::Normal { lo, hi, .. } => vec![("normal", super::Drawn::Number(*lo)), ("normal", super::Drawn::Number(*hi))],
+        Draw::Normal { lo, hi, .. } => {
+            vec![("normal", super::Drawn::Number(*lo)), ("normal", super::Drawn::Number(*hi))]
+        }
         Draw::Seeds => Vec::new(),
     };
     for (name, drawn) in candidates {

@@ -77,7 +77,12 @@ pub fn write_manifest(out: &Path, c: &Campaign) -> Result<(), String> {
 /// The campaign a folder holds.
 pub fn read_manifest(out: &Path) -> Result<Campaign, ScenarioError> {
     let path = out.join(MANIFEST);
-    let fail = |message: String| ScenarioError { file: path.display().to_string(), line: None, field: "(file)".into(), message };
+    let fail = |message: String| ScenarioError {
+        file: path.display().to_string(),
+        line: None,
+        field: "(file)".into(),
+        message,
+    };
     let text = std::fs::read_to_string(&path).map_err(|e| fail(format!("{e} (not a campaign folder?)")))?;
     let v: Value = serde_json::from_str(&text).map_err(|e| fail(e.to_string()))?;
     let (Some(origin), Some(source)) = (v["origin"].as_str(), v["source"].as_str()) else {

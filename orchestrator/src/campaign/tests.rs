@@ -55,22 +55,51 @@ fn a_grid_visits_every_combination_repeat_times() {
     assert_eq!(points[11], ("3.0".to_string(), "\"observer\"".to_string()));
     let distinct: std::collections::BTreeSet<_> = points.iter().collect();
     assert_eq!(distinct.len(), 6);
-    assert!(c.command(5).starts_with("quadbench run paper-calm --inprocess --set controller.x.rho=2.0"), "{}", c.command(5));
+    assert!(
+        c.command(5).starts_with("quadbench run paper-calm --inprocess --set controller.x.rho=2.0"),
+        "{}",
+        c.command(5)
+    );
 }
 
 #[test]
 fn bad_campaigns_name_the_file_line_and_field_before_anything_runs() {
     for (extra, line, field, says) in [
         ("runs = 3\nbogus = 1\n", Some(5), "bogus", "unknown field"),
-        ("runs = 3\n[[vary]]\nkey = \"plant.mass_kg\"\nnormal = { mean = 1.0, std = 0.1 }\n", Some(7), "vary[0].normal", "bounds"),
+        (
+            "runs = 3\n[[vary]]\nkey = \"plant.mass_kg\"\nnormal = { mean = 1.0, std = 0.1 }\n",
+            Some(7),
+            "vary[0].normal",
+            "bounds",
+        ),
         ("runs = 3\n[[vary]]\nkey = \"plant.mass_kg\"\nuniform = [1.0]\n", Some(7), "vary[0].uniform", "bounds"),
         ("grid = true\n[[vary]]\nkey = \"plant.mass_kg\"\nvalues = []\n", Some(7), "vary[0].values", "empty"),
-        ("runs = 3\n[[vary]]\nkey = \"plant.mass_kg\"\nuniform = [-1.0, 1.0]\n", Some(7), "vary[0].uniform", "must be positive"),
-        ("runs = 3\n[[vary]]\nkey = \"plant.mass_kgg\"\nuniform = [1.0, 2.0]\n", Some(6), "vary[0].key", "plant.mass_kg"),
-        ("runs = 3\n[[vary]]\nkey = \"plant.mass_kg\"\nuniform = [1.0, 2.0]\nseeds = true\n", Some(6), "vary[0].key", "exactly one"),
+        (
+            "runs = 3\n[[vary]]\nkey = \"plant.mass_kg\"\nuniform = [-1.0, 1.0]\n",
+            Some(7),
+            "vary[0].uniform",
+            "must be positive",
+        ),
+        (
+            "runs = 3\n[[vary]]\nkey = \"plant.mass_kgg\"\nuniform = [1.0, 2.0]\n",
+            Some(6),
+            "vary[0].key",
+            "plant.mass_kg",
+        ),
+        (
+            "runs = 3\n[[vary]]\nkey = \"plant.mass_kg\"\nuniform = [1.0, 2.0]\nseeds = true\n",
+            Some(6),
+            "vary[0].key",
+            "exactly one",
+        ),
         ("runs = 3\n[[vary]]\nkey = \"estimator.kind\"\nvalues = [\"magic\"]\n", Some(7), "vary[0].values", "magic"),
         ("[[vary]]\nkey = \"seed\"\nseeds = true\n", None, "runs", "number of runs"),
-        ("runs = 3\n[[vary]]\nkey = \"name\"\nuniform = [1.0, 2.0]\nrelative = true\n", Some(8), "vary[0].relative", "not one"),
+        (
+            "runs = 3\n[[vary]]\nkey = \"name\"\nuniform = [1.0, 2.0]\nrelative = true\n",
+            Some(8),
+            "vary[0].relative",
+            "not one",
+        ),
     ] {
         let e = campaign(extra).expect_err(extra);
         assert_eq!((e.file.as_str(), e.field.as_str()), ("c.toml", field), "{extra}: {e}");

@@ -63,7 +63,13 @@ impl Row {
         let values = c
             .vary
             .iter()
-            .map(|x| v.pointer("/campaign/values").and_then(|m| m.get(&x.key)).and_then(Value::as_str).unwrap_or("").to_string())
+            .map(|x| {
+                v.pointer("/campaign/values")
+                    .and_then(|m| m.get(&x.key))
+                    .and_then(Value::as_str)
+                    .unwrap_or("")
+                    .to_string()
+            })
             .collect();
         Self {
             index,
@@ -143,7 +149,8 @@ pub fn collect(out: &Path) -> Result<ExitCode> {
     let pictures = plots::draw(&c, &rows, out)?;
     let report = report(&c, out, &rows, &missing, &pictures);
     let report_path = out.join("report.md");
-    store::write_atomic(&report_path, report.as_bytes()).with_context(|| format!("cannot write {}", report_path.display()))?;
+    store::write_atomic(&report_path, report.as_bytes())
+        .with_context(|| format!("cannot write {}", report_path.display()))?;
     let ok = rows.iter().filter(|r| r.status == "completed").count();
     println!(
         "{}: {} of {} runs collected, {ok} completed ({:.1} %), {} missing",
@@ -165,7 +172,11 @@ pub fn collect(out: &Path) -> Result<ExitCode> {
 
 fn rerun_command(c: &Campaign, out: &Path, i: u64) -> String {
     let file = if c.origin.starts_with("builtin:") { c.name.clone() } else { c.origin.clone() };
-    format!("quadbench campaign run {} --out {} --index {i}", shell_quote(&file), shell_quote(&out.display().to_string()))
+    format!(
+        "quadbench campaign run {} --out {} --index {i}",
+        shell_quote(&file),
+        shell_quote(&out.display().to_string())
+    )
 }
 
 /// Quantile `q` of sorted `x` (nearest rank).
@@ -213,9 +224,13 @@ fn report(c: &Campaign, out: &Path, rows: &[Row], missing: &[u64], pictures: &pl
         s.push_str(&format!("![{metric} against {key}]({file})\n\n"));
     }
     s.push_str("## Worst runs\n\nEach command flies the run alone, with the same trace digest.\n\n");
-    s.push_str("| index | status | lateral RMS (m) | max tilt (deg) | values | reproduce |\n|---|---|---|---|---|---|\n");
+    s.push_str(
+        "| index | status | lateral RMS (m) | max tilt (deg) | values | reproduce |\n|---|---|---|---|---|---|\n",
+    );
     let mut worst: Vec<&Row> = rows.iter().collect();
-    let badness = |r: &Row| if r.status == "completed" { r.metric("lateral_rms_error_m").unwrap_or(f64::INFINITY) } else { f64::INFINITY };
+    let badness = |r: &Row| {
+        if r.status == "completed" { r.metric("lateral_rms_error_m").unwrap_or(f64::INFINITY) } else { f64::INFINITY }
+    };
     worst.sort_by(|a, b| badness(b).total_cmp(&badness(a)).then(a.index.cmp(&b.index)));
     for r in worst.iter().take(10) {
         let values: Vec<String> = c.vary.iter().zip(&r.values).map(|(v, x)| format!("{}={x}", v.key)).collect();

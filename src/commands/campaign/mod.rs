@@ -110,7 +110,12 @@ pub fn run(file: &str, out: &Path, index: Option<u64>, shard: Option<&str>, opts
             return Ok(ExitCode::from(130));
         }
     }
-    eprintln!("{}: {} run, {} already done", c.name, counts[Outcome::Recorded as usize], counts[Outcome::Skipped as usize]);
+    eprintln!(
+        "{}: {} run, {} already done",
+        c.name,
+        counts[Outcome::Recorded as usize],
+        counts[Outcome::Skipped as usize]
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -232,7 +237,9 @@ fn fly_index(c: &Campaign, i: u64, out: &Path, opts: &RunOptions, interrupted: &
         Ok(summary) if summary.status == Status::Interrupted && timed_out.load(Ordering::Relaxed) => {
             let mut v = summary.to_json();
             v["status"] = "timeout".into();
-            v["reason"] = format!("timed out after {} s of wall time, at tick {}", opts.timeout_s.unwrap_or(0.0), summary.ticks).into();
+            v["reason"] =
+                format!("timed out after {} s of wall time, at tick {}", opts.timeout_s.unwrap_or(0.0), summary.ticks)
+                    .into();
             write(store::run_record(c, &spec, v))
         }
         Ok(summary) if summary.status == Status::Interrupted => Ok(Outcome::Interrupted),

@@ -39,7 +39,8 @@ fn slug(s: &str) -> String {
 
 /// `[lo, hi]` widened a little (and made non-empty).
 fn span(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
-    let (lo, hi) = values.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (lo, hi) =
+        values.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     if !lo.is_finite() {
         return None;
     }
@@ -101,7 +102,13 @@ fn histogram(path: &Path, title: &str, metric: &str, sorted: &[f64], q: [f64; 3]
         .y_label_area_size(48)
         .build_cartesian_2d(lo..hi, 0.0..top)
         .map_err(plot_err)?;
-    chart.configure_mesh().x_desc(metric).y_desc("runs").x_label_formatter(&|v| format!("{v:.2e}")).draw().map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc(metric)
+        .y_desc("runs")
+        .x_label_formatter(&|v| format!("{v:.2e}"))
+        .draw()
+        .map_err(plot_err)?;
     chart
         .draw_series(counts.iter().enumerate().map(|(i, n)| {
             let x0 = lo + i as f64 * width;
@@ -141,13 +148,18 @@ fn success(path: &Path, key: &str, numbers: &[(f64, &Row)]) -> Result<()> {
     chart
         .draw_series(bins.iter().enumerate().filter(|(_, b)| b.1 > 0).map(|(i, (ok, n))| {
             let x0 = lo + i as f64 * width;
-            Rectangle::new([(x0 + 0.05 * width, 0.0), (x0 + 0.95 * width, 100.0 * f64::from(*ok) / f64::from(*n))], GREEN.mix(0.5).filled())
+            Rectangle::new(
+                [(x0 + 0.05 * width, 0.0), (x0 + 0.95 * width, 100.0 * f64::from(*ok) / f64::from(*n))],
+                GREEN.mix(0.5).filled(),
+            )
         }))
         .map_err(plot_err)?;
     chart
-        .draw_series(bins.iter().enumerate().filter(|(_, b)| b.1 > 0).map(|(i, (_, n))| {
-            Text::new(n.to_string(), (lo + (i as f64 + 0.4) * width, 101.0), ("sans-serif", 11))
-        }))
+        .draw_series(
+            bins.iter().enumerate().filter(|(_, b)| b.1 > 0).map(|(i, (_, n))| {
+                Text::new(n.to_string(), (lo + (i as f64 + 0.4) * width, 101.0), ("sans-serif", 11))
+            }),
+        )
         .map_err(plot_err)?;
     root.present().map_err(plot_err)
 }
@@ -170,7 +182,13 @@ fn scatter(path: &Path, key: &str, metric: &str, numbers: &[(f64, &Row)]) -> Res
         .y_label_area_size(64)
         .build_cartesian_2d(x0..x1, 0.0..y1)
         .map_err(plot_err)?;
-    chart.configure_mesh().x_desc(key).y_desc(metric).y_label_formatter(&|v| format!("{v:.1e}")).draw().map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc(key)
+        .y_desc(metric)
+        .y_label_formatter(&|v| format!("{v:.1e}"))
+        .draw()
+        .map_err(plot_err)?;
     chart
         .draw_series(points.iter().map(|p| Circle::new(*p, 2, BLUE.mix(0.6).filled())))
         .map_err(plot_err)?

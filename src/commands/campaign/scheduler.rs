@@ -111,6 +111,7 @@ pub fn k8s(file: &str, out: &Path, image: &str, parallel: u64, claim: &str) -> R
     let out = absolute(out)?;
     store::write_manifest(&out, &c).map_err(anyhow::Error::msg)?;
     let json = |s: &str| serde_json::to_string(s).unwrap_or_default();
+    let job = format!("qb-{}", c.name.to_lowercase().replace('_', "-"));
     let manifest = format!(
         "# The campaign `{name}` ({n} runs) as a Kubernetes indexed Job, written by `quadbench campaign k8s`.\n\
          # Each pod flies run $JOB_COMPLETION_INDEX into the volume at {out}; collect there with\n\
@@ -128,7 +129,6 @@ pub fn k8s(file: &str, out: &Path, image: &str, parallel: u64, claim: &str) -> R
         name = c.name,
         n = c.len(),
         out = out.display(),
-        job = format!("qb-{}", c.name.to_lowercase().replace('_', "-")),
         image = json(image),
         file = json(&file_ref(file)),
         outj = json(&out.display().to_string()),
