@@ -247,6 +247,8 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         println!();
         println!("{s}");
     }
+    campaign_rows(&exe, ticks, repeat, &tmp)?;
+    let _ = std::fs::remove_dir_all(&tmp);
     // On a virtual machine the hypervisor may run other guests on "our" cores: figures taken
     // under steal are not comparable with figures taken without.
     if let (Some(before), Some(after)) = (steal_before, crate::host::steal_ticks()) {
@@ -259,4 +261,80 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Runs of the campaign rows.
+const CAMPAIGN_RUNS: u64 = 24;
+
+/// A campaign of [`CAMPAIGN_RUNS`] flights of `ticks` ticks (mass and seed drawn per run), flown
+/// three ways side by side: `campaign local -j 2`, `campaign local -j 1`, and one
+/// `quadbench run --inprocess --no-record` process per run, one after another (the plain loop).
+fn campaign_rows(exe: &Path, ticks: u64, repeat: u32, tmp: &Path) -> Result<()> {
+    std::fs::create_dir_all(tmp)?;
+    let file = tmp.join("bench-campaign.toml");
+    let duration_s = ticks as f64 / 1000.0;
+    std::fs::write(
+        &file,
+        format!(
+            "name = \"bench\"\nscenario = \"paper-wind-smc\"\nseed = 5\nruns = {CAMPAIGN_RUNS}\n\
+             sets = [\"duration_s={duration_s}\"]\n\
+             [[vary]]\nkey = \"plant.mass_kg\"\nuniform = [0.95, 1.2]\nrelative = true\n\
+             [[vary]]\nkey = \"seed\"\nseeds = true\n"
+        ),
+    )?;
+    let file_s = file.to_str().context("non-UTF-8 path")?;
+    let campaign = orchestrator::campaign::load(file_s)?;
+    let timed = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
+        let started = std::time::Instant::now();
+        f()?;
+        Ok(CAMPAIGN_RUNS as f64 / started.elapsed().as_secs_f64())
+    };
+    let mut best = [0.0f64; 3];
+    for round in 0..repeat.max(1) {
+        for (slot, jobs) in [(0usize, "2"), (1, "1")] {
+            let out = tmp.join(format!("campaign-{jobs}-{round}"));
+            let rate = timed(&mut || {
+                let o = Command::new(exe)
+                    .args(["campaign", "local", file_s, "--out", out.to_str().unwrap_or_default(), "-j", jobs])
+                    .stdin(Stdio::null())
+                    .output()?;
+                if !o.status.success() {
+                    bail!("campaign local failed: {}", String::from_utf8_lossy(&o.stderr));
+                }
+                Ok(())
+            })?;
+            best[slot] = best[slot].max(rate);
+        }
+        let rate = timed(&mut || {
+            for i in 0..CAMPAIGN_RUNS {
+                let out = tmp.join(format!("plain-{round}-{i}"));
+                let mut args =
+                    vec!["run".to_string(), "paper-wind-smc".into(), "--inprocess".into(), "--no-record".into()];
+                args.extend(["--out".into(), out.display().to_string()]);
+                for set in campaign.run(i).sets {
+                    args.extend(["--set".into(), set]);
+                }
+                let o = Command::new(exe).args(&args).stdin(Stdio::null()).stdout(Stdio::null()).output()?;
+                // A lost vehicle ends its run with status 3: still a run.
+                if !matches!(o.status.code(), Some(0 | 3)) {
+                    bail!("quadbench run failed: {}", String::from_utf8_lossy(&o.stderr));
+                }
+            }
+            Ok(())
+        })?;
+        best[2] = best[2].max(rate);
+    }
+    println!();
+    println!("campaign: {CAMPAIGN_RUNS} runs of {ticks} ticks (paper-wind-smc, mass and seed drawn), best of {repeat}");
+    println!("| configuration | runs/s |");
+    println!("|---|---:|");
+    println!("| campaign local -j 2 | {:.1} |", best[0]);
+    println!("| campaign local -j 1 | {:.1} |", best[1]);
+    println!("| plain loop: one `quadbench run --inprocess --no-record` per run | {:.1} |", best[2]);
+    println!();
+    println!("| ratio | value |");
+    println!("|---|---:|");
+    println!("| campaign -j 2 / plain loop | {:.3} |", best[0] / best[2]);
+    println!("| campaign -j 1 / plain loop (per-run overhead) | {:.3} |", best[1] / best[2]);
+    Ok(())
 }

@@ -164,6 +164,23 @@ fn check_vary(i: usize, v: &VaryFile, base: &scenario::Scenario) -> Result<Vary,
             None => return Err((field("key"), format!("`{set_key}` is not an array"))),
         }
     }
+    let draw = draw_of(v, &field)?;
+    let numeric = |x: &toml::Value| x.is_float() || x.is_integer();
+    let numeric_base = match (&base_value, element) {
+        (toml::Value::Array(items), Some(n)) => numeric(&items[n]),
+        (toml::Value::Array(items), None) => items.iter().all(numeric),
+        (x, _) => numeric(x),
+    };
+    if v.relative && (!numeric_base || matches!(draw, Draw::Values(_) | Draw::Seeds)) {
+        return Err((field("relative"), format!("scales a drawn number by the base value: `{}` is not one", v.key)));
+    }
+    let vary = Vary { key: v.key.clone(), set_key, element, draw, relative: v.relative, base: base_value };
+    check_values(&vary, base).map_err(|(name, m)| (field(&name), m))?;
+    Ok(vary)
+}
+
+/// The entry's draw: exactly one of values, uniform, log_uniform, normal (with its bounds), seeds.
+fn draw_of(v: &VaryFile, field: &dyn Fn(&str) -> String) -> Result<Draw, (String, String)> {
     let draws =
         [v.values.is_some(), v.uniform.is_some(), v.log_uniform.is_some(), v.normal.is_some(), v.seeds.is_some()];
     if draws.iter().filter(|d| **d).count() != 1 {
@@ -204,18 +221,7 @@ fn check_vary(i: usize, v: &VaryFile, base: &scenario::Scenario) -> Result<Vary,
     } else {
         return Err((field("seeds"), "must be true".into()));
     };
-    let numeric = |x: &toml::Value| x.is_float() || x.is_integer();
-    let numeric_base = match (&base_value, element) {
-        (toml::Value::Array(items), Some(n)) => numeric(&items[n]),
-        (toml::Value::Array(items), None) => items.iter().all(numeric),
-        (x, _) => numeric(x),
-    };
-    if v.relative && (!numeric_base || matches!(draw, Draw::Values(_) | Draw::Seeds)) {
-        return Err((field("relative"), format!("scales a drawn number by the base value: `{}` is not one", v.key)));
-    }
-    let vary = Vary { key: v.key.clone(), set_key, element, draw, relative: v.relative, base: base_value };
-    check_values(&vary, base).map_err(|(name, m)| (field(&name), m))?;
-    Ok(vary)
+    Ok(draw)
 }
 
 /// Every value the entry can give (each value, each bound) is one the scenario accepts.

@@ -243,6 +243,14 @@ enum Drawn {
 }
 
 impl Vary {
+    /// The key as a number axis: an array set whole is drawn by its first element.
+    pub fn axis(&self) -> String {
+        match (&self.base, self.element) {
+            (toml::Value::Array(_), None) => format!("{}[0]", self.key),
+            _ => self.key.clone(),
+        }
+    }
+
     /// The TOML value the run sets `set_key` to.
     fn value_of(&self, drawn: Drawn) -> toml::Value {
         let scale = |base: &toml::Value, x: f64| match base.as_float().or_else(|| base.as_integer().map(|i| i as f64)) {

@@ -211,12 +211,13 @@ fn fly_index(c: &Campaign, i: u64, out: &Path, opts: &RunOptions, interrupted: &
     };
     let stop = AtomicBool::new(false);
     let timed_out = AtomicBool::new(false);
-    let finished = AtomicBool::new(false);
+    let (finished, wake) = std::sync::mpsc::channel::<()>();
     let flown = std::thread::scope(|scope| {
-        // Stops the run on Ctrl-C or once it has had its time.
-        scope.spawn(|| {
+        // Stops the run on Ctrl-C or once it has had its time; wakes at once when it ends.
+        let (stop, timed_out) = (&stop, &timed_out);
+        scope.spawn(move || {
             let started = Instant::now();
-            while !finished.load(Ordering::Relaxed) {
+            while let Err(std::sync::mpsc::RecvTimeoutError::Timeout) = wake.recv_timeout(Duration::from_millis(20)) {
                 if interrupted.load(Ordering::Relaxed) {
                     stop.store(true, Ordering::Relaxed);
                 }
@@ -224,12 +225,11 @@ fn fly_index(c: &Campaign, i: u64, out: &Path, opts: &RunOptions, interrupted: &
                     timed_out.store(true, Ordering::Relaxed);
                     stop.store(true, Ordering::Relaxed);
                 }
-                std::thread::sleep(Duration::from_millis(20));
             }
         });
         let flown = super::run::resolve_commands(&loaded, flags.inprocess)
             .and_then(|commands| super::run::fly(&loaded, &dir, &commands, &flags, &stop, false));
-        finished.store(true, Ordering::Relaxed);
+        drop(finished);
         flown
     });
     match flown {

@@ -73,11 +73,11 @@ pub fn draw(c: &Campaign, rows: &[Row], out: &Path) -> Result<Pictures> {
             continue;
         }
         let file = format!("{FOLDER}/success-{}.svg", slug(&v.key));
-        success(&out.join(&file), &v.key, &numbers)?;
+        success(&out.join(&file), &v.axis(), &numbers)?;
         p.success.push((v.key.clone(), file));
         for metric in DRAWN {
             let file = format!("{FOLDER}/scatter-{metric}-{}.svg", slug(&v.key));
-            if scatter(&out.join(&file), &v.key, metric, &numbers)? {
+            if scatter(&out.join(&file), &v.axis(), metric, &numbers)? {
                 p.scatters.push((v.key.clone(), metric.to_string(), file));
             }
         }
@@ -104,6 +104,7 @@ fn histogram(path: &Path, title: &str, metric: &str, sorted: &[f64], q: [f64; 3]
         .map_err(plot_err)?;
     chart
         .configure_mesh()
+        .max_light_lines(1)
         .x_desc(metric)
         .y_desc("runs")
         .x_label_formatter(&|v| format!("{v:.2e}"))
@@ -144,7 +145,13 @@ fn success(path: &Path, key: &str, numbers: &[(f64, &Row)]) -> Result<()> {
         .y_label_area_size(48)
         .build_cartesian_2d(lo..hi, 0.0..105.0)
         .map_err(plot_err)?;
-    chart.configure_mesh().x_desc(key).y_desc("% completed (runs per bin on top)").draw().map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .max_light_lines(1)
+        .x_desc(key)
+        .y_desc("% completed (runs per bin on top)")
+        .draw()
+        .map_err(plot_err)?;
     chart
         .draw_series(bins.iter().enumerate().filter(|(_, b)| b.1 > 0).map(|(i, (ok, n))| {
             let x0 = lo + i as f64 * width;
@@ -184,6 +191,7 @@ fn scatter(path: &Path, key: &str, metric: &str, numbers: &[(f64, &Row)]) -> Res
         .map_err(plot_err)?;
     chart
         .configure_mesh()
+        .max_light_lines(1)
         .x_desc(key)
         .y_desc(metric)
         .y_label_formatter(&|v| format!("{v:.1e}"))
