@@ -228,7 +228,7 @@ fn fly_index(c: &Campaign, i: u64, out: &Path, opts: &RunOptions, interrupted: &
             }
         });
         let flown = super::run::resolve_commands(&loaded, flags.inprocess)
-            .and_then(|commands| super::run::fly(&loaded, &dir, &commands, &flags, &stop, false));
+            .and_then(|commands| super::run::fly(&loaded, &dir, &commands, &flags, stop, false));
         drop(finished);
         flown
     });
