@@ -38,6 +38,7 @@ pub mod runtime;
 pub mod samples;
 pub mod view;
 mod wait;
+pub use wait::SpinGovernor;
 
 pub use iox::BusError;
 pub use params::{ENV_PARAMS, Params, ParamsError};

@@ -27,6 +27,32 @@ enum Kind {
     },
     /// A swapped-in controller (the PID examples), default wait strategy, recording off.
     Plugin(Plugin),
+    /// The testbench, recording off, with one busy loop per core competing for the CPU.
+    Loaded(WaitStrategy),
+}
+
+/// One busy process per core (`yes > /dev/null`), killed when dropped.
+struct CompetingLoad(Vec<std::process::Child>);
+
+impl CompetingLoad {
+    fn start(cores: usize) -> Result<Self> {
+        let mut children = Vec::new();
+        for _ in 0..cores {
+            children.push(
+                Command::new("yes").stdout(Stdio::null()).stdin(Stdio::null()).spawn().context("cannot start `yes`")?,
+            );
+        }
+        Ok(Self(children))
+    }
+}
+
+impl Drop for CompetingLoad {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -160,6 +186,9 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     for w in strategies() {
         add(format!("testbench, {}, recording on", w.name()), Kind::Testbench { wait: w, record: true });
     }
+    for w in [WaitStrategy::default(), WaitStrategy::Block] {
+        add(format!("testbench, {}, recording off, one busy loop per core alongside", w.name()), Kind::Loaded(w));
+    }
     // The executable is target/release/quadbench: the repository is three folders up.
     let repo = exe.parent().and_then(|d| d.parent()).and_then(|t| t.parent()).map(Path::to_path_buf);
     let mut skipped = Vec::new();
@@ -192,6 +221,12 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
                     if !record {
                         args.push("--no-record".into());
                     }
+                    run_testbench(&exe, scenario, ticks, &args, &out)?
+                }
+                Kind::Loaded(wait) => {
+                    let args = ["--set".to_string(), format!("run.wait={}", wait.name()), "--no-record".into()];
+                    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+                    let _load = CompetingLoad::start(cores)?;
                     run_testbench(&exe, scenario, ticks, &args, &out)?
                 }
                 Kind::Plugin(plugin) => {
@@ -238,6 +273,14 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         find(&|k| matches!(k, Kind::InProcess { record: false })),
     );
     println!("| recording on / off, in-process | {:.3} |", rec_on / rec_off);
+    let default = WaitStrategy::default();
+    let (loaded_default, loaded_block) = (
+        find(&|k| matches!(k, Kind::Loaded(w) if *w == default)),
+        find(&|k| matches!(k, Kind::Loaded(WaitStrategy::Block))),
+    );
+    let unloaded_default = find(&|k| matches!(k, Kind::Testbench { wait, record: false } if *wait == default));
+    println!("| {} / block, both with a busy loop per core | {:.3} |", default.name(), loaded_default / loaded_block);
+    println!("| {} with / without a busy loop per core | {:.3} |", default.name(), loaded_default / unloaded_default);
     let (rust_pid, python_pid) = (
         find(&|k| matches!(k, Kind::Plugin(Plugin::RustPid))),
         find(&|k| matches!(k, Kind::Plugin(Plugin::PythonPid))),

@@ -23,7 +23,7 @@ use crate::samples::{
 };
 use crate::view::{ControllerTick, EstimatorTick, PlantTick, View};
 pub use crate::wait::WaitStrategy;
-use crate::wait::{Liveness, SPIN_POLLS_PER_CHECK};
+use crate::wait::{Liveness, SPIN_POLLS_PER_CHECK, SpinGovernor};
 use crate::{ENV_PREFIX, Role};
 
 mod output;
@@ -347,6 +347,8 @@ pub struct Input<T: Sample> {
     link: Option<Box<Link<T>>>,
     /// The link this input is the end of (a component's inputs; the orchestrator's have none).
     link_id: Option<LinkId>,
+    /// Whether a hybrid wait's spin pays on this machine right now.
+    governor: SpinGovernor,
 }
 
 impl<T: Sample> Input<T> {
@@ -362,7 +364,7 @@ impl<T: Sample> Input<T> {
             Some(event) => Some(event.listener_builder().create().map_err(|e| open(e.to_string()))?),
             None => None,
         };
-        Ok(Input { subscriber, listener, liveness, link: None, link_id: None })
+        Ok(Input { subscriber, listener, liveness, link: None, link_id: None, governor: SpinGovernor::default() })
     }
 
     fn orchestrator_liveness() -> Liveness {
@@ -421,15 +423,19 @@ impl<T: Sample> Input<T> {
                 }
                 self.liveness.check()?;
             },
-            WaitStrategy::Hybrid { spin } => {
+            WaitStrategy::Hybrid { spin } if self.governor.should_spin() => {
                 let start = std::time::Instant::now();
                 while start.elapsed() < spin {
                     std::thread::yield_now();
                     if let Some(sample) = self.try_receive()? {
+                        self.governor.spun(start.elapsed(), spin);
                         return Ok(sample);
                     }
                 }
+                self.governor.spun(start.elapsed(), spin);
             }
+            // The governor found spinning costs more than it saves: straight to the event.
+            WaitStrategy::Hybrid { .. } => {}
         }
         loop {
             if let Some(sample) = self.try_receive()? {

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use lockstep::faults::down;
 use lockstep::samples::{HelloSample, TickSample};
-use lockstep::{Input, Output, Role, WaitStrategy};
+use lockstep::{Input, Output, Role, SpinGovernor, WaitStrategy};
 use trace::{Event, Level};
 
 use super::clock::{Action, Barrier, Barriers, ClockOut};
@@ -84,6 +84,8 @@ pub(super) struct Driver<'a> {
     tally: Tally,
     deadlines: Option<Deadlines>,
     watchdog: Watchdog,
+    /// Whether spinning pays (see [`SpinGovernor`]).
+    governor: SpinGovernor,
     /// The first tick not yet complete.
     next: u64,
     total: u64,
@@ -120,6 +122,7 @@ impl<'a> Driver<'a> {
                 last_progress: now,
                 last_check: now,
             },
+            governor: SpinGovernor::default(),
             next: 0,
             total,
             started: now,
@@ -277,19 +280,23 @@ impl<'a> Driver<'a> {
     }
 
     /// Waits for the next command with the run's strategy; whether one woke it.
-    fn wait(&self, inputs: &mut Inputs) -> Result<bool, SetupError> {
+    fn wait(&mut self, inputs: &mut Inputs) -> Result<bool, SetupError> {
         // No command comes while the controller is down: poll instead of waiting for one.
         let controller_down = self.next < self.out.published && down(&self.out.get(self.next).0, Role::Controller);
         let block = match self.opts.wait {
             _ if controller_down => false,
             WaitStrategy::Block => true,
             WaitStrategy::Spin => false,
-            WaitStrategy::Hybrid { spin } => self.watchdog.idle() >= spin,
+            WaitStrategy::Hybrid { spin } => self.watchdog.idle() >= spin || !self.governor.should_spin(),
         };
         if block {
             return Ok(inputs.wait_for_command(LOOK_AROUND)?);
         }
+        let yielded = Instant::now();
         std::thread::yield_now();
+        if let WaitStrategy::Hybrid { spin } = self.opts.wait {
+            self.governor.spun(yielded.elapsed(), spin);
+        }
         Ok(false)
     }
 
