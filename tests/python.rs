@@ -447,3 +447,67 @@ quadbench.serve(Still)
         }
     }
 }
+
+/// The same spins, the same decisions: a long mixed sequence of spin phases (fast, within the
+/// ring's own contention, and overrunning a time slice) fed to `lockstep::SpinGovernor` and to
+/// the Python runtime's `SpinGovernor` with the same clock.
+#[test]
+fn the_python_spin_governor_decides_as_the_rust_one() {
+    use std::time::{Duration, Instant};
+    // (elapsed µs, clock advance µs) per wait: phases of idle and of a busy machine.
+    let mut events = Vec::new();
+    let mut x: u64 = 12345;
+    for k in 0..20_000u64 {
+        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let busy = (k / 2500) % 2 == 1;
+        let r = (x >> 33) % 100;
+        let elapsed = match (busy, r) {
+            (true, 0..=59) => 3_000 + r * 10,
+            (_, 0..=4) => 600,
+            (false, 5) => 1_500,
+            _ => 10 + r % 40,
+        };
+        events.push((elapsed, elapsed + 30));
+    }
+    let budget = Duration::from_micros(50);
+    let t0 = Instant::now();
+    let mut now_us = 0u64;
+    let mut g = lockstep::SpinGovernor::default();
+    let mut rust = String::with_capacity(events.len());
+    for (elapsed, advance) in &events {
+        let now = t0 + Duration::from_micros(now_us);
+        if g.should_spin_at(now) {
+            g.spun_at(Duration::from_micros(*elapsed), budget, now);
+            rust.push('s');
+        } else {
+            rust.push('b');
+        }
+        now_us += advance;
+    }
+    let list: Vec<String> = events.iter().map(|(e, a)| format!("({e},{a})")).collect();
+    let script = format!(
+        "from quadbench.runtime import SpinGovernor\n\
+         g = SpinGovernor()\nnow = 0\nout = []\n\
+         for e, a in [{}]:\n    t = now * 1000\n    if g.should_spin(t):\n        g.spun(e * 1000, 50_000, t)\n        out.append('s')\n    else:\n        out.append('b')\n    now += a\n\
+         print(''.join(out))\n",
+        list.join(",")
+    );
+    let mut child = Command::new(common::python())
+        .arg("-")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python");
+    {
+        use std::io::Write;
+        child.stdin.take().expect("stdin").write_all(script.as_bytes()).expect("script");
+    }
+    let o = child.wait_with_output().expect("python ran");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let python = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    assert!(rust.contains('b') && rust.contains("ssss"), "the sequence exercises both: {}", &rust[..200]);
+    assert_eq!(python.len(), rust.len());
+    let first_difference = rust.chars().zip(python.chars()).position(|(a, b)| a != b);
+    assert_eq!(first_difference, None, "the decisions part at wait {first_difference:?}");
+}

@@ -135,7 +135,8 @@ impl SpinGovernor {
         self.should_spin_at(std::time::Instant::now())
     }
 
-    fn should_spin_at(&mut self, now: std::time::Instant) -> bool {
+    /// [`SpinGovernor::should_spin`] at `now` (an explicit clock: tests, and the Python mirror's check).
+    pub fn should_spin_at(&mut self, now: std::time::Instant) -> bool {
         match self.blocked_until {
             Some(until) if now < until => false,
             Some(_) => {
@@ -152,7 +153,8 @@ impl SpinGovernor {
         self.spun_at(elapsed, budget, std::time::Instant::now());
     }
 
-    fn spun_at(&mut self, elapsed: std::time::Duration, budget: std::time::Duration, now: std::time::Instant) {
+    /// [`SpinGovernor::spun`] at `now`.
+    pub fn spun_at(&mut self, elapsed: std::time::Duration, budget: std::time::Duration, now: std::time::Instant) {
         self.spins += 1;
         self.overruns += u32::from(elapsed > (budget * OVERRUN_BUDGETS).max(OVERRUN_MIN));
         if self.overruns >= OVERRUNS_TO_BLOCK {

@@ -115,6 +115,48 @@ def _served_type(name, config):
     return (m.group(1), int(m.group(2))) if m else ("an unknown type", 0)
 
 
+#: The spin governor's rules, as `lockstep::SpinGovernor` has them: a spin phase longer than 4
+#: budgets and than 1 ms overran (the core went to another program for a scheduler slice); 2
+#: overruns in a window of 32 spins block the waits for 250 ms, doubling up to 8 s while it goes
+#: on; 4 good windows in a row trust spinning again.
+OVERRUN_BUDGETS, OVERRUN_MIN_NS = 4, 1_000_000
+WINDOW_SPINS, OVERRUNS_TO_BLOCK, GOOD_WINDOWS_TO_RESET = 32, 2, 4
+FIRST_BLOCK_NS, MAX_BLOCK_NS = 250_000_000, 8_000_000_000
+
+
+class SpinGovernor:
+    """Whether a hybrid wait's spin pays (on a busy machine a yield costs a whole time slice)."""
+
+    def __init__(self):
+        self.spins = self.overruns = self.good_windows = 0
+        self.blocked_until_ns = None
+        self.next_block_ns = FIRST_BLOCK_NS
+
+    def should_spin(self, now_ns):
+        if self.blocked_until_ns is not None:
+            if now_ns < self.blocked_until_ns:
+                return False
+            self.blocked_until_ns = None
+        return True
+
+    def spun(self, elapsed_ns, budget_ns, now_ns):
+        self.spins += 1
+        if elapsed_ns > max(budget_ns * OVERRUN_BUDGETS, OVERRUN_MIN_NS):
+            self.overruns += 1
+        if self.overruns >= OVERRUNS_TO_BLOCK:
+            self.blocked_until_ns = now_ns + self.next_block_ns
+            self.next_block_ns = min(self.next_block_ns * 2, MAX_BLOCK_NS)
+            self.spins = self.overruns = self.good_windows = 0
+        elif self.spins >= WINDOW_SPINS:
+            self.spins = self.overruns = 0
+            self.good_windows += 1
+            if self.good_windows >= GOOD_WINDOWS_TO_RESET:
+                self.next_block_ns = FIRST_BLOCK_NS
+
+    def blocking(self):
+        return self.blocked_until_ns is not None
+
+
 class _Liveness:
     def __init__(self, wait):
         self.parent_pid = os.getppid()
@@ -136,6 +178,7 @@ class Input:
         self.liveness = liveness
         self.link = None
         self.link_index = link_index
+        self.governor = SpinGovernor()
 
     def try_receive(self):
         """The oldest pending sample (a copy), or None."""
@@ -162,13 +205,18 @@ class Input:
                     if s is not None:
                         return s
                 self.liveness.check()
-        if w.kind == "hybrid":
-            end = time.perf_counter_ns() + w.spin_us * 1000
-            while time.perf_counter_ns() < end:
+        if w.kind == "hybrid" and self.governor.should_spin(time.perf_counter_ns()):
+            budget = w.spin_us * 1000
+            start = time.perf_counter_ns()
+            while (now := time.perf_counter_ns()) < start + budget:
                 yield_now()
                 s = self.try_receive()
                 if s is not None:
+                    now = time.perf_counter_ns()
+                    self.governor.spun(now - start, budget, now)
                     return s
+            now = time.perf_counter_ns()
+            self.governor.spun(now - start, budget, now)
         poll = iox2.Duration.from_secs_f64(POLL_S)
         while True:
             s = self.try_receive()
