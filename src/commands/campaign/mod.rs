@@ -4,6 +4,7 @@
 //! Every way of running writes the same folder ([`orchestrator::campaign::store`]): the same
 //! index gives the same `summary.json` (timing aside) whoever flies it.
 
+pub mod cli;
 mod collect;
 mod plots;
 mod scheduler;
