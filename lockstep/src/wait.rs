@@ -150,15 +150,25 @@ impl SpinGovernor {
 
     /// A spin phase took `elapsed` with a budget of `budget`.
     pub fn spun(&mut self, elapsed: std::time::Duration, budget: std::time::Duration) {
-        self.spun_at(elapsed, budget, std::time::Instant::now());
+        self.spun_with(elapsed, budget, std::time::Instant::now);
     }
 
     /// [`SpinGovernor::spun`] at `now`.
     pub fn spun_at(&mut self, elapsed: std::time::Duration, budget: std::time::Duration, now: std::time::Instant) {
+        self.spun_with(elapsed, budget, || now);
+    }
+
+    /// The clock is read only when the waits start blocking: not on every wait.
+    fn spun_with(
+        &mut self,
+        elapsed: std::time::Duration,
+        budget: std::time::Duration,
+        now: impl FnOnce() -> std::time::Instant,
+    ) {
         self.spins += 1;
         self.overruns += u32::from(elapsed > (budget * OVERRUN_BUDGETS).max(OVERRUN_MIN));
         if self.overruns >= OVERRUNS_TO_BLOCK {
-            self.blocked_until = Some(now + self.next_block);
+            self.blocked_until = Some(now() + self.next_block);
             self.next_block = (self.next_block * 2).min(MAX_BLOCK);
             (self.spins, self.overruns, self.probing, self.good_windows) = (0, 0, false, 0);
         } else if self.spins >= WINDOW_SPINS {

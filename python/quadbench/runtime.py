@@ -153,9 +153,6 @@ class SpinGovernor:
             if self.good_windows >= GOOD_WINDOWS_TO_RESET:
                 self.next_block_ns = FIRST_BLOCK_NS
 
-    def blocking(self):
-        return self.blocked_until_ns is not None
-
 
 class _Liveness:
     def __init__(self, wait):

@@ -61,19 +61,7 @@ pub(super) fn load(name_or_path: &str) -> Result<Campaign, ScenarioError> {
     if let Some((name, src)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
         return parse(&format!("builtin:{name}"), src);
     }
-    let source = std::fs::read_to_string(name_or_path).map_err(|e| ScenarioError {
-        file: name_or_path.to_string(),
-        line: None,
-        field: "(file)".into(),
-        message: if Path::new(name_or_path).extension().is_none() && !name_or_path.contains('/') {
-            format!(
-                "no built-in campaign or file of that name ({e}); built-ins: {}",
-                builtin_names().collect::<Vec<_>>().join(", ")
-            )
-        } else {
-            e.to_string()
-        },
-    })?;
+    let source = scenario::read_file(name_or_path, "campaign", builtin_names())?;
     parse(name_or_path, &source)
 }
 

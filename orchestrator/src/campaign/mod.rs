@@ -15,8 +15,6 @@
 mod file;
 pub mod store;
 
-use std::path::PathBuf;
-
 use crate::random::Stream;
 use crate::scenario::{self, Loaded, ScenarioError};
 
@@ -225,14 +223,6 @@ impl Campaign {
             cmd.push_str(&shell_quote(&set));
         }
         cmd
-    }
-
-    /// The folder the campaign file is in (relative scenario paths resolve against it).
-    pub fn base_dir(&self) -> PathBuf {
-        match self.origin.strip_prefix("builtin:") {
-            Some(_) => PathBuf::from("."),
-            None => std::path::Path::new(&self.origin).parent().map(PathBuf::from).unwrap_or_else(|| ".".into()),
-        }
     }
 }
 

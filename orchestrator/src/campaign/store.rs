@@ -117,8 +117,3 @@ pub fn write_run(out: &Path, index: u64, record: &Value) -> std::io::Result<()> 
     let text = serde_json::to_string_pretty(record).map_err(std::io::Error::other)? + "\n";
     write_atomic(&summary_path(out, index), text.as_bytes())
 }
-
-/// The indices, out of `0..n`, that have no result yet.
-pub fn missing(out: &Path, n: u64) -> Vec<u64> {
-    (0..n).filter(|i| !is_done(out, *i)).collect()
-}

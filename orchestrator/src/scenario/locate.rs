@@ -6,20 +6,23 @@ use super::ScenarioError;
 pub(crate) fn from_toml_error(origin: &str, source: &str, e: &toml::de::Error) -> ScenarioError {
     let line = e.span().map(|s| source[..s.start.min(source.len())].matches('\n').count() + 1);
     let message = e.message().trim().to_string();
-    // Inside an array of tables the span covers the whole array: find the offending line
-    // itself, the unknown key's, or the line that gives a role or link no one knows.
-    let backticked = |prefix: &str| message.strip_prefix(prefix).and_then(|r| r.split('`').next());
-    let target = backticked("unknown field `")
-        .map(|key| (key, None))
-        .or_else(|| backticked("unknown role `").map(|v| ("role", Some(v))))
-        .or_else(|| backticked("unknown link `").map(|v| ("link", Some(v))));
-    if let (Some(start), Some((key, value))) = (line, target) {
-        let found = source.lines().enumerate().skip(start - 1).find(|(_, l)| {
-            l.trim()
-                .split_once('=')
-                .is_some_and(|(k, v)| k.trim() == key && value.is_none_or(|value| v.trim().trim_matches('"') == value))
+    // Inside an array of tables (and any internally tagged table) the span covers the whole
+    // array: find the offending line itself. serde names what it refuses in backticks: an
+    // unknown key (`unknown field `k``), or a value no one knows (`unknown variant `dly``,
+    // `unknown role `gps``): the line with that key, or the first one giving that string.
+    let named = message.split('`').nth(1);
+    let key = message.strip_prefix("unknown field `").and(named);
+    if let (Some(start), Some(name)) = (line, named) {
+        let found = source.lines().enumerate().skip(start - 1).find_map(|(i, l)| {
+            let (k, v) = l.trim().split_once('=')?;
+            let (k, v) = (k.trim(), v.split('#').next().unwrap_or(v).trim());
+            let hit = match key {
+                Some(key) => k == key,
+                None => v.strip_prefix('"').and_then(|v| v.strip_suffix('"')) == Some(name),
+            };
+            hit.then(|| (i, k.to_string()))
         });
-        if let Some((i, _)) = found {
+        if let Some((i, key)) = found {
             let table = table_at(source, i + 1);
             let field = if table.is_empty() { key.to_string() } else { format!("{table}.{key}") };
             return ScenarioError { file: origin.to_string(), line: Some(i + 1), field, message };

@@ -262,19 +262,7 @@ pub fn load(name_or_path: &str, sets: &[String]) -> Result<Loaded, ScenarioError
         Some((name, src)) => (format!("builtin:{name}"), (*src).to_string(), PathBuf::from(".")),
         None => {
             let path = Path::new(name_or_path);
-            let source = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-                file: name_or_path.to_string(),
-                line: None,
-                field: "(file)".into(),
-                message: if path.extension().is_none() && !name_or_path.contains('/') {
-                    format!(
-                        "no built-in scenario or file of that name ({e}); built-ins: {}",
-                        builtin_names().collect::<Vec<_>>().join(", ")
-                    )
-                } else {
-                    e.to_string()
-                },
-            })?;
+            let source = read_file(name_or_path, "scenario", builtin_names())?;
             let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
             (name_or_path.to_string(), source, base_dir)
         }
@@ -282,6 +270,28 @@ pub fn load(name_or_path: &str, sets: &[String]) -> Result<Loaded, ScenarioError
     let scenario = parse(&origin, &source)?;
     let scenario = if sets.is_empty() { scenario } else { apply_sets(&scenario, sets)? };
     Ok(Loaded { scenario, origin, base_dir, source })
+}
+
+/// The text of a scenario or campaign file, or an error that lists the built-ins when the name
+/// looks like one (no extension, no folder).
+pub(crate) fn read_file<'a>(
+    name_or_path: &str,
+    what: &str,
+    builtins: impl Iterator<Item = &'a str>,
+) -> Result<String, ScenarioError> {
+    std::fs::read_to_string(name_or_path).map_err(|e| ScenarioError {
+        file: name_or_path.to_string(),
+        line: None,
+        field: "(file)".into(),
+        message: if Path::new(name_or_path).extension().is_none() && !name_or_path.contains('/') {
+            format!(
+                "no built-in {what} or file of that name ({e}); built-ins: {}",
+                builtins.collect::<Vec<_>>().join(", ")
+            )
+        } else {
+            e.to_string()
+        },
+    })
 }
 
 /// Parses and validates scenario TOML; `origin` names it in errors.

@@ -74,6 +74,7 @@ fn bad_fault_declarations_name_the_fault_and_field() {
         ("kind = \"crash\"\nrole = \"gps\"\nat_s = 1\nrestart_after_ticks = 5", 9, "faults[1].role", "unknown role"),
         ("kind = \"crash\"\nrole = \"plant\"\nat_s = 1\nrestart_after_ticks = 5", 9, "faults[1].role", "cannot reboot"),
         ("kind = \"jitter\"\nlink = \"command\"\nmax_ticks = 3\nbogus = 1", 11, "faults[1].bogus", "unknown field"),
+        ("kind = \"dly\"  # a typo\nlink = \"command\"\nticks = 2", 8, "faults[1].kind", "unknown variant"),
         ("kind = \"late\"\nlink = \"command\"\nat_s = [-9.0]", 10, "faults[1].at_s", "not negative"),
         (
             "kind = \"crash\"\nrole = \"controller\"\nat_s = 1\nrestart_after_ticks = 500\n[[faults]]\nkind = \"crash\"\nrole = \"controller\"\nat_s = 1.2\nrestart_after_ticks = 5",
