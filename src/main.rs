@@ -115,14 +115,20 @@ enum Cmd {
         /// Scenarios (default: the paper's three cases).
         scenarios: Vec<String>,
     },
-    /// Fly a scenario in-process under one fault at a time and print the table (Markdown).
+    /// Fly a scenario under one fault at a time (the built-in campaign `fault-sweep`, in-process)
+    /// and print its table (Markdown).
     Sweep {
-        /// The scenario (default: the paper's headline case).
-        #[arg(default_value = scenario::DEFAULT_SCENARIO)]
-        scenario: String,
-        /// Overrides (`--set duration_s=25`).
+        /// The scenario (default: the campaign's, the paper's headline case).
+        scenario: Option<String>,
+        /// Overrides for every run (`--set duration_s=25`).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
+        /// Keep the campaign folder here (for `campaign collect`); default: a temporary one.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Workers (default: the number of cores).
+        #[arg(short = 'j', long)]
+        jobs: Option<usize>,
     },
     /// Campaigns: Monte Carlo and grid studies, on this machine, on Slurm or on Kubernetes.
     #[command(subcommand)]
@@ -183,7 +189,9 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Cmd::Scenarios => commands::info::scenarios(),
         Cmd::Check { file, sets } => commands::info::check(&file, &sets),
         Cmd::Compare { scenarios } => commands::study::compare(&scenarios),
-        Cmd::Sweep { scenario, sets } => commands::study::sweep(&scenario, &sets),
+        Cmd::Sweep { scenario, sets, out, jobs } => {
+            commands::study::sweep(scenario.as_deref(), &sets, out.as_deref(), jobs)
+        }
         Cmd::Campaign(cmd) => commands::campaign::cli::dispatch(cmd),
         Cmd::Component { role, differentiator, lipschitz } => {
             commands::component::serve(&role, differentiator.as_deref(), lipschitz)

@@ -195,6 +195,67 @@ fn a_shard_killed_mid_run_is_completed_by_running_it_again() {
 }
 
 #[test]
+fn the_sweep_is_the_fault_sweep_campaign_its_table_is_the_collected_report_and_a_rerun_of_it_is_the_same() {
+    let dir = TempDir::new("sweep");
+    let out = dir.path("sweep");
+    let out_s = out.display().to_string();
+    // Rebased: a scenario file of the user's, and a shorter flight for every run.
+    let scenario = write(
+        &dir,
+        "mine.toml",
+        "name = \"mine\"\nduration_s = 40\n[reference]\nkind = \"helix\"\n[wind]\nkind = \"paper\"\n[controller]\nsliding_mode = true\n[initial]\npos_world_m = [0.5, 0.0, 0.0]\n",
+    );
+    let table = ok(&["sweep", &scenario, "--set", "duration_s=25", "--set", "seed=1", "--out", &out_s, "-j", "2"]);
+    // The same table comes out of `campaign collect` on the folder the sweep left.
+    ok(&["campaign", "collect", &out_s]);
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report");
+    let collected: String = report
+        .lines()
+        .skip_while(|l| !l.starts_with("| group | case "))
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_eq!(collected, table, "the sweep prints the campaign's case table");
+    assert_eq!(table.lines().count(), 2 + 38, "38 cases:\n{table}");
+    // Each crash row's verdict comes from its own run: its summary says when it was back.
+    let rows = rows(&out);
+    let crash: Vec<&String> = rows.iter().filter(|r| r.contains("controller crash, hold")).collect();
+    assert_eq!(crash.len(), 2, "{crash:?}");
+    let summary = |i: u64| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join(format!("runs/{i}/summary.json"))).expect("summary"))
+            .expect("json")
+    };
+    let run70 = summary(70);
+    assert_eq!(run70["campaign"]["values"]["case"], "200 ms controller crash, hold");
+    let recovery = &run70["recovery"][0];
+    assert_eq!(recovery["role"], "controller");
+    assert!(recovery["recovered_after_s"].as_f64().is_some_and(|t| t > 0.0 && t < 2.0), "{recovery}");
+    // Its reproduce command (the rebased scenario, the case's sets) flies it alone, same digest.
+    let reproduce = run70["campaign"]["reproduce"].as_str().expect("reproduce").to_string();
+    assert!(reproduce.starts_with(&format!("quadbench run {scenario} --inprocess")), "{reproduce}");
+    let alone = dir.path("alone");
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!("{} --out {} --no-record", reproduce.replacen("quadbench", EXE, 1), alone.display()))
+        .output()
+        .expect("sh");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(digest_of(&alone.join("summary.json")), run70["trace_digest"].as_str().expect("digest"));
+    // Rerunning an index into the folder skips it; the same campaign with other sets is refused.
+    let before = std::fs::read_to_string(out.join("runs/3/summary.json")).expect("run 3");
+    let run_3 = |sets: &[&str]| {
+        let mut args = vec!["campaign", "run", "fault-sweep", "--scenario", &scenario, "--out", &out_s, "--index", "3"];
+        args.extend(sets.iter().flat_map(|s| ["--set", *s]));
+        quadbench(&args)
+    };
+    assert!(run_3(&["duration_s=25", "seed=1"]).status.success());
+    let after = std::fs::read_to_string(out.join("runs/3/summary.json")).expect("run 3");
+    assert_eq!(after, before, "skipped, not flown again");
+    let o = run_3(&["duration_s=5"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("holds another campaign"), "{o:?}");
+}
+
+#[test]
 fn a_bad_campaign_file_is_refused_before_anything_runs() {
     let dir = TempDir::new("campaign-bad");
     for (change, line, field) in [

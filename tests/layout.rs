@@ -10,7 +10,7 @@ const MAX_ORCHESTRATOR_FN_LINES: usize = 80;
 /// The orchestrator's world: what happens in a run, decided from the scenario and its seed.
 const WORLD: &[&str] = &["world", "scenario", "reference", "wind", "faults", "envelope", "random", "time", "field"];
 /// The orchestrator's running of it.
-const RUNNING: &[&str] = &["sim", "supervisor", "assemble", "bus", "tally", "summary", "sweep"];
+const RUNNING: &[&str] = &["sim", "supervisor", "assemble", "bus", "tally", "summary"];
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))

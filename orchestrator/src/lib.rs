@@ -4,7 +4,7 @@
 //! ```
 //! use orchestrator::{scenario, sim, tally::Tally};
 //! let s = scenario::load("paper-calm", &["duration_s=0.5".to_string()]).unwrap().scenario;
-//! let mut tally = Tally::new(s.settle_window_s());
+//! let mut tally = Tally::for_scenario(s);
 //! sim::run(&s, &mut tally, |_| {}).unwrap();
 //! assert_eq!(tally.ticks(), 500);
 //! ```
@@ -16,7 +16,7 @@
 //!
 //! **Running it**: [`sim`] (the in-process loop), [`supervisor`] (the processes), both building
 //! each tick's record with [`assemble`]; [`bus`] (the iceoryx2 services), [`tally`] (digest and
-//! metrics), [`summary`] (`summary.json`), [`sweep`] (the fault table).
+//! metrics), [`summary`] (`summary.json`), [`recovery`] (whether a flight comes back after a crash).
 //!
 //! Layering: the top of the stack; it depends on the contract, the role crates and nothing
 //! above. Inside it the world never uses the modules that run it (`tests/layout.rs` checks).
@@ -29,12 +29,12 @@ pub mod envelope;
 pub mod faults;
 pub mod field;
 pub mod random;
+pub mod recovery;
 pub mod reference;
 pub mod scenario;
 pub mod sim;
 pub mod summary;
 pub mod supervisor;
-pub mod sweep;
 pub mod tally;
 pub mod time;
 pub mod wind;

@@ -51,6 +51,10 @@ pub struct Summary {
     pub components: Vec<ComponentReport>,
     /// Ticks each kind of fault affected (`delayed`, `drop`, `down`, `stall`, `sensor`).
     pub fault_counts: std::collections::BTreeMap<String, u64>,
+    /// Per crash fault: when it was down and back, the bound it had to come back within, and
+    /// how long after the restart it was inside for good (see [`crate::recovery`]).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub recovery: Vec<crate::recovery::Recovery>,
     /// Fault and restart events, `tick: [source] message` (the first 1000; all of them are in
     /// the recordings).
     pub fault_events: Vec<String>,
@@ -102,6 +106,7 @@ impl Summary {
             trace_digest: tally.digest(),
             components,
             fault_counts: Default::default(),
+            recovery: tally.recoveries(),
             fault_events: Vec::new(),
             realtime: None,
             cpu_steal_s: None,

@@ -62,6 +62,7 @@ pub struct Tally {
     max_rate: [f64; 4],
     previous_command: Option<[f64; 4]>,
     ticks: u64,
+    recoveries: crate::recovery::Recoveries,
 }
 
 impl Tally {
@@ -78,7 +79,17 @@ impl Tally {
             max_rate: [0.0; 4],
             previous_command: None,
             ticks: 0,
+            recoveries: Default::default(),
         }
+    }
+
+    /// The tally of a run of `s`: its settled window, and each of its crashes followed to
+    /// its recovery (see [`crate::recovery`]).
+    pub fn for_scenario(s: &crate::scenario::Scenario) -> Self {
+        let settle_s = s.settle_window_s();
+        let mut tally = Self::new(settle_s);
+        tally.recoveries = crate::recovery::Recoveries::new(&s.faults, s.rate_hz, settle_s, s.run.recovery);
+        tally
     }
 
     /// Folds in one tick; ticks must come in order.
@@ -114,6 +125,15 @@ impl Tally {
             self.max_rate[i] = self.max_rate[i].max((applied[i] - previous[i]).abs() / period_s);
         }
         self.previous_command = Some(applied);
+
+        let lateral_m = (r.state.pos_world_m[0] - r.tick.reference.pos_m[0])
+            .hypot(r.state.pos_world_m[1] - r.tick.reference.pos_m[1]);
+        self.recoveries.add(r.tick.tick, t_s, lateral_m);
+    }
+
+    /// What became of each crash of the run so far.
+    pub fn recoveries(&self) -> Vec<crate::recovery::Recovery> {
+        self.recoveries.report()
     }
 
     /// How many ticks were recorded.

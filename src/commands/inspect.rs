@@ -61,7 +61,7 @@ pub fn inspect(mcap: &Path) -> Result<ExitCode> {
     for (topic, count) in &run.message_counts {
         println!("  {topic:<20} {count} messages");
     }
-    let mut tally = Tally::new(s.settle_window_s());
+    let mut tally = Tally::for_scenario(&s);
     for r in &run.ticks {
         tally.add(r);
     }

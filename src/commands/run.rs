@@ -224,7 +224,7 @@ fn run_multiprocess(
 /// Every role in this process: the reference loop.
 fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunObserver<'_>) -> Result<Summary> {
     let s = &loaded.scenario;
-    let mut tally = Tally::new(s.settle_window_s());
+    let mut tally = Tally::for_scenario(s);
     let started = Instant::now();
     struct Progress<'o, 'a>(&'o mut RunObserver<'a>);
     impl Observer for Progress<'_, '_> {

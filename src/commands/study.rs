@@ -1,26 +1,52 @@
 //! `compare` and `sweep`: studies flown in-process, printed as Markdown tables.
 
+/// The built-in campaign `sweep` flies.
+const SWEEP_CAMPAIGN: &str = "fault-sweep";
+
 use std::process::ExitCode;
 use std::time::Instant;
 
-use anyhow::Result;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use orchestrator::campaign;
 use orchestrator::scenario;
 use orchestrator::sim;
 use orchestrator::tally::Tally;
 
-/// `quadbench sweep`: one fault at a time, with both estimators.
-pub fn sweep(name: &str, sets: &[String]) -> Result<ExitCode> {
-    let loaded = scenario::load(name, sets)?;
+/// `quadbench sweep`: the built-in `fault-sweep` campaign (one fault at a time, with both
+/// estimators), on `scenario` if given, flown on this machine into `out` (a temporary folder
+/// when none is given), and its case table printed.
+pub fn sweep(scenario: Option<&str>, sets: &[String], out: Option<&Path>, jobs: Option<usize>) -> Result<ExitCode> {
+    let rebase = campaign::Rebase { scenario: scenario.map(str::to_string), sets: sets.to_vec() };
+    let c = campaign::load_rebased(SWEEP_CAMPAIGN, &rebase)?;
+    let temporary = out.is_none();
+    let out = match out {
+        Some(out) => out.to_path_buf(),
+        None => std::env::temp_dir().join(format!("quadbench-sweep-{}", std::process::id())),
+    };
     let started = Instant::now();
-    let rows = orchestrator::sweep::fault_table(&loaded.scenario)?;
-    print!("{}", orchestrator::sweep::markdown(&rows));
-    let flights = rows.iter().map(|r| 1 + usize::from(r.observer.is_some())).sum::<usize>();
+    let opts = super::campaign::RunOptions { multiprocess: false, record: false, timeout_s: None };
+    let (code, flown) = super::campaign::local(c.clone(), &out, super::campaign::default_jobs(jobs), &opts)?;
+    if code != ExitCode::SUCCESS {
+        return Ok(code);
+    }
+    let (rows, missing) = super::campaign::rows(&c, &out);
+    let table = super::campaign::case_table(&c, &rows).context("the fault sweep has no cases")?;
+    print!("{table}");
     eprintln!(
-        "{} rows, {flights} flights of {} in {:.1} s (in-process)",
-        rows.len(),
-        loaded.origin,
-        started.elapsed().as_secs_f64()
+        "{} cases, {flown} flights of {} in {:.1} s (in-process){}",
+        table.lines().count().saturating_sub(2),
+        c.scenario_ref,
+        started.elapsed().as_secs_f64(),
+        if temporary { String::new() } else { format!("; the campaign folder: {}", out.display()) }
     );
+    if temporary {
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    if !missing.is_empty() {
+        bail!("{} runs have no result: {missing:?}", missing.len());
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -34,7 +60,7 @@ pub fn compare(names: &[String]) -> Result<ExitCode> {
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for name in names {
         let loaded = scenario::load(name, &[])?;
-        let mut recorder = Tally::new(loaded.scenario.settle_window_s());
+        let mut recorder = Tally::for_scenario(&loaded.scenario);
         if let Some(lost) = sim::run(&loaded.scenario, &mut recorder, |_| {})? {
             println!("| {name} | {lost} | | | | | | | | |");
             continue;

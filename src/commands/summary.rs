@@ -47,6 +47,13 @@ pub fn print(s: &Summary, dir: &Path) {
     if let Some(steal) = s.cpu_steal_s.filter(|st| *st > 0.0) {
         println!("  CPU stolen by the host   {steal:.2} s (a virtual machine's neighbours: slower, and misses)");
     }
+    for r in &s.recovery {
+        let after = match r.recovered_after_s {
+            Some(t) => format!("back within {:.1} cm {t:.2} s after its restart", r.bound_m * 100.0),
+            None => format!("not back within {:.1} cm for {} s by the end", r.bound_m * 100.0, r.hold_s),
+        };
+        println!("  recovery                 {} down {:.2}-{:.2} s: {after}", r.role, r.down_s, r.back_s);
+    }
     println!("  trace digest             {}", s.trace_digest);
     println!("  files                    {}", dir.join("summary.json").display());
     for path in s.recordings.values() {

@@ -5,11 +5,14 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use super::{Campaign, Draw, Mode, Vary};
+use super::{Campaign, Case, Draw, Mode, Rebase, Vary};
 use crate::scenario::{self, ScenarioError, locate};
 
 /// The built-in campaigns, embedded in the binary: `(name, TOML)`.
-pub const BUILTIN: &[(&str, &str)] = &[("paper-robustness", include_str!("../../campaigns/paper-robustness.toml"))];
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("paper-robustness", include_str!("../../campaigns/paper-robustness.toml")),
+    ("fault-sweep", include_str!("../../campaigns/fault-sweep.toml")),
+];
 
 /// Names of the built-in campaigns.
 pub fn builtin_names() -> impl Iterator<Item = &'static str> {
@@ -33,6 +36,18 @@ struct CampaignFile {
     sets: Vec<String>,
     #[serde(default)]
     vary: Vec<VaryFile>,
+    #[serde(default)]
+    case: Vec<CaseFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CaseFile {
+    #[serde(default)]
+    group: String,
+    label: String,
+    #[serde(default)]
+    sets: Vec<String>,
 }
 
 #[derive(Deserialize)]
@@ -57,16 +72,21 @@ struct NormalFile {
     max: Option<f64>,
 }
 
-pub(super) fn load(name_or_path: &str) -> Result<Campaign, ScenarioError> {
+pub(super) fn load(name_or_path: &str, rebase: &Rebase) -> Result<Campaign, ScenarioError> {
     if let Some((name, src)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
-        return parse(&format!("builtin:{name}"), src);
+        return parse(&format!("builtin:{name}"), src, rebase);
     }
     let source = scenario::read_file(name_or_path, "campaign", builtin_names())?;
-    parse(name_or_path, &source)
+    parse(name_or_path, &source, rebase)
 }
 
-pub(super) fn parse(origin: &str, source: &str) -> Result<Campaign, ScenarioError> {
-    let f: CampaignFile = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
+pub(super) fn parse(origin: &str, source: &str, rebase: &Rebase) -> Result<Campaign, ScenarioError> {
+    let mut f: CampaignFile = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
+    let rebase = absolute_rebase(rebase);
+    if let Some(s) = &rebase.scenario {
+        f.scenario.clone_from(s);
+    }
+    f.sets.extend(rebase.sets.iter().cloned());
     let err = |field: &str, message: String| ScenarioError {
         file: origin.to_string(),
         line: locate::locate(source, field),
@@ -76,36 +96,23 @@ pub(super) fn parse(origin: &str, source: &str) -> Result<Campaign, ScenarioErro
     if f.name.is_empty() || !f.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
         return Err(err("name", format!("must be non-empty and use only letters, digits, - and _, got {:?}", f.name)));
     }
-    let base_dir = match origin.strip_prefix("builtin:") {
-        Some(_) => Path::new(".").to_path_buf(),
-        None => Path::new(origin).parent().map(Path::to_path_buf).unwrap_or_else(|| ".".into()),
-    };
-    let scenario_ref = if scenario::builtin_names().any(|n| n == f.scenario) || Path::new(&f.scenario).is_absolute() {
-        f.scenario.clone()
-    } else {
-        let p = base_dir.join(&f.scenario);
-        std::fs::canonicalize(&p).unwrap_or(p).display().to_string()
-    };
+    let scenario_ref = scenario_ref(origin, &f.scenario);
     let base = scenario::load(&scenario_ref, &f.sets).map_err(|e| ScenarioError {
         message: format!("{} (the campaign's base scenario, with its sets)", e.message),
         ..e
     })?;
-    let mut vary = Vec::with_capacity(f.vary.len());
+    let mut vary = Vec::with_capacity(f.vary.len() + 1);
     for (i, v) in f.vary.iter().enumerate() {
         vary.push(check_vary(i, v, &base.scenario).map_err(|(field, m)| err(&field, m))?);
     }
-    let values_entries = vary.iter().filter(|v| matches!(v.draw, Draw::Values(_))).count();
-    let mode = match (f.grid, f.runs, f.repeat) {
-        (true, Some(_), _) => return Err(err("runs", "a grid has as many runs as points: drop runs, or grid".into())),
-        (true, None, _) if values_entries == 0 => {
-            return Err(err("grid", "a grid needs at least one [[vary]] entry with values".into()));
-        }
-        (true, None, repeat) => Mode::Grid { repeat: repeat.unwrap_or(1) },
-        (false, _, Some(_)) => return Err(err("repeat", "only a grid repeats its points".into())),
-        (false, None, _) => return Err(err("runs", "give the number of runs, or grid = true".into())),
-        (false, Some(runs), None) => Mode::MonteCarlo { runs },
-    };
-    let campaign = Campaign {
+    if !f.case.is_empty() {
+        // The cases' axis comes first: the slowest of a grid, one table row per case.
+        let cases = check_cases(&f.case, &vary, &base.scenario).map_err(|(field, m)| err(&field, m))?;
+        vary.insert(0, case_axis(cases));
+    }
+    let axes = vary.iter().filter(|v| v.draw.choices().is_some()).count();
+    let mode = mode_of(&f, axes).map_err(|(field, m)| err(field, m))?;
+    let mut campaign = Campaign {
         name: f.name,
         description: f.description,
         origin: origin.to_string(),
@@ -116,12 +123,68 @@ pub(super) fn parse(origin: &str, source: &str) -> Result<Campaign, ScenarioErro
         mode,
         sets: f.sets,
         vary,
+        points: None,
+        rebase,
     };
+    campaign.points = campaign.pinned_points().map_err(|m| err("case", m))?;
+    if let Some(points) = &campaign.points {
+        // A case no grid point agrees with pins a value its axis does not have.
+        let kept: std::collections::BTreeSet<u64> =
+            points.iter().filter_map(|p| campaign.decode(*p).first().map(|(_, c)| *c)).collect();
+        if let Some(j) = (0..f.case.len() as u64).find(|j| !kept.contains(j)) {
+            return Err(err(
+                &format!("case[{j}].sets"),
+                "pins an axis to a value the grid does not have: the case has no runs".into(),
+            ));
+        }
+    }
     if campaign.is_empty() {
         let field = if f.grid { "repeat" } else { "runs" };
         return Err(err(field, "the campaign has no runs".into()));
     }
     Ok(campaign)
+}
+
+/// The base scenario as `quadbench run` takes it: a built-in name, or an absolute path (a
+/// relative one is relative to the campaign file).
+fn scenario_ref(origin: &str, scenario: &str) -> String {
+    if scenario::builtin_names().any(|n| n == scenario) || Path::new(scenario).is_absolute() {
+        return scenario.to_string();
+    }
+    let base_dir = match origin.strip_prefix("builtin:") {
+        Some(_) => Path::new(".").to_path_buf(),
+        None => Path::new(origin).parent().map(Path::to_path_buf).unwrap_or_else(|| ".".into()),
+    };
+    let p = base_dir.join(scenario);
+    std::fs::canonicalize(&p).unwrap_or(p).display().to_string()
+}
+
+/// Runs or grid, from `runs`, `grid` and `repeat`; `axes` is the number of grid axes.
+fn mode_of(f: &CampaignFile, axes: usize) -> Result<Mode, (&'static str, String)> {
+    match (f.grid, f.runs, f.repeat) {
+        (true, Some(_), _) => Err(("runs", "a grid has as many runs as points: drop runs, or grid".into())),
+        (true, None, _) if axes == 0 => {
+            Err(("grid", "a grid needs at least one [[vary]] entry with values, or [[case]] entries".into()))
+        }
+        (true, None, repeat) => Ok(Mode::Grid { repeat: repeat.unwrap_or(1) }),
+        (false, _, Some(_)) => Err(("repeat", "only a grid repeats its points".into())),
+        (false, None, _) => Err(("runs", "give the number of runs, or grid = true".into())),
+        (false, Some(runs), None) => Ok(Mode::MonteCarlo { runs }),
+    }
+}
+
+/// The `[[case]]` entries as the campaign's first axis (their pins shifted past it).
+fn case_axis(cases: Vec<Case>) -> Vary {
+    let cases = cases.into_iter().map(|c| Case { pins: c.pins.iter().map(|(a, v)| (a + 1, v.clone())).collect(), ..c });
+    Vary {
+        key: "case".into(),
+        set_key: String::new(),
+        element: None,
+        draw: Draw::Cases(cases.collect()),
+        relative: false,
+        base: toml::Value::String(String::new()),
+        stream: super::STREAM_CASES,
+    }
 }
 
 /// Checks one `[[vary]]` entry against the base scenario; the error is `(field, message)`.
@@ -162,7 +225,8 @@ fn check_vary(i: usize, v: &VaryFile, base: &scenario::Scenario) -> Result<Vary,
     if v.relative && (!numeric_base || matches!(draw, Draw::Values(_) | Draw::Seeds)) {
         return Err((field("relative"), format!("scales a drawn number by the base value: `{}` is not one", v.key)));
     }
-    let vary = Vary { key: v.key.clone(), set_key, element, draw, relative: v.relative, base: base_value };
+    let stream = super::STREAM_BASE + i as u64;
+    let vary = Vary { key: v.key.clone(), set_key, element, draw, relative: v.relative, base: base_value, stream };
     check_values(&vary, base).map_err(|(name, m)| (field(&name), m))?;
     Ok(vary)
 }
@@ -225,7 +289,7 @@ fn check_values(v: &Vary, base: &scenario::Scenario) -> Result<(), (String, Stri
         Draw::Normal { lo, hi, .. } => {
             vec![("normal", super::Drawn::Number(*lo)), ("normal", super::Drawn::Number(*hi))]
         }
-        Draw::Seeds => Vec::new(),
+        Draw::Seeds | Draw::Cases(_) => Vec::new(),
     };
     for (name, drawn) in candidates {
         let value = v.value_of(drawn).to_string();
@@ -235,4 +299,54 @@ fn check_values(v: &Vary, base: &scenario::Scenario) -> Result<(), (String, Stri
         }
     }
     Ok(())
+}
+
+/// The rebase with a scenario path made absolute (scheduled tasks may start elsewhere).
+fn absolute_rebase(rebase: &Rebase) -> Rebase {
+    let scenario = rebase.scenario.as_ref().map(|s| {
+        if scenario::builtin_names().any(|n| n == s) {
+            s.clone()
+        } else {
+            std::fs::canonicalize(s).map_or_else(|_| s.clone(), |p| p.display().to_string())
+        }
+    });
+    Rebase { scenario, sets: rebase.sets.clone() }
+}
+
+/// Checks the `[[case]]` entries: labels present and unique, every case's sets accepted by
+/// the base scenario, and the grid axes each one pins (`vary` indices, before the cases'
+/// axis is put first).
+fn check_cases(cases: &[CaseFile], vary: &[Vary], base: &scenario::Scenario) -> Result<Vec<Case>, (String, String)> {
+    let mut out: Vec<Case> = Vec::with_capacity(cases.len());
+    for (j, c) in cases.iter().enumerate() {
+        let field = |name: &str| format!("case[{j}].{name}");
+        if c.label.trim().is_empty() {
+            return Err((field("label"), "must not be empty".into()));
+        }
+        if out.iter().any(|o| o.label == c.label) {
+            return Err((field("label"), format!("{:?} is the label of another case", c.label)));
+        }
+        if let Err(e) = scenario::apply_sets(base, &c.sets) {
+            return Err((field("sets"), format!("{}: {}", e.field, e.message)));
+        }
+        let mut pins = Vec::new();
+        for set in &c.sets {
+            let Some((key, raw)) = set.split_once('=') else { continue };
+            let axis = vary.iter().position(|v| v.element.is_none() && v.set_key == key.trim());
+            if let Some(axis) = axis {
+                if !matches!(vary[axis].draw, Draw::Values(_)) {
+                    return Err((
+                        field("sets"),
+                        format!(
+                            "sets `{}`, which vary[{axis}] draws: a case may pin only a grid axis (values)",
+                            key.trim()
+                        ),
+                    ));
+                }
+                pins.push((axis, scenario::parse_value(raw.trim())));
+            }
+        }
+        out.push(Case { group: c.group.clone(), label: c.label.clone(), sets: c.sets.clone(), pins });
+    }
+    Ok(out)
 }

@@ -52,6 +52,23 @@ pub enum Draw {
     },
     /// A fresh seed per run (an integer in `0..2³¹`).
     Seeds,
+    /// One of the campaign's `[[case]]` entries: several `--set`s under one label (a grid
+    /// axis, the slowest, or a uniform choice in a Monte Carlo campaign).
+    Cases(Vec<Case>),
+}
+
+/// A `[[case]]`: what one row of a study changes, under a label.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Case {
+    /// The family it belongs to (`delay`, `drop`, ...), if the file gives one.
+    pub group: String,
+    /// Its label, unique in the campaign (the value of the `case` column).
+    pub label: String,
+    /// The `--set`s it applies, after every varied value (so that what it sets wins).
+    pub sets: Vec<String>,
+    /// The grid axes it pins: `(index into the campaign's vary, value)`. Grid points where
+    /// such an axis has another value are left out of the campaign.
+    pub pins: Vec<(usize, toml::Value)>,
 }
 
 /// One `[[vary]]` entry.
@@ -69,6 +86,8 @@ pub struct Vary {
     pub relative: bool,
     /// The base scenario's value at `set_key`.
     base: toml::Value,
+    /// Which counter-based stream its draws come from.
+    stream: u64,
 }
 
 /// How many runs, and how indices map to values.
@@ -107,8 +126,44 @@ pub struct Campaign {
     pub mode: Mode,
     /// Overrides every run gets.
     pub sets: Vec<String>,
-    /// The varied keys.
+    /// The varied keys: the `[[case]]` axis first (key `case`), if there is one, then the
+    /// `[[vary]]` entries in file order.
     pub vary: Vec<Vary>,
+    /// A grid whose cases pin some axes: the grid points kept, in order (`None`: all of them).
+    pub points: Option<Vec<u64>>,
+    /// What the campaign was rebased on (`--scenario`, `--set`): part of what it is.
+    pub rebase: Rebase,
+}
+
+/// A campaign flown on another base scenario, or with more fixed `--set`s, than its file
+/// says (`quadbench sweep my.toml`, `campaign local fault-sweep --scenario my.toml`).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Rebase {
+    /// The base scenario instead of the file's (a built-in name or a path).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scenario: Option<String>,
+    /// More fixed `--set`s, after the file's.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sets: Vec<String>,
+}
+
+impl Rebase {
+    /// Whether it changes nothing.
+    pub fn is_empty(&self) -> bool {
+        self.scenario.is_none() && self.sets.is_empty()
+    }
+
+    /// As command-line arguments (`--scenario S --set K=V …`).
+    pub fn args(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if let Some(s) = &self.scenario {
+            out.extend(["--scenario".to_string(), s.clone()]);
+        }
+        for set in &self.sets {
+            out.extend(["--set".to_string(), set.clone()]);
+        }
+        out
+    }
 }
 
 /// One run of a campaign: its index and its `--set` values.
@@ -125,6 +180,10 @@ pub struct RunSpec {
 /// Where each entry's draws come from: one stream per entry, so adding an entry does not
 /// change the others' values.
 const STREAM_BASE: u64 = 0x4341_4d50_0000_0000;
+/// The stream of the `[[case]]` axis (a Monte Carlo campaign's choice of case).
+const STREAM_CASES: u64 = 0x4341_5345_0000_0000;
+/// A grid whose cases pin axes is enumerated when loaded: at most this many raw points.
+const MAX_PINNED_GRID: u64 = 10_000_000;
 /// Largest per-run seed (TOML integers are signed; small ones read well).
 const MAX_SEED: u64 = (1 << 31) - 1;
 /// A truncated normal redraws at most this often, then takes the nearest bound.
@@ -135,7 +194,9 @@ impl Campaign {
     pub fn len(&self) -> u64 {
         match self.mode {
             Mode::MonteCarlo { runs } => runs,
-            Mode::Grid { repeat } => self.grid_points() * repeat,
+            Mode::Grid { repeat } => {
+                self.points.as_ref().map_or_else(|| self.grid_points(), |p| p.len() as u64) * repeat
+            }
         }
     }
 
@@ -144,49 +205,83 @@ impl Campaign {
         self.len() == 0
     }
 
+    /// The sizes of the grid axes (`values` and `[[case]]`), in `vary` order, with their index.
+    fn axes(&self) -> Vec<(usize, u64)> {
+        self.vary.iter().enumerate().filter_map(|(i, v)| v.draw.choices().map(|n| (i, n))).collect()
+    }
+
     fn grid_points(&self) -> u64 {
-        self.vary
-            .iter()
-            .filter_map(|v| match &v.draw {
-                Draw::Values(values) => Some(values.len() as u64),
-                _ => None,
-            })
-            .product()
+        self.axes().iter().map(|(_, n)| n).product()
+    }
+
+    /// Grid point `point`'s choice on each axis (mixed radix, the first axis slowest), by
+    /// index into `vary`.
+    fn decode(&self, point: u64) -> Vec<(usize, u64)> {
+        let axes = self.axes();
+        let mut rest = point;
+        let mut picks = Vec::with_capacity(axes.len());
+        for (k, (i, _)) in axes.iter().enumerate() {
+            let below: u64 = axes[k + 1..].iter().map(|(_, n)| n).product::<u64>().max(1);
+            picks.push((*i, rest / below));
+            rest %= below;
+        }
+        picks
+    }
+
+    /// Whether a grid point's case agrees with every axis it pins.
+    fn consistent(&self, picks: &[(usize, u64)]) -> bool {
+        let pick = |axis: usize| picks.iter().find(|(i, _)| *i == axis).map(|(_, p)| *p as usize);
+        picks.iter().all(|(i, p)| {
+            match &self.vary[*i].draw {
+            Draw::Cases(cases) => cases[*p as usize].pins.iter().all(|(axis, value)| {
+                matches!((&self.vary[*axis].draw, pick(*axis)), (Draw::Values(x), Some(k)) if &x[k] == value)
+            }),
+            _ => true,
+        }
+        })
+    }
+
+    /// The kept grid points, when some case pins an axis (see [`Campaign::points`]).
+    fn pinned_points(&self) -> Result<Option<Vec<u64>>, String> {
+        let pinned =
+            self.vary.iter().any(|v| matches!(&v.draw, Draw::Cases(c) if c.iter().any(|c| !c.pins.is_empty())));
+        if !pinned || !matches!(self.mode, Mode::Grid { .. }) {
+            return Ok(None);
+        }
+        let raw = self.grid_points();
+        if raw > MAX_PINNED_GRID {
+            return Err(format!("a grid of {raw} points whose cases pin axes is more than {MAX_PINNED_GRID}"));
+        }
+        Ok(Some((0..raw).filter(|p| self.consistent(&self.decode(*p))).collect()))
     }
 
     /// Run `index`'s values (`index < len`).
     pub fn run(&self, index: u64) -> RunSpec {
-        // A grid point in mixed radix over the `values` entries, the first slowest.
-        let mut point = match self.mode {
-            Mode::Grid { repeat } => Some(index / repeat.max(1)),
-            Mode::MonteCarlo { .. } => None,
-        };
-        let sizes: Vec<u64> = self
-            .vary
-            .iter()
-            .filter_map(|v| if let Draw::Values(x) = &v.draw { Some(x.len() as u64) } else { None })
-            .collect();
-        let mut radix: Vec<u64> = Vec::with_capacity(sizes.len());
-        if let Some(p) = point.as_mut() {
-            let mut rest = *p;
-            for (i, _) in sizes.iter().enumerate() {
-                let below: u64 = sizes[i + 1..].iter().product();
-                radix.push(rest / below.max(1));
-                rest %= below.max(1);
+        let picks = match self.mode {
+            Mode::Grid { repeat } => {
+                let point = index / repeat.max(1);
+                let raw = self.points.as_ref().map_or(point, |p| p.get(point as usize).copied().unwrap_or(0));
+                self.decode(raw)
             }
-        }
+            Mode::MonteCarlo { .. } => Vec::new(),
+        };
         let mut values = Vec::with_capacity(self.vary.len());
-        let mut axis = 0;
+        let mut case_sets = Vec::new();
+        let mut pinned: Vec<(usize, toml::Value)> = Vec::new();
         for (e, v) in self.vary.iter().enumerate() {
-            let stream = Stream::new(self.seed, STREAM_BASE + e as u64);
+            let stream = Stream::new(self.seed, v.stream);
+            let choose = |n: usize| match picks.iter().find(|(i, _)| *i == e) {
+                Some((_, p)) => *p as usize,
+                None => stream.below_or_equal(index, 0, n as u64 - 1) as usize,
+            };
             let drawn = match &v.draw {
-                Draw::Values(x) => {
-                    let pick = match point {
-                        Some(_) => radix[axis],
-                        None => stream.below_or_equal(index, 0, x.len() as u64 - 1),
-                    };
-                    axis += 1;
-                    Drawn::Value(x[pick as usize].clone())
+                Draw::Values(x) => Drawn::Value(x[choose(x.len())].clone()),
+                Draw::Cases(cases) => {
+                    let case = &cases[choose(cases.len())];
+                    case_sets.extend(case.sets.iter().cloned());
+                    pinned.extend(case.pins.iter().cloned());
+                    values.push((v.key.clone(), case.label.clone()));
+                    continue;
                 }
                 Draw::Uniform { lo, hi } => Drawn::Number(lo + stream.uniform(index, 0) * (hi - lo)),
                 Draw::LogUniform { lo, hi } => {
@@ -202,10 +297,17 @@ impl Campaign {
             };
             values.push((v.key.clone(), v.value_of(drawn).to_string()));
         }
+        // What a case pins is what the run gets (a Monte Carlo draw of the axis is overridden).
+        for (axis, value) in pinned {
+            values[axis].1 = value.to_string();
+        }
         let mut sets = self.sets.clone();
         for (v, (_, value)) in self.vary.iter().zip(&values) {
-            sets.push(format!("{}={value}", v.set_key));
+            if !matches!(v.draw, Draw::Cases(_)) {
+                sets.push(format!("{}={value}", v.set_key));
+            }
         }
+        sets.extend(case_sets);
         RunSpec { index, values, sets }
     }
 
@@ -213,6 +315,29 @@ impl Campaign {
     /// [`Campaign::command`]'s arguments.
     pub fn scenario(&self, index: u64) -> Result<Loaded, ScenarioError> {
         scenario::load(&self.scenario_ref, &self.run(index).sets)
+    }
+
+    /// The case of run `index`, if the campaign has cases.
+    pub fn case(&self, index: u64) -> Option<&Case> {
+        let spec = self.run(index);
+        self.vary.iter().zip(&spec.values).find_map(|(v, (_, label))| match &v.draw {
+            Draw::Cases(cases) => cases.iter().find(|c| &c.label == label),
+            _ => None,
+        })
+    }
+
+    /// How scheduled tasks name the campaign (unquoted): the built-in name or the file's
+    /// absolute path, then the rebase arguments.
+    pub fn file_args(&self) -> Vec<String> {
+        let file = match self.origin.strip_prefix("builtin:") {
+            Some(name) => name.to_string(),
+            None => {
+                std::fs::canonicalize(&self.origin).map_or_else(|_| self.origin.clone(), |p| p.display().to_string())
+            }
+        };
+        let mut args = vec![file];
+        args.extend(self.rebase.args());
+        args
     }
 
     /// The command line that flies run `index` on its own (same digest), shell-quoted.
@@ -230,6 +355,17 @@ impl Campaign {
 enum Drawn {
     Number(f64),
     Value(toml::Value),
+}
+
+impl Draw {
+    /// How many values a grid axis has (`None`: not a grid axis).
+    fn choices(&self) -> Option<u64> {
+        match self {
+            Draw::Values(x) => Some(x.len() as u64),
+            Draw::Cases(c) => Some(c.len() as u64),
+            _ => None,
+        }
+    }
 }
 
 impl Vary {
@@ -273,6 +409,10 @@ impl Vary {
 pub fn shell_quote(s: &str) -> String {
     if !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || "-_./:=+,@".contains(c)) {
         s.to_string()
+    } else if s.contains('\'') && !s.chars().any(|c| "\"$`\\!".contains(c)) {
+        // Inside double quotes only `"`, `$`, `` ` ``, `\` and `!` are special: TOML's literal
+        // strings ('text') then read as they are written.
+        format!("\"{s}\"")
     } else {
         format!("'{}'", s.replace('\'', "'\\''"))
     }
@@ -281,12 +421,22 @@ pub fn shell_quote(s: &str) -> String {
 /// Loads a built-in campaign by name, or a campaign file by path, and checks it: every key,
 /// bound and value, against the base scenario, before anything runs.
 pub fn load(name_or_path: &str) -> Result<Campaign, ScenarioError> {
-    file::load(name_or_path)
+    file::load(name_or_path, &Rebase::default())
+}
+
+/// [`load`], on another base scenario or with more fixed `--set`s.
+pub fn load_rebased(name_or_path: &str, rebase: &Rebase) -> Result<Campaign, ScenarioError> {
+    file::load(name_or_path, rebase)
 }
 
 /// Parses and checks campaign TOML; `origin` names it in errors and locates relative paths.
 pub fn parse(origin: &str, source: &str) -> Result<Campaign, ScenarioError> {
-    file::parse(origin, source)
+    file::parse(origin, source, &Rebase::default())
+}
+
+/// [`parse`], rebased.
+pub fn parse_rebased(origin: &str, source: &str, rebase: &Rebase) -> Result<Campaign, ScenarioError> {
+    file::parse(origin, source, rebase)
 }
 
 #[cfg(test)]

@@ -58,10 +58,13 @@ pub fn read_run(out: &Path, index: u64) -> Option<Value> {
 /// another campaign is refused.
 pub fn write_manifest(out: &Path, c: &Campaign) -> Result<(), String> {
     let path = out.join(MANIFEST);
-    let manifest = json!({ "name": c.name, "origin": c.origin, "runs": c.len(), "source": c.source });
+    let manifest = json!({
+        "name": c.name, "origin": c.origin, "runs": c.len(), "source": c.source, "rebase": c.rebase,
+    });
     if let Ok(text) = std::fs::read_to_string(&path) {
         let existing: Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-        if existing.get("source") == manifest.get("source") && existing.get("origin") == manifest.get("origin") {
+        let same = |k: &str| existing.get(k) == manifest.get(k);
+        if same("source") && same("origin") && same("rebase") {
             return Ok(());
         }
         return Err(format!(
@@ -88,7 +91,8 @@ pub fn read_manifest(out: &Path) -> Result<Campaign, ScenarioError> {
     let (Some(origin), Some(source)) = (v["origin"].as_str(), v["source"].as_str()) else {
         return Err(fail("no origin and source".into()));
     };
-    super::parse(origin, source)
+    let rebase: super::Rebase = serde_json::from_value(v["rebase"].clone()).unwrap_or_default();
+    super::parse_rebased(origin, source, &rebase)
 }
 
 /// What a finished run records: its summary (as `summary.json` has it) with the campaign's

@@ -118,3 +118,86 @@ fn the_builtins_load() {
         c.scenario(c.len() - 1).unwrap_or_else(|e| panic!("{name}: last run: {e}"));
     }
 }
+
+const CASES: &str = "grid = true\nsets = [\"duration_s=2\"]\n\
+     [[vary]]\nkey = \"estimator.kind\"\nvalues = [\"differentiator\", \"observer\"]\n\
+     [[case]]\ngroup = \"none\"\nlabel = \"fault-free\"\n\
+     [[case]]\ngroup = \"delay\"\nlabel = \"2 ticks\"\nsets = [\"faults = [{ kind = 'delay', link = 'command', ticks = 2 }]\"]\n\
+     [[case]]\nlabel = \"K = 5\"\nsets = [\"estimator.kind = differentiator\", \"estimator.differentiator.k = 5\"]\n";
+
+#[test]
+fn cases_are_the_slowest_grid_axis_and_a_case_that_pins_an_axis_leaves_its_other_points_out() {
+    let c = campaign(CASES).expect("loads");
+    // 3 cases x 2 estimators, less the observer point of the case that pins the differentiator.
+    assert_eq!(c.len(), 5);
+    let runs: Vec<(String, String)> =
+        (0..5).map(|i| (c.run(i).values[0].1.clone(), c.run(i).values[1].1.clone())).collect();
+    let d = "\"differentiator\"".to_string();
+    assert_eq!(runs[0], ("fault-free".into(), d.clone()));
+    assert_eq!(runs[1], ("fault-free".into(), "\"observer\"".into()));
+    assert_eq!(runs[3].0, "2 ticks");
+    assert_eq!(runs[4], ("K = 5".into(), d));
+    // A case's sets come after the varied values, and resolve to what they say.
+    let s = c.scenario(3).expect("resolves").scenario;
+    assert_eq!(s.estimator.kind, estimator::EstimatorKind::Observer);
+    assert_eq!(s.faults.len(), 1);
+    let s = c.scenario(4).expect("resolves").scenario;
+    let differentiator::DifferentiatorConfig::Smf(p) = s.estimator.differentiator else { panic!("smf") };
+    assert_eq!(p.k, 5.0);
+    assert_eq!(c.case(4).map(|k| k.group.as_str()), Some(""));
+    assert_eq!(c.case(2).map(|k| k.group.as_str()), Some("delay"));
+}
+
+#[test]
+fn a_monte_carlo_case_draw_shows_the_value_a_case_pins_and_adding_cases_keeps_the_other_draws() {
+    let c = campaign(&CASES.replace("grid = true", "runs = 60")).expect("loads");
+    let mut seen = std::collections::BTreeSet::new();
+    for i in 0..60 {
+        let spec = c.run(i);
+        seen.insert(spec.values[0].1.clone());
+        if spec.values[0].1 == "K = 5" {
+            assert_eq!(spec.values[1].1, "\"differentiator\"", "what the case pins is what the run gets");
+        }
+    }
+    assert_eq!(seen.len(), 3, "every case drawn in 60 runs");
+    let without = campaign("runs = 60\nsets = [\"duration_s=2\"]\n[[vary]]\nkey = \"estimator.kind\"\nvalues = [\"differentiator\", \"observer\"]\n")
+        .expect("loads");
+    let unpinned: Vec<u64> = (0..60).filter(|i| c.run(*i).values[0].1 != "K = 5").collect();
+    for i in unpinned {
+        assert_eq!(c.run(i).values[1], without.run(i).values[0], "run {i}: the estimator's stream is its own");
+    }
+}
+
+#[test]
+fn bad_cases_are_refused_naming_the_case_and_its_line() {
+    for (extra, field, needle) in [
+        ("[[case]]\nlabel = \"\"\n", "case[3].label", "must not be empty"),
+        ("[[case]]\nlabel = \"2 ticks\"\n", "case[3].label", "another case"),
+        ("[[case]]\nlabel = \"x\"\nsets = [\"plant.mass_kg = -1\"]\n", "case[3].sets", "mass"),
+    ] {
+        let e = campaign(&format!("{CASES}{extra}")).expect_err(extra);
+        assert_eq!(e.field, field, "{extra}: {e}");
+        assert!(e.message.contains(needle), "{extra}: {e}");
+        assert!(e.line.is_some(), "{extra}: {e}");
+    }
+    let missing = "grid = true\n[[vary]]\nkey = \"controller.sliding_mode\"\nvalues = [true]\n\
+                   [[case]]\nlabel = \"a\"\n[[case]]\nlabel = \"paper\"\nsets = [\"controller.sliding_mode = false\"]\n";
+    let e = campaign(missing).expect_err("pins a value the grid does not have");
+    assert_eq!(e.field, "case[1].sets", "{e}");
+    assert!(e.message.contains("pins an axis") && e.line.is_some(), "{e}");
+    let drawn = "runs = 4\n[[vary]]\nkey = \"plant.mass_kg\"\nuniform = [0.9, 1.1]\n\
+                 [[case]]\nlabel = \"heavy\"\nsets = [\"plant.mass_kg = 2\"]\n";
+    let e = campaign(drawn).expect_err("pins a drawn axis");
+    assert_eq!(e.field, "case[0].sets", "{e}");
+    assert!(e.message.contains("only a grid axis"), "{e}");
+}
+
+#[test]
+fn a_rebased_campaign_flies_another_scenario_with_more_sets_and_says_so() {
+    let rebase = Rebase { scenario: Some("paper-wind".into()), sets: vec!["duration_s=3".into()] };
+    let c = parse_rebased("c.toml", &format!("{BASE}{CASES}"), &rebase).expect("loads");
+    assert_eq!(c.scenario_ref, "paper-wind");
+    assert_eq!(c.scenario(0).expect("resolves").scenario.duration_s, 3.0, "the rebase's sets come last");
+    assert_eq!(c.file_args()[1..], ["--scenario", "paper-wind", "--set", "duration_s=3"]);
+    assert!(c.command(0).starts_with("quadbench run paper-wind --inprocess"), "{}", c.command(0));
+}

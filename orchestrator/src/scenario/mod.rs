@@ -18,7 +18,7 @@ mod sets;
 mod tests;
 mod validate;
 
-pub use sets::{apply_sets, settable_keys};
+pub use sets::{apply_sets, parse_value, settable_keys};
 
 /// The built-in scenarios, embedded in the binary: `(name, TOML)`.
 pub const BUILTIN: &[(&str, &str)] = &[
@@ -138,6 +138,9 @@ pub struct RunSettings {
     /// The envelope the flight must stay in: a run whose true state leaves it (or is not
     /// finite) stops there as `diverged`.
     pub abort_if: crate::envelope::AbortIf,
+    /// When a flight counts as recovered after a crash (`[run.recovery]`; the summary's
+    /// `recovery`).
+    pub recovery: crate::recovery::RecoveryCriterion,
 }
 
 impl Default for RunSettings {
@@ -148,6 +151,7 @@ impl Default for RunSettings {
             window_ticks: 32,
             wait: "hybrid".into(),
             abort_if: Default::default(),
+            recovery: Default::default(),
         }
     }
 }

@@ -72,7 +72,8 @@ pub fn apply_sets(scenario: &Scenario, sets: &[String]) -> Result<Scenario, Scen
     Ok(scenario)
 }
 
-fn parse_value(raw: &str) -> toml::Value {
+/// A `--set` value as TOML (`1.5`, `[1, 2]`, `'text'`), or as bare text.
+pub fn parse_value(raw: &str) -> toml::Value {
     let doc = format!("v = {raw}");
     match toml::from_str::<toml::Table>(&doc) {
         Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(raw.to_string())),

@@ -146,6 +146,7 @@ impl Scenario {
             return fail("run.wait", format!("must be block, spin, hybrid or hybrid:<µs>, got {:?}", run.wait));
         }
         run.abort_if.validate().map_err(|e| e.within("run.abort_if"))?;
+        run.recovery.validate().map_err(|e| e.within("run.recovery"))?;
         if !(1..=1024).contains(&run.window_ticks) {
             return fail("run.window_ticks", format!("must lie in 1..=1024, got {}", run.window_ticks));
         }

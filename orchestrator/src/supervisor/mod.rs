@@ -226,7 +226,7 @@ fn supervise(
         });
         launcher.procs.push(p);
     }
-    let tally = Tally::new(scenario.settle_window_s());
+    let tally = Tally::for_scenario(scenario);
     // Start-up: every role says hello once all its ports are open.
     if let Some(reason) = launcher.await_hellos(&mut hello, &Role::ALL, scenario.run.startup_timeout_s)? {
         let interrupted = opts.interrupted.load(std::sync::atomic::Ordering::Relaxed);

@@ -13,6 +13,8 @@ pub enum CampaignCmd {
     Plan {
         /// A campaign file, or a built-in name (`paper-robustness`).
         file: String,
+        #[command(flatten)]
+        rebase: RebaseArgs,
         /// Also write DIR/plan.tsv and DIR/campaign.json.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -21,6 +23,8 @@ pub enum CampaignCmd {
     Run {
         /// The campaign file or built-in name.
         file: String,
+        #[command(flatten)]
+        rebase: RebaseArgs,
         /// The campaign folder (results go to DIR/runs/<index>/summary.json).
         #[arg(long)]
         out: PathBuf,
@@ -37,6 +41,8 @@ pub enum CampaignCmd {
     Local {
         /// The campaign file or built-in name.
         file: String,
+        #[command(flatten)]
+        rebase: RebaseArgs,
         /// The campaign folder.
         #[arg(long)]
         out: PathBuf,
@@ -50,6 +56,8 @@ pub enum CampaignCmd {
     Slurm {
         /// The campaign file or built-in name.
         file: String,
+        #[command(flatten)]
+        rebase: RebaseArgs,
         /// The campaign folder (on a file system every node sees).
         #[arg(long)]
         out: PathBuf,
@@ -76,6 +84,8 @@ pub enum CampaignCmd {
     K8s {
         /// The campaign file or built-in name.
         file: String,
+        #[command(flatten)]
+        rebase: RebaseArgs,
         /// The campaign folder, as mounted in every pod.
         #[arg(long)]
         out: PathBuf,
@@ -94,6 +104,25 @@ pub enum CampaignCmd {
         /// The campaign folder.
         dir: PathBuf,
     },
+}
+
+/// Flying a campaign on another base scenario, or with more fixed sets.
+#[derive(clap::Args)]
+pub struct RebaseArgs {
+    /// The base scenario instead of the campaign file's (a built-in name or a file).
+    #[arg(long)]
+    scenario: Option<String>,
+    /// More fixed overrides for every run, after the file's (`--set duration_s=25`).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+}
+
+impl RebaseArgs {
+    /// Loads the campaign, rebased.
+    fn load(&self, file: &str) -> Result<orchestrator::campaign::Campaign> {
+        let rebase = orchestrator::campaign::Rebase { scenario: self.scenario.clone(), sets: self.sets.clone() };
+        Ok(orchestrator::campaign::load_rebased(file, &rebase)?)
+    }
 }
 
 /// How each run is flown.
@@ -120,19 +149,24 @@ impl CampaignRunArgs {
 pub fn dispatch(cmd: CampaignCmd) -> Result<ExitCode> {
     use super as c;
     match cmd {
-        CampaignCmd::Plan { file, out } => c::plan(&file, out.as_deref()),
-        CampaignCmd::Run { file, out, index, shard, opts } => {
-            c::run(&file, &out, index, shard.as_deref(), &opts.options())
+        CampaignCmd::Plan { file, rebase, out } => c::plan(&rebase.load(&file)?, out.as_deref()),
+        CampaignCmd::Run { file, rebase, out, index, shard, opts } => {
+            c::run(&rebase.load(&file)?, &out, index, shard.as_deref(), &opts.options())
         }
-        CampaignCmd::Local { file, out, jobs, opts } => {
-            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            c::local(&file, &out, jobs, &opts.options())
+        CampaignCmd::Local { file, rebase, out, jobs, opts } => {
+            let (code, _) = c::local(rebase.load(&file)?, &out, c::default_jobs(jobs), &opts.options())?;
+            if code == ExitCode::SUCCESS {
+                println!("collect with: quadbench campaign collect {}", out.display());
+            }
+            Ok(code)
         }
-        CampaignCmd::Slurm { file, out, parallel, max_tasks, submit, wait, sbatch_args, multiprocess } => {
+        CampaignCmd::Slurm { file, rebase, out, parallel, max_tasks, submit, wait, sbatch_args, multiprocess } => {
             let o = c::SlurmOptions { parallel, max_tasks, submit, wait, sbatch_args, multiprocess };
-            c::slurm(&file, &out, &o)
+            c::slurm(&rebase.load(&file)?, &out, &o)
         }
-        CampaignCmd::K8s { file, out, image, parallel, claim } => c::k8s(&file, &out, &image, parallel, &claim),
+        CampaignCmd::K8s { file, rebase, out, image, parallel, claim } => {
+            c::k8s(&rebase.load(&file)?, &out, &image, parallel, &claim)
+        }
         CampaignCmd::Collect { dir } => c::collect(&dir),
     }
 }

@@ -47,8 +47,13 @@ pub struct Row {
     pub metrics: Vec<Option<f64>>,
     /// Where it was lost.
     pub lost_tick: Option<u64>,
+    /// When, s.
+    pub lost_t_s: Option<f64>,
     /// What left the envelope.
     pub lost_quantity: String,
+    /// The first crash's bound, m, and how long after the restart the flight was back
+    /// within it for good, s (`None`: no crash, or not recovered).
+    pub recovery: Option<(f64, Option<f64>)>,
     /// The trace digest.
     pub digest: String,
     /// Wall time, s, and ticks per second.
@@ -79,7 +84,12 @@ impl Row {
             ticks: v.get("ticks").and_then(Value::as_u64),
             metrics: METRICS.iter().map(|(p, _)| v.pointer(p).and_then(Value::as_f64)).collect(),
             lost_tick: v.pointer("/lost/tick").and_then(Value::as_u64),
+            lost_t_s: v.pointer("/lost/t_s").and_then(Value::as_f64),
             lost_quantity: text("/lost/quantity"),
+            recovery: v
+                .pointer("/recovery/0/bound_m")
+                .and_then(Value::as_f64)
+                .map(|bound| (bound, v.pointer("/recovery/0/recovered_after_s").and_then(Value::as_f64))),
             digest: text("/trace_digest"),
             timing: [v.get("wall_time_s").and_then(Value::as_f64), v.get("ticks_per_s").and_then(Value::as_f64)],
             reproduce: text("/campaign/reproduce"),
@@ -118,7 +128,7 @@ pub fn header(c: &Campaign) -> Vec<String> {
     h.extend(c.vary.iter().map(|v| v.key.clone()));
     h.extend(["status", "reason", "ticks"].map(String::from));
     h.extend(METRICS.iter().map(|(_, n)| n.to_string()));
-    h.extend(["lost_tick", "lost_quantity", "trace_digest"].map(String::from));
+    h.extend(["lost_tick", "lost_quantity", "recovery_bound_m", "recovered_after_s", "trace_digest"].map(String::from));
     h.extend(TIMING.iter().map(|t| t.to_string()));
     h
 }
@@ -129,7 +139,13 @@ fn record(r: &Row) -> Vec<String> {
     out.extend(r.values.iter().cloned());
     out.extend([r.status.clone(), r.reason.clone(), r.ticks.map(|t| t.to_string()).unwrap_or_default()]);
     out.extend(r.metrics.iter().map(|m| num(*m)));
-    out.extend([r.lost_tick.map(|t| t.to_string()).unwrap_or_default(), r.lost_quantity.clone(), r.digest.clone()]);
+    out.extend([
+        r.lost_tick.map(|t| t.to_string()).unwrap_or_default(),
+        r.lost_quantity.clone(),
+        num(r.recovery.map(|(b, _)| b)),
+        num(r.recovery.and_then(|(_, t)| t)),
+        r.digest.clone(),
+    ]);
     out.extend(r.timing.iter().map(|t| num(*t)));
     out
 }
@@ -171,12 +187,91 @@ pub fn collect(out: &Path) -> Result<ExitCode> {
 }
 
 fn rerun_command(c: &Campaign, out: &Path, i: u64) -> String {
-    let file = if c.origin.starts_with("builtin:") { c.name.clone() } else { c.origin.clone() };
-    format!(
-        "quadbench campaign run {} --out {} --index {i}",
-        shell_quote(&file),
-        shell_quote(&out.display().to_string())
-    )
+    let file: Vec<String> = c.file_args().iter().map(|a| shell_quote(a)).collect();
+    format!("quadbench campaign run {} --out {} --index {i}", file.join(" "), shell_quote(&out.display().to_string()))
+}
+
+impl Row {
+    /// What became of the flight, in words: `flies`, `diverged at tick …`, `recovered in …`.
+    pub fn outcome(&self) -> String {
+        match (self.status.as_str(), self.recovery) {
+            ("completed", None) => "flies".into(),
+            ("completed", Some((bound, Some(t)))) => format!("recovered in {t:.2} s (within {:.1} cm)", bound * 100.0),
+            ("completed", Some((bound, None))) => format!("not recovered (not back within {:.1} cm)", bound * 100.0),
+            ("diverged", _) => format!(
+                "diverged at tick {} ({:.2} s, {})",
+                self.lost_tick.unwrap_or_default(),
+                self.lost_t_s.unwrap_or_default(),
+                self.lost_quantity
+            ),
+            (status, _) if self.reason.is_empty() => status.to_string(),
+            (status, _) => format!("{status}: {}", self.reason),
+        }
+    }
+}
+
+/// A campaign with `[[case]]` entries as a Markdown table: one row per case, and per
+/// combination of the other grid axes (`estimator.kind` in the fault sweep) the lateral RMS,
+/// the largest tilt and the outcome. A cell of several runs (repeats, draws) gives how many
+/// flew, the median lateral RMS and the largest tilt of those that did.
+pub fn case_table(c: &Campaign, rows: &[Row]) -> Option<String> {
+    use orchestrator::campaign::Draw;
+    let Draw::Cases(cases) = &c.vary.first()?.draw else { return None };
+    let columns: Vec<(usize, Vec<String>)> = c
+        .vary
+        .iter()
+        .enumerate()
+        .filter_map(|(i, v)| match &v.draw {
+            Draw::Values(x) => Some((i, x.iter().map(|x| x.to_string()).collect())),
+            _ => None,
+        })
+        .collect();
+    let mut combos: Vec<Vec<String>> = vec![Vec::new()];
+    for (_, values) in &columns {
+        combos =
+            combos.iter().flat_map(|p| values.iter().map(move |v| [p.clone(), vec![v.clone()]].concat())).collect();
+    }
+    let name = |combo: &[String]| {
+        let words: Vec<String> = combo.iter().map(|v| v.trim_matches('"').to_string()).collect();
+        if words.is_empty() { "run".to_string() } else { words.join(", ") }
+    };
+    let grouped = cases.iter().any(|k| !k.group.is_empty());
+    let mut head = if grouped { "| group | case ".to_string() } else { "| case ".to_string() };
+    for combo in &combos {
+        head.push_str(&format!("| {0}: lateral RMS (m) | max tilt (deg) | outcome ", name(combo)));
+    }
+    let mut s = format!("{head}|\n|{}\n", "---|".repeat(head.matches('|').count()));
+    let cell = |mine: &[&Row]| -> String {
+        match mine {
+            [] => "| — | — | — ".into(),
+            [r] if r.status == "completed" => {
+                let f = |m: Option<f64>, p: usize| m.map_or("—".into(), |x| format!("{x:.p$e}"));
+                let tilt = r.metric("max_tilt_deg").map_or("—".into(), |x| format!("{x:.1}"));
+                format!("| {} | {tilt} | {} ", f(r.metric("lateral_rms_error_m"), 2), r.outcome())
+            }
+            [r] => format!("| lost | lost | {} ", r.outcome().replace('|', "/")),
+            many => {
+                let flew: Vec<&&Row> = many.iter().filter(|r| r.status == "completed").collect();
+                let mut rms: Vec<f64> = flew.iter().filter_map(|r| r.metric("lateral_rms_error_m")).collect();
+                rms.sort_by(f64::total_cmp);
+                let tilt = flew.iter().filter_map(|r| r.metric("max_tilt_deg")).fold(f64::NAN, f64::max);
+                format!("| {:.2e} (median) | {tilt:.1} | {} of {} fly ", quantile(&rms, 0.5), flew.len(), many.len())
+            }
+        }
+    };
+    for case in cases {
+        s.push_str(&if grouped { format!("| {} | {} ", case.group, case.label) } else { format!("| {} ", case.label) });
+        for combo in &combos {
+            let mine: Vec<&Row> = rows
+                .iter()
+                .filter(|r| r.values.first() == Some(&case.label))
+                .filter(|r| columns.iter().zip(combo).all(|((i, _), v)| r.values.get(*i) == Some(v)))
+                .collect();
+            s.push_str(&cell(&mine));
+        }
+        s.push_str("|\n");
+    }
+    Some(s)
 }
 
 /// Quantile `q` of sorted `x` (nearest rank).
@@ -222,6 +317,11 @@ fn report(c: &Campaign, out: &Path, rows: &[Row], missing: &[u64], pictures: &pl
     }
     for (key, metric, file) in &pictures.scatters {
         s.push_str(&format!("![{metric} against {key}]({file})\n\n"));
+    }
+    if let Some(table) = case_table(c, rows) {
+        s.push_str("## Cases\n\n");
+        s.push_str(&table);
+        s.push('\n');
     }
     s.push_str("## Worst runs\n\nEach command flies the run alone, with the same trace digest.\n\n");
     s.push_str(

@@ -16,10 +16,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use orchestrator::campaign::{self, Campaign, store};
+use orchestrator::campaign::{Campaign, store};
 use orchestrator::supervisor::Status;
 
-pub use collect::collect;
+pub use collect::{case_table, collect, rows};
 pub use scheduler::{DEFAULT_MAX_TASKS, SlurmOptions, k8s, slurm};
 
 /// How each run of a campaign is flown.
@@ -45,11 +45,10 @@ enum Outcome {
 }
 
 /// `quadbench campaign plan`: the run list, one line per index with its values.
-pub fn plan(file: &str, out: Option<&Path>) -> Result<ExitCode> {
-    let c = campaign::load(file)?;
+pub fn plan(c: &Campaign, out: Option<&Path>) -> Result<ExitCode> {
     if let Some(out) = out {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-        store::write_manifest(out, &c).map_err(anyhow::Error::msg)?;
+        store::write_manifest(out, c).map_err(anyhow::Error::msg)?;
         let mut text = String::from("index\tsets\n");
         for i in 0..c.len() {
             text.push_str(&format!("{i}\t{}\n", c.run(i).sets.join(" ")));
@@ -96,15 +95,14 @@ pub fn indices(c: &Campaign, index: Option<u64>, shard: Option<&str>) -> Result<
 }
 
 /// `quadbench campaign run`: this process's share of the campaign.
-pub fn run(file: &str, out: &Path, index: Option<u64>, shard: Option<&str>, opts: &RunOptions) -> Result<ExitCode> {
-    let c = campaign::load(file)?;
-    let indices = indices(&c, index, shard)?;
+pub fn run(c: &Campaign, out: &Path, index: Option<u64>, shard: Option<&str>, opts: &RunOptions) -> Result<ExitCode> {
+    let indices = indices(c, index, shard)?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    store::write_manifest(out, &c).map_err(anyhow::Error::msg)?;
+    store::write_manifest(out, c).map_err(anyhow::Error::msg)?;
     let interrupted = interrupt_flag()?;
     let mut counts = [0u64; 3];
     for i in indices {
-        let outcome = fly_index(&c, i, out, opts, &interrupted)?;
+        let outcome = fly_index(c, i, out, opts, &interrupted)?;
         counts[outcome as usize] += 1;
         if outcome == Outcome::Interrupted {
             eprintln!("interrupted at run {i}: run the same command again to go on");
@@ -120,9 +118,15 @@ pub fn run(file: &str, out: &Path, index: Option<u64>, shard: Option<&str>, opts
     Ok(ExitCode::SUCCESS)
 }
 
-/// `quadbench campaign local`: every run on this machine with `jobs` workers.
-pub fn local(file: &str, out: &Path, jobs: usize, opts: &RunOptions) -> Result<ExitCode> {
-    let c = Arc::new(campaign::load(file)?);
+/// Workers when none are asked for: one per core.
+pub fn default_jobs(jobs: Option<usize>) -> usize {
+    jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// `quadbench campaign local`: every run on this machine with `jobs` workers. Also gives
+/// back how many runs it flew (the others were done already).
+pub fn local(c: Campaign, out: &Path, jobs: usize, opts: &RunOptions) -> Result<(ExitCode, u64)> {
+    let c = Arc::new(c);
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     store::write_manifest(out, &c).map_err(anyhow::Error::msg)?;
     let interrupted = interrupt_flag()?;
@@ -172,10 +176,9 @@ pub fn local(file: &str, out: &Path, jobs: usize, opts: &RunOptions) -> Result<E
     );
     if interrupted.load(Ordering::Relaxed) {
         eprintln!("interrupted: run the same command again to go on");
-        return Ok(ExitCode::from(130));
+        return Ok((ExitCode::from(130), recorded));
     }
-    println!("collect with: quadbench campaign collect {}", out.display());
-    Ok(ExitCode::SUCCESS)
+    Ok((ExitCode::SUCCESS, recorded))
 }
 
 fn interrupt_flag() -> Result<Arc<AtomicBool>> {
@@ -246,14 +249,6 @@ fn fly_index(c: &Campaign, i: u64, out: &Path, opts: &RunOptions, interrupted: &
         Ok(summary) if summary.status == Status::Interrupted => Ok(Outcome::Interrupted),
         Ok(summary) => write(store::run_record(c, &spec, summary.to_json())),
     }
-}
-
-/// The campaign file as the scheduled tasks name it: a built-in name, or an absolute path.
-fn file_ref(file: &str) -> String {
-    if campaign::builtin_names().any(|n| n == file) {
-        return file.to_string();
-    }
-    std::fs::canonicalize(file).map(|p| p.display().to_string()).unwrap_or_else(|_| file.to_string())
 }
 
 /// `out` as an absolute path (the scheduled tasks may start elsewhere).

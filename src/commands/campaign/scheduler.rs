@@ -7,9 +7,9 @@ use std::path::Path;
 use std::process::{Command, ExitCode};
 
 use anyhow::{Context, Result, bail};
-use orchestrator::campaign::{self, store};
+use orchestrator::campaign::{self, Campaign, store};
 
-use super::{absolute, file_ref};
+use super::absolute;
 
 /// Slurm's default `MaxArraySize` is 1001: at most 1000 tasks per array by default.
 pub const DEFAULT_MAX_TASKS: u64 = 1000;
@@ -32,10 +32,9 @@ pub struct SlurmOptions {
 }
 
 /// `quadbench campaign slurm`: writes `DIR/campaign.sbatch`, and submits it if asked.
-pub fn slurm(file: &str, out: &Path, o: &SlurmOptions) -> Result<ExitCode> {
-    let c = campaign::load(file)?;
+pub fn slurm(c: &Campaign, out: &Path, o: &SlurmOptions) -> Result<ExitCode> {
     let out = absolute(out)?;
-    store::write_manifest(&out, &c).map_err(anyhow::Error::msg)?;
+    store::write_manifest(&out, c).map_err(anyhow::Error::msg)?;
     let n = c.len();
     let tasks = n.min(o.max_tasks.max(1));
     let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
@@ -60,14 +59,9 @@ pub fn slurm(file: &str, out: &Path, o: &SlurmOptions) -> Result<ExitCode> {
     for arg in &o.sbatch_args {
         script.push_str(&format!("#SBATCH {arg}\n"));
     }
-    let mut command = vec![
-        campaign::shell_quote(&exe.display().to_string()),
-        "campaign".into(),
-        "run".into(),
-        campaign::shell_quote(&file_ref(file)),
-        "--out".into(),
-        campaign::shell_quote(&out.display().to_string()),
-    ];
+    let mut command = vec![campaign::shell_quote(&exe.display().to_string()), "campaign".into(), "run".into()];
+    command.extend(c.file_args().iter().map(|a| campaign::shell_quote(a)));
+    command.extend(["--out".into(), campaign::shell_quote(&out.display().to_string())]);
     if tasks < n {
         command.push(format!("--shard \"$SLURM_ARRAY_TASK_ID/{tasks}\""));
     }
@@ -106,10 +100,9 @@ pub fn slurm(file: &str, out: &Path, o: &SlurmOptions) -> Result<ExitCode> {
 
 /// `quadbench campaign k8s`: writes `DIR/campaign-job.yaml`, a Kubernetes indexed Job whose
 /// pods each fly one run (`JOB_COMPLETION_INDEX`) into a shared volume.
-pub fn k8s(file: &str, out: &Path, image: &str, parallel: u64, claim: &str) -> Result<ExitCode> {
-    let c = campaign::load(file)?;
+pub fn k8s(c: &Campaign, out: &Path, image: &str, parallel: u64, claim: &str) -> Result<ExitCode> {
     let out = absolute(out)?;
-    store::write_manifest(&out, &c).map_err(anyhow::Error::msg)?;
+    store::write_manifest(&out, c).map_err(anyhow::Error::msg)?;
     let json = |s: &str| serde_json::to_string(s).unwrap_or_default();
     let job = format!("qb-{}", c.name.to_lowercase().replace('_', "-"));
     let manifest = format!(
@@ -130,7 +123,7 @@ pub fn k8s(file: &str, out: &Path, image: &str, parallel: u64, claim: &str) -> R
         n = c.len(),
         out = out.display(),
         image = json(image),
-        file = json(&file_ref(file)),
+        file = c.file_args().iter().map(|a| json(a)).collect::<Vec<_>>().join(", "),
         outj = json(&out.display().to_string()),
         claim = json(claim),
     );
