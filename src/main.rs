@@ -49,6 +49,12 @@ enum Cmd {
         /// Write no MCAP and no .rrd (summary.json only).
         #[arg(long)]
         no_record: bool,
+        /// Keep the raw tick log (`<scenario>.qbticks`) the recordings are derived from.
+        #[arg(long)]
+        keep_log: bool,
+        /// Record with one writer thread the run waits for (no tick log): for `bench`.
+        #[arg(long, hide = true)]
+        direct_writer: bool,
         /// Pace the clock to the wall clock (HIL mode); the factor scales it (1 = real time, 2 = twice as fast).
         #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1.0")]
         realtime: Option<f64>,
@@ -71,6 +77,11 @@ enum Cmd {
     Inspect {
         /// The MCAP trace.
         mcap: PathBuf,
+    },
+    /// Rebuild a run's MCAP and .rrd from its tick log, up to the last complete tick (after a crash).
+    Recover {
+        /// The run folder (or its `.qbticks` log).
+        dir: PathBuf,
     },
     /// Measure throughput side by side (in-process vs testbench, recording on vs off).
     Bench {
@@ -165,17 +176,42 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         inprocess: false,
         verbose: false,
         no_record: false,
+        keep_log: false,
+        direct_writer: false,
         realtime: None,
         wait: None,
         sched_fifo: None,
     };
     match cli.command.unwrap_or(default_run) {
-        Cmd::Run { scenario, out, sets, inprocess, verbose, no_record, realtime, wait, sched_fifo } => {
-            let flags = commands::run::Flags { inprocess, verbose, record: !no_record, realtime, wait, sched_fifo };
+        Cmd::Run {
+            scenario,
+            out,
+            sets,
+            inprocess,
+            verbose,
+            no_record,
+            keep_log,
+            direct_writer,
+            realtime,
+            wait,
+            sched_fifo,
+        } => {
+            let record = !no_record;
+            let flags = commands::run::Flags {
+                inprocess,
+                verbose,
+                record,
+                keep_log,
+                direct_writer,
+                realtime,
+                wait,
+                sched_fifo,
+            };
             commands::run::run(scenario.as_deref().unwrap_or(scenario::DEFAULT_SCENARIO), out, sets, flags)
         }
         Cmd::ExportRrd { mcap, output } => commands::inspect::export_rrd(&mcap, output),
         Cmd::Inspect { mcap } => commands::inspect::inspect(&mcap),
+        Cmd::Recover { dir } => commands::inspect::recover(&dir),
         Cmd::Bench { scenario, ticks, repeat } => commands::bench::run(&scenario, ticks, repeat),
         Cmd::RingMember { prefix, index, members, cycles, wait } => {
             let wait = lockstep::WaitStrategy::parse(&wait).context("bad --wait")?;

@@ -253,6 +253,11 @@ fn the_sweep_is_the_fault_sweep_campaign_its_table_is_the_collected_report_and_a
     assert_eq!(after, before, "skipped, not flown again");
     let o = run_3(&["duration_s=5"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("holds another campaign"), "{o:?}");
+    // The Slurm tasks fly the same rebased campaign.
+    let slurm_out = dir.path("slurm").display().to_string();
+    ok(&["campaign", "slurm", "fault-sweep", "--scenario", &scenario, "--set", "duration_s=25", "--out", &slurm_out]);
+    let script = std::fs::read_to_string(dir.path("slurm").join("campaign.sbatch")).expect("script");
+    assert!(script.contains(&format!("run fault-sweep --scenario {scenario} --set duration_s=25 --out")), "{script}");
 }
 
 #[test]

@@ -104,7 +104,7 @@ fn an_interrupted_run_still_leaves_finalized_recordings() {
         .spawn()
         .expect("spawn");
     // Interrupt once the run has recorded a few chunks of ticks.
-    common::wait_until_recording_grows(&out.join("paper-calm.mcap"), 3, Duration::from_secs(60));
+    common::wait_until_recording_grows(&out.join("paper-calm.qbticks"), 3, Duration::from_secs(60));
     assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().expect("kill").success());
     let status = child.wait().expect("wait");
     assert_eq!(status.code(), Some(130));
@@ -114,5 +114,63 @@ fn an_interrupted_run_still_leaves_finalized_recordings() {
     let summary_path = out.join("summary.json").display().to_string();
     assert_ok(&python(&[&verify_script(), &mcap, &rrd, &summary_path, "--partial"]), "verify interrupted run");
     rrd_verify(&rrd);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_sigkilled_orchestrator_leaves_a_tick_log_that_recover_turns_into_the_recordings_up_to_its_last_tick() {
+    let dir = temp_dir("sigkill");
+    let out = dir.join("run");
+    let mut child = Command::new(EXE)
+        .args(["run", "paper-wind-smc", "--set", "duration_s=3600", "--out", out.to_str().expect("utf-8")])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let log = out.join("paper-wind-smc.qbticks");
+    common::wait_until_recording_grows(&log, 20, Duration::from_secs(60));
+    child.kill().expect("SIGKILL");
+    child.wait().expect("wait");
+    // What the kill left: the log, and recordings no reader would finish.
+    let o = run(&["recover", out.to_str().expect("utf-8")]);
+    assert_ok(&o, "recover");
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    let ticks: u64 = text
+        .split(" complete ticks")
+        .next()
+        .and_then(|head| head.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no tick count: {text}"));
+    assert!(ticks > 1000, "{text}");
+    let digest = text
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("trace digest"))
+        .and_then(|l| l.split_whitespace().next())
+        .unwrap_or_else(|| panic!("no digest: {text}"))
+        .to_string();
+    // The same scenario in-process, cut at the same tick: the same samples, bit for bit.
+    let cut = dir.join("cut");
+    let o = run(&[
+        "run",
+        "paper-wind-smc",
+        "--inprocess",
+        "--no-record",
+        "--set",
+        &format!("duration_s={}", ticks as f64 / 1000.0),
+        "--out",
+        cut.to_str().expect("utf-8"),
+    ]);
+    assert_ok(&o, "the cut in-process run");
+    assert_eq!(summary(&cut)["ticks"], ticks);
+    assert_eq!(summary(&cut)["trace_digest"], digest.as_str(), "{text}");
+    // And the files are whole: the MCAP finalized (its digest recomputed by `inspect`), the
+    // .rrd accepted by Rerun's own verifier.
+    let mcap = out.join("paper-wind-smc.mcap");
+    let o = run(&["inspect", mcap.to_str().expect("utf-8")]);
+    assert_ok(&o, "inspect");
+    let inspected = String::from_utf8_lossy(&o.stdout);
+    assert!(inspected.contains("(finalized)") && inspected.contains(&digest), "{inspected}");
+    rrd_verify(out.join("paper-wind-smc.rrd").to_str().expect("utf-8"));
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -81,7 +81,7 @@ fn start_long_run(out: &Path, extra: &[&str]) -> (Guard, Vec<(String, u32)>) {
     // Keep reading stderr so the orchestrator never writes into a closed pipe.
     std::thread::spawn(move || lines.map_while(Result::ok).for_each(drop));
     // Until it ticks: its recording grows.
-    common::wait_until_recording_grows(&out.join("paper-calm.mcap"), 2, Duration::from_secs(60));
+    common::wait_until_recording_grows(&out.join("paper-calm.qbticks"), 2, Duration::from_secs(60));
     (Guard(child), pids)
 }
 

@@ -1,10 +1,15 @@
 //! Recordings of a run: an MCAP trace (protobuf, opens in Foxglove and Rerun) and a Rerun `.rrd`
-//! with a ready-made layout, written by one writer thread off the lockstep critical path.
+//! with a ready-made layout, derived off the lockstep critical path.
 //!
-//! The orchestrator hands each completed tick to [`Recording::tick`]; the samples travel over a
-//! bounded channel, so when the writer cannot keep up the run slows down instead of dropping
-//! anything. [`Recording::finish`] (or dropping the [`Recording`]) finalizes both files: the
-//! MCAP gets its summary section and CRCs, the `.rrd` its footer.
+//! The orchestrator hands each completed tick to [`Recording::tick`]. With a tick log
+//! (`RecordingConfig::log`, what `quadbench run` uses) the tick's bytes are appended to the raw
+//! log ([`ticklog`]) on the caller's thread, and one converter thread per file follows the log
+//! at idle priority (`SCHED_IDLE`: only CPU time the lockstep leaves) and encodes the MCAP and
+//! the `.rrd`; the lockstep never waits for them. Without one the ticks travel over a bounded
+//! channel to one writer thread that the run waits for when it falls behind.
+//! [`Recording::finish`] (or dropping the [`Recording`]) finalizes both files: the MCAP gets its
+//! summary section and CRCs, the `.rrd` its footer. [`recover`] rebuilds them from a log a
+//! crash left.
 //!
 //! ```no_run
 //! use recording::{Recording, RecordingConfig};
@@ -19,9 +24,10 @@ pub mod mcap_in;
 pub mod mcap_out;
 pub mod messages;
 pub mod rrd;
+pub mod ticklog;
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 
 use crossbeam_channel::{Receiver, Sender};
@@ -44,11 +50,18 @@ pub struct RecordingConfig {
     pub reference_path: Vec<[f64; 3]>,
     /// Log the 3D scene every this many ticks (the time series get every tick). 0 means 20.
     pub scene_every_ticks: u64,
-    /// Capacity of the channel to the writer thread, in ticks. 0 means 4096.
+    /// Capacity of the channel to the writer thread, in ticks. 0 means 4096 (without a log).
     pub queue_ticks: usize,
+    /// The raw tick log the files are derived from (see [`ticklog`]); without one, one writer
+    /// thread fed over a channel.
+    pub log: Option<PathBuf>,
+    /// Keep the log once the files are finished (by default it is deleted then).
+    pub keep_log: bool,
     /// Write in the background: the writer thread (and the threads the writers start) run under
     /// `SCHED_IDLE`, so they only ever get CPU time nothing in the testbench wants. For paced
     /// (real-time) runs, where the cores are mostly idle and a writer burst must not delay a tick.
+    /// With a tick log the converters are always idle-priority; this makes them convert as the
+    /// log grows instead of after the run.
     pub background: bool,
 }
 
@@ -102,15 +115,30 @@ enum Msg {
     Metadata(String, BTreeMap<String, String>),
 }
 
-/// A recording in progress: a writer thread fed over a bounded channel.
+/// A recording in progress: a writer thread fed over a bounded channel, or a tick log with
+/// its converters.
 pub struct Recording {
     tx: Option<Sender<Msg>>,
     handle: Option<JoinHandle<Result<RecordingFiles, RecordingError>>>,
+    logged: Option<Logged>,
+}
+
+/// The tick log and the threads that follow it.
+struct Logged {
+    writer: std::sync::Mutex<ticklog::LogWriter>,
+    /// The deferred converters' channels: closed (dropped) when the run is over.
+    held: Vec<crossbeam_channel::Sender<()>>,
+    path: PathBuf,
+    keep: bool,
+    converters: Vec<JoinHandle<Result<RecordingFiles, RecordingError>>>,
 }
 
 impl Recording {
-    /// Opens the files and starts the writer thread.
+    /// Opens the files and starts the writer thread (or the log and its converters).
     pub fn start(config: RecordingConfig) -> Result<Self, RecordingError> {
+        if let Some(log) = config.log.clone() {
+            return Self::start_logged(config, log);
+        }
         let capacity = if config.queue_ticks == 0 { 4096 } else { config.queue_ticks };
         let (tx, rx) = crossbeam_channel::bounded(capacity);
         let (ready_tx, ready_rx) = crossbeam_channel::bounded(1);
@@ -142,7 +170,7 @@ impl Recording {
             .map_err(|e| RecordingError::Thread(e.to_string()))?;
         // A bad path fails here, before the run starts.
         match ready_rx.recv() {
-            Ok(Ok(())) => Ok(Self { tx: Some(tx), handle: Some(handle) }),
+            Ok(Ok(())) => Ok(Self { tx: Some(tx), handle: Some(handle), logged: None }),
             Ok(Err(e)) => {
                 let _ = handle.join();
                 Err(e)
@@ -151,19 +179,80 @@ impl Recording {
         }
     }
 
-    /// Records one completed tick. Blocks while the writer is a full queue behind.
+    fn start_logged(config: RecordingConfig, log: PathBuf) -> Result<Self, RecordingError> {
+        let mut writer = ticklog::LogWriter::create(&log, &ticklog::Header::of(&config))?;
+        let written = writer.written();
+        let live = config.background;
+        let mut converters = Vec::new();
+        let mut held = Vec::new();
+        let outputs = [config.mcap.clone().map(Output::Mcap), config.rrd.clone().map(Output::Rrd)];
+        for output in outputs.into_iter().flatten() {
+            let (flushed_tx, flushed_rx) = crossbeam_channel::bounded(1);
+            // Deferred, a converter has nothing to do with each buffer: waking it would only
+            // take a core from the lockstep. It hears that the run is over when the channel
+            // closes, and looks at the backlog on its own now and then.
+            if live {
+                writer.notify(flushed_tx);
+            } else {
+                held.push(flushed_tx);
+            }
+            let (ready_tx, ready_rx) = crossbeam_channel::bounded(1);
+            let (config, log, written) = (config.clone(), log.clone(), std::sync::Arc::clone(&written));
+            let handle = std::thread::Builder::new()
+                .name(format!("convert-{}", output.kind()))
+                .spawn(move || {
+                    // Best effort: at normal priority it is still correct, only less polite.
+                    let _ = lower_to_idle();
+                    let opened = ticklog::LogReader::open(&log).and_then(|r| Ok((r, output.create(&config)?)));
+                    match opened {
+                        Ok((reader, sink)) => {
+                            let _ = ready_tx.send(Ok(()));
+                            follow(reader, sink, &flushed_rx, &written, live)
+                        }
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e));
+                            Ok(RecordingFiles::default())
+                        }
+                    }
+                })
+                .map_err(|e| RecordingError::Thread(e.to_string()))?;
+            match ready_rx.recv() {
+                Ok(Ok(())) => converters.push(handle),
+                Ok(Err(e)) => {
+                    let _ = handle.join();
+                    return Err(e);
+                }
+                Err(_) => return Err(RecordingError::Thread("a converter did not start".into())),
+            }
+        }
+        let logged =
+            Logged { writer: std::sync::Mutex::new(writer), held, path: log, keep: config.keep_log, converters };
+        Ok(Self { tx: None, handle: None, logged: Some(logged) })
+    }
+
+    /// Records one completed tick: appended to the log (or, without one, handed to the writer,
+    /// blocking while it is a full queue behind).
     pub fn tick(&self, record: &TickRecord) -> Result<(), RecordingError> {
-        self.send(Msg::Tick(*record))
+        match &self.logged {
+            Some(l) => l.with(|w| w.tick(record)),
+            None => self.send(Msg::Tick(*record)),
+        }
     }
 
     /// Records an event.
     pub fn event(&self, event: Event) -> Result<(), RecordingError> {
-        self.send(Msg::Event(event))
+        match &self.logged {
+            Some(l) => l.with(|w| w.event(&event)),
+            None => self.send(Msg::Event(event)),
+        }
     }
 
     /// Adds a metadata record to the MCAP (e.g. the run's outcome, known only at the end).
     pub fn metadata(&self, name: &str, values: BTreeMap<String, String>) -> Result<(), RecordingError> {
-        self.send(Msg::Metadata(name.to_string(), values))
+        match &self.logged {
+            Some(l) => l.with(|w| w.metadata(name, &values)),
+            None => self.send(Msg::Metadata(name.to_string(), values)),
+        }
     }
 
     fn send(&self, msg: Msg) -> Result<(), RecordingError> {
@@ -179,6 +268,9 @@ impl Recording {
     }
 
     fn join(&mut self) -> Result<RecordingFiles, RecordingError> {
+        if let Some(logged) = self.logged.take() {
+            return logged.finish();
+        }
         drop(self.tx.take());
         match self.handle.take() {
             Some(handle) => handle.join().map_err(|_| RecordingError::Thread("the writer panicked".into()))?,
@@ -192,6 +284,213 @@ impl Drop for Recording {
     fn drop(&mut self) {
         let _ = self.join();
     }
+}
+
+impl Logged {
+    fn with(
+        &self,
+        f: impl FnOnce(&mut ticklog::LogWriter) -> Result<(), RecordingError>,
+    ) -> Result<(), RecordingError> {
+        let mut w = self.writer.lock().map_err(|_| RecordingError::Thread("the log writer panicked".into()))?;
+        f(&mut w)
+    }
+
+    /// The last buffer to the file, the converters told it is over (their channel closes) and
+    /// waited for; the log deleted unless kept.
+    fn finish(self) -> Result<RecordingFiles, RecordingError> {
+        let flushed = match self.writer.into_inner() {
+            Ok(mut w) => w.flush(),
+            Err(_) => Err(RecordingError::Thread("the log writer panicked".into())),
+        };
+        drop(self.held);
+        let mut files = RecordingFiles::default();
+        let mut first_error = flushed.err();
+        for c in self.converters {
+            match c.join().map_err(|_| RecordingError::Thread("a converter panicked".into())).and_then(|r| r) {
+                Ok(f) => {
+                    files.mcap = files.mcap.or(f.mcap);
+                    files.rrd = files.rrd.or(f.rrd);
+                }
+                Err(e) => first_error = first_error.or(Some(e)),
+            }
+        }
+        if let Some(e) = first_error {
+            return Err(e);
+        }
+        if !self.keep {
+            let _ = std::fs::remove_file(&self.path);
+        }
+        Ok(files)
+    }
+}
+
+/// A file a converter derives from the log.
+enum Output {
+    Mcap(PathBuf),
+    Rrd(PathBuf),
+}
+
+/// A file being derived.
+enum Sink {
+    Mcap(Box<mcap_out::McapOut>),
+    Rrd(Box<rrd::RrdOut>),
+}
+
+impl Output {
+    fn kind(&self) -> &'static str {
+        match self {
+            Output::Mcap(_) => "mcap",
+            Output::Rrd(_) => "rrd",
+        }
+    }
+
+    fn create(&self, config: &RecordingConfig) -> Result<Sink, RecordingError> {
+        Ok(match self {
+            Output::Mcap(p) => Sink::Mcap(Box::new(mcap_out::McapOut::create(p, config)?)),
+            Output::Rrd(p) => Sink::Rrd(Box::new(rrd::RrdOut::create(p, config)?)),
+        })
+    }
+}
+
+impl Sink {
+    fn apply(&mut self, entry: ticklog::Entry) -> Result<(), RecordingError> {
+        use ticklog::Entry;
+        match (self, entry) {
+            (Sink::Mcap(m), Entry::Tick(r)) => m.tick(&r),
+            (Sink::Mcap(m), Entry::Event(e)) => m.event(&e),
+            (Sink::Mcap(m), Entry::Metadata(name, values)) => m.metadata(&name, &values),
+            (Sink::Rrd(o), Entry::Tick(r)) => o.tick(&r),
+            (Sink::Rrd(o), Entry::Event(e)) => o.event(&e),
+            (Sink::Rrd(_), Entry::Metadata(..)) => Ok(()),
+        }
+    }
+
+    fn finish(self) -> Result<RecordingFiles, RecordingError> {
+        let mut files = RecordingFiles::default();
+        match self {
+            Sink::Mcap(m) => files.mcap = Some(m.finish()?),
+            Sink::Rrd(o) => files.rrd = Some(o.finish()?),
+        }
+        Ok(files)
+    }
+}
+
+/// How long a live converter sleeps when it has caught up with the log and hears nothing.
+const FOLLOW_WAIT: std::time::Duration = std::time::Duration::from_millis(50);
+/// How often a deferred converter looks at the backlog.
+const BACKLOG_WAIT: std::time::Duration = std::time::Duration::from_millis(250);
+
+/// A converter that waits for the end of the run starts anyway once the log is this far
+/// ahead of it (a long run's log stays bounded on disk).
+const MAX_BACKLOG_BYTES: u64 = 512 << 20;
+
+/// Converts the log into `sink`, then finishes the file once the writer is gone (its channel
+/// closed). `live`: as the log grows (a paced run leaves the cores mostly idle); else only
+/// once the run is over, or the log [`MAX_BACKLOG_BYTES`] ahead: converting while the lockstep
+/// runs flat out halves its rate even at idle priority (measured: 28-32 k against 64-67 k
+/// ticks/s, the encoding's wake-ups and cache traffic on the same two cores), and converting
+/// after it is quicker end to end. After a conversion error it converts nothing more but still
+/// finishes what it has.
+fn follow(
+    mut reader: ticklog::LogReader,
+    mut sink: Sink,
+    flushed: &Receiver<()>,
+    written: &std::sync::atomic::AtomicU64,
+    live: bool,
+) -> Result<RecordingFiles, RecordingError> {
+    let mut first_error = None;
+    loop {
+        let wait = if live { FOLLOW_WAIT } else { BACKLOG_WAIT };
+        let over = matches!(flushed.recv_timeout(wait), Err(crossbeam_channel::RecvTimeoutError::Disconnected));
+        let behind = written.load(std::sync::atomic::Ordering::Relaxed).saturating_sub(reader.consumed());
+        let convert_now = over || live || behind > MAX_BACKLOG_BYTES;
+        if convert_now
+            && first_error.is_none()
+            && let Err(e) = reader.poll(&mut |entry| sink.apply(entry))
+        {
+            first_error = Some(e);
+        }
+        if over {
+            break;
+        }
+    }
+    let files = sink.finish()?;
+    match first_error {
+        Some(e) => Err(e),
+        None => Ok(files),
+    }
+}
+
+/// What [`recover`] rebuilt.
+#[derive(Clone, Debug, Default)]
+pub struct Recovered {
+    /// The files, as a finished recording gives them.
+    pub files: RecordingFiles,
+    /// Complete ticks in the log.
+    pub ticks: u64,
+    /// The last complete tick, if any.
+    pub last_tick: Option<u64>,
+}
+
+/// Rebuilds the MCAP and the `.rrd` a tick log describes (next to it), up to its last complete
+/// tick: what a crash of the orchestrator leaves recoverable. The MCAP gets a
+/// `quadbench.result` metadata record with status `recovered` and the tick count. Both files
+/// are converted at once, one thread each.
+pub fn recover(log: &Path) -> Result<Recovered, RecordingError> {
+    let header = ticklog::LogReader::open(log)?.header;
+    let dir = log.parent().unwrap_or(Path::new("."));
+    let config = header.config(dir);
+    let outputs = [config.mcap.clone().map(Output::Mcap), config.rrd.clone().map(Output::Rrd)];
+    let counted = std::sync::Mutex::new((0u64, None));
+    let results: Vec<Result<RecordingFiles, RecordingError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = outputs
+            .into_iter()
+            .flatten()
+            .enumerate()
+            .map(|(i, output)| {
+                let (config, counted) = (&config, &counted);
+                scope.spawn(move || {
+                    let mut reader = ticklog::LogReader::open(log)?;
+                    let mut sink = output.create(config)?;
+                    let (mut ticks, mut last) = (0u64, None);
+                    reader.poll(&mut |entry| {
+                        if let ticklog::Entry::Tick(r) = &entry {
+                            ticks += 1;
+                            last = Some(r.tick.tick);
+                        }
+                        sink.apply(entry)
+                    })?;
+                    let result: BTreeMap<String, String> = [
+                        ("status", "recovered".to_string()),
+                        ("ticks", ticks.to_string()),
+                        ("recovered_from", log.display().to_string()),
+                    ]
+                    .into_iter()
+                    .map(|(k, v)| (k.to_string(), v))
+                    .collect();
+                    sink.apply(ticklog::Entry::Metadata("quadbench.result".into(), result))?;
+                    if i == 0
+                        && let Ok(mut c) = counted.lock()
+                    {
+                        *c = (ticks, last);
+                    }
+                    sink.finish()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|_| Err(RecordingError::Thread("panicked".into()))))
+            .collect()
+    });
+    let mut out = Recovered::default();
+    for r in results {
+        let f = r?;
+        out.files.mcap = out.files.mcap.or(f.mcap);
+        out.files.rrd = out.files.rrd.or(f.rrd);
+    }
+    (out.ticks, out.last_tick) = counted.into_inner().unwrap_or_default();
+    Ok(out)
 }
 
 /// Puts the calling thread under `SCHED_IDLE`.

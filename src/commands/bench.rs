@@ -29,6 +29,9 @@ enum Kind {
     Plugin(Plugin),
     /// The testbench, recording off, with one busy loop per core competing for the CPU.
     Loaded(WaitStrategy),
+    /// The testbench recording with the writer thread it waits for (no tick log): how it
+    /// recorded before the log.
+    Direct(WaitStrategy),
 }
 
 /// One busy process per core (`yes > /dev/null`), killed when dropped.
@@ -102,6 +105,9 @@ struct Row {
     kind: Kind,
     best: f64,
     rss_kib: Vec<(String, u64)>,
+    /// The shortest wall time of the whole `quadbench run` process, s: start-up, the lockstep
+    /// and the recordings finished.
+    end_to_end_s: f64,
 }
 
 fn strategies() -> [WaitStrategy; 3] {
@@ -139,20 +145,26 @@ fn run_ring(exe: &Path, cycles: u64, wait: WaitStrategy) -> Result<f64> {
     rate.context("ring member 0 printed no rate")
 }
 
+/// What one run measured: ticks per second, each process's peak RSS (KiB), and the whole
+/// process's wall time, s.
+type Measured = (f64, Vec<(String, u64)>, f64);
+
 fn run_testbench(
     exe: &Path,
     scenario: &str,
     ticks: u64,
     args: &[String],
     out: &Path,
-) -> Result<(f64, Vec<(String, u64)>)> {
+) -> Result<Measured> {
     let duration = format!("duration_s={}", ticks as f64 / 1000.0);
     let mut command = Command::new(exe);
     command.args(["run", scenario, "--set", &duration, "--set", "rate_hz=1000", "--out"]).arg(out).args(args);
     if let Some(path) = exe.parent().and_then(|d| d.parent()).and_then(|t| t.parent()).and_then(python_path) {
         command.env("PATH", path);
     }
+    let started = std::time::Instant::now();
     let o = command.stdin(Stdio::null()).output().context("cannot run quadbench")?;
+    let end_to_end_s = started.elapsed().as_secs_f64();
     if !o.status.success() {
         bail!("run {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
     }
@@ -166,7 +178,7 @@ fn run_testbench(
             rss.push((role.to_string(), kib));
         }
     }
-    Ok((summary["ticks_per_s"].as_f64().context("summary.json has no ticks_per_s")?, rss))
+    Ok((summary["ticks_per_s"].as_f64().context("summary.json has no ticks_per_s")?, rss, end_to_end_s))
 }
 
 /// Runs every configuration and prints the table.
@@ -174,7 +186,9 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     let exe = std::env::current_exe()?;
     let tmp = std::env::temp_dir().join(format!("quadbench-bench-{}", std::process::id()));
     let mut rows: Vec<Row> = Vec::new();
-    let mut add = |name: String, kind: Kind| rows.push(Row { name, kind, best: 0.0, rss_kib: Vec::new() });
+    let mut add = |name: String, kind: Kind| {
+        rows.push(Row { name, kind, best: 0.0, rss_kib: Vec::new(), end_to_end_s: f64::MAX })
+    };
     add("in-process loop, recording off".into(), Kind::InProcess { record: false });
     add("in-process loop, recording on".into(), Kind::InProcess { record: true });
     for w in strategies() {
@@ -184,7 +198,10 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         add(format!("testbench, {}, recording off", w.name()), Kind::Testbench { wait: w, record: false });
     }
     for w in strategies() {
-        add(format!("testbench, {}, recording on", w.name()), Kind::Testbench { wait: w, record: true });
+        add(format!("testbench, {}, recording on (tick log)", w.name()), Kind::Testbench { wait: w, record: true });
+    }
+    for w in [WaitStrategy::Spin, WaitStrategy::default()] {
+        add(format!("testbench, {}, recording on (direct writer, before the tick log)", w.name()), Kind::Direct(w));
     }
     for w in [WaitStrategy::default(), WaitStrategy::Block] {
         add(format!("testbench, {}, recording off, one busy loop per core alongside", w.name()), Kind::Loaded(w));
@@ -207,8 +224,8 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     for round in 0..repeat.max(1) {
         for (i, row) in rows.iter_mut().enumerate() {
             let out = tmp.join(format!("{i}-{round}"));
-            let (rate, rss) = match row.kind {
-                Kind::Ring(w) => (run_ring(&exe, ticks, w)?, Vec::new()),
+            let (rate, rss, end_to_end_s) = match row.kind {
+                Kind::Ring(w) => (run_ring(&exe, ticks, w)?, Vec::new(), f64::MAX),
                 Kind::InProcess { record } => {
                     let mut args = vec!["--inprocess".to_string()];
                     if !record {
@@ -221,6 +238,10 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
                     if !record {
                         args.push("--no-record".into());
                     }
+                    run_testbench(&exe, scenario, ticks, &args, &out)?
+                }
+                Kind::Direct(wait) => {
+                    let args = ["--set".to_string(), format!("run.wait={}", wait.name()), "--direct-writer".into()];
                     run_testbench(&exe, scenario, ticks, &args, &out)?
                 }
                 Kind::Loaded(wait) => {
@@ -239,6 +260,7 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
                 row.best = rate;
                 row.rss_kib = rss;
             }
+            row.end_to_end_s = row.end_to_end_s.min(end_to_end_s);
         }
     }
     let _ = std::fs::remove_dir_all(&tmp);
@@ -267,6 +289,14 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         println!("| testbench / bare ring, {}, recording off | {:.3} |", w.name(), off / ring);
         println!("| testbench / bare ring, {}, recording on | {:.3} |", w.name(), on / ring);
         println!("| recording on / off, testbench, {} | {:.3} |", w.name(), on / off);
+        let direct = find(&|k| matches!(k, Kind::Direct(x) if *x == w));
+        if direct.is_finite() {
+            println!(
+                "| testbench / bare ring, {}, recording on with the direct writer | {:.3} |",
+                w.name(),
+                direct / ring
+            );
+        }
     }
     let (rec_on, rec_off) = (
         find(&|k| matches!(k, Kind::InProcess { record: true })),
@@ -286,6 +316,7 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         find(&|k| matches!(k, Kind::Plugin(Plugin::PythonPid))),
     );
     println!("| Python PID / Rust PID, swapped-in controller, hybrid:50 | {:.3} |", python_pid / rust_pid);
+    end_to_end(&rows, ticks, repeat);
     for s in &skipped {
         println!();
         println!("{s}");
@@ -304,6 +335,26 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The wall time of whole runs, recording with the tick log against the direct writer.
+fn end_to_end(rows: &[Row], ticks: u64, repeat: u32) {
+    println!();
+    println!(
+        "End to end (the whole `quadbench run` process: start-up, {ticks} ticks, MCAP and .rrd finished), best of {repeat}:"
+    );
+    println!("| configuration | s | tick log / direct writer |");
+    println!("|---|---:|---:|");
+    for w in [WaitStrategy::Spin, WaitStrategy::default()] {
+        let wall =
+            |pred: &dyn Fn(&Kind) -> bool| rows.iter().find(|r| pred(&r.kind)).map_or(f64::NAN, |r| r.end_to_end_s);
+        let logged = wall(&|k| matches!(k, Kind::Testbench { wait, record: true } if *wait == w));
+        let direct = wall(&|k| matches!(k, Kind::Direct(x) if *x == w));
+        let off = wall(&|k| matches!(k, Kind::Testbench { wait, record: false } if *wait == w));
+        println!("| testbench, {}, recording off | {off:.3} | |", w.name());
+        println!("| testbench, {}, recording on, tick log | {logged:.3} | {:.3} |", w.name(), logged / direct);
+        println!("| testbench, {}, recording on, direct writer | {direct:.3} | |", w.name());
+    }
 }
 
 /// Runs of the campaign rows.

@@ -1,4 +1,5 @@
-//! `export-rrd` and `inspect`: a run's MCAP read back, its `.rrd` rebuilt, its metrics recomputed.
+//! `export-rrd`, `inspect` and `recover`: a run's MCAP read back, its `.rrd` rebuilt, its metrics
+//! recomputed; the recordings rebuilt from the tick log a crash left.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -83,6 +84,55 @@ pub fn inspect(mcap: &Path) -> Result<ExitCode> {
     }
     for e in &run.events {
         println!("  event t={:.3} s [{}] {}", e.t_ns as f64 * 1e-9, e.source, e.message);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The tick log of a run folder (or the log itself).
+fn find_log(path: &Path) -> Result<PathBuf> {
+    if path.is_file() {
+        return Ok(path.to_path_buf());
+    }
+    let ext = recording::ticklog::EXTENSION;
+    let mut logs: Vec<PathBuf> = std::fs::read_dir(path)
+        .with_context(|| format!("cannot read {}", path.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == ext))
+        .collect();
+    logs.sort();
+    match logs.as_slice() {
+        [one] => Ok(one.clone()),
+        [] => anyhow::bail!(
+            "{}: no tick log (*.{ext}) here: a run that finished deletes it unless run with --keep-log",
+            path.display()
+        ),
+        many => anyhow::bail!("{}: several tick logs, name one: {many:?}", path.display()),
+    }
+}
+
+/// `quadbench recover RUN_DIR`: the MCAP and the `.rrd` rebuilt from the run's tick log, up to
+/// its last complete tick, and the digest of what they hold.
+pub fn recover(path: &Path) -> Result<ExitCode> {
+    let log = find_log(path)?;
+    let recovered = recording::recover(&log)?;
+    println!(
+        "{}: {} complete ticks{}",
+        log.display(),
+        recovered.ticks,
+        recovered.last_tick.map(|k| format!(" (0..={k})")).unwrap_or_default()
+    );
+    if let Some((mcap, messages)) = &recovered.files.mcap {
+        let run = recording::mcap_in::read(mcap)?;
+        let s = scenario_of(&run, mcap)?;
+        let mut tally = Tally::for_scenario(&s);
+        for r in &run.ticks {
+            tally.add(r);
+        }
+        println!("  mcap                     {} ({messages} messages)", mcap.display());
+        println!("  trace digest             {} (over its {} ticks)", tally.digest(), tally.ticks());
+    }
+    if let Some(rrd) = &recovered.files.rrd {
+        println!("  rrd                      {}", rrd.display());
     }
     Ok(ExitCode::SUCCESS)
 }

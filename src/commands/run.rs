@@ -28,6 +28,10 @@ pub struct Flags {
     pub verbose: bool,
     /// Write the MCAP and the `.rrd`.
     pub record: bool,
+    /// Keep the tick log the recordings are derived from.
+    pub keep_log: bool,
+    /// Record with one writer thread the run waits for, not through the tick log.
+    pub direct_writer: bool,
     /// Pace the clock at this factor of real time.
     pub realtime: Option<f64>,
     /// The wait strategy, overriding `run.wait`.
@@ -93,8 +97,14 @@ pub fn fly(
     let mode = if flags.inprocess { "inprocess" } else { "multiprocess" };
     let recording = if flags.record {
         let mut config = recording_config(loaded, dir, mode, commands);
-        // A paced run leaves the cores mostly idle: the writer takes only that idle time, so a
-        // writer burst never delays a tick. As fast as possible, it must keep up instead.
+        // The tick log: the lockstep appends each tick's bytes, converters at idle priority
+        // derive the MCAP and the .rrd behind it and finish before `run` returns.
+        if !flags.direct_writer {
+            config.log = Some(dir.join(format!("{}.{}", loaded.scenario.name, recording::ticklog::EXTENSION)));
+            config.keep_log = flags.keep_log;
+        }
+        // The direct writer, paced: the cores are mostly idle, the writer takes only that idle
+        // time, so a writer burst never delays a tick.
         config.background = flags.realtime.is_some();
         Some(Recording::start(config)?)
     } else {

@@ -98,15 +98,16 @@ pub fn shm_leftovers(orchestrator_pid: u32) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// Waits until a run's MCAP has grown `chunks` times after it appeared: the run is ticking
-/// (the writer flushes a chunk every few hundred ticks). Panics after `timeout`.
-pub fn wait_until_recording_grows(mcap: &Path, chunks: usize, timeout: std::time::Duration) {
+/// Waits until a run's tick log (`<scenario>.qbticks`) has grown `chunks` times after it
+/// appeared: the run is ticking (the log is handed a buffer every hundred ticks or so).
+/// Panics after `timeout`.
+pub fn wait_until_recording_grows(log: &Path, chunks: usize, timeout: std::time::Duration) {
     let deadline = std::time::Instant::now() + timeout;
-    let size = || std::fs::metadata(mcap).map(|m| m.len()).ok();
+    let size = || std::fs::metadata(log).map(|m| m.len()).ok();
     let mut last = None;
     let mut grown = 0;
     while grown < chunks {
-        assert!(std::time::Instant::now() < deadline, "{} did not grow {chunks} times in {timeout:?}", mcap.display());
+        assert!(std::time::Instant::now() < deadline, "{} did not grow {chunks} times in {timeout:?}", log.display());
         let now = size();
         if now.is_some() && last.is_some() && now > last {
             grown += 1;

@@ -6,7 +6,7 @@
 //! Layering: depends on the contract (`lockstep`) only.
 #![warn(missing_docs)]
 
-use lockstep::samples::{CommandSample, EstimateSample, MeasurementSample, StateSample, TickSample};
+use lockstep::samples::{self, CommandSample, EstimateSample, MeasurementSample, StateSample, TickSample};
 
 /// Wall-clock latencies of one tick, ns (zero where unknown). Never part of the trace digest.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -51,6 +51,71 @@ pub struct TickRecord {
     pub timing: HopTiming,
 }
 
+const SAMPLE_BYTES: [usize; 5] = [
+    size_of::<TickSample>(),
+    size_of::<StateSample>(),
+    size_of::<MeasurementSample>(),
+    size_of::<EstimateSample>(),
+    size_of::<CommandSample>(),
+];
+
+impl TickRecord {
+    /// The length of [`TickRecord::encode`]'s bytes: the five samples as they are on the wire,
+    /// then the four timings (little-endian `u64`).
+    pub const BYTES: usize =
+        SAMPLE_BYTES[0] + SAMPLE_BYTES[1] + SAMPLE_BYTES[2] + SAMPLE_BYTES[3] + SAMPLE_BYTES[4] + 4 * 8;
+
+    /// What each part of the encoding is, in order: `(type name, bytes)`, for a file's header.
+    pub fn layout() -> [(&'static str, usize); 6] {
+        [
+            (samples::type_name::<TickSample>(), SAMPLE_BYTES[0]),
+            (samples::type_name::<StateSample>(), SAMPLE_BYTES[1]),
+            (samples::type_name::<MeasurementSample>(), SAMPLE_BYTES[2]),
+            (samples::type_name::<EstimateSample>(), SAMPLE_BYTES[3]),
+            (samples::type_name::<CommandSample>(), SAMPLE_BYTES[4]),
+            ("quadbench.HopTiming.v1", 32),
+        ]
+    }
+
+    /// Appends the record's bytes (no encoding: the samples' own bytes) to `out`.
+    pub fn encode(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(samples::as_bytes(&self.tick));
+        out.extend_from_slice(samples::as_bytes(&self.state));
+        out.extend_from_slice(samples::as_bytes(&self.measurement));
+        out.extend_from_slice(samples::as_bytes(&self.estimate));
+        out.extend_from_slice(samples::as_bytes(&self.command));
+        let t = &self.timing;
+        for v in [t.plant_ns, t.estimator_ns, t.controller_ns, t.tick_ns] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
+    /// The record [`TickRecord::encode`] wrote, bit for bit; `None` if `bytes` is not
+    /// [`TickRecord::BYTES`] long.
+    pub fn decode(bytes: &[u8]) -> Option<Self> {
+        if bytes.len() != Self::BYTES {
+            return None;
+        }
+        let mut at = 0;
+        let mut part = |n: usize| {
+            let p = &bytes[at..at + n];
+            at += n;
+            p
+        };
+        let tick = samples::from_bytes(part(SAMPLE_BYTES[0]))?;
+        let state = samples::from_bytes(part(SAMPLE_BYTES[1]))?;
+        let measurement = samples::from_bytes(part(SAMPLE_BYTES[2]))?;
+        let estimate = samples::from_bytes(part(SAMPLE_BYTES[3]))?;
+        let command = samples::from_bytes(part(SAMPLE_BYTES[4]))?;
+        let mut ns = [0u64; 4];
+        for v in &mut ns {
+            *v = u64::from_le_bytes(part(8).try_into().ok()?);
+        }
+        let timing = HopTiming { plant_ns: ns[0], estimator_ns: ns[1], controller_ns: ns[2], tick_ns: ns[3] };
+        Some(Self { tick, state, measurement, estimate, command, timing })
+    }
+}
+
 /// How bad an event is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Level {
@@ -75,4 +140,29 @@ pub struct Event {
     pub source: String,
     /// What happened.
     pub message: String,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_record_decodes_to_itself_bit_for_bit() {
+        let mut r = TickRecord::default();
+        r.tick.tick = 7;
+        r.tick.t_ns = 7_000_000;
+        r.state.pos_world_m = [1.0, -2.5, f64::from_bits(0x7ff8_dead_beef_0001)];
+        r.command.thrust_n = 9.81;
+        r.timing = HopTiming { plant_ns: 1, estimator_ns: 2, controller_ns: 3, tick_ns: 6 };
+        let mut bytes = Vec::new();
+        r.encode(&mut bytes);
+        assert_eq!(bytes.len(), TickRecord::BYTES);
+        let back = TickRecord::decode(&bytes).expect("decodes");
+        let mut again = Vec::new();
+        back.encode(&mut again);
+        assert_eq!(again, bytes, "bit for bit, a NaN payload included");
+        assert_eq!(back.timing, r.timing);
+        assert!(TickRecord::decode(&bytes[1..]).is_none());
+        assert_eq!(TickRecord::layout().iter().map(|(_, n)| n).sum::<usize>(), TickRecord::BYTES);
+    }
 }

@@ -385,6 +385,28 @@ pub fn as_bytes<T: Sample>(sample: &T) -> &[u8] {
     bytes_of(sample)
 }
 
+/// Reads a sample back from the bytes [`as_bytes`] gave (`None` if the length is not the
+/// sample's): what a tick log holds.
+pub fn from_bytes<T: Sample>(bytes: &[u8]) -> Option<T> {
+    if bytes.len() != core::mem::size_of::<T>() {
+        return None;
+    }
+    #[allow(unsafe_code)]
+    // SAFETY: the length is the sample's; every `Sample` is `repr(C)` and made only of `u32`,
+    // `u64` and `f64` fields with no padding, so any bit pattern is a valid value, and
+    // `read_unaligned` needs no alignment of `bytes`.
+    Some(unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<T>()) })
+}
+
+/// The `#[type_name]` of a sample (its layout version in it), for files that carry samples.
+pub fn type_name<T: Sample>() -> &'static str {
+    #[allow(unsafe_code)]
+    // SAFETY: `type_name` only reads the constant set by `#[type_name]`.
+    unsafe {
+        <T as ZeroCopySend>::type_name()
+    }
+}
+
 #[allow(unsafe_code)]
 fn bytes_of<T: Sample>(sample: &T) -> &[u8] {
     // SAFETY: every `Sample` in this module is `repr(C)`, `Copy`, made only of `u32`, `u64` and

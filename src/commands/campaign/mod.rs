@@ -209,6 +209,8 @@ fn fly_index(c: &Campaign, i: u64, out: &Path, opts: &RunOptions, interrupted: &
         inprocess: !opts.multiprocess,
         verbose: false,
         record: opts.record,
+        keep_log: false,
+        direct_writer: false,
         realtime: None,
         wait: None,
         sched_fifo: None,
