@@ -94,6 +94,12 @@ enum Cmd {
         /// Runs per configuration (the best is reported).
         #[arg(long, default_value_t = 3)]
         repeat: u32,
+        /// Instead: a paced run against cyclictest's wake-up latency over the same window.
+        #[arg(long)]
+        realtime: bool,
+        /// With --realtime: how long, s.
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
     },
     /// One member of the bare iceoryx2 ring that `bench` measures against (internal).
     #[command(hide = true)]
@@ -212,7 +218,8 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Cmd::ExportRrd { mcap, output } => commands::inspect::export_rrd(&mcap, output),
         Cmd::Inspect { mcap } => commands::inspect::inspect(&mcap),
         Cmd::Recover { dir } => commands::inspect::recover(&dir),
-        Cmd::Bench { scenario, ticks, repeat } => commands::bench::run(&scenario, ticks, repeat),
+        Cmd::Bench { scenario, realtime: true, seconds, .. } => commands::realtime::bench(&scenario, seconds),
+        Cmd::Bench { scenario, ticks, repeat, .. } => commands::bench::run(&scenario, ticks, repeat),
         Cmd::RingMember { prefix, index, members, cycles, wait } => {
             let wait = lockstep::WaitStrategy::parse(&wait).context("bad --wait")?;
             let rate = ring::member(&prefix, index, members, cycles, wait)?;

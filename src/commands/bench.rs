@@ -149,13 +149,7 @@ fn run_ring(exe: &Path, cycles: u64, wait: WaitStrategy) -> Result<f64> {
 /// process's wall time, s.
 type Measured = (f64, Vec<(String, u64)>, f64);
 
-fn run_testbench(
-    exe: &Path,
-    scenario: &str,
-    ticks: u64,
-    args: &[String],
-    out: &Path,
-) -> Result<Measured> {
+fn run_testbench(exe: &Path, scenario: &str, ticks: u64, args: &[String], out: &Path) -> Result<Measured> {
     let duration = format!("duration_s={}", ticks as f64 / 1000.0);
     let mut command = Command::new(exe);
     command.args(["run", scenario, "--set", &duration, "--set", "rate_hz=1000", "--out"]).arg(out).args(args);

@@ -5,6 +5,7 @@ pub mod campaign;
 pub mod component;
 pub mod info;
 pub mod inspect;
+pub mod realtime;
 pub mod run;
 pub mod study;
 pub mod summary;
