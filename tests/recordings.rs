@@ -174,3 +174,40 @@ fn a_sigkilled_orchestrator_leaves_a_tick_log_that_recover_turns_into_the_record
     rrd_verify(out.join("paper-wind-smc.rrd").to_str().expect("utf-8"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_viewer_opens_the_rrd_on_the_story_and_every_view_shows_data_rendered_headless() {
+    // Mesa's software Vulkan, installed here if missing (root): without it there is no picture.
+    let install = common::root().join("tests/viewer/install.sh");
+    let o = Command::new("sh").arg(&install).output().expect("sh");
+    assert!(
+        o.status.success(),
+        "LAVAPIPE COULD NOT BE INSTALLED: the viewer cannot render headless: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let dir = temp_dir("viewer");
+    let out = dir.join("run");
+    assert_ok(&run(&["run", "paper-wind-smc", "--out", out.to_str().expect("utf-8")]), "the headline run");
+    let (_, rrd) = recordings_of(&summary(&out));
+    let pictures = dir.join("pictures");
+    let script = common::root().join("tests/render_views.py");
+    let o = Command::new(common::python())
+        .arg(&script)
+        .arg(&rrd)
+        .arg(&pictures)
+        .env("PATH", common::path_with_python())
+        .output()
+        .expect("python runs");
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "a picture shows no data:\n{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    for view in ["layout", "vehicle", "tracking-error", "attitude", "commands", "estimator", "wind", "timing", "events"]
+    {
+        assert!(text.lines().any(|l| l.starts_with(&format!("{view}: ")) && l.ends_with(" ok")), "{view}:\n{text}");
+        let png = pictures.join(format!("{view}.png"));
+        let bytes = std::fs::read(&png).expect("picture");
+        assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 50_000, "{}", png.display());
+    }
+    // A blank view is told apart: the controls rendered over nothing have less colour.
+    assert!(text.lines().filter(|l| l.starts_with("control ")).count() == 3, "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

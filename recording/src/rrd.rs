@@ -11,7 +11,10 @@
 
 use std::path::{Path, PathBuf};
 
-use rerun::blueprint::{Blueprint, Horizontal, Tabs, TextLogView, TimeSeriesView, Vertical};
+use rerun::blueprint::components::{PanelState, PlayState};
+use rerun::blueprint::{
+    Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Tabs, TextLogView, TimePanel, TimeSeriesView, Vertical,
+};
 use rerun::{RecordingStream, TimeColumn};
 use trace::TickRecord;
 
@@ -23,6 +26,8 @@ const FLUSH_ROWS: usize = 4096;
 const ARM_LENGTH_M: f32 = 0.25;
 /// Drawn length of the thrust arrow per newton, m/N (display only).
 const THRUST_ARROW_M_PER_N: f32 = 0.03;
+/// The flight volume's margin around the reference path, a fraction of its largest extent.
+const VOLUME_MARGIN: f32 = 0.3;
 /// Drawn length of the wind arrow per newton, m/N (display only).
 const WIND_ARROW_M_PER_N: f32 = 0.1;
 
@@ -78,25 +83,52 @@ pub struct RrdOut {
     events: i64,
 }
 
+/// The layout the `.rrd` opens on: the 3D scene the full height of the window (a helix climbs
+/// far more than it turns: 20 m against 2 m in `paper-wind-smc`), the time series in tabs and
+/// the events under them; on the `sim_time` timeline at real-time speed (a 40 s run plays in
+/// 40 s), with the cursor at the end so that every series shows the whole run, and the side
+/// panels folded away.
 fn blueprint() -> Blueprint {
     let series = |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin);
-    Blueprint::new(Horizontal::new([
-        Vertical::new([
+    Blueprint::new(
+        Horizontal::new([
             rerun::blueprint::Spatial3DView::new("Vehicle").with_origin("/world").into(),
-            TextLogView::new("Events").with_origin("/events").into(),
+            Vertical::new([
+                Tabs::new([
+                    series("Tracking error", "/errors").into(),
+                    series("Attitude", "/attitude").into(),
+                    series("Commands", "/commands").into(),
+                    series("Estimator", "/estimator").into(),
+                    series("Wind", "/wind").into(),
+                    series("Timing", "/timing").into(),
+                ])
+                .into(),
+                TextLogView::new("Events").with_origin("/events").into(),
+            ])
+            .with_row_shares([3.0, 1.0])
+            .into(),
         ])
-        .with_row_shares([3.0, 1.0])
-        .into(),
-        Tabs::new([
-            series("Tracking error", "/errors").into(),
-            series("Attitude", "/attitude").into(),
-            series("Commands", "/commands").into(),
-            series("Estimator", "/estimator").into(),
-            series("Wind", "/wind").into(),
-            series("Timing", "/timing").into(),
-        ])
-        .into(),
-    ]))
+        .with_column_shares([2.0, 3.0]),
+    )
+    .with_time_panel(
+        TimePanel::new()
+            .with_timeline("sim_time")
+            .with_playback_speed(1.0)
+            .with_play_state(PlayState::Following)
+            .with_state(PanelState::Collapsed),
+    )
+    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
+}
+
+/// The smallest box around `points`, `(low, high)`.
+fn bounds(points: &[[f32; 3]]) -> Option<([f32; 3], [f32; 3])> {
+    let first = *points.first()?;
+    Some(
+        points.iter().fold((first, first), |(lo, hi), p| {
+            ([0, 1, 2].map(|i| lo[i].min(p[i])), [0, 1, 2].map(|i| hi[i].max(p[i])))
+        }),
+    )
 }
 
 impl RrdOut {
@@ -127,10 +159,25 @@ impl RrdOut {
         let rec = &self.rec;
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
         let path: Vec<[f32; 3]> = config.reference_path.iter().map(|p| p.map(|v| v as f32)).collect();
+        let volume = bounds(&path);
         rec.log_static(
             "world/reference",
             &rerun::LineStrips3D::new([path]).with_colors([rerun::Color::from_rgb(80, 160, 255)]),
         )?;
+        // The flight volume: the reference path's box, with a margin. It also gives the 3D
+        // view's automatic camera (which no blueprint API sets in 0.36) the whole flight to frame,
+        // with room for the vehicle's excursions and the start offset.
+        if let Some((lo, hi)) = volume {
+            let pad = (0..3).map(|i| hi[i] - lo[i]).fold(0.0f32, f32::max) * VOLUME_MARGIN;
+            let center = [0, 1, 2].map(|i| 0.5 * (lo[i] + hi[i]));
+            let half = [0, 1, 2].map(|i| 0.5 * (hi[i] - lo[i]) + pad);
+            rec.log_static(
+                "world/volume",
+                &rerun::Boxes3D::from_centers_and_half_sizes([center], [half])
+                    .with_colors([rerun::Color::from_unmultiplied_rgba(160, 160, 160, 90)])
+                    .with_radii([0.01]),
+            )?;
+        }
         rec.log_static(
             "world/vehicle/body",
             &rerun::Boxes3D::from_half_sizes([(0.06, 0.06, 0.02)]).with_colors([rerun::Color::from_rgb(230, 230, 230)]),

@@ -1,0 +1,123 @@
+"""Renders a run's .rrd with Rerun's own viewer, headless (lavapipe, Mesa's software Vulkan), as
+a person would first see it and view by view, and checks that every picture shows data.
+
+    python render_views.py RUN.rrd OUT_DIR
+
+Writes OUT_DIR/layout.png (the blueprint the .rrd opens on) and OUT_DIR/<view>.png for each
+view of that layout (a blueprint with that view alone, on the same timeline and cursor), and
+prints one line per picture with its share of coloured pixels. Exit status 1 if a picture is
+missing or shows no data. An empty view is not an empty picture (axes, grid, the gradient of
+the 3D view, the table header of the events), so each kind of view is also rendered over an
+entity path with nothing in it, the control: a view shows data when enough of its pixels differ
+from its control's. The whole layout, which has no control, must have clearly more colour than
+any control (the data is drawn in colour; an empty view is mostly grey).
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import rerun.blueprint as rrb
+from PIL import Image, ImageChops
+
+# The views of recording/src/rrd.rs's blueprint: (file name, kind, name, origin).
+VIEWS = [
+    ("vehicle", rrb.Spatial3DView, "Vehicle", "/world"),
+    ("tracking-error", rrb.TimeSeriesView, "Tracking error", "/errors"),
+    ("attitude", rrb.TimeSeriesView, "Attitude", "/attitude"),
+    ("commands", rrb.TimeSeriesView, "Commands", "/commands"),
+    ("estimator", rrb.TimeSeriesView, "Estimator", "/estimator"),
+    ("wind", rrb.TimeSeriesView, "Wind", "/wind"),
+    ("timing", rrb.TimeSeriesView, "Timing", "/timing"),
+    ("events", rrb.TextLogView, "Events", "/events"),
+]
+# An entity path the recording does not have: the controls.
+NOTHING = "/nothing-logged-here"
+# A view shows data when at least this share of its pixels differ from its control's...
+MIN_CHANGED = 0.001
+# ...each by more than this (of 255, the largest channel difference).
+PIXEL_DIFFERENCE = 40
+# The layout: at least this many times the largest coloured share of a control.
+OVER_CONTROL = 3.0
+WINDOW = "1600x1000"
+# A pixel is "coloured" when its channels differ this much (grey ones do not).
+SATURATION = 60
+ICD = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
+
+
+def screenshot(rrd: Path, png: Path, blueprint: Path | None) -> None:
+    env = dict(os.environ, VK_ICD_FILENAMES=ICD)
+    args = ["rerun", "--headless", "--window-size", WINDOW, "--screenshot-to", str(png), str(rrd)]
+    if blueprint is not None:
+        args.append(str(blueprint))
+    done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=180)
+    if done.returncode != 0 or not png.is_file():
+        raise SystemExit(f"rerun could not render {png.name} ({done.returncode}):\n{done.stderr[-2000:]}")
+
+
+def share(image: Image.Image, counts) -> float:
+    """The share of pixels (every other one, each way) `counts` is true of, leaving out the
+    top right corner, where the viewer's start-up notices stack."""
+    w, h = image.size
+    pixels = image.load()
+    hits = total = 0
+    for y in range(0, h, 2):
+        for x in range(0, w, 2):
+            if x >= int(w * 0.78) and y < int(h * 0.4):
+                continue
+            total += 1
+            hits += counts(pixels[x, y])
+    return hits / max(total, 1)
+
+
+def coloured_share(png: Path) -> float:
+    return share(Image.open(png).convert("RGB"), lambda p: max(p) - min(p) > SATURATION)
+
+
+def changed_share(png: Path, control: Path) -> float:
+    diff = ImageChops.difference(Image.open(png).convert("RGB"), Image.open(control).convert("RGB")).convert("L")
+    return share(diff, lambda p: p > PIXEL_DIFFERENCE)
+
+
+def one_view_blueprint(view) -> rrb.Blueprint:
+    return rrb.Blueprint(
+        view,
+        rrb.TimePanel(timeline="sim_time", play_state="following", state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+def render(rrd: Path, out: Path, name: str, view) -> Path:
+    rbl = out / f"{name}.rbl"
+    one_view_blueprint(view).save("quadbench", rbl)
+    png = out / f"{name}.png"
+    screenshot(rrd, png, rbl)
+    rbl.unlink()
+    return png
+
+
+def main() -> int:
+    rrd, out = Path(sys.argv[1]), Path(sys.argv[2])
+    out.mkdir(parents=True, exist_ok=True)
+    controls = {}
+    for kind in sorted({v[1] for v in VIEWS}, key=lambda k: k.__name__):
+        controls[kind] = render(rrd, out, f"control-{kind.__name__}", kind(name="control", origin=NOTHING))
+        print(f"control {kind.__name__}: {coloured_share(controls[kind]):.4f} coloured")
+    failed = 0
+    screenshot(rrd, out / "layout.png", None)
+    layout, most = coloured_share(out / "layout.png"), max(coloured_share(c) for c in controls.values())
+    ok = layout >= OVER_CONTROL * most
+    failed += not ok
+    print(f"layout: {layout:.4f} coloured against {most:.4f} for the most colourful control {'ok' if ok else 'BLANK'}")
+    for name, kind, title, origin in VIEWS:
+        changed = changed_share(render(rrd, out, name, kind(name=title, origin=origin)), controls[kind])
+        ok = changed >= MIN_CHANGED
+        failed += not ok
+        print(f"{name}: {changed:.4f} of the pixels differ from the empty {kind.__name__} {'ok' if ok else 'BLANK'}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
