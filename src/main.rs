@@ -52,6 +52,10 @@ enum Cmd {
         /// Keep the raw tick log (`<scenario>.qbticks`) the recordings are derived from.
         #[arg(long)]
         keep_log: bool,
+        /// Stream the run to a Rerun viewer: spawn one, or give the URL of a running one
+        /// (`rerun+http://127.0.0.1:9876/proxy`). Decimated; never slows the run.
+        #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "spawn")]
+        live: Option<String>,
         /// Record with one writer thread the run waits for (no tick log): for `bench`.
         #[arg(long, hide = true)]
         direct_writer: bool,
@@ -183,6 +187,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         verbose: false,
         no_record: false,
         keep_log: false,
+        live: None,
         direct_writer: false,
         realtime: None,
         wait: None,
@@ -197,6 +202,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             verbose,
             no_record,
             keep_log,
+            live,
             direct_writer,
             realtime,
             wait,
@@ -208,6 +214,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 verbose,
                 record,
                 keep_log,
+                live,
                 direct_writer,
                 realtime,
                 wait,

@@ -211,3 +211,66 @@ fn the_viewer_opens_the_rrd_on_the_story_and_every_view_shows_data_rendered_head
     assert!(text.lines().filter(|l| l.starts_with("control ")).count() == 3, "{text}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A TCP port nothing listens on right now.
+fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    l.local_addr().expect("addr").port()
+}
+
+#[test]
+fn live_viewing_with_no_viewer_warns_and_changes_nothing_and_a_viewer_gets_the_run_decimated() {
+    let dir = temp_dir("live");
+    let port = free_port();
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let fly = |name: &str, live: Option<&str>| {
+        let out = dir.join(name);
+        let mut args = vec!["run", "paper-wind-smc", "--inprocess", "--set", "duration_s=10", "--out"];
+        args.push(out.to_str().expect("utf-8"));
+        if let Some(url) = live {
+            args.extend(["--live", url]);
+        }
+        let o = run(&args);
+        assert_ok(&o, name);
+        (summary(&out), String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    let (plain, _) = fly("plain", None);
+    // Nobody at the address: a warning, the same flight, the files whole.
+    let (alone, stderr) = fly("no-viewer", Some(&url));
+    assert!(stderr.contains("warning: live view") && stderr.contains(&url), "{stderr}");
+    assert_eq!(alone["trace_digest"], plain["trace_digest"]);
+    assert_eq!(alone["status"], "completed");
+    rrd_verify(alone["recordings"]["rrd"].as_str().expect("rrd"));
+    // A receiver (Rerun's own, saving what it gets): it gets the run at about 100 Hz.
+    let received = dir.join("received.rrd");
+    let mut receiver = Command::new(common::python_env().join("bin/rerun"))
+        .args(["--test-receive", "--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
+        .arg(&received)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("rerun receiver");
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(std::time::Instant::now() < deadline, "the receiver did not listen");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let (watched, stderr) = fly("viewer", Some(&url));
+    assert!(!stderr.contains("warning: live view"), "{stderr}");
+    assert_eq!(watched["trace_digest"], plain["trace_digest"], "not in the digest");
+    std::thread::sleep(Duration::from_millis(500));
+    let _ = receiver.kill();
+    let _ = receiver.wait();
+    let o = python(&["-m", "rerun", "rrd", "stats", received.to_str().expect("utf-8")]);
+    let stats = String::from_utf8_lossy(&o.stdout).into_owned();
+    let count = |key: &str| -> u64 {
+        let line = stats.lines().find(|l| l.trim_start().starts_with(key)).unwrap_or_else(|| panic!("{key}:\n{stats}"));
+        // Thousands are grouped with a (narrow) space.
+        let digits: String = line.split('=').nth(1).unwrap_or("").chars().filter(char::is_ascii_digit).collect();
+        digits.parse().unwrap_or_else(|_| panic!("a count in {line:?}"))
+    };
+    // 10 s at 100 Hz is 1000 rows per series, 18 series; at the full rate it would be 10 000 each.
+    let rows = count("num_rows =");
+    assert!((5_000..60_000).contains(&rows), "{rows} rows received:\n{stats}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

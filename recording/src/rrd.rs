@@ -81,7 +81,16 @@ pub struct RrdOut {
     /// Events logged so far: the `event` timeline, one step per event, so that events at the
     /// same simulated time stay separate rows.
     events: i64,
+    /// Rows buffered before a column-wise send.
+    flush_rows: usize,
+    /// Streaming to a viewer: finishing waits for it only so long.
+    live: bool,
+    /// The tick of `previous_acc`.
+    previous_tick: u64,
 }
+
+/// How long finishing a live stream waits for the viewer to take what is queued.
+const LIVE_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// The layout the `.rrd` opens on: the 3D scene the full height of the window (a helix climbs
 /// far more than it turns: 20 m against 2 m in `paper-wind-smc`), the time series in tabs and
@@ -139,19 +148,49 @@ impl RrdOut {
             .with_default_blueprint(blueprint())
             .save(path)
             .map_err(|e| err(e.to_string()))?;
+        let scene_every = if config.scene_every_ticks == 0 { 20 } else { config.scene_every_ticks };
+        Self::on(rec, path.to_path_buf(), config, FLUSH_ROWS, scene_every, false)
+    }
+
+    /// A live stream to a viewer, `label` naming it in errors: the same entities and layout as
+    /// the file, sent `flush_rows` rows at a time, the scene every `scene_every` ticks.
+    pub fn live(
+        builder: rerun::RecordingStreamBuilder,
+        connect: impl FnOnce(rerun::RecordingStreamBuilder) -> rerun::RecordingStreamResult<RecordingStream>,
+        label: &str,
+        config: &RecordingConfig,
+        flush_rows: usize,
+        scene_every: u64,
+    ) -> Result<Self, RecordingError> {
+        let rec = connect(builder.with_default_blueprint(blueprint()))
+            .map_err(|e| RecordingError::Rerun { path: label.into(), reason: e.to_string() })?;
+        Self::on(rec, label.into(), config, flush_rows, scene_every, true)
+    }
+
+    fn on(
+        rec: RecordingStream,
+        path: PathBuf,
+        config: &RecordingConfig,
+        flush_rows: usize,
+        scene_every: u64,
+        live: bool,
+    ) -> Result<Self, RecordingError> {
         rec.set_log_time_enabled(false);
         let out = Self {
-            path: path.to_path_buf(),
+            path,
             rec,
             series: all_series(),
-            times_s: Vec::with_capacity(FLUSH_ROWS),
-            ticks: Vec::with_capacity(FLUSH_ROWS),
-            scene_every: if config.scene_every_ticks == 0 { 20 } else { config.scene_every_ticks },
+            times_s: Vec::with_capacity(flush_rows),
+            ticks: Vec::with_capacity(flush_rows),
+            scene_every: scene_every.max(1),
             trail: Vec::new(),
             previous_acc: None,
             events: 0,
+            flush_rows: flush_rows.max(1),
+            live,
+            previous_tick: 0,
         };
-        out.static_scene(config).map_err(|e| err(e.to_string()))?;
+        out.static_scene(config).map_err(|e| out.error(e))?;
         Ok(out)
     }
 
@@ -202,12 +241,15 @@ impl RrdOut {
         let vel_err = [0, 1, 2].map(|i| s.vel_world_mps[i] - reference.vel_mps[i]);
         let acc_err = [0, 1, 2].map(|i| s.acc_world_mps2[i] - reference.acc_mps2[i]);
         let period_s = t.period_s();
-        // The plant reports no jerk: a backward difference of its acceleration stands in.
+        // The plant reports no jerk: a backward difference of its acceleration stands in (over
+        // the ticks since the last row: one in the file, more in a decimated live stream).
+        let span_s = period_s * t.tick.saturating_sub(self.previous_tick).max(1) as f64;
         let jerk_err = match self.previous_acc {
-            Some(prev) => [0, 1, 2].map(|i| (s.acc_world_mps2[i] - prev[i]) / period_s - reference.jerk_mps3[i]),
+            Some(prev) => [0, 1, 2].map(|i| (s.acc_world_mps2[i] - prev[i]) / span_s - reference.jerk_mps3[i]),
             None => [f64::NAN; 3],
         };
         self.previous_acc = Some(s.acc_world_mps2);
+        self.previous_tick = t.tick;
         let yaw_rate = s.omega_body_rad_s[2]; // ψ̇ ≈ r near level flight; display only
         let us = |ns: u64| ns as f64 * 1e-3;
         let rows: [&[f64]; 18] = [
@@ -240,7 +282,7 @@ impl RrdOut {
             self.trail.push(pos);
             self.scene(r, pos).map_err(|e| self.error(e))?;
         }
-        if self.ticks.len() >= FLUSH_ROWS {
+        if self.ticks.len() >= self.flush_rows {
             self.flush()?;
         }
         Ok(())
@@ -271,7 +313,8 @@ impl RrdOut {
         Ok(())
     }
 
-    fn flush(&mut self) -> Result<(), RecordingError> {
+    /// Sends the buffered rows now.
+    pub fn flush(&mut self) -> Result<(), RecordingError> {
         if self.ticks.is_empty() {
             return Ok(());
         }
@@ -322,7 +365,12 @@ impl RrdOut {
                 &rerun::LineStrips3D::new([trail]).with_colors([rerun::Color::from_rgb(255, 220, 0)]),
             )
             .map_err(|e| self.error(e))?;
-        self.rec.flush_blocking().map_err(|e| self.error(e))?;
+        if self.live {
+            // A viewer that went away must not hold the run: what it did not take is dropped.
+            let _ = self.rec.flush_with_timeout(LIVE_FLUSH_TIMEOUT);
+        } else {
+            self.rec.flush_blocking().map_err(|e| self.error(e))?;
+        }
         let path = self.path.clone();
         // Dropping the stream closes the file sink, which writes the footer.
         drop(self.rec);

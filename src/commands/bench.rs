@@ -32,6 +32,8 @@ enum Kind {
     /// The testbench recording with the writer thread it waits for (no tick log): how it
     /// recorded before the log.
     Direct(WaitStrategy),
+    /// Recording on, and `--live` to an address where no viewer listens.
+    LiveNoViewer(WaitStrategy),
 }
 
 /// One busy process per core (`yes > /dev/null`), killed when dropped.
@@ -197,6 +199,8 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     for w in [WaitStrategy::Spin, WaitStrategy::default()] {
         add(format!("testbench, {}, recording on (direct writer, before the tick log)", w.name()), Kind::Direct(w));
     }
+    let w = WaitStrategy::default();
+    add(format!("testbench, {}, recording on, --live with no viewer there", w.name()), Kind::LiveNoViewer(w));
     for w in [WaitStrategy::default(), WaitStrategy::Block] {
         add(format!("testbench, {}, recording off, one busy loop per core alongside", w.name()), Kind::Loaded(w));
     }
@@ -232,6 +236,16 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
                     if !record {
                         args.push("--no-record".into());
                     }
+                    run_testbench(&exe, scenario, ticks, &args, &out)?
+                }
+                Kind::LiveNoViewer(wait) => {
+                    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+                    let args = [
+                        "--set".to_string(),
+                        format!("run.wait={}", wait.name()),
+                        "--live".into(),
+                        format!("rerun+http://127.0.0.1:{port}/proxy"),
+                    ];
                     run_testbench(&exe, scenario, ticks, &args, &out)?
                 }
                 Kind::Direct(wait) => {
@@ -292,6 +306,13 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
             );
         }
     }
+    let live = find(&|k| matches!(k, Kind::LiveNoViewer(_)));
+    let logged = find(&|k| matches!(k, Kind::Testbench { wait, record: true } if *wait == WaitStrategy::default()));
+    println!(
+        "| --live with no viewer / recording on, testbench, {} | {:.3} |",
+        WaitStrategy::default().name(),
+        live / logged
+    );
     let (rec_on, rec_off) = (
         find(&|k| matches!(k, Kind::InProcess { record: true })),
         find(&|k| matches!(k, Kind::InProcess { record: false })),

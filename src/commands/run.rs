@@ -30,6 +30,8 @@ pub struct Flags {
     pub record: bool,
     /// Keep the tick log the recordings are derived from.
     pub keep_log: bool,
+    /// Stream to a Rerun viewer: `spawn`, or its URL.
+    pub live: Option<String>,
     /// Record with one writer thread the run waits for, not through the tick log.
     pub direct_writer: bool,
     /// Pace the clock at this factor of real time.
@@ -95,11 +97,18 @@ pub fn fly(
     show_progress: bool,
 ) -> Result<Summary> {
     let mode = if flags.inprocess { "inprocess" } else { "multiprocess" };
-    let recording = if flags.record {
+    let recording = if flags.record || flags.live.is_some() {
         let mut config = recording_config(loaded, dir, mode, commands);
+        if !flags.record {
+            (config.mcap, config.rrd) = (None, None);
+        }
+        config.live = flags.live.as_deref().map(|l| match l {
+            "spawn" => recording::live::LiveTarget::Spawn,
+            url => recording::live::LiveTarget::Connect(url.to_string()),
+        });
         // The tick log: the lockstep appends each tick's bytes, converters at idle priority
         // derive the MCAP and the .rrd behind it and finish before `run` returns.
-        if !flags.direct_writer {
+        if !flags.direct_writer || config.live.is_some() {
             config.log = Some(dir.join(format!("{}.{}", loaded.scenario.name, recording::ticklog::EXTENSION)));
             config.keep_log = flags.keep_log;
         }

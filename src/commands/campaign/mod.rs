@@ -210,6 +210,7 @@ fn fly_index(c: &Campaign, i: u64, out: &Path, opts: &RunOptions, interrupted: &
         verbose: false,
         record: opts.record,
         keep_log: false,
+        live: None,
         direct_writer: false,
         realtime: None,
         wait: None,
