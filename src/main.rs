@@ -40,34 +40,8 @@ enum Cmd {
         /// Override a scenario value with a dotted key, e.g. `--set duration_s=600`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
-        /// Run plant, estimator and controller in this process (the reference loop).
-        #[arg(long)]
-        inprocess: bool,
-        /// Print each component's pid and command line.
-        #[arg(short, long)]
-        verbose: bool,
-        /// Write no MCAP and no .rrd (summary.json only).
-        #[arg(long)]
-        no_record: bool,
-        /// Keep the raw tick log (`<scenario>.qbticks`) the recordings are derived from.
-        #[arg(long)]
-        keep_log: bool,
-        /// Stream the run to a Rerun viewer: spawn one, or give the URL of a running one
-        /// (`rerun+http://127.0.0.1:9876/proxy`). Decimated; never slows the run.
-        #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "spawn")]
-        live: Option<String>,
-        /// Record with one writer thread the run waits for (no tick log): for `bench`.
-        #[arg(long, hide = true)]
-        direct_writer: bool,
-        /// Pace the clock to the wall clock (HIL mode); the factor scales it (1 = real time, 2 = twice as fast).
-        #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1.0")]
-        realtime: Option<f64>,
-        /// How processes wait: block, spin, hybrid or hybrid:<µs> (overrides run.wait).
-        #[arg(long)]
-        wait: Option<String>,
-        /// Run every process under SCHED_FIFO at this priority (needs root or CAP_SYS_NICE).
-        #[arg(long, value_name = "PRIORITY", num_args = 0..=1, default_missing_value = "10")]
-        sched_fifo: Option<i32>,
+        #[command(flatten)]
+        flags: commands::run::Flags,
     },
     /// Rebuild the Rerun .rrd of a run from its MCAP alone.
     ExportRrd {
@@ -179,47 +153,9 @@ fn main() -> ExitCode {
 }
 
 fn dispatch(cli: Cli) -> Result<ExitCode> {
-    let default_run = Cmd::Run {
-        scenario: None,
-        out: None,
-        sets: Vec::new(),
-        inprocess: false,
-        verbose: false,
-        no_record: false,
-        keep_log: false,
-        live: None,
-        direct_writer: false,
-        realtime: None,
-        wait: None,
-        sched_fifo: None,
-    };
+    let default_run = Cmd::Run { scenario: None, out: None, sets: Vec::new(), flags: Default::default() };
     match cli.command.unwrap_or(default_run) {
-        Cmd::Run {
-            scenario,
-            out,
-            sets,
-            inprocess,
-            verbose,
-            no_record,
-            keep_log,
-            live,
-            direct_writer,
-            realtime,
-            wait,
-            sched_fifo,
-        } => {
-            let record = !no_record;
-            let flags = commands::run::Flags {
-                inprocess,
-                verbose,
-                record,
-                keep_log,
-                live,
-                direct_writer,
-                realtime,
-                wait,
-                sched_fifo,
-            };
+        Cmd::Run { scenario, out, sets, flags } => {
             commands::run::run(scenario.as_deref().unwrap_or(scenario::DEFAULT_SCENARIO), out, sets, flags)
         }
         Cmd::ExportRrd { mcap, output } => commands::inspect::export_rrd(&mcap, output),

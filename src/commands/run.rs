@@ -20,26 +20,54 @@ use recording::{Recording, RecordingConfig, RecordingError};
 /// The summary lists this many fault events at most; the recordings have all of them.
 const MAX_SUMMARY_EVENTS: usize = 1000;
 
-/// How to run, from the command line.
+/// How to run, from the command line (`quadbench run`'s flags).
+#[derive(clap::Args, Clone, Debug)]
 pub struct Flags {
-    /// Every role in this process (the reference loop).
+    /// Run plant, estimator and controller in this process (the reference loop).
+    #[arg(long)]
     pub inprocess: bool,
     /// Print each component's pid and command line.
+    #[arg(short, long)]
     pub verbose: bool,
-    /// Write the MCAP and the `.rrd`.
+    /// Write no MCAP and no .rrd (summary.json only).
+    #[arg(long = "no-record", action = clap::ArgAction::SetFalse)]
     pub record: bool,
-    /// Keep the tick log the recordings are derived from.
+    /// Keep the raw tick log (`<scenario>.qbticks`) the recordings are derived from.
+    #[arg(long)]
     pub keep_log: bool,
-    /// Stream to a Rerun viewer: `spawn`, or its URL.
+    /// Stream the run to a Rerun viewer: spawn one, or give the URL of a running one
+    /// (`rerun+http://127.0.0.1:9876/proxy`). Decimated; never slows the run.
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "spawn")]
     pub live: Option<String>,
-    /// Record with one writer thread the run waits for, not through the tick log.
+    /// Record with one writer thread the run waits for (no tick log): for `bench`.
+    #[arg(long, hide = true)]
     pub direct_writer: bool,
-    /// Pace the clock at this factor of real time.
+    /// Pace the clock to the wall clock (HIL mode); the factor scales it (1 = real time, 2 = twice as fast).
+    #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1.0")]
     pub realtime: Option<f64>,
-    /// The wait strategy, overriding `run.wait`.
+    /// How processes wait: block, spin, hybrid or hybrid:<µs> (overrides run.wait).
+    #[arg(long)]
     pub wait: Option<String>,
-    /// Run every process under SCHED_FIFO at this priority.
+    /// Run every process under SCHED_FIFO at this priority (needs root or CAP_SYS_NICE).
+    #[arg(long, value_name = "PRIORITY", num_args = 0..=1, default_missing_value = "10")]
     pub sched_fifo: Option<i32>,
+}
+
+impl Default for Flags {
+    /// `quadbench run` with no flags: multi-process, recorded.
+    fn default() -> Self {
+        Self {
+            inprocess: false,
+            verbose: false,
+            record: true,
+            keep_log: false,
+            live: None,
+            direct_writer: false,
+            realtime: None,
+            wait: None,
+            sched_fifo: None,
+        }
+    }
 }
 
 /// `quadbench run`.

@@ -205,17 +205,7 @@ fn fly_index(c: &Campaign, i: u64, out: &Path, opts: &RunOptions, interrupted: &
     };
     let dir = store::run_dir(out, i);
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let flags = super::run::Flags {
-        inprocess: !opts.multiprocess,
-        verbose: false,
-        record: opts.record,
-        keep_log: false,
-        live: None,
-        direct_writer: false,
-        realtime: None,
-        wait: None,
-        sched_fifo: None,
-    };
+    let flags = super::run::Flags { inprocess: !opts.multiprocess, record: opts.record, ..Default::default() };
     let stop = AtomicBool::new(false);
     let timed_out = AtomicBool::new(false);
     let (finished, wake) = std::sync::mpsc::channel::<()>();
