@@ -269,8 +269,12 @@ fn live_viewing_with_no_viewer_warns_and_changes_nothing_and_a_viewer_gets_the_r
         let digits: String = line.split('=').nth(1).unwrap_or("").chars().filter(char::is_ascii_digit).collect();
         digits.parse().unwrap_or_else(|_| panic!("a count in {line:?}"))
     };
-    // 10 s at 100 Hz is 1000 rows per series, 18 series; at the full rate it would be 10 000 each.
+    // 10 s at 100 Hz is at most about 1000 rows per series, 18 series (the full rate would be
+    // 10 000 each). On a busy machine the idle-priority stream falls behind and drops the oldest
+    // rows, so fewer arrive: what must hold is that data did (25 rows are static) and that it
+    // was decimated.
     let rows = count("num_rows =");
-    assert!((5_000..60_000).contains(&rows), "{rows} rows received:\n{stats}");
+    assert!((200..30_000).contains(&rows), "{rows} rows received:\n{stats}");
+    assert!(stats.contains("/errors/lateral:"), "no tracking error received:\n{stats}");
     let _ = std::fs::remove_dir_all(&dir);
 }
