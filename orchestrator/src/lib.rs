@@ -4,7 +4,7 @@
 //! ```
 //! use orchestrator::{scenario, sim, tally::Tally};
 //! let s = scenario::load("paper-calm", &["duration_s=0.5".to_string()]).unwrap().scenario;
-//! let mut tally = Tally::for_scenario(s);
+//! let mut tally = Tally::for_scenario(&s);
 //! sim::run(&s, &mut tally, |_| {}).unwrap();
 //! assert_eq!(tally.ticks(), 500);
 //! ```
