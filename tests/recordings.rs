@@ -278,3 +278,62 @@ fn live_viewing_with_no_viewer_warns_and_changes_nothing_and_a_viewer_gets_the_r
     assert!(stats.contains("/errors/lateral:"), "no tracking error received:\n{stats}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn foxglove_live_serves_the_mcap_channels_to_a_websocket_client_and_changes_nothing() {
+    let dir = temp_dir("foxglove");
+    let port = free_port();
+    // The client first (it retries until the server listens), then a paced run to watch.
+    let client = Command::new(common::python())
+        .arg(common::root().join("tests/foxglove_client.py"))
+        .args([&port.to_string(), "60"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python client");
+    let out = dir.join("run");
+    let addr = format!("127.0.0.1:{port}");
+    // Paced (4 × real time: 2 s), so that the idle-priority stream has the cores' idle time.
+    let o = run(&[
+        "run",
+        "paper-wind-smc",
+        "--realtime",
+        "4",
+        "--set",
+        "duration_s=8",
+        "--foxglove",
+        &addr,
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_ok(&o, "the run served to Foxglove");
+    let got = client.wait_with_output().expect("client");
+    let text = String::from_utf8_lossy(&got.stdout).into_owned();
+    assert!(got.status.success(), "{text}\n{}", String::from_utf8_lossy(&got.stderr));
+    let v: Value = serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"));
+    assert_eq!(v["server"], "quadbench", "{v}");
+    for topic in ["/state", "/tf", "/tracking_error", "/command"] {
+        let n = v["topics"][topic].as_u64().unwrap_or(0);
+        // 8 s at 100 Hz is 800: a client that subscribes late or an idle stream that drops
+        // the oldest gets fewer, but data flows.
+        assert!((20..=1000).contains(&n), "{topic}: {n} messages\n{v}");
+        assert_eq!(v["encodings"][topic], "protobuf", "{v}");
+    }
+    // The run is the run: same digest as without the server.
+    let plain = dir.join("plain");
+    assert_ok(
+        &run(&[
+            "run",
+            "paper-wind-smc",
+            "--inprocess",
+            "--set",
+            "duration_s=8",
+            "--no-record",
+            "--out",
+            plain.to_str().expect("utf-8"),
+        ]),
+        "the same run unwatched",
+    );
+    assert_eq!(summary(&out)["trace_digest"], summary(&plain)["trace_digest"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -20,6 +20,7 @@
 //! ```
 #![warn(missing_docs)]
 
+mod foxglove_live;
 pub mod live;
 pub mod mcap_in;
 pub mod mcap_out;
@@ -58,8 +59,8 @@ pub struct RecordingConfig {
     pub log: Option<PathBuf>,
     /// Keep the log once the files are finished (by default it is deleted then).
     pub keep_log: bool,
-    /// Also stream the run, decimated, to a Rerun viewer (needs `log`; see [`live`]).
-    pub live: Option<live::LiveTarget>,
+    /// Also stream the run, decimated, to these viewers (needs `log`; see [`live`]).
+    pub live: Vec<live::LiveTarget>,
     /// Write in the background: the writer thread (and the threads the writers start) run under
     /// `SCHED_IDLE`, so they only ever get CPU time nothing in the testbench wants. For paced
     /// (real-time) runs, where the cores are mostly idle and a writer burst must not delay a tick.
@@ -134,8 +135,8 @@ struct Logged {
     path: PathBuf,
     keep: bool,
     converters: Vec<JoinHandle<Result<RecordingFiles, RecordingError>>>,
-    /// Closes when the live-view thread has ended.
-    live: Option<Receiver<()>>,
+    /// Each closes when its live-view thread has ended.
+    live: Vec<Receiver<()>>,
 }
 
 /// How long the end of a run waits for the live view to send what it has.
@@ -233,24 +234,22 @@ impl Recording {
                 Err(_) => return Err(RecordingError::Thread("a converter did not start".into())),
             }
         }
-        let live = match config.live.clone() {
-            Some(target) => {
-                let (flushed_tx, flushed_rx) = crossbeam_channel::bounded(1);
-                writer.notify(flushed_tx);
-                let (exited_tx, exited_rx) = crossbeam_channel::bounded::<()>(0);
-                let (config, log) = (config.clone(), log.clone());
-                std::thread::Builder::new()
-                    .name("live-view".into())
-                    .spawn(move || {
-                        let _exited = exited_tx;
-                        let _ = lower_to_idle();
-                        live::stream(target, log, config, flushed_rx);
-                    })
-                    .map_err(|e| RecordingError::Thread(e.to_string()))?;
-                Some(exited_rx)
-            }
-            None => None,
-        };
+        let mut live = Vec::new();
+        for target in config.live.clone() {
+            let (flushed_tx, flushed_rx) = crossbeam_channel::bounded(1);
+            writer.notify(flushed_tx);
+            let (exited_tx, exited_rx) = crossbeam_channel::bounded::<()>(0);
+            let (config, log) = (config.clone(), log.clone());
+            std::thread::Builder::new()
+                .name("live-view".into())
+                .spawn(move || {
+                    let _exited = exited_tx;
+                    let _ = lower_to_idle();
+                    live::stream(target, log, config, flushed_rx);
+                })
+                .map_err(|e| RecordingError::Thread(e.to_string()))?;
+            live.push(exited_rx);
+        }
         let logged =
             Logged { writer: std::sync::Mutex::new(writer), held, path: log, keep: config.keep_log, converters, live };
         Ok(Self { tx: None, handle: None, logged: Some(logged) })
@@ -329,10 +328,12 @@ impl Logged {
             Err(_) => Err(RecordingError::Thread("the log writer panicked".into())),
         };
         drop(self.held);
-        if let Some(exited) = &self.live
-            && let Err(crossbeam_channel::RecvTimeoutError::Timeout) = exited.recv_timeout(LIVE_JOIN_TIMEOUT)
-        {
-            eprintln!("warning: live view: the viewer did not take the end of the run in time; left behind");
+        let deadline = std::time::Instant::now() + LIVE_JOIN_TIMEOUT;
+        for exited in &self.live {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if let Err(crossbeam_channel::RecvTimeoutError::Timeout) = exited.recv_timeout(left) {
+                eprintln!("warning: live view: the viewer did not take the end of the run in time; left behind");
+            }
         }
         let mut files = RecordingFiles::default();
         let mut first_error = flushed.err();

@@ -1,5 +1,6 @@
-//! Live viewing: a Rerun viewer fed from the tick log as it grows, decimated to what a viewer
-//! takes (about 100 Hz for the series, 30 Hz for the 3D scene), by one thread at idle priority.
+//! Live viewing: a Rerun viewer, or Foxglove over its WebSocket protocol, fed from the tick log
+//! as it grows, decimated to what a viewer takes (about 100 Hz for the series, 30 Hz for the 3D
+//! scene in Rerun), by one thread per viewer at idle priority.
 //!
 //! The lockstep never waits for it: the log is its queue, the thread reads it when the cores
 //! have time, and when it has fallen behind it drops the oldest rows and sends the newest
@@ -13,6 +14,7 @@ use std::time::Duration;
 
 use crossbeam_channel::Receiver;
 
+use crate::foxglove_live::FoxgloveOut;
 use crate::rrd::RrdOut;
 use crate::ticklog::{Entry, LogReader};
 use crate::{RecordingConfig, RecordingError};
@@ -24,6 +26,49 @@ pub enum LiveTarget {
     Spawn,
     /// Stream to a running viewer or gRPC proxy at this URL (`rerun+http://HOST:PORT/proxy`).
     Connect(String),
+    /// Serve Foxglove's WebSocket protocol at `HOST:PORT` (the MCAP's channels and schemas).
+    Foxglove(String),
+}
+
+/// Where a live stream goes, being sent.
+trait LiveSink {
+    fn tick(&mut self, r: &trace::TickRecord) -> Result<(), RecordingError>;
+    fn event(&mut self, e: &crate::Event) -> Result<(), RecordingError>;
+    fn flush(&mut self) -> Result<(), RecordingError>;
+    fn finish(self: Box<Self>) -> Result<(), RecordingError>;
+}
+
+impl LiveSink for RrdOut {
+    fn tick(&mut self, r: &trace::TickRecord) -> Result<(), RecordingError> {
+        RrdOut::tick(self, r)
+    }
+    fn event(&mut self, e: &crate::Event) -> Result<(), RecordingError> {
+        RrdOut::event(self, e)
+    }
+    fn flush(&mut self) -> Result<(), RecordingError> {
+        RrdOut::flush(self)
+    }
+    fn finish(self: Box<Self>) -> Result<(), RecordingError> {
+        RrdOut::finish(*self).map(|_| ())
+    }
+}
+
+impl LiveSink for FoxgloveOut {
+    fn tick(&mut self, r: &trace::TickRecord) -> Result<(), RecordingError> {
+        FoxgloveOut::tick(self, r);
+        Ok(())
+    }
+    fn event(&mut self, e: &crate::Event) -> Result<(), RecordingError> {
+        FoxgloveOut::event(self, e);
+        Ok(())
+    }
+    fn flush(&mut self) -> Result<(), RecordingError> {
+        Ok(())
+    }
+    fn finish(self: Box<Self>) -> Result<(), RecordingError> {
+        FoxgloveOut::finish(*self);
+        Ok(())
+    }
 }
 
 /// Series rows per second of simulated time the viewer gets.
@@ -72,7 +117,7 @@ fn try_stream(
 ) -> Result<(), RecordingError> {
     let label = match target {
         LiveTarget::Spawn => "a spawned viewer".to_string(),
-        LiveTarget::Connect(url) => url.clone(),
+        LiveTarget::Connect(url) | LiveTarget::Foxglove(url) => url.clone(),
     };
     if let LiveTarget::Connect(url) = target
         && !answers(url)
@@ -83,7 +128,11 @@ fn try_stream(
         });
     }
     let mut reader = LogReader::open(log)?;
-    let mut sink: Option<RrdOut> = None;
+    // Foxglove's server listens at once, so that a client can connect before the first tick.
+    let mut sink: Option<Box<dyn LiveSink>> = match target {
+        LiveTarget::Foxglove(addr) => Some(Box::new(FoxgloveOut::start(addr)?)),
+        _ => None,
+    };
     let mut rows: Vec<Entry> = Vec::new();
     let mut every: Option<(u64, u64)> = None;
     loop {
@@ -114,12 +163,13 @@ fn try_stream(
         if sink.is_none() && (every.is_some() || over) {
             let (_, scene) = every.unwrap_or((1, 1));
             let builder = rerun::RecordingStreamBuilder::new("quadbench");
-            sink = Some(match target {
-                LiveTarget::Spawn => RrdOut::live(builder, |b| b.spawn(), &label, config, FLUSH_ROWS, scene)?,
+            let out = match target {
                 LiveTarget::Connect(url) => {
                     RrdOut::live(builder, |b| b.connect_grpc_opts(url.clone()), &label, config, FLUSH_ROWS, scene)?
                 }
-            });
+                _ => RrdOut::live(builder, |b| b.spawn(), &label, config, FLUSH_ROWS, scene)?,
+            };
+            sink = Some(Box::new(out));
         }
         if let Some(out) = sink.as_mut() {
             for entry in events.drain(..).chain(rows.drain(..)) {

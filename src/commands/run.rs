@@ -39,6 +39,10 @@ pub struct Flags {
     /// (`rerun+http://127.0.0.1:9876/proxy`). Decimated; never slows the run.
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "spawn")]
     pub live: Option<String>,
+    /// Serve the run live over Foxglove's WebSocket protocol at HOST:PORT (default
+    /// 127.0.0.1:8765); open it in Foxglove with "Open connection".
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub foxglove: Option<String>,
     /// Record with one writer thread the run waits for (no tick log): for `bench`.
     #[arg(long, hide = true)]
     pub direct_writer: bool,
@@ -62,6 +66,7 @@ impl Default for Flags {
             record: true,
             keep_log: false,
             live: None,
+            foxglove: None,
             direct_writer: false,
             realtime: None,
             wait: None,
@@ -125,18 +130,24 @@ pub fn fly(
     show_progress: bool,
 ) -> Result<Summary> {
     let mode = if flags.inprocess { "inprocess" } else { "multiprocess" };
-    let recording = if flags.record || flags.live.is_some() {
+    let recording = if flags.record || flags.live.is_some() || flags.foxglove.is_some() {
         let mut config = recording_config(loaded, dir, mode, commands);
         if !flags.record {
             (config.mcap, config.rrd) = (None, None);
         }
-        config.live = flags.live.as_deref().map(|l| match l {
-            "spawn" => recording::live::LiveTarget::Spawn,
-            url => recording::live::LiveTarget::Connect(url.to_string()),
-        });
+        config.live = flags
+            .live
+            .as_deref()
+            .map(|l| match l {
+                "spawn" => recording::live::LiveTarget::Spawn,
+                url => recording::live::LiveTarget::Connect(url.to_string()),
+            })
+            .into_iter()
+            .chain(flags.foxglove.clone().map(recording::live::LiveTarget::Foxglove))
+            .collect();
         // The tick log: the lockstep appends each tick's bytes, converters at idle priority
         // derive the MCAP and the .rrd behind it and finish before `run` returns.
-        if !flags.direct_writer || config.live.is_some() {
+        if !flags.direct_writer || !config.live.is_empty() {
             config.log = Some(dir.join(format!("{}.{}", loaded.scenario.name, recording::ticklog::EXTENSION)));
             config.keep_log = flags.keep_log;
         }

@@ -29,7 +29,8 @@ impl Drop for TempDir {
 
 /// What the tests' Python environment holds: the repository's `quadbench` package (editable,
 /// so it is always the checked-out one) and the independent readers the recording tests use.
-const REQUIREMENTS: &[&str] = &["-e", "python", "rerun-sdk[datafusion]==0.36.3", "mcap", "mcap-protobuf-support"];
+const REQUIREMENTS: &[&str] =
+    &["-e", "python", "rerun-sdk[datafusion]==0.36.3", "mcap", "mcap-protobuf-support", "websockets"];
 
 /// The repository's root.
 pub fn root() -> &'static Path {
