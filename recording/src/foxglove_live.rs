@@ -10,7 +10,7 @@ use foxglove::{Channel, ChannelBuilder, Context, PartialMetadata, WebSocketServe
 use trace::TickRecord;
 
 use crate::messages::{self, TickMessages, topics};
-use crate::{Event, Level, RecordingError};
+use crate::{Event, RecordingError};
 
 /// The channels of one tick, and the events.
 struct Channels {
@@ -36,7 +36,7 @@ pub(crate) struct FoxgloveOut {
 impl FoxgloveOut {
     /// Starts serving at `HOST:PORT`; refused (the port taken, a bad address) with the reason.
     pub(crate) fn start(addr: &str) -> Result<Self, RecordingError> {
-        let bad = |reason: String| RecordingError::Rerun { path: addr.into(), reason };
+        let bad = |reason: String| RecordingError::Io { path: addr.into(), reason };
         let (host, port) = addr.rsplit_once(':').ok_or_else(|| bad("expected HOST:PORT".into()))?;
         let port: u16 = port.parse().map_err(|_| bad(format!("`{port}` is not a port")))?;
         let context = Context::new();
@@ -84,21 +84,7 @@ impl FoxgloveOut {
 
     /// An event as `foxglove.Log`.
     pub(crate) fn event(&mut self, e: &Event) {
-        use foxglove::schemas::log::Level as L;
-        let level = match e.level {
-            Level::Info => L::Info,
-            Level::Warning => L::Warning,
-            Level::Error => L::Error,
-        };
-        let log = foxglove::schemas::Log {
-            timestamp: Some(messages::timestamp(e.t_ns)),
-            level: level as i32,
-            message: e.message.clone(),
-            name: e.source.clone(),
-            file: String::new(),
-            line: 0,
-        };
-        self.channels.events.log_with_meta(&log, PartialMetadata { log_time: Some(e.t_ns) });
+        self.channels.events.log_with_meta(&messages::log(e), PartialMetadata { log_time: Some(e.t_ns) });
     }
 
     /// Stops serving (the clients are told).

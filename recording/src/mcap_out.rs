@@ -9,7 +9,7 @@ use foxglove::Encode;
 use trace::TickRecord;
 
 use crate::messages::{self, TickMessages, topics};
-use crate::{Event, Level, RecordingConfig, RecordingError};
+use crate::{Event, RecordingConfig, RecordingError};
 
 /// An open MCAP file.
 pub struct McapOut {
@@ -119,21 +119,7 @@ impl McapOut {
 
     /// Writes an event as `foxglove.Log`.
     pub fn event(&mut self, e: &Event) -> Result<(), RecordingError> {
-        use foxglove::schemas::log::Level as L;
-        let level = match e.level {
-            Level::Info => L::Info,
-            Level::Warning => L::Warning,
-            Level::Error => L::Error,
-        };
-        let log = foxglove::schemas::Log {
-            timestamp: Some(messages::timestamp(e.t_ns)),
-            level: level as i32,
-            message: e.message.clone(),
-            name: e.source.clone(),
-            file: String::new(),
-            line: 0,
-        };
-        self.write(topics::EVENTS, e.t_ns, &log)
+        self.write(topics::EVENTS, e.t_ns, &messages::log(e))
     }
 
     /// Writes a metadata record.

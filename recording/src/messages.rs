@@ -305,6 +305,24 @@ impl TickMessages {
     }
 }
 
+/// An event as `foxglove.Log`, at its simulated time (the MCAP's `/events`, Foxglove's live one).
+pub fn log(e: &crate::Event) -> foxglove::schemas::Log {
+    use foxglove::schemas::log::Level as L;
+    let level = match e.level {
+        crate::Level::Info => L::Info,
+        crate::Level::Warning => L::Warning,
+        crate::Level::Error => L::Error,
+    };
+    foxglove::schemas::Log {
+        timestamp: Some(timestamp(e.t_ns)),
+        level: level as i32,
+        message: e.message.clone(),
+        name: e.source.clone(),
+        file: String::new(),
+        line: 0,
+    }
+}
+
 /// A Foxglove timestamp from simulated nanoseconds.
 pub fn timestamp(t_ns: u64) -> foxglove::schemas::Timestamp {
     foxglove::schemas::Timestamp::new((t_ns / 1_000_000_000) as u32, (t_ns % 1_000_000_000) as u32)
