@@ -100,7 +100,7 @@ pub fn shm_leftovers(orchestrator_pid: u32) -> Vec<String> {
 }
 
 /// Waits until a run's tick log (`<scenario>.qbticks`) has grown `chunks` times after it
-/// appeared: the run is ticking (the log is handed a buffer every hundred ticks or so).
+/// appeared: the run is ticking (the log is handed a buffer every seventy ticks or so).
 /// Panics after `timeout`.
 pub fn wait_until_recording_grows(log: &Path, chunks: usize, timeout: std::time::Duration) {
     let deadline = std::time::Instant::now() + timeout;
