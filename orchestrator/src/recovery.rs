@@ -162,6 +162,11 @@ impl Recoveries {
         Self { trackers }
     }
 
+    /// Whether the run has no crash to follow.
+    pub fn is_empty(&self) -> bool {
+        self.trackers.is_empty()
+    }
+
     /// Folds in one tick's lateral error (non-finite counts as outside any bound).
     pub fn add(&mut self, tick: u64, t_s: f64, lateral_m: f64) {
         let lateral_m = if lateral_m.is_finite() { lateral_m } else { f64::INFINITY };

@@ -126,9 +126,11 @@ impl Tally {
         }
         self.previous_command = Some(applied);
 
-        let lateral_m = (r.state.pos_world_m[0] - r.tick.reference.pos_m[0])
-            .hypot(r.state.pos_world_m[1] - r.tick.reference.pos_m[1]);
-        self.recoveries.add(r.tick.tick, t_s, lateral_m);
+        if !self.recoveries.is_empty() {
+            let lateral_m = (r.state.pos_world_m[0] - r.tick.reference.pos_m[0])
+                .hypot(r.state.pos_world_m[1] - r.tick.reference.pos_m[1]);
+            self.recoveries.add(r.tick.tick, t_s, lateral_m);
+        }
     }
 
     /// What became of each crash of the run so far.

@@ -38,6 +38,8 @@ pub const FLUSH_BYTES: usize = 64 * 1024;
 const TAG_TICK: u8 = 1;
 const TAG_EVENT: u8 = 2;
 const TAG_METADATA: u8 = 3;
+/// How much of the log a reader takes in at a time.
+const READ_BYTES: u64 = 4 << 20;
 /// An entry longer than this is not one the writer wrote (a corrupt length).
 const MAX_ENTRY_BYTES: usize = 64 << 20;
 
@@ -248,21 +250,27 @@ impl LogReader {
 
     /// Hands `each` every entry completed since the last call; a torn last entry waits for
     /// the rest of its bytes (or, after a crash, is never given).
+    /// The log is read [`READ_BYTES`] at a time, so that a converter catching up with a long
+    /// run holds one chunk in memory, not the whole backlog.
     pub fn poll(&mut self, each: &mut dyn FnMut(Entry) -> Result<(), RecordingError>) -> Result<(), RecordingError> {
-        let n = self
-            .file
-            .read_to_end(&mut self.pending)
-            .map_err(|e| RecordingError::Io { path: self.path.clone(), reason: e.to_string() })?;
-        self.read += n as u64;
-        while let Some((tag, body)) = self.next_entry()? {
-            if let Some(entry) = self.decode(tag, body)? {
-                each(entry)?;
+        loop {
+            let n = (&mut self.file)
+                .take(READ_BYTES)
+                .read_to_end(&mut self.pending)
+                .map_err(|e| RecordingError::Io { path: self.path.clone(), reason: e.to_string() })?;
+            self.read += n as u64;
+            while let Some((tag, body)) = self.next_entry()? {
+                if let Some(entry) = self.decode(tag, body)? {
+                    each(entry)?;
+                }
+            }
+            // Keep only the torn tail.
+            self.pending.drain(..self.at);
+            self.at = 0;
+            if n < READ_BYTES as usize {
+                return Ok(());
             }
         }
-        // Keep only the torn tail.
-        self.pending.drain(..self.at);
-        self.at = 0;
-        Ok(())
     }
 
     /// The next whole entry's tag and body range, if there is one.
