@@ -15,6 +15,8 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod model_based;
+
 use differentiator::{Differentiator, ParamsError, SmfCascade, SmfParams};
 use lockstep::ControllerRole;
 use lockstep::samples::{CommandSample, EstimateSample};
@@ -118,10 +120,26 @@ impl Default for SmoothingParams {
     }
 }
 
+/// Which law computes the command.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// The paper's output-feedback law on the tracking errors and their estimated derivatives.
+    #[default]
+    Paper,
+    /// The same law on a full-state estimate, its derivatives through the model
+    /// ([`model_based`]); needs an estimator that sends the full-state block.
+    Model,
+}
+
 /// Everything the controller needs. Defaults are the paper's Section 4 (FLC+SMC+SMF).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerParams {
+    /// Which law: `paper` (the default) or `model`.
+    pub kind: ControllerKind,
+    /// The model-based law's parameters (`kind = "model"`).
+    pub model_based: model_based::ModelBasedParams,
     /// Whether the sliding-mode parts `u_is` are on: false is the paper's FLC+SMF case, the same
     /// law without them. Default true.
     pub sliding_mode: bool,
@@ -149,6 +167,8 @@ pub struct ControllerParams {
 impl Default for ControllerParams {
     fn default() -> Self {
         Self {
+            kind: ControllerKind::Paper,
+            model_based: model_based::ModelBasedParams::default(),
             sliding_mode: true,
             model: ModelParams::default(),
             thrust_authority: 0.8,
@@ -238,6 +258,11 @@ impl ControllerParams {
             }
         }
         self.thrust_filter.validate().map_err(|e| param("thrust_filter", e.to_string()))?;
+        positive("model_based.disturbance_bandwidth_rad_s", self.model_based.disturbance_bandwidth_rad_s)?;
+        let c = self.model_based.min_tilt_cosine;
+        if !(c > 0.0 && c <= 1.0) {
+            return Err(param("model_based.min_tilt_cosine", format!("must lie in (0, 1], got {c}")));
+        }
         for i in 0..4 {
             positive("smoothing.rate_limit_per_s", self.smoothing.rate_limit_per_s[i])?;
             positive("smoothing.mu", self.smoothing.mu[i])?;
@@ -258,6 +283,10 @@ pub struct FlightController {
     thrust_chain: SmfCascade<2>,
     /// `ū_i`, the smoothed commands (60); zero at start.
     smoothed: [f64; 4],
+    /// `ū̇_i` over the last step.
+    smoothed_rate: [f64; 4],
+    /// The model-based law's disturbance observers, per world axis.
+    disturbance: [model_based::Tracker; 3],
 }
 
 impl FlightController {
@@ -272,6 +301,8 @@ impl FlightController {
             k_y: params.y.k(),
             thrust_chain: SmfCascade::new(params.thrust_filter),
             smoothed: [0.0; 4],
+            smoothed_rate: [0.0; 4],
+            disturbance: Default::default(),
         })
     }
 
@@ -279,6 +310,8 @@ impl FlightController {
     pub fn reset(&mut self) {
         self.thrust_chain.reset();
         self.smoothed = [0.0; 4];
+        self.smoothed_rate = [0.0; 4];
+        self.disturbance = Default::default();
     }
 
     /// `−ρ tanh(K s)` with the loop's `K` (or the controller's), or zero when the sliding-mode
@@ -291,6 +324,9 @@ impl FlightController {
 
     /// The raw control law `(u1, u2, u3, u4)` for one estimate; advances the `u1` chain by `dt_s`.
     pub fn law(&mut self, tick: &ControllerTick, e: &EstimateSample) -> [f64; 4] {
+        if self.p.kind == ControllerKind::Model {
+            return self.model_law(tick, e);
+        }
         let m = self.p.model.mass_kg;
         let [ix, iy, iz] = self.p.model.inertia_kg_m2;
         let g = self.p.model.gravity_mps2;
@@ -334,14 +370,16 @@ impl FlightController {
     /// The smoothing filter (60), forward Euler: `ū[k+1] = ū[k] − T ρ_u tanh(μ (ū[k] − u[k]))`.
     /// The published command is `ū[k+1]`, so each applied channel moves by at most `ρ_u T` a tick.
     pub fn smooth(&mut self, raw: &[f64; 4], dt_s: f64) -> [f64; 4] {
+        let before = self.smoothed;
         if !self.p.smoothing.enabled {
             self.smoothed = *raw;
-            return self.smoothed;
+        } else {
+            let s = &self.p.smoothing;
+            for i in 0..4 {
+                self.smoothed[i] -= dt_s * s.rate_limit_per_s[i] * (s.mu[i] * (self.smoothed[i] - raw[i])).tanh();
+            }
         }
-        let s = &self.p.smoothing;
-        for i in 0..4 {
-            self.smoothed[i] -= dt_s * s.rate_limit_per_s[i] * (s.mu[i] * (self.smoothed[i] - raw[i])).tanh();
-        }
+        self.smoothed_rate = [0, 1, 2, 3].map(|i| (self.smoothed[i] - before[i]) / dt_s);
         self.smoothed
     }
 }
@@ -368,6 +406,12 @@ impl ControllerRole for FlightController {
     fn reset(&mut self) {
         FlightController::reset(self);
     }
+}
+
+/// An angle in `(−π, π]`.
+fn wrap_pi(a: f64) -> f64 {
+    let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    if w == -std::f64::consts::PI { std::f64::consts::PI } else { w }
 }
 
 /// Convert a differentiator error for callers that build the chain themselves.

@@ -15,6 +15,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod ekf;
 pub mod observer;
 
 use differentiator::{AnyDifferentiator, Differentiator, DifferentiatorConfig, ParamsError};
@@ -32,6 +33,8 @@ pub struct EstimatorParams {
     pub kind: EstimatorKind,
     /// The observer's parameters (`kind = "observer"`).
     pub observer: observer::ObserverParams,
+    /// The full-state filter's parameters (`kind = "ekf"`).
+    pub ekf: ekf::EkfParams,
     /// The differentiator of every chain (x and y, three derivatives; z and ψ, one), unless
     /// `z_yaw` says otherwise. Default: the paper's SMF, `ρ = 40`, `K = 20`, tanh.
     pub differentiator: DifferentiatorConfig,
@@ -52,6 +55,9 @@ pub enum EstimatorError {
     /// An observer parameter.
     #[error(transparent)]
     Observer(#[from] observer::ObserverError),
+    /// An EKF parameter.
+    #[error(transparent)]
+    Ekf(#[from] ekf::EkfError),
 }
 
 /// Which estimator runs.
@@ -63,6 +69,9 @@ pub enum EstimatorKind {
     Differentiator,
     /// One extended-state observer per chain, driven by the applied command.
     Observer,
+    /// The full-state error-state EKF on the IMU, position and yaw ([`ekf`]); it fills the
+    /// estimate's full-state block, which `controller.kind = "model"` flies on.
+    Ekf,
 }
 
 /// The ten-filter block of the paper minus the `u1` chain (which lives in the controller), or
@@ -74,6 +83,7 @@ pub struct OutputEstimator {
     z: AnyDifferentiator<1>,
     yaw: AnyDifferentiator<1>,
     observer: Option<observer::Observer>,
+    ekf: Option<ekf::Ekf>,
 }
 
 impl OutputEstimator {
@@ -82,8 +92,10 @@ impl OutputEstimator {
         let d = &params.differentiator;
         let zy = params.z_yaw.as_ref().unwrap_or(d);
         params.observer.validate(None)?;
+        params.ekf.validate()?;
         let observer = (params.kind == EstimatorKind::Observer).then(|| observer::Observer::new(&params.observer));
-        Ok(Self { x: d.build()?, y: d.build()?, z: zy.build()?, yaw: zy.build()?, observer })
+        let ekf = (params.kind == EstimatorKind::Ekf).then(|| ekf::Ekf::new(&params.ekf));
+        Ok(Self { x: d.build()?, y: d.build()?, z: zy.build()?, yaw: zy.build()?, observer, ekf })
     }
 
     /// Back to the cold state, as after a reboot.
@@ -94,6 +106,9 @@ impl OutputEstimator {
         self.yaw.reset();
         if let Some(o) = &mut self.observer {
             o.reset();
+        }
+        if let Some(f) = &mut self.ekf {
+            f.reset();
         }
     }
 }
@@ -118,6 +133,9 @@ impl EstimatorRole for OutputEstimator {
     }
 
     fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
+        if let Some(f) = &mut self.ekf {
+            return f.step(tick, m);
+        }
         let dt_s = tick.period_s;
         let r = &tick.reference;
         // (15): tracking errors of the measured outputs.
@@ -126,8 +144,10 @@ impl EstimatorRole for OutputEstimator {
         let z = m.pos_world_m[2] - r.pos_m[2];
         let yaw = m.yaw_rad - r.yaw_rad;
         if let Some(o) = &mut self.observer {
-            // A measurement the runtime held (dropped, late, producer down) is not a new sample.
-            let fresh = m.status & lockstep::samples::status::STALE_INPUT == 0;
+            // A measurement the runtime held (dropped, late, producer down), or one whose
+            // position sensor delivered nothing new this tick, is not a new sample.
+            let fresh = m.status & lockstep::samples::status::STALE_INPUT == 0
+                && m.is_fresh(lockstep::samples::fresh::POSITION);
             let errors = fresh.then_some([x, y, z, yaw]);
             let (x_err, y_err, z_err, yaw_err) = o.step(errors, [r.snap_mps4[0], r.snap_mps4[1]], r.acc_mps2[2], dt_s);
             return EstimateSample {
@@ -138,6 +158,7 @@ impl EstimatorRole for OutputEstimator {
                 y_err,
                 z_err,
                 yaw_err,
+                ..Default::default()
             };
         }
         // (57)-(58): x̃ → x̃'ₑ → x̃''ₑ → x̃'''ₑ, the same for ỹ; z̃ → z̃'ₑ; ψ → ψ̇ₑ.
@@ -153,6 +174,7 @@ impl EstimatorRole for OutputEstimator {
             y_err: [y, y1, y2, y3],
             z_err: [z, z1],
             yaw_err: [yaw, yaw1],
+            ..Default::default()
         }
     }
 }

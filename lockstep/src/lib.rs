@@ -33,6 +33,7 @@ pub mod faults;
 pub mod iox;
 pub mod layout;
 pub mod params;
+pub mod random;
 pub mod roles;
 pub mod runtime;
 pub mod samples;

@@ -19,6 +19,7 @@
 
 pub mod model;
 pub mod node;
+pub mod sensors;
 
 pub use model::{Disturbance, DragParams, Input, Model, PlantParams, RotorParams, State, StateDot};
 pub use node::InitialState;
@@ -45,13 +46,46 @@ pub struct Plant {
     initial: State,
     /// The input actually applied during the last step, after the rotor layer.
     applied: Input,
+    /// The disturbance of the last step (what the accelerometer feels at the step's end).
+    disturbance: Disturbance,
+    /// What the plant measures of itself.
+    sensors: sensors::Sensors,
 }
 
 impl Plant {
     /// A plant at `initial` state; parameters are validated.
     pub fn new(params: PlantParams, initial: State) -> Result<Self, PlantError> {
         params.validate()?;
-        Ok(Self { params, state: initial, initial, applied: Input::default() })
+        Ok(Self {
+            params,
+            state: initial,
+            initial,
+            applied: Input::default(),
+            disturbance: Disturbance::default(),
+            sensors: sensors::Sensors::exact(),
+        })
+    }
+
+    /// The same plant measuring itself with `sensors` (the paper's exact ones by default).
+    pub fn with_sensors(mut self, sensors: sensors::Sensors) -> Self {
+        self.sensors = sensors;
+        self
+    }
+
+    /// What the sensors see now: the true position, yaw and body rates, and the specific force
+    /// (everything but gravity: thrust, drag, the wind) in the body frame, under the last step's
+    /// input and disturbance.
+    pub fn sensed_truth(&self) -> sensors::Truth {
+        let x = &self.state;
+        let acc_world = model::derivative(&self.params, x, &self.applied, &self.disturbance).d_vel;
+        let gravity = nalgebra::Vector3::new(0.0, 0.0, self.params.gravity_mps2);
+        let r = model::world_from_body(&x.euler_rad);
+        sensors::Truth {
+            pos_world_m: x.pos_world_m,
+            yaw_rad: x.euler_rad.z,
+            omega_body_rad_s: x.omega_body_rad_s,
+            specific_force_body_mps2: r.transpose() * (acc_world + gravity),
+        }
     }
 
     /// The parameters in use.
@@ -81,6 +115,7 @@ impl Plant {
             self.state = rk4_step(&self.params, &self.state, &applied, disturbance, h);
         }
         self.applied = applied;
+        self.disturbance = *disturbance;
     }
 }
 

@@ -5,6 +5,7 @@ use lockstep::{Params, ParamsError, PlantRole, PlantTick};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::sensors::{Sensors, SensorsConfig};
 use crate::{Disturbance, Input, Plant, PlantParams, State, model};
 
 /// The vehicle's state at `t = 0` (the `initial` key of the plant's parameter table).
@@ -34,8 +35,14 @@ impl InitialState {
 }
 
 /// The key of the plant's parameter table that holds its [`InitialState`]; the rest is
-/// [`PlantParams`].
+/// [`PlantParams`] but for the sensor keys below.
 pub const INITIAL_KEY: &str = "initial";
+/// The key that holds the scenario's `[sensors]` ([`crate::sensors::SensorsConfig`]).
+pub const SENSORS_KEY: &str = "sensors";
+/// The key that holds the run's seed (the sensors' noise).
+pub const SEED_KEY: &str = "seed";
+/// The key that holds the tick rate, Hz (the sensors' presets are in seconds).
+pub const RATE_KEY: &str = "rate_hz";
 
 impl PlantRole for Plant {
     fn from_params(params: &Params) -> Result<Self, ParamsError> {
@@ -44,18 +51,39 @@ impl PlantRole for Plant {
             None => InitialState::default(),
             Some(v) => v.try_into().map_err(|e| ParamsError::Invalid(format!("{INITIAL_KEY}: {e}")))?,
         };
+        let invalid = |key: &str, e: &dyn std::fmt::Display| ParamsError::Invalid(format!("{key}: {e}"));
+        let sensors: SensorsConfig = match table.remove(SENSORS_KEY) {
+            None => SensorsConfig::default(),
+            Some(v) => v.try_into().map_err(|e| invalid(SENSORS_KEY, &e))?,
+        };
+        let seed = match table.remove(SEED_KEY) {
+            None => 0,
+            Some(v) => v.as_integer().ok_or_else(|| invalid(SEED_KEY, &"must be an integer"))? as u64,
+        };
+        let rate_hz = match table.remove(RATE_KEY) {
+            None => 1000.0,
+            Some(v) => v
+                .as_float()
+                .or_else(|| v.as_integer().map(|i| i as f64))
+                .filter(|r| r.is_finite() && *r > 0.0)
+                .ok_or_else(|| invalid(RATE_KEY, &"must be a positive number"))?,
+        };
+        let models = sensors.resolve(rate_hz).map_err(|e| ParamsError::Invalid(e.to_string()))?;
         let plant: PlantParams = Params::new(table).parse()?;
-        Plant::new(plant, initial.state()).map_err(|e| ParamsError::Invalid(e.to_string()))
+        let plant = Plant::new(plant, initial.state()).map_err(|e| ParamsError::Invalid(e.to_string()))?;
+        Ok(plant.with_sensors(Sensors::new(models, seed, 1.0 / rate_hz)))
     }
 
     fn reset(&mut self) {
         self.state = self.initial;
         self.applied = Input::default();
+        self.disturbance = Disturbance::default();
+        self.sensors.reset();
     }
 
     fn output(&mut self, tick: &PlantTick) -> (StateSample, MeasurementSample) {
         let x = self.state();
-        let acc = model::derivative(self.params(), x, self.applied(), &Disturbance::default()).d_vel;
+        let acc = model::derivative(self.params(), x, self.applied(), &self.disturbance).d_vel;
         let state = StateSample {
             tick: tick.tick,
             status: 0,
@@ -68,13 +96,8 @@ impl PlantRole for Plant {
             applied_thrust_n: self.applied().thrust_n,
             applied_torque_nm: self.applied().torque_body_nm.into(),
         };
-        let measurement = MeasurementSample {
-            tick: tick.tick,
-            status: 0,
-            reserved: 0,
-            pos_world_m: x.pos_world_m.into(),
-            yaw_rad: x.euler_rad.z,
-        };
+        let truth = self.sensed_truth();
+        let measurement = self.sensors.measure(tick.tick, &truth);
         (state, measurement)
     }
 

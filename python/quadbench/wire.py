@@ -31,22 +31,22 @@ class FrameHeader(ctypes.Structure):
     _fields_ = [("publish_wall_ns", u64)]
 
 
-@_named("quadbench.LinkDirective.v3")
+@_named("quadbench.LinkDirective.v4")
 class LinkDirective(ctypes.Structure):
     _fields_ = [("lag_ticks", u32), ("mode", u32), ("cause", u32), ("reserved", u32)]
 
 
-@_named("quadbench.RoleDirective.v3")
+@_named("quadbench.RoleDirective.v4")
 class RoleDirective(ctypes.Structure):
     _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
 
 
-@_named("quadbench.SensorDirective.v3")
+@_named("quadbench.SensorDirective.v4")
 class SensorDirective(ctypes.Structure):
     _fields_ = [("offset", f64 * 4), ("quantum", f64 * 4), ("stuck_mask", u32), ("reserved", u32)]
 
 
-@_named("quadbench.Faults.v3")
+@_named("quadbench.Faults.v4")
 class FaultDirectives(ctypes.Structure):
     _fields_ = [
         ("links", LinkDirective * 4),
@@ -56,7 +56,7 @@ class FaultDirectives(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Reference.v3")
+@_named("quadbench.Reference.v4")
 class ReferenceSample(ctypes.Structure):
     _fields_ = [
         ("pos_m", f64 * 3),
@@ -69,7 +69,7 @@ class ReferenceSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Disturbance.v3")
+@_named("quadbench.Disturbance.v4")
 class DisturbanceSample(ctypes.Structure):
     _fields_ = [
         ("force_world_n", f64 * 3),
@@ -80,7 +80,7 @@ class DisturbanceSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Tick.v3")
+@_named("quadbench.Tick.v4")
 class TickSample(ctypes.Structure):
     TOPIC = "quadbench/tick"
     _fields_ = [
@@ -95,7 +95,7 @@ class TickSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.State.v3")
+@_named("quadbench.State.v4")
 class StateSample(ctypes.Structure):
     TOPIC = "quadbench/state"
     _fields_ = [
@@ -112,13 +112,22 @@ class StateSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Measurement.v3")
+@_named("quadbench.Measurement.v4")
 class MeasurementSample(ctypes.Structure):
     TOPIC = "quadbench/measurement"
-    _fields_ = [("tick", u64), ("status", u32), ("reserved", u32), ("pos_world_m", f64 * 3), ("yaw_rad", f64)]
+    _fields_ = [
+        ("tick", u64),
+        ("status", u32),
+        ("fresh", u32),
+        ("pos_world_m", f64 * 3),
+        ("yaw_rad", f64),
+        ("gyro_body_rad_s", f64 * 3),
+        ("accel_body_mps2", f64 * 3),
+        ("stamp_tick", u64 * 4),
+    ]
 
 
-@_named("quadbench.Estimate.v3")
+@_named("quadbench.Estimate.v4")
 class EstimateSample(ctypes.Structure):
     TOPIC = "quadbench/estimate"
     _fields_ = [
@@ -129,10 +138,15 @@ class EstimateSample(ctypes.Structure):
         ("y_err", f64 * 4),
         ("z_err", f64 * 2),
         ("yaw_err", f64 * 2),
+        ("pos_world_m", f64 * 3),
+        ("vel_world_mps", f64 * 3),
+        ("euler_rad", f64 * 3),
+        ("omega_body_rad_s", f64 * 3),
+        ("acc_world_mps2", f64 * 3),
     ]
 
 
-@_named("quadbench.Command.v3")
+@_named("quadbench.Command.v4")
 class CommandSample(ctypes.Structure):
     TOPIC = "quadbench/command"
     _fields_ = [
@@ -178,8 +192,12 @@ class status:
     DELAYED_INPUT = 1 << 2
     STALLED = 1 << 3
     DOWN = 1 << 4
+    FULL_STATE = 1 << 5
     INPUT_FLAGS = STALE_INPUT | DELAYED_INPUT
 
+
+#: `MeasurementSample.fresh` bits (Rust: `lockstep::samples::fresh`), in `stamp_tick` order.
+FRESH_POSITION, FRESH_YAW, FRESH_GYRO, FRESH_ACCEL = 1 << 0, 1 << 1, 1 << 2, 1 << 3
 
 #: `TickSample.flags`: no more ticks.
 TICK_STOP = 1 << 0

@@ -52,6 +52,10 @@ pub struct RecordingConfig {
     pub reference_path: Vec<[f64; 3]>,
     /// Log the 3D scene every this many ticks (the time series get every tick). 0 means 20.
     pub scene_every_ticks: u64,
+    /// The run has sensors beyond the paper's exact ones, or a full-state estimate: the `.rrd`
+    /// adds each sensor against the truth and the estimated attitude and rates (a Sensors
+    /// tab). The plant's `g` (m/s²) gives the true specific force.
+    pub sensors: Option<SensorView>,
     /// Capacity of the channel to the writer thread, in ticks. 0 means 4096 (without a log).
     pub queue_ticks: usize,
     /// The raw tick log the files are derived from (see [`ticklog`]); without one, one writer
@@ -67,6 +71,13 @@ pub struct RecordingConfig {
     /// With a tick log the converters are always idle-priority; this makes them convert as the
     /// log grows instead of after the run.
     pub background: bool,
+}
+
+/// What the `.rrd`'s sensor series need to know of the vehicle.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SensorView {
+    /// `g`, m/s²: the accelerometer's truth is `Rᵀ (ξ̈ + g e₃)`.
+    pub gravity_mps2: f64,
 }
 
 /// Why recording failed.

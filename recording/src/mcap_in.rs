@@ -84,6 +84,17 @@ impl Fields<'_> {
     fn f64(&self, name: &str) -> f64 {
         self.0.get_field_by_name(name).map_or(0.0, |v| f64_of(&v))
     }
+    fn u64_array<const N: usize>(&self, name: &str) -> [u64; N] {
+        let mut out = [0; N];
+        if let Some(v) = self.0.get_field_by_name(name)
+            && let Value::List(items) = v.as_ref()
+        {
+            for (o, item) in out.iter_mut().zip(items) {
+                *o = u64_of(item);
+            }
+        }
+        out
+    }
     fn array<const N: usize>(&self, name: &str) -> [f64; N] {
         let mut out = [0.0; N];
         if let Some(v) = self.0.get_field_by_name(name)
@@ -183,6 +194,10 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
                 m.status = f.u32("status");
                 m.pos_world_m = f.array("pos_world_m");
                 m.yaw_rad = f.f64("yaw_rad");
+                m.fresh = f.u32("fresh");
+                m.gyro_body_rad_s = f.array("gyro_body_rad_s");
+                m.accel_body_mps2 = f.array("accel_body_mps2");
+                m.stamp_tick = f.u64_array("stamp_tick");
             }
             topics::ESTIMATE => {
                 let e = &mut ticks.entry(tick).or_default().estimate;
@@ -192,6 +207,11 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
                 e.y_err = f.array("y_err");
                 e.z_err = f.array("z_err");
                 e.yaw_err = f.array("yaw_err");
+                e.pos_world_m = f.array("pos_world_m");
+                e.vel_world_mps = f.array("vel_world_mps");
+                e.euler_rad = f.array("euler_rad");
+                e.omega_body_rad_s = f.array("omega_body_rad_s");
+                e.acc_world_mps2 = f.array("acc_world_mps2");
             }
             topics::COMMAND => {
                 let c = &mut ticks.entry(tick).or_default().command;

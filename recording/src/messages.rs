@@ -69,6 +69,14 @@ pub struct Measurement {
     pub pos_world_m: [f64; 3],
     /// rad.
     pub yaw_rad: f64,
+    /// Which readings were new this tick (bits: position, yaw, gyroscope, accelerometer).
+    pub fresh: u32,
+    /// Gyroscope, body rates, rad/s.
+    pub gyro_body_rad_s: [f64; 3],
+    /// Accelerometer, specific force in the body frame, m/s².
+    pub accel_body_mps2: [f64; 3],
+    /// The tick each reading was sampled at (position, yaw, gyroscope, accelerometer).
+    pub stamp_tick: [u64; 4],
 }
 
 /// The estimator's output (`quadbench/estimate`).
@@ -86,6 +94,16 @@ pub struct Estimate {
     pub z_err: [f64; 2],
     /// (ψ̃, ψ̃').
     pub yaw_err: [f64; 2],
+    /// A full-state estimate (status bit 5): position, m.
+    pub pos_world_m: [f64; 3],
+    /// Velocity, m/s.
+    pub vel_world_mps: [f64; 3],
+    /// (φ, θ, ψ), rad.
+    pub euler_rad: [f64; 3],
+    /// Body rates, rad/s.
+    pub omega_body_rad_s: [f64; 3],
+    /// Acceleration, world, m/s².
+    pub acc_world_mps2: [f64; 3],
 }
 
 /// The controller's output, raw and applied (`quadbench/command`).
@@ -237,6 +255,10 @@ impl TickMessages {
                 status: m.status,
                 pos_world_m: m.pos_world_m,
                 yaw_rad: m.yaw_rad,
+                fresh: m.fresh,
+                gyro_body_rad_s: m.gyro_body_rad_s,
+                accel_body_mps2: m.accel_body_mps2,
+                stamp_tick: m.stamp_tick,
             },
             estimate: Estimate {
                 tick: e.tick,
@@ -245,6 +267,11 @@ impl TickMessages {
                 y_err: e.y_err,
                 z_err: e.z_err,
                 yaw_err: e.yaw_err,
+                pos_world_m: e.pos_world_m,
+                vel_world_mps: e.vel_world_mps,
+                euler_rad: e.euler_rad,
+                omega_body_rad_s: e.omega_body_rad_s,
+                acc_world_mps2: e.acc_world_mps2,
             },
             command: Command {
                 tick: c.tick,

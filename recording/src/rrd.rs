@@ -68,6 +68,28 @@ fn all_series() -> Vec<Series> {
     ]
 }
 
+/// The sensor series (runs with [`crate::SensorView`]), in the order of [`RrdOut::sensor_rows`].
+fn sensor_series() -> Vec<Series> {
+    vec![
+        Series::new("sensors/position/x", &["measured (m)", "true (m)"]),
+        Series::new("sensors/position/y", &["measured (m)", "true (m)"]),
+        Series::new("sensors/position/z", &["measured (m)", "true (m)"]),
+        Series::new("sensors/yaw", &["measured (rad)", "true (rad)"]),
+        Series::new("sensors/gyro/p", &["measured (rad/s)", "true (rad/s)"]),
+        Series::new("sensors/gyro/q", &["measured (rad/s)", "true (rad/s)"]),
+        Series::new("sensors/gyro/r", &["measured (rad/s)", "true (rad/s)"]),
+        Series::new("sensors/accel/x", &["measured (m/s²)", "true specific force (m/s²)"]),
+        Series::new("sensors/accel/y", &["measured (m/s²)", "true specific force (m/s²)"]),
+        Series::new("sensors/accel/z", &["measured (m/s²)", "true specific force (m/s²)"]),
+        Series::new("estimator/attitude/roll", &["estimate (deg)", "true (deg)"]),
+        Series::new("estimator/attitude/pitch", &["estimate (deg)", "true (deg)"]),
+        Series::new("estimator/attitude/yaw", &["estimate (deg)", "true (deg)"]),
+        Series::new("estimator/rates/p", &["estimate (rad/s)", "true (rad/s)"]),
+        Series::new("estimator/rates/q", &["estimate (rad/s)", "true (rad/s)"]),
+        Series::new("estimator/rates/r", &["estimate (rad/s)", "true (rad/s)"]),
+    ]
+}
+
 /// An open `.rrd`.
 pub struct RrdOut {
     path: PathBuf,
@@ -87,6 +109,8 @@ pub struct RrdOut {
     live: bool,
     /// The tick of `previous_acc`.
     previous_tick: u64,
+    /// The sensors against the truth, when the run has them.
+    sensors: Option<(crate::SensorView, Vec<Series>)>,
 }
 
 /// How long finishing a live stream waits for the viewer to take what is queued.
@@ -97,25 +121,24 @@ const LIVE_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2
 /// the events under them; on the `sim_time` timeline at real-time speed (a 40 s run plays in
 /// 40 s), with the cursor at the end so that every series shows the whole run, and the side
 /// panels folded away.
-fn blueprint() -> Blueprint {
+fn blueprint(sensors: bool) -> Blueprint {
     let series = |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin);
+    let mut tabs: Vec<rerun::blueprint::ContainerLike> = vec![
+        series("Tracking error", "/errors").into(),
+        series("Attitude", "/attitude").into(),
+        series("Commands", "/commands").into(),
+        series("Estimator", "/estimator").into(),
+    ];
+    if sensors {
+        tabs.push(series("Sensors", "/sensors").into());
+    }
+    tabs.extend([series("Wind", "/wind").into(), series("Timing", "/timing").into()]);
     Blueprint::new(
         Horizontal::new([
             rerun::blueprint::Spatial3DView::new("Vehicle").with_origin("/world").into(),
-            Vertical::new([
-                Tabs::new([
-                    series("Tracking error", "/errors").into(),
-                    series("Attitude", "/attitude").into(),
-                    series("Commands", "/commands").into(),
-                    series("Estimator", "/estimator").into(),
-                    series("Wind", "/wind").into(),
-                    series("Timing", "/timing").into(),
-                ])
+            Vertical::new([Tabs::new(tabs).into(), TextLogView::new("Events").with_origin("/events").into()])
+                .with_row_shares([3.0, 1.0])
                 .into(),
-                TextLogView::new("Events").with_origin("/events").into(),
-            ])
-            .with_row_shares([3.0, 1.0])
-            .into(),
         ])
         .with_column_shares([2.0, 3.0]),
     )
@@ -145,7 +168,7 @@ impl RrdOut {
     pub fn create(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
         let err = |e: String| RecordingError::Rerun { path: path.to_path_buf(), reason: e };
         let rec = rerun::RecordingStreamBuilder::new("quadbench")
-            .with_default_blueprint(blueprint())
+            .with_default_blueprint(blueprint(config.sensors.is_some()))
             .save(path)
             .map_err(|e| err(e.to_string()))?;
         let scene_every = if config.scene_every_ticks == 0 { 20 } else { config.scene_every_ticks };
@@ -162,7 +185,7 @@ impl RrdOut {
         flush_rows: usize,
         scene_every: u64,
     ) -> Result<Self, RecordingError> {
-        let rec = connect(builder.with_default_blueprint(blueprint()))
+        let rec = connect(builder.with_default_blueprint(blueprint(config.sensors.is_some())))
             .map_err(|e| RecordingError::Rerun { path: label.into(), reason: e.to_string() })?;
         Self::on(rec, label.into(), config, flush_rows, scene_every, true)
     }
@@ -189,6 +212,7 @@ impl RrdOut {
             flush_rows: flush_rows.max(1),
             live,
             previous_tick: 0,
+            sensors: config.sensors.map(|v| (v, sensor_series())),
         };
         out.static_scene(config).map_err(|e| out.error(e))?;
         Ok(out)
@@ -227,7 +251,7 @@ impl RrdOut {
             &rerun::LineStrips3D::new([[[-a, 0.0, 0.0], [a, 0.0, 0.0]], [[0.0, -a, 0.0], [0.0, a, 0.0]]])
                 .with_colors([rerun::Color::from_rgb(255, 140, 0)]),
         )?;
-        for s in &self.series {
+        for s in self.series.iter().chain(self.sensors.iter().flat_map(|(_, s)| s)) {
             rec.log_static(s.path, &rerun::SeriesLines::new().with_names(s.names.iter().copied()))?;
         }
         Ok(())
@@ -275,6 +299,11 @@ impl RrdOut {
         for (series, row) in self.series.iter_mut().zip(rows) {
             series.values.extend_from_slice(row);
         }
+        if let Some((view, series)) = &mut self.sensors {
+            for (series, row) in series.iter_mut().zip(Self::sensor_rows(view, r)) {
+                series.values.extend_from_slice(&row);
+            }
+        }
         self.times_s.push(t.t_s());
         self.ticks.push(t.tick as i64);
         let pos = s.pos_world_m.map(|v| v as f32);
@@ -286,6 +315,39 @@ impl RrdOut {
             self.flush()?;
         }
         Ok(())
+    }
+
+    /// Each sensor's held reading against the truth it measures, and the estimated attitude and
+    /// rates against the true ones (zeros from an estimator without a full state).
+    fn sensor_rows(view: &crate::SensorView, r: &TickRecord) -> [[f64; 2]; 16] {
+        let (s, m, e) = (&r.state, &r.measurement, &r.estimate);
+        let [phi, theta, psi] = s.euler_rad;
+        let rot = nalgebra::Rotation3::from_euler_angles(phi, theta, psi);
+        let acc = nalgebra::Vector3::from(s.acc_world_mps2) + nalgebra::Vector3::new(0.0, 0.0, view.gravity_mps2);
+        let specific = rot.inverse() * acc;
+        let p = |i: usize| [m.pos_world_m[i], s.pos_world_m[i]];
+        let g = |i: usize| [m.gyro_body_rad_s[i], s.omega_body_rad_s[i]];
+        let a = |i: usize| [m.accel_body_mps2[i], specific[i]];
+        let att = |i: usize| [e.euler_rad[i].to_degrees(), s.euler_rad[i].to_degrees()];
+        let w = |i: usize| [e.omega_body_rad_s[i], s.omega_body_rad_s[i]];
+        [
+            p(0),
+            p(1),
+            p(2),
+            [m.yaw_rad, psi],
+            g(0),
+            g(1),
+            g(2),
+            a(0),
+            a(1),
+            a(2),
+            att(0),
+            att(1),
+            att(2),
+            w(0),
+            w(1),
+            w(2),
+        ]
     }
 
     fn error(&self, e: impl ToString) -> RecordingError {
@@ -319,7 +381,7 @@ impl RrdOut {
             return Ok(());
         }
         let rows = self.ticks.len();
-        for s in &mut self.series {
+        for s in self.series.iter_mut().chain(self.sensors.iter_mut().flat_map(|(_, s)| s.iter_mut())) {
             let width = s.names.len();
             let times = [
                 TimeColumn::new_duration_secs("sim_time", self.times_s.iter().copied()),

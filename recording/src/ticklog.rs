@@ -61,6 +61,9 @@ pub struct Header {
     pub reference_path: Vec<[f64; 3]>,
     /// How often the 3D scene is logged, ticks.
     pub scene_every_ticks: u64,
+    /// The sensor series (absent from older logs: none).
+    #[serde(default)]
+    pub sensors: Option<crate::SensorView>,
 }
 
 impl Header {
@@ -76,6 +79,7 @@ impl Header {
             attachments: config.attachments.clone(),
             reference_path: config.reference_path.clone(),
             scene_every_ticks: config.scene_every_ticks,
+            sensors: config.sensors,
         }
     }
 
@@ -88,6 +92,7 @@ impl Header {
             attachments: self.attachments.clone(),
             reference_path: self.reference_path.clone(),
             scene_every_ticks: self.scene_every_ticks,
+            sensors: self.sensors,
             ..RecordingConfig::default()
         }
     }

@@ -388,6 +388,8 @@ fn recording_config(loaded: &Loaded, dir: &Path, mode: &str, commands: &[(Role, 
             ("scenario.resolved.toml".into(), "application/toml".into(), s.to_toml().into_bytes()),
         ],
         reference_path: reference_path(s),
+        sensors: (s.sensors != Default::default() || s.estimator.kind == estimator::EstimatorKind::Ekf)
+            .then_some(recording::SensorView { gravity_mps2: s.plant.gravity_mps2 }),
         ..RecordingConfig::default()
     }
 }

@@ -15,7 +15,7 @@ pub use directives::*;
 
 /// The version of the sample layouts below. Bump it on any change to a field's meaning,
 /// order or type, and in every `#[type_name]`.
-pub const LAYOUT_VERSION: u32 = 3;
+pub const LAYOUT_VERSION: u32 = 4;
 
 /// The iceoryx2 user header of every sample: when it was published, in wall-clock time.
 /// Timing lives here, outside the payload, so that it never enters the trace digest.
@@ -84,6 +84,9 @@ pub mod status {
     /// The producer was down (crashed, not yet restarted): the orchestrator or the consumer
     /// stood in for it.
     pub const DOWN: u32 = 1 << 4;
+    /// The estimate carries the full-state block (position, velocity, attitude, rates,
+    /// acceleration), not only the tracking errors.
+    pub const FULL_STATE: u32 = 1 << 5;
     /// The flags a component carries over from its input to its output.
     pub const INPUT_FLAGS: u32 = STALE_INPUT | DELAYED_INPUT;
 }
@@ -96,7 +99,7 @@ pub mod tick_flags {
 
 /// The desired trajectory at one tick, with its analytic derivatives (what (23), (30), (36) need).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Reference.v3")]
+#[type_name("quadbench.Reference.v4")]
 #[repr(C)]
 pub struct ReferenceSample {
     /// `ξ_d`, world frame, m.
@@ -123,7 +126,7 @@ pub struct ReferenceSample {
 /// `wind_world_mps + wind_shear_per_s · (z − wind_ref_altitude_m)`: the orchestrator publishes
 /// ahead of the vehicle, so it linearizes the altitude profile around the reference altitude.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Disturbance.v3")]
+#[type_name("quadbench.Disturbance.v4")]
 #[repr(C)]
 pub struct DisturbanceSample {
     /// Force in the world frame (the paper's wind `d_F`), N.
@@ -141,7 +144,7 @@ pub struct DisturbanceSample {
 /// The clock: published by the orchestrator ahead of time (a window of ticks), consumed by every
 /// component. It is the only source of simulated time: components never read the wall clock.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Tick.v3")]
+#[type_name("quadbench.Tick.v4")]
 #[repr(C)]
 pub struct TickSample {
     /// `k`.
@@ -185,7 +188,7 @@ impl TickSample {
 
 /// The plant's full true state at `t_k` (for recording and for full-state controllers).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.State.v3")]
+#[type_name("quadbench.State.v4")]
 #[repr(C)]
 pub struct StateSample {
     /// `k`.
@@ -202,7 +205,7 @@ pub struct StateSample {
     pub euler_rad: [f64; 3],
     /// `ω = (p, q, r)`, body frame, rad/s.
     pub omega_body_rad_s: [f64; 3],
-    /// `ξ̈` at `t_k` under the input applied over the last step, world frame, m/s².
+    /// `ξ̈` at `t_k` under the input and the disturbance of the last step, world frame, m/s².
     pub acc_world_mps2: [f64; 3],
     /// Thrust applied over `[t_{k−1}, t_k)` (after the rotor layer), N.
     pub applied_thrust_n: f64,
@@ -210,26 +213,60 @@ pub struct StateSample {
     pub applied_torque_nm: [f64; 3],
 }
 
-/// What the plant's sensors report at `t_k`: position and yaw only (the paper's output feedback).
+/// What the plant's sensors report at `t_k`: position and yaw (the paper's output feedback) and,
+/// when the scenario declares one, an IMU. Each reading is the latest the sensor has delivered by
+/// `t_k`: `fresh` says which were delivered this tick, `stamp_tick` when each was sampled (a
+/// sensor's latency and rate make it older than `tick`). The paper's setting, the default, is
+/// position and yaw sampled exactly every tick (both fresh, stamped `tick`) and no IMU (zeros).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Measurement.v3")]
+#[type_name("quadbench.Measurement.v4")]
 #[repr(C)]
 pub struct MeasurementSample {
     /// `k`.
     pub tick: u64,
     /// See [`status`].
     pub status: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// See [`fresh`]: the readings delivered this tick.
+    pub fresh: u32,
     /// Measured `(x, y, z)`, world frame, m.
     pub pos_world_m: [f64; 3],
     /// Measured `ψ`, rad.
     pub yaw_rad: f64,
+    /// Gyroscope: body rates `(p, q, r)`, rad/s.
+    pub gyro_body_rad_s: [f64; 3],
+    /// Accelerometer: specific force (non-gravitational acceleration) in the body frame, m/s².
+    pub accel_body_mps2: [f64; 3],
+    /// The tick each reading was sampled at: position, yaw, gyroscope, accelerometer (the
+    /// order of [`fresh::ALL`]).
+    pub stamp_tick: [u64; 4],
 }
 
-/// The estimator's output (57)-(58): tracking errors and their estimated derivatives.
+impl MeasurementSample {
+    /// Whether reading `bit` (one of [`fresh`]) was delivered this tick.
+    #[inline]
+    pub fn is_fresh(&self, bit: u32) -> bool {
+        self.fresh & bit != 0
+    }
+}
+
+/// Bits of [`MeasurementSample::fresh`], in the order of [`MeasurementSample::stamp_tick`].
+pub mod fresh {
+    /// Position.
+    pub const POSITION: u32 = 1 << 0;
+    /// Yaw.
+    pub const YAW: u32 = 1 << 1;
+    /// Gyroscope.
+    pub const GYRO: u32 = 1 << 2;
+    /// Accelerometer.
+    pub const ACCEL: u32 = 1 << 3;
+    /// Every sensor, in stamp order.
+    pub const ALL: [u32; 4] = [POSITION, YAW, GYRO, ACCEL];
+}
+
+/// The estimator's output (57)-(58): tracking errors and their estimated derivatives, and, from
+/// a full-state estimator (flagged [`status::FULL_STATE`]), the vehicle's estimated state.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Estimate.v3")]
+#[type_name("quadbench.Estimate.v4")]
 #[repr(C)]
 pub struct EstimateSample {
     /// `k`.
@@ -246,11 +283,21 @@ pub struct EstimateSample {
     pub z_err: [f64; 2],
     /// `(ψ − ψ_d, ψ̇ₑ − ψ̇_d)`: rad, rad/s.
     pub yaw_err: [f64; 2],
+    /// Estimated `ξ`, world frame, m (full state only, as the rest of this block).
+    pub pos_world_m: [f64; 3],
+    /// Estimated `ξ̇`, m/s.
+    pub vel_world_mps: [f64; 3],
+    /// Estimated `(φ, θ, ψ)`, rad.
+    pub euler_rad: [f64; 3],
+    /// Estimated body rates, rad/s.
+    pub omega_body_rad_s: [f64; 3],
+    /// Estimated `ξ̈` (everything that accelerates the vehicle, the wind included), m/s².
+    pub acc_world_mps2: [f64; 3],
 }
 
 /// The controller's output for `[t_k, t_{k+1})`: raw law and smoothed (applied) command.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Command.v3")]
+#[type_name("quadbench.Command.v4")]
 #[repr(C)]
 pub struct CommandSample {
     /// `k`.
@@ -431,8 +478,8 @@ mod tests {
         assert_eq!(size_of::<FaultDirectives>(), 4 * 16 + 3 * 16 + 72 + 8);
         assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 13 * 8 + 192);
         assert_eq!(size_of::<StateSample>(), 8 + 2 * 4 + 19 * 8);
-        assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 4 * 8);
-        assert_eq!(size_of::<EstimateSample>(), 8 + 2 * 4 + 12 * 8);
+        assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 10 * 8 + 4 * 8);
+        assert_eq!(size_of::<EstimateSample>(), 8 + 2 * 4 + 27 * 8);
         assert_eq!(size_of::<CommandSample>(), 8 + 2 * 4 + 8 * 8);
         assert_eq!(size_of::<HelloSample>(), 16);
     }

@@ -29,6 +29,8 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("lossy-link", include_str!("../../scenarios/lossy-link.toml")),
     ("controller-reboot", include_str!("../../scenarios/controller-reboot.toml")),
     ("sensor-faults", include_str!("../../scenarios/sensor-faults.toml")),
+    ("mocap-wind", include_str!("../../scenarios/mocap-wind.toml")),
+    ("gnss-wind", include_str!("../../scenarios/gnss-wind.toml")),
 ];
 
 /// The scenario `quadbench run` runs with no argument: the paper's headline case.
@@ -62,6 +64,9 @@ pub struct Scenario {
     /// Initial state of the vehicle (every filter starts at zero).
     #[serde(default)]
     pub initial: InitialState,
+    /// The vehicle's sensors (the paper's exact position and yaw unless declared).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub sensors: plant::sensors::SensorsConfig,
     /// Desired trajectory.
     #[serde(default)]
     pub reference: ReferenceConfig,
@@ -86,6 +91,10 @@ pub struct Scenario {
     /// Supervision settings.
     #[serde(default)]
     pub run: RunSettings,
+}
+
+fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
 }
 
 fn default_duration() -> f64 {
@@ -221,6 +230,11 @@ impl Scenario {
             lockstep::Role::Plant => {
                 let mut t = table(&self.plant);
                 t.insert(plant::node::INITIAL_KEY.into(), toml::Value::Table(table(&self.initial)));
+                if self.sensors != Default::default() {
+                    t.insert(plant::node::SENSORS_KEY.into(), toml::Value::Table(table(&self.sensors)));
+                    t.insert(plant::node::SEED_KEY.into(), toml::Value::Integer(self.seed as i64));
+                    t.insert(plant::node::RATE_KEY.into(), toml::Value::Float(self.rate_hz));
+                }
                 (t, &self.components.plant)
             }
             lockstep::Role::Estimator => (table(&self.estimator), &self.components.estimator),

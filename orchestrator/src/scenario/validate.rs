@@ -57,6 +57,10 @@ impl Scenario {
             field: format!("plant.{field}"),
             reason,
         })?;
+        self.sensors.resolve(self.rate_hz).map_err(|plant::sensors::SensorError { field, reason }| FieldError {
+            field: format!("sensors.{field}"),
+            reason,
+        })?;
         self.reference.validate().map_err(|e| e.within("reference"))?;
         self.wind.validate().map_err(|e| e.within("wind"))?;
         for (i, w) in self.disturbances.iter().enumerate() {
@@ -115,10 +119,12 @@ impl Scenario {
             .observer
             .validate(Some(1.0 / self.rate_hz))
             .map_err(|e| FieldError::new(format!("estimator.observer.{}", e.field), e.reason))?;
+        self.estimator.ekf.validate().map_err(|e| FieldError::new(format!("estimator.ekf.{}", e.field), e.reason))?;
         self.controller.validate().map_err(|controller::ControllerError::Param { field, reason }| FieldError {
             field: format!("controller.{field}"),
             reason,
         })?;
+        self.validate_pairing()?;
         for (role, spec) in [
             ("plant", &self.components.plant),
             ("estimator", &self.components.estimator),
@@ -129,6 +135,32 @@ impl Scenario {
             {
                 return fail(format!("components.{role}.command"), "must name a program");
             }
+        }
+        Ok(())
+    }
+
+    /// The full-state estimator needs an IMU to fuse, and the model-based law a full-state
+    /// estimate (a swapped-in component may bring either).
+    fn validate_pairing(&self) -> Result<(), FieldError> {
+        let built_in = |spec: &super::ComponentSpec| spec.command.is_none();
+        if self.estimator.kind == estimator::EstimatorKind::Ekf
+            && built_in(&self.components.estimator)
+            && built_in(&self.components.plant)
+            && !self.sensors.has_imu()
+        {
+            return fail(
+                "estimator.kind",
+                "\"ekf\" fuses an IMU: declare [sensors.gyro] and [sensors.accel] (e.g. preset = \"mems-gyro\", \"mems-accel\")",
+            );
+        }
+        if self.controller.kind == controller::ControllerKind::Model
+            && built_in(&self.components.estimator)
+            && self.estimator.kind != estimator::EstimatorKind::Ekf
+        {
+            return fail(
+                "controller.kind",
+                "\"model\" flies on a full-state estimate: set estimator.kind = \"ekf\" (or bring an estimator that sends one)",
+            );
         }
         Ok(())
     }

@@ -1,0 +1,188 @@
+//! The paper's law on a full-state estimate (`controller.kind = "model"`): the same feedback
+//! linearization (23)-(36), the same sliding-mode parts (50)-(54), the same `u1` chain and
+//! smoothing filter (60), but with its derivatives computed from the estimated state through
+//! the model instead of differentiated out of the position:
+//!
+//! - `x̃, x̃'` from the estimated position and velocity; `x̃''` from the estimated acceleration
+//!   (the accelerometer's reading, rotated: the wind included, as it acts);
+//! - `x̃'''` through the model (10): `ξ⁽³⁾ = R (ω × e₃) ū1/m + R e₃ ū̇1/m + ḋ`, with the applied
+//!   thrust `ū1` and its slope (the smoothing filter's own state), the estimated attitude and body
+//!   rates, and `ḋ` from the disturbance observer below;
+//! - `θ, θ̇, φ, φ̇, ψ̇` measured (estimated attitude, `η̇ = Ω_B ω` (3)), not reconstructed from
+//!   `x'''` by inverting (13);
+//! - the external acceleration `d = ξ̈ − R e₃ ū1/m + g e₃` (what the accelerometer senses beyond
+//!   the thrust) goes through a third-order linear observer (all poles at `−ω_d`) for `ḋ`, `d̈`:
+//!   `d̈` enters the torque inversion ((23): `m x⁽⁴⁾ = θ̈ u1 + 2 θ̇ u̇1 + θ ü1 + m d̈`), `d_z` and
+//!   the measured tilt the thrust (36): `u1 = (m g + k_g tanh(…− m d_z/k_g…)) / (cos φ cos θ)`.
+//!
+//! The sliding-mode boundary layer: with derivatives this clean the paper's `K = 20` is not
+//! noise-limited but loop-limited (its fast pole `ρ K u1/(m I)` sits past the sampled loop's
+//! stability limit behind the smoothing filter, see the README's observer section), so the
+//! built-in scenarios use `K = 4`.
+
+use differentiator::Differentiator;
+use lockstep::ControllerTick;
+use lockstep::samples::EstimateSample;
+use nalgebra::{Rotation3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::FlightController;
+
+/// The model-based law's own parameters (`[controller.model_based]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelBasedParams {
+    /// `ω_d`, the disturbance observer's bandwidth (its triple pole), rad/s. Default 40: the
+    /// paper's wind (4 rad/s) lags by `3·4/40` rad in `d̈`, and the accelerometer's noise
+    /// (0.05 m/s² at 1 kHz) reaches `d̈` as ~ω_d² σ √(ω_d T), which the torque's four
+    /// integrations to position make harmless.
+    pub disturbance_bandwidth_rad_s: f64,
+    /// Tilt below which the thrust is not divided by `cos φ cos θ` further: the division is
+    /// clamped at this cosine. Default 0.5 (60°).
+    pub min_tilt_cosine: f64,
+}
+
+impl Default for ModelBasedParams {
+    fn default() -> Self {
+        Self { disturbance_bandwidth_rad_s: 40.0, min_tilt_cosine: 0.5 }
+    }
+}
+
+/// A third-order linear observer of one signal and its first two derivatives, all poles at
+/// `−ω`, forward Euler: `d̂' = ḋ̂ + 3ω e`, `ḋ̂' = d̈̂ + 3ω² e`, `d̈̂' = ω³ e`, `e = d − d̂`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Tracker {
+    /// `(d̂, ḋ̂, d̈̂)`.
+    pub state: [f64; 3],
+    started: bool,
+}
+
+impl Tracker {
+    /// One step with the new sample `d`; returns `(d̂, ḋ̂, d̈̂)`.
+    pub fn update(&mut self, d: f64, omega: f64, dt_s: f64) -> [f64; 3] {
+        if !self.started {
+            // Start on the first sample, not at zero: no transient from a standing wind.
+            self.state = [d, 0.0, 0.0];
+            self.started = true;
+            return self.state;
+        }
+        let [x0, x1, x2] = self.state;
+        let e = d - x0;
+        self.state = [
+            x0 + dt_s * (x1 + 3.0 * omega * e),
+            x1 + dt_s * (x2 + 3.0 * omega * omega * e),
+            x2 + dt_s * (omega * omega * omega * e),
+        ];
+        self.state
+    }
+}
+
+impl FlightController {
+    /// The raw law `(u1, u2, u3, u4)` on a full-state estimate (see the module).
+    pub(crate) fn model_law(&mut self, tick: &ControllerTick, e: &EstimateSample) -> [f64; 4] {
+        let m = self.p.model.mass_kg;
+        let [ix, iy, iz] = self.p.model.inertia_kg_m2;
+        let g = self.p.model.gravity_mps2;
+        let mb = self.p.model_based;
+        let dt_s = tick.period_s;
+        let r = &tick.reference;
+        let [phi, theta, psi] = e.euler_rad;
+        let [wp, wq, wr] = e.omega_body_rad_s;
+        let rot = Rotation3::from_euler_angles(phi, theta, psi);
+        let thrust_dir = rot * Vector3::z();
+        let acc = Vector3::from(e.acc_world_mps2);
+
+        // What accelerates the vehicle beyond the thrust applied over the last step (10).
+        let u1_applied = self.smoothed[0];
+        let d = acc - thrust_dir * (u1_applied / m) + Vector3::new(0.0, 0.0, g);
+        let dist: [[f64; 3]; 3] =
+            [0, 1, 2].map(|i| self.disturbance[i].update(d[i], mb.disturbance_bandwidth_rad_s, dt_s));
+        // ξ⁽³⁾ through the model: d/dt (R e₃ ū1/m) + ḋ, with Ṙ e₃ = R (ω × e₃).
+        let rate_dir = rot * Vector3::new(wq, -wp, 0.0);
+        let jerk = rate_dir * (u1_applied / m)
+            + thrust_dir * (self.smoothed_rate[0] / m)
+            + Vector3::new(dist[0][1], dist[1][1], dist[2][1]);
+
+        // ξ̈ through the model with the observed disturbance: the accelerometer's reading
+        // filtered by the observer, the thrust's part exact.
+        let acc_model = thrust_dir * (u1_applied / m) - Vector3::new(0.0, 0.0, g)
+            + Vector3::new(dist[0][0], dist[1][0], dist[2][0]);
+        // Tracking errors and their derivatives, from the state (15).
+        let err = |i: usize| {
+            [
+                e.pos_world_m[i] - r.pos_m[i],
+                e.vel_world_mps[i] - r.vel_mps[i],
+                acc_model[i] - r.acc_mps2[i],
+                jerk[i] - r.jerk_mps3[i],
+            ]
+        };
+        let [x, x1, x2, x3] = err(0);
+        let [y, y1, y2, y3] = err(1);
+        let (z, z1) = (e.pos_world_m[2] - r.pos_m[2], e.vel_world_mps[2] - r.vel_mps[2]);
+        // η̇ = Ω_B ω (3).
+        let (sphi, cphi) = phi.sin_cos();
+        let (ttheta, ctheta) = (theta.tan(), theta.cos());
+        let phi_d1 = wp + sphi * ttheta * wq + cphi * ttheta * wr;
+        let theta_d1 = cphi * wq - sphi * wr;
+        let psi_d1 = (sphi * wq + cphi * wr) / ctheta;
+
+        // Thrust (36) with the sensed vertical disturbance, divided by the measured tilt.
+        let k_g = self.p.thrust_authority * m * g;
+        let u1s = self.sliding(self.p.z.rho, self.p.z.switching_gain, z1 + self.p.z.alpha0 * z);
+        let tilt = (cphi * ctheta).max(mb.min_tilt_cosine);
+        let u1 = (m * g
+            + k_g * ((m / k_g) * (r.acc_mps2[2] - self.k_z[0] * z1 - self.k_z[1] * z - dist[2][0]) + u1s / k_g).tanh())
+            / tilt;
+        let [u1_d1, u1_d2] = self.thrust_chain.update(u1, dt_s);
+
+        // Pitch drives x (23)-(24), (50), (52), with the wind's d̈ in the inversion.
+        let [kx3, kx2, kx1, kx0] = self.k_x;
+        let u_x = -kx3 * x3 - kx2 * x2 - kx1 * x1 - kx0 * x;
+        let s3 = x3 + self.p.x.alpha2 * x2 + self.p.x.alpha1 * x1 + self.p.x.alpha0 * x;
+        let u3s = self.sliding(self.p.x.rho, self.p.x.switching_gain, s3);
+        let u3 =
+            (iy / u1) * (m * r.snap_mps4[0] - m * dist[0][2] - 2.0 * theta_d1 * u1_d1 - theta * u1_d2 + m * u_x) + u3s;
+
+        // Roll drives y (29)-(31), (54).
+        let [ky3, ky2, ky1, ky0] = self.k_y;
+        let u_y = -ky3 * y3 - ky2 * y2 - ky1 * y1 - ky0 * y;
+        let s2 = y3 + self.p.y.alpha2 * y2 + self.p.y.alpha1 * y1 + self.p.y.alpha0 * y;
+        let u2s = self.sliding(self.p.y.rho, self.p.y.switching_gain, s2);
+        let u2 =
+            -(ix / u1) * (m * r.snap_mps4[1] - m * dist[1][2] + 2.0 * phi_d1 * u1_d1 + phi * u1_d2 + m * u_y) - u2s;
+
+        // Yaw (34), (45)-(46) on the measured yaw and its rate.
+        let psi_e = crate::wrap_pi(psi - r.yaw_rad);
+        let psi1 = psi_d1 - r.yaw_rate_rad_s;
+        let u4s = self.sliding(self.p.yaw.rho, self.p.yaw.switching_gain, psi1 + self.p.yaw.alpha0 * psi_e);
+        let u4 = -iz * self.k_yaw[0] * psi1 - iz * self.k_yaw[1] * psi_e + u4s;
+        [u1, u2, u3, u4]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_tracker_follows_a_sinusoid_and_its_derivatives() {
+        // d = 2.5 sin 4t (the paper's wind): after the transient, d̈ within 25 % of 40 m/s⁴ at
+        // ω = 60 (the lag 3·4/60 = 0.2 rad), ḋ within 2 % of 10 m/s³, d within 0.5 % of 2.5 m/s².
+        let mut t = Tracker::default();
+        let dt = 1e-3;
+        let mut worst = [0.0f64; 3];
+        for k in 0..5000 {
+            let s = k as f64 * dt;
+            let out = t.update(2.5 * (4.0 * s).sin(), 60.0, dt);
+            if s > 2.0 {
+                let truth = [2.5 * (4.0 * s).sin(), 10.0 * (4.0 * s).cos(), -40.0 * (4.0 * s).sin()];
+                for i in 0..3 {
+                    worst[i] = worst[i].max((out[i] - truth[i]).abs());
+                }
+            }
+        }
+        assert!(worst[0] < 1.25e-2, "{worst:?}");
+        assert!(worst[1] < 0.2, "{worst:?}");
+        assert!(worst[2] < 10.0, "{worst:?}");
+    }
+}
