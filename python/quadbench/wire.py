@@ -9,7 +9,7 @@ so the two cannot drift apart unnoticed.
 import ctypes
 
 #: The version of the sample layouts (Rust: `lockstep::samples::LAYOUT_VERSION`).
-LAYOUT_VERSION = 3
+LAYOUT_VERSION = 4
 
 u32 = ctypes.c_uint32
 u64 = ctypes.c_uint64

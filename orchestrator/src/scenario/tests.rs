@@ -9,6 +9,14 @@ fn builtins_parse_and_match_the_paper() {
         if name.starts_with("paper-") {
             assert_eq!((s.duration_s, s.rate_hz, s.ticks()), (40.0, 1000.0, 40_000));
             assert!(s.faults.is_empty() && s.disturbances.is_empty(), "{name}");
+        } else if name.ends_with("-wind") {
+            // The sensor scenarios: the paper's case on realistic sensors and the stack for them.
+            assert!(s.sensors.has_imu() && s.sensors.position.is_some(), "{name}");
+            assert_eq!(s.wind, WindConfig::paper());
+            assert_eq!(
+                (s.estimator.kind, s.controller.kind),
+                (estimator::EstimatorKind::Ekf, controller::ControllerKind::Model)
+            );
         } else {
             assert!(!s.faults.is_empty() || !s.disturbances.is_empty(), "{name} shows off a fault family");
         }
@@ -19,6 +27,22 @@ fn builtins_parse_and_match_the_paper() {
     let smc = load("paper-wind-smc", &[]).expect("ok").scenario;
     assert!(smc.controller.sliding_mode);
     assert_eq!(smc.wind, WindConfig::paper());
+}
+
+#[test]
+fn sensor_and_pairing_errors_name_the_field_and_line() {
+    let src = "name = \"x\"\n[sensors.position]\npreset = \"mocap\"\nnoise_std = -0.001\n";
+    let e = parse("s.toml", src).expect_err("negative noise");
+    assert_eq!((e.line, e.field.as_str()), (Some(4), "sensors.position.noise_std"), "{e}");
+    let e = parse("p.toml", "name = \"x\"\n[sensors.gyro]\npreset = \"mems\"\n").expect_err("unknown preset");
+    assert_eq!(e.line, Some(3), "{e}");
+    let e = parse("y.toml", "name = \"x\"\n[sensors.yaw]\nbias = [0.1, 0.0, 0.0]\n").expect_err("one axis");
+    assert_eq!(e.field, "sensors.yaw.bias", "{e}");
+    let e = parse("e.toml", "name = \"x\"\n[estimator]\nkind = \"ekf\"\n").expect_err("no IMU");
+    assert_eq!((e.line, e.field.as_str()), (Some(3), "estimator.kind"), "{e}");
+    assert!(e.message.contains("sensors.gyro"), "{e}");
+    let e = parse("c.toml", "name = \"x\"\n[controller]\nkind = \"model\"\n").expect_err("no full state");
+    assert_eq!((e.line, e.field.as_str()), (Some(3), "controller.kind"), "{e}");
 }
 
 #[test]

@@ -1,0 +1,190 @@
+//! Sensors as a vehicle has them (issue 15): the built-in `mocap-wind` and `gnss-wind` flown by
+//! the full-state EKF and the model-based law, the paper's stack lost on the same sensors, each
+//! sensor's statistics in a recorded flight against what was declared, and the estimator against
+//! the truth.
+// Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
+#![allow(clippy::expect_used)]
+
+use std::process::{Command, Stdio};
+
+use lockstep::samples::fresh;
+use orchestrator::scenario::{self, Scenario};
+use orchestrator::sim;
+use orchestrator::tally::{Metrics, Tally};
+use serde_json::Value;
+use trace::TickRecord;
+
+mod common;
+use common::TempDir;
+
+const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
+
+fn load(name: &str, sets: &[&str]) -> Scenario {
+    let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
+    scenario::load(name, &sets).expect("builtin loads").scenario
+}
+
+/// An in-process flight: whether it was lost, its metrics and digest, and every record.
+fn fly(s: &Scenario) -> (Option<orchestrator::envelope::Lost>, Metrics, String, Vec<TickRecord>) {
+    let mut tally = Tally::new(s.settle_window_s());
+    let mut records = Vec::new();
+    let lost = sim::run(s, &mut tally, |r: &TickRecord| records.push(*r)).expect("runs");
+    (lost, tally.metrics(), tally.digest(), records)
+}
+
+fn quadbench(args: &[&str], out: &std::path::Path, code: i32) -> Value {
+    let o = Command::new(EXE)
+        .args(args)
+        .args(["--out", out.to_str().expect("utf-8")])
+        .stdin(Stdio::null())
+        .output()
+        .expect("quadbench runs");
+    assert_eq!(
+        o.status.code(),
+        Some(code),
+        "quadbench {args:?}:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary")).expect("json")
+}
+
+#[test]
+fn mocap_wind_flies_within_1_5_cm_on_three_seeds_and_multiprocess_equals_inprocess() {
+    let mut digests = Vec::new();
+    for seed in [1, 2, 3] {
+        let s = load("mocap-wind", &[&format!("seed={seed}")]);
+        let (lost, m, digest, _) = fly(&s);
+        assert_eq!(lost, None, "seed {seed}");
+        eprintln!("mocap-wind seed {seed}: lateral RMS {:.4} m", m.lateral_rms_error_m);
+        assert!(m.lateral_rms_error_m <= 0.015, "seed {seed}: lateral RMS {} m", m.lateral_rms_error_m);
+        digests.push(digest);
+    }
+    // The noise is the seed's: three seeds, three flights.
+    assert!(digests[0] != digests[1] && digests[1] != digests[2], "{digests:?}");
+    // Multi-process, recorded: the same digest as in-process, and the MCAP's recomputed one too.
+    let dir = TempDir::new("mocap-wind");
+    let summary = quadbench(&["run", "mocap-wind"], &dir.path("mp"), 0);
+    assert_eq!(summary["status"], "completed");
+    assert_eq!(summary["mode"], "multiprocess");
+    assert_eq!(summary["trace_digest"].as_str(), Some(digests[0].as_str()));
+    let mcap = summary["recordings"]["mcap"].as_str().expect("mcap");
+    let run = recording::mcap_in::read(std::path::Path::new(mcap)).expect("MCAP reads");
+    let mut tally = Tally::new(10.0);
+    for r in &run.ticks {
+        tally.add(r);
+    }
+    assert_eq!(tally.digest(), digests[0], "the MCAP holds every sensor reading bit for bit");
+}
+
+#[test]
+fn gnss_wind_flies_within_5_cm_on_three_seeds() {
+    for seed in [1, 2, 3] {
+        let (lost, m, _, _) = fly(&load("gnss-wind", &[&format!("seed={seed}")]));
+        assert_eq!(lost, None, "seed {seed}");
+        eprintln!("gnss-wind seed {seed}: lateral RMS {:.4} m", m.lateral_rms_error_m);
+        assert!(m.lateral_rms_error_m <= 0.05, "seed {seed}: lateral RMS {} m", m.lateral_rms_error_m);
+    }
+}
+
+#[test]
+fn the_papers_stack_diverges_on_motion_capture() {
+    // The paper's differentiator and law, and the model-based observer of issue 2, on the same
+    // sensors: both lost, with the status that says so.
+    let dir = TempDir::new("paper-on-mocap");
+    for (i, kind) in ["differentiator", "observer"].into_iter().enumerate() {
+        let out = dir.path(&format!("run{i}"));
+        let kind_set = format!("estimator.kind={kind}");
+        let summary = quadbench(
+            &["run", "mocap-wind", "--inprocess", "--no-record", "--set", &kind_set, "--set", "controller.kind=paper"],
+            &out,
+            3,
+        );
+        assert_eq!(summary["status"], "diverged", "{kind}: {summary}");
+    }
+}
+
+/// Mean and standard deviation.
+fn moments(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    (mean, (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt())
+}
+
+#[test]
+fn each_sensor_in_a_recorded_flight_has_the_declared_rate_latency_noise_and_bias() {
+    let (_, _, _, r) = fly(&load("mocap-wind", &[]));
+    // Position: 200 Hz (fresh every 5th tick from tick 5), 5 ticks late, σ = 1 mm per axis.
+    let fresh_pos: Vec<&TickRecord> = r.iter().filter(|t| t.measurement.is_fresh(fresh::POSITION)).collect();
+    assert_eq!(fresh_pos.len(), 7999, "40 s at 200 Hz, the first reading delivered at 5 ms");
+    assert!(fresh_pos.iter().all(|t| t.tick.tick % 5 == 0 && t.measurement.stamp_tick[0] == t.tick.tick - 5));
+    for axis in 0..3 {
+        // Against the truth when it was taken: noise only, σ within 5 % over 7999 samples.
+        let late: Vec<f64> = fresh_pos
+            .iter()
+            .map(|t| t.measurement.pos_world_m[axis] - r[(t.tick.tick - 5) as usize].state.pos_world_m[axis])
+            .collect();
+        let (mean, sd) = moments(&late);
+        assert!((sd / 1e-3 - 1.0).abs() < 0.05, "position axis {axis}: σ {sd}");
+        assert!(mean.abs() < 5.0 * 1e-3 / (late.len() as f64).sqrt(), "position axis {axis}: mean {mean}");
+        // Against the truth of the tick it is delivered at it is worse by the 5 ms of motion
+        // (the helix moves at ~0.5 m/s): the latency is real.
+        let now: Vec<f64> =
+            fresh_pos.iter().map(|t| t.measurement.pos_world_m[axis] - t.state.pos_world_m[axis]).collect();
+        let (_, sd_now) = moments(&now);
+        if axis < 2 {
+            assert!(sd_now > 1.5 * sd, "axis {axis}: {sd_now} against {sd}");
+        }
+    }
+    // Gyroscope: every tick, σ = 0.005 rad/s, bias 0.01 rad/s (plus a walk of 1e-4/√s: at most
+    // ~1e-3 over 40 s at 3 σ), per axis; accelerometer likewise with 0.05 and 0.05 against the
+    // true specific force Rᵀ (ξ̈ + g e₃).
+    let g = 9.81;
+    for axis in 0..3 {
+        let gyro: Vec<f64> =
+            r.iter().map(|t| t.measurement.gyro_body_rad_s[axis] - t.state.omega_body_rad_s[axis]).collect();
+        let (mean, sd) = moments(&gyro);
+        assert!((sd / 0.005 - 1.0).abs() < 0.05, "gyro axis {axis}: σ {sd}");
+        assert!((mean - 0.01).abs() < 1.5e-3, "gyro axis {axis}: bias {mean}");
+        let accel: Vec<f64> = r
+            .iter()
+            .map(|t| {
+                let [phi, theta, psi] = t.state.euler_rad;
+                let rot = nalgebra::Rotation3::from_euler_angles(phi, theta, psi);
+                let f = rot.inverse() * (nalgebra::Vector3::from(t.state.acc_world_mps2) + nalgebra::Vector3::z() * g);
+                t.measurement.accel_body_mps2[axis] - f[axis]
+            })
+            .collect();
+        let (mean, sd) = moments(&accel);
+        assert!((sd / 0.05 - 1.0).abs() < 0.05, "accel axis {axis}: σ {sd}");
+        assert!((mean - 0.05).abs() < 0.015, "accel axis {axis}: bias {mean}");
+    }
+    assert!(r.iter().all(|t| t.measurement.is_fresh(fresh::GYRO) && t.measurement.is_fresh(fresh::ACCEL)));
+}
+
+#[test]
+fn the_ekf_tracks_the_true_state_of_the_flight_with_the_imu_biases_present() {
+    // Over 10-40 s of mocap-wind (biased gyroscope and accelerometer, wind, 5 ms late mocap),
+    // RMS per axis (measured: 0.2 mm, 1.0 mm/s, 0.6-0.9 mrad, 5.0e-3 rad/s; the bounds leave
+    // about 2.5×): position ≤ 0.5 mm (the sensor's own σ is 1 mm), velocity ≤ 3 mm/s, attitude
+    // ≤ 3 mrad (what the accelerometer's 0.05 m/s² bias would tilt if it were not learned is
+    // 5 mrad), body rates ≤ 5.5e-3 rad/s (the gyroscope's white noise is 5e-3 and passes through:
+    // what is left beside it, the bias not learned, is under 2.3e-3 of the 0.01).
+    let (_, _, _, r) = fly(&load("mocap-wind", &[]));
+    let settled: Vec<&TickRecord> = r.iter().filter(|t| t.tick.t_s() >= 10.0).collect();
+    let rms = |f: &dyn Fn(&TickRecord) -> f64| {
+        (settled.iter().map(|t| f(t).powi(2)).sum::<f64>() / settled.len() as f64).sqrt()
+    };
+    for i in 0..3 {
+        let p = rms(&|t| t.estimate.pos_world_m[i] - t.state.pos_world_m[i]);
+        let v = rms(&|t| t.estimate.vel_world_mps[i] - t.state.vel_world_mps[i]);
+        let a = rms(&|t| t.estimate.euler_rad[i] - t.state.euler_rad[i]);
+        let w = rms(&|t| t.estimate.omega_body_rad_s[i] - t.state.omega_body_rad_s[i]);
+        eprintln!("axis {i}: position {p:.2e} m, velocity {v:.2e} m/s, attitude {a:.2e} rad, rate {w:.2e} rad/s");
+        assert!(p <= 5e-4, "position axis {i}: {p}");
+        assert!(v <= 3e-3, "velocity axis {i}: {v}");
+        assert!(a <= 3e-3, "attitude axis {i}: {a}");
+        assert!(w <= 5.5e-3, "rate axis {i}: {w}");
+    }
+    assert!(settled.iter().all(|t| t.estimate.status & lockstep::samples::status::FULL_STATE != 0));
+}
