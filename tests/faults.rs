@@ -165,6 +165,28 @@ fn every_fault_happens_as_scheduled_in_the_recorded_samples() {
     for k in tick_of(2.8)..tick_of(2.9) {
         assert_eq!(r[k].measurement.pos_world_m[1], r[k].state.pos_world_m[1], "y untouched");
     }
+    // The same faults on the IMU's channels: the gyroscope's p biased by 0.02 rad/s on top of
+    // its own 0.01 (mean of the reading minus the true rate over 100 ticks, σ 0.005: ±0.002),
+    // its q stuck, the accelerometer's x ten times noisier (0.5 m/s² on its own 0.05: the
+    // tick-to-tick difference's σ is √2 times that, 0.71 against 0.07).
+    let gyro_err = |k: usize, i: usize| r[k].measurement.gyro_body_rad_s[i] - r[k].state.omega_body_rad_s[i];
+    let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len() as f64;
+    let biased = mean((tick_of(2.5)..tick_of(2.6)).map(|k| gyro_err(k, 0)).collect());
+    let before = mean((tick_of(2.4)..tick_of(2.5)).map(|k| gyro_err(k, 0)).collect());
+    assert!((biased - before - 0.02).abs() < 3e-3, "gyro bias fault: {biased} against {before}");
+    let stuck_q = r[tick_of(2.7) - 1].measurement.gyro_body_rad_s[1];
+    for k in tick_of(2.7)..tick_of(2.75) {
+        assert_eq!(r[k].measurement.gyro_body_rad_s[1], stuck_q, "gyro q stuck at {k}");
+    }
+    assert_ne!(r[tick_of(2.75)].measurement.gyro_body_rad_s[1], stuck_q);
+    let step_sd = |from: f64, to: f64, i: usize| {
+        let d: Vec<f64> = (tick_of(from)..tick_of(to))
+            .map(|k| r[k].measurement.accel_body_mps2[i] - r[k - 1].measurement.accel_body_mps2[i])
+            .collect();
+        (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt()
+    };
+    let (noisy, quiet, other) = (step_sd(2.8, 2.9, 0), step_sd(2.9, 3.0, 0), step_sd(2.8, 2.9, 1));
+    assert!((0.5..1.0).contains(&noisy) && quiet < 0.1 && other < 0.1, "accel noise fault: {noisy}, {quiet}, {other}");
 
     // Every kind of fault, the kill and the restart are events in both recordings.
     let mut args = vec![verify_script(), mcap.clone(), rrd.clone(), out.join("summary.json").display().to_string()];

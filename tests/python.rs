@@ -291,7 +291,8 @@ with open({log:?}, "a", buffering=1) as f:
     while (tick := clock.next_tick()) is not None:
         m = measurements.receive(tick)
         p = m.pos_world_m
-        f.write(f"{{tick.tick}} {{m.tick}} {{m.status}} {{p[0]!r}} {{p[1]!r}} {{p[2]!r}} {{m.yaw_rad!r}}\n")
+        imu = " ".join(repr(v) for v in [*m.gyro_body_rad_s, *m.accel_body_mps2])
+        f.write(f"{{tick.tick}} {{m.tick}} {{m.status}} {{p[0]!r}} {{p[1]!r}} {{p[2]!r}} {{m.yaw_rad!r}} {{imu}}\n")
         commands.publish(pid.step(tick, estimates.receive(tick)))
 "#,
         examples = example("examples/python-pid"),
@@ -321,6 +322,10 @@ with open({log:?}, "a", buffering=1) as f:
         let got = [num(3), num(4), num(5), num(6)].map(f64::to_bits);
         let want = [m.pos_world_m[0], m.pos_world_m[1], m.pos_world_m[2], m.yaw_rad].map(f64::to_bits);
         assert_eq!(got, want, "measurement at tick {k}");
+        // And the IMU's channels, with their bias, stuck and noise faults.
+        let got: Vec<u64> = (7..13).map(|i| num(i).to_bits()).collect();
+        let want: Vec<u64> = m.gyro_body_rad_s.iter().chain(&m.accel_body_mps2).map(|v| v.to_bits()).collect();
+        assert_eq!(got, want, "IMU at tick {k}");
         seen.push(k);
     }
     // Every window of a measurement fault was seen (the controller was down over [2100, 2200)).

@@ -35,7 +35,7 @@ pub struct Link<T> {
     /// The last sample handed to the consumer (after sensor faults).
     last: Option<T>,
     /// The last value of each sensor channel handed out (what a stuck channel repeats).
-    memory: [f64; 4],
+    memory: [f64; crate::samples::SENSOR_CHANNELS],
     /// The first tick this end was asked for: samples before it were never received (the
     /// consumer started, or restarted, then).
     first_tick: Option<u64>,
@@ -68,7 +68,7 @@ impl<T: LinkSample> Link<T> {
             ticks: vec![u64::MAX; HISTORY_TICKS],
             samples: vec![T::default(); HISTORY_TICKS],
             last: None,
-            memory: [0.0; 4],
+            memory: [0.0; crate::samples::SENSOR_CHANNELS],
             first_tick: None,
         }
     }
@@ -212,16 +212,28 @@ mod tests {
         let mut link = Link::<MeasurementSample>::new();
         let nominal = LinkDirective::default();
         for k in 0..3 {
-            link.push(MeasurementSample { tick: k, pos_world_m: [1.26 + k as f64, -0.0, 2.0], yaw_rad: 0.1, ..m(k) });
+            let gyro = [0.5 + k as f64, -0.0, 0.0];
+            link.push(MeasurementSample {
+                tick: k,
+                pos_world_m: [1.26 + k as f64, -0.0, 2.0],
+                yaw_rad: 0.1,
+                gyro_body_rad_s: gyro,
+                ..m(k)
+            });
         }
-        let sensor =
-            SensorDirective { offset: [0.01, 0.0, 0.0, 0.0], quantum: [0.1, 0.0, 0.0, 0.0], ..Default::default() };
+        let (mut offset, mut quantum) = ([0.0; 10], [0.0; 10]);
+        (offset[0], quantum[0], offset[4], offset[9]) = (0.01, 0.1, 0.25, -0.5);
+        let sensor = SensorDirective { offset, quantum, ..Default::default() };
         let s = link.resolve(0, &nominal, &sensor).expect("ok");
         assert!((s.pos_world_m[0] - 1.3).abs() < 1e-12, "{}", s.pos_world_m[0]);
         assert!(s.pos_world_m[1].is_sign_negative(), "untouched channels keep their bits");
-        let stuck = SensorDirective { stuck_mask: 0b0001, ..Default::default() };
+        // The IMU's channels: gyroscope p and accelerometer z offset, gyroscope q untouched.
+        assert_eq!((s.gyro_body_rad_s[0], s.accel_body_mps2[2]), (0.75, -0.5));
+        assert!(s.gyro_body_rad_s[1].is_sign_negative());
+        let stuck = SensorDirective { stuck_mask: 0b1_0001, ..Default::default() };
         let s = link.resolve(1, &nominal, &stuck).expect("ok");
         assert!((s.pos_world_m[0] - 1.3).abs() < 1e-12 && s.yaw_rad == 0.1);
+        assert_eq!(s.gyro_body_rad_s[0], 0.75, "gyroscope p stuck at its last value");
         let s = link.resolve(2, &nominal, &SensorDirective::default()).expect("ok");
         assert_eq!(s.pos_world_m[0], 3.26);
     }

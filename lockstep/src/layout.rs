@@ -61,7 +61,7 @@ pub fn all() -> Vec<TypeLayout> {
         layout!(FrameHeader { publish_wall_ns: u64 }),
         layout!(LinkDirective { lag_ticks: u32, mode: u32, cause: u32, reserved: u32 }),
         layout!(RoleDirective { drift_ppm: f64, flags: u32, reserved: u32 }),
-        layout!(SensorDirective { offset: [f64; 4], quantum: [f64; 4], stuck_mask: u32, reserved: u32 }),
+        layout!(SensorDirective { offset: [f64; 10], quantum: [f64; 10], stuck_mask: u32, reserved: u32 }),
         layout!(FaultDirectives {
             links: [LinkDirective; 4],
             roles: [RoleDirective; 3],

@@ -10,7 +10,17 @@ every fault without knowing, bit for bit as a Rust one does.
 
 import math
 
-from .wire import CAUSE_DOWN, MODE_CUT, MODE_DELIVER, CommandSample, EstimateSample, MeasurementSample, copy, status
+from .wire import (
+    CAUSE_DOWN,
+    MODE_CUT,
+    MODE_DELIVER,
+    SENSOR_CHANNELS,
+    CommandSample,
+    EstimateSample,
+    MeasurementSample,
+    copy,
+    status,
+)
 
 #: What a stalled producer repeats, restamped (Rust: `Sample::restamp_stalled`); the state is not.
 _RESTAMPED = (MeasurementSample, EstimateSample, CommandSample)
@@ -41,12 +51,13 @@ def _round_half_away(x):
 
 
 def corrupt_measurement(m, sensor, memory):
-    """Sensor faults on (x, y, z, psi); `memory` holds each channel's last value (a stuck
-    channel repeats it) and is updated. Untouched channels keep their exact bits."""
-    channels = (m.pos_world_m[0], m.pos_world_m[1], m.pos_world_m[2], m.yaw_rad)
-    out = [0.0, 0.0, 0.0, 0.0]
+    """Sensor faults on (x, y, z, psi, gyro p, q, r, accel x, y, z); `memory` holds each
+    channel's last value (a stuck channel repeats it) and is updated. Untouched channels keep
+    their exact bits."""
+    channels = (*m.pos_world_m, m.yaw_rad, *m.gyro_body_rad_s, *m.accel_body_mps2)
+    out = [0.0] * SENSOR_CHANNELS
     stuck = sensor.stuck_mask
-    for i in range(4):
+    for i in range(SENSOR_CHANNELS):
         if stuck & (1 << i):
             out[i] = memory[i]
         else:
@@ -61,6 +72,9 @@ def corrupt_measurement(m, sensor, memory):
     memory[:] = out
     m.pos_world_m[0], m.pos_world_m[1], m.pos_world_m[2] = out[0], out[1], out[2]
     m.yaw_rad = out[3]
+    for i in range(3):
+        m.gyro_body_rad_s[i] = out[4 + i]
+        m.accel_body_mps2[i] = out[7 + i]
 
 
 class Link:
@@ -71,7 +85,7 @@ class Link:
         self.ticks = [_NONE] * HISTORY_TICKS
         self.samples = [None] * HISTORY_TICKS
         self.last = None
-        self.memory = [0.0, 0.0, 0.0, 0.0]
+        self.memory = [0.0] * SENSOR_CHANNELS
         self.first_tick = None
         self.corrupts = sample_type is MeasurementSample
 

@@ -41,9 +41,18 @@ class RoleDirective(ctypes.Structure):
     _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
 
 
+#: Channels a sensor fault acts on: x, y, z, yaw, gyro p, q, r, accel x, y, z.
+SENSOR_CHANNELS = 10
+
+
 @_named("quadbench.SensorDirective.v4")
 class SensorDirective(ctypes.Structure):
-    _fields_ = [("offset", f64 * 4), ("quantum", f64 * 4), ("stuck_mask", u32), ("reserved", u32)]
+    _fields_ = [
+        ("offset", f64 * SENSOR_CHANNELS),
+        ("quantum", f64 * SENSOR_CHANNELS),
+        ("stuck_mask", u32),
+        ("reserved", u32),
+    ]
 
 
 @_named("quadbench.Faults.v4")

@@ -34,15 +34,20 @@ pub struct RoleDirective {
     pub reserved: u32,
 }
 
-/// Sensor faults on the measured outputs `(x, y, z, ψ)` at one tick.
+/// How many measured channels a sensor fault can act on: position (3), yaw, gyroscope (3),
+/// accelerometer (3).
+pub const SENSOR_CHANNELS: usize = 10;
+
+/// Sensor faults on the measured channels (position, yaw, gyroscope, accelerometer) at one tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
 #[type_name("quadbench.SensorDirective.v4")]
 #[repr(C)]
 pub struct SensorDirective {
-    /// Added to each channel (bias plus this tick's noise): m, m, m, rad.
-    pub offset: [f64; 4],
-    /// Quantization step of each channel (0: none): m, m, m, rad.
-    pub quantum: [f64; 4],
+    /// Added to each channel (bias plus this tick's noise), in [`SENSOR_CHANNELS`] order:
+    /// x, y, z m; ψ rad; gyroscope p, q, r rad/s; accelerometer x, y, z m/s².
+    pub offset: [f64; SENSOR_CHANNELS],
+    /// Quantization step of each channel (0: none), same order and units.
+    pub quantum: [f64; SENSOR_CHANNELS],
     /// Bit `i` set: channel `i` repeats its previous value (stuck sensor).
     pub stuck_mask: u32,
     /// Reserved, zero.

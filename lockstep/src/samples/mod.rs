@@ -66,7 +66,7 @@ pub trait LinkSample: Sample + Default {
     /// Re-labels the sample as belonging to tick `k`.
     fn set_tick(&mut self, k: u64);
     /// Applies sensor faults; `memory` is the consumer's last output per channel (stuck values).
-    fn corrupt(&mut self, sensor: &SensorDirective, memory: &mut [f64; 4]) {
+    fn corrupt(&mut self, sensor: &SensorDirective, memory: &mut [f64; SENSOR_CHANNELS]) {
         let _ = (sensor, memory);
     }
 }
@@ -378,7 +378,7 @@ macro_rules! linked {
                 self.tick = k;
             }
             $(
-                fn corrupt(&mut self, sensor: &SensorDirective, memory: &mut [f64; 4]) {
+                fn corrupt(&mut self, sensor: &SensorDirective, memory: &mut [f64; SENSOR_CHANNELS]) {
                     $corrupt(self, sensor, memory)
                 }
             )?
@@ -390,12 +390,15 @@ linked!(MeasurementSample, corrupt_measurement);
 linked!(EstimateSample);
 linked!(CommandSample);
 
-/// Sensor faults on `(x, y, z, ψ)`; `memory` holds each channel's last value (what a stuck
-/// channel repeats) and is updated.
-fn corrupt_measurement(m: &mut MeasurementSample, sensor: &SensorDirective, memory: &mut [f64; 4]) {
-    let channels = [m.pos_world_m[0], m.pos_world_m[1], m.pos_world_m[2], m.yaw_rad];
-    let mut out = [0.0; 4];
-    for i in 0..4 {
+/// Sensor faults on `(x, y, z, ψ, p, q, r, a_x, a_y, a_z)`; `memory` holds each channel's last
+/// value (what a stuck channel repeats) and is updated.
+fn corrupt_measurement(m: &mut MeasurementSample, sensor: &SensorDirective, memory: &mut [f64; SENSOR_CHANNELS]) {
+    let [x, y, z] = m.pos_world_m;
+    let [p, q, r] = m.gyro_body_rad_s;
+    let [ax, ay, az] = m.accel_body_mps2;
+    let channels = [x, y, z, m.yaw_rad, p, q, r, ax, ay, az];
+    let mut out = [0.0; SENSOR_CHANNELS];
+    for i in 0..SENSOR_CHANNELS {
         out[i] = if sensor.stuck_mask & (1 << i) != 0 {
             memory[i]
         } else {
@@ -414,6 +417,8 @@ fn corrupt_measurement(m: &mut MeasurementSample, sensor: &SensorDirective, memo
     *memory = out;
     m.pos_world_m = [out[0], out[1], out[2]];
     m.yaw_rad = out[3];
+    m.gyro_body_rad_s = [out[4], out[5], out[6]];
+    m.accel_body_mps2 = [out[7], out[8], out[9]];
 }
 
 /// The service that carries [`HelloSample`]s.
@@ -474,9 +479,9 @@ mod tests {
         assert_eq!(size_of::<DisturbanceSample>(), 13 * 8);
         assert_eq!(size_of::<LinkDirective>(), 4 * 4);
         assert_eq!(size_of::<RoleDirective>(), 8 + 2 * 4);
-        assert_eq!(size_of::<SensorDirective>(), 8 * 8 + 2 * 4);
-        assert_eq!(size_of::<FaultDirectives>(), 4 * 16 + 3 * 16 + 72 + 8);
-        assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 13 * 8 + 192);
+        assert_eq!(size_of::<SensorDirective>(), 20 * 8 + 2 * 4);
+        assert_eq!(size_of::<FaultDirectives>(), 4 * 16 + 3 * 16 + 168 + 8);
+        assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 13 * 8 + 288);
         assert_eq!(size_of::<StateSample>(), 8 + 2 * 4 + 19 * 8);
         assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 10 * 8 + 4 * 8);
         assert_eq!(size_of::<EstimateSample>(), 8 + 2 * 4 + 27 * 8);

@@ -130,7 +130,13 @@ pub enum FaultConfig {
         /// Standard deviation on ψ, rad.
         #[serde(default)]
         std_rad: f64,
-        /// Any of `x`, `y`, `z`, `yaw`. Default all four.
+        /// Standard deviation on the gyroscope's p, q, r, rad/s.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        std_rad_s: f64,
+        /// Standard deviation on the accelerometer's axes, m/s².
+        #[serde(default, skip_serializing_if = "is_zero")]
+        std_mps2: f64,
+        /// Any of [`CHANNELS`]. Default all of them.
         #[serde(default = "all_channels")]
         channels: Vec<String>,
         /// Start, s.
@@ -148,6 +154,12 @@ pub enum FaultConfig {
         /// On ψ, rad.
         #[serde(default)]
         offset_rad: f64,
+        /// On the gyroscope's (p, q, r), rad/s.
+        #[serde(default, skip_serializing_if = "is_zero3")]
+        offset_rad_s: [f64; 3],
+        /// On the accelerometer's (x, y, z), m/s².
+        #[serde(default, skip_serializing_if = "is_zero3")]
+        offset_mps2: [f64; 3],
         /// Start, s.
         #[serde(default)]
         from_s: f64,
@@ -163,6 +175,12 @@ pub enum FaultConfig {
         /// Step on ψ, rad (0: none).
         #[serde(default)]
         step_rad: f64,
+        /// Step on the gyroscope, rad/s (0: none).
+        #[serde(default, skip_serializing_if = "is_zero")]
+        step_rad_s: f64,
+        /// Step on the accelerometer, m/s² (0: none).
+        #[serde(default, skip_serializing_if = "is_zero")]
+        step_mps2: f64,
         /// Start, s.
         #[serde(default)]
         from_s: f64,
@@ -172,7 +190,7 @@ pub enum FaultConfig {
     },
     /// Channels repeat their last value.
     SensorStuck {
-        /// Any of `x`, `y`, `z`, `yaw`. Default all four.
+        /// Any of [`CHANNELS`]. Default all of them.
         #[serde(default = "all_channels")]
         channels: Vec<String>,
         /// Start, s.
@@ -203,7 +221,28 @@ pub fn all_channels() -> Vec<String> {
 }
 
 /// Sensor channel names, in [`lockstep::samples::SensorDirective`] order.
-pub const CHANNELS: [&str; 4] = ["x", "y", "z", "yaw"];
+pub const CHANNELS: [&str; lockstep::samples::SENSOR_CHANNELS] =
+    ["x", "y", "z", "yaw", "gyro_p", "gyro_q", "gyro_r", "accel_x", "accel_y", "accel_z"];
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_zero3(v: &[f64; 3]) -> bool {
+    v.iter().all(|x| *x == 0.0)
+}
+
+/// The IMU part of a sensor fault's description (empty when it has none).
+fn imu_part(gyro: String, accel: String, gyro_zero: bool, accel_zero: bool) -> String {
+    let mut out = String::new();
+    if !gyro_zero {
+        out.push_str(&format!(", gyroscope {gyro} rad/s"));
+    }
+    if !accel_zero {
+        out.push_str(&format!(", accelerometer {accel} m/s²"));
+    }
+    out
+}
 
 impl FaultConfig {
     /// The kind, as written in the scenario.
@@ -265,17 +304,27 @@ impl FaultConfig {
                     _ => "the controller holds the last estimate",
                 }
             ),
-            FaultConfig::SensorNoise { std_m, std_rad, channels, from_s, until_s } => format!(
-                "sensor noise σ = {std_m} m, {std_rad} rad on {}, {}",
+            FaultConfig::SensorNoise { std_m, std_rad, std_rad_s, std_mps2, channels, from_s, until_s } => format!(
+                "sensor noise σ = {std_m} m, {std_rad} rad{} on {}, {}",
+                imu_part(std_rad_s.to_string(), std_mps2.to_string(), is_zero(std_rad_s), is_zero(std_mps2)),
                 channels.join(", "),
                 span(*from_s, *until_s)
             ),
-            FaultConfig::SensorBias { offset_m, offset_rad, from_s, until_s } => {
-                format!("sensor bias {offset_m:?} m, {offset_rad} rad, {}", span(*from_s, *until_s))
-            }
-            FaultConfig::SensorQuantization { step_m, step_rad, from_s, until_s } => {
-                format!("sensor steps {step_m} m, {step_rad} rad, {}", span(*from_s, *until_s))
-            }
+            FaultConfig::SensorBias { offset_m, offset_rad, offset_rad_s, offset_mps2, from_s, until_s } => format!(
+                "sensor bias {offset_m:?} m, {offset_rad} rad{}, {}",
+                imu_part(
+                    format!("{offset_rad_s:?}"),
+                    format!("{offset_mps2:?}"),
+                    is_zero3(offset_rad_s),
+                    is_zero3(offset_mps2)
+                ),
+                span(*from_s, *until_s)
+            ),
+            FaultConfig::SensorQuantization { step_m, step_rad, step_rad_s, step_mps2, from_s, until_s } => format!(
+                "sensor steps {step_m} m, {step_rad} rad{}, {}",
+                imu_part(step_rad_s.to_string(), step_mps2.to_string(), is_zero(step_rad_s), is_zero(step_mps2)),
+                span(*from_s, *until_s)
+            ),
             FaultConfig::SensorStuck { channels, from_s, duration_s } => {
                 format!("sensor {} stuck, {}", channels.join(", "), span(*from_s, Some(from_s + duration_s)))
             }
@@ -335,21 +384,30 @@ impl FaultConfig {
                 }
                 Ok(())
             }
-            FaultConfig::SensorNoise { std_m, std_rad, channels, from_s, until_s } => {
+            FaultConfig::SensorNoise { std_m, std_rad, std_rad_s, std_mps2, channels, from_s, until_s } => {
                 non_negative("std_m", *std_m)?;
                 non_negative("std_rad", *std_rad)?;
+                non_negative("std_rad_s", *std_rad_s)?;
+                non_negative("std_mps2", *std_mps2)?;
                 check_channels(channels)?;
                 window(*from_s, *until_s)
             }
-            FaultConfig::SensorBias { offset_m, offset_rad, from_s, until_s } => {
+            FaultConfig::SensorBias { offset_m, offset_rad, offset_rad_s, offset_mps2, from_s, until_s } => {
                 if !(offset_m.iter().all(|v| v.is_finite()) && offset_rad.is_finite()) {
                     return fail("offset_m", "every number must be finite");
                 }
+                for (field, v) in [("offset_rad_s", offset_rad_s), ("offset_mps2", offset_mps2)] {
+                    if !v.iter().all(|x| x.is_finite()) {
+                        return fail(field, "every number must be finite");
+                    }
+                }
                 window(*from_s, *until_s)
             }
-            FaultConfig::SensorQuantization { step_m, step_rad, from_s, until_s } => {
+            FaultConfig::SensorQuantization { step_m, step_rad, step_rad_s, step_mps2, from_s, until_s } => {
                 non_negative("step_m", *step_m)?;
                 non_negative("step_rad", *step_rad)?;
+                non_negative("step_rad_s", *step_rad_s)?;
+                non_negative("step_mps2", *step_mps2)?;
                 window(*from_s, *until_s)
             }
             FaultConfig::SensorStuck { channels, from_s, duration_s: d } => {

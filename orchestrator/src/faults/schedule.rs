@@ -2,10 +2,20 @@
 //! tick the directives the clock carries and the events that say what happened.
 
 use lockstep::Role;
-use lockstep::samples::{Cause, FaultDirectives, LinkId, Mode, RoleFlag};
+use lockstep::samples::{Cause, FaultDirectives, LinkId, Mode, RoleFlag, SENSOR_CHANNELS};
 
 use super::{DownPolicy, FaultConfig, channel_mask};
 use crate::random::Stream;
+
+/// Of a fault's per-sensor figures `[position, yaw, gyroscope, accelerometer]`, channel `i`'s.
+fn channel_unit(i: usize, per_sensor: [f64; 4]) -> f64 {
+    match i {
+        0..=2 => per_sensor[0],
+        3 => per_sensor[1],
+        4..=6 => per_sensor[2],
+        _ => per_sensor[3],
+    }
+}
 
 /// How many faultable links there are.
 const LINKS: usize = LinkId::ALL.len();
@@ -299,23 +309,32 @@ impl Scheduled {
             }
             FaultConfig::Stall { role, .. } => d.roles[*role as usize].flags |= RoleFlag::Stalled as u32,
             FaultConfig::Drift { role, ppm, .. } => d.roles[*role as usize].drift_ppm += ppm,
-            FaultConfig::SensorNoise { std_m, std_rad, .. } => {
-                for i in 0..4 {
-                    let sd = if i < 3 { *std_m } else { *std_rad };
+            FaultConfig::SensorNoise { std_m, std_rad, std_rad_s, std_mps2, .. } => {
+                for i in 0..SENSOR_CHANNELS {
+                    let sd = channel_unit(i, [*std_m, *std_rad, *std_rad_s, *std_mps2]);
                     if sd > 0.0 && self.channels & (1 << i) != 0 {
                         d.sensor.offset[i] += sd * self.stream.normal(k, i as u64);
                     }
                 }
             }
-            FaultConfig::SensorBias { offset_m, offset_rad, .. } => {
+            FaultConfig::SensorBias { offset_m, offset_rad, offset_rad_s, offset_mps2, .. } => {
                 for i in 0..3 {
                     d.sensor.offset[i] += offset_m[i];
                 }
                 d.sensor.offset[3] += offset_rad;
+                for i in 0..3 {
+                    // Untouched channels keep their exact bits: only a nonzero offset is added.
+                    if offset_rad_s[i] != 0.0 {
+                        d.sensor.offset[4 + i] += offset_rad_s[i];
+                    }
+                    if offset_mps2[i] != 0.0 {
+                        d.sensor.offset[7 + i] += offset_mps2[i];
+                    }
+                }
             }
-            FaultConfig::SensorQuantization { step_m, step_rad, .. } => {
-                for i in 0..4 {
-                    let q = if i < 3 { *step_m } else { *step_rad };
+            FaultConfig::SensorQuantization { step_m, step_rad, step_rad_s, step_mps2, .. } => {
+                for i in 0..SENSOR_CHANNELS {
+                    let q = channel_unit(i, [*step_m, *step_rad, *step_rad_s, *step_mps2]);
                     d.sensor.quantum[i] = d.sensor.quantum[i].max(q);
                 }
             }
