@@ -1,11 +1,12 @@
 """Renders a run's .rrd with Rerun's own viewer, headless (lavapipe, Mesa's software Vulkan), as
 a person would first see it and view by view, and checks that every picture shows data.
 
-    python render_views.py RUN.rrd OUT_DIR
+    python render_views.py RUN.rrd OUT_DIR [VIEW,VIEW,...]
 
 Writes OUT_DIR/layout.png (the blueprint the .rrd opens on) and OUT_DIR/<view>.png for each
 view of that layout (a blueprint with that view alone, on the same timeline and cursor), and
-prints one line per picture with its share of coloured pixels. Exit status 1 if a picture is
+prints one line per picture with its share of coloured pixels. A list of views renders those
+alone (no layout); `sensors` is only in the layout of runs with sensors (`mocap-wind`). Exit status 1 if a picture is
 missing or shows no data. An empty view is not an empty picture (axes, grid, the gradient of
 the 3D view, the table header of the events), so each kind of view is also rendered over an
 entity path with nothing in it, the control: a view shows data when enough of its pixels differ
@@ -32,6 +33,8 @@ VIEWS = [
     ("timing", rrb.TimeSeriesView, "Timing", "/timing"),
     ("events", rrb.TextLogView, "Events", "/events"),
 ]
+# Views only a run with sensors has (the blueprint's Sensors tab).
+SENSOR_VIEWS = [("sensors", rrb.TimeSeriesView, "Sensors", "/sensors")]
 # An entity path the recording does not have: the controls.
 NOTHING = "/nothing-logged-here"
 # A view shows data when at least this share of its pixels differ from its control's...
@@ -100,18 +103,23 @@ def render(rrd: Path, out: Path, name: str, view) -> Path:
 
 def main() -> int:
     rrd, out = Path(sys.argv[1]), Path(sys.argv[2])
+    only = sys.argv[3].split(",") if len(sys.argv) > 3 else None
+    views = [v for v in VIEWS + SENSOR_VIEWS if v[0] in only] if only else VIEWS
+    if only and len(views) != len(only):
+        raise SystemExit(f"unknown view in {only}; views: {[v[0] for v in VIEWS + SENSOR_VIEWS]}")
     out.mkdir(parents=True, exist_ok=True)
     controls = {}
-    for kind in sorted({v[1] for v in VIEWS}, key=lambda k: k.__name__):
+    for kind in sorted({v[1] for v in views}, key=lambda k: k.__name__):
         controls[kind] = render(rrd, out, f"control-{kind.__name__}", kind(name="control", origin=NOTHING))
         print(f"control {kind.__name__}: {coloured_share(controls[kind]):.4f} coloured")
     failed = 0
-    screenshot(rrd, out / "layout.png", None)
-    layout, most = coloured_share(out / "layout.png"), max(coloured_share(c) for c in controls.values())
-    ok = layout >= OVER_CONTROL * most
-    failed += not ok
-    print(f"layout: {layout:.4f} coloured against {most:.4f} for the most colourful control {'ok' if ok else 'BLANK'}")
-    for name, kind, title, origin in VIEWS:
+    if not only:
+        screenshot(rrd, out / "layout.png", None)
+        layout, most = coloured_share(out / "layout.png"), max(coloured_share(c) for c in controls.values())
+        ok = layout >= OVER_CONTROL * most
+        failed += not ok
+        print(f"layout: {layout:.4f} coloured against {most:.4f} for the most colourful control {'ok' if ok else 'BLANK'}")
+    for name, kind, title, origin in views:
         changed = changed_share(render(rrd, out, name, kind(name=title, origin=origin)), controls[kind])
         ok = changed >= MIN_CHANGED
         failed += not ok

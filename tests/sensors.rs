@@ -75,6 +75,24 @@ fn mocap_wind_flies_within_1_5_cm_on_three_seeds_and_multiprocess_equals_inproce
         tally.add(r);
     }
     assert_eq!(tally.digest(), digests[0], "the MCAP holds every sensor reading bit for bit");
+
+    // The .rrd: Rerun's own verifier accepts it, and its Sensors view, rendered by the viewer
+    // headless, shows data (against the same view over nothing).
+    let rrd = summary["recordings"]["rrd"].as_str().expect("rrd");
+    let python = |args: &[&str]| {
+        Command::new(common::python()).args(args).env("PATH", common::path_with_python()).output().expect("python")
+    };
+    let o = python(&["-m", "rerun", "rrd", "verify", rrd]);
+    assert!(o.status.success(), "rerun rrd verify: {}", String::from_utf8_lossy(&o.stderr));
+    let install = common::root().join("tests/viewer/install.sh");
+    let o = Command::new("sh").arg(&install).output().expect("sh");
+    assert!(o.status.success(), "LAVAPIPE COULD NOT BE INSTALLED: {}", String::from_utf8_lossy(&o.stderr));
+    let script = common::root().join("tests/render_views.py");
+    let pictures = dir.path("pictures");
+    let o = python(&[script.to_str().expect("utf-8"), rrd, pictures.to_str().expect("utf-8"), "sensors,estimator"]);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.lines().any(|l| l.starts_with("sensors: ") && l.ends_with(" ok")), "{text}");
 }
 
 #[test]

@@ -71,22 +71,20 @@ fn all_series() -> Vec<Series> {
 /// The sensor series (runs with [`crate::SensorView`]), in the order of [`RrdOut::sensor_rows`].
 fn sensor_series() -> Vec<Series> {
     vec![
-        Series::new("sensors/position/x", &["measured (m)", "true (m)"]),
-        Series::new("sensors/position/y", &["measured (m)", "true (m)"]),
-        Series::new("sensors/position/z", &["measured (m)", "true (m)"]),
+        Series::new("sensors/position", &["x error (m)", "y error (m)", "z error (m)"]),
         Series::new("sensors/yaw", &["measured (rad)", "true (rad)"]),
-        Series::new("sensors/gyro/p", &["measured (rad/s)", "true (rad/s)"]),
-        Series::new("sensors/gyro/q", &["measured (rad/s)", "true (rad/s)"]),
-        Series::new("sensors/gyro/r", &["measured (rad/s)", "true (rad/s)"]),
-        Series::new("sensors/accel/x", &["measured (m/s²)", "true specific force (m/s²)"]),
-        Series::new("sensors/accel/y", &["measured (m/s²)", "true specific force (m/s²)"]),
-        Series::new("sensors/accel/z", &["measured (m/s²)", "true specific force (m/s²)"]),
-        Series::new("estimator/attitude/roll", &["estimate (deg)", "true (deg)"]),
-        Series::new("estimator/attitude/pitch", &["estimate (deg)", "true (deg)"]),
-        Series::new("estimator/attitude/yaw", &["estimate (deg)", "true (deg)"]),
-        Series::new("estimator/rates/p", &["estimate (rad/s)", "true (rad/s)"]),
-        Series::new("estimator/rates/q", &["estimate (rad/s)", "true (rad/s)"]),
-        Series::new("estimator/rates/r", &["estimate (rad/s)", "true (rad/s)"]),
+        Series::new("sensors/gyro/p", &["p measured (rad/s)", "p true (rad/s)"]),
+        Series::new("sensors/gyro/q", &["q measured (rad/s)", "q true (rad/s)"]),
+        Series::new("sensors/gyro/r", &["r measured (rad/s)", "r true (rad/s)"]),
+        Series::new("sensors/accel/x", &["x measured (m/s²)", "x true specific force (m/s²)"]),
+        Series::new("sensors/accel/y", &["y measured (m/s²)", "y true specific force (m/s²)"]),
+        Series::new("sensors/accel/z", &["z measured (m/s²)", "z true specific force (m/s²)"]),
+        Series::new("estimator/attitude/roll", &["roll estimate (deg)", "roll true (deg)"]),
+        Series::new("estimator/attitude/pitch", &["pitch estimate (deg)", "pitch true (deg)"]),
+        Series::new("estimator/attitude/yaw", &["yaw estimate (deg)", "yaw true (deg)"]),
+        Series::new("estimator/rates/p", &["p estimate (rad/s)", "p true (rad/s)"]),
+        Series::new("estimator/rates/q", &["q estimate (rad/s)", "q true (rad/s)"]),
+        Series::new("estimator/rates/r", &["r estimate (rad/s)", "r true (rad/s)"]),
     ]
 }
 
@@ -301,7 +299,7 @@ impl RrdOut {
         }
         if let Some((view, series)) = &mut self.sensors {
             for (series, row) in series.iter_mut().zip(Self::sensor_rows(view, r)) {
-                series.values.extend_from_slice(&row);
+                series.values.extend_from_slice(&row[..series.names.len()]);
             }
         }
         self.times_s.push(t.t_s());
@@ -319,35 +317,24 @@ impl RrdOut {
 
     /// Each sensor's held reading against the truth it measures, and the estimated attitude and
     /// rates against the true ones (zeros from an estimator without a full state).
-    fn sensor_rows(view: &crate::SensorView, r: &TickRecord) -> [[f64; 2]; 16] {
+    fn sensor_rows(view: &crate::SensorView, r: &TickRecord) -> [[f64; 3]; 14] {
         let (s, m, e) = (&r.state, &r.measurement, &r.estimate);
         let [phi, theta, psi] = s.euler_rad;
         let rot = nalgebra::Rotation3::from_euler_angles(phi, theta, psi);
         let acc = nalgebra::Vector3::from(s.acc_world_mps2) + nalgebra::Vector3::new(0.0, 0.0, view.gravity_mps2);
         let specific = rot.inverse() * acc;
-        let p = |i: usize| [m.pos_world_m[i], s.pos_world_m[i]];
-        let g = |i: usize| [m.gyro_body_rad_s[i], s.omega_body_rad_s[i]];
-        let a = |i: usize| [m.accel_body_mps2[i], specific[i]];
-        let att = |i: usize| [e.euler_rad[i].to_degrees(), s.euler_rad[i].to_degrees()];
-        let w = |i: usize| [e.omega_body_rad_s[i], s.omega_body_rad_s[i]];
-        [
-            p(0),
-            p(1),
-            p(2),
-            [m.yaw_rad, psi],
-            g(0),
-            g(1),
-            g(2),
-            a(0),
-            a(1),
-            a(2),
-            att(0),
-            att(1),
-            att(2),
-            w(0),
-            w(1),
-            w(2),
-        ]
+        // The position as the consumer holds it against where the vehicle is now: noise, bias,
+        // the sensor's latency and its rate all show. The others: (measured or estimated, true).
+        // Until the sensor has delivered its first reading there is nothing to compare.
+        let none_yet =
+            !m.is_fresh(lockstep::samples::fresh::POSITION) && m.stamp_tick[0] == 0 && m.pos_world_m == [0.0; 3];
+        let p = [0, 1, 2].map(|i| if none_yet { f64::NAN } else { m.pos_world_m[i] - s.pos_world_m[i] });
+        let pair = |a: f64, b: f64| [a, b, 0.0];
+        let g = |i: usize| pair(m.gyro_body_rad_s[i], s.omega_body_rad_s[i]);
+        let a = |i: usize| pair(m.accel_body_mps2[i], specific[i]);
+        let att = |i: usize| pair(e.euler_rad[i].to_degrees(), s.euler_rad[i].to_degrees());
+        let w = |i: usize| pair(e.omega_body_rad_s[i], s.omega_body_rad_s[i]);
+        [p, pair(m.yaw_rad, psi), g(0), g(1), g(2), a(0), a(1), a(2), att(0), att(1), att(2), w(0), w(1), w(2)]
     }
 
     fn error(&self, e: impl ToString) -> RecordingError {
