@@ -333,8 +333,7 @@ impl FaultConfig {
 
     /// Checks the declaration; the error's field is relative to the fault's table.
     pub fn validate(&self) -> Result<(), FieldError> {
-        let (time, window, lag, role, non_negative) =
-            (check_time, check_window, check_lag, check_role, check_non_negative);
+        let (time, window, lag, role) = (check_time, check_window, check_lag, check_role);
         match self {
             FaultConfig::Drop { probability, at_s, from_s, until_s, .. } => {
                 if !(0.0..=1.0).contains(probability) {
@@ -384,6 +383,20 @@ impl FaultConfig {
                 }
                 Ok(())
             }
+            FaultConfig::SensorNoise { .. }
+            | FaultConfig::SensorBias { .. }
+            | FaultConfig::SensorQuantization { .. } => self.validate_sensor(),
+            FaultConfig::SensorStuck { channels, from_s, duration_s: d } => {
+                check_channels(channels)?;
+                check_span(*from_s, *d)
+            }
+        }
+    }
+
+    /// The sensor faults' own checks (every number finite, spreads and steps not negative).
+    fn validate_sensor(&self) -> Result<(), FieldError> {
+        let (window, non_negative) = (check_window, check_non_negative);
+        match self {
             FaultConfig::SensorNoise { std_m, std_rad, std_rad_s, std_mps2, channels, from_s, until_s } => {
                 non_negative("std_m", *std_m)?;
                 non_negative("std_rad", *std_rad)?;
@@ -410,10 +423,7 @@ impl FaultConfig {
                 non_negative("step_mps2", *step_mps2)?;
                 window(*from_s, *until_s)
             }
-            FaultConfig::SensorStuck { channels, from_s, duration_s: d } => {
-                check_channels(channels)?;
-                check_span(*from_s, *d)
-            }
+            _ => Ok(()),
         }
     }
 }
