@@ -154,8 +154,9 @@ fn each_sensor_in_a_recorded_flight_has_the_declared_rate_latency_noise_and_bias
             assert!(sd_now > 1.5 * sd, "axis {axis}: {sd_now} against {sd}");
         }
     }
-    // Gyroscope: every tick, σ = 0.005 rad/s, bias 0.01 rad/s (plus a walk of 1e-4/√s: at most
-    // ~1e-3 over 40 s at 3 σ), per axis; accelerometer likewise with 0.05 and 0.05 against the
+    // Gyroscope: every tick, σ = 0.005 rad/s, a constant bias of 0.01 rad/s per axis (the mean
+    // of 40 000 samples: within 1.5e-3, 19 standard errors, which leaves room for the bias of
+    // the mean of a non-stationary truth); accelerometer likewise with 0.05 and 0.05 against the
     // true specific force Rᵀ (ξ̈ + g e₃).
     let g = 9.81;
     for axis in 0..3 {
@@ -183,8 +184,8 @@ fn each_sensor_in_a_recorded_flight_has_the_declared_rate_latency_noise_and_bias
 #[test]
 fn the_ekf_tracks_the_true_state_of_the_flight_with_the_imu_biases_present() {
     // Over 10-40 s of mocap-wind (biased gyroscope and accelerometer, wind, 5 ms late mocap),
-    // RMS per axis (measured: 0.2 mm, 1.0 mm/s, 0.6-0.9 mrad, 5.0e-3 rad/s; the bounds leave
-    // about 2.5×): position ≤ 0.5 mm (the sensor's own σ is 1 mm), velocity ≤ 3 mm/s, attitude
+    // RMS per axis (measured: 0.2 mm, 1.0 mm/s, 0.3-0.8 mrad, 5.0e-3 rad/s; the bounds leave
+    // 2.5× or more): position ≤ 0.5 mm (the sensor's own σ is 1 mm), velocity ≤ 3 mm/s, attitude
     // ≤ 3 mrad (what the accelerometer's 0.05 m/s² bias would tilt if it were not learned is
     // 5 mrad), body rates ≤ 5.5e-3 rad/s (the gyroscope's white noise is 5e-3 and passes through:
     // what is left beside it, the bias not learned, is under 2.3e-3 of the 0.01).
