@@ -465,6 +465,21 @@ mod tests {
     }
 
     #[test]
+    fn an_exact_sensor_declared_beside_a_noisy_one_is_still_the_truth_bit_for_bit() {
+        // The queue (not the exact fast path, which needs both exact) delivers the truth's bits.
+        let c = SensorsConfig {
+            position: Some(SensorSpec { period_ticks: Some(1), ..Default::default() }),
+            yaw: preset(Preset::MocapYaw),
+            ..Default::default()
+        };
+        for m in run(&c, 200, 5) {
+            let truth: [f64; 3] = truth(m.tick).pos_world_m.into();
+            assert_eq!(m.pos_world_m.map(f64::to_bits), truth.map(f64::to_bits));
+            assert!(m.is_fresh(fresh::POSITION) && m.stamp_tick[0] == m.tick);
+        }
+    }
+
+    #[test]
     fn rate_and_latency_are_as_declared() {
         // Motion capture: a reading every 5 ticks, delivered 5 ticks later.
         let c = SensorsConfig { position: preset(Preset::Mocap), ..Default::default() };
