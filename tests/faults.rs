@@ -26,19 +26,7 @@ fn run(args: &[&str], out: &Path) -> Value {
 
 /// A run that ends with one of `codes` (0 completed, 3 diverged); its summary.
 fn run_until_end(args: &[&str], out: &Path, codes: &[i32]) -> Value {
-    let o = Command::new(EXE)
-        .args(args)
-        .args(["--out", out.to_str().expect("utf-8")])
-        .stdin(Stdio::null())
-        .output()
-        .expect("quadbench runs");
-    assert!(
-        o.status.code().is_some_and(|c| codes.contains(&c)),
-        "quadbench {args:?} failed:\n{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary")).expect("json")
+    common::run_for_summary(args, out, codes)
 }
 
 fn scenario_file(dir: &TempDir, text: &str) -> String {

@@ -39,11 +39,16 @@ SENSOR_VIEWS = [("sensors", rrb.TimeSeriesView, "Sensors", "/sensors")]
 NOTHING = "/nothing-logged-here"
 # A view shows data when at least this share of its pixels differ from its control's...
 MIN_CHANGED = 0.001
+# ...but a text log's header alone differs from its control's by up to 0.0011 (the view's name);
+# four rows of events make 0.006.
+MIN_CHANGED_TEXT_LOG = 0.003
 # ...each by more than this (of 255, the largest channel difference).
 PIXEL_DIFFERENCE = 40
 # The layout: at least this many times the largest coloured share of a control.
 OVER_CONTROL = 3.0
 WINDOW = "1600x1000"
+# Pictures of one view taken before it counts as blank (see main).
+ATTEMPTS = 3
 # A pixel is "coloured" when its channels differ this much (grey ones do not).
 SATURATION = 60
 ICD = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
@@ -84,9 +89,14 @@ def changed_share(png: Path, control: Path) -> float:
 
 
 def one_view_blueprint(view) -> rrb.Blueprint:
+    # A text log view alone on a *following* (or explicitly paused) sim_time cursor is drawn
+    # without rows by the 0.36 viewer (seen: the header only, with four events in the file; the
+    # file's own layout, where it sits beside the others, shows them): that one view is rendered
+    # with the time panel's play state left to the viewer.
+    following = not isinstance(view, rrb.TextLogView)
     return rrb.Blueprint(
         view,
-        rrb.TimePanel(timeline="sim_time", play_state="following", state="collapsed"),
+        rrb.TimePanel(timeline="sim_time", play_state="following" if following else None, state="collapsed"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
     )
@@ -120,8 +130,16 @@ def main() -> int:
         failed += not ok
         print(f"layout: {layout:.4f} coloured against {most:.4f} for the most colourful control {'ok' if ok else 'BLANK'}")
     for name, kind, title, origin in views:
-        changed = changed_share(render(rrd, out, name, kind(name=title, origin=origin)), controls[kind])
-        ok = changed >= MIN_CHANGED
+        # The headless viewer takes its picture while the file may still be loading (seen: the
+        # cursor at 32.8 s of a 40 s run, the events not yet in): a blank picture is taken
+        # again, up to ATTEMPTS times, before it counts as blank.
+        least = MIN_CHANGED_TEXT_LOG if kind is rrb.TextLogView else MIN_CHANGED
+        for attempt in range(ATTEMPTS):
+            changed = changed_share(render(rrd, out, name, kind(name=title, origin=origin)), controls[kind])
+            if changed >= least:
+                break
+            print(f"{name}: attempt {attempt + 1} blank ({changed:.4f}), again")
+        ok = changed >= least
         failed += not ok
         print(f"{name}: {changed:.4f} of the pixels differ from the empty {kind.__name__} {'ok' if ok else 'BLANK'}")
     return 1 if failed else 0

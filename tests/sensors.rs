@@ -5,7 +5,7 @@
 // Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
 #![allow(clippy::expect_used)]
 
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use lockstep::samples::fresh;
 use orchestrator::scenario::{self, Scenario};
@@ -17,7 +17,6 @@ use trace::TickRecord;
 mod common;
 use common::TempDir;
 
-const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
 
 fn load(name: &str, sets: &[&str]) -> Scenario {
     let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
@@ -33,20 +32,7 @@ fn fly(s: &Scenario) -> (Option<orchestrator::envelope::Lost>, Metrics, String, 
 }
 
 fn quadbench(args: &[&str], out: &std::path::Path, code: i32) -> Value {
-    let o = Command::new(EXE)
-        .args(args)
-        .args(["--out", out.to_str().expect("utf-8")])
-        .stdin(Stdio::null())
-        .output()
-        .expect("quadbench runs");
-    assert_eq!(
-        o.status.code(),
-        Some(code),
-        "quadbench {args:?}:\n{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary")).expect("json")
+    common::run_for_summary(args, out, &[code])
 }
 
 #[test]

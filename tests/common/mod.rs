@@ -32,6 +32,25 @@ impl Drop for TempDir {
 const REQUIREMENTS: &[&str] =
     &["-e", "python", "rerun-sdk[datafusion]==0.36.3", "mcap", "mcap-protobuf-support", "websockets"];
 
+/// Runs `quadbench` with `args` and `--out out`, requires it to end with one of `codes` (0
+/// completed, 3 diverged), and returns its `summary.json`.
+pub fn run_for_summary(args: &[&str], out: &Path, codes: &[i32]) -> serde_json::Value {
+    let o = Command::new(env!("CARGO_BIN_EXE_quadbench"))
+        .args(args)
+        .args(["--out", out.to_str().expect("utf-8")])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("quadbench runs");
+    assert!(
+        o.status.code().is_some_and(|c| codes.contains(&c)),
+        "quadbench {args:?} ended with {:?}:\n{}\n{}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary")).expect("json")
+}
+
 /// The repository's root.
 pub fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
