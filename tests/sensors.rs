@@ -17,7 +17,6 @@ use trace::TickRecord;
 mod common;
 use common::TempDir;
 
-
 fn load(name: &str, sets: &[&str]) -> Scenario {
     let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
     scenario::load(name, &sets).expect("builtin loads").scenario
