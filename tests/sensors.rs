@@ -192,3 +192,21 @@ fn the_ekf_tracks_the_true_state_of_the_flight_with_the_imu_biases_present() {
     }
     assert!(settled.iter().all(|t| t.estimate.status & lockstep::samples::status::FULL_STATE != 0));
 }
+
+#[test]
+fn the_stack_keeps_within_1_5_cm_to_5_mm_of_noise_50_ms_and_20_hz_but_not_a_0_2_accelerometer() {
+    // Rows of the built-in campaign `sensor-sweep` (README "How much worse the sensors may get"),
+    // seed 1, the filter told of the noise as the campaign's cases do.
+    for sets in [
+        &["sensors.position.noise_std = 0.005", "estimator.ekf.position_noise_std_m = [0.005, 0.005, 0.005]"][..],
+        &["sensors.position.latency_ticks = 50", "sensors.yaw.latency_ticks = 50"][..],
+        &["sensors.position.period_ticks = 50", "sensors.yaw.period_ticks = 50"][..],
+    ] {
+        let (lost, m, _, _) = fly(&load("mocap-wind", sets));
+        assert_eq!(lost, None, "{sets:?}");
+        assert!(m.lateral_rms_error_m <= 0.015, "{sets:?}: lateral RMS {} m", m.lateral_rms_error_m);
+    }
+    let (lost, _, _, _) =
+        fly(&load("mocap-wind", &["sensors.accel.noise_std = 0.2", "estimator.ekf.accel_noise_std_mps2 = 0.2"]));
+    assert!(lost.is_some(), "an accelerometer four times noisier is where the stack ends");
+}

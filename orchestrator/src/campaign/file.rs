@@ -12,6 +12,7 @@ use crate::scenario::{self, ScenarioError, locate};
 pub const BUILTIN: &[(&str, &str)] = &[
     ("paper-robustness", include_str!("../../campaigns/paper-robustness.toml")),
     ("fault-sweep", include_str!("../../campaigns/fault-sweep.toml")),
+    ("sensor-sweep", include_str!("../../campaigns/sensor-sweep.toml")),
 ];
 
 /// Names of the built-in campaigns.
