@@ -128,6 +128,19 @@ struct Nominal {
     b_a: Vector3<f64>,
 }
 
+impl Nominal {
+    /// At the origin, level, heading `psi_rad`, no bias.
+    fn level(p: Vector3<f64>, psi_rad: f64) -> Self {
+        Self {
+            p,
+            v: Vector3::zeros(),
+            q: UnitQuaternion::from_euler_angles(0.0, 0.0, psi_rad),
+            b_g: Vector3::zeros(),
+            b_a: Vector3::zeros(),
+        }
+    }
+}
+
 /// An IMU reading: body rates rad/s, specific force m/s².
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Imu {
@@ -159,7 +172,7 @@ pub struct Ekf {
     /// The first tick the filter ran (readings from before it are dropped).
     start: Option<u64>,
     /// The state it started from (what a reading of the first tick is replayed from).
-    initial: (Nominal, Cov),
+    start_state: (Nominal, Cov),
     /// The newest stamp applied per sensor (a held reading is not applied twice).
     last_stamp: [Option<u64>; 2],
     /// Readings that came too late for the history (for the curious: not in the output).
@@ -172,27 +185,12 @@ impl Ekf {
         Self {
             params: *params,
             q_diag: None,
-            x: Nominal {
-                p: Vector3::zeros(),
-                v: Vector3::zeros(),
-                q: UnitQuaternion::identity(),
-                b_g: Vector3::zeros(),
-                b_a: Vector3::zeros(),
-            },
+            x: Nominal::level(Vector3::zeros(), 0.0),
             p: Cov::zeros(),
             imu: Imu::default(),
             history: vec![None; params.history_ticks as usize],
             start: None,
-            initial: (
-                Nominal {
-                    p: Vector3::zeros(),
-                    v: Vector3::zeros(),
-                    q: UnitQuaternion::identity(),
-                    b_g: Vector3::zeros(),
-                    b_a: Vector3::zeros(),
-                },
-                Cov::zeros(),
-            ),
+            start_state: (Nominal::level(Vector3::zeros(), 0.0), Cov::zeros()),
             last_stamp: [None; 2],
             dropped: 0,
         }
@@ -220,13 +218,7 @@ impl Ekf {
         let [sp, sv, tilt, yaw, bg, ba] = self.params.initial_std;
         let p = if m.is_fresh(fresh::POSITION) { Vector3::from(m.pos_world_m) } else { Vector3::zeros() };
         let psi = if m.is_fresh(fresh::YAW) { m.yaw_rad } else { 0.0 };
-        let x = Nominal {
-            p,
-            v: Vector3::zeros(),
-            q: UnitQuaternion::from_euler_angles(0.0, 0.0, psi),
-            b_g: Vector3::zeros(),
-            b_a: Vector3::zeros(),
-        };
+        let x = Nominal::level(p, psi);
         let diag = SVector::<f64, 15>::from_iterator(
             [sp, sp, sp, sv, sv, sv, tilt, tilt, yaw, bg, bg, bg, ba, ba, ba].iter().map(|s| s * s),
         );
@@ -331,7 +323,7 @@ impl Ekf {
             Some(s) => s,
             None => {
                 (self.x, self.p) = self.initial(m);
-                self.initial = (self.x, self.p);
+                self.start_state = (self.x, self.p);
                 self.start = Some(k);
                 // What the first tick delivered is the start itself (a reading taken earlier
                 // still counts as one: nothing better is known).
@@ -383,7 +375,7 @@ impl Ekf {
         let g = self.params.gravity_mps2;
         let from_start = self.start == Some(s);
         let (mut x, mut p) = if from_start {
-            self.initial
+            self.start_state
         } else {
             let Some(before) = self.slot(s - 1) else { return };
             (before.x, before.p)

@@ -72,12 +72,16 @@ impl Plant {
         self
     }
 
-    /// What the sensors see now: the true position, yaw and body rates, and the specific force
-    /// (everything but gravity: thrust, drag, the wind) in the body frame, under the last step's
-    /// input and disturbance.
-    pub fn sensed_truth(&self) -> sensors::Truth {
+    /// `ξ̈` now, under the last step's input and disturbance (the wind included), world frame.
+    pub fn acceleration_world_mps2(&self) -> nalgebra::Vector3<f64> {
+        model::derivative(&self.params, &self.state, &self.applied, &self.disturbance).d_vel
+    }
+
+    /// What the sensors see now, given `acc_world` ([`Plant::acceleration_world_mps2`]): the true
+    /// position, yaw and body rates, and the specific force (everything but gravity: thrust,
+    /// drag, the wind) in the body frame.
+    pub fn sensed_truth(&self, acc_world: &nalgebra::Vector3<f64>) -> sensors::Truth {
         let x = &self.state;
-        let acc_world = model::derivative(&self.params, x, &self.applied, &self.disturbance).d_vel;
         let gravity = nalgebra::Vector3::new(0.0, 0.0, self.params.gravity_mps2);
         let r = model::world_from_body(&x.euler_rad);
         sensors::Truth {

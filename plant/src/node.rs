@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::sensors::{Sensors, SensorsConfig};
-use crate::{Disturbance, Input, Plant, PlantParams, State, model};
+use crate::{Disturbance, Input, Plant, PlantParams, State};
 
 /// The vehicle's state at `t = 0` (the `initial` key of the plant's parameter table).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -83,7 +83,7 @@ impl PlantRole for Plant {
 
     fn output(&mut self, tick: &PlantTick) -> (StateSample, MeasurementSample) {
         let x = self.state();
-        let acc = model::derivative(self.params(), x, self.applied(), &self.disturbance).d_vel;
+        let acc = self.acceleration_world_mps2();
         let state = StateSample {
             tick: tick.tick,
             status: 0,
@@ -96,7 +96,7 @@ impl PlantRole for Plant {
             applied_thrust_n: self.applied().thrust_n,
             applied_torque_nm: self.applied().torque_body_nm.into(),
         };
-        let truth = self.sensed_truth();
+        let truth = self.sensed_truth(&acc);
         let measurement = self.sensors.measure(tick.tick, &truth);
         (state, measurement)
     }

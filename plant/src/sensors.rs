@@ -287,10 +287,6 @@ impl Channel {
         self.last = None;
     }
 
-    fn is_exact(&self) -> bool {
-        self.model == ErrorModel::EXACT
-    }
-
     /// Takes a reading of `truth` at tick `k` if one is due, then delivers what is due at `k`.
     /// True if a reading was delivered at `k`.
     fn tick(&mut self, k: u64, truth: [f64; 3], axes: usize) -> bool {
@@ -336,6 +332,8 @@ impl Channel {
 /// The sensor suite of one vehicle.
 #[derive(Clone, Debug)]
 pub struct Sensors {
+    /// Position and yaw are the paper's exact sensors: the truth is handed over, no queue.
+    exact: bool,
     position: Channel,
     yaw: Channel,
     gyro: Option<Channel>,
@@ -359,7 +357,9 @@ impl Sensors {
     /// The suite from resolved models ([`SensorsConfig::resolve`]), seeded with the run's seed.
     pub fn new(models: [Option<ErrorModel>; 4], seed: u64, period_s: f64) -> Self {
         let ch = |i: usize| models[i].map(|m| Channel::new(m, seed, i as u64, period_s));
+        let exact = |m: Option<ErrorModel>| m.is_none_or(|m| m == ErrorModel::EXACT);
         Self {
+            exact: exact(models[0]) && exact(models[1]),
             position: ch(0).unwrap_or_else(|| Channel::new(ErrorModel::EXACT, seed, 0, period_s)),
             yaw: ch(1).unwrap_or_else(|| Channel::new(ErrorModel::EXACT, seed, 1, period_s)),
             gyro: ch(2),
@@ -387,7 +387,7 @@ impl Sensors {
     pub fn measure(&mut self, k: u64, truth: &Truth) -> MeasurementSample {
         let mut m = MeasurementSample { tick: k, ..Default::default() };
         let pos: [f64; 3] = truth.pos_world_m.into();
-        if self.position.is_exact() && self.yaw.is_exact() {
+        if self.exact {
             // The paper's sensors, bit for bit: the truth itself, no queue.
             m.pos_world_m = pos;
             m.yaw_rad = truth.yaw_rad;

@@ -84,27 +84,23 @@ impl Fields<'_> {
     fn f64(&self, name: &str) -> f64 {
         self.0.get_field_by_name(name).map_or(0.0, |v| f64_of(&v))
     }
-    fn u64_array<const N: usize>(&self, name: &str) -> [u64; N] {
-        let mut out = [0; N];
+    /// A repeated field as `N` values (missing ones zero), each read by `of`.
+    fn list<T: Copy + Default, const N: usize>(&self, name: &str, of: fn(&Value) -> T) -> [T; N] {
+        let mut out = [T::default(); N];
         if let Some(v) = self.0.get_field_by_name(name)
             && let Value::List(items) = v.as_ref()
         {
             for (o, item) in out.iter_mut().zip(items) {
-                *o = u64_of(item);
+                *o = of(item);
             }
         }
         out
     }
+    fn u64_array<const N: usize>(&self, name: &str) -> [u64; N] {
+        self.list(name, u64_of)
+    }
     fn array<const N: usize>(&self, name: &str) -> [f64; N] {
-        let mut out = [0.0; N];
-        if let Some(v) = self.0.get_field_by_name(name)
-            && let Value::List(items) = v.as_ref()
-        {
-            for (o, item) in out.iter_mut().zip(items) {
-                *o = f64_of(item);
-            }
-        }
-        out
+        self.list(name, f64_of)
     }
     fn string(&self, name: &str) -> String {
         match self.0.get_field_by_name(name).as_deref() {
