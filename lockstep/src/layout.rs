@@ -58,7 +58,7 @@ macro_rules! layout {
 /// Every type on the wire, nested types first.
 pub fn all() -> Vec<TypeLayout> {
     vec![
-        layout!(FrameHeader { publish_wall_ns: u64 }),
+        layout!(FrameHeader { publish_wall_ns: u64, next_due_wall_ns: u64 }),
         layout!(LinkDirective { lag_ticks: u32, mode: u32, cause: u32, reserved: u32 }),
         layout!(RoleDirective { drift_ppm: f64, flags: u32, reserved: u32 }),
         layout!(SensorDirective { offset: [f64; 10], quantum: [f64; 10], stuck_mask: u32, reserved: u32 }),

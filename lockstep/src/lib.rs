@@ -39,7 +39,7 @@ pub mod runtime;
 pub mod samples;
 pub mod view;
 mod wait;
-pub use wait::SpinGovernor;
+pub use wait::{PACED_WAKE_LEAD, SpinGovernor};
 
 pub use iox::BusError;
 pub use params::{ENV_PARAMS, Params, ParamsError};

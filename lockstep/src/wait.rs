@@ -67,6 +67,27 @@ impl WaitStrategy {
     }
 }
 
+/// How long before a paced run's next tick is due a hybrid wait stops sleeping and starts to
+/// spin. A sleep on this VM wakes ~20-150 µs late (cyclictest's p50-p99 under load); a wait woken
+/// after the tick is due only finds its sample waiting, in parallel with the others.
+pub const PACED_WAKE_LEAD: Duration = Duration::from_micros(100);
+
+/// For a sample due at `due_wall_ns` (`CLOCK_REALTIME` ns; 0: not known): sleeps, with the
+/// high-resolution timer, until [`PACED_WAKE_LEAD`] before it, and returns how much longer the
+/// spin that follows may last than the strategy's budget (the lead, so the budget starts at the
+/// due time). Nothing when the sample is not known to be due later.
+pub(crate) fn wake_ahead(due_wall_ns: u64) -> Duration {
+    if due_wall_ns == 0 {
+        return Duration::ZERO;
+    }
+    let now = crate::samples::wall_ns();
+    let until = Duration::from_nanos(due_wall_ns.saturating_sub(now));
+    if until > PACED_WAKE_LEAD {
+        std::thread::sleep(until - PACED_WAKE_LEAD);
+    }
+    until.min(PACED_WAKE_LEAD)
+}
+
 /// Polls between liveness checks when spinning.
 pub(crate) const SPIN_POLLS_PER_CHECK: u32 = 1 << 14;
 
@@ -190,6 +211,24 @@ impl SpinGovernor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_paced_wait_sleeps_until_the_lead_before_its_sample_is_due_and_spins_the_rest() {
+        assert_eq!(wake_ahead(0), Duration::ZERO, "not paced: no sleep, no longer spin");
+        let past = crate::samples::wall_ns() - 1_000_000;
+        assert_eq!(wake_ahead(past), Duration::ZERO, "already due: spin at once");
+        let due = crate::samples::wall_ns() + 3_000_000;
+        let extra = wake_ahead(due);
+        let woke = crate::samples::wall_ns();
+        assert!(woke + PACED_WAKE_LEAD.as_nanos() as u64 >= due, "a sleep never ends early: not before the lead");
+        assert!(extra <= PACED_WAKE_LEAD, "the spin lasts at most the lead longer ({extra:?})");
+        let soon = crate::samples::wall_ns() + PACED_WAKE_LEAD.as_nanos() as u64 / 2;
+        let extra = wake_ahead(soon);
+        assert!(
+            extra > Duration::ZERO && extra <= PACED_WAKE_LEAD / 2,
+            "due within the lead: no sleep, spin until then"
+        );
+    }
 
     #[test]
     fn spinning_stops_when_it_overruns_and_resumes_when_it_pays_again() {

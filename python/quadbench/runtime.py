@@ -164,6 +164,22 @@ class _Liveness:
             raise OrchestratorGone(f"the orchestrator (pid {self.parent_pid}) is gone; stopping")
 
 
+#: How long before a paced run's next tick is due a hybrid wait starts to spin (Rust:
+#: `lockstep::PACED_WAKE_LEAD`).
+PACED_WAKE_LEAD_NS = 100_000
+
+
+def _wake_ahead(due_wall_ns):
+    """Sleeps until `PACED_WAKE_LEAD_NS` before `due_wall_ns` (0: not known); returns how much
+    longer the spin that follows may last than the strategy's budget, ns."""
+    if due_wall_ns == 0:
+        return 0
+    until = due_wall_ns - time.time_ns()
+    if until > PACED_WAKE_LEAD_NS:
+        time.sleep((until - PACED_WAKE_LEAD_NS) * 1e-9)
+    return max(0, min(until, PACED_WAKE_LEAD_NS))
+
+
 class Input:
     """A clocked input: a subscriber and the listener on its topic's event."""
 
@@ -176,6 +192,8 @@ class Input:
         self.link = None
         self.link_index = link_index
         self.governor = SpinGovernor()
+        #: The header's `next_due_wall_ns` of the last sample taken (a paced run's clock).
+        self.next_due_wall_ns = 0
 
     def try_receive(self):
         """The oldest pending sample (a copy), or None."""
@@ -184,11 +202,14 @@ class Input:
             return None
         out = wire.blank(self.type)
         ctypes.memmove(ctypes.addressof(out), s.payload_ptr, ctypes.sizeof(out))
+        self.next_due_wall_ns = s.user_header().contents.next_due_wall_ns
         s.delete()
         return out
 
-    def wait_next(self):
-        """Waits with the run's strategy until a sample arrives (or the orchestrator is gone)."""
+    def wait_next(self, due_wall_ns=0):
+        """Waits with the run's strategy until a sample arrives (or the orchestrator is gone).
+        `due_wall_ns`: when it is due in a paced run (0: not known); a hybrid wait then sleeps
+        until `PACED_WAKE_LEAD_NS` before it and spins through its arrival (Rust: `wait_next_due`)."""
         s = self.try_receive()
         if s is not None:
             return s
@@ -203,7 +224,7 @@ class Input:
                         return s
                 self.liveness.check()
         if w.kind == "hybrid" and self.governor.should_spin(time.perf_counter_ns()):
-            budget = w.spin_us * 1000
+            budget = w.spin_us * 1000 + _wake_ahead(due_wall_ns)
             start = time.perf_counter_ns()
             while (now := time.perf_counter_ns()) < start + budget:
                 yield_now()
@@ -274,7 +295,8 @@ class Output:
             stalled = bool(flags & wire.ROLE_STALLED) and value.tick == k
             value = self.repeat.apply(value.tick, stalled, value)
         sample = self.publisher.loan_uninit()
-        sample.user_header().contents.publish_wall_ns = time.time_ns()
+        header = sample.user_header().contents
+        header.publish_wall_ns, header.next_due_wall_ns = time.time_ns(), 0
         sample.write_payload(value).send()
         if self.notify:
             self.notifier.notify()
@@ -317,7 +339,8 @@ class Clock:
     def next_tick(self):
         """The next tick as this role sees it, or None when the run is over."""
         while True:
-            t = self.input.wait_next()
+            # A paced run's previous clock sample said when this one is due.
+            t = self.input.wait_next(self.input.next_due_wall_ns)
             if t.flags & wire.TICK_STOP:
                 return None
             expected = t.tick if self.next is None else self.next

@@ -24,11 +24,12 @@ def _named(name):
     return wrap
 
 
-@_named("quadbench.Header.v1")
+@_named("quadbench.Header.v2")
 class FrameHeader(ctypes.Structure):
-    """The user header of every sample: its wall-clock publication time (never simulated time)."""
+    """The user header of every sample: its wall-clock publication time (never simulated time)
+    and, on a paced run's clock, when the next tick is due (CLOCK_REALTIME ns; else 0)."""
 
-    _fields_ = [("publish_wall_ns", u64)]
+    _fields_ = [("publish_wall_ns", u64), ("next_due_wall_ns", u64)]
 
 
 @_named("quadbench.LinkDirective.v4")

@@ -23,7 +23,7 @@ use crate::samples::{
 };
 use crate::view::{ControllerTick, EstimatorTick, PlantTick, View};
 pub use crate::wait::WaitStrategy;
-use crate::wait::{Liveness, SPIN_POLLS_PER_CHECK, SpinGovernor};
+use crate::wait::{Liveness, SPIN_POLLS_PER_CHECK, SpinGovernor, wake_ahead};
 use crate::{ENV_PREFIX, Role};
 
 mod output;
@@ -349,6 +349,8 @@ pub struct Input<T: Sample> {
     link_id: Option<LinkId>,
     /// Whether a hybrid wait's spin pays on this machine right now.
     governor: SpinGovernor,
+    /// The header's `next_due_wall_ns` of the last sample taken (a paced run's clock).
+    pub(super) next_due_wall_ns: u64,
 }
 
 impl<T: Sample> Input<T> {
@@ -364,7 +366,15 @@ impl<T: Sample> Input<T> {
             Some(event) => Some(event.listener_builder().create().map_err(|e| open(e.to_string()))?),
             None => None,
         };
-        Ok(Input { subscriber, listener, liveness, link: None, link_id: None, governor: SpinGovernor::default() })
+        Ok(Input {
+            subscriber,
+            listener,
+            liveness,
+            link: None,
+            link_id: None,
+            governor: SpinGovernor::default(),
+            next_due_wall_ns: 0,
+        })
     }
 
     fn orchestrator_liveness() -> Liveness {
@@ -401,7 +411,11 @@ impl<T: Sample> Input<T> {
     /// As [`Input::try_receive`], with the wall-clock time (ns) at which it was published.
     pub fn try_receive_stamped(&mut self) -> Result<Option<(T, u64)>, RuntimeError> {
         match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some((*sample, sample.user_header().publish_wall_ns))),
+            Ok(Some(sample)) => {
+                let header = sample.user_header();
+                self.next_due_wall_ns = header.next_due_wall_ns;
+                Ok(Some((*sample, header.publish_wall_ns)))
+            }
             Ok(None) => Ok(None),
             Err(e) => Err(RuntimeError::Io { topic: T::TOPIC, reason: e.to_string() }),
         }
@@ -409,6 +423,15 @@ impl<T: Sample> Input<T> {
 
     /// Waits, with the run's [`WaitStrategy`], until a sample arrives (or the orchestrator is gone).
     pub fn wait_next(&mut self) -> Result<T, RuntimeError> {
+        self.wait_next_due(0)
+    }
+
+    /// As [`Input::wait_next`], for a sample due at `due_wall_ns` (`CLOCK_REALTIME` ns; 0: not
+    /// known). A hybrid wait then sleeps until [`crate::PACED_WAKE_LEAD`] before it and spins through
+    /// its arrival: the components of a paced tick wake in parallel, ahead of it, instead of
+    /// each being woken by the one before it (four wake-ups in series, each with the kernel's
+    /// wake-up latency).
+    pub fn wait_next_due(&mut self, due_wall_ns: u64) -> Result<T, RuntimeError> {
         if let Some(sample) = self.try_receive()? {
             return Ok(sample);
         }
@@ -424,6 +447,7 @@ impl<T: Sample> Input<T> {
                 self.liveness.check()?;
             },
             WaitStrategy::Hybrid { spin } if self.governor.should_spin() => {
+                let spin = spin + wake_ahead(due_wall_ns);
                 let start = std::time::Instant::now();
                 while start.elapsed() < spin {
                     std::thread::yield_now();

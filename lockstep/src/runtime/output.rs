@@ -35,6 +35,16 @@ impl<T: Sample> Output<T> {
     /// wakes the consumers. While the scenario stalls this role, the previous sample goes out
     /// again instead, restamped and flagged [`crate::samples::status::STALLED`].
     pub fn publish(&self, value: &T) -> Result<(), RuntimeError> {
+        self.publish_with(value, FrameHeader::now())
+    }
+
+    /// As [`Output::publish`], for the clock of a paced run: the header also says when the
+    /// next tick is due (`CLOCK_REALTIME` ns), which the components' waits use.
+    pub fn publish_paced(&self, value: &T, next_due_wall_ns: u64) -> Result<(), RuntimeError> {
+        self.publish_with(value, FrameHeader { next_due_wall_ns, ..FrameHeader::now() })
+    }
+
+    fn publish_with(&self, value: &T, header: FrameHeader) -> Result<(), RuntimeError> {
         let mut value = value;
         let stalled_value;
         if let Some(current) = &self.current {
@@ -45,7 +55,7 @@ impl<T: Sample> Output<T> {
         }
         let io = |e: String| RuntimeError::Io { topic: T::TOPIC, reason: e };
         let mut sample = self.publisher.loan_uninit().map_err(|e| io(e.to_string()))?;
-        *sample.user_header_mut() = FrameHeader::now();
+        *sample.user_header_mut() = header;
         sample.write_payload(*value).send().map_err(|e| io(e.to_string()))?;
         if self.notify {
             self.notifier.notify().map_err(|e| io(e.to_string()))?;
@@ -75,7 +85,9 @@ impl<R: RoleKind> Clock<R> {
     /// [`crate::view`]); `None` when the run is over.
     pub fn next_tick(&mut self) -> Result<Option<R::Tick>, RuntimeError> {
         loop {
-            let tick = self.input.wait_next()?;
+            // A paced run's previous clock sample said when this one is due.
+            let due_wall_ns = self.input.next_due_wall_ns;
+            let tick = self.input.wait_next_due(due_wall_ns)?;
             // A stop marker ends the run whatever its tick (an aborted run sends one early).
             if tick.is_stop() {
                 return Ok(None);

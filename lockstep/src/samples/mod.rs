@@ -17,21 +17,26 @@ pub use directives::*;
 /// order or type, and in every `#[type_name]`.
 pub const LAYOUT_VERSION: u32 = 4;
 
-/// The iceoryx2 user header of every sample: when it was published, in wall-clock time.
-/// Timing lives here, outside the payload, so that it never enters the trace digest.
+/// The iceoryx2 user header of every sample: when it was published, in wall-clock time, and on
+/// a paced run's clock when the next tick is due. Timing lives here, outside the payload, so
+/// that it never enters the trace digest.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("quadbench.Header.v1")]
+#[type_name("quadbench.Header.v2")]
 #[repr(C)]
 pub struct FrameHeader {
     /// `CLOCK_REALTIME` at publication, ns since the Unix epoch (comparable across processes).
     pub publish_wall_ns: u64,
+    /// On the clock of a paced (real-time) run: when the next tick's clock sample is due,
+    /// `CLOCK_REALTIME` ns, so that a component can sleep until just before it and meet it
+    /// spinning (see [`crate::WaitStrategy`]). 0 on every other sample.
+    pub next_due_wall_ns: u64,
 }
 
 impl FrameHeader {
     /// A header stamped now.
     #[inline]
     pub fn now() -> Self {
-        Self { publish_wall_ns: wall_ns() }
+        Self { publish_wall_ns: wall_ns(), next_due_wall_ns: 0 }
     }
 }
 

@@ -125,8 +125,16 @@ impl ClockOut {
                 observer.event(event);
             }
             let n = self.in_flight.len();
-            self.in_flight[self.published as usize % n] = (tick, lockstep::samples::wall_ns());
-            self.clock.publish(&tick)?;
+            let now_wall_ns = lockstep::samples::wall_ns();
+            self.in_flight[self.published as usize % n] = (tick, now_wall_ns);
+            match self.due(self.published + 1) {
+                // Paced: the components sleep until just before the next tick is due.
+                Some(next) => {
+                    let next_due_wall_ns = now_wall_ns + next.saturating_sub(self.started.elapsed()).as_nanos() as u64;
+                    self.clock.publish_paced(&tick, next_due_wall_ns)?;
+                }
+                None => self.clock.publish(&tick)?,
+            }
             self.published += 1;
         }
         Ok(self.published > before)
