@@ -10,8 +10,10 @@ use std::process::{Command, ExitCode, Stdio};
 
 use anyhow::{Context, Result, bail};
 
-/// cyclictest's histogram range, µs (later wake-ups count as overflows, at its max).
-const HISTOGRAM_US: u64 = 20_000;
+/// cyclictest's histogram range, µs (later wake-ups count as overflows, at its max). Wide
+/// enough for the hypervisor's pauses on this VM (up to ~21 ms seen), so that the deadlines a
+/// late wake-up spans can be counted.
+const HISTOGRAM_US: u64 = 100_000;
 /// The control period the paced run keeps, µs (1 kHz).
 const PERIOD_US: f64 = 1000.0;
 /// cyclictest starts this much before the run (the run's start-up) and ends after it.
@@ -71,6 +73,18 @@ impl WakeUps {
             }
         }
         self.max_us as f64
+    }
+
+    /// The deadlines of a `period_us` task taking `work_us` per period that cyclictest's late
+    /// wake-ups span: a thread woken `L` µs late, then working `work_us`, finishes after
+    /// ⌈(L + work_us) / period_us⌉ − 1 deadlines (a miss is strictly late, as the testbench's). cyclictest counts such a pause once, as one late
+    /// wake-up, and skips the periods it overslept (checked: a 50 ms SIGSTOP gives one 51 ms
+    /// wake-up and 50 fewer cycles); the testbench's schedule is absolute, so the same pause is
+    /// that many missed ticks. An overflow counts as the histogram's end (an undercount).
+    pub fn deadlines_spanned(&self, period_us: f64, work_us: f64) -> u64 {
+        let spanned = |us: f64| (((us + work_us) / period_us).ceil() - 1.0).max(0.0) as u64;
+        let within = self.histogram.iter().enumerate().map(|(us, n)| n * spanned(us as f64)).sum::<u64>();
+        within + self.overflows * spanned(self.histogram.len() as f64)
     }
 
     /// Wake-ups later than `bound_us`.
@@ -143,6 +157,7 @@ fn print(
     let misses = rt["deadline_misses"].as_u64().context("no realtime.deadline_misses")?;
     let (c50, c99, c999) = (wake.quantile_us(0.5), wake.quantile_us(0.99), wake.quantile_us(0.999));
     let late = wake.later_than(PERIOD_US - p50);
+    let spanned = wake.deadlines_spanned(PERIOD_US, p50);
     println!(
         "real time, {label}: {scenario} paced at 1 kHz for {seconds} s (recording off), and cyclictest -m -p 80 -t 2 \
          -i 1000 over the same window ({} wake-ups){}",
@@ -171,6 +186,10 @@ fn print(
         "| deadline misses ≤ cyclictest's wake-ups later than (period − tick p50) | {misses} against {late} | {} |",
         if misses <= late { "yes" } else { "no" }
     );
+    println!(
+        "| deadline misses ≤ the deadlines cyclictest's late wake-ups span (one pause, counted as the testbench counts it) | {misses} against {spanned} | {} |",
+        if misses <= spanned { "yes" } else { "no" }
+    );
     Ok(())
 }
 
@@ -192,6 +211,15 @@ mod tests {
         assert_eq!(w.quantile_us(0.9), 3.0);
         assert_eq!(w.quantile_us(1.0), 9000.0, "the overflow is the worst");
         assert_eq!(w.later_than(2.0), 2);
+        // Period 4 µs, work 1 µs: only the overflow (counted at the histogram's end, 4 µs,
+        // finishing at 5) spans a deadline; the 3 µs one finishes at 4, exactly on time.
+        assert_eq!(w.deadlines_spanned(4.0, 1.0), 1);
+        assert_eq!(
+            w.deadlines_spanned(2.0, 1.0),
+            5 + 1 + 2,
+            "period 2: five at 2 µs span one, 3 µs one, the overflow two"
+        );
+        assert!(w.deadlines_spanned(2.0, 1.0) >= w.later_than(1.0), "each late wake-up spans one at least");
         assert_eq!(WakeUps::parse("# nothing\n"), None);
     }
 }
