@@ -375,7 +375,7 @@ enum Output {
 
 /// A file being derived.
 enum Sink {
-    Mcap(Box<mcap_out::McapOut>),
+    Mcap(Box<mcap_out::McapPipeline>),
     Rrd(Box<rrd::RrdOut>),
 }
 
@@ -389,7 +389,7 @@ impl Output {
 
     fn create(&self, config: &RecordingConfig) -> Result<Sink, RecordingError> {
         Ok(match self {
-            Output::Mcap(p) => Sink::Mcap(Box::new(mcap_out::McapOut::create(p, config)?)),
+            Output::Mcap(p) => Sink::Mcap(Box::new(mcap_out::McapPipeline::create(p, config)?)),
             Output::Rrd(p) => Sink::Rrd(Box::new(rrd::RrdOut::create(p, config)?)),
         })
     }

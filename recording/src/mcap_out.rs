@@ -82,12 +82,19 @@ impl McapOut {
     }
 
     fn write<T: Encode>(&mut self, topic: &'static str, t_ns: u64, msg: &T) -> Result<(), RecordingError> {
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        let written = encode(&self.path, msg, &mut buf).and_then(|()| self.write_encoded(topic, t_ns, &buf));
+        self.buf = buf;
+        written
+    }
+
+    /// Writes one message already encoded.
+    fn write_encoded(&mut self, topic: &'static str, t_ns: u64, data: &[u8]) -> Result<(), RecordingError> {
         let path = &self.path;
         let Some((channel_id, sequence)) = self.channels.get_mut(topic) else {
             return Err(RecordingError::Mcap { path: path.clone(), reason: format!("no channel {topic}") });
         };
-        self.buf.clear();
-        msg.encode(&mut self.buf).map_err(|e| RecordingError::Mcap { path: path.clone(), reason: e.to_string() })?;
         *sequence += 1;
         let header = mcap::records::MessageHeader {
             channel_id: *channel_id,
@@ -96,7 +103,7 @@ impl McapOut {
             publish_time: t_ns,
         };
         self.writer
-            .write_to_known_channel(&header, &self.buf)
+            .write_to_known_channel(&header, data)
             .map_err(|e| RecordingError::Mcap { path: path.clone(), reason: e.to_string() })?;
         self.messages += 1;
         Ok(())
@@ -133,5 +140,208 @@ impl McapOut {
     pub fn finish(mut self) -> Result<(PathBuf, u64), RecordingError> {
         self.writer.finish().map_err(|e| RecordingError::Mcap { path: self.path.clone(), reason: e.to_string() })?;
         Ok((self.path, self.messages))
+    }
+}
+
+fn encode<T: Encode>(path: &Path, msg: &T, buf: &mut Vec<u8>) -> Result<(), RecordingError> {
+    msg.encode(buf).map_err(|e| RecordingError::Mcap { path: path.to_path_buf(), reason: e.to_string() })
+}
+
+/// One entry of a [`Batch`], in the order written.
+enum Item {
+    /// A message on `topic`, its bytes up to `end` in the batch's data (from the previous one's).
+    Message {
+        topic: &'static str,
+        t_ns: u64,
+        end: usize,
+    },
+    Metadata(String, BTreeMap<String, String>),
+}
+
+/// Messages encoded, in order, waiting for the MCAP writer.
+#[derive(Default)]
+struct Batch {
+    items: Vec<Item>,
+    data: Vec<u8>,
+    ticks: usize,
+}
+
+/// Ticks per batch handed from the encoder to the writer (~300 KiB of messages).
+const BATCH_TICKS: usize = 256;
+/// Batches in flight between them: the encoder may run this far ahead.
+const BATCHES: usize = 4;
+
+/// An MCAP file written by two threads: the caller's encodes each tick's protobuf messages into
+/// a batch, a writer thread of its own frames and compresses them ([`McapOut`]). The converter
+/// of a recording uses it: after the lockstep, the MCAP is what the run waits for (its LZ4
+/// chunks take about half its time) while the `.rrd` converter is done in half of it, so
+/// taking the encoding off the writer's thread shortens the run's tail. Messages, sequences
+/// and bytes are those [`McapOut`] writes alone.
+pub struct McapPipeline {
+    path: PathBuf,
+    batch: Batch,
+    full: Option<crossbeam_channel::Sender<Batch>>,
+    empty: crossbeam_channel::Receiver<Batch>,
+    writer: Option<std::thread::JoinHandle<Result<(PathBuf, u64), RecordingError>>>,
+}
+
+impl McapPipeline {
+    /// Creates the file (as [`McapOut::create`]) and starts its writer thread, which inherits
+    /// the caller's scheduling (a converter's `SCHED_IDLE`).
+    pub fn create(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
+        let mut out = McapOut::create(path, config)?;
+        let (full_tx, full_rx) = crossbeam_channel::bounded::<Batch>(BATCHES);
+        let (empty_tx, empty_rx) = crossbeam_channel::bounded::<Batch>(BATCHES + 1);
+        for _ in 0..BATCHES {
+            let _ = empty_tx.send(Batch::default());
+        }
+        let writer = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || {
+                for mut batch in full_rx {
+                    let mut start = 0;
+                    for item in batch.items.drain(..) {
+                        match item {
+                            Item::Message { topic, t_ns, end } => {
+                                out.write_encoded(topic, t_ns, &batch.data[start..end])?;
+                                start = end;
+                            }
+                            Item::Metadata(name, values) => out.metadata(&name, &values)?,
+                        }
+                    }
+                    batch.data.clear();
+                    batch.ticks = 0;
+                    // The encoder gone (finished or failed) needs no more buffers.
+                    let _ = empty_tx.send(batch);
+                }
+                out.finish()
+            })
+            .map_err(|e| RecordingError::Thread(e.to_string()))?;
+        let batch = empty_rx.recv().map_err(|_| RecordingError::Thread("the MCAP writer did not start".into()))?;
+        Ok(Self { path: path.to_path_buf(), batch, full: Some(full_tx), empty: empty_rx, writer: Some(writer) })
+    }
+
+    fn push<T: Encode>(&mut self, topic: &'static str, t_ns: u64, msg: &T) -> Result<(), RecordingError> {
+        encode(&self.path, msg, &mut self.batch.data)?;
+        self.batch.items.push(Item::Message { topic, t_ns, end: self.batch.data.len() });
+        Ok(())
+    }
+
+    /// Encodes every message of one tick (the writer writes them in [`McapOut::tick`]'s order).
+    pub fn tick(&mut self, r: &TickRecord) -> Result<(), RecordingError> {
+        let t = r.tick.t_ns;
+        let m = TickMessages::from_record(r);
+        self.push(topics::REFERENCE, t, &m.reference)?;
+        self.push(topics::DISTURBANCE, t, &m.disturbance)?;
+        self.push(topics::STATE, t, &m.state)?;
+        self.push(topics::MEASUREMENT, t, &m.measurement)?;
+        self.push(topics::ESTIMATE, t, &m.estimate)?;
+        self.push(topics::COMMAND, t, &m.command)?;
+        self.push(topics::TRACKING_ERROR, t, &m.tracking_error)?;
+        self.push(topics::TIMING, t, &m.timing)?;
+        self.push(topics::POSE, t, &m.pose)?;
+        self.batch.ticks += 1;
+        if self.batch.ticks >= BATCH_TICKS { self.hand_over() } else { Ok(()) }
+    }
+
+    /// Encodes an event as `foxglove.Log`.
+    pub fn event(&mut self, e: &Event) -> Result<(), RecordingError> {
+        self.push(topics::EVENTS, e.t_ns, &messages::log(e))
+    }
+
+    /// Queues a metadata record, in order with the messages.
+    pub fn metadata(&mut self, name: &str, values: &BTreeMap<String, String>) -> Result<(), RecordingError> {
+        self.batch.items.push(Item::Metadata(name.to_string(), values.clone()));
+        Ok(())
+    }
+
+    /// Hands the batch to the writer and takes an empty one (waiting while the writer is
+    /// [`BATCHES`] behind). A writer that failed is joined for its error.
+    fn hand_over(&mut self) -> Result<(), RecordingError> {
+        let sent = match (&self.full, self.empty.recv()) {
+            (Some(full), Ok(next)) => full.send(std::mem::replace(&mut self.batch, next)).is_ok(),
+            _ => false,
+        };
+        if sent { Ok(()) } else { self.join().and(Err(RecordingError::Thread("the MCAP writer stopped".into()))) }
+    }
+
+    fn join(&mut self) -> Result<(PathBuf, u64), RecordingError> {
+        self.full = None;
+        match self.writer.take().map(|h| h.join()) {
+            Some(Ok(result)) => result,
+            Some(Err(_)) => Err(RecordingError::Thread("the MCAP writer panicked".into())),
+            None => Err(RecordingError::Thread("the MCAP writer is gone".into())),
+        }
+    }
+
+    /// Hands over what is left, then waits for the writer to write the summary section and
+    /// close the file; returns it and its message count.
+    pub fn finish(mut self) -> Result<(PathBuf, u64), RecordingError> {
+        if !self.batch.items.is_empty() {
+            let last = std::mem::take(&mut self.batch);
+            if let Some(full) = &self.full {
+                let _ = full.send(last);
+            }
+        }
+        self.join()
+    }
+}
+
+impl Drop for McapPipeline {
+    fn drop(&mut self) {
+        // Not finished (an error upstream): the writer ends when its channel closes.
+        self.full = None;
+        if let Some(h) = self.writer.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Level;
+
+    #[test]
+    fn the_pipeline_writes_the_bytes_the_single_writer_does() {
+        let dir = std::env::temp_dir().join(format!("qb-mcap-pipeline-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let (one, two) = (dir.join("one.mcap"), dir.join("two.mcap"));
+        let config = RecordingConfig {
+            metadata: BTreeMap::from([("scenario".to_string(), "x".to_string())]),
+            ..Default::default()
+        };
+        let mut single = McapOut::create(&one, &config).expect("create");
+        let mut pipeline = McapPipeline::create(&two, &config).expect("create");
+        // More than two batches, an event and a metadata record inside one, a partial last one.
+        let ticks = 2 * BATCH_TICKS as u64 + 17;
+        for k in 0..ticks {
+            let mut r = TickRecord::default();
+            r.tick.tick = k;
+            r.tick.t_ns = k * 1_000_000;
+            r.state.pos_world_m = [k as f64 * 0.25, -1.5, 2.0];
+            single.tick(&r).expect("tick");
+            pipeline.tick(&r).expect("tick");
+            if k == BATCH_TICKS as u64 + 3 {
+                let e = Event {
+                    t_ns: r.tick.t_ns,
+                    tick: k,
+                    level: Level::Warning,
+                    source: "t".into(),
+                    message: "m".into(),
+                };
+                let m = BTreeMap::from([("k".to_string(), k.to_string())]);
+                single.event(&e).expect("event");
+                single.metadata("mid", &m).expect("metadata");
+                pipeline.event(&e).expect("event");
+                pipeline.metadata("mid", &m).expect("metadata");
+            }
+        }
+        let (_, n1) = single.finish().expect("finish");
+        let (_, n2) = pipeline.finish().expect("finish");
+        assert_eq!((n1, n2), (9 * ticks + 1, 9 * ticks + 1));
+        let (b1, b2) = (std::fs::read(&one).expect("read"), std::fs::read(&two).expect("read"));
+        assert!(b1 == b2, "the two files differ ({} and {} bytes)", b1.len(), b2.len());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
