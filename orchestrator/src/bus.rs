@@ -30,7 +30,7 @@ pub struct BusSettings {
 
 impl Default for BusSettings {
     fn default() -> Self {
-        Self { window_ticks: 32, max_subscribers: 8, max_publishers: 4 }
+        Self { window_ticks: 64, max_subscribers: 8, max_publishers: 4 }
     }
 }
 

@@ -139,7 +139,8 @@ pub struct RunSettings {
     pub watchdog_s: f64,
     /// How long the components may take to start and connect, s. Default 20.
     pub startup_timeout_s: f64,
-    /// Ticks the orchestrator publishes ahead of the last completed tick. Default 32.
+    /// Ticks the orchestrator publishes ahead of the last completed tick. Default 64: room for
+    /// the supervisor to sleep between batches while the components run on.
     pub window_ticks: u32,
     /// How every process waits for its inputs: `block` (iceoryx2 events only), `spin` (poll and
     /// yield), `hybrid` (spin up to 50 µs, then block) or `hybrid:<µs>`. Default `hybrid`.
@@ -157,7 +158,7 @@ impl Default for RunSettings {
         Self {
             watchdog_s: 5.0,
             startup_timeout_s: 20.0,
-            window_ticks: 32,
+            window_ticks: 64,
             wait: "hybrid".into(),
             abort_if: Default::default(),
             recovery: Default::default(),

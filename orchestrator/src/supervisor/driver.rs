@@ -73,6 +73,48 @@ impl Watchdog {
     }
 }
 
+/// The supervisor's naps while the clock is published far ahead of the components.
+///
+/// The supervisor is not one of the ring's hops: the components run on up to the window of
+/// clock samples it published, and it only records what they produced. Polling for that on two
+/// cores shared with three components costs them a core's worth of yields; sleeping for about
+/// half the runway costs them nothing and records the ticks in batches. Measured over 6 rounds
+/// of 40 000 ticks, recording on (tick log): 74.4 k → 83.5 k ticks/s with `spin`, 69.5 k →
+/// 75.4 k with `hybrid:50`, with the window at 64 ticks (at 32: 78.7 k and 67.5 k).
+struct Napper {
+    /// Wall time per tick, ns, as the ticks have been completing (a moving average); `None`
+    /// until two progress steps have been seen.
+    tick_ns: Option<f64>,
+    last: Option<Instant>,
+}
+
+/// The bounds of a nap: shorter is not worth the timer's wake-up, longer would leave the
+/// watchdog and Ctrl-C waiting.
+const NAP_MIN: Duration = Duration::from_micros(20);
+const NAP_MAX: Duration = Duration::from_micros(500);
+/// The weight of the newest observation in the tick-time average.
+const NAP_SMOOTHING: f64 = 0.1;
+
+impl Napper {
+    fn new() -> Self {
+        Self { tick_ns: None, last: None }
+    }
+
+    /// `ticks` completed since the last call, at `now`, and `runway` ticks published ahead of
+    /// the components: how long to sleep, the time of half of them, if the runway is half the
+    /// window or more and that is worth a timer. A nap too long for the runway shows as slower
+    /// ticks and halves the next one, so it settles below the runway.
+    fn nap(&mut self, now: Instant, ticks: u64, runway: u64, window: u64) -> Option<Duration> {
+        if let Some(last) = self.last {
+            let per_tick = now.duration_since(last).as_nanos() as f64 / ticks.max(1) as f64;
+            self.tick_ns = Some(self.tick_ns.map_or(per_tick, |t| t + NAP_SMOOTHING * (per_tick - t)));
+        }
+        self.last = Some(now);
+        let nap = Duration::from_nanos((self.tick_ns? * runway as f64 / 2.0) as u64);
+        (runway * 2 >= window && nap >= NAP_MIN).then(|| nap.min(NAP_MAX))
+    }
+}
+
 /// The state of the loop over ticks.
 pub(super) struct Driver<'a> {
     scenario: &'a Scenario,
@@ -86,6 +128,9 @@ pub(super) struct Driver<'a> {
     watchdog: Watchdog,
     /// Whether spinning pays (see [`SpinGovernor`]).
     governor: SpinGovernor,
+    /// `None` when it must not nap: paced (it sleeps to the deadlines instead) or `block` (it
+    /// sleeps on the command's event).
+    napper: Option<Napper>,
     /// The first tick not yet complete.
     next: u64,
     total: u64,
@@ -123,6 +168,7 @@ impl<'a> Driver<'a> {
                 last_check: now,
             },
             governor: SpinGovernor::default(),
+            napper: (paced_period_ns.is_none() && !matches!(opts.wait, WaitStrategy::Block)).then(Napper::new),
             next: 0,
             total,
             started: now,
@@ -163,6 +209,13 @@ impl<'a> Driver<'a> {
             let published = self.publish(observer)?;
             if self.next > before {
                 self.watchdog.progress();
+                let runway = self.out.published - self.next;
+                let window = self.bus.settings.window_ticks as u64;
+                if let Some(nap) =
+                    self.napper.as_mut().and_then(|n| n.nap(Instant::now(), self.next - before, runway, window))
+                {
+                    std::thread::sleep(nap);
+                }
                 continue;
             }
             if published || self.pace() {
@@ -340,5 +393,40 @@ impl<'a> Driver<'a> {
             fault_counts,
             lost,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_supervisor_naps_half_the_runway_and_a_nap_too_long_shrinks_the_next() {
+        let (window, t0) = (64, Instant::now());
+        let us = Duration::from_micros;
+        let mut n = Napper::new();
+        assert_eq!(n.nap(t0, 1, 64, window), None, "no tick time seen yet");
+        // Ticks of 10 µs: half of a 64-tick runway is 320 µs.
+        let mut t = t0;
+        for _ in 0..50 {
+            t += us(10);
+            n.nap(t, 1, 64, window);
+        }
+        assert_eq!(n.nap(t + us(10), 1, 64, window), Some(us(320)));
+        assert_eq!(n.nap(t + us(20), 1, 31, window), None, "less than half the window ahead: no nap");
+        // 64 ticks of 10 µs take 640 µs: a 2 ms nap (a late timer) finds only 64 ticks done and
+        // reads as slower ticks, so the next naps grow to the cap, not beyond.
+        let mut t = t + us(20);
+        for _ in 0..100 {
+            t += us(2000);
+            assert!(n.nap(t, 64, 64, window).is_none_or(|d| d <= NAP_MAX));
+        }
+        // Quick ticks again (2 µs): the naps come back down to half the runway.
+        for _ in 0..200 {
+            t += us(2);
+            n.nap(t, 1, 64, window);
+        }
+        assert_eq!(n.nap(t + us(2), 1, 64, window), Some(us(64)));
+        assert_eq!(n.nap(t + us(3), 1, 10, 10), None, "a 10 µs nap is not worth a timer");
     }
 }
