@@ -35,16 +35,27 @@ impl<T: Sample> Output<T> {
     /// wakes the consumers. While the scenario stalls this role, the previous sample goes out
     /// again instead, restamped and flagged [`crate::samples::status::STALLED`].
     pub fn publish(&self, value: &T) -> Result<(), RuntimeError> {
-        self.publish_with(value, FrameHeader::now())
+        self.send(value, FrameHeader::now())?;
+        self.wake()
     }
 
-    /// As [`Output::publish`], for the clock of a paced run: the header also says when the
-    /// next tick is due (`CLOCK_REALTIME` ns), which the components' waits use.
-    pub fn publish_paced(&self, value: &T, next_due_wall_ns: u64) -> Result<(), RuntimeError> {
-        self.publish_with(value, FrameHeader { next_due_wall_ns, ..FrameHeader::now() })
+    /// Publishes one sample, stamped with the wall clock and `next_due_wall_ns` (on the clock
+    /// of a paced run: when the next tick is due, which the components' waits use; else 0),
+    /// without waking the consumers: the orchestrator publishes its clock ticks in batches and
+    /// wakes them once per batch ([`Output::wake`]), not once per tick.
+    pub fn publish_quietly(&self, value: &T, next_due_wall_ns: u64) -> Result<(), RuntimeError> {
+        self.send(value, FrameHeader { next_due_wall_ns, ..FrameHeader::now() })
     }
 
-    fn publish_with(&self, value: &T, header: FrameHeader) -> Result<(), RuntimeError> {
+    /// Wakes the consumers (if any may be asleep: not when they all spin).
+    pub fn wake(&self) -> Result<(), RuntimeError> {
+        if self.notify {
+            self.notifier.notify().map_err(|e| RuntimeError::Io { topic: T::TOPIC, reason: e.to_string() })?;
+        }
+        Ok(())
+    }
+
+    fn send(&self, value: &T, header: FrameHeader) -> Result<(), RuntimeError> {
         let mut value = value;
         let stalled_value;
         if let Some(current) = &self.current {
@@ -57,9 +68,6 @@ impl<T: Sample> Output<T> {
         let mut sample = self.publisher.loan_uninit().map_err(|e| io(e.to_string()))?;
         *sample.user_header_mut() = header;
         sample.write_payload(*value).send().map_err(|e| io(e.to_string()))?;
-        if self.notify {
-            self.notifier.notify().map_err(|e| io(e.to_string()))?;
-        }
         Ok(())
     }
 

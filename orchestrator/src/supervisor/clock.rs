@@ -127,17 +127,19 @@ impl ClockOut {
             let n = self.in_flight.len();
             let now_wall_ns = lockstep::samples::wall_ns();
             self.in_flight[self.published as usize % n] = (tick, now_wall_ns);
-            match self.due(self.published + 1) {
-                // Paced: the components sleep until just before the next tick is due.
-                Some(next) => {
-                    let next_due_wall_ns = now_wall_ns + next.saturating_sub(self.started.elapsed()).as_nanos() as u64;
-                    self.clock.publish_paced(&tick, next_due_wall_ns)?;
-                }
-                None => self.clock.publish(&tick)?,
-            }
+            // Paced: the components sleep until just before the next tick is due.
+            let next_due_wall_ns = self
+                .due(self.published + 1)
+                .map_or(0, |next| now_wall_ns + next.saturating_sub(self.started.elapsed()).as_nanos() as u64);
+            self.clock.publish_quietly(&tick, next_due_wall_ns)?;
             self.published += 1;
         }
-        Ok(self.published > before)
+        // One wake-up for the batch: a consumer woken finds every tick of it.
+        let any = self.published > before;
+        if any {
+            self.clock.wake()?;
+        }
+        Ok(any)
     }
 
     /// The end-of-run marker: every component leaves its loop and exits 0.
