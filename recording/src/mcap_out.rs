@@ -16,7 +16,8 @@ pub struct McapOut {
     path: PathBuf,
     writer: mcap::Writer<BufWriter<File>>,
     channels: Channels,
-    buf: Vec<u8>,
+    /// Scratch space: a tick's messages encoded, then written.
+    scratch: Batch,
     messages: u64,
 }
 
@@ -78,15 +79,7 @@ impl McapOut {
                 })
                 .map_err(err)?;
         }
-        Ok(Self { path: path.to_path_buf(), writer, channels, buf: Vec::with_capacity(512), messages: 0 })
-    }
-
-    fn write<T: Encode>(&mut self, topic: &'static str, t_ns: u64, msg: &T) -> Result<(), RecordingError> {
-        let mut buf = std::mem::take(&mut self.buf);
-        buf.clear();
-        let written = encode(&self.path, msg, &mut buf).and_then(|()| self.write_encoded(topic, t_ns, &buf));
-        self.buf = buf;
-        written
+        Ok(Self { path: path.to_path_buf(), writer, channels, scratch: Batch::default(), messages: 0 })
     }
 
     /// Writes one message already encoded.
@@ -111,22 +104,35 @@ impl McapOut {
 
     /// Writes every message of one tick.
     pub fn tick(&mut self, r: &TickRecord) -> Result<(), RecordingError> {
-        let t = r.tick.t_ns;
-        let m = TickMessages::from_record(r);
-        self.write(topics::REFERENCE, t, &m.reference)?;
-        self.write(topics::DISTURBANCE, t, &m.disturbance)?;
-        self.write(topics::STATE, t, &m.state)?;
-        self.write(topics::MEASUREMENT, t, &m.measurement)?;
-        self.write(topics::ESTIMATE, t, &m.estimate)?;
-        self.write(topics::COMMAND, t, &m.command)?;
-        self.write(topics::TRACKING_ERROR, t, &m.tracking_error)?;
-        self.write(topics::TIMING, t, &m.timing)?;
-        self.write(topics::POSE, t, &m.pose)
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let written = scratch.tick(&self.path, r).and_then(|()| self.write_batch(&mut scratch));
+        self.scratch = scratch;
+        written
     }
 
     /// Writes an event as `foxglove.Log`.
     pub fn event(&mut self, e: &Event) -> Result<(), RecordingError> {
-        self.write(topics::EVENTS, e.t_ns, &messages::log(e))
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let written = scratch.event(&self.path, e).and_then(|()| self.write_batch(&mut scratch));
+        self.scratch = scratch;
+        written
+    }
+
+    /// Writes what `batch` holds, in order, and empties it.
+    fn write_batch(&mut self, batch: &mut Batch) -> Result<(), RecordingError> {
+        let mut start = 0;
+        for item in batch.items.drain(..) {
+            match item {
+                Item::Message { topic, t_ns, end } => {
+                    self.write_encoded(topic, t_ns, &batch.data[start..end])?;
+                    start = end;
+                }
+                Item::Metadata(name, values) => self.metadata(&name, &values)?,
+            }
+        }
+        batch.data.clear();
+        batch.ticks = 0;
+        Ok(())
     }
 
     /// Writes a metadata record.
@@ -166,6 +172,36 @@ struct Batch {
     ticks: usize,
 }
 
+impl Batch {
+    fn push<T: Encode>(&mut self, path: &Path, topic: &'static str, t_ns: u64, msg: &T) -> Result<(), RecordingError> {
+        encode(path, msg, &mut self.data)?;
+        self.items.push(Item::Message { topic, t_ns, end: self.data.len() });
+        Ok(())
+    }
+
+    /// Every message of one tick, in the order both writers write them.
+    fn tick(&mut self, path: &Path, r: &TickRecord) -> Result<(), RecordingError> {
+        let t = r.tick.t_ns;
+        let m = TickMessages::from_record(r);
+        self.push(path, topics::REFERENCE, t, &m.reference)?;
+        self.push(path, topics::DISTURBANCE, t, &m.disturbance)?;
+        self.push(path, topics::STATE, t, &m.state)?;
+        self.push(path, topics::MEASUREMENT, t, &m.measurement)?;
+        self.push(path, topics::ESTIMATE, t, &m.estimate)?;
+        self.push(path, topics::COMMAND, t, &m.command)?;
+        self.push(path, topics::TRACKING_ERROR, t, &m.tracking_error)?;
+        self.push(path, topics::TIMING, t, &m.timing)?;
+        self.push(path, topics::POSE, t, &m.pose)?;
+        self.ticks += 1;
+        Ok(())
+    }
+
+    /// An event as `foxglove.Log`.
+    fn event(&mut self, path: &Path, e: &Event) -> Result<(), RecordingError> {
+        self.push(path, topics::EVENTS, e.t_ns, &messages::log(e))
+    }
+}
+
 /// Ticks per batch handed from the encoder to the writer (~300 KiB of messages).
 const BATCH_TICKS: usize = 256;
 /// Batches in flight between them: the encoder may run this far ahead.
@@ -199,18 +235,7 @@ impl McapPipeline {
             .name("mcap-writer".into())
             .spawn(move || {
                 for mut batch in full_rx {
-                    let mut start = 0;
-                    for item in batch.items.drain(..) {
-                        match item {
-                            Item::Message { topic, t_ns, end } => {
-                                out.write_encoded(topic, t_ns, &batch.data[start..end])?;
-                                start = end;
-                            }
-                            Item::Metadata(name, values) => out.metadata(&name, &values)?,
-                        }
-                    }
-                    batch.data.clear();
-                    batch.ticks = 0;
+                    out.write_batch(&mut batch)?;
                     // The encoder gone (finished or failed) needs no more buffers.
                     let _ = empty_tx.send(batch);
                 }
@@ -221,32 +246,15 @@ impl McapPipeline {
         Ok(Self { path: path.to_path_buf(), batch, full: Some(full_tx), empty: empty_rx, writer: Some(writer) })
     }
 
-    fn push<T: Encode>(&mut self, topic: &'static str, t_ns: u64, msg: &T) -> Result<(), RecordingError> {
-        encode(&self.path, msg, &mut self.batch.data)?;
-        self.batch.items.push(Item::Message { topic, t_ns, end: self.batch.data.len() });
-        Ok(())
-    }
-
-    /// Encodes every message of one tick (the writer writes them in [`McapOut::tick`]'s order).
+    /// Encodes every message of one tick (the writer writes them as [`McapOut::tick`] does).
     pub fn tick(&mut self, r: &TickRecord) -> Result<(), RecordingError> {
-        let t = r.tick.t_ns;
-        let m = TickMessages::from_record(r);
-        self.push(topics::REFERENCE, t, &m.reference)?;
-        self.push(topics::DISTURBANCE, t, &m.disturbance)?;
-        self.push(topics::STATE, t, &m.state)?;
-        self.push(topics::MEASUREMENT, t, &m.measurement)?;
-        self.push(topics::ESTIMATE, t, &m.estimate)?;
-        self.push(topics::COMMAND, t, &m.command)?;
-        self.push(topics::TRACKING_ERROR, t, &m.tracking_error)?;
-        self.push(topics::TIMING, t, &m.timing)?;
-        self.push(topics::POSE, t, &m.pose)?;
-        self.batch.ticks += 1;
+        self.batch.tick(&self.path, r)?;
         if self.batch.ticks >= BATCH_TICKS { self.hand_over() } else { Ok(()) }
     }
 
     /// Encodes an event as `foxglove.Log`.
     pub fn event(&mut self, e: &Event) -> Result<(), RecordingError> {
-        self.push(topics::EVENTS, e.t_ns, &messages::log(e))
+        self.batch.event(&self.path, e)
     }
 
     /// Queues a metadata record, in order with the messages.
