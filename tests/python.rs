@@ -516,3 +516,55 @@ fn the_python_spin_governor_decides_as_the_rust_one() {
     let first_difference = rust.chars().zip(python.chars()).position(|(a, b)| a != b);
     assert_eq!(first_difference, None, "the decisions part at wait {first_difference:?}");
 }
+
+#[test]
+fn on_a_paced_run_the_clock_says_when_the_next_tick_is_due_and_not_otherwise() {
+    let dir = TempDir::new("py-paced");
+    // The Python PID, writing down for each clock sample the tick and when the next one is due
+    // (the header a hybrid wait sleeps ahead of).
+    let script = |log: &Path| {
+        format!(
+            r#"
+import sys, quadbench
+sys.path.insert(0, {examples:?})
+from pid import Pid
+rt = quadbench.Runtime.from_env("controller")
+clock = rt.clock()
+estimates = rt.input(quadbench.EstimateSample)
+commands = rt.output(quadbench.CommandSample)
+pid = Pid(quadbench.Params.from_env())
+rt.ready()
+with open({log:?}, "a", buffering=1) as f:
+    while (tick := clock.next_tick()) is not None:
+        f.write(f"{{tick.tick}} {{clock.input.next_due_wall_ns}}\n")
+        commands.publish(pid.step(tick, estimates.receive(tick)))
+"#,
+            examples = example("examples/python-pid"),
+            log = log.display().to_string(),
+        )
+    };
+    let dues = |name: &str, pace: &[&str]| -> (Vec<u64>, Value) {
+        let log = dir.path(&format!("{name}.txt"));
+        let scenario = python_scenario(&dir, name, &script(&log), "[reference]\nkind = \"helix\"\n");
+        let out = dir.path(name);
+        let mut args = vec!["run", scenario.as_str(), "--no-record", "--out", out.to_str().expect("utf-8")];
+        args.extend(pace);
+        let (o, pid) = quadbench(&args);
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(shm_leftovers(pid).is_empty());
+        let text = std::fs::read_to_string(&log).expect("log");
+        let dues = text.lines().map(|l| l.split(' ').nth(1).and_then(|v| v.parse().ok()).expect("due")).collect();
+        (dues, summary(&out))
+    };
+    let (free, unpaced) = dues("free", &[]);
+    assert_eq!(free.len(), 2000);
+    assert!(free.iter().all(|&d| d == 0), "an unpaced clock carries no due time");
+    let (paced, s) = dues("paced", &["--realtime", "1"]);
+    assert_eq!(s["trace_digest"], unpaced["trace_digest"], "pacing and waking ahead change no bit");
+    // Each sample but the last says when the next is due: one period apart on the wall clock
+    // (the schedule is absolute; no pause happens in a run without crashes).
+    let steps: Vec<i64> = paced.windows(2).map(|w| w[1] as i64 - w[0] as i64).collect();
+    assert!(paced.iter().all(|&d| d > 0), "a paced clock carries its due times");
+    let on_schedule = steps.iter().filter(|&&d| (d - 1_000_000).abs() < 1_000).count();
+    assert!(on_schedule * 10 >= steps.len() * 9, "{on_schedule} of {} steps one period apart", steps.len());
+}
