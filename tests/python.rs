@@ -565,6 +565,6 @@ with open({log:?}, "a", buffering=1) as f:
     // (the schedule is absolute; no pause happens in a run without crashes).
     let steps: Vec<i64> = paced.windows(2).map(|w| w[1] as i64 - w[0] as i64).collect();
     assert!(paced.iter().all(|&d| d > 0), "a paced clock carries its due times");
-    let on_schedule = steps.iter().filter(|&&d| (d - 1_000_000).abs() < 1_000).count();
-    assert!(on_schedule * 10 >= steps.len() * 9, "{on_schedule} of {} steps one period apart", steps.len());
+    let off: Vec<&i64> = steps.iter().filter(|&&d| (d - 1_000_000).abs() > 1).collect();
+    assert!(off.is_empty(), "{} of {} steps not one period: {:?}", off.len(), steps.len(), &off[..off.len().min(5)]);
 }

@@ -80,6 +80,9 @@ pub(super) struct ClockOut {
     total: u64,
     /// When tick 0 was due (moved on by every pause at a barrier).
     pub started: Instant,
+    /// `started` as first set, and `CLOCK_REALTIME` then (ns): a paced tick's due time in the
+    /// wall clock the components read, with no clock read of its own.
+    anchor: (Instant, u64),
     paced_period_ns: Option<f64>,
 }
 
@@ -91,13 +94,15 @@ impl ClockOut {
         total: u64,
         paced_period_ns: Option<f64>,
     ) -> Self {
+        let started = Instant::now();
         Self {
             world,
             clock,
             published: 0,
             in_flight: vec![(TickSample::default(), 0u64); window_ticks + 1],
             total,
-            started: Instant::now(),
+            started,
+            anchor: (started, lockstep::samples::wall_ns()),
             paced_period_ns,
         }
     }
@@ -128,9 +133,10 @@ impl ClockOut {
             let now_wall_ns = lockstep::samples::wall_ns();
             self.in_flight[self.published as usize % n] = (tick, now_wall_ns);
             // Paced: the components sleep until just before the next tick is due.
-            let next_due_wall_ns = self
-                .due(self.published + 1)
-                .map_or(0, |next| now_wall_ns + next.saturating_sub(self.started.elapsed()).as_nanos() as u64);
+            let (anchor, anchor_wall_ns) = self.anchor;
+            let next_due_wall_ns = self.due(self.published + 1).map_or(0, |next| {
+                anchor_wall_ns + (self.started + next).saturating_duration_since(anchor).as_nanos() as u64
+            });
             self.clock.publish_quietly(&tick, next_due_wall_ns)?;
             self.published += 1;
         }
