@@ -79,6 +79,32 @@ fn example(path: &str) -> String {
     common::root().join(path).display().to_string()
 }
 
+/// The Python PID as a probe: it also opens the inputs `opens` makes (Python lines), and each
+/// tick runs `record` (Python lines, with `f` the open `log` and `tick` the tick) before it
+/// publishes its command.
+fn pid_probe(log: &Path, opens: &str, record: &str) -> String {
+    format!(
+        r#"
+import sys, quadbench
+sys.path.insert(0, {examples:?})
+from pid import Pid
+rt = quadbench.Runtime.from_env("controller")
+clock = rt.clock()
+estimates = rt.input(quadbench.EstimateSample)
+{opens}
+commands = rt.output(quadbench.CommandSample)
+pid = Pid(quadbench.Params.from_env())
+rt.ready()
+with open({log:?}, "a", buffering=1) as f:
+    while (tick := clock.next_tick()) is not None:
+{record}
+        commands.publish(pid.step(tick, estimates.receive(tick)))
+"#,
+        examples = example("examples/python-pid"),
+        log = log.display().to_string(),
+    )
+}
+
 /// A scenario in `dir` whose controller is `script` (a Python file written next to it).
 fn python_scenario(dir: &TempDir, name: &str, script: &str, extra: &str) -> String {
     std::fs::write(dir.path(&format!("{name}.py")), script).expect("script");
@@ -275,28 +301,13 @@ fn a_python_controller_that_asks_for_measurements_gets_what_the_rust_estimator_g
     let dir = TempDir::new("py-probe");
     let probe_log = dir.path("probe.txt");
     // The Python PID, which also opens the measurement input and writes down what it received.
-    let script = format!(
-        r#"
-import sys, quadbench
-sys.path.insert(0, {examples:?})
-from pid import Pid
-rt = quadbench.Runtime.from_env("controller")
-clock = rt.clock()
-estimates = rt.input(quadbench.EstimateSample)
-measurements = rt.input(quadbench.MeasurementSample)
-commands = rt.output(quadbench.CommandSample)
-pid = Pid(quadbench.Params.from_env())
-rt.ready()
-with open({log:?}, "a", buffering=1) as f:
-    while (tick := clock.next_tick()) is not None:
-        m = measurements.receive(tick)
+    let script = pid_probe(
+        &probe_log,
+        "measurements = rt.input(quadbench.MeasurementSample)",
+        r#"        m = measurements.receive(tick)
         p = m.pos_world_m
         imu = " ".join(repr(v) for v in [*m.gyro_body_rad_s, *m.accel_body_mps2])
-        f.write(f"{{tick.tick}} {{m.tick}} {{m.status}} {{p[0]!r}} {{p[1]!r}} {{p[2]!r}} {{m.yaw_rad!r}} {{imu}}\n")
-        commands.publish(pid.step(tick, estimates.receive(tick)))
-"#,
-        examples = example("examples/python-pid"),
-        log = probe_log.display().to_string(),
+        f.write(f"{tick.tick} {m.tick} {m.status} {p[0]!r} {p[1]!r} {p[2]!r} {m.yaw_rad!r} {imu}\n")"#,
     );
     std::fs::write(dir.path("probe.py"), script).expect("script");
     let faults = std::fs::read_to_string(common::root().join("tests/all-faults.toml")).expect("scenario");
@@ -522,27 +533,7 @@ fn on_a_paced_run_the_clock_says_when_the_next_tick_is_due_and_not_otherwise() {
     let dir = TempDir::new("py-paced");
     // The Python PID, writing down for each clock sample the tick and when the next one is due
     // (the header a hybrid wait sleeps ahead of).
-    let script = |log: &Path| {
-        format!(
-            r#"
-import sys, quadbench
-sys.path.insert(0, {examples:?})
-from pid import Pid
-rt = quadbench.Runtime.from_env("controller")
-clock = rt.clock()
-estimates = rt.input(quadbench.EstimateSample)
-commands = rt.output(quadbench.CommandSample)
-pid = Pid(quadbench.Params.from_env())
-rt.ready()
-with open({log:?}, "a", buffering=1) as f:
-    while (tick := clock.next_tick()) is not None:
-        f.write(f"{{tick.tick}} {{clock.input.next_due_wall_ns}}\n")
-        commands.publish(pid.step(tick, estimates.receive(tick)))
-"#,
-            examples = example("examples/python-pid"),
-            log = log.display().to_string(),
-        )
-    };
+    let script = |log: &Path| pid_probe(log, "", "        f.write(f\"{tick.tick} {clock.input.next_due_wall_ns}\\n\")");
     let dues = |name: &str, pace: &[&str]| -> (Vec<u64>, Value) {
         let log = dir.path(&format!("{name}.txt"));
         let scenario = python_scenario(&dir, name, &script(&log), "[reference]\nkind = \"helix\"\n");

@@ -74,18 +74,23 @@ pub const PACED_WAKE_LEAD: Duration = Duration::from_micros(100);
 
 /// For a sample due at `due_wall_ns` (`CLOCK_REALTIME` ns; 0: not known): sleeps, with the
 /// high-resolution timer, until [`PACED_WAKE_LEAD`] before it, and returns how much longer the
-/// spin that follows may last than the strategy's budget (the lead, so the budget starts at the
-/// due time). Nothing when the sample is not known to be due later.
+/// spin that follows may last than the strategy's budget (so that the budget starts at the due
+/// time). Nothing when the sample is not known to be due later.
 pub(crate) fn wake_ahead(due_wall_ns: u64) -> Duration {
+    let (sleep, extra) = wake_plan(due_wall_ns, crate::samples::wall_ns());
+    if !sleep.is_zero() {
+        std::thread::sleep(sleep);
+    }
+    extra
+}
+
+/// [`wake_ahead`]'s decision at `now_wall_ns`: how long to sleep, and how much longer to spin.
+fn wake_plan(due_wall_ns: u64, now_wall_ns: u64) -> (Duration, Duration) {
     if due_wall_ns == 0 {
-        return Duration::ZERO;
+        return (Duration::ZERO, Duration::ZERO);
     }
-    let now = crate::samples::wall_ns();
-    let until = Duration::from_nanos(due_wall_ns.saturating_sub(now));
-    if until > PACED_WAKE_LEAD {
-        std::thread::sleep(until - PACED_WAKE_LEAD);
-    }
-    until.min(PACED_WAKE_LEAD)
+    let until = Duration::from_nanos(due_wall_ns.saturating_sub(now_wall_ns));
+    (until.saturating_sub(PACED_WAKE_LEAD), until.min(PACED_WAKE_LEAD))
 }
 
 /// Polls between liveness checks when spinning.
@@ -214,20 +219,16 @@ mod tests {
 
     #[test]
     fn a_paced_wait_sleeps_until_the_lead_before_its_sample_is_due_and_spins_the_rest() {
-        assert_eq!(wake_ahead(0), Duration::ZERO, "not paced: no sleep, no longer spin");
-        let past = crate::samples::wall_ns() - 1_000_000;
-        assert_eq!(wake_ahead(past), Duration::ZERO, "already due: spin at once");
-        let due = crate::samples::wall_ns() + 3_000_000;
-        let extra = wake_ahead(due);
-        let woke = crate::samples::wall_ns();
-        assert!(woke + PACED_WAKE_LEAD.as_nanos() as u64 >= due, "a sleep never ends early: not before the lead");
-        assert!(extra <= PACED_WAKE_LEAD, "the spin lasts at most the lead longer ({extra:?})");
-        let soon = crate::samples::wall_ns() + PACED_WAKE_LEAD.as_nanos() as u64 / 2;
-        let extra = wake_ahead(soon);
-        assert!(
-            extra > Duration::ZERO && extra <= PACED_WAKE_LEAD / 2,
-            "due within the lead: no sleep, spin until then"
-        );
+        let (us, zero, lead) = (Duration::from_micros, Duration::ZERO, PACED_WAKE_LEAD);
+        let now = 1_000_000_000_000;
+        assert_eq!(wake_plan(0, now), (zero, zero), "not paced: no sleep, no longer spin");
+        assert_eq!(wake_plan(now - 1_000_000, now), (zero, zero), "already due: spin at once");
+        assert_eq!(wake_plan(now + 3_000_000, now), (us(3000) - lead, lead), "sleep to the lead, spin it");
+        assert_eq!(wake_plan(now + 40_000, now), (zero, us(40)), "due within the lead: spin until then");
+        // The real sleep never ends early (20 ms ahead: room for a preemption before it).
+        let due = crate::samples::wall_ns() + 20_000_000;
+        assert_eq!(wake_ahead(due), lead);
+        assert!(crate::samples::wall_ns() + lead.as_nanos() as u64 >= due);
     }
 
     #[test]

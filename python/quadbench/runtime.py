@@ -192,8 +192,10 @@ class Input:
         self.link = None
         self.link_index = link_index
         self.governor = SpinGovernor()
-        #: The header's `next_due_wall_ns` of the last sample taken (a paced run's clock).
+        #: The header's `next_due_wall_ns` of the last sample taken, read only where it is
+        #: used (the clock: `track_due`), since a header read costs a ctypes round trip.
         self.next_due_wall_ns = 0
+        self.track_due = False
 
     def try_receive(self):
         """The oldest pending sample (a copy), or None."""
@@ -202,7 +204,8 @@ class Input:
             return None
         out = wire.blank(self.type)
         ctypes.memmove(ctypes.addressof(out), s.payload_ptr, ctypes.sizeof(out))
-        self.next_due_wall_ns = s.user_header().contents.next_due_wall_ns
+        if self.track_due:
+            self.next_due_wall_ns = s.user_header().contents.next_due_wall_ns
         s.delete()
         return out
 
@@ -332,6 +335,7 @@ class Clock:
 
     def __init__(self, tick_input, role_index, current):
         self.input = tick_input
+        tick_input.track_due = True
         self.role_index = role_index
         self.next = None
         self.current = current

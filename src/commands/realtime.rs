@@ -77,10 +77,11 @@ impl WakeUps {
 
     /// The deadlines of a `period_us` task taking `work_us` per period that cyclictest's late
     /// wake-ups span: a thread woken `L` µs late, then working `work_us`, finishes after
-    /// ⌈(L + work_us) / period_us⌉ − 1 deadlines (a miss is strictly late, as the testbench's). cyclictest counts such a pause once, as one late
-    /// wake-up, and skips the periods it overslept (checked: a 50 ms SIGSTOP gives one 51 ms
-    /// wake-up and 50 fewer cycles); the testbench's schedule is absolute, so the same pause is
-    /// that many missed ticks. An overflow counts as the histogram's end (an undercount).
+    /// ⌈(L + work_us) / period_us⌉ − 1 deadlines (a miss is strictly late, as the testbench's).
+    /// cyclictest counts such a pause once, as one late wake-up, and skips the periods it
+    /// overslept (checked: a 50 ms SIGSTOP gives one 51 ms wake-up and 50 fewer cycles); the
+    /// testbench's schedule is absolute, so the same pause is that many missed ticks. An
+    /// overflow counts as the histogram's end (an undercount).
     pub fn deadlines_spanned(&self, period_us: f64, work_us: f64) -> u64 {
         let spanned = |us: f64| (((us + work_us) / period_us).ceil() - 1.0).max(0.0) as u64;
         let within = self.histogram.iter().enumerate().map(|(us, n)| n * spanned(us as f64)).sum::<u64>();
