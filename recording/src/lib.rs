@@ -22,6 +22,7 @@
 
 mod foxglove_live;
 pub mod live;
+mod mcap_chunks;
 pub mod mcap_in;
 pub mod mcap_out;
 pub mod messages;

@@ -1,4 +1,4 @@
-//! The MCAP writer: one channel per stream, protobuf, LZ4 chunks, log time = simulated time.
+//! The MCAP writers: one channel per stream, protobuf, LZ4 chunks, log time = simulated time.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -8,13 +8,14 @@ use std::path::{Path, PathBuf};
 use foxglove::Encode;
 use trace::TickRecord;
 
+use crate::mcap_chunks::ChunkedMcap;
 use crate::messages::{self, TickMessages, topics};
 use crate::{Event, RecordingConfig, RecordingError};
 
 /// An open MCAP file.
 pub struct McapOut {
     path: PathBuf,
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: Writer,
     channels: Channels,
     /// Scratch space: a tick's messages encoded, then written.
     scratch: Batch,
@@ -23,50 +24,119 @@ pub struct McapOut {
 
 type Channels = BTreeMap<&'static str, (u16, u32)>;
 
-/// Adds `T`'s schema and a channel for it on `topic`.
-fn add_channel<T: Encode>(
-    writer: &mut mcap::Writer<BufWriter<File>>,
-    topic: &'static str,
-    channels: &mut Channels,
-) -> Result<(), mcap::McapError> {
-    let schema_id = match T::get_schema() {
-        Some(s) => writer.add_schema(&s.name, &s.encoding, &s.data)?,
-        None => 0,
-    };
-    let channel_id = writer.add_channel(schema_id, topic, &T::get_message_encoding(), &BTreeMap::new())?;
-    channels.insert(topic, (channel_id, 0));
-    Ok(())
+/// Chunks close at this many bytes of records.
+const CHUNK_BYTES: usize = 1 << 20;
+
+/// Which writer frames the file: the `mcap` crate's (the direct writer, the benchmark's
+/// baseline from before the tick log) or [`ChunkedMcap`] (the converter's: the same records,
+/// each chunk compressed in one call).
+enum Writer {
+    Crate(Box<mcap::Writer<BufWriter<File>>>),
+    Chunked(Box<ChunkedMcap<BufWriter<File>>>),
+}
+
+impl Writer {
+    fn add_channel<T: Encode>(&mut self, topic: &'static str, channels: &mut Channels) -> Result<(), String> {
+        let schema = T::get_schema();
+        let encoding = T::get_message_encoding();
+        let channel_id = match self {
+            Writer::Crate(w) => {
+                let schema_id = match schema {
+                    Some(s) => w.add_schema(&s.name, &s.encoding, &s.data).map_err(|e| e.to_string())?,
+                    None => 0,
+                };
+                w.add_channel(schema_id, topic, &encoding, &BTreeMap::new()).map_err(|e| e.to_string())?
+            }
+            Writer::Chunked(w) => {
+                let schema_id = match schema {
+                    Some(s) => w.add_schema(&s.name, &s.encoding, &s.data).map_err(|e| e.to_string())?,
+                    None => 0,
+                };
+                w.add_channel(schema_id, topic, &encoding).map_err(|e| e.to_string())?
+            }
+        };
+        channels.insert(topic, (channel_id, 0));
+        Ok(())
+    }
+
+    fn message(&mut self, header: &mcap::records::MessageHeader, data: &[u8]) -> Result<(), String> {
+        match self {
+            Writer::Crate(w) => w.write_to_known_channel(header, data).map_err(|e| e.to_string()),
+            Writer::Chunked(w) => w.write_message(header, data).map_err(|e| e.to_string()),
+        }
+    }
+
+    fn metadata(&mut self, metadata: &mcap::records::Metadata) -> Result<(), String> {
+        match self {
+            Writer::Crate(w) => w.write_metadata(metadata).map_err(|e| e.to_string()),
+            Writer::Chunked(w) => w.write_metadata(metadata).map_err(|e| e.to_string()),
+        }
+    }
+
+    fn attach(&mut self, attachment: &mcap::Attachment) -> Result<(), String> {
+        match self {
+            Writer::Crate(w) => w.attach(attachment).map_err(|e| e.to_string()),
+            Writer::Chunked(w) => w.attach(attachment).map_err(|e| e.to_string()),
+        }
+    }
+
+    fn finish(self) -> Result<(), String> {
+        match self {
+            Writer::Crate(mut w) => w.finish().map(drop).map_err(|e| e.to_string()),
+            Writer::Chunked(w) => w.finish().map(drop).map_err(|e| e.to_string()),
+        }
+    }
 }
 
 impl McapOut {
-    /// Creates the file, its channels, the metadata record and the attachments.
+    /// Creates the file with the `mcap` crate's writer, its channels, the metadata record and
+    /// the attachments.
     pub fn create(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
-        let err = |e: mcap::McapError| RecordingError::Mcap { path: path.to_path_buf(), reason: e.to_string() };
+        Self::open(path, config, false)
+    }
+
+    /// As [`McapOut::create`], with [`ChunkedMcap`] framing the file.
+    pub fn create_chunked(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
+        Self::open(path, config, true)
+    }
+
+    fn open(path: &Path, config: &RecordingConfig, chunked: bool) -> Result<Self, RecordingError> {
+        let err = |reason: String| RecordingError::Mcap { path: path.to_path_buf(), reason };
         let file =
             File::create(path).map_err(|e| RecordingError::Io { path: path.to_path_buf(), reason: e.to_string() })?;
-        let mut writer = mcap::WriteOptions::new()
-            // LZ4, not zstd: the writer thread is the testbench's throughput limit, and floats
-            // barely compress. Measured on 40 s at 1 kHz: LZ4 31.2 MB, zstd level 1 27.9 MB, at
-            // 15 % less total CPU per tick. Foxglove, Rerun and the Python reader all read LZ4.
-            .compression(Some(mcap::Compression::Lz4))
-            .chunk_size(Some(1 << 20))
-            .profile("")
-            .library(format!("quadbench {}", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
-            .map_err(err)?;
+        let library = format!("quadbench {}", env!("CARGO_PKG_VERSION"));
+        let mut writer = if chunked {
+            let w =
+                ChunkedMcap::new(BufWriter::new(file), "", &library, CHUNK_BYTES).map_err(|e| err(e.to_string()))?;
+            Writer::Chunked(Box::new(w))
+        } else {
+            let w = mcap::WriteOptions::new()
+                // LZ4, not zstd: the writer thread is the testbench's throughput limit, and
+                // floats barely compress. Measured on 40 s at 1 kHz: LZ4 31.2 MB, zstd level 1
+                // 27.9 MB, at 15 % less total CPU per tick. Foxglove, Rerun and the Python
+                // reader all read LZ4.
+                .compression(Some(mcap::Compression::Lz4))
+                .chunk_size(Some(CHUNK_BYTES as u64))
+                .profile("")
+                .library(library)
+                .create(BufWriter::new(file))
+                .map_err(|e| err(e.to_string()))?;
+            Writer::Crate(Box::new(w))
+        };
         let mut channels = BTreeMap::new();
-        add_channel::<messages::TrueState>(&mut writer, topics::STATE, &mut channels).map_err(err)?;
-        add_channel::<messages::Measurement>(&mut writer, topics::MEASUREMENT, &mut channels).map_err(err)?;
-        add_channel::<messages::Estimate>(&mut writer, topics::ESTIMATE, &mut channels).map_err(err)?;
-        add_channel::<messages::Command>(&mut writer, topics::COMMAND, &mut channels).map_err(err)?;
-        add_channel::<messages::Reference>(&mut writer, topics::REFERENCE, &mut channels).map_err(err)?;
-        add_channel::<messages::Disturbance>(&mut writer, topics::DISTURBANCE, &mut channels).map_err(err)?;
-        add_channel::<messages::TrackingError>(&mut writer, topics::TRACKING_ERROR, &mut channels).map_err(err)?;
-        add_channel::<messages::HopTiming>(&mut writer, topics::TIMING, &mut channels).map_err(err)?;
-        add_channel::<foxglove::schemas::FrameTransform>(&mut writer, topics::POSE, &mut channels).map_err(err)?;
-        add_channel::<foxglove::schemas::Log>(&mut writer, topics::EVENTS, &mut channels).map_err(err)?;
+        let c = &mut channels;
+        writer.add_channel::<messages::TrueState>(topics::STATE, c).map_err(err)?;
+        writer.add_channel::<messages::Measurement>(topics::MEASUREMENT, c).map_err(err)?;
+        writer.add_channel::<messages::Estimate>(topics::ESTIMATE, c).map_err(err)?;
+        writer.add_channel::<messages::Command>(topics::COMMAND, c).map_err(err)?;
+        writer.add_channel::<messages::Reference>(topics::REFERENCE, c).map_err(err)?;
+        writer.add_channel::<messages::Disturbance>(topics::DISTURBANCE, c).map_err(err)?;
+        writer.add_channel::<messages::TrackingError>(topics::TRACKING_ERROR, c).map_err(err)?;
+        writer.add_channel::<messages::HopTiming>(topics::TIMING, c).map_err(err)?;
+        writer.add_channel::<foxglove::schemas::FrameTransform>(topics::POSE, c).map_err(err)?;
+        writer.add_channel::<foxglove::schemas::Log>(topics::EVENTS, c).map_err(err)?;
         writer
-            .write_metadata(&mcap::records::Metadata { name: "quadbench".into(), metadata: config.metadata.clone() })
+            .metadata(&mcap::records::Metadata { name: "quadbench".into(), metadata: config.metadata.clone() })
             .map_err(err)?;
         for (name, media_type, data) in &config.attachments {
             writer
@@ -95,9 +165,7 @@ impl McapOut {
             log_time: t_ns,
             publish_time: t_ns,
         };
-        self.writer
-            .write_to_known_channel(&header, data)
-            .map_err(|e| RecordingError::Mcap { path: path.clone(), reason: e.to_string() })?;
+        self.writer.message(&header, data).map_err(|reason| RecordingError::Mcap { path: path.clone(), reason })?;
         self.messages += 1;
         Ok(())
     }
@@ -138,13 +206,13 @@ impl McapOut {
     /// Writes a metadata record.
     pub fn metadata(&mut self, name: &str, values: &BTreeMap<String, String>) -> Result<(), RecordingError> {
         self.writer
-            .write_metadata(&mcap::records::Metadata { name: name.to_string(), metadata: values.clone() })
-            .map_err(|e| RecordingError::Mcap { path: self.path.clone(), reason: e.to_string() })
+            .metadata(&mcap::records::Metadata { name: name.to_string(), metadata: values.clone() })
+            .map_err(|reason| RecordingError::Mcap { path: self.path.clone(), reason })
     }
 
     /// Writes the summary section and closes the file; returns it and its message count.
-    pub fn finish(mut self) -> Result<(PathBuf, u64), RecordingError> {
-        self.writer.finish().map_err(|e| RecordingError::Mcap { path: self.path.clone(), reason: e.to_string() })?;
+    pub fn finish(self) -> Result<(PathBuf, u64), RecordingError> {
+        self.writer.finish().map_err(|reason| RecordingError::Mcap { path: self.path.clone(), reason })?;
         Ok((self.path, self.messages))
     }
 }
@@ -208,11 +276,13 @@ const BATCH_TICKS: usize = 256;
 const BATCHES: usize = 4;
 
 /// An MCAP file written by two threads: the caller's encodes each tick's protobuf messages into
-/// a batch, a writer thread of its own frames and compresses them ([`McapOut`]). The converter
-/// of a recording uses it: after the lockstep, the MCAP is what the run waits for (its LZ4
-/// chunks take about half its time) while the `.rrd` converter is done in half of it, so
-/// taking the encoding off the writer's thread shortens the run's tail. Messages, sequences
-/// and bytes are those [`McapOut`] writes alone.
+/// a batch, a writer thread of its own frames and compresses them ([`McapOut`] on
+/// [`ChunkedMcap`], a chunk compressed in one call). The converter of a recording uses it:
+/// after the lockstep, the MCAP is what the run waits for while the `.rrd` converter is done
+/// sooner, so taking the encoding off the writer's thread, and the crate's per-field LZ4 calls
+/// off the writer, shortens the run's tail. Messages, sequences, times, metadata and
+/// attachments are those the `mcap` crate's writer writes ([`McapOut::create`]); the chunking
+/// differs.
 pub struct McapPipeline {
     path: PathBuf,
     batch: Batch,
@@ -222,10 +292,10 @@ pub struct McapPipeline {
 }
 
 impl McapPipeline {
-    /// Creates the file (as [`McapOut::create`]) and starts its writer thread, which inherits
+    /// Creates the file (as [`McapOut::create_chunked`]) and starts its writer thread, which inherits
     /// the caller's scheduling (a converter's `SCHED_IDLE`).
     pub fn create(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
-        let mut out = McapOut::create(path, config)?;
+        let mut out = McapOut::create_chunked(path, config)?;
         let (full_tx, full_rx) = crossbeam_channel::bounded::<Batch>(BATCHES);
         let (empty_tx, empty_rx) = crossbeam_channel::bounded::<Batch>(BATCHES + 1);
         for _ in 0..BATCHES {
@@ -310,24 +380,39 @@ mod tests {
     use super::*;
     use crate::Level;
 
+    /// What a reader sees of every message, in file order.
+    fn messages(buf: &[u8]) -> Vec<(String, String, u32, u64, u64, Vec<u8>)> {
+        mcap::MessageStream::new(buf)
+            .expect("stream")
+            .map(|m| {
+                let m = m.expect("message");
+                let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+                (m.channel.topic.clone(), schema, m.sequence, m.log_time, m.publish_time, m.data.to_vec())
+            })
+            .collect()
+    }
+
     #[test]
-    fn the_pipeline_writes_the_bytes_the_single_writer_does() {
+    fn the_pipeline_writes_the_messages_the_single_writer_does_in_a_file_every_index_of_which_holds() {
         let dir = std::env::temp_dir().join(format!("qb-mcap-pipeline-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let (one, two) = (dir.join("one.mcap"), dir.join("two.mcap"));
         let config = RecordingConfig {
             metadata: BTreeMap::from([("scenario".to_string(), "x".to_string())]),
+            attachments: vec![("scenario.toml".into(), "application/toml".into(), b"seed = 1".to_vec())],
             ..Default::default()
         };
         let mut single = McapOut::create(&one, &config).expect("create");
         let mut pipeline = McapPipeline::create(&two, &config).expect("create");
-        // More than two batches, an event and a metadata record inside one, a partial last one.
-        let ticks = 2 * BATCH_TICKS as u64 + 17;
+        // More than two batches and several chunks, an event and a metadata record inside one,
+        // a partial last one.
+        let ticks = 6 * BATCH_TICKS as u64 + 17;
         for k in 0..ticks {
             let mut r = TickRecord::default();
             r.tick.tick = k;
             r.tick.t_ns = k * 1_000_000;
-            r.state.pos_world_m = [k as f64 * 0.25, -1.5, 2.0];
+            r.state.pos_world_m = [k as f64 * 0.25, -1.5, (k as f64).sin()];
+            r.timing.tick_ns = k * 7919 % 10007;
             single.tick(&r).expect("tick");
             pipeline.tick(&r).expect("tick");
             if k == BATCH_TICKS as u64 + 3 {
@@ -349,7 +434,53 @@ mod tests {
         let (_, n2) = pipeline.finish().expect("finish");
         assert_eq!((n1, n2), (9 * ticks + 1, 9 * ticks + 1));
         let (b1, b2) = (std::fs::read(&one).expect("read"), std::fs::read(&two).expect("read"));
-        assert!(b1 == b2, "the two files differ ({} and {} bytes)", b1.len(), b2.len());
+        let streamed = messages(&b2);
+        assert_eq!(streamed.len() as u64, n2);
+        assert!(messages(&b1) == streamed, "the two files hold different messages");
+
+        // The summary: what the crate's writer counts, and indexes that lead to every message.
+        let s1 = mcap::Summary::read(&b1).expect("summary").expect("one");
+        let s2 = mcap::Summary::read(&b2).expect("summary").expect("one");
+        let (st1, st2) = (s1.stats.clone().expect("stats"), s2.stats.clone().expect("stats"));
+        assert_eq!(st2, mcap::records::Statistics { chunk_count: st2.chunk_count, ..st1 });
+        assert!(st2.chunk_count >= 3, "{} chunks", st2.chunk_count);
+        assert_eq!(s2.chunk_indexes.len() as u32, st2.chunk_count);
+        let mut found = Vec::new();
+        for index in &s2.chunk_indexes {
+            let in_chunk: Vec<_> = s2.stream_chunk(&b2, index).expect("chunk").map(|m| m.expect("message")).collect();
+            assert!(in_chunk.iter().all(|m| (index.message_start_time..=index.message_end_time).contains(&m.log_time)));
+            for (channel, entries) in s2.read_message_indexes(&b2, index).expect("message indexes") {
+                for entry in entries {
+                    let m = s2.seek_message(&b2, index, &entry).expect("seek");
+                    assert_eq!((m.channel.id, m.log_time), (channel.id, entry.log_time));
+                    found.push((m.channel.topic.clone(), m.sequence));
+                }
+            }
+        }
+        found.sort();
+        let mut expected: Vec<_> = streamed.iter().map(|m| (m.0.clone(), m.2)).collect();
+        expected.sort();
+        assert_eq!(found, expected, "the message indexes reach every message once");
+        let attachments = |b: &[u8], s: &mcap::Summary| -> Vec<_> {
+            s.attachment_indexes
+                .iter()
+                .map(|i| mcap::read::attachment(b, i).expect("attachment").data.to_vec())
+                .collect()
+        };
+        assert_eq!(attachments(&b2, &s2), attachments(&b1, &s1));
+        let metadata = |b: &[u8], s: &mcap::Summary| -> Vec<_> {
+            s.metadata_indexes.iter().map(|i| mcap::read::metadata(b, i).expect("metadata")).collect()
+        };
+        assert_eq!(metadata(&b2, &s2), metadata(&b1, &s1));
+
+        // Both CRCs: the data section's (in the data end record) and the summary's (in the footer).
+        let footer = mcap::read::footer(&b2).expect("footer");
+        let data_end = footer.summary_start as usize - (1 + 8 + 4);
+        assert_eq!(b2[data_end], mcap::records::op::DATA_END);
+        let data_crc = u32::from_le_bytes(b2[data_end + 9..data_end + 13].try_into().expect("4 bytes"));
+        assert_eq!(data_crc, crc32fast::hash(&b2[..data_end]));
+        let footer_crc_at = b2.len() - 8 - 4;
+        assert_eq!(footer.summary_crc, crc32fast::hash(&b2[footer.summary_start as usize..footer_crc_at]));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
