@@ -3,12 +3,14 @@
 //! Why not the `mcap` crate's writer: it streams every record field by field into its LZ4
 //! frame encoder (about seven `LZ4F_compressUpdate` calls, each with its content-checksum
 //! update, per message), which made the converter's writer thread the run's tail after the
-//! lockstep: 400 000 messages of a 40 s run cost it ~260 ms, of which ~80 ms is compression.
+//! lockstep: the 360 000 messages of a 40 s run cost it ~260 ms, of which ~80 ms is compression.
 //! Here a message is appended to a plain buffer and a full chunk goes through the LZ4 frame
 //! encoder once (independent 64 KiB blocks, no content checksum: the chunk record carries the
-//! CRC of its uncompressed records, as the specification provides). The records themselves are
-//! the crate's types, serialized by their own `binrw` implementations; only the message and
-//! message-index records, written per message, are laid out here.
+//! CRC of its uncompressed records, as the specification provides). The records are the crate's
+//! types, their bodies serialized by their own `binrw` implementations where the crate has
+//! one for the whole body; the message and message-index records (written per message), and
+//! the chunk, attachment and footer records (whose lengths or CRCs cover what follows), are
+//! laid out here.
 //!
 //! The file is what the crate writes with the options `McapOut` uses (LZ4, 1 MiB chunks,
 //! summary with schemas, channels, statistics and every index, summary offsets, all CRCs), with
