@@ -74,6 +74,13 @@ fn schema_record(out: &mut Vec<u8>, header: &records::SchemaHeader, data: &[u8])
     Ok(())
 }
 
+/// What `build` writes into a fresh buffer.
+fn bytes(build: impl FnOnce(&mut Vec<u8>) -> io::Result<()>) -> io::Result<Vec<u8>> {
+    let mut buf = Vec::new();
+    build(&mut buf)?;
+    Ok(buf)
+}
+
 /// The chunk being filled: its records uncompressed, and their index per channel.
 #[derive(Default)]
 struct OpenChunk {
@@ -87,7 +94,7 @@ pub struct ChunkedMcap<W: Write> {
     out: Tracked<W>,
     chunk_size: usize,
     chunk: OpenChunk,
-    /// Reused: a record built before it is written, the compressed chunk.
+    /// Reused: a record built before it is written, and the compressed chunk.
     scratch: Vec<u8>,
     compressed: Vec<u8>,
     schemas: Vec<(records::SchemaHeader, Vec<u8>)>,
@@ -124,12 +131,11 @@ impl<W: Write> ChunkedMcap<W> {
 
     /// Builds one record into the scratch buffer and writes it to the file; its offset.
     fn emit(&mut self, build: impl FnOnce(&mut Vec<u8>) -> io::Result<()>) -> io::Result<u64> {
-        let mut buf = std::mem::take(&mut self.scratch);
-        buf.clear();
+        self.scratch.clear();
         let offset = self.out.position;
-        let written = build(&mut buf).and_then(|()| self.out.write(&buf));
-        self.scratch = buf;
-        written.map(|()| offset)
+        build(&mut self.scratch)?;
+        self.out.write(&self.scratch)?;
+        Ok(offset)
     }
 
     /// Adds a schema; its id (from 1).
@@ -185,6 +191,7 @@ impl<W: Write> ChunkedMcap<W> {
         self.times = Some(self.times.map_or((start_ns, end_ns), |(a, b)| (a.min(start_ns), b.max(end_ns))));
         let mut sink = std::mem::take(&mut self.compressed);
         sink.clear();
+        // One call for the whole chunk: the frame encoder's cost is per call, not per byte.
         let mut encoder = lz4::EncoderBuilder::new()
             .block_mode(lz4::BlockMode::Independent)
             .checksum(lz4::ContentChecksum::NoChecksum)
@@ -209,23 +216,20 @@ impl<W: Write> ChunkedMcap<W> {
         self.out.write(&[op::CHUNK])?;
         self.out.write(&(body_len as u64).to_le_bytes())?;
         self.out.write(&head)?;
-        let compressed = std::mem::take(&mut self.compressed);
-        let written = self.out.write(&compressed);
-        self.compressed = compressed;
-        written?;
+        self.out.write(&self.compressed)?;
         let chunk_length = self.out.position - chunk_start;
         let mut message_index_offsets = BTreeMap::new();
         for (&channel_id, entries) in &chunk.index {
-            let offset = self.out.position;
-            let mut body = Vec::with_capacity(6 + 16 * entries.len());
-            body.extend_from_slice(&channel_id.to_le_bytes());
-            body.extend_from_slice(&((16 * entries.len()) as u32).to_le_bytes());
-            for e in entries {
-                body.extend_from_slice(&e.log_time.to_le_bytes());
-                body.extend_from_slice(&e.offset.to_le_bytes());
-            }
-            self.emit(|buf| {
-                record(buf, op::MESSAGE_INDEX, &body);
+            let offset = self.emit(|buf| {
+                let entries_len = 16 * entries.len();
+                buf.push(op::MESSAGE_INDEX);
+                buf.extend_from_slice(&((2 + 4 + entries_len) as u64).to_le_bytes());
+                buf.extend_from_slice(&channel_id.to_le_bytes());
+                buf.extend_from_slice(&(entries_len as u32).to_le_bytes());
+                for e in entries {
+                    buf.extend_from_slice(&e.log_time.to_le_bytes());
+                    buf.extend_from_slice(&e.offset.to_le_bytes());
+                }
                 Ok(())
             })?;
             message_index_offsets.insert(channel_id, offset);
@@ -296,33 +300,34 @@ impl<W: Write> ChunkedMcap<W> {
         self.emit(|buf| binrw_record(buf, op::DATA_END, &records::DataEnd { data_section_crc }))?;
         let summary_start = self.out.position;
         let _ = self.out.restart_crc();
+        // The summary's groups, each of one record kind, and where each begins.
+        let groups = [
+            (op::SCHEMA, bytes(|b| self.schemas.iter().try_for_each(|(h, d)| schema_record(b, h, d)))?),
+            (op::CHANNEL, bytes(|b| self.channels.iter().try_for_each(|c| binrw_record(b, op::CHANNEL, c)))?),
+            (op::STATISTICS, bytes(|b| binrw_record(b, op::STATISTICS, &self.statistics()))?),
+            (
+                op::CHUNK_INDEX,
+                bytes(|b| self.chunk_indexes.iter().try_for_each(|c| binrw_record(b, op::CHUNK_INDEX, c)))?,
+            ),
+            (
+                op::ATTACHMENT_INDEX,
+                bytes(|b| self.attachment_indexes.iter().try_for_each(|a| binrw_record(b, op::ATTACHMENT_INDEX, a)))?,
+            ),
+            (
+                op::METADATA_INDEX,
+                bytes(|b| self.metadata_indexes.iter().try_for_each(|m| binrw_record(b, op::METADATA_INDEX, m)))?,
+            ),
+        ];
         let mut offsets = Vec::new();
-        let mut group = |w: &mut Self, opcode: u8, build: &dyn Fn(&Self, &mut Vec<u8>) -> io::Result<()>| {
-            let start = w.out.position;
-            let mut buf = Vec::new();
-            build(w, &mut buf)?;
-            if !buf.is_empty() {
-                w.out.write(&buf)?;
-                offsets.push(records::SummaryOffset {
-                    group_opcode: opcode,
-                    group_start: start,
-                    group_length: w.out.position - start,
-                });
-            }
-            io::Result::Ok(())
-        };
-        group(&mut self, op::SCHEMA, &|w, buf| w.schemas.iter().try_for_each(|(h, d)| schema_record(buf, h, d)))?;
-        group(&mut self, op::CHANNEL, &|w, buf| w.channels.iter().try_for_each(|c| binrw_record(buf, op::CHANNEL, c)))?;
-        group(&mut self, op::STATISTICS, &|w, buf| binrw_record(buf, op::STATISTICS, &w.statistics()))?;
-        group(&mut self, op::CHUNK_INDEX, &|w, buf| {
-            w.chunk_indexes.iter().try_for_each(|c| binrw_record(buf, op::CHUNK_INDEX, c))
-        })?;
-        group(&mut self, op::ATTACHMENT_INDEX, &|w, buf| {
-            w.attachment_indexes.iter().try_for_each(|a| binrw_record(buf, op::ATTACHMENT_INDEX, a))
-        })?;
-        group(&mut self, op::METADATA_INDEX, &|w, buf| {
-            w.metadata_indexes.iter().try_for_each(|m| binrw_record(buf, op::METADATA_INDEX, m))
-        })?;
+        for (group_opcode, group) in groups.iter().filter(|(_, g)| !g.is_empty()) {
+            let group_start = self.out.position;
+            self.out.write(group)?;
+            offsets.push(records::SummaryOffset {
+                group_opcode: *group_opcode,
+                group_start,
+                group_length: group.len() as u64,
+            });
+        }
         let summary_offset_start = self.out.position;
         let mut buf = Vec::new();
         for o in &offsets {

@@ -36,24 +36,21 @@ enum Writer {
 }
 
 impl Writer {
+    /// Adds `T`'s schema and a channel for it on `topic`.
     fn add_channel<T: Encode>(&mut self, topic: &'static str, channels: &mut Channels) -> Result<(), String> {
-        let schema = T::get_schema();
+        let schema_id = match T::get_schema() {
+            Some(s) => match self {
+                Writer::Crate(w) => w.add_schema(&s.name, &s.encoding, &s.data).map_err(|e| e.to_string())?,
+                Writer::Chunked(w) => w.add_schema(&s.name, &s.encoding, &s.data).map_err(|e| e.to_string())?,
+            },
+            None => 0,
+        };
         let encoding = T::get_message_encoding();
         let channel_id = match self {
             Writer::Crate(w) => {
-                let schema_id = match schema {
-                    Some(s) => w.add_schema(&s.name, &s.encoding, &s.data).map_err(|e| e.to_string())?,
-                    None => 0,
-                };
                 w.add_channel(schema_id, topic, &encoding, &BTreeMap::new()).map_err(|e| e.to_string())?
             }
-            Writer::Chunked(w) => {
-                let schema_id = match schema {
-                    Some(s) => w.add_schema(&s.name, &s.encoding, &s.data).map_err(|e| e.to_string())?,
-                    None => 0,
-                };
-                w.add_channel(schema_id, topic, &encoding).map_err(|e| e.to_string())?
-            }
+            Writer::Chunked(w) => w.add_channel(schema_id, topic, &encoding).map_err(|e| e.to_string())?,
         };
         channels.insert(topic, (channel_id, 0));
         Ok(())
@@ -95,11 +92,7 @@ impl McapOut {
         Self::open(path, config, false)
     }
 
-    /// As [`McapOut::create`], with [`ChunkedMcap`] framing the file.
-    pub fn create_chunked(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
-        Self::open(path, config, true)
-    }
-
+    /// The file, framed by [`ChunkedMcap`] if `chunked` (the converter's), else by the crate.
     fn open(path: &Path, config: &RecordingConfig, chunked: bool) -> Result<Self, RecordingError> {
         let err = |reason: String| RecordingError::Mcap { path: path.to_path_buf(), reason };
         let file =
@@ -292,10 +285,10 @@ pub struct McapPipeline {
 }
 
 impl McapPipeline {
-    /// Creates the file (as [`McapOut::create_chunked`]) and starts its writer thread, which inherits
-    /// the caller's scheduling (a converter's `SCHED_IDLE`).
+    /// Creates the file (as [`McapOut::create`], framed by [`ChunkedMcap`]) and starts its
+    /// writer thread, which inherits the caller's scheduling (a converter's `SCHED_IDLE`).
     pub fn create(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
-        let mut out = McapOut::create_chunked(path, config)?;
+        let mut out = McapOut::open(path, config, true)?;
         let (full_tx, full_rx) = crossbeam_channel::bounded::<Batch>(BATCHES);
         let (empty_tx, empty_rx) = crossbeam_channel::bounded::<Batch>(BATCHES + 1);
         for _ in 0..BATCHES {
