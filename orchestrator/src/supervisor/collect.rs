@@ -159,18 +159,22 @@ pub(super) struct Inputs {
 }
 
 impl Inputs {
-    /// Moves every sample that has arrived into `arrivals`.
-    pub fn drain_into(&mut self, a: &mut Arrivals) -> Result<(), RuntimeError> {
-        fn drain<T: Sample>(input: &mut Input<T>, queue: &mut Queue<T>) -> Result<(), RuntimeError> {
-            while let Some((s, stamp)) = input.try_receive_stamped()? {
+    /// Moves the samples that have arrived into `arrivals`: all of them, or at most `limit` per
+    /// topic. Whether a topic gave its `limit` (more may be waiting).
+    pub fn drain_into(&mut self, a: &mut Arrivals, limit: Option<usize>) -> Result<bool, RuntimeError> {
+        let limit = limit.unwrap_or(usize::MAX);
+        fn drain<T: Sample>(input: &mut Input<T>, queue: &mut Queue<T>, limit: usize) -> Result<bool, RuntimeError> {
+            for _ in 0..limit {
+                let Some((s, stamp)) = input.try_receive_stamped()? else { return Ok(false) };
                 queue.push(s, stamp);
             }
-            Ok(())
+            Ok(true)
         }
-        drain(&mut self.states, &mut a.states)?;
-        drain(&mut self.measurements, &mut a.measurements)?;
-        drain(&mut self.estimates, &mut a.estimates)?;
-        drain(&mut self.commands, &mut a.commands)
+        let mut full = drain(&mut self.states, &mut a.states, limit)?;
+        full |= drain(&mut self.measurements, &mut a.measurements, limit)?;
+        full |= drain(&mut self.estimates, &mut a.estimates, limit)?;
+        full |= drain(&mut self.commands, &mut a.commands, limit)?;
+        Ok(full)
     }
 
     /// Waits for a command to be published, up to `timeout`; whether one woke it.
@@ -237,5 +241,32 @@ mod tests {
         let (r, _) = a.assemble(&tick1, 50).expect("ok").expect("complete");
         assert_eq!(r.estimate.tick, 1);
         assert_eq!(r.timing.tick_ns, 0, "tick 1 starts when command 0 was published (109), not at 50");
+    }
+
+    #[test]
+    fn a_limited_drain_takes_at_most_its_limit_per_topic_and_says_when_more_may_wait() {
+        let bus = crate::bus::Bus::create(&crate::bus::unique_prefix(), Default::default()).expect("bus");
+        let mut inputs = Inputs {
+            states: bus.state.passive().expect("input"),
+            measurements: bus.measurement.passive().expect("input"),
+            estimates: bus.estimate.passive().expect("input"),
+            commands: bus.command.input().expect("input"),
+        };
+        let (states, commands) = (bus.state.output().expect("output"), bus.command.output().expect("output"));
+        for k in 0..5 {
+            states.publish(&StateSample { tick: k, ..Default::default() }).expect("send");
+        }
+        commands.publish(&CommandSample { tick: 0, ..Default::default() }).expect("send");
+        let mut a = Arrivals::new(8);
+        assert!(inputs.drain_into(&mut a, Some(2)).expect("drain"), "two of five states: more may wait");
+        assert_eq!((a.states.queue.len(), a.commands.queue.len()), (2, 1));
+        assert!(inputs.drain_into(&mut a, Some(2)).expect("drain"));
+        assert!(!inputs.drain_into(&mut a, Some(2)).expect("drain"), "the fifth, and nothing more");
+        assert_eq!(a.states.queue.len(), 5);
+        commands.publish(&CommandSample { tick: 1, ..Default::default() }).expect("send");
+        assert!(!inputs.drain_into(&mut a, None).expect("drain"), "unlimited: all there are");
+        assert_eq!(a.commands.queue.len(), 2);
+        drop((inputs, states, commands));
+        bus.close();
     }
 }

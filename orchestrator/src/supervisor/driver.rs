@@ -115,6 +115,16 @@ impl Napper {
     }
 }
 
+/// With `hybrid`, the supervisor takes at most this many samples per topic, records the ticks
+/// they complete and yields the core before it takes more. Woken from a nap it finds some 30-60
+/// ticks to take; taking them in one go kept a core for ~100 µs, and the component it displaced
+/// held the others' waits past their 50 µs spin, so they blocked and had to be woken (on this
+/// VM, ~2 % of all waits). Measured (`paper-wind-smc`, recording on, 10 interleaved rounds,
+/// median ticks/s): all at once 64.9 k; by 1: 67.5 k, by 2: 72.6 k, by 4: 71.7 k, by 8:
+/// 69.7 k. With `spin` no one blocks and it bought nothing (101.5 k all at once, 99.9 k by 2,
+/// 8 rounds), so `spin` takes all there are.
+const DRAIN_CHUNK_SAMPLES: usize = 2;
+
 /// The state of the loop over ticks.
 pub(super) struct Driver<'a> {
     scenario: &'a Scenario,
@@ -131,8 +141,12 @@ pub(super) struct Driver<'a> {
     /// `None` when it must not nap: paced (it sleeps to the deadlines instead) or `block` (it
     /// sleeps on the command's event).
     napper: Option<Napper>,
+    /// How many samples per topic it takes before yielding the core (`None`: all there are).
+    drain_chunk: Option<usize>,
     /// The first tick not yet complete.
     next: u64,
+    /// `next` when the napper last saw progress (the ticks it has not been told of).
+    nap_mark: u64,
     total: u64,
     /// When the first tick was published, for the wall time.
     started: Instant,
@@ -169,7 +183,9 @@ impl<'a> Driver<'a> {
             },
             governor: SpinGovernor::default(),
             napper: (paced_period_ns.is_none() && !matches!(opts.wait, WaitStrategy::Block)).then(Napper::new),
+            drain_chunk: matches!(opts.wait, WaitStrategy::Hybrid { .. }).then_some(DRAIN_CHUNK_SAMPLES),
             next: 0,
+            nap_mark: 0,
             total,
             started: now,
         }
@@ -201,19 +217,27 @@ impl<'a> Driver<'a> {
                 }
             }
             self.publish(observer)?;
-            inputs.drain_into(&mut self.arrivals)?;
+            let more = inputs.drain_into(&mut self.arrivals, self.drain_chunk)?;
             let before = self.next;
             if let Some(ending) = self.record_complete_ticks(observer) {
                 return Ok(ending);
             }
             let published = self.publish(observer)?;
+            if more {
+                // More samples are waiting: hand the core to whoever needs it, then take them.
+                if self.next > before {
+                    self.watchdog.progress();
+                }
+                std::thread::yield_now();
+                continue;
+            }
             if self.next > before {
                 self.watchdog.progress();
                 let runway = self.out.published - self.next;
                 let window = self.bus.settings.window_ticks as u64;
-                if let Some(nap) =
-                    self.napper.as_mut().and_then(|n| n.nap(Instant::now(), self.next - before, runway, window))
-                {
+                let ticks = self.next - self.nap_mark;
+                self.nap_mark = self.next;
+                if let Some(nap) = self.napper.as_mut().and_then(|n| n.nap(Instant::now(), ticks, runway, window)) {
                     std::thread::sleep(nap);
                 }
                 continue;
