@@ -122,7 +122,9 @@ impl Napper {
 /// VM, ~2 % of all waits). Measured (`paper-wind-smc`, recording on, 10 interleaved rounds,
 /// median ticks/s): all at once 64.9 k; by 1: 67.5 k, by 2: 72.6 k, by 4: 71.7 k, by 8:
 /// 69.7 k. With `spin` no one blocks and it bought nothing (101.5 k all at once, 99.9 k by 2,
-/// 8 rounds), so `spin` takes all there are.
+/// 8 rounds), so `spin` takes all there are; nor does it chunk while the spin governor finds
+/// yields giving the core away (another program's time slice each: with a busy loop per core
+/// chunking took `hybrid:50` from 20-37 k to 12-16 k ticks/s).
 const DRAIN_CHUNK_SAMPLES: usize = 2;
 
 /// The state of the loop over ticks.
@@ -217,7 +219,9 @@ impl<'a> Driver<'a> {
                 }
             }
             self.publish(observer)?;
-            let more = inputs.drain_into(&mut self.arrivals, self.drain_chunk)?;
+            // A chunk only while yielding pays: on a loaded machine a yield gives the core away.
+            let chunk = self.drain_chunk.filter(|_| self.governor.should_spin());
+            let more = inputs.drain_into(&mut self.arrivals, chunk)?;
             let before = self.next;
             if let Some(ending) = self.record_complete_ticks(observer) {
                 return Ok(ending);
@@ -228,7 +232,7 @@ impl<'a> Driver<'a> {
                 if self.next > before {
                     self.watchdog.progress();
                 }
-                std::thread::yield_now();
+                self.yield_core();
                 continue;
             }
             if self.next > before {
@@ -369,12 +373,18 @@ impl<'a> Driver<'a> {
         if block {
             return Ok(inputs.wait_for_command(LOOK_AROUND)?);
         }
+        self.yield_core();
+        Ok(false)
+    }
+
+    /// Yields the core, and tells the governor how long it was gone (a scheduler time slice
+    /// means another program had it: spinning does not pay).
+    fn yield_core(&mut self) {
         let yielded = Instant::now();
         std::thread::yield_now();
         if let WaitStrategy::Hybrid { spin } = self.opts.wait {
             self.governor.spun(yielded.elapsed(), spin);
         }
-        Ok(false)
     }
 
     /// The reason to abort if a process exited or the ring stalled past the watchdog.
