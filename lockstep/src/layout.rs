@@ -94,6 +94,7 @@ pub fn all() -> Vec<TypeLayout> {
             disturbance: DisturbanceSample,
             faults: FaultDirectives,
         }),
+        layout!(ClockSample { tick: u64, count: u32, reserved: u32, ticks: [TickSample; 16] }),
         layout!(StateSample {
             tick: u64,
             status: u32,

@@ -13,7 +13,7 @@ use iceoryx2::prelude::*;
 
 use lockstep::iox::{BusError, EventFactory, PubSubFactory, config, node, service_name};
 use lockstep::samples::{
-    CommandSample, EstimateSample, FrameHeader, HelloSample, MeasurementSample, Sample, StateSample, TickSample,
+    ClockSample, CommandSample, EstimateSample, FrameHeader, HelloSample, MeasurementSample, Sample, StateSample,
 };
 use lockstep::{Input, Output, RuntimeError};
 
@@ -105,7 +105,7 @@ pub struct Bus {
     /// The settings the services were created with.
     pub settings: BusSettings,
     /// The clock.
-    pub tick: Topic<TickSample>,
+    pub tick: Topic<ClockSample>,
     /// True state.
     pub state: Topic<StateSample>,
     /// Measurements.

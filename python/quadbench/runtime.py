@@ -22,13 +22,13 @@ import iceoryx2 as iox2
 
 from . import faults, wire
 from .wire import (
+    ClockSample,
     CommandSample,
     EstimateSample,
     FrameHeader,
     HelloSample,
     MeasurementSample,
     StateSample,
-    TickSample,
 )
 
 ENV_PREFIX = "QUADBENCH_IOX_PREFIX"
@@ -333,18 +333,28 @@ class Tick:
 class Clock:
     """The simulated clock as a component sees it."""
 
-    def __init__(self, tick_input, role_index, current):
-        self.input = tick_input
-        tick_input.track_due = True
+    def __init__(self, clock_input, role_index, current):
+        self.input = clock_input
+        clock_input.track_due = True
         self.role_index = role_index
         self.next = None
         self.current = current
+        # The batch taken last and how many of its ticks were handed out.
+        self.batch = None
+        self.taken = 0
+
+    def _take(self):
+        while self.batch is None or self.taken >= min(self.batch.count, wire.CLOCK_BATCH_TICKS):
+            # A paced run's previous clock sample said when this one is due.
+            self.batch = self.input.wait_next(self.input.next_due_wall_ns)
+            self.taken = 0
+        self.taken += 1
+        return self.batch.ticks[self.taken - 1]
 
     def next_tick(self):
         """The next tick as this role sees it, or None when the run is over."""
         while True:
-            # A paced run's previous clock sample said when this one is due.
-            t = self.input.wait_next(self.input.next_due_wall_ns)
+            t = self._take()
             if t.flags & wire.TICK_STOP:
                 return None
             expected = t.tick if self.next is None else self.next
@@ -354,7 +364,7 @@ class Clock:
                 self.current[1] = t.faults.roles[self.role_index].flags
                 return Tick(t, self.role_index)
             if t.tick > expected:
-                raise Desync(f"`{TickSample.TOPIC}`: expected the sample of tick {expected}, got tick {t.tick}")
+                raise Desync(f"`{ClockSample.TOPIC}`: expected the sample of tick {expected}, got tick {t.tick}")
 
 
 class Runtime:
@@ -440,7 +450,7 @@ class Runtime:
 
     def clock(self):
         """Opens the clock, which hands out this role's view of each tick."""
-        return Clock(self._input(TickSample), self.role_index, self.current)
+        return Clock(self._input(ClockSample), self.role_index, self.current)
 
     def ready(self):
         """Tells the orchestrator that every port is open. Call it once, after opening them."""

@@ -9,7 +9,7 @@ so the two cannot drift apart unnoticed.
 import ctypes
 
 #: The version of the sample layouts (Rust: `lockstep::samples::LAYOUT_VERSION`).
-LAYOUT_VERSION = 4
+LAYOUT_VERSION = 5
 
 u32 = ctypes.c_uint32
 u64 = ctypes.c_uint64
@@ -32,12 +32,12 @@ class FrameHeader(ctypes.Structure):
     _fields_ = [("publish_wall_ns", u64), ("next_due_wall_ns", u64)]
 
 
-@_named("quadbench.LinkDirective.v4")
+@_named("quadbench.LinkDirective.v5")
 class LinkDirective(ctypes.Structure):
     _fields_ = [("lag_ticks", u32), ("mode", u32), ("cause", u32), ("reserved", u32)]
 
 
-@_named("quadbench.RoleDirective.v4")
+@_named("quadbench.RoleDirective.v5")
 class RoleDirective(ctypes.Structure):
     _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
 
@@ -46,7 +46,7 @@ class RoleDirective(ctypes.Structure):
 SENSOR_CHANNELS = 10
 
 
-@_named("quadbench.SensorDirective.v4")
+@_named("quadbench.SensorDirective.v5")
 class SensorDirective(ctypes.Structure):
     _fields_ = [
         ("offset", f64 * SENSOR_CHANNELS),
@@ -56,7 +56,7 @@ class SensorDirective(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Faults.v4")
+@_named("quadbench.Faults.v5")
 class FaultDirectives(ctypes.Structure):
     _fields_ = [
         ("links", LinkDirective * 4),
@@ -66,7 +66,7 @@ class FaultDirectives(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Reference.v4")
+@_named("quadbench.Reference.v5")
 class ReferenceSample(ctypes.Structure):
     _fields_ = [
         ("pos_m", f64 * 3),
@@ -79,7 +79,7 @@ class ReferenceSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Disturbance.v4")
+@_named("quadbench.Disturbance.v5")
 class DisturbanceSample(ctypes.Structure):
     _fields_ = [
         ("force_world_n", f64 * 3),
@@ -90,9 +90,10 @@ class DisturbanceSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Tick.v4")
+@_named("quadbench.Tick.v5")
 class TickSample(ctypes.Structure):
-    TOPIC = "quadbench/tick"
+    """One tick of the clock; it travels inside a `ClockSample`."""
+
     _fields_ = [
         ("tick", u64),
         ("t_ns", u64),
@@ -105,7 +106,24 @@ class TickSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.State.v4")
+#: At most how many ticks one `ClockSample` carries (Rust: `CLOCK_BATCH_TICKS`).
+CLOCK_BATCH_TICKS = 16
+
+
+@_named("quadbench.Clock.v5")
+class ClockSample(ctypes.Structure):
+    """What the clock topic carries: `count` consecutive ticks from `tick`, in `ticks`."""
+
+    TOPIC = "quadbench/tick"
+    _fields_ = [
+        ("tick", u64),
+        ("count", u32),
+        ("reserved", u32),
+        ("ticks", TickSample * CLOCK_BATCH_TICKS),
+    ]
+
+
+@_named("quadbench.State.v5")
 class StateSample(ctypes.Structure):
     TOPIC = "quadbench/state"
     _fields_ = [
@@ -122,7 +140,7 @@ class StateSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Measurement.v4")
+@_named("quadbench.Measurement.v5")
 class MeasurementSample(ctypes.Structure):
     TOPIC = "quadbench/measurement"
     _fields_ = [
@@ -137,7 +155,7 @@ class MeasurementSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Estimate.v4")
+@_named("quadbench.Estimate.v5")
 class EstimateSample(ctypes.Structure):
     TOPIC = "quadbench/estimate"
     _fields_ = [
@@ -156,7 +174,7 @@ class EstimateSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Command.v4")
+@_named("quadbench.Command.v5")
 class CommandSample(ctypes.Structure):
     TOPIC = "quadbench/command"
     _fields_ = [
@@ -186,6 +204,7 @@ ALL = [
     ReferenceSample,
     DisturbanceSample,
     TickSample,
+    ClockSample,
     StateSample,
     MeasurementSample,
     EstimateSample,

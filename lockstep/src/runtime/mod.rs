@@ -18,8 +18,8 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use crate::faults::{Link, Missing};
 use crate::iox::{self as bus, BusError, EventFactory, PubSubFactory};
 use crate::samples::{
-    CommandSample, EstimateSample, FrameHeader, HelloSample, LAYOUT_VERSION, LinkId, LinkSample, MeasurementSample,
-    Sample, StateSample, TickSample,
+    ClockSample, CommandSample, EstimateSample, FrameHeader, HelloSample, LAYOUT_VERSION, LinkId, LinkSample,
+    MeasurementSample, Sample, StateSample, TickSample,
 };
 use crate::view::{ControllerTick, EstimatorTick, PlantTick, View};
 pub use crate::wait::WaitStrategy;
@@ -305,10 +305,12 @@ impl<R: RoleKind> Runtime<R> {
     pub fn clock(&self) -> Result<Clock<R>, RuntimeError> {
         Ok(Clock {
             input: Input::open(
-                &self.open_pubsub::<TickSample>()?,
-                Some(&self.open_event(TickSample::TOPIC)?),
+                &self.open_pubsub::<ClockSample>()?,
+                Some(&self.open_event(ClockSample::TOPIC)?),
                 self.liveness,
             )?,
+            batch: Box::default(),
+            taken: 0,
             next: None,
             role: core::marker::PhantomData,
             current: std::rc::Rc::clone(&self.current),

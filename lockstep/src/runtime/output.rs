@@ -80,7 +80,10 @@ impl<T: Sample> Output<T> {
 
 /// The simulated clock as a component of role `R` sees it.
 pub struct Clock<R: RoleKind> {
-    pub(super) input: Input<TickSample>,
+    pub(super) input: Input<ClockSample>,
+    /// The batch taken last (boxed: it is ~9 KB) and how many of its ticks were handed out.
+    pub(super) batch: Box<ClockSample>,
+    pub(super) taken: usize,
     /// The tick expected next; `None` before the first (a component restarted mid-run starts
     /// at whatever tick the orchestrator resumes with).
     pub(super) next: Option<u64>,
@@ -93,9 +96,7 @@ impl<R: RoleKind> Clock<R> {
     /// [`crate::view`]); `None` when the run is over.
     pub fn next_tick(&mut self) -> Result<Option<R::Tick>, RuntimeError> {
         loop {
-            // A paced run's previous clock sample said when this one is due.
-            let due_wall_ns = self.input.next_due_wall_ns;
-            let tick = self.input.wait_next_due(due_wall_ns)?;
+            let tick = self.take()?;
             // A stop marker ends the run whatever its tick (an aborted run sends one early).
             if tick.is_stop() {
                 return Ok(None);
@@ -108,8 +109,20 @@ impl<R: RoleKind> Clock<R> {
                     return Ok(Some(R::Tick::from_wire(&tick)));
                 }
                 k if k < expected => continue,
-                k => return Err(RuntimeError::Desync { topic: TickSample::TOPIC, expected, got: k }),
+                k => return Err(RuntimeError::Desync { topic: ClockSample::TOPIC, expected, got: k }),
             }
         }
+    }
+
+    /// The next tick of the batch in hand, or of the next batch once it is used up.
+    fn take(&mut self) -> Result<TickSample, RuntimeError> {
+        while self.taken >= self.batch.batch().len() {
+            // A paced run's previous clock sample said when this one is due.
+            let due_wall_ns = self.input.next_due_wall_ns;
+            *self.batch = self.input.wait_next_due(due_wall_ns)?;
+            self.taken = 0;
+        }
+        self.taken += 1;
+        Ok(self.batch.ticks[self.taken - 1])
     }
 }

@@ -15,7 +15,7 @@ pub use directives::*;
 
 /// The version of the sample layouts below. Bump it on any change to a field's meaning,
 /// order or type, and in every `#[type_name]`.
-pub const LAYOUT_VERSION: u32 = 4;
+pub const LAYOUT_VERSION: u32 = 5;
 
 /// The iceoryx2 user header of every sample: when it was published, in wall-clock time, and on
 /// a paced run's clock when the next tick is due. Timing lives here, outside the payload, so
@@ -104,7 +104,7 @@ pub mod tick_flags {
 
 /// The desired trajectory at one tick, with its analytic derivatives (what (23), (30), (36) need).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Reference.v4")]
+#[type_name("quadbench.Reference.v5")]
 #[repr(C)]
 pub struct ReferenceSample {
     /// `ξ_d`, world frame, m.
@@ -131,7 +131,7 @@ pub struct ReferenceSample {
 /// `wind_world_mps + wind_shear_per_s · (z − wind_ref_altitude_m)`: the orchestrator publishes
 /// ahead of the vehicle, so it linearizes the altitude profile around the reference altitude.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Disturbance.v4")]
+#[type_name("quadbench.Disturbance.v5")]
 #[repr(C)]
 pub struct DisturbanceSample {
     /// Force in the world frame (the paper's wind `d_F`), N.
@@ -146,10 +146,11 @@ pub struct DisturbanceSample {
     pub wind_ref_altitude_m: f64,
 }
 
-/// The clock: published by the orchestrator ahead of time (a window of ticks), consumed by every
-/// component. It is the only source of simulated time: components never read the wall clock.
+/// One tick of the clock: the orchestrator publishes them ahead of time (a window of ticks, in
+/// [`ClockSample`] batches), every component consumes them. It is the only source of simulated
+/// time: components never read the wall clock.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Tick.v4")]
+#[type_name("quadbench.Tick.v5")]
 #[repr(C)]
 pub struct TickSample {
     /// `k`.
@@ -191,9 +192,55 @@ impl TickSample {
     }
 }
 
+/// At most how many ticks one [`ClockSample`] carries.
+pub const CLOCK_BATCH_TICKS: usize = 16;
+
+/// What the clock topic carries: up to [`CLOCK_BATCH_TICKS`] consecutive ticks in one sample.
+///
+/// The orchestrator publishes the clock a window ahead of the components, so it has many ticks
+/// to hand out at once; one sample per tick cost it a loan, a send and a reclaim each (its
+/// largest share of work per tick, 42 % in its profile) and every component a receive per tick.
+/// Measured (`paper-wind-smc`, recording on, interleaved rounds, median ticks/s, against one
+/// tick per sample): `spin` 67.9 → 72.0 k and 57.3 → 63.8 k, `hybrid:50` 64.5 → 66.7 k and
+/// 58.2 → 60.6 k. A batch ends early at a crash barrier (no tick past it may be out), on a
+/// paced run (a tick goes out when it is due) and at the end of the run.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("quadbench.Clock.v5")]
+#[repr(C)]
+pub struct ClockSample {
+    /// The tick of `ticks[0]`.
+    pub tick: u64,
+    /// How many of `ticks` are in use, 1 to [`CLOCK_BATCH_TICKS`].
+    pub count: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Ticks `tick`, `tick + 1`, …: the first `count` are the batch, the rest are zero.
+    pub ticks: [TickSample; CLOCK_BATCH_TICKS],
+}
+
+impl Default for ClockSample {
+    fn default() -> Self {
+        Self { tick: 0, count: 0, reserved: 0, ticks: [TickSample::default(); CLOCK_BATCH_TICKS] }
+    }
+}
+
+impl ClockSample {
+    /// A batch of one tick (the end-of-run marker, say).
+    pub fn single(tick: TickSample) -> Self {
+        let mut batch = Self { tick: tick.tick, count: 1, ..Self::default() };
+        batch.ticks[0] = tick;
+        batch
+    }
+
+    /// The ticks of the batch.
+    pub fn batch(&self) -> &[TickSample] {
+        &self.ticks[..(self.count as usize).min(CLOCK_BATCH_TICKS)]
+    }
+}
+
 /// The plant's full true state at `t_k` (for recording and for full-state controllers).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.State.v4")]
+#[type_name("quadbench.State.v5")]
 #[repr(C)]
 pub struct StateSample {
     /// `k`.
@@ -224,7 +271,7 @@ pub struct StateSample {
 /// sensor's latency and rate make it older than `tick`). The paper's setting, the default, is
 /// position and yaw sampled exactly every tick (both fresh, stamped `tick`) and no IMU (zeros).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Measurement.v4")]
+#[type_name("quadbench.Measurement.v5")]
 #[repr(C)]
 pub struct MeasurementSample {
     /// `k`.
@@ -271,7 +318,7 @@ pub mod fresh {
 /// The estimator's output (57)-(58): tracking errors and their estimated derivatives, and, from
 /// a full-state estimator (flagged [`status::FULL_STATE`]), the vehicle's estimated state.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Estimate.v4")]
+#[type_name("quadbench.Estimate.v5")]
 #[repr(C)]
 pub struct EstimateSample {
     /// `k`.
@@ -302,7 +349,7 @@ pub struct EstimateSample {
 
 /// The controller's output for `[t_k, t_{k+1})`: raw law and smoothed (applied) command.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Command.v4")]
+#[type_name("quadbench.Command.v5")]
 #[repr(C)]
 pub struct CommandSample {
     /// `k`.
@@ -367,6 +414,9 @@ macro_rules! ticked_status {
     };
 }
 
+ticked!(ClockSample, "quadbench/tick");
+// A tick travels inside a `ClockSample` on the clock's topic; it is a `Sample` for the trace
+// (its bytes are hashed and logged), not a payload of its own.
 ticked!(TickSample, "quadbench/tick");
 ticked!(StateSample, "quadbench/state");
 ticked_status!(MeasurementSample, "quadbench/measurement");
@@ -487,6 +537,7 @@ mod tests {
         assert_eq!(size_of::<SensorDirective>(), 20 * 8 + 2 * 4);
         assert_eq!(size_of::<FaultDirectives>(), 4 * 16 + 3 * 16 + 168 + 8);
         assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 13 * 8 + 288);
+        assert_eq!(size_of::<ClockSample>(), 8 + 2 * 4 + CLOCK_BATCH_TICKS * size_of::<TickSample>());
         assert_eq!(size_of::<StateSample>(), 8 + 2 * 4 + 19 * 8);
         assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 10 * 8 + 4 * 8);
         assert_eq!(size_of::<EstimateSample>(), 8 + 2 * 4 + 27 * 8);
@@ -503,6 +554,7 @@ mod tests {
         let names = unsafe {
             [
                 <TickSample as ZeroCopySend>::type_name(),
+                <ClockSample as ZeroCopySend>::type_name(),
                 <StateSample as ZeroCopySend>::type_name(),
                 <MeasurementSample as ZeroCopySend>::type_name(),
                 <EstimateSample as ZeroCopySend>::type_name(),

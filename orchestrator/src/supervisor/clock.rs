@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use lockstep::samples::TickSample;
+use lockstep::samples::{CLOCK_BATCH_TICKS, ClockSample, TickSample};
 use lockstep::{Output, Role, RuntimeError};
 
 use crate::Observer;
@@ -74,9 +74,14 @@ impl Barriers {
 /// publication time, for the hop timing), and real-time pacing.
 pub(super) struct ClockOut {
     pub world: World,
-    pub clock: Output<TickSample>,
+    pub clock: Output<ClockSample>,
     pub published: u64,
     in_flight: Vec<(TickSample, u64)>,
+    /// The batch being filled (boxed: it is ~9 KB).
+    batch: Box<ClockSample>,
+    /// How many ticks a batch takes before it goes out: [`CLOCK_BATCH_TICKS`], or the window if
+    /// that is smaller (a fuller batch would never come).
+    batch_ticks: u64,
     total: u64,
     /// When tick 0 was due (moved on by every pause at a barrier).
     pub started: Instant,
@@ -89,7 +94,7 @@ pub(super) struct ClockOut {
 impl ClockOut {
     pub fn new(
         world: World,
-        clock: Output<TickSample>,
+        clock: Output<ClockSample>,
         window_ticks: usize,
         total: u64,
         paced_period_ns: Option<f64>,
@@ -100,6 +105,8 @@ impl ClockOut {
             clock,
             published: 0,
             in_flight: vec![(TickSample::default(), 0u64); window_ticks + 1],
+            batch: Box::default(),
+            batch_ticks: CLOCK_BATCH_TICKS.min(window_ticks.max(1)) as u64,
             total,
             started,
             anchor: (started, lockstep::samples::wall_ns()),
@@ -117,30 +124,31 @@ impl ClockOut {
         &self.in_flight[k as usize % self.in_flight.len()]
     }
 
-    /// Publishes ticks up to (not including) `upto`, as far as pacing allows; fault events go
-    /// to the observer as their tick is published. Returns whether any was.
-    pub fn publish_upto(&mut self, upto: u64, observer: &mut dyn Observer) -> Result<bool, RuntimeError> {
+    /// Publishes ticks up to (not including) `upto`, in batches, as far as pacing allows; fault
+    /// events go to the observer as their tick is published. Returns whether any was.
+    ///
+    /// Only full batches go out while `upto` is the window's edge (`window_edge`): the
+    /// components have the runway to wait for one. A batch is cut short where the clock must
+    /// stop (a barrier, the end of the run) and on a paced run, where a tick goes out when due.
+    pub fn publish_upto(
+        &mut self,
+        upto: u64,
+        window_edge: u64,
+        observer: &mut dyn Observer,
+    ) -> Result<bool, RuntimeError> {
+        let upto = upto.min(self.total);
+        let short_allowed = upto < window_edge || upto == self.total || self.paced_period_ns.is_some();
         let before = self.published;
-        while self.published < upto.min(self.total) {
-            if self.due(self.published).is_some_and(|d| self.started.elapsed() < d) {
+        while self.published < upto {
+            let n = (upto - self.published).min(self.batch_ticks);
+            if n < self.batch_ticks && !short_allowed {
                 break;
             }
-            let tick = self.world.tick(self.published);
-            for event in self.world.take_events() {
-                observer.event(event);
+            if !self.publish_batch(n, observer)? {
+                break;
             }
-            let n = self.in_flight.len();
-            let now_wall_ns = lockstep::samples::wall_ns();
-            self.in_flight[self.published as usize % n] = (tick, now_wall_ns);
-            // Paced: the components sleep until just before the next tick is due.
-            let (anchor, anchor_wall_ns) = self.anchor;
-            let next_due_wall_ns = self.due(self.published + 1).map_or(0, |next| {
-                anchor_wall_ns + (self.started + next).saturating_duration_since(anchor).as_nanos() as u64
-            });
-            self.clock.publish_quietly(&tick, next_due_wall_ns)?;
-            self.published += 1;
         }
-        // One wake-up for the batch: a consumer woken finds every tick of it.
+        // One wake-up for the batches: a consumer woken finds every tick of them.
         let any = self.published > before;
         if any {
             self.clock.wake()?;
@@ -148,9 +156,44 @@ impl ClockOut {
         Ok(any)
     }
 
+    /// Publishes the next at most `n` ticks in one sample, stopping at the first not yet due;
+    /// false if none was.
+    fn publish_batch(&mut self, n: u64, observer: &mut dyn Observer) -> Result<bool, RuntimeError> {
+        let first = self.published;
+        let now_wall_ns = lockstep::samples::wall_ns();
+        let mut count = 0;
+        while count < n {
+            let k = first + count;
+            if self.due(k).is_some_and(|d| self.started.elapsed() < d) {
+                break;
+            }
+            let tick = self.world.tick(k);
+            for event in self.world.take_events() {
+                observer.event(event);
+            }
+            let slots = self.in_flight.len();
+            self.in_flight[k as usize % slots] = (tick, now_wall_ns);
+            self.batch.ticks[count as usize] = tick;
+            count += 1;
+        }
+        if count == 0 {
+            return Ok(false);
+        }
+        self.batch.tick = first;
+        self.batch.count = count as u32;
+        self.published = first + count;
+        // Paced: the components sleep until just before the next tick is due.
+        let (anchor, anchor_wall_ns) = self.anchor;
+        let next_due_wall_ns = self.due(self.published).map_or(0, |next| {
+            anchor_wall_ns + (self.started + next).saturating_duration_since(anchor).as_nanos() as u64
+        });
+        self.clock.publish_quietly(&self.batch, next_due_wall_ns)?;
+        Ok(true)
+    }
+
     /// The end-of-run marker: every component leaves its loop and exits 0.
     pub fn stop(&self) -> Result<(), RuntimeError> {
-        self.clock.publish(&self.world.stop(self.total))
+        self.clock.publish(&ClockSample::single(self.world.stop(self.total)))
     }
 }
 

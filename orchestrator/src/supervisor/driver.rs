@@ -6,7 +6,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use lockstep::faults::down;
-use lockstep::samples::{HelloSample, TickSample};
+use lockstep::samples::{ClockSample, HelloSample};
 use lockstep::{Input, Output, Role, SpinGovernor, WaitStrategy};
 use trace::{Event, Level};
 
@@ -159,7 +159,7 @@ impl<'a> Driver<'a> {
         scenario: &'a Scenario,
         opts: &'a Options<'a>,
         bus: &'a Bus,
-        clock: Output<TickSample>,
+        clock: Output<ClockSample>,
         tally: Tally,
     ) -> Self {
         let total = scenario.ticks();
@@ -264,8 +264,9 @@ impl<'a> Driver<'a> {
 
     /// Publishes the clock as far as the window, the next barrier and pacing allow.
     fn publish(&mut self, observer: &mut dyn Observer) -> Result<bool, SetupError> {
-        let upto = self.barriers.limit(self.next, self.bus.settings.window_ticks as u64);
-        Ok(self.out.publish_upto(upto, observer)?)
+        let window = self.bus.settings.window_ticks as u64;
+        let upto = self.barriers.limit(self.next, window);
+        Ok(self.out.publish_upto(upto, self.next + window, observer)?)
     }
 
     /// Kills or restarts a process at its barrier; the reason to abort if a restarted one does

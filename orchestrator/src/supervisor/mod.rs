@@ -156,7 +156,7 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
     // period is killed. Then nothing of the run may remain in shared memory.
     let completed = matches!(&outcome, Ok(r) if r.status == Status::Completed);
     if !completed && let Ok(clock) = bus.tick.output() {
-        let _ = clock.publish(&World::new(scenario).stop(u64::MAX));
+        let _ = clock.publish(&lockstep::samples::ClockSample::single(World::new(scenario).stop(u64::MAX)));
     }
     launcher.reap(if completed { Duration::from_secs(5) } else { Duration::from_millis(300) });
     bus.close();
