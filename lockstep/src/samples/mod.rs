@@ -202,8 +202,9 @@ pub const CLOCK_BATCH_TICKS: usize = 16;
 /// largest share of work per tick, 42 % in its profile) and every component a receive per tick.
 /// Measured (`paper-wind-smc`, recording on, interleaved rounds, median ticks/s, against one
 /// tick per sample): `spin` 67.9 → 72.0 k and 57.3 → 63.8 k, `hybrid:50` 64.5 → 66.7 k and
-/// 58.2 → 60.6 k. A batch ends early at a crash barrier (no tick past it may be out), on a
-/// paced run (a tick goes out when it is due) and at the end of the run.
+/// 58.2 → 60.6 k. A batch ends early at a crash barrier (no tick past it may be out) and at
+/// the end of the run; a paced run sends one tick per sample, when it is due, and its header
+/// says when the next one is.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[type_name("quadbench.Clock.v5")]
 #[repr(C)]

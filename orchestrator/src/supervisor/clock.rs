@@ -80,7 +80,7 @@ pub(super) struct ClockOut {
     /// The batch being filled (boxed: it is ~9 KB).
     batch: Box<ClockSample>,
     /// How many ticks a batch takes before it goes out: [`CLOCK_BATCH_TICKS`], or the window if
-    /// that is smaller (a fuller batch would never come).
+    /// that is smaller (a fuller batch would never come); 1 on a paced run.
     batch_ticks: u64,
     total: u64,
     /// When tick 0 was due (moved on by every pause at a barrier).
@@ -106,7 +106,8 @@ impl ClockOut {
             published: 0,
             in_flight: vec![(TickSample::default(), 0u64); window_ticks + 1],
             batch: Box::default(),
-            batch_ticks: CLOCK_BATCH_TICKS.min(window_ticks.max(1)) as u64,
+            // Paced, one tick per sample: each tick goes out when due and says when the next is.
+            batch_ticks: if paced_period_ns.is_some() { 1 } else { CLOCK_BATCH_TICKS.min(window_ticks.max(1)) as u64 },
             total,
             started,
             anchor: (started, lockstep::samples::wall_ns()),
@@ -129,7 +130,7 @@ impl ClockOut {
     ///
     /// Only full batches go out while `upto` is the window's edge (`window_edge`): the
     /// components have the runway to wait for one. A batch is cut short where the clock must
-    /// stop (a barrier, the end of the run) and on a paced run, where a tick goes out when due.
+    /// stop (a barrier, the end of the run); a paced run sends each tick alone, when it is due.
     pub fn publish_upto(
         &mut self,
         upto: u64,
@@ -137,7 +138,7 @@ impl ClockOut {
         observer: &mut dyn Observer,
     ) -> Result<bool, RuntimeError> {
         let upto = upto.min(self.total);
-        let short_allowed = upto < window_edge || upto == self.total || self.paced_period_ns.is_some();
+        let short_allowed = upto < window_edge || upto == self.total;
         let before = self.published;
         while self.published < upto {
             let n = (upto - self.published).min(self.batch_ticks);
@@ -201,6 +202,43 @@ impl ClockOut {
 mod tests {
     use super::*;
     use crate::faults::DownPolicy;
+
+    struct Quiet;
+    impl Observer for Quiet {
+        fn tick(&mut self, _: &trace::TickRecord) {}
+    }
+
+    #[test]
+    fn the_clock_goes_out_in_full_batches_at_the_window_edge_and_short_ones_where_it_must_stop() {
+        let scenario = crate::scenario::load("paper-calm", &["duration_s=0.05".into()]).expect("scenario").scenario;
+        let bus = crate::bus::Bus::create(&crate::bus::unique_prefix(), Default::default()).expect("bus");
+        let mut taken = bus.tick.input().expect("input");
+        let mut out = ClockOut::new(World::new(&scenario), bus.tick.output().expect("output"), 64, 50, None);
+        let mut batches = || {
+            let mut got = Vec::new();
+            while let Some(b) = taken.try_receive().expect("receive") {
+                assert!(b.batch().iter().enumerate().all(|(i, t)| t.tick == b.tick + i as u64), "consecutive");
+                got.push((b.tick, b.count));
+            }
+            got
+        };
+        // Up to the window's edge: only full batches (20 ticks: one of 16, four wait).
+        assert!(out.publish_upto(20, 20, &mut Quiet).expect("publish"));
+        assert_eq!(batches(), [(0, 16)]);
+        assert!(!out.publish_upto(30, 30, &mut Quiet).expect("publish"), "14 ticks: not a batch yet");
+        // A barrier at 30 (below the window's edge): the short batch goes out.
+        assert!(out.publish_upto(30, 80, &mut Quiet).expect("publish"));
+        assert_eq!(batches(), [(16, 14)]);
+        // The end of the run (50 ticks) cuts the last batch short too.
+        assert!(out.publish_upto(94, 94, &mut Quiet).expect("publish"));
+        assert_eq!(batches(), [(30, 16), (46, 4)]);
+        assert_eq!(out.get(47).0.tick, 47, "each tick kept for the record");
+        out.stop().expect("stop");
+        let stop = taken.try_receive().expect("receive").expect("the stop marker");
+        assert!(stop.count == 1 && stop.ticks[0].is_stop());
+        drop((taken, out));
+        bus.close();
+    }
 
     fn crash(role: Role, at_tick: u64, restart_tick: u64) -> CrashPlan {
         CrashPlan { role, at_tick, restart_tick, policy: DownPolicy::Hold }
