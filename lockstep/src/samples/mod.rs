@@ -200,9 +200,9 @@ pub const CLOCK_BATCH_TICKS: usize = 16;
 /// The orchestrator publishes the clock a window ahead of the components, so it has many ticks
 /// to hand out at once; one sample per tick cost it a loan, a send and a reclaim each (its
 /// largest share of work per tick, 42 % in its profile) and every component a receive per tick.
-/// Measured (`paper-wind-smc`, recording on, interleaved rounds, median ticks/s, against one
-/// tick per sample): `spin` 67.9 → 72.0 k and 57.3 → 63.8 k, `hybrid:50` 64.5 → 66.7 k and
-/// 58.2 → 60.6 k. A batch ends early at a crash barrier (no tick past it may be out) and at
+/// Measured against one tick per sample (`paper-wind-smc`, recording on, seven sets of
+/// interleaved rounds, median ticks/s): −4 to +11 %, +3 % on average, at the edge of the
+/// noise of the 2-core VM it was measured on; it stays for the work it removes. A batch ends early at a crash barrier (no tick past it may be out) and at
 /// the end of the run; a paced run sends one tick per sample, when it is due, and its header
 /// says when the next one is.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]

@@ -86,6 +86,8 @@ struct Napper {
     /// until two progress steps have been seen.
     tick_ns: Option<f64>,
     last: Option<Instant>,
+    /// The ticks complete when it was last told.
+    done: u64,
 }
 
 /// The bounds of a nap: shorter is not worth the timer's wake-up, longer would leave the
@@ -97,14 +99,16 @@ const NAP_SMOOTHING: f64 = 0.1;
 
 impl Napper {
     fn new() -> Self {
-        Self { tick_ns: None, last: None }
+        Self { tick_ns: None, last: None, done: 0 }
     }
 
-    /// `ticks` completed since the last call, at `now`, and `runway` ticks published ahead of
-    /// the components: how long to sleep, the time of half of them, if the runway is half the
+    /// `done` ticks complete at `now`, and `runway` ticks published ahead of the components:
+    /// how long to sleep, the time of half of them, if the runway is half the
     /// window or more and that is worth a timer. A nap too long for the runway shows as slower
     /// ticks and halves the next one, so it settles below the runway.
-    fn nap(&mut self, now: Instant, ticks: u64, runway: u64, window: u64) -> Option<Duration> {
+    fn nap(&mut self, now: Instant, done: u64, runway: u64, window: u64) -> Option<Duration> {
+        let ticks = done - self.done;
+        self.done = done;
         if let Some(last) = self.last {
             let per_tick = now.duration_since(last).as_nanos() as f64 / ticks.max(1) as f64;
             self.tick_ns = Some(self.tick_ns.map_or(per_tick, |t| t + NAP_SMOOTHING * (per_tick - t)));
@@ -143,12 +147,8 @@ pub(super) struct Driver<'a> {
     /// `None` when it must not nap: paced (it sleeps to the deadlines instead) or `block` (it
     /// sleeps on the command's event).
     napper: Option<Napper>,
-    /// How many samples per topic it takes before yielding the core (`None`: all there are).
-    drain_chunk: Option<usize>,
     /// The first tick not yet complete.
     next: u64,
-    /// `next` when the napper last saw progress (the ticks it has not been told of).
-    nap_mark: u64,
     total: u64,
     /// When the first tick was published, for the wall time.
     started: Instant,
@@ -185,9 +185,7 @@ impl<'a> Driver<'a> {
             },
             governor: SpinGovernor::default(),
             napper: (paced_period_ns.is_none() && !matches!(opts.wait, WaitStrategy::Block)).then(Napper::new),
-            drain_chunk: matches!(opts.wait, WaitStrategy::Hybrid { .. }).then_some(DRAIN_CHUNK_SAMPLES),
             next: 0,
-            nap_mark: 0,
             total,
             started: now,
         }
@@ -219,29 +217,29 @@ impl<'a> Driver<'a> {
                 }
             }
             self.publish(observer)?;
-            // A chunk only while yielding pays: on a loaded machine a yield gives the core away.
-            let chunk = self.drain_chunk.filter(|_| self.governor.should_spin());
+            // In chunks under `hybrid`, while yielding pays (on a loaded machine a yield gives the
+            // core away).
+            let chunked = matches!(self.opts.wait, WaitStrategy::Hybrid { .. }) && self.governor.should_spin();
+            let chunk = chunked.then_some(DRAIN_CHUNK_SAMPLES);
             let more = inputs.drain_into(&mut self.arrivals, chunk)?;
             let before = self.next;
             if let Some(ending) = self.record_complete_ticks(observer) {
                 return Ok(ending);
             }
             let published = self.publish(observer)?;
+            if self.next > before {
+                self.watchdog.progress();
+            }
             if more {
                 // More samples are waiting: hand the core to whoever needs it, then take them.
-                if self.next > before {
-                    self.watchdog.progress();
-                }
                 self.yield_core();
                 continue;
             }
             if self.next > before {
-                self.watchdog.progress();
                 let runway = self.out.published - self.next;
                 let window = self.bus.settings.window_ticks as u64;
-                let ticks = self.next - self.nap_mark;
-                self.nap_mark = self.next;
-                if let Some(nap) = self.napper.as_mut().and_then(|n| n.nap(Instant::now(), ticks, runway, window)) {
+                let done = self.next;
+                if let Some(nap) = self.napper.as_mut().and_then(|n| n.nap(Instant::now(), done, runway, window)) {
                     std::thread::sleep(nap);
                 }
                 continue;
@@ -440,28 +438,31 @@ mod tests {
         let (window, t0) = (64, Instant::now());
         let us = Duration::from_micros;
         let mut n = Napper::new();
-        assert_eq!(n.nap(t0, 1, 64, window), None, "no tick time seen yet");
+        // `done` counts the ticks complete: the napper sees how many came since it last looked.
+        let mut done = 1;
+        assert_eq!(n.nap(t0, done, 64, window), None, "no tick time seen yet");
         // Ticks of 10 µs: half of a 64-tick runway is 320 µs.
         let mut t = t0;
         for _ in 0..50 {
-            t += us(10);
-            n.nap(t, 1, 64, window);
+            (t, done) = (t + us(10), done + 1);
+            n.nap(t, done, 64, window);
         }
-        assert_eq!(n.nap(t + us(10), 1, 64, window), Some(us(320)));
-        assert_eq!(n.nap(t + us(20), 1, 31, window), None, "less than half the window ahead: no nap");
+        assert_eq!(n.nap(t + us(10), done + 1, 64, window), Some(us(320)));
+        done += 2;
+        assert_eq!(n.nap(t + us(20), done, 31, window), None, "less than half the window ahead: no nap");
         // 64 ticks of 10 µs take 640 µs: a 2 ms nap (a late timer) finds only 64 ticks done and
         // reads as slower ticks, so the next naps grow to the cap, not beyond.
         let mut t = t + us(20);
         for _ in 0..100 {
-            t += us(2000);
-            assert!(n.nap(t, 64, 64, window).is_none_or(|d| d <= NAP_MAX));
+            (t, done) = (t + us(2000), done + 64);
+            assert!(n.nap(t, done, 64, window).is_none_or(|d| d <= NAP_MAX));
         }
         // Quick ticks again (2 µs): the naps come back down to half the runway.
         for _ in 0..200 {
-            t += us(2);
-            n.nap(t, 1, 64, window);
+            (t, done) = (t + us(2), done + 1);
+            n.nap(t, done, 64, window);
         }
-        assert_eq!(n.nap(t + us(2), 1, 64, window), Some(us(64)));
-        assert_eq!(n.nap(t + us(3), 1, 10, 10), None, "a 10 µs nap is not worth a timer");
+        assert_eq!(n.nap(t + us(2), done + 1, 64, window), Some(us(64)));
+        assert_eq!(n.nap(t + us(3), done + 2, 10, 10), None, "a 10 µs nap is not worth a timer");
     }
 }
