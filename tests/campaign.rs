@@ -129,6 +129,22 @@ fn the_same_index_gives_the_same_row_run_alone_sharded_or_in_a_pool() {
     let o = Command::new("sh").args(["-c", &line]).stdin(Stdio::null()).output().expect("sh");
     assert!(o.status.success(), "{line}: {}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(digest_of(&dir.path("reproduce/summary.json")), da);
+    // A campaign's run folder says what flew, like any run's: its scenario.toml flies the same.
+    let run7 = local.join("runs/7");
+    for role in ["plant", "estimator", "controller"] {
+        assert!(run7.join(format!("params/{role}.toml")).is_file(), "runs/7/params/{role}.toml");
+    }
+    let resolved = run7.join("scenario.toml").display().to_string();
+    let o = quadbench(&[
+        "run",
+        &resolved,
+        "--inprocess",
+        "--no-record",
+        "--out",
+        &dir.path("resolved").display().to_string(),
+    ]);
+    assert!(matches!(o.status.code(), Some(0 | 3)), "completed or diverged as in the campaign: {o:?}");
+    assert_eq!(digest_of(&dir.path("resolved/summary.json")), da, "runs/7/scenario.toml");
 
     // The report: its pictures exist and are SVG with data in them.
     let report = std::fs::read_to_string(local.join("report.md")).expect("report.md");

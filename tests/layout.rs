@@ -10,7 +10,7 @@ const MAX_ORCHESTRATOR_FN_LINES: usize = 80;
 /// The orchestrator's world: what happens in a run, decided from the scenario and its seed.
 const WORLD: &[&str] = &["world", "scenario", "reference", "wind", "faults", "envelope", "random", "time", "field"];
 /// The orchestrator's running of it.
-const RUNNING: &[&str] = &["sim", "supervisor", "assemble", "bus", "tally", "summary"];
+const RUNNING: &[&str] = &["flight", "sim", "supervisor", "assemble", "bus", "tally", "summary"];
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -184,4 +184,97 @@ fn the_orchestrators_world_does_not_reach_into_the_code_that_runs_it() {
         }
     }
     assert!(checked >= WORLD.len());
+}
+
+/// Every source file under `dir` with its text.
+fn sources(dir: &Path) -> Vec<(PathBuf, String)> {
+    let mut files = Vec::new();
+    rust_files(dir, &mut files);
+    files.sort();
+    files.into_iter().filter_map(|p| Some((p.clone(), std::fs::read_to_string(&p).ok()?))).collect()
+}
+
+fn relative(p: &Path) -> String {
+    p.strip_prefix(root()).unwrap_or(p).display().to_string()
+}
+
+#[test]
+fn one_run_loop_ends_every_run_and_the_commands_map_no_ending_to_a_status() {
+    let all = sources(root());
+    let count = |needle: &str| all.iter().filter(|(_, s)| s.contains(needle)).count();
+    assert_eq!(count("pub fn fly<S: TickSource>"), 1, "one run loop");
+    let sources_of_ticks: Vec<String> =
+        all.iter().filter(|(_, s)| s.contains("impl TickSource for")).map(|(p, _)| relative(p)).collect();
+    assert_eq!(sources_of_ticks, ["orchestrator/src/sim.rs", "orchestrator/src/supervisor/driver.rs"]);
+    // What the commands may do with a status: compare it, print it, read it back. Never make one.
+    for (path, source) in sources(&root().join("src/commands")) {
+        for (i, line) in source.lines().enumerate() {
+            for variant in ["Completed", "Aborted", "Interrupted", "Diverged"] {
+                let named = format!("Status::{variant}");
+                if line.contains(&named) {
+                    assert!(
+                        line.contains(&format!("== {named}")) || line.contains(&format!("!= {named}")),
+                        "{}:{}: {} names {named}: only the run loop ends a run",
+                        relative(&path),
+                        i + 1,
+                        line.trim()
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn shared_math_is_written_once() {
+    let this = root().join("tests/layout.rs");
+    let all: Vec<_> = sources(root()).into_iter().filter(|(p, _)| *p != this).collect();
+    for needle in ["fn wrap_pi(", "fn euler_rates(", "fn tilt_rad(", "fn sliding(&self"] {
+        let defined: Vec<String> = all.iter().filter(|(_, s)| s.contains(needle)).map(|(p, _)| relative(p)).collect();
+        assert_eq!(defined.len(), 1, "`{needle}` is defined in {defined:?}");
+    }
+}
+
+/// The README's layout table, as this tree measures it: the rows `tests/layout.rs` writes.
+fn layout_rows() -> Vec<String> {
+    let all = sources(root());
+    let (mut file, mut file_lines) = (String::new(), 0);
+    for (p, s) in &all {
+        let n = s.lines().count();
+        if n > file_lines {
+            (file, file_lines) = (relative(p), n);
+        }
+    }
+    let (mut func, mut func_lines) = (String::new(), 0);
+    for (p, s) in sources(&root().join("orchestrator/src")) {
+        for (name, _, n) in functions(&s) {
+            if n > func_lines {
+                (func, func_lines) = (format!("{}::{name}", relative(&p)), n);
+            }
+        }
+    }
+    let main_lines = all.iter().find(|(p, _)| relative(p) == "src/main.rs").map_or(0, |(_, s)| s.lines().count());
+    let fly_lines = sources(&root().join("orchestrator/src"))
+        .iter()
+        .flat_map(|(_, s)| functions(s))
+        .find(|(name, _, _)| name == "fly")
+        .map_or(0, |f| f.2);
+    vec![
+        format!("| longest orchestrator function | {func_lines} lines (`{func}`) |"),
+        format!("| longest file | {file_lines} lines (`{file}`); none over {MAX_FILE_LINES} |"),
+        format!("| the run loop | `orchestrator::flight::fly`, {fly_lines} lines, over 2 tick sources |"),
+        format!("| `src/main.rs` | {main_lines} lines |"),
+    ]
+}
+
+#[test]
+fn the_readme_layout_table_is_what_the_tree_measures() {
+    let readme = std::fs::read_to_string(root().join("README.md")).expect("README.md");
+    let rows = layout_rows();
+    let missing: Vec<&String> = rows.iter().filter(|r| !readme.contains(r.as_str())).collect();
+    assert!(
+        missing.is_empty(),
+        "README.md's layout table is not what the tree measures; its rows are:\n{}",
+        rows.join("\n")
+    );
 }

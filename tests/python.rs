@@ -559,3 +559,50 @@ fn on_a_paced_run_the_clock_says_when_the_next_tick_is_due_and_not_otherwise() {
     let off: Vec<&i64> = steps.iter().filter(|&&d| (d - 1_000_000).abs() > 1).collect();
     assert!(off.is_empty(), "{} of {} steps not one period: {:?}", off.len(), steps.len(), &off[..off.len().min(5)]);
 }
+
+#[test]
+fn a_python_controller_that_sends_a_nan_thrust_is_named_at_that_tick_with_no_metrics() {
+    let dir = TempDir::new("py-nan");
+    let script = r#"
+import math, quadbench
+class Nan(quadbench.Controller):
+    def step(self, tick, estimate):
+        thrust = math.nan if tick.tick == 300 else 9.81
+        return quadbench.CommandSample(tick=tick.tick, thrust_n=thrust, raw_thrust_n=thrust)
+    def reset(self):
+        pass
+quadbench.serve(Nan)
+"#;
+    let file = python_scenario(&dir, "nan", script, "");
+    let (out, summary) = fail(&file, &dir.path("run"), 1);
+    let summary = summary.expect("summary");
+    assert_eq!(summary["status"], "aborted", "the controller's fault, not the vehicle's");
+    let reason = summary["reason"].as_str().expect("reason");
+    assert!(reason.starts_with("controller: published command.thrust_n = NaN at tick 300 (t = 0.300 s)"), "{reason}");
+    assert_eq!(summary["ticks"], 301, "recorded up to the tick it arrived, not one more");
+    assert_eq!(summary["rms_error_m"], "aborted", "no error metrics for a run that did not fly");
+    assert!(out.contains("metrics                  aborted") && !out.contains("RMS "), "{out}");
+}
+
+#[test]
+fn a_python_controller_that_stamps_the_wrong_tick_is_named_at_once() {
+    let dir = TempDir::new("py-tick");
+    let script = r#"
+import quadbench
+class Ahead(quadbench.Controller):
+    def step(self, tick, estimate):
+        k = tick.tick + (5 if tick.tick >= 200 else 0)
+        return quadbench.CommandSample(tick=k, thrust_n=9.81, raw_thrust_n=9.81)
+    def reset(self):
+        pass
+quadbench.serve(Ahead)
+"#;
+    let file = python_scenario(&dir, "tick", script, "[run]\nwatchdog_s = 60.0\n");
+    let (reason, _) = aborted(&file, &dir);
+    assert!(
+        reason.starts_with("controller: published a command stamped tick 205 where tick 200 was due"),
+        "named as it arrived, not by the watchdog: {reason}"
+    );
+    let summary = summary(&dir.path("run"));
+    assert_eq!(summary["ticks"], 200, "every tick before it recorded");
+}

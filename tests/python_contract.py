@@ -132,6 +132,50 @@ def main(path):
     del rt
     print("views, rounding and links agree with the Rust runtime; the controller cannot open the state")
 
+    # Each role's tick, as `lockstep::roles` writes it: the plant integrates the previous tick with
+    # its command, then outputs, its state flagged with the command's input flags and DOWN; the
+    # estimator is fed back before it steps; the controller steps.
+    from quadbench import roles
+
+    calls = []
+
+    class Plant:
+        def advance(self, tick, command):
+            calls.append(("advance", tick.tick, command.tick))
+
+        def output(self, tick):
+            calls.append(("output", tick.tick))
+            return wire.StateSample(tick=tick.tick), wire.MeasurementSample(tick=tick.tick)
+
+    class Estimator:
+        def feedback(self, tick, command):
+            calls.append(("feedback", tick.tick, command.tick))
+
+        def step(self, tick, measurement):
+            calls.append(("estimate", tick.tick, measurement.tick))
+            return wire.EstimateSample(tick=tick.tick)
+
+    class Controller:
+        def step(self, tick, estimate):
+            calls.append(("command", tick.tick, estimate.tick))
+            return wire.CommandSample(tick=tick.tick)
+
+    t4, t5 = (Tick(wire.TickSample(tick=k, period_ns=1_000_000), 0) for k in (4, 5))
+    late = wire.CommandSample(tick=4, status=wire.status.DELAYED_INPUT | wire.status.DOWN | wire.status.STALLED)
+    state, _ = roles.plant_tick(Plant(), (t4, late), t5)
+    assert state.status == wire.status.DELAYED_INPUT | wire.status.DOWN, state.status
+    state, _ = roles.plant_tick(Plant(), None, t4)
+    assert state.status == 0
+    roles.estimator_tick(Estimator(), (t4, wire.CommandSample(tick=4)), t5, wire.MeasurementSample(tick=5))
+    roles.estimator_tick(Estimator(), None, t4, wire.MeasurementSample(tick=4))
+    roles.controller_tick(Controller(), t5, wire.EstimateSample(tick=5))
+    assert calls == [
+        ("advance", 4, 4), ("output", 5), ("output", 4),
+        ("feedback", 4, 4), ("estimate", 5, 5), ("estimate", 4, 4),
+        ("command", 5, 5),
+    ], calls
+    print("each role's tick runs the steps of lockstep::roles in its order")
+
 
 if __name__ == "__main__":
     main(sys.argv[1])

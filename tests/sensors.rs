@@ -26,7 +26,7 @@ fn load(name: &str, sets: &[&str]) -> Scenario {
 fn fly(s: &Scenario) -> (Option<orchestrator::envelope::Lost>, Metrics, String, Vec<TickRecord>) {
     let mut tally = Tally::new(s.settle_window_s());
     let mut records = Vec::new();
-    let lost = sim::run(s, &mut tally, |r: &TickRecord| records.push(*r)).expect("runs");
+    let lost = sim::run(s, &mut tally, |r: &TickRecord| records.push(*r)).expect("runs").lost;
     (lost, tally.metrics(), tally.digest(), records)
 }
 

@@ -119,6 +119,28 @@ fn multiprocess_matches_inprocess_bit_for_bit_for_the_paper_cases() {
 }
 
 #[test]
+fn every_run_folder_says_what_flew_and_flying_it_again_gives_the_same_digest() {
+    let tmp = TempDir::new("folder");
+    let sets = ["--set", "duration_s=2.0", "--set", "controller.x.rho=3.5", "--no-record"];
+    for (mode, extra) in [("inprocess", &["--inprocess"][..]), ("multiprocess", &[][..])] {
+        let out = tmp.path(mode);
+        let args: Vec<&str> = ["run", "paper-wind-smc"].iter().chain(&sets).chain(extra).copied().collect();
+        let first = run_ok(&args, &out);
+        assert_eq!(first["mode"], mode);
+        let resolved = std::fs::read_to_string(out.join("scenario.toml")).expect("scenario.toml");
+        assert!(resolved.contains("rho = 3.5") && resolved.contains("duration_s = 2.0"), "{resolved}");
+        for role in ["plant", "estimator", "controller"] {
+            let params = std::fs::read_to_string(out.join(format!("params/{role}.toml"))).expect("params");
+            assert!(!params.is_empty(), "params/{role}.toml");
+        }
+        // The recorded scenario, flown as it is, is the same run.
+        let file = out.join("scenario.toml").display().to_string();
+        let again = run_ok(&["run", &file, "--inprocess", "--no-record"], &tmp.path(&format!("{mode}-again")));
+        assert_eq!(again["trace_digest"], first["trace_digest"], "{mode}: the recorded scenario.toml");
+    }
+}
+
+#[test]
 fn swapped_in_pid_controller_flies_the_helix() {
     let build = Command::new(env!("CARGO"))
         .args(["build", "-p", "pid-controller"])

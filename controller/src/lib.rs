@@ -15,12 +15,16 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod law;
 pub mod model_based;
+pub mod paper;
 
-use differentiator::{Differentiator, ParamsError, SmfCascade, SmfParams};
+use differentiator::{ParamsError, SmfParams};
 use lockstep::ControllerRole;
 use lockstep::samples::{CommandSample, EstimateSample};
 use lockstep::{ControllerTick, Params};
+pub use model_based::ModelBasedController;
+pub use paper::PaperController;
 use serde::{Deserialize, Serialize};
 
 /// The controller's model of the vehicle (it may differ from the plant's, to test robustness).
@@ -271,116 +275,23 @@ impl ControllerParams {
     }
 }
 
-/// The controller: the law, the `u1` derivative chain and the smoothing filter's state.
+/// The built-in controller: one kind, chosen by `kind`, each its own type behind the role trait
+/// (nothing is built that does not run). Both share the law ([`law`]).
 #[derive(Clone, Debug)]
-pub struct FlightController {
-    p: ControllerParams,
-    /// `(k_z1, k_z0)`, `(k_ψ1, k_ψ0)`, `(k_x3..k_x0)`, `(k_y3..k_y0)`.
-    k_z: [f64; 2],
-    k_yaw: [f64; 2],
-    k_x: [f64; 4],
-    k_y: [f64; 4],
-    thrust_chain: SmfCascade<2>,
-    /// `ū_i`, the smoothed commands (60); zero at start.
-    smoothed: [f64; 4],
-    /// `ū̇_i` over the last step.
-    smoothed_rate: [f64; 4],
-    /// The model-based law's disturbance observers, per world axis.
-    disturbance: [model_based::Tracker; 3],
+pub enum FlightController {
+    /// The paper's output-feedback law.
+    Paper(PaperController),
+    /// The same law on a full-state estimate.
+    Model(Box<ModelBasedController>),
 }
 
 impl FlightController {
-    /// A cold controller; the gains are validated.
+    /// A cold controller of `params.kind`; the gains are validated.
     pub fn new(params: &ControllerParams) -> Result<Self, ControllerError> {
-        params.validate()?;
-        Ok(Self {
-            p: *params,
-            k_z: params.z.pd(),
-            k_yaw: params.yaw.pd(),
-            k_x: params.x.k(),
-            k_y: params.y.k(),
-            thrust_chain: SmfCascade::new(params.thrust_filter),
-            smoothed: [0.0; 4],
-            smoothed_rate: [0.0; 4],
-            disturbance: Default::default(),
+        Ok(match params.kind {
+            ControllerKind::Paper => Self::Paper(PaperController::new(params)?),
+            ControllerKind::Model => Self::Model(Box::new(ModelBasedController::new(params)?)),
         })
-    }
-
-    /// Back to the cold state, as after a reboot.
-    pub fn reset(&mut self) {
-        self.thrust_chain.reset();
-        self.smoothed = [0.0; 4];
-        self.smoothed_rate = [0.0; 4];
-        self.disturbance = Default::default();
-    }
-
-    /// `−ρ tanh(K s)` with the loop's `K` (or the controller's), or zero when the sliding-mode
-    /// parts are off (the FLC+SMF case).
-    #[inline]
-    fn sliding(&self, rho: f64, loop_k: Option<f64>, s: f64) -> f64 {
-        let k = loop_k.unwrap_or(self.p.switching_gain);
-        if self.p.sliding_mode { -rho * (k * s).tanh() } else { 0.0 }
-    }
-
-    /// The raw control law `(u1, u2, u3, u4)` for one estimate; advances the `u1` chain by `dt_s`.
-    pub fn law(&mut self, tick: &ControllerTick, e: &EstimateSample) -> [f64; 4] {
-        if self.p.kind == ControllerKind::Model {
-            return self.model_law(tick, e);
-        }
-        let m = self.p.model.mass_kg;
-        let [ix, iy, iz] = self.p.model.inertia_kg_m2;
-        let g = self.p.model.gravity_mps2;
-        let r = &tick.reference;
-        let [z, z1] = e.z_err;
-        let [x, x1, x2, x3] = e.x_err;
-        let [y, y1, y2, y3] = e.y_err;
-        let [psi, psi1] = e.yaw_err;
-
-        // Thrust (36) with u1s = −ρ1 sign(s1), s1 = z̃'ₑ + α_z0 z̃ (38), (40).
-        let k_g = self.p.thrust_authority * m * g;
-        let u1s = self.sliding(self.p.z.rho, self.p.z.switching_gain, z1 + self.p.z.alpha0 * z);
-        let u1 = m * g + k_g * ((m / k_g) * (r.acc_mps2[2] - self.k_z[0] * z1 - self.k_z[1] * z) + u1s / k_g).tanh();
-        // (57)-(58): u1 → u̇1ₑ → ü1ₑ, on the raw saturated u1.
-        let [u1_d1, u1_d2] = self.thrust_chain.update(u1, tick.period_s);
-
-        // Pitch drives x: θ, θ̇ reconstructed from the design model (13).
-        let theta = m * (x2 + r.acc_mps2[0]) / u1;
-        let theta_d1 = (m * (x3 + r.jerk_mps3[0]) - theta * u1_d1) / u1;
-        let [kx3, kx2, kx1, kx0] = self.k_x;
-        let u_x = -kx3 * x3 - kx2 * x2 - kx1 * x1 - kx0 * x; // (24)
-        let s3 = x3 + self.p.x.alpha2 * x2 + self.p.x.alpha1 * x1 + self.p.x.alpha0 * x; // (50)
-        let u3s = self.sliding(self.p.x.rho, self.p.x.switching_gain, s3); // (52)
-        let u3 = (iy / u1) * (m * r.snap_mps4[0] - 2.0 * theta_d1 * u1_d1 - theta * u1_d2 + m * u_x) + u3s; // (23)
-
-        // Roll drives y, from (29) (signs as in docs/control-law.md).
-        let phi = -m * (y2 + r.acc_mps2[1]) / u1;
-        let phi_d1 = -(m * (y3 + r.jerk_mps3[1]) + phi * u1_d1) / u1;
-        let [ky3, ky2, ky1, ky0] = self.k_y;
-        let u_y = -ky3 * y3 - ky2 * y2 - ky1 * y1 - ky0 * y; // (31)
-        let s2 = y3 + self.p.y.alpha2 * y2 + self.p.y.alpha1 * y1 + self.p.y.alpha0 * y; // (54)
-        let u2s = self.sliding(self.p.y.rho, self.p.y.switching_gain, s2); // (54)
-        let u2 = -(ix / u1) * (m * r.snap_mps4[1] + 2.0 * phi_d1 * u1_d1 + phi * u1_d2 + m * u_y) - u2s; // (30)
-
-        // Yaw PD (34) with u4s = −ρ4 sign(s4), s4 = ψ̇ₑ + α_ψ0 ψ (45)-(46).
-        let u4s = self.sliding(self.p.yaw.rho, self.p.yaw.switching_gain, psi1 + self.p.yaw.alpha0 * psi);
-        let u4 = -iz * self.k_yaw[0] * psi1 - iz * self.k_yaw[1] * psi + u4s;
-        [u1, u2, u3, u4]
-    }
-
-    /// The smoothing filter (60), forward Euler: `ū[k+1] = ū[k] − T ρ_u tanh(μ (ū[k] − u[k]))`.
-    /// The published command is `ū[k+1]`, so each applied channel moves by at most `ρ_u T` a tick.
-    pub fn smooth(&mut self, raw: &[f64; 4], dt_s: f64) -> [f64; 4] {
-        let before = self.smoothed;
-        if !self.p.smoothing.enabled {
-            self.smoothed = *raw;
-        } else {
-            let s = &self.p.smoothing;
-            for i in 0..4 {
-                self.smoothed[i] -= dt_s * s.rate_limit_per_s[i] * (s.mu[i] * (self.smoothed[i] - raw[i])).tanh();
-            }
-        }
-        self.smoothed_rate = [0, 1, 2, 3].map(|i| (self.smoothed[i] - before[i]) / dt_s);
-        self.smoothed
     }
 }
 
@@ -390,28 +301,18 @@ impl ControllerRole for FlightController {
     }
 
     fn step(&mut self, tick: &ControllerTick, estimate: &EstimateSample) -> CommandSample {
-        let raw = self.law(tick, estimate);
-        let applied = self.smooth(&raw, tick.period_s);
-        CommandSample {
-            tick: tick.tick,
-            status: estimate.status & lockstep::samples::status::INPUT_FLAGS,
-            reserved: 0,
-            thrust_n: applied[0],
-            torque_nm: [applied[1], applied[2], applied[3]],
-            raw_thrust_n: raw[0],
-            raw_torque_nm: [raw[1], raw[2], raw[3]],
+        match self {
+            Self::Paper(c) => c.step(tick, estimate),
+            Self::Model(c) => c.step(tick, estimate),
         }
     }
 
     fn reset(&mut self) {
-        FlightController::reset(self);
+        match self {
+            Self::Paper(c) => c.reset(),
+            Self::Model(c) => c.reset(),
+        }
     }
-}
-
-/// An angle in `(−π, π]`.
-fn wrap_pi(a: f64) -> f64 {
-    let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    if w == -std::f64::consts::PI { std::f64::consts::PI } else { w }
 }
 
 /// Convert a differentiator error for callers that build the chain themselves.
@@ -456,7 +357,7 @@ mod tests {
     fn hurwitz_violation_is_refused_with_the_field() {
         let mut p = ControllerParams::default();
         p.y.alpha0 = 300.0;
-        let err = FlightController::new(&p).expect_err("must refuse");
+        let err = PaperController::new(&p).expect_err("must refuse");
         assert!(matches!(&err, ControllerError::Param { field, .. } if field == "y.alpha0"), "{err}");
         assert!(err.to_string().contains("Hurwitz"));
         p = ControllerParams { thrust_authority: 1.2, ..Default::default() };
@@ -465,7 +366,7 @@ mod tests {
 
     #[test]
     fn hover_at_the_reference_holds_weight_and_zero_torque() {
-        let mut c = FlightController::new(&ControllerParams::default()).expect("valid");
+        let mut c = PaperController::new(&ControllerParams::default()).expect("valid");
         let tick = ControllerTick::from_wire(&TickSample { period_ns: 1_000_000, ..Default::default() });
         let mut raw = [0.0; 4];
         for _ in 0..2000 {
@@ -477,7 +378,7 @@ mod tests {
 
     #[test]
     fn smoothing_limits_every_channel_to_rho_u_per_second() {
-        let mut c = FlightController::new(&ControllerParams::default()).expect("valid");
+        let mut c = PaperController::new(&ControllerParams::default()).expect("valid");
         let dt = 1e-3;
         let mut prev = [0.0; 4];
         for k in 0..3000 {
@@ -498,8 +399,8 @@ mod tests {
         let off = ControllerParams { sliding_mode: false, ..on };
         let tick = ControllerTick::from_wire(&TickSample { period_ns: 1_000_000, ..Default::default() });
         let e = EstimateSample { x_err: [0.1, 0.0, 0.0, 0.0], ..Default::default() };
-        let a = FlightController::new(&on).expect("valid").law(&tick, &e);
-        let b = FlightController::new(&off).expect("valid").law(&tick, &e);
+        let a = PaperController::new(&on).expect("valid").law(&tick, &e);
+        let b = PaperController::new(&off).expect("valid").law(&tick, &e);
         // Only the pitch channel has a nonzero sliding part (ρ3 = 4): u3s = −4 tanh(20 · 2.7).
         let u3s = -4.0 * (20.0 * 27.0 * 0.1f64).tanh();
         assert!((a[2] - b[2] - u3s).abs() < 1e-12);

@@ -20,13 +20,14 @@
 //! stability limit behind the smoothing filter, see the README's observer section), so the
 //! built-in scenarios use `K = 4`.
 
-use differentiator::Differentiator;
-use lockstep::ControllerTick;
-use lockstep::samples::EstimateSample;
+use differentiator::{Differentiator, SmfCascade};
+use lockstep::samples::{CommandSample, EstimateSample};
+use lockstep::{ControllerRole, ControllerTick, Params, frames};
 use nalgebra::{Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::FlightController;
+use crate::law::{Lateral, Law, Smoother, Thrust};
+use crate::{ControllerError, ControllerParams};
 
 /// The model-based law's own parameters (`[controller.model_based]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -77,30 +78,52 @@ impl Tracker {
     }
 }
 
-impl FlightController {
+/// The model-based controller: the shared law on a full-state estimate, its disturbance
+/// observers per world axis, the `u1` chain and the smoothing filter.
+#[derive(Clone, Debug)]
+pub struct ModelBasedController {
+    law: Law,
+    mb: ModelBasedParams,
+    thrust_chain: SmfCascade<2>,
+    smoother: Smoother,
+    disturbance: [Tracker; 3],
+}
+
+impl ModelBasedController {
+    /// A cold controller; the gains are validated.
+    pub fn new(params: &ControllerParams) -> Result<Self, ControllerError> {
+        params.validate()?;
+        Ok(Self {
+            law: Law::new(params),
+            mb: params.model_based,
+            thrust_chain: SmfCascade::new(params.thrust_filter),
+            smoother: Smoother::default(),
+            disturbance: Default::default(),
+        })
+    }
+
     /// The raw law `(u1, u2, u3, u4)` on a full-state estimate (see the module).
-    pub(crate) fn model_law(&mut self, tick: &ControllerTick, e: &EstimateSample) -> [f64; 4] {
-        let m = self.p.model.mass_kg;
-        let [ix, iy, iz] = self.p.model.inertia_kg_m2;
-        let g = self.p.model.gravity_mps2;
-        let mb = self.p.model_based;
+    pub fn law(&mut self, tick: &ControllerTick, e: &EstimateSample) -> [f64; 4] {
+        let m = self.law.p.model.mass_kg;
+        let g = self.law.p.model.gravity_mps2;
+        let mb = self.mb;
         let dt_s = tick.period_s;
         let r = &tick.reference;
         let [phi, theta, psi] = e.euler_rad;
-        let [wp, wq, wr] = e.omega_body_rad_s;
+        let [wp, wq, _] = e.omega_body_rad_s;
         let rot = Rotation3::from_euler_angles(phi, theta, psi);
         let thrust_dir = rot * Vector3::z();
         let acc = Vector3::from(e.acc_world_mps2);
 
         // What accelerates the vehicle beyond the thrust applied over the last step (10).
-        let u1_applied = self.smoothed[0];
+        let u1_applied = self.smoother.smoothed[0];
         let d = acc - thrust_dir * (u1_applied / m) + Vector3::new(0.0, 0.0, g);
         let dist: [[f64; 3]; 3] =
             [0, 1, 2].map(|i| self.disturbance[i].update(d[i], mb.disturbance_bandwidth_rad_s, dt_s));
         // ξ⁽³⁾ through the model: d/dt (R e₃ ū1/m) + ḋ, with Ṙ e₃ = R (ω × e₃).
         let rate_dir = rot * Vector3::new(wq, -wp, 0.0);
         let jerk = rate_dir * (u1_applied / m)
-            + thrust_dir * (self.smoothed_rate[0] / m)
+            + thrust_dir * (self.smoother.smoothed_rate[0] / m)
             + Vector3::new(dist[0][1], dist[1][1], dist[2][1]);
 
         // ξ̈ through the model with the observed disturbance: the accelerometer's reading
@@ -116,47 +139,45 @@ impl FlightController {
                 jerk[i] - r.jerk_mps3[i],
             ]
         };
-        let [x, x1, x2, x3] = err(0);
-        let [y, y1, y2, y3] = err(1);
-        let (z, z1) = (e.pos_world_m[2] - r.pos_m[2], e.vel_world_mps[2] - r.vel_mps[2]);
+        let z = [e.pos_world_m[2] - r.pos_m[2], e.vel_world_mps[2] - r.vel_mps[2]];
         // η̇ = Ω_B ω (3).
         let (sphi, cphi) = phi.sin_cos();
-        let (ttheta, ctheta) = (theta.tan(), theta.cos());
-        let phi_d1 = wp + sphi * ttheta * wq + cphi * ttheta * wr;
-        let theta_d1 = cphi * wq - sphi * wr;
-        let psi_d1 = (sphi * wq + cphi * wr) / ctheta;
+        let ctheta = theta.cos();
+        let [phi_d1, theta_d1, psi_d1] = frames::euler_rates((sphi, cphi), theta.tan(), ctheta, e.omega_body_rad_s);
 
         // Thrust (36) with the sensed vertical disturbance, divided by the measured tilt.
-        let k_g = self.p.thrust_authority * m * g;
-        let u1s = self.sliding(self.p.z.rho, self.p.z.switching_gain, z1 + self.p.z.alpha0 * z);
         let tilt = (cphi * ctheta).max(mb.min_tilt_cosine);
-        let u1 = (m * g
-            + k_g * ((m / k_g) * (r.acc_mps2[2] - self.k_z[0] * z1 - self.k_z[1] * z - dist[2][0]) + u1s / k_g).tanh())
-            / tilt;
-        let [u1_d1, u1_d2] = self.thrust_chain.update(u1, dt_s);
+        let u1 = self.law.thrust(r, z, dist[2][0], tilt);
+        let [d1, d2] = self.thrust_chain.update(u1, dt_s);
+        let u = Thrust { u1_n: u1, d1, d2 };
 
-        // Pitch drives x (23)-(24), (50), (52), with the wind's d̈ in the inversion.
-        let [kx3, kx2, kx1, kx0] = self.k_x;
-        let u_x = -kx3 * x3 - kx2 * x2 - kx1 * x1 - kx0 * x;
-        let s3 = x3 + self.p.x.alpha2 * x2 + self.p.x.alpha1 * x1 + self.p.x.alpha0 * x;
-        let u3s = self.sliding(self.p.x.rho, self.p.x.switching_gain, s3);
-        let u3 =
-            (iy / u1) * (m * r.snap_mps4[0] - m * dist[0][2] - 2.0 * theta_d1 * u1_d1 - theta * u1_d2 + m * u_x) + u3s;
-
-        // Roll drives y (29)-(31), (54).
-        let [ky3, ky2, ky1, ky0] = self.k_y;
-        let u_y = -ky3 * y3 - ky2 * y2 - ky1 * y1 - ky0 * y;
-        let s2 = y3 + self.p.y.alpha2 * y2 + self.p.y.alpha1 * y1 + self.p.y.alpha0 * y;
-        let u2s = self.sliding(self.p.y.rho, self.p.y.switching_gain, s2);
-        let u2 =
-            -(ix / u1) * (m * r.snap_mps4[1] - m * dist[1][2] + 2.0 * phi_d1 * u1_d1 + phi * u1_d2 + m * u_y) - u2s;
+        // Pitch drives x (23)-(24), (50), (52), roll drives y (29)-(31), (54), each with the
+        // wind's d̈ in the inversion and the measured attitude.
+        let x = Lateral { err: err(0), angle_rad: theta, angle_rate_rad_s: theta_d1, disturbance_d2: dist[0][2] };
+        let y = Lateral { err: err(1), angle_rad: phi, angle_rate_rad_s: phi_d1, disturbance_d2: dist[1][2] };
 
         // Yaw (34), (45)-(46) on the measured yaw and its rate.
-        let psi_e = crate::wrap_pi(psi - r.yaw_rad);
+        let psi_e = frames::wrap_pi(psi - r.yaw_rad);
         let psi1 = psi_d1 - r.yaw_rate_rad_s;
-        let u4s = self.sliding(self.p.yaw.rho, self.p.yaw.switching_gain, psi1 + self.p.yaw.alpha0 * psi_e);
-        let u4 = -iz * self.k_yaw[0] * psi1 - iz * self.k_yaw[1] * psi_e + u4s;
-        [u1, u2, u3, u4]
+        [u1, self.law.roll(r, &y, &u), self.law.pitch(r, &x, &u), self.law.yaw([psi_e, psi1])]
+    }
+}
+
+impl ControllerRole for ModelBasedController {
+    fn from_params(params: &Params) -> Result<Self, lockstep::ParamsError> {
+        Self::new(&params.parse::<ControllerParams>()?).map_err(|e| lockstep::ParamsError::Invalid(e.to_string()))
+    }
+
+    fn step(&mut self, tick: &ControllerTick, estimate: &EstimateSample) -> CommandSample {
+        let raw = self.law(tick, estimate);
+        let applied = self.smoother.smooth(&self.law.p.smoothing, &raw, tick.period_s);
+        crate::law::command(tick, estimate, &raw, &applied)
+    }
+
+    fn reset(&mut self) {
+        self.thrust_chain.reset();
+        self.smoother = Smoother::default();
+        self.disturbance = Default::default();
     }
 }
 

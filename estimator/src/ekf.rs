@@ -28,6 +28,7 @@
 //! controller uses, the acceleration, is observable: it is pinned by the positions.
 
 use lockstep::EstimatorTick;
+use lockstep::frames::{self, wrap_pi};
 use lockstep::samples::{EstimateSample, MeasurementSample, fresh, status};
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -402,7 +403,7 @@ impl Ekf {
         let acc = r * (self.imu.accel - x.b_a) - Vector3::new(0.0, 0.0, self.params.gravity_mps2);
         let (phi, theta, psi) = x.q.euler_angles();
         // η̇ = Ω_B ω (3): the yaw rate of body rates.
-        let psi_rate = (phi.sin() * omega.y + phi.cos() * omega.z) / theta.cos();
+        let psi_rate = frames::euler_rates(phi.sin_cos(), theta.tan(), theta.cos(), omega.into())[2];
         let rf = &tick.reference;
         let err = |i: usize| [x.p[i] - rf.pos_m[i], x.v[i] - rf.vel_mps[i], acc[i] - rf.acc_mps2[i], 0.0];
         EstimateSample {
@@ -425,12 +426,6 @@ impl Ekf {
 fn symmetrize(p: &mut Cov) {
     let t = p.transpose();
     *p = 0.5 * (*p + t);
-}
-
-/// An angle in `(−π, π]`.
-fn wrap_pi(a: f64) -> f64 {
-    let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    if w == -std::f64::consts::PI { std::f64::consts::PI } else { w }
 }
 
 #[cfg(test)]

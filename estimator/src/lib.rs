@@ -19,7 +19,7 @@ pub mod ekf;
 pub mod observer;
 
 use differentiator::{AnyDifferentiator, Differentiator, DifferentiatorConfig, ParamsError};
-use lockstep::samples::{EstimateSample, MeasurementSample};
+use lockstep::samples::{CommandSample, EstimateSample, MeasurementSample};
 use lockstep::{EstimatorRole, EstimatorTick, Params, ParamsError as ContractParamsError};
 use serde::{Deserialize, Serialize};
 
@@ -74,93 +74,136 @@ pub enum EstimatorKind {
     Ekf,
 }
 
-/// The ten-filter block of the paper minus the `u1` chain (which lives in the controller), or
-/// the observer.
+/// The built-in estimator: one kind, chosen by `kind`, each its own type behind the role
+/// trait and built from its own keys (nothing is built that does not run).
 #[derive(Clone, Debug)]
-pub struct OutputEstimator {
-    x: AnyDifferentiator<3>,
-    y: AnyDifferentiator<3>,
-    z: AnyDifferentiator<1>,
-    yaw: AnyDifferentiator<1>,
-    observer: Option<observer::Observer>,
-    ekf: Option<ekf::Ekf>,
+pub enum OutputEstimator {
+    /// The paper's differentiator cascades.
+    Differentiator(Differentiators),
+    /// The model-based extended-state observers.
+    Observer(observer::Observer),
+    /// The full-state EKF.
+    Ekf(Box<ekf::Ekf>),
 }
 
 impl OutputEstimator {
-    /// A cold estimator (every filter state zero).
+    /// A cold estimator of `params.kind`, from that kind's own keys.
     pub fn new(params: &EstimatorParams) -> Result<Self, EstimatorError> {
-        let d = &params.differentiator;
-        let zy = params.z_yaw.as_ref().unwrap_or(d);
-        params.observer.validate(None)?;
-        params.ekf.validate()?;
-        let observer = (params.kind == EstimatorKind::Observer).then(|| observer::Observer::new(&params.observer));
-        let ekf = (params.kind == EstimatorKind::Ekf).then(|| ekf::Ekf::new(&params.ekf));
-        Ok(Self { x: d.build()?, y: d.build()?, z: zy.build()?, yaw: zy.build()?, observer, ekf })
+        Ok(match params.kind {
+            EstimatorKind::Differentiator => {
+                Self::Differentiator(Differentiators::new(&params.differentiator, params.z_yaw.as_ref())?)
+            }
+            EstimatorKind::Observer => {
+                params.observer.validate(None)?;
+                Self::Observer(observer::Observer::new(&params.observer))
+            }
+            EstimatorKind::Ekf => {
+                params.ekf.validate()?;
+                Self::Ekf(Box::new(ekf::Ekf::new(&params.ekf)))
+            }
+        })
     }
 
-    /// Back to the cold state, as after a reboot.
-    pub fn reset(&mut self) {
-        self.x.reset();
-        self.y.reset();
-        self.z.reset();
-        self.yaw.reset();
-        if let Some(o) = &mut self.observer {
-            o.reset();
-        }
-        if let Some(f) = &mut self.ekf {
-            f.reset();
+    /// The kind's own role implementation.
+    fn role(&mut self) -> &mut dyn KindRole {
+        match self {
+            Self::Differentiator(d) => d,
+            Self::Observer(o) => o,
+            Self::Ekf(f) => f.as_mut(),
         }
     }
+}
+
+/// A kind's side of [`EstimatorRole`] (the role trait's methods that take `self`), so that the
+/// built-in dispatches to its kind in one place.
+trait KindRole {
+    fn feedback(&mut self, tick: &EstimatorTick, command: &CommandSample);
+    fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample;
+    fn reset(&mut self);
+}
+
+impl<T: EstimatorRole> KindRole for T {
+    fn feedback(&mut self, tick: &EstimatorTick, command: &CommandSample) {
+        EstimatorRole::feedback(self, tick, command)
+    }
+    fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
+        EstimatorRole::step(self, tick, m)
+    }
+    fn reset(&mut self) {
+        EstimatorRole::reset(self)
+    }
+}
+
+fn invalid(e: impl std::fmt::Display) -> ContractParamsError {
+    ContractParamsError::Invalid(e.to_string())
 }
 
 impl EstimatorRole for OutputEstimator {
     fn from_params(params: &Params) -> Result<Self, ContractParamsError> {
-        Self::new(&params.parse::<EstimatorParams>()?).map_err(|e| ContractParamsError::Invalid(e.to_string()))
+        Self::new(&params.parse::<EstimatorParams>()?).map_err(invalid)
     }
 
     fn reset(&mut self) {
-        OutputEstimator::reset(self);
+        self.role().reset();
     }
 
     fn wants_feedback(&self) -> bool {
-        self.observer.is_some()
+        match self {
+            Self::Differentiator(d) => d.wants_feedback(),
+            Self::Observer(o) => o.wants_feedback(),
+            Self::Ekf(f) => f.wants_feedback(),
+        }
     }
 
-    fn feedback(&mut self, _tick: &EstimatorTick, c: &lockstep::samples::CommandSample) {
-        if let Some(o) = &mut self.observer {
-            o.feedback([c.thrust_n, c.torque_nm[0], c.torque_nm[1], c.torque_nm[2]]);
-        }
+    fn feedback(&mut self, tick: &EstimatorTick, c: &CommandSample) {
+        self.role().feedback(tick, c);
     }
 
     fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
-        if let Some(f) = &mut self.ekf {
-            return f.step(tick, m);
-        }
+        self.role().step(tick, m)
+    }
+}
+
+/// (15): the tracking errors of the measured outputs `(x̃, ỹ, z̃, ψ)`.
+fn tracking_errors(tick: &EstimatorTick, m: &MeasurementSample) -> [f64; 4] {
+    let r = &tick.reference;
+    [m.pos_world_m[0] - r.pos_m[0], m.pos_world_m[1] - r.pos_m[1], m.pos_world_m[2] - r.pos_m[2], m.yaw_rad - r.yaw_rad]
+}
+
+/// The paper's estimator (`kind = "differentiator"`): the ten-filter block minus the `u1`
+/// chain (which lives in the controller), each chain differentiated from the measurement alone.
+#[derive(Clone, Debug)]
+pub struct Differentiators {
+    x: AnyDifferentiator<3>,
+    y: AnyDifferentiator<3>,
+    z: AnyDifferentiator<1>,
+    yaw: AnyDifferentiator<1>,
+}
+
+impl Differentiators {
+    /// Cold cascades (every filter state zero): `d` on every chain, or `z_yaw` on z and ψ.
+    pub fn new(d: &DifferentiatorConfig, z_yaw: Option<&DifferentiatorConfig>) -> Result<Self, EstimatorError> {
+        let zy = z_yaw.unwrap_or(d);
+        Ok(Self { x: d.build()?, y: d.build()?, z: zy.build()?, yaw: zy.build()? })
+    }
+}
+
+impl EstimatorRole for Differentiators {
+    fn from_params(params: &Params) -> Result<Self, ContractParamsError> {
+        let p = params.parse::<EstimatorParams>()?;
+        Self::new(&p.differentiator, p.z_yaw.as_ref()).map_err(invalid)
+    }
+
+    fn reset(&mut self) {
+        self.x.reset();
+        self.y.reset();
+        self.z.reset();
+        self.yaw.reset();
+    }
+
+    fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
         let dt_s = tick.period_s;
-        let r = &tick.reference;
-        // (15): tracking errors of the measured outputs.
-        let x = m.pos_world_m[0] - r.pos_m[0];
-        let y = m.pos_world_m[1] - r.pos_m[1];
-        let z = m.pos_world_m[2] - r.pos_m[2];
-        let yaw = m.yaw_rad - r.yaw_rad;
-        if let Some(o) = &mut self.observer {
-            // A measurement the runtime held (dropped, late, producer down), or one whose
-            // position sensor delivered nothing new this tick, is not a new sample.
-            let fresh = m.status & lockstep::samples::status::STALE_INPUT == 0
-                && m.is_fresh(lockstep::samples::fresh::POSITION);
-            let errors = fresh.then_some([x, y, z, yaw]);
-            let (x_err, y_err, z_err, yaw_err) = o.step(errors, [r.snap_mps4[0], r.snap_mps4[1]], r.acc_mps2[2], dt_s);
-            return EstimateSample {
-                tick: tick.tick,
-                status: m.status & lockstep::samples::status::INPUT_FLAGS,
-                reserved: 0,
-                x_err,
-                y_err,
-                z_err,
-                yaw_err,
-                ..Default::default()
-            };
-        }
+        let [x, y, z, yaw] = tracking_errors(tick, m);
         // (57)-(58): x̃ → x̃'ₑ → x̃''ₑ → x̃'''ₑ, the same for ỹ; z̃ → z̃'ₑ; ψ → ψ̇ₑ.
         let [x1, x2, x3] = self.x.update(x, dt_s);
         let [y1, y2, y3] = self.y.update(y, dt_s);
@@ -176,6 +219,63 @@ impl EstimatorRole for OutputEstimator {
             yaw_err: [yaw, yaw1],
             ..Default::default()
         }
+    }
+}
+
+impl EstimatorRole for observer::Observer {
+    fn from_params(params: &Params) -> Result<Self, ContractParamsError> {
+        let p = params.parse::<EstimatorParams>()?.observer;
+        p.validate(None).map_err(invalid)?;
+        Ok(Self::new(&p))
+    }
+
+    fn reset(&mut self) {
+        observer::Observer::reset(self);
+    }
+
+    fn wants_feedback(&self) -> bool {
+        true
+    }
+
+    fn feedback(&mut self, _tick: &EstimatorTick, c: &CommandSample) {
+        observer::Observer::feedback(self, [c.thrust_n, c.torque_nm[0], c.torque_nm[1], c.torque_nm[2]]);
+    }
+
+    fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
+        let r = &tick.reference;
+        // A measurement the runtime held (dropped, late, producer down), or one whose position
+        // sensor delivered nothing new this tick, is not a new sample.
+        let fresh =
+            m.status & lockstep::samples::status::STALE_INPUT == 0 && m.is_fresh(lockstep::samples::fresh::POSITION);
+        let errors = fresh.then(|| tracking_errors(tick, m));
+        let (x_err, y_err, z_err, yaw_err) =
+            observer::Observer::step(self, errors, [r.snap_mps4[0], r.snap_mps4[1]], r.acc_mps2[2], tick.period_s);
+        EstimateSample {
+            tick: tick.tick,
+            status: m.status & lockstep::samples::status::INPUT_FLAGS,
+            reserved: 0,
+            x_err,
+            y_err,
+            z_err,
+            yaw_err,
+            ..Default::default()
+        }
+    }
+}
+
+impl EstimatorRole for ekf::Ekf {
+    fn from_params(params: &Params) -> Result<Self, ContractParamsError> {
+        let p = params.parse::<EstimatorParams>()?.ekf;
+        p.validate().map_err(invalid)?;
+        Ok(Self::new(&p))
+    }
+
+    fn reset(&mut self) {
+        ekf::Ekf::reset(self);
+    }
+
+    fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
+        ekf::Ekf::step(self, tick, m)
     }
 }
 

@@ -142,8 +142,8 @@ pub struct ObserverParams {
     pub altitude_yaw_disturbance_states: usize,
     /// Whether choosing the observer also sets the controller's boundary layer and altitude
     /// sliding term from the preset (`controller.switching_gain`, `controller.z.rho`,
-    /// `controller.z.switching_gain`, overriding the scenario's). Default true; false keeps the
-    /// controller's own.
+    /// `controller.z.switching_gain`) where the scenario leaves them unset: a preset fills,
+    /// never overrides. Default true; false leaves them at the controller's own defaults.
     pub tune_controller: bool,
     /// The rule behind the defaults.
     pub preset: Preset,

@@ -10,7 +10,10 @@
 //! role's view of the period ([`crate::view`]). The in-process loop runs the very same code.
 
 use crate::Role;
-use crate::samples::{Cause, LinkDirective, LinkSample, Mode, RoleFlag, Sample, SensorDirective, TickSample, status};
+use crate::samples::{
+    Cause, LinkDirective, LinkSample, MeasurementSample, Mode, RoleFlag, SENSOR_CHANNELS, Sample, SensorDirective,
+    TickSample, status,
+};
 
 /// Samples a link keeps, by tick: at least the clock window (≤ 1024) plus the largest lag.
 pub const HISTORY_TICKS: usize = 2048;
@@ -162,6 +165,41 @@ impl<T: Sample> Repeat<T> {
         self.last = Some(fresh);
         fresh
     }
+}
+
+/// Sensor faults on `(x, y, z, ψ, p, q, r, a_x, a_y, a_z)`; `memory` holds each channel's last
+/// value (what a stuck channel repeats) and is updated.
+pub(crate) fn corrupt_measurement(
+    m: &mut MeasurementSample,
+    sensor: &SensorDirective,
+    memory: &mut [f64; SENSOR_CHANNELS],
+) {
+    let [x, y, z] = m.pos_world_m;
+    let [p, q, r] = m.gyro_body_rad_s;
+    let [ax, ay, az] = m.accel_body_mps2;
+    let channels = [x, y, z, m.yaw_rad, p, q, r, ax, ay, az];
+    let mut out = [0.0; SENSOR_CHANNELS];
+    for i in 0..SENSOR_CHANNELS {
+        out[i] = if sensor.stuck_mask & (1 << i) != 0 {
+            memory[i]
+        } else {
+            // Untouched channels keep their exact bits (no `+ 0.0`, which would turn −0 into +0).
+            let mut v = channels[i];
+            if sensor.offset[i] != 0.0 {
+                v += sensor.offset[i];
+            }
+            let q = sensor.quantum[i];
+            if q > 0.0 {
+                v = (v / q).round() * q;
+            }
+            v
+        };
+    }
+    *memory = out;
+    m.pos_world_m = [out[0], out[1], out[2]];
+    m.yaw_rad = out[3];
+    m.gyro_body_rad_s = [out[4], out[5], out[6]];
+    m.accel_body_mps2 = [out[7], out[8], out[9]];
 }
 
 #[cfg(test)]

@@ -30,6 +30,7 @@
 #![warn(missing_docs)]
 
 pub mod faults;
+pub mod frames;
 pub mod iox;
 pub mod layout;
 pub mod params;

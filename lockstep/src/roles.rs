@@ -98,6 +98,31 @@ pub fn plant_tick(
     (state, measurement)
 }
 
+/// One tick of an estimator: the command applied over the tick before, with that tick's view
+/// (a model-based estimator's, see [`EstimatorRole::wants_feedback`]), then the estimate of
+/// this tick's measurement. The process loop and the in-process loop both run this.
+pub fn estimator_tick(
+    estimator: &mut impl EstimatorRole,
+    feedback: Option<(&EstimatorTick, &CommandSample)>,
+    tick: &EstimatorTick,
+    measurement: &MeasurementSample,
+) -> EstimateSample {
+    if let Some((previous, command)) = feedback {
+        estimator.feedback(previous, command);
+    }
+    estimator.step(tick, measurement)
+}
+
+/// One tick of a controller: the command for `[t_k, t_{k+1})` from the estimate of tick `k`.
+/// The process loop and the in-process loop both run this.
+pub fn controller_tick(
+    controller: &mut impl ControllerRole,
+    tick: &ControllerTick,
+    estimate: &EstimateSample,
+) -> CommandSample {
+    controller.step(tick, estimate)
+}
+
 /// Runs a plant process until the clock stops.
 pub fn serve_plant(rt: &Runtime<role::Plant>, plant: &mut impl PlantRole) -> Result<(), RuntimeError> {
     let mut clock = rt.clock()?;
@@ -128,11 +153,13 @@ pub fn serve_estimator(rt: &Runtime<role::Estimator>, estimator: &mut impl Estim
     rt.ready()?;
     let mut previous: Option<EstimatorTick> = None;
     while let Some(tick) = clock.next_tick()? {
-        if let (Some(commands), Some(prev)) = (commands.as_mut(), previous.as_ref()) {
-            estimator.feedback(prev, &commands.receive(prev)?);
-        }
+        let fed_back = match (commands.as_mut(), previous.as_ref()) {
+            (Some(commands), Some(prev)) => Some((prev, commands.receive(prev)?)),
+            _ => None,
+        };
         let measurement = measurements.receive(&tick)?;
-        estimates.publish(&estimator.step(&tick, &measurement))?;
+        let feedback = fed_back.as_ref().map(|(prev, command)| (*prev, command));
+        estimates.publish(&estimator_tick(estimator, feedback, &tick, &measurement))?;
         previous = Some(tick);
     }
     Ok(())
@@ -149,7 +176,7 @@ pub fn serve_controller(
     rt.ready()?;
     while let Some(tick) = clock.next_tick()? {
         let estimate = estimates.receive(&tick)?;
-        commands.publish(&controller.step(&tick, &estimate))?;
+        commands.publish(&controller_tick(controller, &tick, &estimate))?;
     }
     Ok(())
 }

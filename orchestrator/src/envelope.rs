@@ -68,8 +68,8 @@ impl AbortIf {
         Ok(())
     }
 
-    /// The first reason tick `r` is out of bounds, if it is.
-    pub fn check(&self, r: &TickRecord) -> Option<Lost> {
+    /// The first reason tick `r` (with its `derived` quantities) is out of bounds, if it is.
+    pub fn check(&self, r: &TickRecord, derived: &Derived) -> Option<Lost> {
         let s = &r.state;
         let lost = |quantity, value: Option<f64>, limit: Option<f64>, unit| Lost {
             tick: r.tick.tick,
@@ -83,14 +83,12 @@ impl AbortIf {
         if !finite.into_iter().all(|v| v.is_finite()) {
             return Some(lost("state", None, None, ""));
         }
-        let d = r.tick.reference.pos_m;
-        let e =
-            ((s.pos_world_m[0] - d[0]).powi(2) + (s.pos_world_m[1] - d[1]).powi(2) + (s.pos_world_m[2] - d[2]).powi(2))
-                .sqrt();
+        let [ex, ey, ez] = derived.error_m;
+        let e = (ex.powi(2) + ey.powi(2) + ez.powi(2)).sqrt();
         if e > self.position_error_m {
             return Some(lost("position error", Some(e), Some(self.position_error_m), "m"));
         }
-        let tilt_deg = tilt_rad(&s.euler_rad).to_degrees();
+        let tilt_deg = derived.tilt_rad.to_degrees();
         if tilt_deg > self.tilt_deg {
             return Some(lost("tilt", Some(tilt_deg), Some(self.tilt_deg), "deg"));
         }
@@ -103,10 +101,24 @@ impl AbortIf {
     }
 }
 
-/// The tilt of the thrust axis from the vertical, `acos(cos φ cos θ)`, rad (the metrics and the
-/// envelope of `run.abort_if` use the same one).
-pub fn tilt_rad(euler_rad: &[f64; 3]) -> f64 {
-    (euler_rad[0].cos() * euler_rad[1].cos()).clamp(-1.0, 1.0).acos()
+/// The quantities of a record that more than one step uses, computed once.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Derived {
+    /// `ξ − ξ_d`, the true position's error, m.
+    pub error_m: [f64; 3],
+    /// The tilt of the thrust axis from the vertical, `acos(cos φ cos θ)`, rad.
+    pub tilt_rad: f64,
+}
+
+impl Derived {
+    /// The derived quantities of `r`.
+    pub fn of(r: &TickRecord) -> Self {
+        let (p, d) = (r.state.pos_world_m, r.tick.reference.pos_m);
+        Self {
+            error_m: [p[0] - d[0], p[1] - d[1], p[2] - d[2]],
+            tilt_rad: lockstep::frames::tilt_rad(&r.state.euler_rad),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -121,18 +133,33 @@ mod tests {
         r
     }
 
+    fn check(a: &AbortIf, r: TickRecord) -> Option<Lost> {
+        a.check(&r, &Derived::of(&r))
+    }
+
+    #[test]
+    fn derived_quantities_are_the_error_and_the_tilt() {
+        let mut r = TickRecord::default();
+        r.state.pos_world_m = [1.0, 2.0, 3.0];
+        r.tick.reference.pos_m = [0.5, 2.5, 3.0];
+        r.state.euler_rad = [0.3, 0.0, 1.0];
+        let d = Derived::of(&r);
+        assert_eq!(d.error_m, [0.5, -0.5, 0.0]);
+        assert!((d.tilt_rad - 0.3).abs() < 1e-12);
+    }
+
     #[test]
     fn each_bound_and_a_non_finite_state_is_named_with_its_tick() {
         let a = AbortIf::default();
-        assert_eq!(a.check(&record(|_| {})), None);
-        let far = a.check(&record(|r| r.state.pos_world_m = [30.0, 40.0, 0.1])).expect("lost");
+        assert_eq!(check(&a, record(|_| {})), None);
+        let far = check(&a, record(|r| r.state.pos_world_m = [30.0, 40.0, 0.1])).expect("lost");
         assert_eq!((far.tick, far.quantity), (1234, "position error"));
         assert!(far.to_string().starts_with("diverged at tick 1234 (t = 1.234 s): position error 50.000"), "{far}");
-        let tilted = a.check(&record(|r| r.state.euler_rad = [2.0, 0.0, 0.0])).expect("lost");
+        let tilted = check(&a, record(|r| r.state.euler_rad = [2.0, 0.0, 0.0])).expect("lost");
         assert_eq!(tilted.quantity, "tilt");
-        let fast = a.check(&record(|r| r.state.vel_world_mps = [0.0, 0.0, -51.0])).expect("lost");
+        let fast = check(&a, record(|r| r.state.vel_world_mps = [0.0, 0.0, -51.0])).expect("lost");
         assert_eq!((fast.quantity, fast.value), ("speed", Some(51.0)));
-        let nan = a.check(&record(|r| r.state.omega_body_rad_s[1] = f64::NAN)).expect("lost");
+        let nan = check(&a, record(|r| r.state.omega_body_rad_s[1] = f64::NAN)).expect("lost");
         assert_eq!(nan.to_string(), "diverged at tick 1234 (t = 1.234 s): the true state is not finite");
         // Just inside every bound: still flying.
         let edge = record(|r| {
@@ -140,7 +167,7 @@ mod tests {
             r.state.vel_world_mps = [49.9, 0.0, 0.0];
             r.state.euler_rad = [89.9f64.to_radians(), 0.0, 0.0];
         });
-        assert_eq!(a.check(&edge), None);
+        assert_eq!(check(&a, edge), None);
         assert!(AbortIf { tilt_deg: 0.0, ..a }.validate().is_err());
     }
 }

@@ -5,8 +5,8 @@
 //! use orchestrator::{scenario, sim, tally::Tally};
 //! let s = scenario::load("paper-calm", &["duration_s=0.5".to_string()]).unwrap().scenario;
 //! let mut tally = Tally::for_scenario(&s);
-//! sim::run(&s, &mut tally, |_| {}).unwrap();
-//! assert_eq!(tally.ticks(), 500);
+//! let report = sim::run(&s, &mut tally, |_| {}).unwrap();
+//! assert_eq!((tally.ticks(), report.status), (500, orchestrator::flight::Status::Completed));
 //! ```
 //!
 //! **The world** (what happens, from the scenario and its seed alone): [`scenario`] (the file,
@@ -14,8 +14,9 @@
 //! [`faults`] (declarations and their schedule), [`envelope`] (when the vehicle is lost),
 //! [`random`], [`time`] (seconds to ticks), [`field`] (the validation error).
 //!
-//! **Running it**: [`sim`] (the in-process loop), [`supervisor`] (the processes), both building
-//! each tick's record with [`assemble`]; [`bus`] (the iceoryx2 services), [`tally`] (digest and
+//! **Running it**: [`flight`] (the one run loop: every record through the same steps, every run
+//! ended the same way) over a tick source, [`sim`] (in-process) or [`supervisor`] (the
+//! processes), both building each tick's record with [`assemble`]; [`bus`] (the iceoryx2 services), [`tally`] (digest and
 //! metrics), [`summary`] (`summary.json`), [`recovery`] (whether a flight comes back after a crash).
 //!
 //! Layering: the top of the stack; it depends on the contract, the role crates and nothing
@@ -28,6 +29,7 @@ pub mod campaign;
 pub mod envelope;
 pub mod faults;
 pub mod field;
+pub mod flight;
 pub mod random;
 pub mod recovery;
 pub mod reference;

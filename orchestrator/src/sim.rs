@@ -9,7 +9,7 @@
 //! its view of the clock; a crashed role is rebuilt cold at its restart tick. What the record
 //! holds is decided by the same [`TickAssembler`] as in the supervisor.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use controller::FlightController;
@@ -26,6 +26,7 @@ use trace::HopTiming;
 
 use crate::Observer;
 use crate::assemble::TickAssembler;
+use crate::flight::{self, Ending, Flight, Report, TickSource};
 use crate::scenario::Scenario;
 use crate::tally::Tally;
 use crate::world::World;
@@ -151,14 +152,18 @@ impl Processes {
 
     /// The estimator's tick on the measurement it received (after the command it fed back).
     fn estimator(&mut self, tick: &TickSample, received: &MeasurementSample) -> Result<EstimateSample, SimError> {
-        if let (Some(end), Some(prev)) = (&mut self.feedback_in, &self.estimator_previous) {
-            let u = end
-                .resolve(prev.tick, prev.faults.link(LinkId::Feedback), &SensorDirective::default())
-                .map_err(|_| SimError::Link { link: LinkId::Feedback, tick: tick.tick })?;
-            self.components.estimator.feedback(&EstimatorTick::from_wire(prev), &u);
-        }
+        let fed_back = match (&mut self.feedback_in, &self.estimator_previous) {
+            (Some(end), Some(prev)) => Some((
+                EstimatorTick::from_wire(prev),
+                end.resolve(prev.tick, prev.faults.link(LinkId::Feedback), &SensorDirective::default())
+                    .map_err(|_| SimError::Link { link: LinkId::Feedback, tick: tick.tick })?,
+            )),
+            _ => None,
+        };
         self.estimator_previous = Some(*tick);
-        let e = self.components.estimator.step(&EstimatorTick::from_wire(tick), received);
+        let feedback = fed_back.as_ref().map(|(prev, u)| (prev, u));
+        let e =
+            roles::estimator_tick(&mut self.components.estimator, feedback, &EstimatorTick::from_wire(tick), received);
         let e = self.estimate_out.apply(tick.tick, stalled(tick, Role::Estimator), e);
         self.estimate_in.push(e);
         Ok(e)
@@ -170,7 +175,7 @@ impl Processes {
             .estimate_in
             .resolve(tick.tick, tick.faults.link(LinkId::Estimate), &SensorDirective::default())
             .map_err(|_| SimError::Link { link: LinkId::Estimate, tick: tick.tick })?;
-        let u = self.components.controller.step(&ControllerTick::from_wire(tick), &e);
+        let u = roles::controller_tick(&mut self.components.controller, &ControllerTick::from_wire(tick), &e);
         let u = self.command_out.apply(tick.tick, stalled(tick, Role::Controller), u);
         self.command_in.push(u);
         if let Some(end) = &mut self.feedback_in {
@@ -180,67 +185,76 @@ impl Processes {
     }
 }
 
-/// Runs a scenario in one process, tick by tick; `on_tick` sees every completed tick. A lost
-/// vehicle ends the run at the tick it was lost, which is returned.
-pub fn run(
-    scenario: &Scenario,
-    tally: &mut Tally,
-    on_tick: impl FnMut(&TickRecord),
-) -> Result<Option<crate::envelope::Lost>, SimError> {
+/// Runs a scenario in one process, tick by tick, through the one run loop ([`flight::fly`]);
+/// `on_tick` sees every completed tick.
+pub fn run(scenario: &Scenario, tally: &mut Tally, on_tick: impl FnMut(&TickRecord)) -> Result<Report, SimError> {
     struct Ticks<F>(F);
     impl<F: FnMut(&TickRecord)> Observer for Ticks<F> {
         fn tick(&mut self, record: &TickRecord) {
             (self.0)(record)
         }
     }
-    run_until(scenario, tally, &mut Ticks(on_tick), &AtomicBool::new(false)).map(|end| end.lost)
-}
-
-/// How an in-process run ended.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RunEnd {
-    /// Whether every tick ran.
-    pub completed: bool,
-    /// Where and why the vehicle was lost, if it was: the run stopped at that tick.
-    pub lost: Option<crate::envelope::Lost>,
-    /// Ticks each kind of fault affected.
-    pub fault_counts: std::collections::BTreeMap<String, u64>,
+    run_until(scenario, tally, &mut Ticks(on_tick), &AtomicBool::new(false))
 }
 
 /// As [`run`], but stops early once `stop` is set. The observer sees every tick and every
-/// fault event.
+/// event.
 pub fn run_until(
     scenario: &Scenario,
     tally: &mut Tally,
     observer: &mut dyn Observer,
     stop: &AtomicBool,
-) -> Result<RunEnd, SimError> {
-    let mut world = World::new(scenario);
-    let mut processes = Processes::new(scenario)?;
-    let mut assembler = TickAssembler::new();
-    let crashes = world.crashes().to_vec();
-    let mut previous: Option<TickSample> = None;
-    for k in 0..scenario.ticks() {
-        if k.is_multiple_of(1024) && stop.load(Ordering::Relaxed) {
-            return Ok(RunEnd { completed: false, lost: None, fault_counts: world.fault_counts() });
-        }
-        let tick = world.tick(k);
-        for event in world.take_events() {
-            observer.event(event);
-        }
-        for crash in crashes.iter().filter(|c| c.restart_tick == k) {
-            processes.restart(crash.role);
-            assembler.restart(crash.role);
-        }
-        let record = step(&mut processes, &mut assembler, tick, previous.as_ref())?;
-        tally.add(&record);
-        observer.tick(&record);
-        if let Some(lost) = scenario.run.abort_if.check(&record) {
-            return Ok(RunEnd { completed: false, lost: Some(lost), fault_counts: world.fault_counts() });
-        }
-        previous = Some(tick);
+) -> Result<Report, SimError> {
+    let mut source = InProcess::new(scenario)?;
+    let mut flight = Flight::new(scenario, tally, observer);
+    flight::fly(&mut source, &mut flight, stop)
+}
+
+/// The in-process run's records: the three roles called in order, tick by tick.
+pub struct InProcess {
+    world: World,
+    processes: Processes,
+    assembler: TickAssembler,
+    crashes: Vec<crate::faults::CrashPlan>,
+    previous: Option<TickSample>,
+}
+
+impl InProcess {
+    /// The built-ins of `scenario`, cold, before tick 0.
+    pub fn new(scenario: &Scenario) -> Result<Self, SimError> {
+        let world = World::new(scenario);
+        let crashes = world.crashes().to_vec();
+        Ok(Self {
+            world,
+            processes: Processes::new(scenario)?,
+            assembler: TickAssembler::new(),
+            crashes,
+            previous: None,
+        })
     }
-    Ok(RunEnd { completed: true, lost: None, fault_counts: world.fault_counts() })
+}
+
+impl TickSource for InProcess {
+    type Error = SimError;
+
+    fn advance(&mut self, flight: &mut Flight<'_>) -> Result<Option<Ending>, SimError> {
+        let k = flight.next();
+        let tick = self.world.tick(k);
+        for event in self.world.take_events() {
+            flight.event(event);
+        }
+        for crash in self.crashes.iter().filter(|c| c.restart_tick == k) {
+            self.processes.restart(crash.role);
+            self.assembler.restart(crash.role);
+        }
+        let record = step(&mut self.processes, &mut self.assembler, tick, self.previous.as_ref())?;
+        self.previous = Some(tick);
+        Ok(flight.record(&record))
+    }
+
+    fn fault_counts(&self) -> std::collections::BTreeMap<String, u64> {
+        self.world.fault_counts()
+    }
 }
 
 /// One tick of the three roles in order; a down role is not run (the assembler's stand-in is

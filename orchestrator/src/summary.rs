@@ -7,7 +7,8 @@ use serde::Serialize;
 use crate::supervisor::{ComponentReport, Status};
 use crate::tally::{Metrics, Tally};
 
-/// The metrics of `summary.json` that a lost run reports as `"lost"`.
+/// The metrics of `summary.json` that a run which did not fly reports as why (`"lost"`,
+/// `"aborted"`, `"not settled"`).
 pub const LOST_METRICS: [&str; 6] =
     ["rms_error_m", "max_error_m", "lateral_rms_error_m", "max_tilt_deg", "settled_max_tilt_deg", "max_command_rate"];
 
@@ -117,14 +118,51 @@ impl Summary {
         }
     }
 
-    /// The summary as JSON. A lost run's error metrics say `"lost"`: they are not the
-    /// metrics of a flight (and never `null`).
+    /// The summary of a run from its report and its tally: the one way an ending becomes a
+    /// summary, for every way of running.
+    pub fn of_report(
+        scenario: &crate::scenario::Scenario,
+        origin: &str,
+        mode: &'static str,
+        report: crate::flight::Report,
+        tally: &Tally,
+    ) -> Self {
+        let mut s = Self::new(
+            scenario,
+            origin,
+            mode,
+            report.status,
+            report.reason,
+            tally,
+            report.wall_time_s,
+            report.components,
+        );
+        s.realtime = report.realtime;
+        s.fault_counts = report.fault_counts;
+        s.lost = report.lost;
+        s
+    }
+
+    /// Why the run's error metrics measure no flight, if they do not: `"lost"` (diverged),
+    /// `"aborted"`, or `"not settled"` (stopped before the settled window began).
+    pub fn no_metrics(&self) -> Option<&'static str> {
+        match self.status {
+            _ if self.lost.is_some() => Some("lost"),
+            Status::Diverged => Some("lost"),
+            Status::Aborted => Some("aborted"),
+            _ if self.sim_time_s <= self.metrics.settle_s => Some("not settled"),
+            _ => None,
+        }
+    }
+
+    /// The summary as JSON. The error metrics of a run that did not fly say why instead
+    /// ([`Summary::no_metrics`]): they are not the metrics of a flight (and never `null`).
     pub fn to_json(&self) -> serde_json::Value {
         let mut v = serde_json::to_value(self).unwrap_or_default();
-        if self.lost.is_some() {
+        if let Some(why) = self.no_metrics() {
             for key in LOST_METRICS {
                 if let Some(x) = v.get_mut(key) {
-                    *x = "lost".into();
+                    *x = why.into();
                 }
             }
         }

@@ -92,8 +92,8 @@ impl Tally {
         tally
     }
 
-    /// Folds in one tick; ticks must come in order.
-    pub fn add(&mut self, r: &TickRecord) {
+    /// Folds in one tick with its derived quantities; ticks must come in order.
+    pub fn add(&mut self, r: &TickRecord, derived: &crate::envelope::Derived) {
         let h = &mut self.hasher;
         h.update(r.tick.digest_bytes());
         h.update(samples::as_bytes(&r.state));
@@ -105,13 +105,13 @@ impl Tally {
         let t_s = r.tick.t_s();
         if t_s >= self.settle_s {
             for axis in 0..3 {
-                let e = r.state.pos_world_m[axis] - r.tick.reference.pos_m[axis];
+                let e = derived.error_m[axis];
                 self.sum_sq[axis] += e * e;
                 self.max_abs[axis] = self.max_abs[axis].max(e.abs());
             }
             self.settled += 1;
         }
-        let tilt = crate::envelope::tilt_rad(&r.state.euler_rad);
+        let tilt = derived.tilt_rad;
         self.max_tilt_rad = self.max_tilt_rad.max(tilt);
         if t_s >= self.settle_s {
             self.settled_max_tilt_rad = self.settled_max_tilt_rad.max(tilt);
@@ -127,8 +127,7 @@ impl Tally {
         self.previous_command = Some(applied);
 
         if !self.recoveries.is_empty() {
-            let lateral_m = (r.state.pos_world_m[0] - r.tick.reference.pos_m[0])
-                .hypot(r.state.pos_world_m[1] - r.tick.reference.pos_m[1]);
+            let lateral_m = derived.error_m[0].hypot(derived.error_m[1]);
             self.recoveries.add(r.tick.tick, t_s, lateral_m);
         }
     }
@@ -172,6 +171,7 @@ impl Tally {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::envelope::Derived;
 
     #[test]
     fn digest_changes_with_any_bit_and_metrics_use_the_window() {
@@ -180,13 +180,13 @@ mod tests {
         let mut r = TickRecord::default();
         r.tick.period_ns = 1_000_000_000;
         r.state.pos_world_m = [3.0, 4.0, 0.0];
-        a.add(&r); // t = 0: outside the window
-        b.add(&r);
+        a.add(&r, &Derived::of(&r)); // t = 0: outside the window
+        b.add(&r, &Derived::of(&r));
         r.tick.t_ns = 1_000_000_000;
         r.state.pos_world_m = [1.0, -2.0, 0.5];
-        a.add(&r);
+        a.add(&r, &Derived::of(&r));
         r.state.pos_world_m[2] = f64::from_bits(0.5f64.to_bits() + 1);
-        b.add(&r);
+        b.add(&r, &Derived::of(&r));
         assert_ne!(a.digest(), b.digest());
         let m = a.metrics();
         assert_eq!((m.rms_error_m.x, m.max_error_m.y, m.rms_error_m.z), (1.0, 2.0, 0.5));

@@ -32,7 +32,8 @@ fn run(s: &Scenario) -> Outcome {
             z_n += 1;
         }
     })
-    .expect("scenario runs");
+    .expect("scenario runs")
+    .lost;
     Outcome { lost, metrics: tally.metrics(), digest: tally.digest(), max_step, mean_z_error_m: z_sum / z_n as f64 }
 }
 
@@ -153,7 +154,8 @@ fn x_sliding_saturation(s: &Scenario) -> (f64, f64) {
             abs_s.push((x3 + g.alpha2 * x2 + g.alpha1 * x1 + g.alpha0 * x).abs()); // (50)
         }
     })
-    .expect("runs");
+    .expect("runs")
+    .lost;
     assert!(lost.is_none(), "{lost:?}");
     let saturated = abs_s.iter().filter(|v| (k * **v).tanh() > 0.9).count() as f64 / abs_s.len() as f64;
     abs_s.sort_by(f64::total_cmp);

@@ -224,11 +224,6 @@ impl State {
         a[9..12].copy_from_slice(self.omega_body_rad_s.as_slice());
         a
     }
-
-    /// Tilt of the thrust axis from the vertical, rad: `acos(cφ cθ)`.
-    pub fn tilt_rad(&self) -> f64 {
-        (self.euler_rad.x.cos() * self.euler_rad.y.cos()).clamp(-1.0, 1.0).acos()
-    }
 }
 
 impl StateDot {
@@ -309,12 +304,7 @@ pub fn derivative(params: &PlantParams, x: &State, u: &Input, d: &Disturbance) -
     let (d_euler, d_omega) = match params.model {
         Model::Full => {
             // (2)-(3): η̇ = Ω_B ω.
-            let tth = sth / cth;
-            let d_euler = Vector3::new(
-                w.x + sphi * tth * w.y + cphi * tth * w.z,
-                cphi * w.y - sphi * w.z,
-                (sphi * w.y + cphi * w.z) / cth,
-            );
+            let d_euler = Vector3::from(lockstep::frames::euler_rates((sphi, cphi), sth / cth, cth, w.into()));
             // (1): I ω̇ = τ + d_τ − ω × Iω.
             let gyro = Vector3::new((iy - iz) * w.y * w.z, (iz - ix) * w.z * w.x, (ix - iy) * w.x * w.y);
             let d_omega = Vector3::new((tau.x + gyro.x) / ix, (tau.y + gyro.y) / iy, (tau.z + gyro.z) / iz);

@@ -222,6 +222,60 @@ impl SensorSpec {
     }
 }
 
+impl Preset {
+    /// The name a scenario gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Mocap => "mocap",
+            Preset::MocapYaw => "mocap-yaw",
+            Preset::Gnss => "gnss",
+            Preset::MemsGyro => "mems-gyro",
+            Preset::MemsAccel => "mems-accel",
+        }
+    }
+}
+
+impl SensorSpec {
+    /// Sets every key this declaration leaves unset to its preset's value at `rate_hz` (a
+    /// preset fills, never overrides); the keys it set, with their values as TOML. Nothing
+    /// without a preset. The model [`SensorSpec::resolve`] gives is the same before and after.
+    pub fn fill_from_preset(&mut self, rate_hz: f64) -> Vec<(&'static str, String)> {
+        let Some(p) = self.preset else { return Vec::new() };
+        let m = ErrorModel::preset(p, rate_hz);
+        let per_axis = |v: [f64; 3]| if v[0] == v[1] && v[1] == v[2] { PerAxis::All(v[0]) } else { PerAxis::Each(v) };
+        let text = |v: PerAxis| match v {
+            PerAxis::All(x) => format!("{x:?}"),
+            PerAxis::Each(a) => format!("[{:?}, {:?}, {:?}]", a[0], a[1], a[2]),
+        };
+        let mut filled = Vec::new();
+        if self.period_ticks.is_none() {
+            self.period_ticks = Some(m.period_ticks);
+            filled.push(("period_ticks", m.period_ticks.to_string()));
+        }
+        if self.latency_ticks.is_none() {
+            self.latency_ticks = Some(m.latency_ticks);
+            filled.push(("latency_ticks", m.latency_ticks.to_string()));
+        }
+        for (key, slot, value) in [
+            ("noise_std", &mut self.noise_std, m.noise_std),
+            ("bias", &mut self.bias, m.bias),
+            ("bias_walk_per_sqrt_s", &mut self.bias_walk_per_sqrt_s, m.bias_walk_per_sqrt_s),
+        ] {
+            if slot.is_none() {
+                *slot = Some(per_axis(value));
+                filled.push((key, text(per_axis(value))));
+            }
+        }
+        for (key, slot, value) in [("quantum", &mut self.quantum, m.quantum), ("range", &mut self.range, m.range)] {
+            if slot.is_none() {
+                *slot = Some(value);
+                filled.push((key, format!("{value:?}")));
+            }
+        }
+        filled
+    }
+}
+
 /// The longest latency a sensor may have, in ticks (what the plant holds in flight).
 pub const MAX_LATENCY_TICKS: u32 = 10_000;
 
@@ -240,6 +294,13 @@ impl SensorsConfig {
             optional(&self.gyro, "gyro")?,
             optional(&self.accel, "accel")?,
         ])
+    }
+
+    /// The declared sensors with their keys.
+    pub fn specs_mut(&mut self) -> impl Iterator<Item = (&'static str, &mut SensorSpec)> {
+        [("position", &mut self.position), ("yaw", &mut self.yaw), ("gyro", &mut self.gyro), ("accel", &mut self.accel)]
+            .into_iter()
+            .filter_map(|(name, spec)| spec.as_mut().map(|s| (name, s)))
     }
 
     /// Whether the vehicle has both halves of an IMU.

@@ -110,13 +110,44 @@ class Plant:
         raise NotImplementedError
 
 
+# One tick of each role, as `lockstep::roles` writes it (`plant_tick`, `estimator_tick`,
+# `controller_tick`): the serve loops below and the Rust ones run the same steps in the same order.
+
+
+def plant_tick(plant, previous, tick):
+    """Integrate over the previous tick with the command used for it (`previous` is
+    `(previous_tick, command)` or None at the first tick), then output; the state says when that
+    command was stale, late or from a role that was down."""
+    flags = 0
+    if previous is not None:
+        prev, command = previous
+        plant.advance(prev, command)
+        flags = command.status & (status.INPUT_FLAGS | status.DOWN)
+    state, measurement = plant.output(tick)
+    state.status |= flags
+    return state, measurement
+
+
+def estimator_tick(estimator, feedback, tick, measurement):
+    """The command applied over the tick before (`feedback` is `(previous_tick, command)`, for
+    an estimator with `FEEDBACK`, or None), then the estimate of this tick's measurement."""
+    if feedback is not None:
+        estimator.feedback(*feedback)
+    return estimator.step(tick, measurement)
+
+
+def controller_tick(controller, tick, estimate):
+    """The command for `[t_k, t_{k+1})` from the estimate of tick `k`."""
+    return controller.step(tick, estimate)
+
+
 def serve_controller(rt, controller):
     clock = rt.clock()
     estimates = rt.input(EstimateSample)
     commands = rt.output(CommandSample)
     rt.ready()
     while (tick := clock.next_tick()) is not None:
-        commands.publish(controller.step(tick, estimates.receive(tick)))
+        commands.publish(controller_tick(controller, tick, estimates.receive(tick)))
 
 
 def serve_estimator(rt, estimator):
@@ -127,9 +158,11 @@ def serve_estimator(rt, estimator):
     rt.ready()
     previous = None
     while (tick := clock.next_tick()) is not None:
+        feedback = None
         if commands is not None and previous is not None:
-            estimator.feedback(previous, commands.receive(previous))
-        estimates.publish(estimator.step(tick, measurements.receive(tick)))
+            feedback = (previous, commands.receive(previous))
+        measurement = measurements.receive(tick)
+        estimates.publish(estimator_tick(estimator, feedback, tick, measurement))
         previous = tick
 
 
@@ -141,13 +174,8 @@ def serve_plant(rt, plant):
     rt.ready()
     previous = None
     while (tick := clock.next_tick()) is not None:
-        flags = 0
-        if previous is not None:
-            command = commands.receive(previous)
-            plant.advance(previous, command)
-            flags = command.status & (status.INPUT_FLAGS | status.DOWN)
-        state, measurement = plant.output(tick)
-        state.status |= flags
+        command = commands.receive(previous) if previous is not None else None
+        state, measurement = plant_tick(plant, None if previous is None else (previous, command), tick)
         states.publish(state)
         measurements.publish(measurement)
         previous = tick

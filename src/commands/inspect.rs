@@ -64,13 +64,9 @@ pub fn inspect(mcap: &Path) -> Result<ExitCode> {
     }
     let mut tally = Tally::for_scenario(&s);
     for r in &run.ticks {
-        tally.add(r);
+        tally.add(r, &orchestrator::flight::Derived::of(r));
     }
-    let status = match run.result.get("status").map(String::as_str) {
-        Some("completed") => Status::Completed,
-        Some("interrupted") => Status::Interrupted,
-        _ => Status::Aborted,
-    };
+    let status = Status::recorded(run.result.get("status").map(String::as_str));
     let reason = run.result.get("reason").filter(|r| !r.is_empty()).cloned();
     let wall_time_s = run.result.get("wall_time_s").and_then(|w| w.parse().ok()).unwrap_or(0.0);
     let mode = if run.metadata.get("mode").is_some_and(|m| m == "inprocess") { "inprocess" } else { "multiprocess" };
@@ -126,7 +122,7 @@ pub fn recover(path: &Path) -> Result<ExitCode> {
         let s = scenario_of(&run, mcap)?;
         let mut tally = Tally::for_scenario(&s);
         for r in &run.ticks {
-            tally.add(r);
+            tally.add(r, &orchestrator::flight::Derived::of(r));
         }
         println!("  mcap                     {} ({messages} messages)", mcap.display());
         println!("  trace digest             {} (over its {} ticks)", tally.digest(), tally.ticks());

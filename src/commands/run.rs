@@ -6,13 +6,12 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
-use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use lockstep::Role;
 use orchestrator::scenario::{self, Loaded, Scenario};
 use orchestrator::summary::Summary;
-use orchestrator::supervisor::{self, Status};
+use orchestrator::supervisor;
 use orchestrator::tally::Tally;
 use orchestrator::{Observer, sim};
 use recording::{Recording, RecordingConfig, RecordingError};
@@ -96,7 +95,7 @@ pub fn run(name: &str, out: Option<PathBuf>, mut sets: Vec<String>, flags: Flags
     // Bad component commands are reported before anything is created or started.
     let commands = resolve_commands(&loaded, flags.inprocess)?;
     let dir = output_folder(out, &loaded.scenario.name)?;
-    say_presets(&loaded.scenario);
+    say_presets(&loaded);
     let interrupted = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, Arc::clone(&interrupted)).context("cannot install signal handler")?;
@@ -130,6 +129,9 @@ pub fn fly(
     show_progress: bool,
 ) -> Result<Summary> {
     let mode = if flags.inprocess { "inprocess" } else { "multiprocess" };
+    // What flies, written before it flies, however it runs.
+    orchestrator::flight::write_run_folder(&loaded.scenario, dir)
+        .with_context(|| format!("cannot write the run folder {}", dir.display()))?;
     let recording = if flags.record || flags.live.is_some() || flags.foxglove.is_some() {
         let mut config = recording_config(loaded, dir, mode, commands);
         if !flags.record {
@@ -162,8 +164,9 @@ pub fn fly(
         if show_progress { crate::progress::Bar::new(loaded.scenario.ticks()) } else { crate::progress::Bar::off() };
     let mut observer = RunObserver::new(recording.as_ref(), bar);
     let steal_before = crate::host::steal_ticks();
-    let mut summary = if flags.inprocess {
-        run_inprocess(loaded, interrupted, &mut observer)?
+    let mut tally = Tally::for_scenario(&loaded.scenario);
+    let report = if flags.inprocess {
+        sim::run_until(&loaded.scenario, &mut tally, &mut observer, interrupted)?
     } else {
         let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
         let opts = supervisor::Options {
@@ -174,8 +177,10 @@ pub fn fly(
             wait: loaded.scenario.run.wait_strategy(),
             realtime: flags.realtime,
         };
-        run_multiprocess(loaded, &opts, &mut observer, flags.sched_fifo)?
+        supervisor::run(loaded, &opts, &mut tally, &mut observer)?
     };
+    let mut summary = Summary::of_report(&loaded.scenario, &loaded.origin, mode, report, &tally);
+    summary.sched = flags.sched_fifo.map_or_else(|| "other".to_string(), |p| format!("fifo:{p}"));
     observer.bar.finish();
     if let (Some(before), Some(after)) = (steal_before, crate::host::steal_ticks()) {
         summary.cpu_steal_s = Some(crate::host::ticks_to_s(after.saturating_sub(before)));
@@ -187,16 +192,14 @@ pub fn fly(
     Ok(summary)
 }
 
-/// The preset overrides the scenario's controller gains: say so before the run.
-fn say_presets(s: &Scenario) {
-    if s.estimator.kind == estimator::EstimatorKind::Observer
-        && let Some(t) = s.estimator.observer.controller_tuning()
-    {
-        println!(
-            "observer preset for σ = {:e} m: controller.switching_gain = {:.3}, controller.z.rho = {}, \
-             controller.z.switching_gain = {} (estimator.observer.tune_controller = false keeps your own)",
-            s.estimator.observer.noise_std_m, t.switching_gain, t.z_rho, t.z_switching_gain
-        );
+/// What the presets filled in, one line per preset, before the run.
+fn say_presets(loaded: &Loaded) {
+    let mut presets: Vec<&str> = loaded.presets.iter().map(|c| c.preset.as_str()).collect();
+    presets.dedup();
+    for preset in presets {
+        let keys: Vec<String> =
+            loaded.presets.iter().filter(|c| c.preset == preset).map(|c| format!("{} = {}", c.key, c.value)).collect();
+        println!("preset {preset} chose {} (a key you set is yours)", keys.join(", "));
     }
 }
 
@@ -205,7 +208,6 @@ struct RunObserver<'a> {
     recording: Option<&'a Recording>,
     bar: crate::progress::Bar,
     error: Option<RecordingError>,
-    ticks: u64,
     /// Fault and restart events for the summary (the first [`MAX_SUMMARY_EVENTS`]).
     fault_events: Vec<String>,
     fault_events_total: u64,
@@ -213,7 +215,7 @@ struct RunObserver<'a> {
 
 impl<'a> RunObserver<'a> {
     fn new(recording: Option<&'a Recording>, bar: crate::progress::Bar) -> Self {
-        Self { recording, bar, error: None, ticks: 0, fault_events: Vec::new(), fault_events_total: 0 }
+        Self { recording, bar, error: None, fault_events: Vec::new(), fault_events_total: 0 }
     }
 
     /// Hands the fault events to the summary; the recording's first error, if it had one.
@@ -229,7 +231,6 @@ impl<'a> RunObserver<'a> {
 
 impl Observer for RunObserver<'_> {
     fn tick(&mut self, record: &trace::TickRecord) {
-        self.ticks += 1;
         if let (Some(r), None) = (self.recording, &self.error)
             && let Err(e) = r.tick(record)
         {
@@ -254,77 +255,10 @@ impl Observer for RunObserver<'_> {
     }
 }
 
-/// Each role in its own process, supervised.
-fn run_multiprocess(
-    loaded: &Loaded,
-    opts: &supervisor::Options<'_>,
-    observer: &mut RunObserver<'_>,
-    sched_fifo: Option<i32>,
-) -> Result<Summary> {
-    let report = supervisor::run(loaded, opts, observer)?;
-    let mut summary = Summary::new(
-        &loaded.scenario,
-        &loaded.origin,
-        "multiprocess",
-        report.status,
-        report.reason,
-        &report.tally,
-        report.wall_time_s,
-        report.components,
-    );
-    summary.realtime = report.realtime;
-    summary.fault_counts = report.fault_counts;
-    summary.lost = report.lost;
-    summary.sched = sched_fifo.map_or_else(|| "other".to_string(), |p| format!("fifo:{p}"));
-    Ok(summary)
-}
-
-/// Every role in this process: the reference loop.
-fn run_inprocess(loaded: &Loaded, interrupted: &AtomicBool, observer: &mut RunObserver<'_>) -> Result<Summary> {
-    let s = &loaded.scenario;
-    let mut tally = Tally::for_scenario(s);
-    let started = Instant::now();
-    struct Progress<'o, 'a>(&'o mut RunObserver<'a>);
-    impl Observer for Progress<'_, '_> {
-        fn tick(&mut self, record: &trace::TickRecord) {
-            self.0.tick(record);
-            if self.0.ticks.is_multiple_of(1000) {
-                self.0.progress(self.0.ticks);
-            }
-        }
-        fn event(&mut self, event: recording::Event) {
-            self.0.event(event);
-        }
-    }
-    let end = sim::run_until(s, &mut tally, &mut Progress(observer), interrupted)?;
-    let k = observer.ticks;
-    let wall = started.elapsed().as_secs_f64();
-    let (status, reason, level) = match (&end.lost, end.completed) {
-        (Some(lost), _) => (Status::Diverged, Some(lost.to_string()), recording::Level::Error),
-        (None, true) => (Status::Completed, None, recording::Level::Info),
-        (None, false) => (
-            Status::Interrupted,
-            Some(format!("interrupted after tick {}", k.saturating_sub(1))),
-            recording::Level::Warning,
-        ),
-    };
-    observer.event(recording::Event {
-        t_ns: k * s.period_ns(),
-        tick: k,
-        level,
-        source: "orchestrator".into(),
-        message: reason.clone().unwrap_or_else(|| format!("completed {k} ticks in-process")),
-    });
-    let mut summary = Summary::new(s, &loaded.origin, "inprocess", status, reason, &tally, wall, Vec::new());
-    summary.fault_counts = end.fault_counts;
-    summary.lost = end.lost;
-    Ok(summary)
-}
-
 /// Finalizes the recording whatever the run's outcome (summary section, CRCs, footer), with the
 /// outcome in its metadata; the files go into the summary.
 fn finish_recording(r: Recording, error: Option<RecordingError>, summary: &mut Summary) {
-    let status = serde_json::to_value(summary.status).map(|v| v.as_str().unwrap_or("").to_string()).unwrap_or_default();
+    let status = summary.status.name().to_string();
     let result: BTreeMap<String, String> = [
         ("status", status),
         ("reason", summary.reason.clone().unwrap_or_default()),

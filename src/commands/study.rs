@@ -61,7 +61,7 @@ pub fn compare(names: &[String]) -> Result<ExitCode> {
     for name in names {
         let loaded = scenario::load(name, &[])?;
         let mut recorder = Tally::for_scenario(&loaded.scenario);
-        if let Some(lost) = sim::run(&loaded.scenario, &mut recorder, |_| {})? {
+        if let Some(lost) = sim::run(&loaded.scenario, &mut recorder, |_| {})?.lost {
             println!("| {name} | {lost} | | | | | | | | |");
             continue;
         }

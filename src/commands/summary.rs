@@ -3,17 +3,11 @@
 use std::path::Path;
 
 use orchestrator::summary::Summary;
-use orchestrator::supervisor::Status;
 use orchestrator::tally;
 
 /// Prints the summary of a run whose files are in `dir`.
 pub fn print(s: &Summary, dir: &Path) {
-    let status = match s.status {
-        Status::Completed => "completed",
-        Status::Aborted => "ABORTED",
-        Status::Interrupted => "INTERRUPTED",
-        Status::Diverged => "DIVERGED",
-    };
+    let status = s.status.headline();
     println!(
         "{} ({}): {status}, {}/{} ticks, {:.3} s simulated in {:.3} s wall ({:.0} ticks/s, {})",
         s.scenario, s.origin, s.ticks, s.ticks_planned, s.sim_time_s, s.wall_time_s, s.ticks_per_s, s.mode
@@ -21,8 +15,13 @@ pub fn print(s: &Summary, dir: &Path) {
     if let Some(reason) = &s.reason {
         println!("  reason: {reason}");
     }
-    if s.lost.is_some() {
-        println!("  metrics                  lost (the vehicle left the envelope: no flight to measure)");
+    if let Some(why) = s.no_metrics() {
+        let because = match why {
+            "lost" => "the vehicle left the envelope",
+            "aborted" => "a component failed",
+            _ => "it stopped before the settled window began",
+        };
+        println!("  metrics                  {why} ({because}: no flight to measure)");
     } else {
         let m = &s.metrics;
         println!("  error over {:.1} s .. end        x            y            z", m.settle_s);

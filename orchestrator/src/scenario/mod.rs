@@ -198,6 +198,19 @@ pub struct Loaded {
     pub base_dir: PathBuf,
     /// The source text as given (before `--set`).
     pub source: String,
+    /// What the presets filled in (see [`Scenario::fill_presets`]).
+    pub presets: Vec<PresetChoice>,
+}
+
+/// One value a preset filled in because the user left it unset.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PresetChoice {
+    /// The preset, as the scenario names it.
+    pub preset: String,
+    /// The dotted key it set.
+    pub key: String,
+    /// The value it chose, as TOML.
+    pub value: String,
 }
 
 impl Scenario {
@@ -249,19 +262,45 @@ impl Scenario {
         lockstep::Params::new(t)
     }
 
-    /// The observer's preset (`estimator.observer.tune_controller`, on by default): with
-    /// `estimator.kind = "observer"` the controller's boundary layer and altitude sliding term
-    /// are the ones the observer was tuned with, for the noise it is told of. Applied to the
+    /// Fills from the presets what the user left unset (`user_set(key)` says whether a dotted
+    /// key was given, in the file or by `--set`), and says what each preset chose. Presets fill,
+    /// never override, whichever way and in whatever order the user set a key. Applied to the
     /// scenario itself, so the resolved scenario (recorded with every run) says what flew.
-    pub fn apply_presets(&mut self) {
-        if self.estimator.kind != estimator::EstimatorKind::Observer {
-            return;
+    ///
+    /// - The observer's (`estimator.kind = "observer"` with `estimator.observer.tune_controller`,
+    ///   on by default): the controller's boundary layer and altitude sliding term the observer
+    ///   was tuned with, for the noise it is told of.
+    /// - Each sensor's `preset`: the keys of its sub-table it leaves unset.
+    pub fn fill_presets(&mut self, user_set: impl Fn(&str) -> bool) -> Vec<PresetChoice> {
+        let mut chosen = Vec::new();
+        if self.estimator.kind == estimator::EstimatorKind::Observer
+            && let Some(t) = self.estimator.observer.controller_tuning()
+        {
+            let preset = format!("observer (σ = {:e} m)", self.estimator.observer.noise_std_m);
+            let c = &mut self.controller;
+            for (key, value) in [
+                ("controller.switching_gain", t.switching_gain),
+                ("controller.z.rho", t.z_rho),
+                ("controller.z.switching_gain", t.z_switching_gain),
+            ] {
+                if user_set(key) {
+                    continue;
+                }
+                match key {
+                    "controller.switching_gain" => c.switching_gain = value,
+                    "controller.z.rho" => c.z.rho = value,
+                    _ => c.z.switching_gain = Some(value),
+                }
+                chosen.push(PresetChoice { preset: preset.clone(), key: key.into(), value: format!("{value:?}") });
+            }
         }
-        if let Some(t) = self.estimator.observer.controller_tuning() {
-            self.controller.switching_gain = t.switching_gain;
-            self.controller.z.rho = t.z_rho;
-            self.controller.z.switching_gain = Some(t.z_switching_gain);
+        for (name, spec) in self.sensors.specs_mut() {
+            for (key, value) in spec.fill_from_preset(self.rate_hz) {
+                let preset = format!("sensors.{name}.preset = {:?}", spec.preset.map_or("", |p| p.name()));
+                chosen.push(PresetChoice { preset, key: format!("sensors.{name}.{key}"), value });
+            }
         }
+        chosen
     }
 
     /// The resolved scenario as TOML (what the recordings get).
@@ -286,9 +325,8 @@ pub fn load(name_or_path: &str, sets: &[String]) -> Result<Loaded, ScenarioError
             (name_or_path.to_string(), source, base_dir)
         }
     };
-    let scenario = parse(&origin, &source)?;
-    let scenario = if sets.is_empty() { scenario } else { apply_sets(&scenario, sets)? };
-    Ok(Loaded { scenario, origin, base_dir, source })
+    let (scenario, presets) = resolve(&origin, &source, sets)?;
+    Ok(Loaded { scenario, origin, base_dir, source, presets })
 }
 
 /// The text of a scenario or campaign file, or an error that lists the built-ins when the name
@@ -313,15 +351,27 @@ pub(crate) fn read_file<'a>(
     })
 }
 
-/// Parses and validates scenario TOML; `origin` names it in errors.
+/// Parses and validates scenario TOML, presets filled; `origin` names it in errors.
 pub fn parse(origin: &str, source: &str) -> Result<Scenario, ScenarioError> {
-    let mut scenario: Scenario = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
-    scenario.apply_presets();
-    scenario.validate().map_err(|e| ScenarioError {
-        file: origin.to_string(),
-        line: locate::locate(source, &e.field),
-        field: e.field,
-        message: e.reason,
+    resolve(origin, source, &[]).map(|(s, _)| s)
+}
+
+/// The scenario of `source` with the `sets` on it, the presets filling what neither set, then
+/// validated: an error names the `--set` when it gave the field, else the file's line.
+fn resolve(origin: &str, source: &str, sets: &[String]) -> Result<(Scenario, Vec<PresetChoice>), ScenarioError> {
+    let file: Scenario = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
+    let table: toml::Table = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
+    let mut scenario = sets::overrides(&file, sets)?;
+    let user = sets::user_tree(table, sets)?;
+    let presets = scenario.fill_presets(|key| sets::has_key(&user, key));
+    scenario.validate().map_err(|e| {
+        let by_set = sets.iter().any(|s| s.split_once('=').is_some_and(|(k, _)| e.field.starts_with(k.trim())));
+        ScenarioError {
+            file: if by_set { "--set".into() } else { origin.to_string() },
+            line: if by_set { None } else { locate::locate(source, &e.field) },
+            field: e.field,
+            message: e.reason,
+        }
     })?;
-    Ok(scenario)
+    Ok((scenario, presets))
 }

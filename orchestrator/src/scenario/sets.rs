@@ -23,37 +23,30 @@ pub fn settable_keys(scenario: &Scenario) -> Vec<String> {
     out
 }
 
-/// Applies `key=value` overrides; values are TOML (`1.5`, `true`, `[1, 2]`, `"text"`) or bare text.
+/// Applies `key=value` overrides and checks the result (no preset is applied: the campaign
+/// checks its sets against a base scenario with this). Values are TOML (`1.5`, `true`,
+/// `[1, 2]`, `"text"`) or bare text.
 pub fn apply_sets(scenario: &Scenario, sets: &[String]) -> Result<Scenario, ScenarioError> {
-    let set_err = |field: &str, message: String| ScenarioError {
-        file: "--set".into(),
-        line: None,
-        field: field.to_string(),
-        message,
-    };
+    let scenario = overrides(scenario, sets)?;
+    scenario.validate().map_err(|e| set_err(&e.field, e.reason))?;
+    Ok(scenario)
+}
+
+fn set_err(field: &str, message: String) -> ScenarioError {
+    ScenarioError { file: "--set".into(), line: None, field: field.to_string(), message }
+}
+
+/// The scenario with `key=value` overrides on it, each checked as it is applied (a key that
+/// does not exist lists the valid ones); not validated, no preset applied.
+pub(super) fn overrides(scenario: &Scenario, sets: &[String]) -> Result<Scenario, ScenarioError> {
+    if sets.is_empty() {
+        return Ok(scenario.clone());
+    }
     let mut root = toml::Value::try_from(scenario).map_err(|e| set_err("(scenario)", e.to_string()))?;
     let valid = settable_keys(scenario);
     for set in sets {
-        let (key, raw) = set.split_once('=').ok_or_else(|| set_err(set, "expected key=value".into()))?;
-        let key = key.trim();
-        let value = parse_value(raw.trim());
-        let mut node = &mut root;
-        let parts: Vec<&str> = key.split('.').collect();
-        for (i, part) in parts.iter().enumerate() {
-            let table = node
-                .as_table_mut()
-                .ok_or_else(|| set_err(key, format!("`{}` is not a table", parts[..i].join("."))))?;
-            if i + 1 == parts.len() {
-                // Switching a tagged table to another `kind` drops the old kind's fields, so the
-                // new kind starts from its own defaults.
-                if *part == "kind" && table.get("kind") != Some(&value) {
-                    table.clear();
-                }
-                table.insert((*part).to_string(), value.clone());
-                break;
-            }
-            node = table.entry((*part).to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        }
+        let (key, value) = split(set)?;
+        put(&mut root, key, value)?;
         let candidate: Result<Scenario, _> = root.clone().try_into();
         if let Err(e) = candidate {
             let msg = e.message().to_string();
@@ -65,11 +58,49 @@ pub fn apply_sets(scenario: &Scenario, sets: &[String]) -> Result<Scenario, Scen
             return Err(set_err(key, hint));
         }
     }
-    let mut scenario: Scenario =
-        root.try_into().map_err(|e: toml::de::Error| set_err("(scenario)", e.message().to_string()))?;
-    scenario.apply_presets();
-    scenario.validate().map_err(|e| set_err(&e.field, e.reason))?;
-    Ok(scenario)
+    root.try_into().map_err(|e: toml::de::Error| set_err("(scenario)", e.message().to_string()))
+}
+
+/// What the user gave, as a tree: the file's own table with the `--set`s on it, in order. A
+/// preset fills only what is absent from it.
+pub(super) fn user_tree(file: toml::Table, sets: &[String]) -> Result<toml::Value, ScenarioError> {
+    let mut root = toml::Value::Table(file);
+    for set in sets {
+        let (key, value) = split(set)?;
+        put(&mut root, key, value)?;
+    }
+    Ok(root)
+}
+
+/// Whether the dotted `key` is in `tree` (as a value or a table).
+pub(super) fn has_key(tree: &toml::Value, key: &str) -> bool {
+    key.split('.').try_fold(tree, |node, part| node.as_table()?.get(part)).is_some()
+}
+
+fn split(set: &str) -> Result<(&str, toml::Value), ScenarioError> {
+    let (key, raw) = set.split_once('=').ok_or_else(|| set_err(set, "expected key=value".into()))?;
+    Ok((key.trim(), parse_value(raw.trim())))
+}
+
+/// Puts `value` at the dotted `key` of `root`, making the tables on the way.
+fn put(root: &mut toml::Value, key: &str, value: toml::Value) -> Result<(), ScenarioError> {
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut node = root;
+    for (i, part) in parts.iter().enumerate() {
+        let table =
+            node.as_table_mut().ok_or_else(|| set_err(key, format!("`{}` is not a table", parts[..i].join("."))))?;
+        if i + 1 == parts.len() {
+            // Switching a tagged table to another `kind` drops the old kind's fields, so the
+            // new kind starts from its own defaults.
+            if *part == "kind" && table.get("kind") != Some(&value) {
+                table.clear();
+            }
+            table.insert((*part).to_string(), value);
+            return Ok(());
+        }
+        node = table.entry((*part).to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    }
+    Ok(())
 }
 
 /// A `--set` value as TOML (`1.5`, `[1, 2]`, `'text'`), or as bare text.

@@ -121,3 +121,88 @@ fn resolved_toml_round_trips() {
     let s = load("paper-wind-smc", &[]).expect("ok").scenario;
     assert_eq!(parse("x", &s.to_toml()).expect("round trip"), s);
 }
+
+/// A scenario file in a folder of its own; removed on drop.
+struct TempScenario(std::path::PathBuf);
+
+impl TempScenario {
+    fn new(tag: &str, source: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("quadbench-scenario-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("s.toml");
+        std::fs::write(&path, source).expect("write");
+        Self(path)
+    }
+    fn load(&self, sets: &[&str]) -> Loaded {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        load(self.0.to_str().expect("utf-8"), &sets).expect("loads")
+    }
+}
+
+impl Drop for TempScenario {
+    fn drop(&mut self) {
+        if let Some(dir) = self.0.parent() {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+}
+
+fn keys(l: &Loaded) -> Vec<&str> {
+    l.presets.iter().map(|c| c.key.as_str()).collect()
+}
+
+#[test]
+fn the_observer_preset_fills_only_what_the_file_and_the_sets_leave_unset() {
+    let f = TempScenario::new(
+        "observer",
+        "name = \"obs\"\n[estimator]\nkind = \"observer\"\n[estimator.observer]\nnoise_std_m = 0.0\n[controller.z]\nrho = 1.5\n",
+    );
+    let defaults = ControllerParams::default();
+    // The file's own z.rho is kept; the preset fills the two keys it left unset.
+    let l = f.load(&[]);
+    assert_eq!(l.scenario.controller.z.rho, 1.5);
+    assert_eq!((l.scenario.controller.switching_gain, l.scenario.controller.z.switching_gain), (4.0, Some(30.0)));
+    assert_eq!(keys(&l), ["controller.switching_gain", "controller.z.switching_gain"]);
+    // The run's message: `tune_controller = false` keeps the user's gains and fills nothing.
+    let l = f.load(&["estimator.observer.tune_controller=false"]);
+    assert_eq!(l.scenario.controller.z.rho, 1.5, "the file's value, not the preset's 2");
+    assert_eq!(l.scenario.controller.switching_gain, defaults.switching_gain);
+    assert_eq!(l.scenario.controller.z.switching_gain, None);
+    assert!(l.presets.is_empty(), "{:?}", l.presets);
+    // A --set counts like the file, before or after the kind.
+    let l = f.load(&["controller.switching_gain=7"]);
+    assert_eq!((l.scenario.controller.switching_gain, l.scenario.controller.z.rho), (7.0, 1.5));
+    assert_eq!(keys(&l), ["controller.z.switching_gain"]);
+    assert!(l.scenario.to_toml().contains("rho = 1.5"), "the resolved scenario says what flies");
+}
+
+#[test]
+fn the_observer_preset_fills_the_same_whatever_the_order_of_the_sets() {
+    let expect = |l: &Loaded| {
+        assert_eq!(l.scenario.estimator.kind, estimator::EstimatorKind::Observer);
+        assert_eq!(l.scenario.controller.z.rho, 1.5, "the set's, not the preset's");
+        assert_eq!(l.scenario.controller.z.switching_gain, Some(30.0), "the preset's");
+        assert_eq!(keys(l), ["controller.switching_gain", "controller.z.switching_gain"]);
+    };
+    let sets = |s: &[&str]| s.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    expect(&load("paper-wind-smc", &sets(&["estimator.kind=observer", "controller.z.rho=1.5"])).expect("loads"));
+    expect(&load("paper-wind-smc", &sets(&["controller.z.rho=1.5", "estimator.kind=observer"])).expect("loads"));
+    // Without the user's z.rho the preset sets it too.
+    let l = load("paper-wind-smc", &sets(&["estimator.kind=observer"])).expect("loads");
+    assert_eq!(l.scenario.controller.z.rho, 2.0);
+    assert_eq!(keys(&l).len(), 3);
+}
+
+#[test]
+fn a_sensor_preset_fills_the_keys_its_table_leaves_unset_and_the_model_is_the_same() {
+    let src = "name = \"x\"\n[sensors.position]\npreset = \"gnss\"\nlatency_ticks = 3\n";
+    let raw: Scenario = toml::from_str(src).expect("parses");
+    let before = raw.sensors.resolve(raw.rate_hz).expect("resolves");
+    let s = parse("s.toml", src).expect("valid");
+    assert_eq!(s.sensors.resolve(s.rate_hz).expect("resolves"), before);
+    let p = s.sensors.position.expect("declared");
+    assert_eq!((p.latency_ticks, p.period_ticks), (Some(3), Some(100)), "the user's latency, the preset's 10 Hz");
+    let f = TempScenario::new("sensor", src);
+    let l = f.load(&[]);
+    assert!(keys(&l).contains(&"sensors.position.noise_std") && !keys(&l).contains(&"sensors.position.latency_ticks"));
+}

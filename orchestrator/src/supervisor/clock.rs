@@ -6,8 +6,8 @@ use std::time::{Duration, Instant};
 use lockstep::samples::{CLOCK_BATCH_TICKS, ClockSample, TickSample};
 use lockstep::{Output, Role, RuntimeError};
 
-use crate::Observer;
 use crate::faults::CrashPlan;
+use crate::flight::Flight;
 use crate::world::World;
 
 /// What the supervisor does to a process at a barrier.
@@ -115,6 +115,12 @@ impl ClockOut {
         }
     }
 
+    /// The clock starts now: tick 0 is due now (the components are up).
+    pub fn start(&mut self) {
+        self.started = Instant::now();
+        self.anchor = (self.started, lockstep::samples::wall_ns());
+    }
+
     /// When tick `k` is due (wall time since the start), in real-time mode.
     pub fn due(&self, k: u64) -> Option<Duration> {
         self.paced_period_ns.map(|p| Duration::from_nanos((k as f64 * p) as u64))
@@ -126,17 +132,12 @@ impl ClockOut {
     }
 
     /// Publishes ticks up to (not including) `upto`, in batches, as far as pacing allows; fault
-    /// events go to the observer as their tick is published. Returns whether any was.
+    /// events go to the flight as their tick is published. Returns whether any was.
     ///
     /// Only full batches go out while `upto` is the window's edge (`window_edge`): the
     /// components have the runway to wait for one. A batch is cut short where the clock must
     /// stop (a barrier, the end of the run); a paced run sends each tick alone, when it is due.
-    pub fn publish_upto(
-        &mut self,
-        upto: u64,
-        window_edge: u64,
-        observer: &mut dyn Observer,
-    ) -> Result<bool, RuntimeError> {
+    pub fn publish_upto(&mut self, upto: u64, window_edge: u64, flight: &mut Flight<'_>) -> Result<bool, RuntimeError> {
         let upto = upto.min(self.total);
         let short_allowed = upto < window_edge || upto == self.total;
         let before = self.published;
@@ -145,7 +146,7 @@ impl ClockOut {
             if n < self.batch_ticks && !short_allowed {
                 break;
             }
-            if !self.publish_batch(n, observer)? {
+            if !self.publish_batch(n, flight)? {
                 break;
             }
         }
@@ -159,7 +160,7 @@ impl ClockOut {
 
     /// Publishes the next at most `n` ticks in one sample, stopping at the first not yet due;
     /// false if none was.
-    fn publish_batch(&mut self, n: u64, observer: &mut dyn Observer) -> Result<bool, RuntimeError> {
+    fn publish_batch(&mut self, n: u64, flight: &mut Flight<'_>) -> Result<bool, RuntimeError> {
         let first = self.published;
         let now_wall_ns = lockstep::samples::wall_ns();
         let mut count = 0;
@@ -170,7 +171,7 @@ impl ClockOut {
             }
             let tick = self.world.tick(k);
             for event in self.world.take_events() {
-                observer.event(event);
+                flight.event(event);
             }
             let slots = self.in_flight.len();
             self.in_flight[k as usize % slots] = (tick, now_wall_ns);
@@ -201,6 +202,7 @@ impl ClockOut {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Observer;
     use crate::faults::DownPolicy;
 
     struct Quiet;
@@ -214,6 +216,8 @@ mod tests {
         let bus = crate::bus::Bus::create(&crate::bus::unique_prefix(), Default::default()).expect("bus");
         let mut taken = bus.tick.input().expect("input");
         let mut out = ClockOut::new(World::new(&scenario), bus.tick.output().expect("output"), 64, 50, None);
+        let (mut tally, mut quiet) = (crate::tally::Tally::for_scenario(&scenario), Quiet);
+        let mut flight = Flight::new(&scenario, &mut tally, &mut quiet);
         let mut batches = || {
             let mut got = Vec::new();
             while let Some(b) = taken.try_receive().expect("receive") {
@@ -223,20 +227,20 @@ mod tests {
             got
         };
         // Up to the window's edge: only full batches (20 ticks: one of 16, four wait).
-        assert!(out.publish_upto(20, 20, &mut Quiet).expect("publish"));
+        assert!(out.publish_upto(20, 20, &mut flight).expect("publish"));
         assert_eq!(batches(), [(0, 16)]);
-        assert!(!out.publish_upto(30, 30, &mut Quiet).expect("publish"), "14 ticks: not a batch yet");
+        assert!(!out.publish_upto(30, 30, &mut flight).expect("publish"), "14 ticks: not a batch yet");
         // A barrier at 30 (below the window's edge): the short batch goes out.
-        assert!(out.publish_upto(30, 80, &mut Quiet).expect("publish"));
+        assert!(out.publish_upto(30, 80, &mut flight).expect("publish"));
         assert_eq!(batches(), [(16, 14)]);
         // The end of the run (50 ticks) cuts the last batch short too.
-        assert!(out.publish_upto(94, 94, &mut Quiet).expect("publish"));
+        assert!(out.publish_upto(94, 94, &mut flight).expect("publish"));
         assert_eq!(batches(), [(30, 16), (46, 4)]);
         assert_eq!(out.get(47).0.tick, 47, "each tick kept for the record");
         out.stop().expect("stop");
         let stop = taken.try_receive().expect("receive").expect("the stop marker");
         assert!(stop.count == 1 && stop.ticks[0].is_stop());
-        drop((taken, out));
+        drop((taken, out, flight));
         bus.close();
     }
 

@@ -21,22 +21,58 @@ impl LastTicks {
     }
 }
 
+/// A sample stamped with a tick other than the one its role owed next: refused as it arrives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{role}: published a {topic} stamped tick {got} where tick {due} was due (a sample must carry its tick)")]
+pub struct Refused {
+    /// The role that published it.
+    pub role: Role,
+    /// What it published.
+    pub topic: &'static str,
+    /// The tick it carried.
+    pub got: u64,
+    /// The tick it owed.
+    pub due: u64,
+}
+
 /// One topic's samples (with their wall-clock publication time, ns) in tick order.
 #[derive(Debug)]
 pub struct Queue<T> {
     queue: VecDeque<(T, u64)>,
     last_tick: Option<u64>,
+    /// Who publishes it, and what it is called in a refusal.
+    producer: Role,
+    what: &'static str,
+    /// The tick its producer owes next: every tick in order, from 0, or from its restart.
+    due: u64,
+    /// Ticks before this one are what a restarted producer may still replay: dropped.
+    restarted_at: u64,
 }
 
 impl<T: Sample> Queue<T> {
-    fn new(capacity: usize) -> Self {
-        Self { queue: VecDeque::with_capacity(capacity), last_tick: None }
+    fn new(capacity: usize, producer: Role, what: &'static str) -> Self {
+        Self { queue: VecDeque::with_capacity(capacity), last_tick: None, producer, what, due: 0, restarted_at: 0 }
     }
 
-    /// A sample as it arrived.
-    pub fn push(&mut self, sample: T, stamp_ns: u64) {
-        self.last_tick = Some(sample.tick());
+    /// A sample as it arrived: refused unless it carries the tick its producer owed.
+    pub fn push(&mut self, sample: T, stamp_ns: u64) -> Result<(), Refused> {
+        let k = sample.tick();
+        if k < self.restarted_at && k < self.due {
+            return Ok(());
+        }
+        if k != self.due {
+            return Err(Refused { role: self.producer, topic: self.what, got: k, due: self.due });
+        }
+        self.due = k + 1;
+        self.last_tick = Some(k);
         self.queue.push_back((sample, stamp_ns));
+        Ok(())
+    }
+
+    /// Its producer was restarted cold at tick `k`: it owes `k` next.
+    fn restart(&mut self, k: u64) {
+        self.due = k;
+        self.restarted_at = k;
     }
 
     /// Pops the sample of tick `k` if it is at the front; drops older ones.
@@ -79,18 +115,26 @@ impl Arrivals {
     /// Room for `capacity` samples per topic without reallocating.
     pub fn new(capacity: usize) -> Self {
         Self {
-            states: Queue::new(capacity),
-            measurements: Queue::new(capacity),
-            estimates: Queue::new(capacity),
-            commands: Queue::new(capacity),
+            states: Queue::new(capacity, Role::Plant, "state"),
+            measurements: Queue::new(capacity, Role::Plant, "measurement"),
+            estimates: Queue::new(capacity, Role::Estimator, "estimate"),
+            commands: Queue::new(capacity, Role::Controller, "command"),
             assembler: TickAssembler::new(),
             previous_command_ns: 0,
         }
     }
 
-    /// `role` was restarted cold at this tick.
-    pub fn restart(&mut self, role: Role) {
+    /// `role` was restarted cold at tick `k`.
+    pub fn restart(&mut self, role: Role, k: u64) {
         self.assembler.restart(role);
+        match role {
+            Role::Plant => {
+                self.states.restart(k);
+                self.measurements.restart(k);
+            }
+            Role::Estimator => self.estimates.restart(k),
+            Role::Controller => self.commands.restart(k),
+        }
     }
 
     /// The record of `tick` (published at `tick_ns`) and when its command was published, once
@@ -158,15 +202,26 @@ pub(super) struct Inputs {
     pub commands: Input<CommandSample>,
 }
 
+/// Why samples could not be taken.
+#[derive(Debug, thiserror::Error)]
+pub enum DrainError {
+    /// The bus.
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+    /// A sample with the wrong tick.
+    #[error(transparent)]
+    Refused(#[from] Refused),
+}
+
 impl Inputs {
     /// Moves the samples that have arrived into `arrivals`: all of them, or at most `limit` per
     /// topic. Whether a topic gave its `limit` (more may be waiting).
-    pub fn drain_into(&mut self, a: &mut Arrivals, limit: Option<usize>) -> Result<bool, RuntimeError> {
+    pub fn drain_into(&mut self, a: &mut Arrivals, limit: Option<usize>) -> Result<bool, DrainError> {
         let limit = limit.unwrap_or(usize::MAX);
-        fn drain<T: Sample>(input: &mut Input<T>, queue: &mut Queue<T>, limit: usize) -> Result<bool, RuntimeError> {
+        fn drain<T: Sample>(input: &mut Input<T>, queue: &mut Queue<T>, limit: usize) -> Result<bool, DrainError> {
             for _ in 0..limit {
                 let Some((s, stamp)) = input.try_receive_stamped()? else { return Ok(false) };
-                queue.push(s, stamp);
+                queue.push(s, stamp)?;
             }
             Ok(true)
         }
@@ -192,13 +247,16 @@ mod tests {
         for role in roles {
             match role {
                 Role::Plant => {
-                    a.states.push(StateSample { tick: k, ..Default::default() }, t0 + 1);
-                    a.measurements.push(MeasurementSample { tick: k, ..Default::default() }, t0 + 2);
+                    a.states.push(StateSample { tick: k, ..Default::default() }, t0 + 1).expect("due");
+                    a.measurements.push(MeasurementSample { tick: k, ..Default::default() }, t0 + 2).expect("due");
                 }
-                Role::Estimator => a.estimates.push(EstimateSample { tick: k, ..Default::default() }, t0 + 5),
-                Role::Controller => {
-                    a.commands.push(CommandSample { tick: k, thrust_n: k as f64 + 1.0, ..Default::default() }, t0 + 9)
+                Role::Estimator => {
+                    a.estimates.push(EstimateSample { tick: k, ..Default::default() }, t0 + 5).expect("due")
                 }
+                Role::Controller => a
+                    .commands
+                    .push(CommandSample { tick: k, thrust_n: k as f64 + 1.0, ..Default::default() }, t0 + 9)
+                    .expect("due"),
             }
         }
     }
@@ -235,12 +293,32 @@ mod tests {
         let tick0 = TickSample { tick: 0, ..Default::default() };
         a.assemble(&tick0, 100).expect("ok").expect("complete");
         // An estimate of a tick already recorded (a restarted estimator replaying) is dropped.
-        a.estimates.push(EstimateSample { tick: 0, ..Default::default() }, 150);
+        a.restart(Role::Estimator, 1);
+        a.estimates.push(EstimateSample { tick: 0, ..Default::default() }, 150).expect("a replay is dropped");
         publish(&mut a, 1, &Role::ALL, 100);
         let tick1 = TickSample { tick: 1, ..Default::default() };
         let (r, _) = a.assemble(&tick1, 50).expect("ok").expect("complete");
         assert_eq!(r.estimate.tick, 1);
         assert_eq!(r.timing.tick_ns, 0, "tick 1 starts when command 0 was published (109), not at 50");
+    }
+
+    #[test]
+    fn a_sample_with_the_wrong_tick_is_refused_as_it_arrives() {
+        let mut a = Arrivals::new(8);
+        publish(&mut a, 0, &Role::ALL, 100);
+        let wrong = CommandSample { tick: 5, ..Default::default() };
+        let refused = a.commands.push(wrong, 200).expect_err("tick 1 was due");
+        assert_eq!(refused, Refused { role: Role::Controller, topic: "command", got: 5, due: 1 });
+        assert_eq!(
+            refused.to_string(),
+            "controller: published a command stamped tick 5 where tick 1 was due (a sample must carry its tick)"
+        );
+        let again = EstimateSample { tick: 0, ..Default::default() };
+        assert_eq!(a.estimates.push(again, 200).map_err(|r| (r.got, r.due)), Err((0, 1)), "a repeat, no restart");
+        // Restarted cold at tick 40: it owes tick 40 next.
+        a.restart(Role::Controller, 40);
+        assert_eq!(a.commands.push(CommandSample { tick: 41, ..Default::default() }, 300).map_err(|r| r.due), Err(40));
+        a.commands.push(CommandSample { tick: 40, ..Default::default() }, 300).expect("due");
     }
 
     #[test]

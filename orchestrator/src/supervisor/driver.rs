@@ -1,8 +1,7 @@
-//! The supervisor's loop over ticks: carry out the crash barrier due, publish the clock, collect
-//! and record the ticks that completed, then wait (or pace), checking the processes and the
-//! watchdog when nothing moves.
+//! The supervisor's records: carry out the crash barrier due, publish the clock, collect the
+//! ticks that completed and hand them to the run loop ([`crate::flight`]), then wait (or
+//! pace), checking the processes and the watchdog when nothing moves.
 
-use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use lockstep::faults::down;
@@ -11,41 +10,18 @@ use lockstep::{Input, Output, Role, SpinGovernor, WaitStrategy};
 use trace::{Event, Level};
 
 use super::clock::{Action, Barrier, Barriers, ClockOut};
-use super::collect::{Arrivals, Inputs, LastTicks, MeasurementLost};
+use super::collect::{Arrivals, DrainError, Inputs, LastTicks, MeasurementLost};
 use super::launch::Launcher;
-use super::realtime::{Deadlines, REALTIME_SPIN};
-use super::{Options, Report, SetupError, Status};
-use crate::Observer;
+use super::realtime::{Deadlines, REALTIME_SPIN, RealtimeStats};
+use super::{Options, SetupError};
 use crate::bus::Bus;
-use crate::envelope::Lost;
+use crate::flight::{Ending, Flight, TickSource};
 use crate::scenario::Scenario;
-use crate::tally::Tally;
 use crate::world::World;
 
 /// How long the supervisor waits for a command before it looks around (child exits, the
 /// watchdog, the interrupt flag).
 const LOOK_AROUND: Duration = Duration::from_millis(20);
-
-/// How the lockstep ended.
-pub(super) enum Ending {
-    /// Every tick ran.
-    Completed,
-    /// It stopped early.
-    Ended {
-        /// Aborted, interrupted or diverged.
-        status: Status,
-        /// Why, naming the role and the tick.
-        reason: String,
-        /// Where the vehicle was lost, for a diverged run.
-        lost: Option<Lost>,
-    },
-}
-
-impl Ending {
-    fn aborted(reason: String) -> Self {
-        Ending::Ended { status: Status::Aborted, reason, lost: None }
-    }
-}
 
 /// When the run last moved, and the watchdog's limit.
 struct Watchdog {
@@ -131,15 +107,18 @@ impl Napper {
 /// chunking took `hybrid:50` from 20-37 k to 12-16 k ticks/s).
 const DRAIN_CHUNK_SAMPLES: usize = 2;
 
-/// The state of the loop over ticks.
-pub(super) struct Driver<'a> {
+/// The supervisor's side of a run: the clock it publishes, what it collects, the processes it
+/// watches. The run loop ([`crate::flight::fly`]) asks it for records ([`TickSource`]).
+pub(super) struct Driver<'a, 'r, 'l> {
     scenario: &'a Scenario,
     opts: &'a Options<'a>,
     bus: &'a Bus,
     out: ClockOut,
     barriers: Barriers,
     arrivals: Arrivals,
-    tally: Tally,
+    inputs: Inputs,
+    hello: Input<HelloSample>,
+    launcher: &'r mut Launcher<'l>,
     deadlines: Option<Deadlines>,
     watchdog: Watchdog,
     /// Whether spinning pays (see [`SpinGovernor`]).
@@ -147,20 +126,19 @@ pub(super) struct Driver<'a> {
     /// `None` when it must not nap: paced (it sleeps to the deadlines instead) or `block` (it
     /// sleeps on the command's event).
     napper: Option<Napper>,
-    /// The first tick not yet complete.
+    /// The first tick not yet complete (the flight's next).
     next: u64,
     total: u64,
-    /// When the first tick was published, for the wall time.
-    started: Instant,
 }
 
-impl<'a> Driver<'a> {
+impl<'a, 'r, 'l> Driver<'a, 'r, 'l> {
     pub fn new(
         scenario: &'a Scenario,
         opts: &'a Options<'a>,
         bus: &'a Bus,
         clock: Output<ClockSample>,
-        tally: Tally,
+        (inputs, hello): (Inputs, Input<HelloSample>),
+        launcher: &'r mut Launcher<'l>,
     ) -> Self {
         let total = scenario.ticks();
         let window = bus.settings.window_ticks;
@@ -176,7 +154,9 @@ impl<'a> Driver<'a> {
             out: ClockOut::new(world, clock, window, total, paced_period_ns),
             barriers,
             arrivals: Arrivals::new(bus.settings.buffer_size()),
-            tally,
+            inputs,
+            hello,
+            launcher,
             deadlines: paced_period_ns.map(|p| Deadlines::new(p, total, lockstep::samples::wall_ns())),
             watchdog: Watchdog {
                 limit: Duration::from_secs_f64(scenario.run.watchdog_s),
@@ -187,7 +167,6 @@ impl<'a> Driver<'a> {
             napper: (paced_period_ns.is_none() && !matches!(opts.wait, WaitStrategy::Block)).then(Napper::new),
             next: 0,
             total,
-            started: now,
         }
     }
 
@@ -196,86 +175,33 @@ impl<'a> Driver<'a> {
         self.arrivals.last_ticks()
     }
 
-    /// Runs every tick, or until the run must end.
-    pub fn run(
-        &mut self,
-        inputs: &mut Inputs,
-        hello: &mut Input<HelloSample>,
-        launcher: &mut Launcher<'_>,
-        observer: &mut dyn Observer,
-    ) -> Result<Ending, SetupError> {
-        self.publish(observer)?;
-        while self.next < self.total {
-            if self.opts.interrupted.load(Ordering::Relaxed) {
-                let reason = format!("interrupted (SIGINT/SIGTERM) after tick {}", self.next.saturating_sub(1));
-                return Ok(Ending::Ended { status: Status::Interrupted, reason, lost: None });
-            }
-            // A kill or restart due now: every earlier tick is complete, none later published.
-            while let Some(barrier) = self.barriers.due(self.next) {
-                if let Some(reason) = self.carry_out(barrier, launcher, hello, observer)? {
-                    return Ok(Ending::aborted(reason));
-                }
-            }
-            self.publish(observer)?;
-            // In chunks under `hybrid`, while yielding pays (on a loaded machine a yield gives the
-            // core away).
-            let chunked = matches!(self.opts.wait, WaitStrategy::Hybrid { .. }) && self.governor.should_spin();
-            let chunk = chunked.then_some(DRAIN_CHUNK_SAMPLES);
-            let more = inputs.drain_into(&mut self.arrivals, chunk)?;
-            let before = self.next;
-            if let Some(ending) = self.record_complete_ticks(observer) {
-                return Ok(ending);
-            }
-            let published = self.publish(observer)?;
-            if self.next > before {
-                self.watchdog.progress();
-            }
-            if more {
-                // More samples are waiting: hand the core to whoever needs it, then take them.
-                self.yield_core();
-                continue;
-            }
-            if self.next > before {
-                let runway = self.out.published - self.next;
-                let window = self.bus.settings.window_ticks as u64;
-                let done = self.next;
-                if let Some(nap) = self.napper.as_mut().and_then(|n| n.nap(Instant::now(), done, runway, window)) {
-                    std::thread::sleep(nap);
-                }
-                continue;
-            }
-            if published || self.pace() {
-                continue;
-            }
-            if !self.wait(inputs)?
-                && self.watchdog.look_around()
-                && let Some(reason) = self.check_health(launcher)
-            {
-                return Ok(Ending::aborted(reason));
-            }
+    /// Waits for every role's hello; the reason it must not start, if one did not come. On
+    /// success the clock starts: the first ticks go out and the watchdog counts from now.
+    pub fn start(&mut self, flight: &mut Flight<'_>) -> Result<Option<String>, SetupError> {
+        let timeout_s = self.scenario.run.startup_timeout_s;
+        if let Some(reason) = self.launcher.await_hellos(&mut self.hello, &Role::ALL, timeout_s)? {
+            return Ok(Some(reason));
         }
-        observer.progress(self.next);
-        launcher.sample_peak_rss();
-        self.out.stop()?;
-        Ok(Ending::Completed)
+        flight.start_clock();
+        self.watchdog.progress();
+        self.out.start();
+        if let Some(d) = &mut self.deadlines {
+            *d = Deadlines::new(d.paced_period_ns(), self.total, lockstep::samples::wall_ns());
+        }
+        self.publish(flight)?;
+        Ok(None)
     }
 
     /// Publishes the clock as far as the window, the next barrier and pacing allow.
-    fn publish(&mut self, observer: &mut dyn Observer) -> Result<bool, SetupError> {
+    fn publish(&mut self, flight: &mut Flight<'_>) -> Result<bool, SetupError> {
         let window = self.bus.settings.window_ticks as u64;
         let upto = self.barriers.limit(self.next, window);
-        Ok(self.out.publish_upto(upto, self.next + window, observer)?)
+        Ok(self.out.publish_upto(upto, self.next + window, flight)?)
     }
 
     /// Kills or restarts a process at its barrier; the reason to abort if a restarted one does
     /// not come up. The clock stands still meanwhile.
-    fn carry_out(
-        &mut self,
-        b: Barrier,
-        launcher: &mut Launcher<'_>,
-        hello: &mut Input<HelloSample>,
-        observer: &mut dyn Observer,
-    ) -> Result<Option<String>, SetupError> {
+    fn carry_out(&mut self, b: Barrier, flight: &mut Flight<'_>) -> Result<Option<String>, SetupError> {
         let paused = Instant::now();
         let event = |message: String| Event {
             t_ns: b.tick * self.scenario.period_ns(),
@@ -286,19 +212,19 @@ impl<'a> Driver<'a> {
         };
         match b.action {
             Action::Restart => {
-                let (old_pid, pid) = launcher.restart(b.role)?;
-                observer.event(event(format!("restarted cold (pid {pid}, was {old_pid})")));
+                let (old_pid, pid) = self.launcher.restart(b.role)?;
+                flight.event(event(format!("restarted cold (pid {pid}, was {old_pid})")));
                 let timeout_s = self.scenario.run.startup_timeout_s;
-                if let Some(reason) = launcher.await_hellos(hello, &[b.role], timeout_s)? {
+                if let Some(reason) = self.launcher.await_hellos(&mut self.hello, &[b.role], timeout_s)? {
                     return Ok(Some(format!("restart of {} at tick {}: {reason}", b.role, b.tick)));
                 }
-                self.arrivals.restart(b.role);
+                self.arrivals.restart(b.role, b.tick);
             }
             Action::Kill => {
-                let pid = launcher.kill(b.role)?;
+                let pid = self.launcher.kill(b.role)?;
                 // Its ports are dead: free them for the process that replaces it.
                 crate::bus::cleanup_dead_nodes(&self.bus.config);
-                observer.event(event(format!("killed (pid {pid}) by a scheduled crash")));
+                flight.event(event(format!("killed (pid {pid}) by a scheduled crash")));
             }
         }
         self.watchdog.progress();
@@ -311,9 +237,9 @@ impl<'a> Driver<'a> {
         Ok(None)
     }
 
-    /// Records every published tick whose samples have all arrived, in order; the ending if the
-    /// vehicle was lost or a measurement can never arrive.
-    fn record_complete_ticks(&mut self, observer: &mut dyn Observer) -> Option<Ending> {
+    /// Hands every published tick whose samples have all arrived to the flight, in order; the
+    /// ending if one ends the run or a measurement can never arrive.
+    fn record_complete_ticks(&mut self, flight: &mut Flight<'_>) -> Option<Ending> {
         while self.next < self.total && self.next < self.out.published {
             let (tick, tick_ns) = *self.out.get(self.next);
             let (record, command_ns) = match self.arrivals.assemble(&tick, tick_ns) {
@@ -329,14 +255,10 @@ impl<'a> Driver<'a> {
             if let Some(d) = &mut self.deadlines {
                 d.complete(self.next, command_ns, record.timing.tick_ns);
             }
-            self.tally.add(&record);
-            observer.tick(&record);
-            self.next += 1;
-            if let Some(lost) = self.scenario.run.abort_if.check(&record) {
-                return Some(Ending::Ended { status: Status::Diverged, reason: lost.to_string(), lost: Some(lost) });
-            }
-            if self.next.is_multiple_of(1000) {
-                observer.progress(self.next);
+            let ending = flight.record(&record);
+            self.next = flight.next();
+            if ending.is_some() {
+                return ending;
             }
         }
         None
@@ -360,7 +282,7 @@ impl<'a> Driver<'a> {
     }
 
     /// Waits for the next command with the run's strategy; whether one woke it.
-    fn wait(&mut self, inputs: &mut Inputs) -> Result<bool, SetupError> {
+    fn wait(&mut self) -> Result<bool, SetupError> {
         // No command comes while the controller is down: poll instead of waiting for one.
         let controller_down = self.next < self.out.published && down(&self.out.get(self.next).0, Role::Controller);
         let block = match self.opts.wait {
@@ -370,7 +292,7 @@ impl<'a> Driver<'a> {
             WaitStrategy::Hybrid { spin } => self.watchdog.idle() >= spin || !self.governor.should_spin(),
         };
         if block {
-            return Ok(inputs.wait_for_command(LOOK_AROUND)?);
+            return Ok(self.inputs.wait_for_command(LOOK_AROUND)?);
         }
         self.yield_core();
         Ok(false)
@@ -387,9 +309,9 @@ impl<'a> Driver<'a> {
     }
 
     /// The reason to abort if a process exited or the ring stalled past the watchdog.
-    fn check_health(&self, launcher: &mut Launcher<'_>) -> Option<String> {
+    fn check_health(&mut self) -> Option<String> {
         let last = self.arrivals.last_ticks();
-        if let Some(reason) = launcher.check_exits("mid-run", &last) {
+        if let Some(reason) = self.launcher.check_exits("mid-run", &last) {
             return Some(reason);
         }
         if self.watchdog.idle() <= self.watchdog.limit {
@@ -403,29 +325,79 @@ impl<'a> Driver<'a> {
             last.of(stalled).map_or("none".into(), |k| k.to_string())
         ))
     }
+}
 
-    /// The report of the run, however it ended.
-    pub fn into_report(self, ending: Ending) -> Report {
-        let wall_time_s = self.started.elapsed().as_secs_f64();
-        let fault_counts = self.out.world.fault_counts();
-        let (status, reason, lost, realtime) = match ending {
-            Ending::Completed => {
-                let factor = self.opts.realtime.unwrap_or(1.0);
-                (Status::Completed, None, None, self.deadlines.map(|d| d.stats(factor)))
+impl TickSource for Driver<'_, '_, '_> {
+    type Error = SetupError;
+
+    /// One round: the barrier due, the clock, the samples that arrived and the ticks they
+    /// complete, then a yield, a nap, pacing or a wait (and the health check while nothing moves).
+    fn advance(&mut self, flight: &mut Flight<'_>) -> Result<Option<Ending>, SetupError> {
+        // A kill or restart due now: every earlier tick is complete, none later published.
+        while let Some(barrier) = self.barriers.due(self.next) {
+            if let Some(reason) = self.carry_out(barrier, flight)? {
+                return Ok(Some(Ending::aborted(reason)));
             }
-            Ending::Ended { status, reason, lost } => (status, Some(reason), lost, None),
-        };
-        Report {
-            status,
-            reason,
-            ticks: self.next,
-            wall_time_s,
-            tally: self.tally,
-            components: Vec::new(),
-            realtime,
-            fault_counts,
-            lost,
         }
+        self.publish(flight)?;
+        // In chunks under `hybrid`, while yielding pays (on a loaded machine a yield gives the
+        // core away).
+        let chunked = matches!(self.opts.wait, WaitStrategy::Hybrid { .. }) && self.governor.should_spin();
+        let more = match self.inputs.drain_into(&mut self.arrivals, chunked.then_some(DRAIN_CHUNK_SAMPLES)) {
+            Ok(more) => more,
+            Err(DrainError::Refused(refused)) => {
+                // The ticks before it are complete or can be: record them, then end at once.
+                let ending = self.record_complete_ticks(flight);
+                return Ok(Some(ending.unwrap_or_else(|| Ending::aborted(refused.to_string()))));
+            }
+            Err(DrainError::Runtime(e)) => return Err(e.into()),
+        };
+        let before = self.next;
+        if let Some(ending) = self.record_complete_ticks(flight) {
+            return Ok(Some(ending));
+        }
+        let published = self.publish(flight)?;
+        if self.next > before {
+            self.watchdog.progress();
+        }
+        if more {
+            // More samples are waiting: hand the core to whoever needs it, then take them.
+            self.yield_core();
+            return Ok(None);
+        }
+        if self.next > before {
+            let runway = self.out.published - self.next;
+            let window = self.bus.settings.window_ticks as u64;
+            let done = self.next;
+            if let Some(nap) = self.napper.as_mut().and_then(|n| n.nap(Instant::now(), done, runway, window)) {
+                std::thread::sleep(nap);
+            }
+            return Ok(None);
+        }
+        if published || self.pace() {
+            return Ok(None);
+        }
+        if !self.wait()?
+            && self.watchdog.look_around()
+            && let Some(reason) = self.check_health()
+        {
+            return Ok(Some(Ending::aborted(reason)));
+        }
+        Ok(None)
+    }
+
+    fn complete(&mut self, _flight: &mut Flight<'_>) -> Result<(), SetupError> {
+        self.launcher.sample_peak_rss();
+        Ok(self.out.stop()?)
+    }
+
+    fn fault_counts(&self) -> std::collections::BTreeMap<String, u64> {
+        self.out.world.fault_counts()
+    }
+
+    fn realtime(&mut self) -> Option<RealtimeStats> {
+        let factor = self.opts.realtime.unwrap_or(1.0);
+        self.deadlines.take().map(|d| d.stats(factor))
     }
 }
 

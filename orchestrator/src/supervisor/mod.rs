@@ -24,67 +24,21 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use lockstep::{Role, RuntimeError, WaitStrategy};
-use serde::Serialize;
 use trace::{Event, Level};
 
 use crate::Observer;
 use crate::bus::{Bus, BusSettings};
+use crate::flight::Flight;
 use crate::scenario::{Loaded, Scenario};
 use crate::tally::Tally;
 use crate::world::World;
 
 pub use clock::{Action, Barrier, Barriers};
-pub use collect::{Arrivals, LastTicks, MeasurementLost, Queue};
+pub use collect::{Arrivals, LastTicks, MeasurementLost, Queue, Refused};
 pub use launch::{ComponentReport, peak_rss_kib, resolve_command};
 pub use realtime::RealtimeStats;
 
-/// How a run ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Status {
-    /// Every tick ran.
-    Completed,
-    /// A component crashed, exited early, stalled or misbehaved.
-    Aborted,
-    /// SIGINT or SIGTERM.
-    Interrupted,
-    /// The vehicle was lost: its true state left `run.abort_if` (or was not finite).
-    Diverged,
-}
-
-impl Status {
-    /// The process exit code `quadbench run` ends with.
-    pub fn exit_code(self) -> u8 {
-        match self {
-            Status::Completed => 0,
-            Status::Aborted => 1,
-            Status::Diverged => 3,
-            Status::Interrupted => 130,
-        }
-    }
-}
-
-/// What a supervised run produced.
-pub struct Report {
-    /// How it ended.
-    pub status: Status,
-    /// Why it ended early, naming the role and the tick.
-    pub reason: Option<String>,
-    /// Ticks completed (recorded).
-    pub ticks: u64,
-    /// Wall time from the first tick to the last, s.
-    pub wall_time_s: f64,
-    /// Digest and metrics of the recorded ticks.
-    pub tally: Tally,
-    /// The components.
-    pub components: Vec<ComponentReport>,
-    /// Real-time mode only: deadline misses and tick latency percentiles.
-    pub realtime: Option<RealtimeStats>,
-    /// Ticks each kind of fault affected.
-    pub fault_counts: std::collections::BTreeMap<String, u64>,
-    /// Where and why the vehicle was lost, for a `diverged` run.
-    pub lost: Option<crate::envelope::Lost>,
-}
+pub use crate::flight::{Report, Status};
 
 /// Errors found before anything was started.
 #[derive(Debug, thiserror::Error)]
@@ -132,16 +86,22 @@ pub struct Options<'a> {
     pub realtime: Option<f64>,
 }
 
-/// Runs a scenario with each role in its own process. The observer sees every completed tick in
-/// order, the run's events, and the progress now and then.
-pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> Result<Report, SetupError> {
+/// Runs a scenario with each role in its own process, through the one run loop
+/// ([`crate::flight::fly`]): the records fold into `tally`, the observer sees every completed
+/// tick in order, the run's events, and the progress now and then.
+pub fn run(
+    loaded: &Loaded,
+    opts: &Options<'_>,
+    tally: &mut Tally,
+    observer: &mut dyn Observer,
+) -> Result<Report, SetupError> {
     let scenario = &loaded.scenario;
     // Everything that can be checked is checked before anything starts.
     let commands: Vec<(Role, Vec<String>)> = Role::ALL
         .iter()
         .map(|&role| resolve_command(loaded, role, opts.builtin_exe).map(|c| (role, c)))
         .collect::<Result<_, _>>()?;
-    let (log_dir, params_dir) = prepare_run_dir(scenario, opts.run_dir)?;
+    let (log_dir, params_dir) = prepare_run_dir(opts.run_dir)?;
     let prefix = crate::bus::unique_prefix();
     let settings = BusSettings { window_ticks: scenario.run.window_ticks as usize, ..BusSettings::default() };
     let bus = Bus::create(&prefix, settings)?;
@@ -150,7 +110,8 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
     let mut launcher =
         launch::Launcher { opts, origin: loaded.origin.clone(), prefix, log_dir, params_dir, procs: Vec::new() };
     let mut last = LastTicks::default();
-    let outcome = supervise(scenario, &bus, &commands, &mut launcher, &mut last, observer);
+    let mut flight = Flight::new(scenario, tally, observer);
+    let outcome = supervise(scenario, &bus, &commands, &mut launcher, &mut last, &mut flight);
 
     // Shut down: healthy components exit on STOP; whoever is still running after the grace
     // period is killed. Then nothing of the run may remain in shared memory.
@@ -162,35 +123,22 @@ pub fn run(loaded: &Loaded, opts: &Options<'_>, observer: &mut dyn Observer) -> 
     bus.close();
 
     let mut report = outcome?;
-    let level = match report.status {
-        Status::Completed => Level::Info,
-        Status::Interrupted => Level::Warning,
-        Status::Aborted | Status::Diverged => Level::Error,
-    };
-    observer.event(Event {
-        t_ns: report.ticks * scenario.period_ns(),
-        tick: report.ticks,
-        level,
-        source: "orchestrator".into(),
-        message: report.reason.clone().unwrap_or_else(|| format!("completed {} ticks", report.ticks)),
-    });
     report.components = launcher.reports(&last);
     Ok(report)
 }
 
-/// Writes what the run folder holds before the run: the resolved scenario and each role's own
-/// parameter table (a role is handed its table, not the scenario); makes the log folder.
-fn prepare_run_dir(scenario: &Scenario, run_dir: &Path) -> Result<(PathBuf, PathBuf), SetupError> {
-    let io = |path: &Path, e: std::io::Error| SetupError::Io { path: path.to_path_buf(), reason: e.to_string() };
-    let scenario_path = run_dir.join("scenario.toml");
-    std::fs::write(&scenario_path, scenario.to_toml()).map_err(|e| io(&scenario_path, e))?;
+/// The run folder's `logs/` (made) and `params/` (written before the run by
+/// [`crate::flight::write_run_folder`]: each role is handed its own table, not the scenario).
+fn prepare_run_dir(run_dir: &Path) -> Result<(PathBuf, PathBuf), SetupError> {
+    let io = |path: &Path, reason: String| SetupError::Io { path: path.to_path_buf(), reason };
     let log_dir = run_dir.join("logs");
-    std::fs::create_dir_all(&log_dir).map_err(|e| io(&log_dir, e))?;
-    let params_dir = run_dir.join("params");
-    std::fs::create_dir_all(&params_dir).map_err(|e| io(&params_dir, e))?;
+    std::fs::create_dir_all(&log_dir).map_err(|e| io(&log_dir, e.to_string()))?;
+    let params_dir = run_dir.join(crate::flight::PARAMS_DIR);
     for role in Role::ALL {
         let path = params_dir.join(format!("{}.toml", role.name()));
-        std::fs::write(&path, scenario.role_params(role).to_toml()).map_err(|e| io(&path, e))?;
+        if !path.is_file() {
+            return Err(io(&path, "missing: the run folder must be written first (flight::write_run_folder)".into()));
+        }
     }
     Ok((log_dir, params_dir))
 }
@@ -203,21 +151,21 @@ fn supervise(
     commands: &[(Role, Vec<String>)],
     launcher: &mut launch::Launcher<'_>,
     last: &mut LastTicks,
-    observer: &mut dyn Observer,
+    flight: &mut Flight<'_>,
 ) -> Result<Report, SetupError> {
     let opts = launcher.opts;
     let mut clock = bus.tick.output()?;
     clock.set_wait(opts.wait);
-    let mut inputs = collect::Inputs {
+    let inputs = collect::Inputs {
         states: bus.state.passive()?,
         measurements: bus.measurement.passive()?,
         estimates: bus.estimate.passive()?,
         commands: bus.command.input()?,
     };
-    let mut hello = bus.hello.input()?;
+    let hello = bus.hello.input()?;
     for (role, command) in commands {
         let p = launcher.spawn(*role, command, false)?;
-        observer.event(Event {
+        flight.event(Event {
             t_ns: 0,
             tick: 0,
             level: Level::Info,
@@ -226,16 +174,15 @@ fn supervise(
         });
         launcher.procs.push(p);
     }
-    let tally = Tally::for_scenario(scenario);
+    let mut driver = driver::Driver::new(scenario, opts, bus, clock, (inputs, hello), launcher);
     // Start-up: every role says hello once all its ports are open.
-    if let Some(reason) = launcher.await_hellos(&mut hello, &Role::ALL, scenario.run.startup_timeout_s)? {
+    if let Some(reason) = driver.start(flight)? {
         let interrupted = opts.interrupted.load(std::sync::atomic::Ordering::Relaxed);
         let status = if interrupted { Status::Interrupted } else { Status::Aborted };
-        let ending = driver::Ending::Ended { status, reason, lost: None };
-        return Ok(driver::Driver::new(scenario, opts, bus, clock, tally).into_report(ending));
+        let ending = crate::flight::Ending { status, reason, lost: None };
+        return Ok(crate::flight::end(&mut driver, flight, Some(ending)));
     }
-    let mut run = driver::Driver::new(scenario, opts, bus, clock, tally);
-    let ending = run.run(&mut inputs, &mut hello, launcher, observer);
-    *last = run.last_ticks();
-    Ok(run.into_report(ending?))
+    let report = crate::flight::fly(&mut driver, flight, opts.interrupted);
+    *last = driver.last_ticks();
+    report
 }

@@ -41,6 +41,11 @@ impl Deadlines {
         Self { paced_period_ns, started_wall_ns, misses: 0, latencies_ns: Vec::with_capacity(ticks as usize) }
     }
 
+    /// Wall-clock time between ticks, ns.
+    pub fn paced_period_ns(&self) -> f64 {
+        self.paced_period_ns
+    }
+
     /// Tick `k` completed with its command published at `command_ns` (wall clock) after a
     /// tick latency of `latency_ns`. A miss: it was not complete when tick `k + 1` was due.
     pub fn complete(&mut self, k: u64, command_ns: u64, latency_ns: u64) {

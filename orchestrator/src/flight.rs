@@ -1,0 +1,352 @@
+//! One run loop for both ways of running a scenario. A [`TickSource`] produces each tick's
+//! record: the in-process loop ([`crate::sim`]) by calling the components, the supervisor
+//! ([`crate::supervisor`]) by collecting what their processes published. [`fly`] puts every
+//! record through the same steps, in order, and ends every run the same way:
+//!
+//! 1. the outputs checked (a non-finite number ends the run at once, `aborted`, naming the role
+//!    that published it, the field and the value);
+//! 2. the quantities derived from the record computed once ([`Derived`]: errors, tilt);
+//! 3. the tally (digest, metrics, recoveries) and the observer (the recordings);
+//! 4. the envelope (`run.abort_if`: `diverged`);
+//! 5. the progress, now and then;
+//!
+//! then the ending (completed, aborted, interrupted, diverged), the orchestrator's last event
+//! and the [`Report`]. `src/commands` only turns the report into a summary.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use lockstep::Role;
+use serde::Serialize;
+use trace::{Event, Level, TickRecord};
+
+use crate::Observer;
+pub use crate::envelope::Derived;
+use crate::envelope::Lost;
+use crate::scenario::Scenario;
+use crate::supervisor::{ComponentReport, RealtimeStats};
+use crate::tally::Tally;
+
+/// The run folder's parameter tables, one per role.
+pub const PARAMS_DIR: &str = "params";
+
+/// Writes what every run folder holds before its run, however it runs (in-process, multi-process,
+/// a campaign's): the resolved scenario (`scenario.toml`, which flown again gives the same run)
+/// and each role's own parameter table (`params/<role>.toml`, what its component is handed).
+pub fn write_run_folder(scenario: &Scenario, dir: &std::path::Path) -> std::io::Result<()> {
+    let with_path =
+        |path: &std::path::Path, e: std::io::Error| std::io::Error::new(e.kind(), format!("{}: {e}", path.display()));
+    let scenario_path = dir.join("scenario.toml");
+    std::fs::write(&scenario_path, scenario.to_toml()).map_err(|e| with_path(&scenario_path, e))?;
+    let params = dir.join(PARAMS_DIR);
+    std::fs::create_dir_all(&params).map_err(|e| with_path(&params, e))?;
+    for role in Role::ALL {
+        let path = params.join(format!("{}.toml", role.name()));
+        std::fs::write(&path, scenario.role_params(role).to_toml()).map_err(|e| with_path(&path, e))?;
+    }
+    Ok(())
+}
+
+/// How often (in ticks) the observer hears of the progress.
+const PROGRESS_TICKS: u64 = 1000;
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Every tick ran.
+    Completed,
+    /// A component crashed, exited early, stalled or misbehaved.
+    Aborted,
+    /// SIGINT or SIGTERM.
+    Interrupted,
+    /// The vehicle was lost: its true state left `run.abort_if`.
+    Diverged,
+}
+
+impl Status {
+    /// The process exit code `quadbench run` ends with.
+    pub fn exit_code(self) -> u8 {
+        match self {
+            Status::Completed => 0,
+            Status::Aborted => 1,
+            Status::Diverged => 3,
+            Status::Interrupted => 130,
+        }
+    }
+
+    /// Its name in `summary.json` and the recordings' metadata.
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Completed => "completed",
+            Status::Aborted => "aborted",
+            Status::Interrupted => "interrupted",
+            Status::Diverged => "diverged",
+        }
+    }
+
+    /// The status of that name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Status::Completed, Status::Aborted, Status::Interrupted, Status::Diverged]
+            .into_iter()
+            .find(|s| s.name() == name)
+    }
+
+    /// The status a recording's metadata names; one without (a recording cut short) aborted.
+    pub fn recorded(name: Option<&str>) -> Self {
+        name.and_then(Self::from_name).unwrap_or(Status::Aborted)
+    }
+
+    /// As a run's summary line shows it: loud unless it completed.
+    pub fn headline(self) -> &'static str {
+        match self {
+            Status::Completed => "completed",
+            Status::Aborted => "ABORTED",
+            Status::Interrupted => "INTERRUPTED",
+            Status::Diverged => "DIVERGED",
+        }
+    }
+
+    /// Whether the run's error metrics measure a flight: it flew to the end, or was stopped by
+    /// hand (over what it flew). An aborted or lost run has none.
+    pub fn flew(self) -> bool {
+        matches!(self, Status::Completed | Status::Interrupted)
+    }
+}
+
+/// Why a run stops before its last tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ending {
+    /// Aborted, interrupted or diverged.
+    pub status: Status,
+    /// Why, naming the role (or the quantity) and the tick.
+    pub reason: String,
+    /// Where the vehicle was lost, for a diverged run.
+    pub lost: Option<Lost>,
+}
+
+impl Ending {
+    /// A component's fault: aborted.
+    pub fn aborted(reason: impl Into<String>) -> Self {
+        Self { status: Status::Aborted, reason: reason.into(), lost: None }
+    }
+}
+
+/// What a run produced, however it ended.
+#[derive(Debug)]
+pub struct Report {
+    /// How it ended.
+    pub status: Status,
+    /// Why it ended early, naming the role and the tick.
+    pub reason: Option<String>,
+    /// Ticks completed (recorded).
+    pub ticks: u64,
+    /// Wall time from the first tick to the last, s.
+    pub wall_time_s: f64,
+    /// The components (multi-process runs).
+    pub components: Vec<ComponentReport>,
+    /// Real-time mode only: deadline misses and tick latency percentiles.
+    pub realtime: Option<RealtimeStats>,
+    /// Ticks each kind of fault affected.
+    pub fault_counts: BTreeMap<String, u64>,
+    /// Where and why the vehicle was lost, for a `diverged` run.
+    pub lost: Option<Lost>,
+}
+
+/// Produces the records of a run, tick by tick, into a [`Flight`].
+pub trait TickSource {
+    /// What can go wrong in producing them (not a component's fault: that is an [`Ending`]).
+    type Error;
+    /// Produces the records it can now, in tick order, each through [`Flight::record`]
+    /// (stopping at the first that ends the run); an ending when the run must stop.
+    fn advance(&mut self, flight: &mut Flight<'_>) -> Result<Option<Ending>, Self::Error>;
+    /// After the last tick: let the components finish.
+    fn complete(&mut self, flight: &mut Flight<'_>) -> Result<(), Self::Error> {
+        let _ = flight;
+        Ok(())
+    }
+    /// Ticks each kind of fault affected so far.
+    fn fault_counts(&self) -> BTreeMap<String, u64>;
+    /// A paced run's deadlines, once it completed (asked once).
+    fn realtime(&mut self) -> Option<RealtimeStats> {
+        None
+    }
+}
+
+/// The per-record steps of a run, and what they have seen.
+pub struct Flight<'a> {
+    scenario: &'a Scenario,
+    tally: &'a mut Tally,
+    observer: &'a mut dyn Observer,
+    /// Ticks recorded (the next tick to record).
+    next: u64,
+    started: Instant,
+}
+
+impl<'a> Flight<'a> {
+    /// A flight of `scenario` that folds its records into `tally` and shows them to `observer`.
+    pub fn new(scenario: &'a Scenario, tally: &'a mut Tally, observer: &'a mut dyn Observer) -> Self {
+        Self { scenario, tally, observer, next: 0, started: Instant::now() }
+    }
+
+    /// The next tick to record (the ticks recorded so far).
+    pub fn next(&self) -> u64 {
+        self.next
+    }
+
+    /// The scenario flown.
+    pub fn scenario(&self) -> &'a Scenario {
+        self.scenario
+    }
+
+    /// A component or fault event.
+    pub fn event(&mut self, event: Event) {
+        self.observer.event(event);
+    }
+
+    /// Wall time counts from now (after the components started).
+    pub fn start_clock(&mut self) {
+        self.started = Instant::now();
+    }
+
+    /// Tick `next()`'s record through every step; the ending if it ends the run.
+    pub fn record(&mut self, r: &TickRecord) -> Option<Ending> {
+        let bad = non_finite(r);
+        let derived = Derived::of(r);
+        self.tally.add(r, &derived);
+        self.observer.tick(r);
+        self.next += 1;
+        if let Some((role, field, value)) = bad {
+            return Some(Ending::aborted(format!(
+                "{role}: published {field} = {value} at tick {} (t = {:.3} s): a number must be finite",
+                r.tick.tick,
+                r.tick.t_s()
+            )));
+        }
+        if let Some(lost) = self.scenario.run.abort_if.check(r, &derived) {
+            return Some(Ending { status: Status::Diverged, reason: lost.to_string(), lost: Some(lost) });
+        }
+        if self.next.is_multiple_of(PROGRESS_TICKS) {
+            self.observer.progress(self.next);
+        }
+        None
+    }
+}
+
+/// Flies `source` to the end of the scenario, or until it ends the run or `interrupted` is set.
+/// The orchestrator's last event says how it ended.
+pub fn fly<S: TickSource>(
+    source: &mut S,
+    flight: &mut Flight<'_>,
+    interrupted: &AtomicBool,
+) -> Result<Report, S::Error> {
+    let total = flight.scenario.ticks();
+    let mut ending = None;
+    while flight.next < total {
+        if interrupted.load(Ordering::Relaxed) {
+            let reason = format!("interrupted (SIGINT/SIGTERM) after tick {}", flight.next.saturating_sub(1));
+            ending = Some(Ending { status: Status::Interrupted, reason, lost: None });
+            break;
+        }
+        if let Some(e) = source.advance(flight)? {
+            ending = Some(e);
+            break;
+        }
+    }
+    if ending.is_none() {
+        flight.observer.progress(flight.next);
+        source.complete(flight)?;
+    }
+    Ok(end(source, flight, ending))
+}
+
+/// The report of a run that ends here (`None`: completed), with the orchestrator's last event.
+pub fn end<S: TickSource>(source: &mut S, flight: &mut Flight<'_>, ending: Option<Ending>) -> Report {
+    let wall_time_s = flight.started.elapsed().as_secs_f64();
+    let (status, reason, lost, realtime) = match ending {
+        None => (Status::Completed, None, None, source.realtime()),
+        Some(Ending { status, reason, lost }) => (status, Some(reason), lost, None),
+    };
+    let level = match status {
+        Status::Completed => Level::Info,
+        Status::Interrupted => Level::Warning,
+        Status::Aborted | Status::Diverged => Level::Error,
+    };
+    let ticks = flight.next;
+    flight.observer.event(Event {
+        t_ns: ticks * flight.scenario.period_ns(),
+        tick: ticks,
+        level,
+        source: "orchestrator".into(),
+        message: reason.clone().unwrap_or_else(|| format!("completed {ticks} ticks")),
+    });
+    Report {
+        status,
+        reason,
+        ticks,
+        wall_time_s,
+        components: Vec::new(),
+        realtime,
+        fault_counts: source.fault_counts(),
+        lost,
+    }
+}
+
+/// The first non-finite number of a record, in the order the ring produces them: the role that
+/// published it, the field, the value.
+pub fn non_finite(r: &TickRecord) -> Option<(Role, String, f64)> {
+    let (s, m, e, c) = (&r.state, &r.measurement, &r.estimate, &r.command);
+    let fields: [(Role, &str, &[f64]); 19] = [
+        (Role::Plant, "state.pos_world_m", &s.pos_world_m),
+        (Role::Plant, "state.vel_world_mps", &s.vel_world_mps),
+        (Role::Plant, "state.euler_rad", &s.euler_rad),
+        (Role::Plant, "state.omega_body_rad_s", &s.omega_body_rad_s),
+        (Role::Plant, "state.acc_world_mps2", &s.acc_world_mps2),
+        (Role::Plant, "measurement.pos_world_m", &m.pos_world_m),
+        (Role::Plant, "measurement.yaw_rad", std::slice::from_ref(&m.yaw_rad)),
+        (Role::Plant, "measurement.gyro_body_rad_s", &m.gyro_body_rad_s),
+        (Role::Plant, "measurement.accel_body_mps2", &m.accel_body_mps2),
+        (Role::Estimator, "estimate.x_err", &e.x_err),
+        (Role::Estimator, "estimate.y_err", &e.y_err),
+        (Role::Estimator, "estimate.z_err", &e.z_err),
+        (Role::Estimator, "estimate.yaw_err", &e.yaw_err),
+        (Role::Estimator, "estimate.pos_world_m", &e.pos_world_m),
+        (Role::Estimator, "estimate.vel_world_mps", &e.vel_world_mps),
+        (Role::Estimator, "estimate.euler_rad", &e.euler_rad),
+        (Role::Estimator, "estimate.omega_body_rad_s", &e.omega_body_rad_s),
+        (Role::Estimator, "estimate.acc_world_mps2", &e.acc_world_mps2),
+        (Role::Controller, "command.thrust_n", std::slice::from_ref(&c.thrust_n)),
+    ];
+    let more: [(Role, &str, &[f64]); 3] = [
+        (Role::Controller, "command.torque_nm", &c.torque_nm),
+        (Role::Controller, "command.raw_thrust_n", std::slice::from_ref(&c.raw_thrust_n)),
+        (Role::Controller, "command.raw_torque_nm", &c.raw_torque_nm),
+    ];
+    fields.iter().chain(&more).find_map(|(role, field, values)| {
+        let i = values.iter().position(|v| !v.is_finite())?;
+        let field = if values.len() == 1 { field.to_string() } else { format!("{field}[{i}]") };
+        Some((*role, field, values[i]))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_first_non_finite_number_is_named_with_its_role_and_field() {
+        let mut r = TickRecord::default();
+        assert_eq!(non_finite(&r), None);
+        r.command.torque_nm[2] = f64::INFINITY;
+        assert_eq!(non_finite(&r), Some((Role::Controller, "command.torque_nm[2]".into(), f64::INFINITY)));
+        r.command.thrust_n = f64::NAN;
+        let (role, field, value) = non_finite(&r).expect("bad");
+        assert_eq!((role, field.as_str()), (Role::Controller, "command.thrust_n"));
+        assert!(value.is_nan());
+        r.estimate.yaw_err[1] = f64::NAN;
+        assert_eq!(non_finite(&r).map(|b| (b.0, b.1)), Some((Role::Estimator, "estimate.yaw_err[1]".into())));
+        r.state.omega_body_rad_s[0] = f64::NEG_INFINITY;
+        assert_eq!(non_finite(&r).map(|b| (b.0, b.1)), Some((Role::Plant, "state.omega_body_rad_s[0]".into())));
+    }
+}
