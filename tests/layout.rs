@@ -200,11 +200,15 @@ fn relative(p: &Path) -> String {
 
 #[test]
 fn one_run_loop_ends_every_run_and_the_commands_map_no_ending_to_a_status() {
-    let all = sources(root());
+    let this = root().join("tests/layout.rs");
+    let all: Vec<_> = sources(root()).into_iter().filter(|(p, _)| *p != this).collect();
     let count = |needle: &str| all.iter().filter(|(_, s)| s.contains(needle)).count();
     assert_eq!(count("pub fn fly<S: TickSource>"), 1, "one run loop");
-    let sources_of_ticks: Vec<String> =
-        all.iter().filter(|(_, s)| s.contains("impl TickSource for")).map(|(p, _)| relative(p)).collect();
+    let sources_of_ticks: Vec<String> = all
+        .iter()
+        .filter(|(_, s)| s.split("#[cfg(test)]").next().is_some_and(|code| code.contains("impl TickSource for")))
+        .map(|(p, _)| relative(p))
+        .collect();
     assert_eq!(sources_of_ticks, ["orchestrator/src/sim.rs", "orchestrator/src/supervisor/driver.rs"]);
     // What the commands may do with a status: compare it, print it, read it back. Never make one.
     for (path, source) in sources(&root().join("src/commands")) {

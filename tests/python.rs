@@ -11,21 +11,10 @@ use serde_json::Value;
 mod common;
 use common::{TempDir, shm_leftovers};
 
-const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
-
 /// Runs `quadbench` with the tests' Python environment first in `PATH`; the orchestrator's pid
 /// too, to look for its leftovers in shared memory.
 fn quadbench(args: &[&str]) -> (Output, u32) {
-    let child = Command::new(EXE)
-        .args(args)
-        .env("PATH", common::path_with_python())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("quadbench starts");
-    let pid = child.id();
-    (child.wait_with_output().expect("quadbench runs"), pid)
+    common::quadbench_with_python(args)
 }
 
 fn text(o: &Output) -> String {
@@ -105,15 +94,8 @@ with open({log:?}, "a", buffering=1) as f:
     )
 }
 
-/// A scenario in `dir` whose controller is `script` (a Python file written next to it).
 fn python_scenario(dir: &TempDir, name: &str, script: &str, extra: &str) -> String {
-    std::fs::write(dir.path(&format!("{name}.py")), script).expect("script");
-    let toml = format!(
-        "name = \"{name}\"\nduration_s = 2.0\n{extra}\n[components.controller]\ncommand = [\"python3\", \"{name}.py\"]\n"
-    );
-    let path = dir.path(&format!("{name}.toml"));
-    std::fs::write(&path, toml).expect("scenario");
-    path.display().to_string()
+    common::python_scenario(dir, name, script, extra)
 }
 
 #[test]
@@ -558,51 +540,4 @@ fn on_a_paced_run_the_clock_says_when_the_next_tick_is_due_and_not_otherwise() {
     assert!(paced.iter().all(|&d| d > 0), "a paced clock carries its due times");
     let off: Vec<&i64> = steps.iter().filter(|&&d| (d - 1_000_000).abs() > 1).collect();
     assert!(off.is_empty(), "{} of {} steps not one period: {:?}", off.len(), steps.len(), &off[..off.len().min(5)]);
-}
-
-#[test]
-fn a_python_controller_that_sends_a_nan_thrust_is_named_at_that_tick_with_no_metrics() {
-    let dir = TempDir::new("py-nan");
-    let script = r#"
-import math, quadbench
-class Nan(quadbench.Controller):
-    def step(self, tick, estimate):
-        thrust = math.nan if tick.tick == 300 else 9.81
-        return quadbench.CommandSample(tick=tick.tick, thrust_n=thrust, raw_thrust_n=thrust)
-    def reset(self):
-        pass
-quadbench.serve(Nan)
-"#;
-    let file = python_scenario(&dir, "nan", script, "");
-    let (out, summary) = fail(&file, &dir.path("run"), 1);
-    let summary = summary.expect("summary");
-    assert_eq!(summary["status"], "aborted", "the controller's fault, not the vehicle's");
-    let reason = summary["reason"].as_str().expect("reason");
-    assert!(reason.starts_with("controller: published command.thrust_n = NaN at tick 300 (t = 0.300 s)"), "{reason}");
-    assert_eq!(summary["ticks"], 301, "recorded up to the tick it arrived, not one more");
-    assert_eq!(summary["rms_error_m"], "aborted", "no error metrics for a run that did not fly");
-    assert!(out.contains("metrics                  aborted") && !out.contains("RMS "), "{out}");
-}
-
-#[test]
-fn a_python_controller_that_stamps_the_wrong_tick_is_named_at_once() {
-    let dir = TempDir::new("py-tick");
-    let script = r#"
-import quadbench
-class Ahead(quadbench.Controller):
-    def step(self, tick, estimate):
-        k = tick.tick + (5 if tick.tick >= 200 else 0)
-        return quadbench.CommandSample(tick=k, thrust_n=9.81, raw_thrust_n=9.81)
-    def reset(self):
-        pass
-quadbench.serve(Ahead)
-"#;
-    let file = python_scenario(&dir, "tick", script, "[run]\nwatchdog_s = 60.0\n");
-    let (reason, _) = aborted(&file, &dir);
-    assert!(
-        reason.starts_with("controller: published a command stamped tick 205 where tick 200 was due"),
-        "named as it arrived, not by the watchdog: {reason}"
-    );
-    let summary = summary(&dir.path("run"));
-    assert_eq!(summary["ticks"], 200, "every tick before it recorded");
 }

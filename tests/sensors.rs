@@ -57,7 +57,7 @@ fn mocap_wind_flies_within_1_5_cm_on_three_seeds_and_multiprocess_equals_inproce
     let run = recording::mcap_in::read(std::path::Path::new(mcap)).expect("MCAP reads");
     let mut tally = Tally::new(10.0);
     for r in &run.ticks {
-        tally.add(r);
+        tally.add(r, &orchestrator::flight::Derived::of(r));
     }
     assert_eq!(tally.digest(), digests[0], "the MCAP holds every sensor reading bit for bit");
 

@@ -306,7 +306,7 @@ impl Ekf {
 
     /// One tick: propagate with the IMU, take the new readings (re-propagating from a late
     /// one's tick), and return the estimate.
-    pub fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
+    pub fn tick(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
         let k = tick.tick;
         let dt_s = tick.period_s;
         let g = self.params.gravity_mps2;
@@ -506,7 +506,7 @@ mod tests {
                 m.stamp_tick[1] = s;
             }
             let tick = EstimatorTick::from_wire(&TickSample { tick: k, period_ns: 1_000_000, ..Default::default() });
-            let e = ekf.step(&tick, &m);
+            let e = ekf.tick(&tick, &m);
             if t >= seconds - 10.0 {
                 let est_r = nalgebra::Rotation3::from_euler_angles(e.euler_rad[0], e.euler_rad[1], e.euler_rad[2]);
                 let attitude = (est_r.inverse() * nalgebra::Rotation3::from_matrix_unchecked(truth.r)).angle();
@@ -561,11 +561,11 @@ mod tests {
         let mut ekf = Ekf::new(&EkfParams::default());
         let tick = |k| EstimatorTick::from_wire(&TickSample { tick: k, period_ns: 1_000_000, ..Default::default() });
         let mut m = MeasurementSample { fresh: fresh::POSITION, pos_world_m: [1.0, 0.0, 0.0], ..Default::default() };
-        ekf.step(&tick(0), &m);
+        ekf.tick(&tick(0), &m);
         m.pos_world_m = [2.0, 0.0, 0.0];
         m.tick = 1;
         m.stamp_tick[0] = 0; // the same reading again (a held link), now with other values
-        let e = ekf.step(&tick(1), &m);
+        let e = ekf.tick(&tick(1), &m);
         assert!((e.pos_world_m[0] - 1.0).abs() < 1e-3, "{:?}", e.pos_world_m);
         assert_eq!(e.status & status::FULL_STATE, status::FULL_STATE);
         let bad = EkfParams { yaw_noise_std_rad: 0.0, ..Default::default() };

@@ -103,35 +103,17 @@ impl OutputEstimator {
             }
         })
     }
+}
 
-    /// The kind's own role implementation.
-    fn role(&mut self) -> &mut dyn KindRole {
-        match self {
-            Self::Differentiator(d) => d,
-            Self::Observer(o) => o,
-            Self::Ekf(f) => f.as_mut(),
+/// Each kind's own implementation of a role method.
+macro_rules! each_kind {
+    ($self:ident, $k:ident => $call:expr) => {
+        match $self {
+            OutputEstimator::Differentiator($k) => $call,
+            OutputEstimator::Observer($k) => $call,
+            OutputEstimator::Ekf($k) => $call,
         }
-    }
-}
-
-/// A kind's side of [`EstimatorRole`] (the role trait's methods that take `self`), so that the
-/// built-in dispatches to its kind in one place.
-trait KindRole {
-    fn feedback(&mut self, tick: &EstimatorTick, command: &CommandSample);
-    fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample;
-    fn reset(&mut self);
-}
-
-impl<T: EstimatorRole> KindRole for T {
-    fn feedback(&mut self, tick: &EstimatorTick, command: &CommandSample) {
-        EstimatorRole::feedback(self, tick, command)
-    }
-    fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
-        EstimatorRole::step(self, tick, m)
-    }
-    fn reset(&mut self) {
-        EstimatorRole::reset(self)
-    }
+    };
 }
 
 fn invalid(e: impl std::fmt::Display) -> ContractParamsError {
@@ -144,23 +126,19 @@ impl EstimatorRole for OutputEstimator {
     }
 
     fn reset(&mut self) {
-        self.role().reset();
+        each_kind!(self, k => k.reset())
     }
 
     fn wants_feedback(&self) -> bool {
-        match self {
-            Self::Differentiator(d) => d.wants_feedback(),
-            Self::Observer(o) => o.wants_feedback(),
-            Self::Ekf(f) => f.wants_feedback(),
-        }
+        each_kind!(self, k => k.wants_feedback())
     }
 
     fn feedback(&mut self, tick: &EstimatorTick, c: &CommandSample) {
-        self.role().feedback(tick, c);
+        each_kind!(self, k => k.feedback(tick, c))
     }
 
     fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
-        self.role().step(tick, m)
+        each_kind!(self, k => k.step(tick, m))
     }
 }
 
@@ -238,7 +216,7 @@ impl EstimatorRole for observer::Observer {
     }
 
     fn feedback(&mut self, _tick: &EstimatorTick, c: &CommandSample) {
-        observer::Observer::feedback(self, [c.thrust_n, c.torque_nm[0], c.torque_nm[1], c.torque_nm[2]]);
+        observer::Observer::apply_command(self, [c.thrust_n, c.torque_nm[0], c.torque_nm[1], c.torque_nm[2]]);
     }
 
     fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
@@ -249,7 +227,7 @@ impl EstimatorRole for observer::Observer {
             m.status & lockstep::samples::status::STALE_INPUT == 0 && m.is_fresh(lockstep::samples::fresh::POSITION);
         let errors = fresh.then(|| tracking_errors(tick, m));
         let (x_err, y_err, z_err, yaw_err) =
-            observer::Observer::step(self, errors, [r.snap_mps4[0], r.snap_mps4[1]], r.acc_mps2[2], tick.period_s);
+            observer::Observer::update(self, errors, [r.snap_mps4[0], r.snap_mps4[1]], r.acc_mps2[2], tick.period_s);
         EstimateSample {
             tick: tick.tick,
             status: m.status & lockstep::samples::status::INPUT_FLAGS,
@@ -275,7 +253,7 @@ impl EstimatorRole for ekf::Ekf {
     }
 
     fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
-        ekf::Ekf::step(self, tick, m)
+        ekf::Ekf::tick(self, tick, m)
     }
 }
 

@@ -351,13 +351,13 @@ impl Observer {
     }
 
     /// The applied command of the last tick.
-    pub fn feedback(&mut self, applied: [f64; 4]) {
+    pub fn apply_command(&mut self, applied: [f64; 4]) {
         self.command = applied;
     }
 
     /// One tick: the measured tracking errors (`None` when not new), the reference's highest
     /// derivatives `(x_d⁽⁴⁾, y_d⁽⁴⁾, z̈_d)`; returns `(x̃…x̃''', ỹ…ỹ''', z̃, z̃', ψ, ψ̇)`.
-    pub fn step(
+    pub fn update(
         &mut self,
         errors: Option<[f64; 4]>,
         snap_xy: [f64; 2],

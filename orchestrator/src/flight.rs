@@ -349,4 +349,66 @@ mod tests {
         r.state.omega_body_rad_s[0] = f64::NEG_INFINITY;
         assert_eq!(non_finite(&r).map(|b| (b.0, b.1)), Some((Role::Plant, "state.omega_body_rad_s[0]".into())));
     }
+
+    /// Records of a still vehicle at the reference, one non-finite thrust at `nan_at`.
+    struct Still {
+        nan_at: Option<u64>,
+    }
+
+    impl TickSource for Still {
+        type Error = ();
+        fn advance(&mut self, flight: &mut Flight<'_>) -> Result<Option<Ending>, ()> {
+            let mut r = TickRecord::default();
+            let k = flight.next();
+            (r.tick.tick, r.tick.t_ns, r.tick.period_ns) = (k, k * 1_000_000, 1_000_000);
+            if self.nan_at == Some(k) {
+                r.command.thrust_n = f64::NAN;
+            }
+            Ok(flight.record(&r))
+        }
+        fn fault_counts(&self) -> BTreeMap<String, u64> {
+            BTreeMap::new()
+        }
+    }
+
+    #[derive(Default)]
+    struct Seen {
+        ticks: u64,
+        last: Option<Event>,
+    }
+
+    impl Observer for Seen {
+        fn tick(&mut self, _: &TickRecord) {
+            self.ticks += 1;
+        }
+        fn event(&mut self, event: Event) {
+            self.last = Some(event);
+        }
+    }
+
+    fn fly_still(nan_at: Option<u64>, interrupted: bool) -> (Report, Seen) {
+        let s = crate::scenario::load("paper-calm", &["duration_s=0.01".into()]).expect("scenario").scenario;
+        let (mut tally, mut seen) = (Tally::for_scenario(&s), Seen::default());
+        let mut flight = Flight::new(&s, &mut tally, &mut seen);
+        let report = fly(&mut Still { nan_at }, &mut flight, &AtomicBool::new(interrupted)).expect("flies");
+        (report, seen)
+    }
+
+    #[test]
+    fn the_run_loop_ends_at_the_first_bad_output_and_says_so_last() {
+        let (done, seen) = fly_still(None, false);
+        assert_eq!((done.status, done.ticks, seen.ticks), (Status::Completed, 10, 10));
+        assert_eq!(seen.last.map(|e| e.message), Some("completed 10 ticks".into()));
+        let (bad, seen) = fly_still(Some(3), false);
+        assert_eq!((bad.status, bad.ticks, seen.ticks), (Status::Aborted, 4, 4), "recorded up to the bad tick");
+        let reason = bad.reason.expect("a reason");
+        assert_eq!(
+            reason,
+            "controller: published command.thrust_n = NaN at tick 3 (t = 0.003 s): a number must be finite"
+        );
+        let last = seen.last.expect("the last event");
+        assert_eq!((last.level, last.source.as_str(), last.message), (Level::Error, "orchestrator", reason));
+        let (stopped, _) = fly_still(None, true);
+        assert_eq!((stopped.status, stopped.ticks), (Status::Interrupted, 0));
+    }
 }

@@ -138,3 +138,29 @@ pub fn wait_until_recording_grows(log: &Path, chunks: usize, timeout: std::time:
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
 }
+
+/// Runs the `quadbench` under test with the tests' Python environment first in `PATH`; its
+/// output, and the orchestrator's pid (to look for its leftovers in shared memory).
+pub fn quadbench_with_python(args: &[&str]) -> (std::process::Output, u32) {
+    let child = Command::new(env!("CARGO_BIN_EXE_quadbench"))
+        .args(args)
+        .env("PATH", path_with_python())
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("quadbench starts");
+    let pid = child.id();
+    (child.wait_with_output().expect("quadbench runs"), pid)
+}
+
+/// A scenario in `dir` whose controller is `script` (a Python file written next to it).
+pub fn python_scenario(dir: &TempDir, name: &str, script: &str, extra: &str) -> String {
+    std::fs::write(dir.path(&format!("{name}.py")), script).expect("script");
+    let toml = format!(
+        "name = \"{name}\"\nduration_s = 2.0\n{extra}\n[components.controller]\ncommand = [\"python3\", \"{name}.py\"]\n"
+    );
+    let path = dir.path(&format!("{name}.toml"));
+    std::fs::write(&path, toml).expect("scenario");
+    path.display().to_string()
+}

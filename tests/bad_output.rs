@@ -1,0 +1,68 @@
+//! A component's bad output is named at the tick it arrives, and blamed on the role that
+//! published it (real processes: small Python controllers that misbehave one way each).
+// Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
+#![allow(clippy::expect_used)]
+
+use std::path::Path;
+
+use serde_json::Value;
+
+mod common;
+use common::{TempDir, python_scenario, shm_leftovers};
+
+/// A run that must end with exit status `code`: what it printed, and its summary.
+fn fail(scenario: &str, out: &Path, code: i32) -> (String, Value) {
+    let (o, pid) =
+        common::quadbench_with_python(&["run", scenario, "--no-record", "--out", out.to_str().expect("utf-8")]);
+    let text = format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.status.code(), Some(code), "{text}");
+    assert!(shm_leftovers(pid).is_empty(), "{:?}", shm_leftovers(pid));
+    let summary = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    (text, serde_json::from_str(&summary).expect("json"))
+}
+
+#[test]
+fn a_python_controller_that_sends_a_nan_thrust_is_named_at_that_tick_with_no_metrics() {
+    let dir = TempDir::new("py-nan");
+    let script = r#"
+import math, quadbench
+class Nan(quadbench.Controller):
+    def step(self, tick, estimate):
+        thrust = math.nan if tick.tick == 300 else 9.81
+        return quadbench.CommandSample(tick=tick.tick, thrust_n=thrust, raw_thrust_n=thrust)
+    def reset(self):
+        pass
+quadbench.serve(Nan)
+"#;
+    let file = python_scenario(&dir, "nan", script, "");
+    let (out, summary) = fail(&file, &dir.path("run"), 1);
+    assert_eq!(summary["status"], "aborted", "the controller's fault, not the vehicle's");
+    let reason = summary["reason"].as_str().expect("reason");
+    assert!(reason.starts_with("controller: published command.thrust_n = NaN at tick 300 (t = 0.300 s)"), "{reason}");
+    assert_eq!(summary["ticks"], 301, "recorded up to the tick it arrived, not one more");
+    assert_eq!(summary["rms_error_m"], "aborted", "no error metrics for a run that did not fly");
+    assert!(out.contains("metrics                  aborted") && !out.contains("RMS "), "{out}");
+}
+
+#[test]
+fn a_python_controller_that_stamps_the_wrong_tick_is_named_at_once() {
+    let dir = TempDir::new("py-tick");
+    let script = r#"
+import quadbench
+class Ahead(quadbench.Controller):
+    def step(self, tick, estimate):
+        k = tick.tick + (5 if tick.tick >= 200 else 0)
+        return quadbench.CommandSample(tick=k, thrust_n=9.81, raw_thrust_n=9.81)
+    def reset(self):
+        pass
+quadbench.serve(Ahead)
+"#;
+    let file = python_scenario(&dir, "tick", script, "[run]\nwatchdog_s = 60.0\n");
+    let (_, summary) = fail(&file, &dir.path("run"), 1);
+    let reason = summary["reason"].as_str().expect("reason");
+    assert!(
+        reason.starts_with("controller: published a command stamped tick 205 where tick 200 was due"),
+        "named as it arrived, not by the watchdog: {reason}"
+    );
+    assert_eq!(summary["ticks"], 200, "every tick before it recorded");
+}
