@@ -282,7 +282,7 @@ pub enum FlightController {
     /// The paper's output-feedback law.
     Paper(PaperController),
     /// The same law on a full-state estimate.
-    Model(Box<ModelBasedController>),
+    Model(ModelBasedController),
 }
 
 impl FlightController {
@@ -290,7 +290,7 @@ impl FlightController {
     pub fn new(params: &ControllerParams) -> Result<Self, ControllerError> {
         Ok(match params.kind {
             ControllerKind::Paper => Self::Paper(PaperController::new(params)?),
-            ControllerKind::Model => Self::Model(Box::new(ModelBasedController::new(params)?)),
+            ControllerKind::Model => Self::Model(ModelBasedController::new(params)?),
         })
     }
 }

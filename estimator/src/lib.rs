@@ -79,9 +79,9 @@ pub enum EstimatorKind {
 #[derive(Clone, Debug)]
 pub enum OutputEstimator {
     /// The paper's differentiator cascades.
-    Differentiator(Differentiators),
+    Differentiator(Box<Differentiators>),
     /// The model-based extended-state observers.
-    Observer(observer::Observer),
+    Observer(Box<observer::Observer>),
     /// The full-state EKF.
     Ekf(Box<ekf::Ekf>),
 }
@@ -91,11 +91,11 @@ impl OutputEstimator {
     pub fn new(params: &EstimatorParams) -> Result<Self, EstimatorError> {
         Ok(match params.kind {
             EstimatorKind::Differentiator => {
-                Self::Differentiator(Differentiators::new(&params.differentiator, params.z_yaw.as_ref())?)
+                Self::Differentiator(Box::new(Differentiators::new(&params.differentiator, params.z_yaw.as_ref())?))
             }
             EstimatorKind::Observer => {
                 params.observer.validate(None)?;
-                Self::Observer(observer::Observer::new(&params.observer))
+                Self::Observer(Box::new(observer::Observer::new(&params.observer)))
             }
             EstimatorKind::Ekf => {
                 params.ekf.validate()?;

@@ -196,10 +196,25 @@ pub fn fly(
 fn say_presets(loaded: &Loaded) {
     let mut presets: Vec<&str> = loaded.presets.iter().map(|c| c.preset.as_str()).collect();
     presets.dedup();
-    for preset in presets {
-        let keys: Vec<String> =
-            loaded.presets.iter().filter(|c| c.preset == preset).map(|c| format!("{} = {}", c.key, c.value)).collect();
-        println!("preset {preset} chose {} (a key you set is yours)", keys.join(", "));
+    for preset in &presets {
+        let keys: Vec<&str> = loaded.presets.iter().filter(|c| c.preset == *preset).map(|c| c.key.as_str()).collect();
+        // The table the keys share, named once: `[controller] switching_gain = 4, ...`.
+        let table = keys[0].rsplit_once('.').map_or("", |(t, _)| t);
+        let table = (1..=table.split('.').count())
+            .rev()
+            .map(|n| table.split('.').take(n).collect::<Vec<_>>().join("."))
+            .find(|t| keys.iter().all(|k| k.starts_with(&format!("{t}."))))
+            .unwrap_or_default();
+        let values: Vec<String> = loaded
+            .presets
+            .iter()
+            .filter(|c| c.preset == *preset)
+            .map(|c| format!("{} = {}", c.key.strip_prefix(&format!("{table}.")).unwrap_or(&c.key), c.value))
+            .collect();
+        println!("preset {preset}: [{table}] {}", values.join(", "));
+    }
+    if !presets.is_empty() {
+        println!("  (a preset fills only what the scenario and its --set leave unset)");
     }
 }
 

@@ -296,7 +296,7 @@ impl Scenario {
         }
         for (name, spec) in self.sensors.specs_mut() {
             for (key, value) in spec.fill_from_preset(self.rate_hz) {
-                let preset = format!("sensors.{name}.preset = {:?}", spec.preset.map_or("", |p| p.name()));
+                let preset = format!("{:?}", spec.preset.map_or("", |p| p.name()));
                 chosen.push(PresetChoice { preset, key: format!("sensors.{name}.{key}"), value });
             }
         }
