@@ -293,9 +293,43 @@ pub fn end<S: TickSource>(source: &mut S, flight: &mut Flight<'_>, ending: Optio
     }
 }
 
+/// Whether every number of the record's samples is finite: `x · 0` is 0 for a finite `x` and
+/// NaN for an infinite or NaN one, so the sum of them is 0 exactly when all are (no overflow:
+/// every term is 0). Branch-free, for every tick; [`non_finite`] names the culprit after.
+fn all_finite(r: &TickRecord) -> bool {
+    let (s, m, e, c) = (&r.state, &r.measurement, &r.estimate, &r.command);
+    let zero = |a: &[f64]| a.iter().fold(0.0, |acc, v| acc + v * 0.0);
+    let z = zero(&s.pos_world_m)
+        + zero(&s.vel_world_mps)
+        + zero(&s.euler_rad)
+        + zero(&s.omega_body_rad_s)
+        + zero(&s.acc_world_mps2)
+        + zero(&m.pos_world_m)
+        + m.yaw_rad * 0.0
+        + zero(&m.gyro_body_rad_s)
+        + zero(&m.accel_body_mps2)
+        + zero(&e.x_err)
+        + zero(&e.y_err)
+        + zero(&e.z_err)
+        + zero(&e.yaw_err)
+        + zero(&e.pos_world_m)
+        + zero(&e.vel_world_mps)
+        + zero(&e.euler_rad)
+        + zero(&e.omega_body_rad_s)
+        + zero(&e.acc_world_mps2)
+        + c.thrust_n * 0.0
+        + zero(&c.torque_nm)
+        + c.raw_thrust_n * 0.0
+        + zero(&c.raw_torque_nm);
+    z == 0.0
+}
+
 /// The first non-finite number of a record, in the order the ring produces them: the role that
 /// published it, the field, the value.
 pub fn non_finite(r: &TickRecord) -> Option<(Role, String, f64)> {
+    if all_finite(r) {
+        return None;
+    }
     let (s, m, e, c) = (&r.state, &r.measurement, &r.estimate, &r.command);
     let fields: [(Role, &str, &[f64]); 19] = [
         (Role::Plant, "state.pos_world_m", &s.pos_world_m),
