@@ -6,6 +6,9 @@
 //! - [`Plant`]: the state plus a fixed-step RK4 integrator with a configurable number of substeps
 //!   per control period; what the plant process and the in-process loop both run.
 //! - [`node`]: the thin process wrapper on the lockstep runtime.
+//! - [`rotors`]: rotors and motors as flight software meets them (thrust and drag moment per
+//!   rotor, motor lag, speed limits, the allocation with its saturation policy); not yet in the
+//!   integration: the first layer of the vehicle issue.
 //!
 //! ```
 //! use plant::{Plant, PlantParams, Input, Disturbance, State};
@@ -19,6 +22,7 @@
 
 pub mod model;
 pub mod node;
+pub mod rotors;
 pub mod sensors;
 
 pub use model::{Disturbance, DragParams, Input, Model, PlantParams, RotorParams, State, StateDot};

@@ -1,0 +1,384 @@
+//! Rotors and motors, as a flight controller meets them (issue 26's first layer; not yet wired
+//! into the plant's integration): each rotor's position and spin direction, its thrust
+//! `T_i = k_η ω_i²` along body z and its drag moment `±k_m ω_i²` about body z, the motor's
+//! first-order lag toward its commanded speed, the speed limits, and the allocation of a wrench
+//! to rotor speeds with a priority policy when the rotors cannot produce it.
+//!
+//! The model is RotorPy's (`rotorpy.vehicles.multirotor.Multirotor`: `compute_body_wrench`
+//! without its aerodynamic terms, `rotor_accel = (ω_c − ω)/τ_m`, the command clipped to
+//! `[ω_min, ω_max]`), with one addition: the lag may differ spinning up and down (`tau_up_s`,
+//! `tau_down_s`; RotorPy has one `tau_m`, which is both set equal).
+//!
+//! Frames: body `x` forward, `y` left, `z` up (the plant's). A rotor at `r` pushing `T` along body
+//! z gives the moment `r × (0, 0, T) = (r_y T, −r_x T, 0)`; a rotor of direction `+1` turns
+//! counter-clockwise seen from above and its drag moment on the body is `+k_m ω²` about z (the sign
+//! convention of RotorPy's `rotor_directions`).
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// Where the rotors are, for the presets.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layout {
+    /// Four rotors on the diagonals, at 45°, 135°, 225° and 315° from body x (front-left first,
+    /// counter-clockwise seen from above), spinning +1, −1, +1, −1: RotorPy's Hummingbird has the
+    /// same spin at each of these positions (the racing layout too).
+    #[default]
+    X,
+    /// Four rotors on the axes: front, left, back, right.
+    Plus,
+}
+
+/// The rotors and motors of a vehicle (`[plant.rotors]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RotorsParams {
+    /// The preset geometry, used when `positions_m` is empty. Default X.
+    pub layout: Layout,
+    /// Distance from the centre of mass to each rotor hub for `layout`, m. Default 0.17.
+    pub arm_length_m: f64,
+    /// Each rotor's hub in the body frame, m; any number of rotors (overrides `layout`).
+    pub positions_m: Vec<[f64; 3]>,
+    /// Each rotor's spin direction, `+1` or `−1` (with `positions_m`; a preset alternates).
+    pub directions: Vec<f64>,
+    /// `k_η`, thrust per squared speed, N/(rad/s)². Default 5.57e-6 (RotorPy's Hummingbird).
+    pub k_eta_n_per_rad2_s2: f64,
+    /// `k_m`, drag moment per squared speed, N·m/(rad/s)². Default 1.36e-7 (Hummingbird).
+    pub k_m_nm_per_rad2_s2: f64,
+    /// The motor's time constant spinning up, s. Default 0.005 (Hummingbird's `tau_m`).
+    pub tau_up_s: f64,
+    /// The motor's time constant spinning down, s. Default 0.005.
+    pub tau_down_s: f64,
+    /// The slowest a motor turns, rad/s. Default 0.
+    pub speed_min_rad_s: f64,
+    /// The fastest a motor turns, rad/s. Default 1500 (Hummingbird).
+    pub speed_max_rad_s: f64,
+}
+
+impl Default for RotorsParams {
+    fn default() -> Self {
+        Self {
+            layout: Layout::X,
+            arm_length_m: 0.17,
+            positions_m: Vec::new(),
+            directions: Vec::new(),
+            k_eta_n_per_rad2_s2: 5.57e-6,
+            k_m_nm_per_rad2_s2: 1.36e-7,
+            tau_up_s: 0.005,
+            tau_down_s: 0.005,
+            speed_min_rad_s: 0.0,
+            speed_max_rad_s: 1500.0,
+        }
+    }
+}
+
+/// Why a rotor configuration is refused; the field is relative to `[plant.rotors]`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("plant.rotors.{field}: {reason}")]
+pub struct RotorsError {
+    /// The key.
+    pub field: &'static str,
+    /// What is wrong and what is allowed.
+    pub reason: String,
+}
+
+/// How an allocation met its wrench.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Allocation {
+    /// The commanded speed of each rotor, rad/s, within the limits.
+    pub speeds_rad_s: Vec<f64>,
+    /// The wrench those speeds give: `(thrust N, moments N·m about body x, y, z)`.
+    pub achieved: [f64; 4],
+    /// What had to give, if anything.
+    pub saturation: Saturation,
+}
+
+/// The priority policy, in the order it gives things up.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Saturation {
+    /// The wrench as asked.
+    None,
+    /// The yaw moment scaled down (first to go: a yaw error costs least).
+    Yaw,
+    /// No yaw moment, and the roll and pitch moments scaled down, thrust kept.
+    RollPitch,
+    /// Not even the thrust alone fits: each rotor clipped to its limits.
+    Thrust,
+}
+
+/// The rotor set, built: geometry, coefficients, and the allocation matrices.
+#[derive(Clone, Debug)]
+pub struct Rotors {
+    p: RotorsParams,
+    positions_m: Vec<[f64; 3]>,
+    directions: Vec<f64>,
+    /// `(T, M_x, M_y, M_z) = A f`, `f` the rotor thrusts.
+    thrust_to_wrench: DMatrix<f64>,
+    /// Its (pseudo-)inverse: the least-norm thrusts of a wrench.
+    wrench_to_thrust: DMatrix<f64>,
+}
+
+impl Rotors {
+    /// The rotors of `p`, checked.
+    pub fn new(p: &RotorsParams) -> Result<Self, RotorsError> {
+        let fail = |field, reason: String| Err(RotorsError { field, reason });
+        let (positions_m, directions) = if p.positions_m.is_empty() {
+            preset(p.layout, p.arm_length_m)
+        } else {
+            (p.positions_m.clone(), p.directions.clone())
+        };
+        if positions_m.len() < 4 {
+            return fail("positions_m", format!("a multirotor needs at least 4 rotors, got {}", positions_m.len()));
+        }
+        if directions.len() != positions_m.len() || directions.iter().any(|d| d.abs() != 1.0) {
+            return fail(
+                "directions",
+                format!("one +1 or -1 per rotor ({} rotors), got {directions:?}", positions_m.len()),
+            );
+        }
+        for (field, v) in [
+            ("arm_length_m", p.arm_length_m),
+            ("k_eta_n_per_rad2_s2", p.k_eta_n_per_rad2_s2),
+            ("k_m_nm_per_rad2_s2", p.k_m_nm_per_rad2_s2),
+            ("tau_up_s", p.tau_up_s),
+            ("tau_down_s", p.tau_down_s),
+            ("speed_max_rad_s", p.speed_max_rad_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return fail(field, format!("must be positive, got {v}"));
+            }
+        }
+        if !(p.speed_min_rad_s.is_finite() && p.speed_min_rad_s >= 0.0 && p.speed_min_rad_s < p.speed_max_rad_s) {
+            return fail("speed_min_rad_s", format!("must lie in [0, speed_max_rad_s), got {}", p.speed_min_rad_s));
+        }
+        let n = positions_m.len();
+        let ratio = p.k_m_nm_per_rad2_s2 / p.k_eta_n_per_rad2_s2;
+        let thrust_to_wrench = DMatrix::from_fn(4, n, |row, i| match row {
+            0 => 1.0,
+            1 => positions_m[i][1],
+            2 => -positions_m[i][0],
+            _ => ratio * directions[i],
+        });
+        // The least-norm thrusts of a wrench: the right inverse `Aᵀ (A Aᵀ)⁻¹` (A has full row
+        // rank exactly when the rotors can produce every wrench).
+        let gram = &thrust_to_wrench * thrust_to_wrench.transpose();
+        let Some(gram_inv) = gram.try_inverse().filter(|g| g.iter().all(|v| v.is_finite())) else {
+            return fail("positions_m", "the rotors cannot produce every wrench (the allocation is singular)".into());
+        };
+        let wrench_to_thrust = thrust_to_wrench.transpose() * gram_inv;
+        if (&thrust_to_wrench * &wrench_to_thrust - DMatrix::identity(4, 4)).abs().max() > 1e-9 {
+            return fail("positions_m", "the rotors cannot produce every wrench (the allocation is singular)".into());
+        }
+        Ok(Self { p: p.clone(), positions_m, directions, thrust_to_wrench, wrench_to_thrust })
+    }
+
+    /// How many rotors.
+    pub fn count(&self) -> usize {
+        self.positions_m.len()
+    }
+
+    /// One rotor's thrust at speed `omega`, N.
+    fn thrust_n(&self, omega_rad_s: f64) -> f64 {
+        self.p.k_eta_n_per_rad2_s2 * omega_rad_s * omega_rad_s
+    }
+
+    /// The body wrench of the rotors at `speeds`: collective thrust along body z, N, and the
+    /// moments about body x, y, z, N·m (RotorPy's `compute_body_wrench` without aerodynamics).
+    pub fn wrench(&self, speeds_rad_s: &[f64]) -> [f64; 4] {
+        let mut w = [0.0; 4];
+        for (i, &omega) in speeds_rad_s.iter().enumerate() {
+            let t = self.thrust_n(omega);
+            let r = self.positions_m[i];
+            w[0] += t;
+            w[1] += r[1] * t;
+            w[2] -= r[0] * t;
+            w[3] += self.directions[i] * self.p.k_m_nm_per_rad2_s2 * omega * omega;
+        }
+        w
+    }
+
+    /// The command a motor can follow: clipped to the speed limits.
+    pub fn limit(&self, command_rad_s: f64) -> f64 {
+        command_rad_s.clamp(self.p.speed_min_rad_s, self.p.speed_max_rad_s)
+    }
+
+    /// The motor's first-order lag, `ω̇ = (ω_c − ω) / τ`, with `τ_up` while it speeds up and
+    /// `τ_down` while it slows down (`command` already limited).
+    pub fn motor_rate(&self, speed_rad_s: f64, command_rad_s: f64) -> f64 {
+        let tau = if command_rad_s >= speed_rad_s { self.p.tau_up_s } else { self.p.tau_down_s };
+        (command_rad_s - speed_rad_s) / tau
+    }
+
+    /// The lag's exact step over `dt_s` toward a held `command`: `ω_c + (ω − ω_c) e^{−dt/τ}` (the
+    /// direction of the change cannot reverse within a step, so one `τ` holds throughout).
+    pub fn motor_step(&self, speed_rad_s: f64, command_rad_s: f64, dt_s: f64) -> f64 {
+        let c = self.limit(command_rad_s);
+        let tau = if c >= speed_rad_s { self.p.tau_up_s } else { self.p.tau_down_s };
+        c + (speed_rad_s - c) * (-dt_s / tau).exp()
+    }
+
+    /// The rotor speeds for `wrench` `(thrust N, moments N·m about body x, y, z)`, within the
+    /// speed limits. When the rotors cannot produce it, the priority policy gives up, in order:
+    /// the yaw moment (scaled down as far as needed), then the roll and pitch moments (scaled,
+    /// with no yaw), keeping the thrust; if the thrust alone does not fit, each rotor is clipped.
+    pub fn allocate(&self, wrench: [f64; 4]) -> Allocation {
+        let (lo, hi) = (self.thrust_n(self.p.speed_min_rad_s), self.thrust_n(self.p.speed_max_rad_s));
+        let thrusts = |w: [f64; 4]| &self.wrench_to_thrust * DVector::from_row_slice(&w);
+        let [t, mx, my, mz] = wrench;
+        let base = thrusts([t, 0.0, 0.0, 0.0]);
+        let roll_pitch = thrusts([0.0, mx, my, 0.0]);
+        let yaw = thrusts([0.0, 0.0, 0.0, mz]);
+        let (f, saturation) = if let Some(s) = largest_fit(&(&base + &roll_pitch), &yaw, lo, hi) {
+            (&base + &roll_pitch + &yaw * s, if s < 1.0 { Saturation::Yaw } else { Saturation::None })
+        } else if let Some(s) = largest_fit(&base, &roll_pitch, lo, hi) {
+            (&base + &roll_pitch * s, Saturation::RollPitch)
+        } else {
+            (base, Saturation::Thrust)
+        };
+        let speeds_rad_s: Vec<f64> =
+            f.iter().map(|fi| self.limit((fi.max(0.0) / self.p.k_eta_n_per_rad2_s2).sqrt())).collect();
+        let achieved = self.wrench(&speeds_rad_s);
+        Allocation { speeds_rad_s, achieved, saturation }
+    }
+
+    /// The wrench matrix `A` of `(T, M_x, M_y, M_z) = A f` over the rotor thrusts.
+    pub fn thrust_to_wrench(&self) -> &DMatrix<f64> {
+        &self.thrust_to_wrench
+    }
+}
+
+/// The largest `s` in `[0, 1]` with `lo ≤ base + s·step ≤ hi` on every rotor; `None` if even
+/// `s = 0` is outside.
+fn largest_fit(base: &DVector<f64>, step: &DVector<f64>, lo: f64, hi: f64) -> Option<f64> {
+    const SLACK: f64 = 1e-12;
+    let mut s: f64 = 1.0;
+    for (b, d) in base.iter().zip(step.iter()) {
+        if *b < lo - SLACK || *b > hi + SLACK {
+            return None;
+        }
+        if *d > 0.0 {
+            s = s.min((hi - b) / d);
+        } else if *d < 0.0 {
+            s = s.min((lo - b) / d);
+        }
+    }
+    Some(s.max(0.0))
+}
+
+/// The preset geometries: X on the diagonals, + on the axes, alternating spin directions so that
+/// opposite rotors turn the same way.
+fn preset(layout: Layout, arm_m: f64) -> (Vec<[f64; 3]>, Vec<f64>) {
+    let first_deg = match layout {
+        Layout::X => 45.0f64,
+        Layout::Plus => 0.0,
+    };
+    let positions = (0..4)
+        .map(|i| {
+            let a = (first_deg + 90.0 * i as f64).to_radians();
+            [arm_m * a.cos(), arm_m * a.sin(), 0.0]
+        })
+        .collect();
+    (positions, vec![1.0, -1.0, 1.0, -1.0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rotors() -> Rotors {
+        Rotors::new(&RotorsParams::default()).expect("valid")
+    }
+
+    #[test]
+    fn the_motor_lag_follows_its_closed_form_up_and_down() {
+        let r = Rotors::new(&RotorsParams { tau_up_s: 0.02, tau_down_s: 0.05, ..Default::default() }).expect("valid");
+        // A step from 400 to 1000 rad/s: ω(t) = 1000 − 600 e^{−t/τ_up}, stepped in 1 ms.
+        let mut w = 400.0;
+        for k in 1..=100 {
+            w = r.motor_step(w, 1000.0, 1e-3);
+            let t = k as f64 * 1e-3;
+            assert!((w - (1000.0 - 600.0 * (-t / 0.02).exp())).abs() < 1e-9, "up at {t}: {w}");
+        }
+        // Down to 200 with τ_down, and the rate form agrees at the start.
+        assert!((r.motor_rate(w, 200.0) - (200.0 - w) / 0.05).abs() < 1e-12);
+        let start = w;
+        for k in 1..=100 {
+            w = r.motor_step(w, 200.0, 1e-3);
+            let t = k as f64 * 1e-3;
+            assert!((w - (200.0 + (start - 200.0) * (-t / 0.05).exp())).abs() < 1e-9, "down at {t}");
+        }
+        // A command past the limit is followed to the limit, not beyond.
+        assert_eq!(r.motor_step(1500.0, 9000.0, 1.0), 1500.0);
+    }
+
+    #[test]
+    fn a_feasible_wrench_is_allocated_exactly_and_hover_spins_every_rotor_alike() {
+        let r = rotors();
+        let hover = r.allocate([0.5 * 9.81, 0.0, 0.0, 0.0]);
+        let expected = (0.5 * 9.81 / 4.0 / 5.57e-6f64).sqrt();
+        assert!(hover.speeds_rad_s.iter().all(|w| (w - expected).abs() < 1e-9), "{:?}", hover.speeds_rad_s);
+        assert_eq!(hover.saturation, Saturation::None);
+        let asked = [6.0, 0.05, -0.03, 0.002];
+        let a = r.allocate(asked);
+        assert_eq!(a.saturation, Saturation::None);
+        for i in 0..4 {
+            assert!((a.achieved[i] - asked[i]).abs() < 1e-9, "{:?} vs {asked:?}", a.achieved);
+        }
+        // The wrench of eq (9)'s shape: a pitch-up moment from the front rotors, yaw from spin.
+        let w = r.wrench(&[1000.0, 1000.0, 1000.0, 1000.0]);
+        assert!((w[0] - 4.0 * 5.57e-6 * 1e6).abs() < 1e-9 && w[1].abs() < 1e-12 && w[3].abs() < 1e-15, "{w:?}");
+    }
+
+    #[test]
+    fn saturation_gives_up_yaw_first_then_roll_and_pitch_and_keeps_the_thrust() {
+        let r = rotors();
+        let max_thrust = 4.0 * 5.57e-6 * 1500.0f64.powi(2);
+        // Near full thrust a large yaw moment cannot fit: yaw is scaled, thrust and roll kept.
+        let asked = [0.8 * max_thrust, 0.05, 0.0, 0.3];
+        let a = r.allocate(asked);
+        assert_eq!(a.saturation, Saturation::Yaw);
+        assert!((a.achieved[0] - asked[0]).abs() < 1e-6 && (a.achieved[1] - asked[1]).abs() < 1e-9, "{:?}", a.achieved);
+        assert!(a.achieved[3] > 0.0 && a.achieved[3] < asked[3], "yaw scaled, same sign: {:?}", a.achieved);
+        assert!(a.speeds_rad_s.iter().any(|w| (w - 1500.0).abs() < 1e-6), "a rotor at its limit: {:?}", a.speeds_rad_s);
+        // A roll moment too large even without yaw: roll scaled down, thrust kept, no yaw.
+        let a = r.allocate([0.9 * max_thrust, 2.0, 0.0, 0.01]);
+        assert_eq!(a.saturation, Saturation::RollPitch);
+        assert!((a.achieved[0] - 0.9 * max_thrust).abs() < 1e-6 && a.achieved[3].abs() < 1e-12, "{:?}", a.achieved);
+        assert!(a.achieved[1] > 0.0 && a.achieved[1] < 2.0);
+        // More thrust than the rotors have: every rotor at its maximum.
+        let a = r.allocate([2.0 * max_thrust, 0.0, 0.0, 0.0]);
+        assert_eq!(a.saturation, Saturation::Thrust);
+        assert!(a.speeds_rad_s.iter().all(|w| *w == 1500.0));
+    }
+
+    #[test]
+    fn a_hexarotor_allocates_and_bad_geometry_is_refused_by_key() {
+        let positions_m: Vec<[f64; 3]> = (0..6)
+            .map(|i| {
+                let a = (60.0 * i as f64).to_radians();
+                [0.2 * a.cos(), 0.2 * a.sin(), 0.0]
+            })
+            .collect();
+        let directions = vec![1.0, -1.0, 1.0, -1.0, 1.0, -1.0];
+        let hex = Rotors::new(&RotorsParams { positions_m, directions, ..Default::default() }).expect("valid");
+        assert_eq!(hex.count(), 6);
+        let a = hex.allocate([8.0, 0.02, 0.01, 0.001]);
+        assert!((a.achieved[0] - 8.0).abs() < 1e-9 && (a.achieved[3] - 0.001).abs() < 1e-12, "{:?}", a.achieved);
+        let bad = |p: RotorsParams| Rotors::new(&p).expect_err("refused").field;
+        assert_eq!(
+            bad(RotorsParams { directions: vec![1.0; 3], positions_m: vec![[0.1, 0.0, 0.0]; 4], ..Default::default() }),
+            "directions"
+        );
+        assert_eq!(
+            bad(RotorsParams {
+                positions_m: vec![[0.1, 0.0, 0.0]; 4],
+                directions: vec![1.0, -1.0, 1.0, -1.0],
+                ..Default::default()
+            }),
+            "positions_m"
+        );
+        assert_eq!(bad(RotorsParams { tau_down_s: 0.0, ..Default::default() }), "tau_down_s");
+        assert_eq!(bad(RotorsParams { speed_min_rad_s: 2000.0, ..Default::default() }), "speed_min_rad_s");
+    }
+}
