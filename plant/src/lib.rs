@@ -39,6 +39,30 @@ pub enum PlantError {
         /// What is wrong and what is allowed.
         reason: String,
     },
+    /// A rotor or motor parameter (`[plant.rotors]`).
+    #[error(transparent)]
+    Rotors(#[from] rotors::RotorsError),
+}
+
+impl PlantError {
+    /// The dotted field relative to `[plant]`, and what is wrong.
+    pub fn field_and_reason(&self) -> (String, String) {
+        match self {
+            PlantError::Param { field, reason } => (field.to_string(), reason.clone()),
+            PlantError::Rotors(e) => (format!("rotors.{}", e.field), e.reason.clone()),
+        }
+    }
+}
+
+/// The rotors of a plant that has them, and their motors' state.
+#[derive(Clone, Debug)]
+struct Motors {
+    rotors: rotors::Rotors,
+    speeds: rotors::Speeds,
+    /// Where a reset puts them: every rotor at the hover speed of the vehicle's weight.
+    initial: rotors::Speeds,
+    /// The last allocation of a command: the speeds commanded and what had to give.
+    last: Option<rotors::Allocation>,
 }
 
 /// The simulated vehicle: parameters, current state, fixed-step RK4.
@@ -54,12 +78,23 @@ pub struct Plant {
     disturbance: Disturbance,
     /// What the plant measures of itself.
     sensors: sensors::Sensors,
+    /// Rotors with motors, when `params.rotors` declares them.
+    motors: Option<Motors>,
 }
 
 impl Plant {
     /// A plant at `initial` state; parameters are validated.
     pub fn new(params: PlantParams, initial: State) -> Result<Self, PlantError> {
         params.validate()?;
+        let motors = match &params.rotors {
+            Some(r) => {
+                let rotors = rotors::Rotors::new(r)?;
+                let mut speeds = [0.0; rotors::MAX_ROTORS];
+                speeds[..rotors.count()].fill(rotors.hover_speed_rad_s(params.mass_kg * params.gravity_mps2));
+                Some(Motors { rotors, speeds, initial: speeds, last: None })
+            }
+            None => None,
+        };
         Ok(Self {
             params,
             state: initial,
@@ -67,6 +102,7 @@ impl Plant {
             applied: Input::default(),
             disturbance: Disturbance::default(),
             sensors: sensors::Sensors::exact(),
+            motors,
         })
     }
 
@@ -111,14 +147,43 @@ impl Plant {
         &self.applied
     }
 
+    /// The rotor speeds now, rad/s, and the last allocation (with rotors only).
+    pub fn rotor_speeds(&self) -> Option<(&[f64], Option<&rotors::Allocation>)> {
+        self.motors.as_ref().map(|m| (&m.speeds[..m.rotors.count()], m.last.as_ref()))
+    }
+
+    /// Back to the initial state, the motors at their initial speeds.
+    pub fn reset_state(&mut self) {
+        self.state = self.initial;
+        if let Some(m) = &mut self.motors {
+            (m.speeds, m.last) = (m.initial, None);
+        }
+    }
+
     /// Integrates one control period `period_s` with the input and disturbance held constant
-    /// (zero-order hold), in `params.substeps` RK4 substeps.
+    /// (zero-order hold), in `params.substeps` RK4 substeps. With rotors, the input is the
+    /// wrench asked of them: allocated to rotor speeds once, which the motors then follow
+    /// within the integration (their speeds are part of the integrated state).
     pub fn step(&mut self, input: &Input, disturbance: &Disturbance, period_s: f64) {
+        let h = period_s / f64::from(self.params.substeps);
+        if let Some(m) = &mut self.motors {
+            let t = input.torque_body_nm;
+            let allocation = m.rotors.allocate([input.thrust_n, t.x, t.y, t.z]);
+            let mut command = [0.0; rotors::MAX_ROTORS];
+            command[..m.rotors.count()].copy_from_slice(&allocation.speeds_rad_s);
+            for _ in 0..self.params.substeps {
+                (self.state, m.speeds) =
+                    rk4_step_rotors(&self.params, &m.rotors, (&self.state, &m.speeds), &command, disturbance, h);
+            }
+            self.applied = rotor_input(m.rotors.wrench(&m.speeds[..m.rotors.count()]));
+            m.last = Some(allocation);
+            self.disturbance = *disturbance;
+            return;
+        }
         let applied = match &self.params.rotor {
             Some(rotor) => rotor.saturate(input),
             None => *input,
         };
-        let h = period_s / f64::from(self.params.substeps);
         for _ in 0..self.params.substeps {
             self.state = rk4_step(&self.params, &self.state, &applied, disturbance, h);
         }
@@ -135,6 +200,40 @@ pub fn rk4_step(params: &PlantParams, x: &State, u: &Input, d: &Disturbance, h_s
     let k4 = model::derivative(params, &x.advanced(&k3, h_s), u, d);
     let slope = k1.combined(&k2, &k3, &k4);
     x.advanced(&slope, h_s)
+}
+
+/// The body input of a rotor wrench `(thrust, moments about body x, y, z)`.
+fn rotor_input([thrust_n, mx, my, mz]: [f64; 4]) -> Input {
+    Input { thrust_n, torque_body_nm: nalgebra::Vector3::new(mx, my, mz) }
+}
+
+/// One RK4 step of the body and its motors together: the motors' lag toward `command` (held),
+/// the body under the wrench of the rotor speeds of each stage (RotorPy integrates the same
+/// joint state, `Multirotor._s_dot_fn`).
+pub fn rk4_step_rotors(
+    params: &PlantParams,
+    rotors: &rotors::Rotors,
+    (x, w): (&State, &rotors::Speeds),
+    command: &rotors::Speeds,
+    d: &Disturbance,
+    h_s: f64,
+) -> (State, rotors::Speeds) {
+    let n = rotors.count();
+    let slope = |x: &State, w: &rotors::Speeds| {
+        let dx = model::derivative(params, x, &rotor_input(rotors.wrench(&w[..n])), d);
+        let mut dw = [0.0; rotors::MAX_ROTORS];
+        for i in 0..n {
+            dw[i] = rotors.motor_rate(w[i], command[i]);
+        }
+        (dx, dw)
+    };
+    let ahead = |w: &rotors::Speeds, dw: &rotors::Speeds, h: f64| std::array::from_fn(|i| w[i] + h * dw[i]);
+    let (k1, m1) = slope(x, w);
+    let (k2, m2) = slope(&x.advanced(&k1, 0.5 * h_s), &ahead(w, &m1, 0.5 * h_s));
+    let (k3, m3) = slope(&x.advanced(&k2, 0.5 * h_s), &ahead(w, &m2, 0.5 * h_s));
+    let (k4, m4) = slope(&x.advanced(&k3, h_s), &ahead(w, &m3, h_s));
+    let dw: rotors::Speeds = std::array::from_fn(|i| (m1[i] + 2.0 * m2[i] + 2.0 * m3[i] + m4[i]) / 6.0);
+    (x.advanced(&k1.combined(&k2, &k3, &k4), h_s), ahead(w, &dw, h_s))
 }
 
 #[cfg(test)]
@@ -261,5 +360,76 @@ mod tests {
         assert!(matches!(Plant::new(p, State::default()), Err(PlantError::Param { field: "mass_kg", .. })));
         let p = PlantParams { substeps: 0, ..Default::default() };
         assert!(matches!(Plant::new(p, State::default()), Err(PlantError::Param { field: "substeps", .. })));
+    }
+
+    fn with_rotors(tau_up_s: f64, tau_down_s: f64) -> PlantParams {
+        let rotors = rotors::RotorsParams { tau_up_s, tau_down_s, ..Default::default() };
+        PlantParams {
+            mass_kg: 0.5,
+            inertia_kg_m2: [3.65e-3, 3.68e-3, 7.03e-3],
+            rotors: Some(rotors),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn with_rotors_a_hover_command_holds_and_the_motors_start_at_hover_speed() {
+        let p = with_rotors(0.005, 0.005);
+        let mut plant = Plant::new(p.clone(), State::default()).expect("valid");
+        let hover = (0.5 * 9.81 / (4.0 * 5.57e-6f64)).sqrt();
+        let (speeds, _) = plant.rotor_speeds().expect("rotors");
+        assert!(speeds.iter().all(|w| (w - hover).abs() < 1e-9), "{speeds:?}");
+        let u = Input { thrust_n: 0.5 * 9.81, ..Input::default() };
+        for _ in 0..1000 {
+            plant.step(&u, &Disturbance::default(), 1e-3);
+        }
+        assert!(plant.state().to_array().iter().all(|v| v.abs() < 1e-9), "{:?}", plant.state());
+        let (_, allocation) = plant.rotor_speeds().expect("rotors");
+        assert_eq!(allocation.map(|a| a.saturation), Some(rotors::Saturation::None));
+    }
+
+    #[test]
+    fn a_thrust_step_climbs_as_the_motor_lags_closed_form_says() {
+        // From hover speed ω0 the motors lag to ωc with τ: T(t) = 4 k (ωc + Δ e^{−t/τ})², Δ = ω0 − ωc,
+        // and z(t) = (4k/m)[ωc² t²/2 + 2 ωc Δ τ (t − τ(1 − e^{−t/τ})) + Δ² (τ/2)(t − (τ/2)(1 − e^{−2t/τ}))] − g t²/2.
+        for (tau_up, tau_down, factor) in [(0.02, 0.05, 1.3), (0.02, 0.05, 0.8)] {
+            let p = with_rotors(tau_up, tau_down);
+            let mut plant = Plant::new(p.clone(), State::default()).expect("valid");
+            let (k, m, g): (f64, f64, f64) = (5.57e-6, 0.5, 9.81);
+            let w0 = (m * g / (4.0 * k)).sqrt();
+            let u = Input { thrust_n: factor * m * g, ..Input::default() };
+            let wc = (factor * m * g / (4.0 * k)).sqrt();
+            let tau = if wc > w0 { tau_up } else { tau_down };
+            let delta = w0 - wc;
+            for _ in 0..200 {
+                plant.step(&u, &Disturbance::default(), 1e-3);
+            }
+            let t: f64 = 0.2;
+            let e1 = 1.0 - (-t / tau).exp();
+            let e2 = 1.0 - (-2.0 * t / tau).exp();
+            let z = (4.0 * k / m)
+                * (wc * wc * t * t / 2.0
+                    + 2.0 * wc * delta * tau * (t - tau * e1)
+                    + delta * delta * (tau / 2.0) * (t - (tau / 2.0) * e2))
+                - g * t * t / 2.0;
+            let got = plant.state().pos_world_m.z;
+            assert!((got - z).abs() < 1e-9, "factor {factor}: z {got} against {z}");
+            let (speeds, _) = plant.rotor_speeds().expect("rotors");
+            assert!(speeds.iter().all(|w| (w - (wc + delta * (-t / tau).exp())).abs() < 1e-6), "{speeds:?}");
+        }
+    }
+
+    #[test]
+    fn rotors_and_the_rotor_layer_are_not_both_given_and_rotor_errors_name_their_key() {
+        let layer = RotorParams {
+            arm_length_m: 0.2,
+            moment_per_thrust_m: 0.02,
+            min_rotor_thrust_n: 0.0,
+            max_rotor_thrust_n: 5.0,
+        };
+        let both = PlantParams { rotor: Some(layer), ..with_rotors(0.01, 0.01) };
+        assert_eq!(both.validate().map_err(|e| e.field_and_reason().0), Err("rotors".to_string()));
+        let bad = with_rotors(0.01, -1.0);
+        assert_eq!(bad.validate().map_err(|e| e.field_and_reason().0), Err("rotors.tau_down_s".to_string()));
     }
 }

@@ -80,6 +80,9 @@ pub struct PlantParams {
     pub substeps: u32,
     /// Rotor layer (9); off unless given.
     pub rotor: Option<RotorParams>,
+    /// Rotors with motors ([`crate::rotors`]): the wrench command is allocated to rotor speeds,
+    /// the motors lag toward them and the rotors' wrench drives the body. Off unless given.
+    pub rotors: Option<crate::rotors::RotorsParams>,
     /// Aerodynamic drag from the airspeed (how wind velocity becomes force). Default none: the
     /// paper's model has no drag, its wind is a force.
     pub drag: DragParams,
@@ -121,6 +124,7 @@ impl Default for PlantParams {
             model: Model::Full,
             substeps: 4,
             rotor: None,
+            rotors: None,
             drag: DragParams::default(),
         }
     }
@@ -161,6 +165,15 @@ impl PlantParams {
                 field: "drag",
                 reason: "every coefficient must be finite and not negative".into(),
             });
+        }
+        if let Some(r) = &self.rotors {
+            if self.rotor.is_some() {
+                return Err(PlantError::Param {
+                    field: "rotors",
+                    reason: "give either the rotor layer (9) `rotor` or rotors with motors `rotors`, not both".into(),
+                });
+            }
+            crate::rotors::Rotors::new(r)?;
         }
         if let Some(r) = &self.rotor {
             positive("rotor.arm_length_m", r.arm_length_m)?;

@@ -75,7 +75,7 @@ impl PlantRole for Plant {
     }
 
     fn reset(&mut self) {
-        self.state = self.initial;
+        self.reset_state();
         self.applied = Input::default();
         self.disturbance = Disturbance::default();
         self.sensors.reset();

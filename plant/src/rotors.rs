@@ -17,6 +17,13 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
+/// The most rotors a plant integrates (an octorotor): their speeds are a fixed-size part of the
+/// integrated state.
+pub const MAX_ROTORS: usize = 8;
+
+/// The speed of each rotor, rad/s; the first [`Rotors::count`] are in use.
+pub type Speeds = [f64; MAX_ROTORS];
+
 /// Where the rotors are, for the presets.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -128,8 +135,8 @@ impl Rotors {
         } else {
             (p.positions_m.clone(), p.directions.clone())
         };
-        if positions_m.len() < 4 {
-            return fail("positions_m", format!("a multirotor needs at least 4 rotors, got {}", positions_m.len()));
+        if !(4..=MAX_ROTORS).contains(&positions_m.len()) {
+            return fail("positions_m", format!("4 to {MAX_ROTORS} rotors, got {}", positions_m.len()));
         }
         if directions.len() != positions_m.len() || directions.iter().any(|d| d.abs() != 1.0) {
             return fail(
@@ -196,6 +203,12 @@ impl Rotors {
             w[3] += self.directions[i] * self.p.k_m_nm_per_rad2_s2 * omega * omega;
         }
         w
+    }
+
+    /// The speed at which every rotor together holds `weight_n` (within the limits): where a
+    /// plant with rotors starts, released in hover.
+    pub fn hover_speed_rad_s(&self, weight_n: f64) -> f64 {
+        self.limit((weight_n / (self.count() as f64 * self.p.k_eta_n_per_rad2_s2)).sqrt())
     }
 
     /// The command a motor can follow: clipped to the speed limits.

@@ -53,9 +53,9 @@ impl Scenario {
 
     /// The vehicle, the reference and the air it flies in.
     fn validate_world(&self) -> Result<(), FieldError> {
-        self.plant.validate().map_err(|plant::PlantError::Param { field, reason }| FieldError {
-            field: format!("plant.{field}"),
-            reason,
+        self.plant.validate().map_err(|e| {
+            let (field, reason) = e.field_and_reason();
+            FieldError { field: format!("plant.{field}"), reason }
         })?;
         self.sensors.resolve(self.rate_hz).map_err(|plant::sensors::SensorError { field, reason }| FieldError {
             field: format!("sensors.{field}"),
