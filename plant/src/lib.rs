@@ -160,6 +160,23 @@ impl Plant {
         }
     }
 
+    /// Integrates one control period with each rotor's speed command held (clipped to the
+    /// motors' limits): the rotor-speed command level, open loop. Without rotors, nothing moves.
+    pub fn step_rotor_speeds(&mut self, command_rad_s: &[f64], disturbance: &Disturbance, period_s: f64) {
+        let Some(m) = &mut self.motors else { return };
+        let h = period_s / f64::from(self.params.substeps);
+        let mut command = [0.0; rotors::MAX_ROTORS];
+        for (c, w) in command.iter_mut().zip(command_rad_s.iter().take(m.rotors.count())) {
+            *c = m.rotors.limit(*w);
+        }
+        for _ in 0..self.params.substeps {
+            (self.state, m.speeds) =
+                rk4_step_rotors(&self.params, &m.rotors, (&self.state, &m.speeds), &command, disturbance, h);
+        }
+        self.applied = rotor_input(m.rotors.wrench(&m.speeds[..m.rotors.count()]));
+        self.disturbance = *disturbance;
+    }
+
     /// Integrates one control period `period_s` with the input and disturbance held constant
     /// (zero-order hold), in `params.substeps` RK4 substeps. With rotors, the input is the
     /// wrench asked of them: allocated to rotor speeds once, which the motors then follow
@@ -169,15 +186,9 @@ impl Plant {
         if let Some(m) = &mut self.motors {
             let t = input.torque_body_nm;
             let allocation = m.rotors.allocate([input.thrust_n, t.x, t.y, t.z]);
-            let mut command = [0.0; rotors::MAX_ROTORS];
-            command[..m.rotors.count()].copy_from_slice(&allocation.speeds_rad_s);
-            for _ in 0..self.params.substeps {
-                (self.state, m.speeds) =
-                    rk4_step_rotors(&self.params, &m.rotors, (&self.state, &m.speeds), &command, disturbance, h);
-            }
-            self.applied = rotor_input(m.rotors.wrench(&m.speeds[..m.rotors.count()]));
+            let speeds = allocation.speeds_rad_s.clone();
             m.last = Some(allocation);
-            self.disturbance = *disturbance;
+            self.step_rotor_speeds(&speeds, disturbance, period_s);
             return;
         }
         let applied = match &self.params.rotor {

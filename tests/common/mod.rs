@@ -30,7 +30,7 @@ impl Drop for TempDir {
 /// What the tests' Python environment holds: the repository's `quadbench` package (editable,
 /// so it is always the checked-out one) and the independent readers the recording tests use.
 const REQUIREMENTS: &[&str] =
-    &["-e", "python", "rerun-sdk[datafusion]==0.36.3", "mcap", "mcap-protobuf-support", "websockets"];
+    &["-e", "python", "rerun-sdk[datafusion]==0.36.3", "mcap", "mcap-protobuf-support", "websockets", "rotorpy==3.0.0"];
 
 /// Runs `quadbench` with `args` and `--out out`, requires it to end with one of `codes` (0
 /// completed, 3 diverged), and returns its `summary.json`.
