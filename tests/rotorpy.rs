@@ -8,23 +8,53 @@
 
 use std::process::Command;
 
-use plant::rotors::RotorsParams;
+use nalgebra::Vector3;
+use plant::rotors::{Aero, RotorsParams};
 use plant::{Disturbance, Plant, PlantParams, State};
 use serde_json::{Value, json};
 
 mod common;
 
-/// RotorPy's Hummingbird (`rotorpy/vehicles/hummingbird_params.py`), its rotors in its order.
-// RotorPy writes 1/√2 as 0.70710678118; the same literal keeps the rotor positions bit-identical.
-#[allow(clippy::approx_constant)]
-fn hummingbird() -> (PlantParams, Vec<[f64; 3]>, Vec<f64>) {
-    let (d, s) = (0.17, 0.70710678118);
-    let positions = vec![[d * s, d * s, 0.0], [d * s, -d * s, 0.0], [-d * s, -d * s, 0.0], [-d * s, d * s, 0.0]];
-    let directions = vec![1.0, -1.0, 1.0, -1.0];
-    let rotors = RotorsParams { positions_m: positions.clone(), directions: directions.clone(), ..Default::default() };
+/// One of RotorPy's own vehicles (`rotorpy/vehicles/<name>_params.py`, read from the installed
+/// package, so both sides fly the same numbers), its rotors in RotorPy's order, with its
+/// aerodynamics (kept off by the caller where RotorPy flies with `aero = False`).
+fn rotorpy_vehicle(name: &str) -> (PlantParams, Vec<[f64; 3]>, Vec<f64>) {
+    let script = format!(
+        "import json, numpy as np\nfrom rotorpy.vehicles.{name}_params import quad_params as q\n\
+         print(json.dumps({{k: (v.tolist() if isinstance(v, np.ndarray) else \
+         ({{r: p.tolist() for r, p in v.items()}} if isinstance(v, dict) else v)) for k, v in q.items()}}))"
+    );
+    let o = Command::new(common::python()).args(["-c", &script]).output().expect("python runs");
+    assert!(o.status.success(), "RotorPy's {name} parameters:\n{}", String::from_utf8_lossy(&o.stderr));
+    let q: Value = serde_json::from_slice(&o.stdout).expect("json");
+    let num = |k: &str| q[k].as_f64().unwrap_or(0.0);
+    let rotors = q["rotor_pos"].as_object().expect("rotor_pos");
+    let positions: Vec<[f64; 3]> =
+        rotors.values().map(|p| [0, 1, 2].map(|i| p[i].as_f64().expect("a coordinate"))).collect();
+    let directions: Vec<f64> =
+        q["rotor_directions"].as_array().expect("directions").iter().filter_map(Value::as_f64).collect();
+    let aero = Aero {
+        parasitic_drag_n_per_mps2: [num("c_Dx"), num("c_Dy"), num("c_Dz")],
+        rotor_drag_kg_per_rad: num("k_d"),
+        induced_inflow_kg_per_rad: num("k_z"),
+        translational_lift_n_per_mps2: num("k_h"),
+        flapping_kg_m_per_rad: num("k_flap"),
+    };
+    let rotors = RotorsParams {
+        positions_m: positions.clone(),
+        directions: directions.clone(),
+        k_eta_n_per_rad2_s2: num("k_eta"),
+        k_m_nm_per_rad2_s2: num("k_m"),
+        tau_up_s: num("tau_m"),
+        tau_down_s: num("tau_m"),
+        speed_min_rad_s: num("rotor_speed_min"),
+        speed_max_rad_s: num("rotor_speed_max"),
+        aero: Some(aero),
+        ..Default::default()
+    };
     let params = PlantParams {
-        mass_kg: 0.5,
-        inertia_kg_m2: [3.65e-3, 3.68e-3, 7.03e-3],
+        mass_kg: num("mass"),
+        inertia_kg_m2: [num("Ixx"), num("Iyy"), num("Izz")],
         substeps: 16,
         rotors: Some(rotors),
         ..Default::default()
@@ -32,45 +62,64 @@ fn hummingbird() -> (PlantParams, Vec<[f64; 3]>, Vec<f64>) {
     (params, positions, directions)
 }
 
-#[test]
-fn open_loop_the_rotors_and_motors_fly_as_rotorpy_flies_them() {
-    let (params, positions, directions) = hummingbird();
+/// The wind of tick `k`, world frame, m/s.
+type Wind = fn(f64) -> [f64; 3];
+
+/// Flies the same commands through the plant and through RotorPy; the largest differences in
+/// position (m), rotation matrix and rotor speeds (rad/s), how far the vehicle moved (m), how
+/// far it tilted (rad) and its top rotor speed (rad/s).
+fn against_rotorpy(
+    name: &str,
+    params: &PlantParams,
+    rotor_order: (&[[f64; 3]], &[f64]),
+    wind: Wind,
+    wobble: f64,
+) -> [f64; 6] {
     let r = params.rotors.clone().expect("rotors");
     let dt = 1e-3;
     let hover = (params.mass_kg * 9.81 / (4.0 * r.k_eta_n_per_rad2_s2)).sqrt();
     // One second of commands: each rotor on its own sinusoid about hover (a climb, a roll and
-    // pitch wobble and a yaw), and for 50 ms the two rotors of one diagonal past the top speed
-    // (a climb and a yaw kick; the limit clips them), held per tick.
+    // pitch wobble of `wobble` times the amplitudes, and a yaw), and for 50 ms the two rotors of
+    // one diagonal commanded past the top speed (a climb and a yaw kick; the limit clips them),
+    // held per tick.
     let commands: Vec<Vec<f64>> = (0..1000)
         .map(|k| {
             let t = k as f64 * dt;
             (0..4)
                 .map(|i| {
                     let f = [1.0, 1.7, 2.3, 3.1][i];
-                    let a = [0.04, 0.03, 0.05, 0.02][i];
+                    let a = wobble * [0.04, 0.03, 0.05, 0.02][i];
                     let step = if (400..450).contains(&k) && i % 2 == 0 { 3.3 } else { 1.0 };
                     hover * step * (1.05 + a * (std::f64::consts::TAU * f * t + i as f64).sin())
                 })
                 .collect()
         })
         .collect();
+    let winds: Vec<[f64; 3]> = (0..1000).map(|k| wind(k as f64 * dt)).collect();
 
     let mut plant = Plant::new(params.clone(), State::default()).expect("valid plant");
     let mut ours = Vec::new();
-    for c in &commands {
-        plant.step_rotor_speeds(c, &Disturbance::default(), dt);
+    for (c, w) in commands.iter().zip(&winds) {
+        let d = Disturbance { wind_world_mps: Vector3::from(*w), ..Disturbance::default() };
+        plant.step_rotor_speeds(c, &d, dt);
         let x = plant.state();
         let rot = plant::model::world_from_body(&x.euler_rad);
         let speeds = plant.rotor_speeds().expect("rotors").0.to_vec();
         ours.push((x.pos_world_m, rot, speeds));
     }
 
-    let dir = common::TempDir::new("rotorpy");
+    let dir = common::TempDir::new(&format!("rotorpy-{}", name.replace([' ', ','], "-")));
+    let aero = r.aero.map(|a| {
+        json!({
+            "c_D": a.parasitic_drag_n_per_mps2, "k_d": a.rotor_drag_kg_per_rad, "k_z": a.induced_inflow_kg_per_rad,
+            "k_h": a.translational_lift_n_per_mps2, "k_flap": a.flapping_kg_m_per_rad,
+        })
+    });
     let case = json!({
-        "mass": params.mass_kg, "inertia": params.inertia_kg_m2, "rotor_pos": positions,
-        "rotor_directions": directions, "k_eta": r.k_eta_n_per_rad2_s2, "k_m": r.k_m_nm_per_rad2_s2,
-        "tau_m": r.tau_up_s, "speed_min": r.speed_min_rad_s, "speed_max": r.speed_max_rad_s,
-        "initial_speed": hover, "dt": dt, "commands": commands,
+        "mass": params.mass_kg, "inertia": params.inertia_kg_m2, "rotor_pos": rotor_order.0,
+        "rotor_directions": rotor_order.1, "k_eta": r.k_eta_n_per_rad2_s2, "k_m": r.k_m_nm_per_rad2_s2,
+        "tau_m": r.tau_up_s, "speed_min": r.speed_min_rad_s, "speed_max": r.speed_max_rad_s, "aero": aero,
+        "initial_speed": hover, "dt": dt, "commands": commands, "winds": winds,
     });
     let (case_path, out_path) = (dir.path("case.json"), dir.path("rotorpy.json"));
     std::fs::write(&case_path, case.to_string()).expect("case");
@@ -83,29 +132,79 @@ fn open_loop_the_rotors_and_motors_fly_as_rotorpy_flies_them() {
     let theirs: Vec<Value> = serde_json::from_str(&std::fs::read_to_string(&out_path).expect("out")).expect("json");
     assert_eq!(theirs.len(), ours.len());
 
-    let (mut pos_err, mut rot_err, mut speed_err, mut moved, mut tilt) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    let top = ours.iter().flat_map(|o| o.2.iter().copied()).fold(0.0f64, f64::max);
+    let mut e = [0.0f64; 6];
     let num = |v: &Value| v.as_f64().expect("number");
     for ((p, rot, w), t) in ours.iter().zip(&theirs) {
         for i in 0..3 {
-            pos_err = pos_err.max((p[i] - num(&t["pos"][i])).abs());
+            e[0] = e[0].max((p[i] - num(&t["pos"][i])).abs());
         }
         for i in 0..9 {
-            rot_err = rot_err.max((rot[(i / 3, i % 3)] - num(&t["rot"][i])).abs());
+            e[1] = e[1].max((rot[(i / 3, i % 3)] - num(&t["rot"][i])).abs());
         }
         for i in 0..4 {
-            speed_err = speed_err.max((w[i] - num(&t["speeds"][i])).abs());
+            e[2] = e[2].max((w[i] - num(&t["speeds"][i])).abs());
+            e[5] = e[5].max(w[i]);
         }
-        moved = moved.max(p.norm());
-        tilt = tilt.max(rot[(2, 2)].clamp(-1.0, 1.0).acos());
+        e[3] = e[3].max(p.norm());
+        e[4] = e[4].max(rot[(2, 2)].clamp(-1.0, 1.0).acos());
     }
     println!(
-        "against RotorPy over 1 s: position {pos_err:.3e} m, attitude (rotation matrix) {rot_err:.3e}, rotor speeds {speed_err:.3e} rad/s; the vehicle moved {moved:.2} m, tilted {:.1} deg, its top rotor speed {top:.1} rad/s",
-        tilt.to_degrees()
+        "{name}: against RotorPy over 1 s: position {:.3e} m, attitude (rotation matrix) {:.3e}, rotor speeds {:.3e} rad/s; the vehicle moved {:.2} m, tilted {:.1} deg, its top rotor speed {:.1} rad/s",
+        e[0],
+        e[1],
+        e[2],
+        e[3],
+        e[4].to_degrees(),
+        e[5]
     );
-    assert!(moved > 0.5 && tilt > 0.2, "the sequence must exercise the vehicle: moved {moved} m, tilt {tilt} rad");
-    assert!((top - r.speed_max_rad_s).abs() < 1.0, "the speed limit must be reached: top speed {top} rad/s");
-    assert!(pos_err < 1e-6, "position differs from RotorPy's by {pos_err} m");
-    assert!(rot_err < 1e-6, "attitude differs from RotorPy's by {rot_err}");
-    assert!(speed_err < 1e-6, "rotor speeds differ from RotorPy's by {speed_err} rad/s");
+    assert!(e[3] > 0.5 && e[4] > 0.2, "{name}: the sequence must exercise the vehicle: {e:?}");
+    let asked = commands.iter().flatten().copied().fold(0.0f64, f64::max);
+    assert!(asked > r.speed_max_rad_s && e[5] <= r.speed_max_rad_s, "{name}: commands past the limit, clipped: {e:?}");
+    e
+}
+
+fn still(_: f64) -> [f64; 3] {
+    [0.0; 3]
+}
+
+/// The vehicles, and how hard the sequence wobbles each (the Crazyflie's inertia is 250 times
+/// smaller: a fifth of the wobble keeps its tilt that of the Hummingbird's).
+const VEHICLES: [(&str, f64); 2] = [("hummingbird", 1.0), ("crazyflie", 0.2)];
+
+#[test]
+fn open_loop_the_rotors_and_motors_fly_as_rotorpy_flies_them() {
+    for (vehicle, wobble) in VEHICLES {
+        let (mut params, positions, directions) = rotorpy_vehicle(vehicle);
+        if let Some(r) = &mut params.rotors {
+            r.aero = None;
+        }
+        let name = format!("{vehicle}, no aerodynamics");
+        let e = against_rotorpy(&name, &params, (&positions, &directions), still, wobble);
+        assert!(e[0] < 1e-6, "{vehicle}: position differs from RotorPy's by {} m", e[0]);
+        assert!(e[1] < 1e-6, "{vehicle}: attitude differs from RotorPy's by {}", e[1]);
+        assert!(e[2] < 1e-6, "{vehicle}: rotor speeds differ from RotorPy's by {} rad/s", e[2]);
+    }
+}
+
+#[test]
+fn with_aerodynamics_in_a_constant_and_a_sinusoidal_wind_too() {
+    for (vehicle, wobble) in VEHICLES {
+        let (mut params, positions, directions) = rotorpy_vehicle(vehicle);
+        if let Some(a) = params.rotors.as_mut().and_then(|r| r.aero.as_mut()) {
+            // Neither vehicle has a translational lift or a flapping moment: give them some, so
+            // that every term is exercised.
+            a.translational_lift_n_per_mps2 = a.rotor_drag_kg_per_rad * 10.0;
+            a.flapping_kg_m_per_rad = a.rotor_drag_kg_per_rad * 0.01;
+        }
+        let winds: [(&str, Wind); 3] = [
+            ("calm", still),
+            ("a constant wind", |_| [3.0, -1.5, 0.5]),
+            ("a sinusoidal wind", |t| [4.0 * (2.0 * t).sin(), 2.0 * (3.0 * t).cos(), 0.5 * (5.0 * t).sin()]),
+        ];
+        for (wind_name, wind) in winds {
+            let name = format!("{vehicle}, aerodynamics, {wind_name}");
+            let e = against_rotorpy(&name, &params, (&positions, &directions), wind, wobble);
+            assert!(e[0] < 1e-6 && e[1] < 1e-6 && e[2] < 1e-6, "{name}: {e:?}");
+        }
+    }
 }

@@ -173,8 +173,8 @@ impl Plant {
             (self.state, m.speeds) =
                 rk4_step_rotors(&self.params, &m.rotors, (&self.state, &m.speeds), &command, disturbance, h);
         }
-        self.applied = rotor_input(m.rotors.wrench(&m.speeds[..m.rotors.count()]));
-        self.disturbance = *disturbance;
+        // What acts now, for the accelerometer: the rotors' force and moments at the step's end.
+        (self.applied, self.disturbance) = rotor_forces(&m.rotors, &self.state, &m.speeds, disturbance);
     }
 
     /// Integrates one control period `period_s` with the input and disturbance held constant
@@ -213,9 +213,19 @@ pub fn rk4_step(params: &PlantParams, x: &State, u: &Input, d: &Disturbance, h_s
     x.advanced(&slope, h_s)
 }
 
-/// The body input of a rotor wrench `(thrust, moments about body x, y, z)`.
-fn rotor_input([thrust_n, mx, my, mz]: [f64; 4]) -> Input {
-    Input { thrust_n, torque_body_nm: nalgebra::Vector3::new(mx, my, mz) }
+/// What the rotors at speeds `w` do to the body in state `x` under `d`: the body-z force and the
+/// moments as an input, and the disturbance with the rotors' lateral aerodynamic force added
+/// (in the world frame, as the plant's equations take an external force).
+fn rotor_forces(rotors: &rotors::Rotors, x: &State, w: &rotors::Speeds, d: &Disturbance) -> (Input, Disturbance) {
+    let r = model::world_from_body(&x.euler_rad);
+    let air = d.wind_world_mps + d.wind_shear_per_s * (x.pos_world_m.z - d.wind_ref_altitude_m);
+    let v_body = r.transpose() * (x.vel_world_mps - air);
+    let (f, m) = rotors.body_wrench(&w[..rotors.count()], &x.omega_body_rad_s.into(), &v_body.into());
+    let mut acting = *d;
+    if f[0] != 0.0 || f[1] != 0.0 {
+        acting.force_world_n += r * nalgebra::Vector3::new(f[0], f[1], 0.0);
+    }
+    (Input { thrust_n: f[2], torque_body_nm: nalgebra::Vector3::from(m) }, acting)
 }
 
 /// One RK4 step of the body and its motors together: the motors' lag toward `command` (held),
@@ -229,11 +239,11 @@ pub fn rk4_step_rotors(
     d: &Disturbance,
     h_s: f64,
 ) -> (State, rotors::Speeds) {
-    let n = rotors.count();
     let slope = |x: &State, w: &rotors::Speeds| {
-        let dx = model::derivative(params, x, &rotor_input(rotors.wrench(&w[..n])), d);
+        let (u, d) = rotor_forces(rotors, x, w, d);
+        let dx = model::derivative(params, x, &u, &d);
         let mut dw = [0.0; rotors::MAX_ROTORS];
-        for i in 0..n {
+        for i in 0..rotors.count() {
             dw[i] = rotors.motor_rate(w[i], command[i]);
         }
         (dx, dw)

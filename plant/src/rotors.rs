@@ -61,6 +61,45 @@ pub struct RotorsParams {
     pub speed_min_rad_s: f64,
     /// The fastest a motor turns, rad/s. Default 1500 (Hummingbird).
     pub speed_max_rad_s: f64,
+    /// The aerodynamics of RotorPy's `compute_body_wrench`, off unless given (`[plant.rotors.aero]`).
+    pub aero: Option<Aero>,
+}
+
+/// The aerodynamic terms, as RotorPy models them (`rotorpy.vehicles.multirotor`,
+/// `Multirotor.compute_body_wrench`), all from the airspeed: the body's `v_b = Rᵀ (ξ̇ − v_wind)`,
+/// and at rotor `i` the local `v_i = v_b + ω × r_i`.
+///
+/// - parasitic drag on the frame, at the centre of mass: `D = −|v_b| diag(c_D) v_b`;
+/// - rotor drag (the H-force) and induced inflow, at each hub: `H_i = −ω_i diag(k_d, k_d, k_z) v_i`;
+/// - translational lift, along body z: `ΔT_i = k_h (v_{i,x}² + v_{i,y}²)`;
+/// - blade flapping, a moment at each hub: `M_i = −k_flap ω_i (v_i × e_z)`.
+///
+/// Defaults: RotorPy's Hummingbird (`hummingbird_params.py`; it has no `k_h` or `k_flap`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Aero {
+    /// `(c_Dx, c_Dy, c_Dz)`, N/(m/s)². Default (0.5e-2, 0.5e-2, 1e-2).
+    pub parasitic_drag_n_per_mps2: [f64; 3],
+    /// `k_d`, N/(rad·m/s²) = kg/rad. Default 1.19e-4.
+    pub rotor_drag_kg_per_rad: f64,
+    /// `k_z`, kg/rad. Default 2.32e-4.
+    pub induced_inflow_kg_per_rad: f64,
+    /// `k_h`, N/(m/s)². Default 0.
+    pub translational_lift_n_per_mps2: f64,
+    /// `k_flap`, kg·m/rad. Default 0.
+    pub flapping_kg_m_per_rad: f64,
+}
+
+impl Default for Aero {
+    fn default() -> Self {
+        Self {
+            parasitic_drag_n_per_mps2: [0.5e-2, 0.5e-2, 1e-2],
+            rotor_drag_kg_per_rad: 1.19e-4,
+            induced_inflow_kg_per_rad: 2.32e-4,
+            translational_lift_n_per_mps2: 0.0,
+            flapping_kg_m_per_rad: 0.0,
+        }
+    }
 }
 
 impl Default for RotorsParams {
@@ -76,6 +115,7 @@ impl Default for RotorsParams {
             tau_down_s: 0.005,
             speed_min_rad_s: 0.0,
             speed_max_rad_s: 1500.0,
+            aero: None,
         }
     }
 }
@@ -144,6 +184,17 @@ impl Rotors {
                 format!("one +1 or -1 per rotor ({} rotors), got {directions:?}", positions_m.len()),
             );
         }
+        if let Some(a) = &p.aero {
+            let rotor_terms = [
+                a.rotor_drag_kg_per_rad,
+                a.induced_inflow_kg_per_rad,
+                a.translational_lift_n_per_mps2,
+                a.flapping_kg_m_per_rad,
+            ];
+            if !a.parasitic_drag_n_per_mps2.iter().chain(&rotor_terms).all(|v| v.is_finite() && *v >= 0.0) {
+                return fail("aero", "every coefficient must be finite and not negative".into());
+            }
+        }
         for (field, v) in [
             ("arm_length_m", p.arm_length_m),
             ("k_eta_n_per_rad2_s2", p.k_eta_n_per_rad2_s2),
@@ -203,6 +254,50 @@ impl Rotors {
             w[3] += self.directions[i] * self.p.k_m_nm_per_rad2_s2 * omega * omega;
         }
         w
+    }
+
+    /// The body force and moment of the rotors at `speeds` with the body turning at
+    /// `omega_body` through air at `airspeed_body` (`Rᵀ (ξ̇ − v_wind)`): thrust, drag moments and,
+    /// if declared, the aerodynamics ([`Aero`]), in the order RotorPy sums them.
+    pub fn body_wrench(
+        &self,
+        speeds_rad_s: &[f64],
+        omega_body: &[f64; 3],
+        airspeed_body: &[f64; 3],
+    ) -> ([f64; 3], [f64; 3]) {
+        let Some(a) = &self.p.aero else {
+            let w = self.wrench(speeds_rad_s);
+            return ([0.0, 0.0, w[0]], [w[1], w[2], w[3]]);
+        };
+        let cross = |u: &[f64; 3], v: &[f64; 3]| {
+            [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
+        };
+        let (mut force, mut moment) = ([0.0; 3], [0.0; 3]);
+        for (i, &omega) in speeds_rad_s.iter().enumerate() {
+            let r = self.positions_m[i];
+            let spin = cross(omega_body, &r);
+            let v = [airspeed_body[0] + spin[0], airspeed_body[1] + spin[1], airspeed_body[2] + spin[2]];
+            let thrust = self.thrust_n(omega) + a.translational_lift_n_per_mps2 * (v[0] * v[0] + v[1] * v[1]);
+            let f = [
+                -omega * a.rotor_drag_kg_per_rad * v[0],
+                -omega * a.rotor_drag_kg_per_rad * v[1],
+                thrust - omega * a.induced_inflow_kg_per_rad * v[2],
+            ];
+            let arm = cross(&r, &f);
+            // M_flap = −k_flap ω (v × e_z) = −k_flap ω (v_y, −v_x, 0).
+            let flap = [-a.flapping_kg_m_per_rad * omega * v[1], a.flapping_kg_m_per_rad * omega * v[0], 0.0];
+            let yaw = self.directions[i] * self.p.k_m_nm_per_rad2_s2 * omega * omega;
+            for k in 0..3 {
+                force[k] += f[k];
+                moment[k] += arm[k] + flap[k];
+            }
+            moment[2] += yaw;
+        }
+        let speed = airspeed_body.iter().map(|v| v * v).sum::<f64>().sqrt();
+        for k in 0..3 {
+            force[k] -= speed * a.parasitic_drag_n_per_mps2[k] * airspeed_body[k];
+        }
+        (force, moment)
     }
 
     /// The speed at which every rotor together holds `weight_n` (within the limits): where a
