@@ -76,7 +76,6 @@ fn against_rotorpy(
     wobble: f64,
 ) -> [f64; 6] {
     let r = params.rotors.clone().expect("rotors");
-    let dt = 1e-3;
     let hover = (params.mass_kg * 9.81 / (4.0 * r.k_eta_n_per_rad2_s2)).sqrt();
     // One second of commands: each rotor on its own sinusoid about hover (a climb, a roll and
     // pitch wobble of `wobble` times the amplitudes, and a yaw), and for 50 ms the two rotors of
@@ -84,7 +83,7 @@ fn against_rotorpy(
     // held per tick.
     let commands: Vec<Vec<f64>> = (0..1000)
         .map(|k| {
-            let t = k as f64 * dt;
+            let t = k as f64 * DT;
             (0..4)
                 .map(|i| {
                     let f = [1.0, 1.7, 2.3, 3.1][i];
@@ -95,8 +94,34 @@ fn against_rotorpy(
                 .collect()
         })
         .collect();
-    let winds: Vec<[f64; 3]> = (0..1000).map(|k| wind(k as f64 * dt)).collect();
+    let e = fly_both(name, params, rotor_order, hover, &commands, wind);
+    let asked = commands.iter().flatten().copied().fold(0.0f64, f64::max);
+    assert!(e[3] > 0.5 && e[4] > 0.2, "{name}: the sequence must exercise the vehicle: {e:?}");
+    assert!(asked > r.speed_max_rad_s && e[5] <= r.speed_max_rad_s, "{name}: commands past the limit, clipped: {e:?}");
+    e
+}
 
+/// The control period both fly at, s.
+const DT: f64 = 1e-3;
+
+/// The same `commands` (one per tick) through the plant and through RotorPy, the motors at
+/// `start` rad/s: the differences and the flight's size (see [`against_rotorpy`]).
+fn fly_both(
+    name: &str,
+    params: &PlantParams,
+    rotor_order: (&[[f64; 3]], &[f64]),
+    start: f64,
+    commands: &[Vec<f64>],
+    wind: Wind,
+) -> [f64; 6] {
+    let r = params.rotors.clone().expect("rotors");
+    let dt = DT;
+    let winds: Vec<[f64; 3]> = (0..commands.len()).map(|k| wind(k as f64 * dt)).collect();
+
+    let mut params = params.clone();
+    if let Some(r) = &mut params.rotors {
+        r.initial_speed_rad_s = Some(start);
+    }
     let mut plant = Plant::new(params.clone(), State::default()).expect("valid plant");
     let mut ours = Vec::new();
     for (c, w) in commands.iter().zip(&winds) {
@@ -119,7 +144,7 @@ fn against_rotorpy(
         "mass": params.mass_kg, "inertia": params.inertia_kg_m2, "rotor_pos": rotor_order.0,
         "rotor_directions": rotor_order.1, "k_eta": r.k_eta_n_per_rad2_s2, "k_m": r.k_m_nm_per_rad2_s2,
         "tau_m": r.tau_up_s, "speed_min": r.speed_min_rad_s, "speed_max": r.speed_max_rad_s, "aero": aero,
-        "initial_speed": hover, "dt": dt, "commands": commands, "winds": winds,
+        "initial_speed": start, "dt": dt, "commands": commands, "winds": winds, "ground": params.ground.is_some(),
     });
     let (case_path, out_path) = (dir.path("case.json"), dir.path("rotorpy.json"));
     std::fs::write(&case_path, case.to_string()).expect("case");
@@ -149,7 +174,8 @@ fn against_rotorpy(
         e[4] = e[4].max(rot[(2, 2)].clamp(-1.0, 1.0).acos());
     }
     println!(
-        "{name}: against RotorPy over 1 s: position {:.3e} m, attitude (rotation matrix) {:.3e}, rotor speeds {:.3e} rad/s; the vehicle moved {:.2} m, tilted {:.1} deg, its top rotor speed {:.1} rad/s",
+        "{name}: against RotorPy over {} s: position {:.3e} m, attitude (rotation matrix) {:.3e}, rotor speeds {:.3e} rad/s; the vehicle moved {:.2} m, tilted {:.1} deg, its top rotor speed {:.1} rad/s",
+        commands.len() as f64 * dt,
         e[0],
         e[1],
         e[2],
@@ -157,9 +183,6 @@ fn against_rotorpy(
         e[4].to_degrees(),
         e[5]
     );
-    assert!(e[3] > 0.5 && e[4] > 0.2, "{name}: the sequence must exercise the vehicle: {e:?}");
-    let asked = commands.iter().flatten().copied().fold(0.0f64, f64::max);
-    assert!(asked > r.speed_max_rad_s && e[5] <= r.speed_max_rad_s, "{name}: commands past the limit, clipped: {e:?}");
     e
 }
 
@@ -206,5 +229,27 @@ fn with_aerodynamics_in_a_constant_and_a_sinusoidal_wind_too() {
             let e = against_rotorpy(&name, &params, (&positions, &directions), wind, wobble);
             assert!(e[0] < 1e-6 && e[1] < 1e-6 && e[2] < 1e-6, "{name}: {e:?}");
         }
+    }
+}
+
+#[test]
+fn landed_with_the_motors_off_it_takes_off_as_rotorpy_says() {
+    for (vehicle, _) in VEHICLES {
+        let (mut params, positions, directions) = rotorpy_vehicle(vehicle);
+        params.ground = Some(plant::Ground::default());
+        let hover =
+            (params.mass_kg * 9.81 / (4.0 * params.rotors.as_ref().expect("rotors").k_eta_n_per_rad2_s2)).sqrt();
+        // Motors off on the ground; a ramp to 1.25 x hover over 0.8 s, a little more on one side
+        // (a roll moment the ground holds level until the vehicle lifts), held to 1.5 s.
+        let commands: Vec<Vec<f64>> = (0..1500)
+            .map(|k| {
+                let ramp = (k as f64 / 800.0).min(1.0);
+                (0..4).map(|i| hover * 1.25 * ramp * if i == 0 { 1.01 } else { 1.0 }).collect()
+            })
+            .collect();
+        let name = format!("{vehicle}, take-off from the ground");
+        let e = fly_both(&name, &params, (&positions, &directions), 0.0, &commands, still);
+        assert!(e[3] > 0.1, "{name}: it must take off: {e:?}");
+        assert!(e[0] < 1e-4, "{name}: position differs from RotorPy's by {} m", e[0]);
     }
 }

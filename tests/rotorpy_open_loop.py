@@ -5,9 +5,10 @@ usage: python tests/rotorpy_open_loop.py CASE.json OUT.json
 CASE.json (written by tests/rotorpy.rs): the vehicle (`mass`, `inertia`, `rotor_pos` in RotorPy's
 order, `rotor_directions`, `k_eta`, `k_m`, `tau_m`, `speed_min`, `speed_max`), `aero` (null, or
 `c_D`, `k_d`, `k_z`, `k_h`, `k_flap`), `initial_speed`, `dt`, `commands` (one list of rotor
-speeds per tick) and `winds` (the air's velocity, world frame, per tick). OUT.json: after each
+speeds per tick), `winds` (the air's velocity, world frame, per tick) and `ground` (RotorPy's
+ground contact on or off). OUT.json: after each
 tick, the position (m), the rotation matrix body to world (row-major) and the rotor speeds.
-RotorPy's integrator at tight tolerances (RK45, rtol = atol = 1e-12), no motor noise, no ground.
+RotorPy's integrator at tight tolerances (RK45, rtol = atol = 1e-12), no motor noise.
 """
 
 import json
@@ -46,6 +47,7 @@ def main(case_path, out_path):
     }
     vehicle = Multirotor(
         params, initial_state=state, control_abstraction="cmd_motor_speeds", aero=aero is not None,
+        enable_ground=case["ground"],
         integrator_kwargs={"method": "RK45", "rtol": 1e-12, "atol": 1e-12},
     )
     out = []

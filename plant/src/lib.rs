@@ -25,7 +25,7 @@ pub mod node;
 pub mod rotors;
 pub mod sensors;
 
-pub use model::{Disturbance, DragParams, Input, Model, PlantParams, RotorParams, State, StateDot};
+pub use model::{Disturbance, DragParams, Ground, Input, Model, PlantParams, RotorParams, State, StateDot};
 pub use node::InitialState;
 
 /// Why a plant cannot be built.
@@ -90,7 +90,9 @@ impl Plant {
             Some(r) => {
                 let rotors = rotors::Rotors::new(r)?;
                 let mut speeds = [0.0; rotors::MAX_ROTORS];
-                speeds[..rotors.count()].fill(rotors.hover_speed_rad_s(params.mass_kg * params.gravity_mps2));
+                let start =
+                    r.initial_speed_rad_s.unwrap_or(rotors.hover_speed_rad_s(params.mass_kg * params.gravity_mps2));
+                speeds[..rotors.count()].fill(start);
                 Some(Motors { rotors, speeds, initial: speeds, last: None })
             }
             None => None,
@@ -173,6 +175,9 @@ impl Plant {
             (self.state, m.speeds) =
                 rk4_step_rotors(&self.params, &m.rotors, (&self.state, &m.speeds), &command, disturbance, h);
         }
+        if let Some(g) = &self.params.ground {
+            g.settle(&mut self.state);
+        }
         // What acts now, for the accelerometer: the rotors' force and moments at the step's end.
         (self.applied, self.disturbance) = rotor_forces(&m.rotors, &self.state, &m.speeds, disturbance);
     }
@@ -197,6 +202,9 @@ impl Plant {
         };
         for _ in 0..self.params.substeps {
             self.state = rk4_step(&self.params, &self.state, &applied, disturbance, h);
+        }
+        if let Some(g) = &self.params.ground {
+            g.settle(&mut self.state);
         }
         self.applied = applied;
         self.disturbance = *disturbance;
@@ -452,5 +460,44 @@ mod tests {
         assert_eq!(both.validate().map_err(|e| e.field_and_reason().0), Err("rotors".to_string()));
         let bad = with_rotors(0.01, -1.0);
         assert_eq!(bad.validate().map_err(|e| e.field_and_reason().0), Err("rotors.tau_down_s".to_string()));
+    }
+
+    #[test]
+    fn on_the_ground_it_neither_sinks_nor_bounces_and_friction_stops_it() {
+        let params = PlantParams { ground: Some(Ground::default()), ..Default::default() };
+        // Dropped from 0.5 m with no thrust, sliding at 1 m/s and yawing.
+        let start = State {
+            pos_world_m: Vector3::new(0.0, 0.0, 0.5),
+            vel_world_mps: Vector3::new(1.0, 0.0, 0.0),
+            euler_rad: Vector3::new(0.0, 0.0, 0.3),
+            ..State::default()
+        };
+        let mut plant = Plant::new(params, start).expect("valid");
+        let (mut landed, mut lowest) = (None, f64::INFINITY);
+        for k in 0..2000 {
+            plant.step(&Input::default(), &Disturbance::default(), 1e-3);
+            let x = plant.state();
+            lowest = lowest.min(x.pos_world_m.z);
+            if landed.is_none() && x.pos_world_m.z == 0.0 {
+                landed = Some((k, x.vel_world_mps.x));
+            }
+        }
+        let (k, vx) = landed.expect("it lands");
+        // Free fall: sqrt(2 h / g) = 0.319 s.
+        assert!((k as f64 * 1e-3 - (2.0 * 0.5 / 9.81f64).sqrt()).abs() < 2e-3, "landed at tick {k}");
+        assert_eq!(lowest, 0.0, "never below the ground");
+        let x = plant.state();
+        assert_eq!((x.pos_world_m.z, x.vel_world_mps.z), (0.0, 0.0), "no bounce");
+        // Friction: the horizontal speed shrinks by 1 − β every period on the ground.
+        let periods = 2000 - 1 - k as i32;
+        assert!((x.vel_world_mps.x - vx * 0.7f64.powi(periods)).abs() < 1e-12, "{}", x.vel_world_mps.x);
+        assert_eq!((x.euler_rad.x, x.euler_rad.y, x.euler_rad.z), (0.0, 0.0, 0.3), "level, yaw kept");
+        assert_eq!(x.omega_body_rad_s, Vector3::zeros(), "no spin");
+        // At rest with a hover-short thrust it stays exactly where it is.
+        let before = *plant.state();
+        for _ in 0..500 {
+            plant.step(&Input { thrust_n: 5.0, ..Input::default() }, &Disturbance::default(), 1e-3);
+        }
+        assert_eq!(plant.state().pos_world_m, before.pos_world_m);
     }
 }

@@ -86,6 +86,46 @@ pub struct PlantParams {
     /// Aerodynamic drag from the airspeed (how wind velocity becomes force). Default none: the
     /// paper's model has no drag, its wind is a force.
     pub drag: DragParams,
+    /// The ground at `z = 0` (`[plant.ground]`): off unless given.
+    pub ground: Option<Ground>,
+}
+
+/// The ground plane `z = 0`, as RotorPy models it (`Multirotor._on_ground`,
+/// `_handle_vehicle_on_ground`): below `contact_height_m` the vehicle is on the ground; there a
+/// normal force cancels any net downward force, and after every control period it stands on the
+/// plane (`z = 0`, no downward speed), level (roll and pitch zero, its yaw kept, no body rates),
+/// its horizontal speed scaled by `1 − friction_beta` (friction). So it cannot sink or bounce,
+/// and at rest it neither drifts nor spins; it takes off when the thrust exceeds its weight.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ground {
+    /// Height under which the vehicle is on the ground, m. Default 0.001 (RotorPy's).
+    pub contact_height_m: f64,
+    /// The share of the horizontal speed lost each control period on the ground, in [0.1, 0.5]
+    /// (RotorPy clamps it so). Default 0.3 (RotorPy's).
+    pub friction_beta: f64,
+}
+
+impl Default for Ground {
+    fn default() -> Self {
+        Self { contact_height_m: 0.001, friction_beta: 0.3 }
+    }
+}
+
+impl Ground {
+    /// The vehicle after a control period on the ground (see [`Ground`]); untouched in the air.
+    pub fn settle(&self, x: &mut State) {
+        if x.pos_world_m.z > self.contact_height_m {
+            return;
+        }
+        x.pos_world_m.z = 0.0;
+        x.vel_world_mps.z = x.vel_world_mps.z.max(0.0);
+        x.vel_world_mps.x *= 1.0 - self.friction_beta;
+        x.vel_world_mps.y *= 1.0 - self.friction_beta;
+        x.omega_body_rad_s = Vector3::zeros();
+        x.euler_rad.x = 0.0;
+        x.euler_rad.y = 0.0;
+    }
 }
 
 /// Drag on the airframe from the velocity relative to the air, `v_rel = ξ̇ − v_wind`, per world
@@ -126,6 +166,7 @@ impl Default for PlantParams {
             rotor: None,
             rotors: None,
             drag: DragParams::default(),
+            ground: None,
         }
     }
 }
@@ -164,6 +205,17 @@ impl PlantParams {
             return Err(PlantError::Param {
                 field: "drag",
                 reason: "every coefficient must be finite and not negative".into(),
+            });
+        }
+        if let Some(g) = &self.ground
+            && !(g.contact_height_m.is_finite() && g.contact_height_m >= 0.0 && (0.1..=0.5).contains(&g.friction_beta))
+        {
+            return Err(PlantError::Param {
+                field: "ground",
+                reason: format!(
+                    "contact_height_m must be finite and not negative and friction_beta in [0.1, 0.5], got {} and {}",
+                    g.contact_height_m, g.friction_beta
+                ),
             });
         }
         if let Some(r) = &self.rotors {
@@ -311,7 +363,14 @@ pub fn derivative(params: &PlantParams, x: &State, u: &Input, d: &Disturbance) -
         let air = d.wind_world_mps + d.wind_shear_per_s * (x.pos_world_m.z - d.wind_ref_altitude_m);
         force += params.drag.force_n(&(x.vel_world_mps - air));
     }
-    let d_vel = force / m - Vector3::new(0.0, 0.0, params.gravity_mps2);
+    let mut d_vel = force / m - Vector3::new(0.0, 0.0, params.gravity_mps2);
+    if let Some(g) = &params.ground
+        && x.pos_world_m.z <= g.contact_height_m
+        && d_vel.z < 0.0
+    {
+        // On the ground, its normal force cancels whatever pushes down (RotorPy's `_s_dot_fn`).
+        d_vel.z = 0.0;
+    }
     let w = x.omega_body_rad_s;
     let tau = u.torque_body_nm + d.torque_body_nm;
     let (d_euler, d_omega) = match params.model {

@@ -63,6 +63,9 @@ pub struct RotorsParams {
     pub speed_max_rad_s: f64,
     /// The aerodynamics of RotorPy's `compute_body_wrench`, off unless given (`[plant.rotors.aero]`).
     pub aero: Option<Aero>,
+    /// Every motor's speed at the start, rad/s (0 for a vehicle landed with its motors off).
+    /// Default: the hover speed of the vehicle's weight (released in hover).
+    pub initial_speed_rad_s: Option<f64>,
 }
 
 /// The aerodynamic terms, as RotorPy models them (`rotorpy.vehicles.multirotor`,
@@ -116,6 +119,7 @@ impl Default for RotorsParams {
             speed_min_rad_s: 0.0,
             speed_max_rad_s: 1500.0,
             aero: None,
+            initial_speed_rad_s: None,
         }
     }
 }
@@ -183,6 +187,11 @@ impl Rotors {
                 "directions",
                 format!("one +1 or -1 per rotor ({} rotors), got {directions:?}", positions_m.len()),
             );
+        }
+        if let Some(w) = p.initial_speed_rad_s
+            && !(w.is_finite() && w >= p.speed_min_rad_s && w <= p.speed_max_rad_s)
+        {
+            return fail("initial_speed_rad_s", format!("must lie within the speed limits, got {w}"));
         }
         if let Some(a) = &p.aero {
             let rotor_terms = [
