@@ -214,9 +214,11 @@ fn with_aerodynamics_in_a_constant_and_a_sinusoidal_wind_too() {
     for (vehicle, wobble) in VEHICLES {
         let (mut params, positions, directions) = rotorpy_vehicle(vehicle);
         if let Some(a) = params.rotors.as_mut().and_then(|r| r.aero.as_mut()) {
-            // Neither vehicle has a translational lift or a flapping moment: give them some, so
-            // that every term is exercised.
-            a.translational_lift_n_per_mps2 = a.rotor_drag_kg_per_rad * 10.0;
+            // Neither vehicle has a flapping moment, nor the Crazyflie a translational lift: give
+            // them some, so that every term is exercised (the Hummingbird keeps its own k_h).
+            if a.translational_lift_n_per_mps2 == 0.0 {
+                a.translational_lift_n_per_mps2 = a.rotor_drag_kg_per_rad * 10.0;
+            }
             a.flapping_kg_m_per_rad = a.rotor_drag_kg_per_rad * 0.01;
         }
         let winds: [(&str, Wind); 3] = [
@@ -251,5 +253,46 @@ fn landed_with_the_motors_off_it_takes_off_as_rotorpy_says() {
         let e = fly_both(&name, &params, (&positions, &directions), 0.0, &commands, still);
         assert!(e[3] > 0.1, "{name}: it must take off: {e:?}");
         assert!(e[0] < 1e-4, "{name}: position differs from RotorPy's by {} m", e[0]);
+    }
+}
+
+#[test]
+fn the_vehicle_presets_are_rotorpys_own_numbers() {
+    for (vehicle, _) in VEHICLES {
+        let (theirs, positions, directions) = rotorpy_vehicle(vehicle);
+        let sets = vec![format!("plant.vehicle={vehicle}")];
+        let ours = orchestrator::scenario::load("paper-calm", &sets).expect("the preset loads").scenario.plant;
+        assert_eq!((ours.mass_kg, ours.inertia_kg_m2), (theirs.mass_kg, theirs.inertia_kg_m2), "{vehicle}");
+        let (o, t) = (ours.rotors.expect("rotors"), theirs.rotors.expect("rotors"));
+        assert_eq!(
+            (
+                o.k_eta_n_per_rad2_s2,
+                o.k_m_nm_per_rad2_s2,
+                o.tau_up_s,
+                o.tau_down_s,
+                o.speed_min_rad_s,
+                o.speed_max_rad_s
+            ),
+            (
+                t.k_eta_n_per_rad2_s2,
+                t.k_m_nm_per_rad2_s2,
+                t.tau_up_s,
+                t.tau_down_s,
+                t.speed_min_rad_s,
+                t.speed_max_rad_s
+            ),
+            "{vehicle}"
+        );
+        assert_eq!(o.aero, t.aero, "{vehicle}");
+        // The same rotors (RotorPy lists them in another order): each of ours is one of theirs,
+        // spinning the same way.
+        let built = plant::rotors::Rotors::new(&o).expect("valid");
+        for (i, p) in built.positions().iter().enumerate() {
+            let j = positions
+                .iter()
+                .position(|q| (0..3).all(|k| (p[k] - q[k]).abs() < 1e-9))
+                .unwrap_or_else(|| panic!("{vehicle}: rotor {i} at {p:?} is not one of RotorPy's {positions:?}"));
+            assert_eq!(built.directions()[i], directions[j], "{vehicle}: rotor {i}'s spin");
+        }
     }
 }

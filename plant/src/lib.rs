@@ -25,7 +25,7 @@ pub mod node;
 pub mod rotors;
 pub mod sensors;
 
-pub use model::{Disturbance, DragParams, Ground, Input, Model, PlantParams, RotorParams, State, StateDot};
+pub use model::{Disturbance, DragParams, Ground, Input, Model, PlantParams, RotorParams, State, StateDot, Vehicle};
 pub use node::InitialState;
 
 /// Why a plant cannot be built.

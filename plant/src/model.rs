@@ -64,10 +64,27 @@ impl RotorParams {
     }
 }
 
+/// A named vehicle: the scenario fills its parameters from the vehicle's preset where it leaves
+/// them unset (the presets, with their sources, are the orchestrator's `vehicles/*.toml`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Vehicle {
+    /// The paper's: 1 kg, the inertia of a far bigger airframe, commanded by the wrench.
+    #[default]
+    Paper,
+    /// RotorPy's AscTec Hummingbird (0.5 kg, rotors and motors, aerodynamics).
+    Hummingbird,
+    /// RotorPy's Bitcraze Crazyflie 2.0 (30 g).
+    Crazyflie,
+}
+
 /// Physical parameters of the vehicle and of its integration. Defaults are the paper's Section 4.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantParams {
+    /// The vehicle these parameters start from (its preset fills what the scenario leaves
+    /// unset). Default: the paper's.
+    pub vehicle: Option<Vehicle>,
     /// `m`, kg. Default 1.
     pub mass_kg: f64,
     /// `(I_x, I_y, I_z)`, the diagonal of the inertia matrix, kg·m² (N·m·s²). Default (0.62, 0.62, 1.24).
@@ -158,6 +175,7 @@ impl DragParams {
 impl Default for PlantParams {
     fn default() -> Self {
         Self {
+            vehicle: None,
             mass_kg: 1.0,
             inertia_kg_m2: [0.62, 0.62, 1.24],
             gravity_mps2: 9.81,

@@ -77,7 +77,7 @@ pub struct RotorsParams {
 /// - translational lift, along body z: `ΔT_i = k_h (v_{i,x}² + v_{i,y}²)`;
 /// - blade flapping, a moment at each hub: `M_i = −k_flap ω_i (v_i × e_z)`.
 ///
-/// Defaults: RotorPy's Hummingbird (`hummingbird_params.py`; it has no `k_h` or `k_flap`).
+/// Defaults: RotorPy 3.0.0's Hummingbird (`hummingbird_params.py`; its `k_flap` is 0).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Aero {
@@ -87,7 +87,7 @@ pub struct Aero {
     pub rotor_drag_kg_per_rad: f64,
     /// `k_z`, kg/rad. Default 2.32e-4.
     pub induced_inflow_kg_per_rad: f64,
-    /// `k_h`, N/(m/s)². Default 0.
+    /// `k_h`, N/(m/s)². Default 3.39e-3.
     pub translational_lift_n_per_mps2: f64,
     /// `k_flap`, kg·m/rad. Default 0.
     pub flapping_kg_m_per_rad: f64,
@@ -99,7 +99,7 @@ impl Default for Aero {
             parasitic_drag_n_per_mps2: [0.5e-2, 0.5e-2, 1e-2],
             rotor_drag_kg_per_rad: 1.19e-4,
             induced_inflow_kg_per_rad: 2.32e-4,
-            translational_lift_n_per_mps2: 0.0,
+            translational_lift_n_per_mps2: 3.39e-3,
             flapping_kg_m_per_rad: 0.0,
         }
     }
@@ -238,6 +238,16 @@ impl Rotors {
             return fail("positions_m", "the rotors cannot produce every wrench (the allocation is singular)".into());
         }
         Ok(Self { p: p.clone(), positions_m, directions, thrust_to_wrench, wrench_to_thrust })
+    }
+
+    /// Each rotor's hub in the body frame, m.
+    pub fn positions(&self) -> &[[f64; 3]] {
+        &self.positions_m
+    }
+
+    /// Each rotor's spin direction.
+    pub fn directions(&self) -> &[f64] {
+        &self.directions
     }
 
     /// How many rotors.

@@ -33,6 +33,13 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("gnss-wind", include_str!("../../scenarios/gnss-wind.toml")),
 ];
 
+/// The vehicle presets (`plant.vehicle`), each a partial scenario with its sources: `(vehicle,
+/// TOML)`.
+pub const VEHICLES: &[(plant::Vehicle, &str)] = &[
+    (plant::Vehicle::Hummingbird, include_str!("../../vehicles/hummingbird.toml")),
+    (plant::Vehicle::Crazyflie, include_str!("../../vehicles/crazyflie.toml")),
+];
+
 /// The scenario `quadbench run` runs with no argument: the paper's headline case.
 pub const DEFAULT_SCENARIO: &str = "paper-wind-smc";
 
@@ -271,8 +278,9 @@ impl Scenario {
     ///   on by default): the controller's boundary layer and altitude sliding term the observer
     ///   was tuned with, for the noise it is told of.
     /// - Each sensor's `preset`: the keys of its sub-table it leaves unset.
+    /// - The vehicle's (`plant.vehicle`): every key of its preset file ([`VEHICLES`]).
     pub fn fill_presets(&mut self, user_set: impl Fn(&str) -> bool) -> Vec<PresetChoice> {
-        let mut chosen = Vec::new();
+        let mut chosen = self.fill_vehicle(&user_set);
         if self.estimator.kind == estimator::EstimatorKind::Observer
             && let Some(t) = self.estimator.observer.controller_tuning()
         {
@@ -299,6 +307,29 @@ impl Scenario {
                 let preset = format!("{:?}", spec.preset.map_or("", |p| p.name()));
                 chosen.push(PresetChoice { preset, key: format!("sensors.{name}.{key}"), value });
             }
+        }
+        chosen
+    }
+
+    /// The vehicle preset's part of [`Scenario::fill_presets`].
+    fn fill_vehicle(&mut self, user_set: &impl Fn(&str) -> bool) -> Vec<PresetChoice> {
+        let Some((vehicle, source)) = VEHICLES.iter().find(|(v, _)| Some(*v) == self.plant.vehicle) else {
+            return Vec::new();
+        };
+        // The presets are ours and parse (a test holds them); the tree round trip is `--set`'s.
+        let (Ok(preset), Ok(mut root)) = (toml::from_str::<toml::Table>(source), toml::Value::try_from(&*self)) else {
+            return Vec::new();
+        };
+        let name = format!("plant.vehicle = {:?}", format!("{vehicle:?}").to_lowercase());
+        let mut chosen = Vec::new();
+        for (key, value) in sets::leaves(&preset) {
+            if !user_set(&key) && sets::put(&mut root, &key, value.clone()).is_ok() {
+                chosen.push(PresetChoice { preset: name.clone(), key, value: value.to_string() });
+            }
+        }
+        match root.try_into() {
+            Ok(filled) => *self = filled,
+            Err(_) => chosen.clear(),
         }
         chosen
     }

@@ -83,7 +83,7 @@ fn split(set: &str) -> Result<(&str, toml::Value), ScenarioError> {
 }
 
 /// Puts `value` at the dotted `key` of `root`, making the tables on the way.
-fn put(root: &mut toml::Value, key: &str, value: toml::Value) -> Result<(), ScenarioError> {
+pub(super) fn put(root: &mut toml::Value, key: &str, value: toml::Value) -> Result<(), ScenarioError> {
     let parts: Vec<&str> = key.split('.').collect();
     let mut node = root;
     for (i, part) in parts.iter().enumerate() {
@@ -110,4 +110,20 @@ pub fn parse_value(raw: &str) -> toml::Value {
         Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(raw.to_string())),
         Err(_) => toml::Value::String(raw.to_string()),
     }
+}
+
+/// Every leaf of `table` (a value that is not a table) with its dotted key.
+pub(super) fn leaves(table: &toml::Table) -> Vec<(String, toml::Value)> {
+    fn walk(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
+        for (k, v) in t {
+            let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+            match v {
+                toml::Value::Table(inner) => walk(&key, inner, out),
+                leaf => out.push((key, leaf.clone())),
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk("", table, &mut out);
+    out
 }

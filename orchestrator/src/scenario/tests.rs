@@ -206,3 +206,25 @@ fn a_sensor_preset_fills_the_keys_its_table_leaves_unset_and_the_model_is_the_sa
     let l = f.load(&[]);
     assert!(keys(&l).contains(&"sensors.position.noise_std") && !keys(&l).contains(&"sensors.position.latency_ticks"));
 }
+
+#[test]
+fn a_vehicle_preset_fills_the_plant_field_by_field_and_every_preset_parses() {
+    let sets = |s: &[&str]| s.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let l = load("paper-calm", &sets(&["plant.rotors.tau_up_s=0.01", "plant.vehicle=hummingbird"])).expect("loads");
+    let p = &l.scenario.plant;
+    let r = p.rotors.as_ref().expect("the preset's rotors");
+    assert_eq!((p.mass_kg, p.inertia_kg_m2), (0.5, [3.65e-3, 3.68e-3, 7.03e-3]));
+    assert_eq!((r.tau_up_s, r.tau_down_s, r.k_eta_n_per_rad2_s2), (0.01, 0.005, 5.57e-6), "the user's tau_up kept");
+    assert!(r.aero.is_some());
+    assert!(keys(&l).contains(&"plant.mass_kg") && !keys(&l).contains(&"plant.rotors.tau_up_s"));
+    // The paper's vehicle is the default and fills nothing.
+    assert!(load("paper-calm", &[]).expect("loads").presets.is_empty());
+    for (vehicle, source) in VEHICLES {
+        let table: toml::Table = toml::from_str(source).expect("a preset parses");
+        let mut s = load("paper-calm", &[]).expect("loads").scenario;
+        s.plant.vehicle = Some(*vehicle);
+        let filled = s.fill_presets(|_| false);
+        assert_eq!(filled.len(), sets::leaves(&table).len(), "{vehicle:?}: every key of its preset is set");
+        s.validate().expect("a preset flies a valid plant");
+    }
+}
