@@ -34,7 +34,20 @@ enum Kind {
     Direct(WaitStrategy),
     /// Recording on, and `--live` to an address where no viewer listens.
     LiveNoViewer(WaitStrategy),
+    /// The in-process loop, recording off, flying `paper-calm` on a vehicle: the paper's (on the
+    /// wrench) or, `true`, the Hummingbird with its rotors, motors and aerodynamics (the
+    /// controller told its model).
+    Vehicle {
+        hummingbird: bool,
+    },
 }
+
+/// The `--set`s that put `paper-calm` on the Hummingbird with the controller told its model.
+const HUMMINGBIRD: [&str; 3] = [
+    "plant.vehicle=hummingbird",
+    "controller.model.mass_kg=0.5",
+    "controller.model.inertia_kg_m2=[3.65e-3, 3.68e-3, 7.03e-3]",
+];
 
 /// One busy process per core (`yes > /dev/null`), killed when dropped.
 struct CompetingLoad(Vec<std::process::Child>);
@@ -187,6 +200,14 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     };
     add("in-process loop, recording off".into(), Kind::InProcess { record: false });
     add("in-process loop, recording on".into(), Kind::InProcess { record: true });
+    add(
+        "in-process loop, paper-calm, the paper's vehicle (wrench), recording off".into(),
+        Kind::Vehicle { hummingbird: false },
+    );
+    add(
+        "in-process loop, paper-calm, the Hummingbird (rotors, motors, aerodynamics), recording off".into(),
+        Kind::Vehicle { hummingbird: true },
+    );
     for w in strategies() {
         add(format!("bare iceoryx2 ring, {PROCESSES} processes, {}", w.name()), Kind::Ring(w));
     }
@@ -258,6 +279,13 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
                     let _load = CompetingLoad::start(cores)?;
                     run_testbench(&exe, scenario, ticks, &args, &out)?
                 }
+                Kind::Vehicle { hummingbird } => {
+                    let mut args = vec!["--inprocess".to_string(), "--no-record".into()];
+                    for set in HUMMINGBIRD.iter().filter(|_| hummingbird) {
+                        args.extend(["--set".to_string(), set.to_string()]);
+                    }
+                    run_testbench(&exe, "paper-calm", ticks, &args, &out)?
+                }
                 Kind::Plugin(plugin) => {
                     let file = repo.as_deref().map(|r| plugin.scenario(r)).context("no repository")?;
                     let file = file.to_str().context("non-UTF-8 path")?;
@@ -318,6 +346,14 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         find(&|k| matches!(k, Kind::InProcess { record: false })),
     );
     println!("| recording on / off, in-process | {:.3} |", rec_on / rec_off);
+    let (paper, hummingbird) = (
+        find(&|k| matches!(k, Kind::Vehicle { hummingbird: false })),
+        find(&|k| matches!(k, Kind::Vehicle { hummingbird: true })),
+    );
+    println!(
+        "| cost per tick, the Hummingbird with everything on / the paper's vehicle, in-process | {:.3} |",
+        paper / hummingbird
+    );
     let default = WaitStrategy::default();
     let (loaded_default, loaded_block) = (
         find(&|k| matches!(k, Kind::Loaded(w) if *w == default)),
