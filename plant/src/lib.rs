@@ -179,7 +179,8 @@ impl Plant {
             g.settle(&mut self.state);
         }
         // What acts now, for the accelerometer: the rotors' force and moments at the step's end.
-        (self.applied, self.disturbance) = rotor_forces(&m.rotors, &self.state, &m.speeds, disturbance);
+        let trig = model::Trig::of(&self.state.euler_rad);
+        (self.applied, self.disturbance) = rotor_forces(&m.rotors, &self.state, &m.speeds, disturbance, &trig);
     }
 
     /// Integrates one control period `period_s` with the input and disturbance held constant
@@ -224,8 +225,14 @@ pub fn rk4_step(params: &PlantParams, x: &State, u: &Input, d: &Disturbance, h_s
 /// What the rotors at speeds `w` do to the body in state `x` under `d`: the body-z force and the
 /// moments as an input, and the disturbance with the rotors' lateral aerodynamic force added
 /// (in the world frame, as the plant's equations take an external force).
-fn rotor_forces(rotors: &rotors::Rotors, x: &State, w: &rotors::Speeds, d: &Disturbance) -> (Input, Disturbance) {
-    let r = model::world_from_body(&x.euler_rad);
+fn rotor_forces(
+    rotors: &rotors::Rotors,
+    x: &State,
+    w: &rotors::Speeds,
+    d: &Disturbance,
+    trig: &model::Trig,
+) -> (Input, Disturbance) {
+    let r = model::rotation(trig);
     let air = d.wind_world_mps + d.wind_shear_per_s * (x.pos_world_m.z - d.wind_ref_altitude_m);
     let v_body = r.transpose() * (x.vel_world_mps - air);
     let (f, m) = rotors.body_wrench(&w[..rotors.count()], &x.omega_body_rad_s.into(), &v_body.into());
@@ -248,8 +255,10 @@ pub fn rk4_step_rotors(
     h_s: f64,
 ) -> (State, rotors::Speeds) {
     let slope = |x: &State, w: &rotors::Speeds| {
-        let (u, d) = rotor_forces(rotors, x, w, d);
-        let dx = model::derivative(params, x, &u, &d);
+        // The attitude's sines and cosines once, for the airspeed and the equations alike.
+        let trig = model::Trig::of(&x.euler_rad);
+        let (u, d) = rotor_forces(rotors, x, w, d, &trig);
+        let dx = model::derivative_with(params, x, &u, &d, &trig);
         let mut dw = [0.0; rotors::MAX_ROTORS];
         for i in 0..rotors.count() {
             dw[i] = rotors.motor_rate(w[i], command[i]);

@@ -349,11 +349,26 @@ pub struct Disturbance {
     pub wind_ref_altitude_m: f64,
 }
 
+/// The sines and cosines of `(φ, θ, ψ)`: `(sin, cos)` of each, computed once where the
+/// rotation and the equations of motion both need them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Trig(pub [(f64, f64); 3]);
+
+impl Trig {
+    /// Of these angles.
+    #[inline]
+    pub fn of(euler_rad: &Vector3<f64>) -> Self {
+        Self([euler_rad.x.sin_cos(), euler_rad.y.sin_cos(), euler_rad.z.sin_cos()])
+    }
+}
+
 /// `R = Rz(ψ) Ry(θ) Rx(φ)`, body to world; its third column is the thrust direction of (10).
 pub fn world_from_body(euler_rad: &Vector3<f64>) -> Matrix3<f64> {
-    let (sphi, cphi) = euler_rad.x.sin_cos();
-    let (sth, cth) = euler_rad.y.sin_cos();
-    let (spsi, cpsi) = euler_rad.z.sin_cos();
+    rotation(&Trig::of(euler_rad))
+}
+
+/// [`world_from_body`] from the angles' sines and cosines.
+pub fn rotation(&Trig([(sphi, cphi), (sth, cth), (spsi, cpsi)]): &Trig) -> Matrix3<f64> {
     Matrix3::new(
         cpsi * cth,
         cpsi * sth * sphi - spsi * cphi,
@@ -369,11 +384,15 @@ pub fn world_from_body(euler_rad: &Vector3<f64>) -> Matrix3<f64> {
 
 /// The equations of motion: `ẋ = f(x, u, d)`.
 pub fn derivative(params: &PlantParams, x: &State, u: &Input, d: &Disturbance) -> StateDot {
+    derivative_with(params, x, u, d, &Trig::of(&x.euler_rad))
+}
+
+/// [`derivative`] with the attitude's sines and cosines given (`trig` must be
+/// `Trig::of(&x.euler_rad)`): for a caller that has them already.
+pub fn derivative_with(params: &PlantParams, x: &State, u: &Input, d: &Disturbance, trig: &Trig) -> StateDot {
     let m = params.mass_kg;
     let [ix, iy, iz] = params.inertia_kg_m2;
-    let (sphi, cphi) = x.euler_rad.x.sin_cos();
-    let (sth, cth) = x.euler_rad.y.sin_cos();
-    let (spsi, cpsi) = x.euler_rad.z.sin_cos();
+    let Trig([(sphi, cphi), (sth, cth), (spsi, cpsi)]) = *trig;
     // (10)-(11), translation: m ξ̈ = R (0, 0, u1)ᵀ − (0, 0, m g)ᵀ + d_F.
     let thrust_dir = Vector3::new(cpsi * sth * cphi + spsi * sphi, spsi * sth * cphi - cpsi * sphi, cphi * cth);
     let mut force = thrust_dir * u.thrust_n + d.force_world_n;
