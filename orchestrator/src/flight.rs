@@ -195,11 +195,6 @@ impl<'a> Flight<'a> {
         self.next
     }
 
-    /// The scenario flown.
-    pub fn scenario(&self) -> &'a Scenario {
-        self.scenario
-    }
-
     /// A component or fault event.
     pub fn event(&mut self, event: Event) {
         self.observer.event(event);

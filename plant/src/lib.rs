@@ -192,9 +192,10 @@ impl Plant {
         if let Some(m) = &mut self.motors {
             let t = input.torque_body_nm;
             let allocation = m.rotors.allocate([input.thrust_n, t.x, t.y, t.z]);
-            let speeds = allocation.speeds_rad_s.clone();
-            m.last = Some(allocation);
-            self.step_rotor_speeds(&speeds, disturbance, period_s);
+            self.step_rotor_speeds(&allocation.speeds_rad_s, disturbance, period_s);
+            if let Some(m) = &mut self.motors {
+                m.last = Some(allocation);
+            }
             return;
         }
         let applied = match &self.params.rotor {

@@ -164,9 +164,7 @@ pub struct Rotors {
     p: RotorsParams,
     positions_m: Vec<[f64; 3]>,
     directions: Vec<f64>,
-    /// `(T, M_x, M_y, M_z) = A f`, `f` the rotor thrusts.
-    thrust_to_wrench: DMatrix<f64>,
-    /// Its (pseudo-)inverse: the least-norm thrusts of a wrench.
+    /// The least-norm rotor thrusts of a wrench: the right inverse of `(T, M_x, M_y, M_z) = A f`.
     wrench_to_thrust: DMatrix<f64>,
 }
 
@@ -237,7 +235,7 @@ impl Rotors {
         if (&thrust_to_wrench * &wrench_to_thrust - DMatrix::identity(4, 4)).abs().max() > 1e-9 {
             return fail("positions_m", "the rotors cannot produce every wrench (the allocation is singular)".into());
         }
-        Ok(Self { p: p.clone(), positions_m, directions, thrust_to_wrench, wrench_to_thrust })
+        Ok(Self { p: p.clone(), positions_m, directions, wrench_to_thrust })
     }
 
     /// Each rotor's hub in the body frame, m.
@@ -337,14 +335,6 @@ impl Rotors {
         (command_rad_s - speed_rad_s) / tau
     }
 
-    /// The lag's exact step over `dt_s` toward a held `command`: `ω_c + (ω − ω_c) e^{−dt/τ}` (the
-    /// direction of the change cannot reverse within a step, so one `τ` holds throughout).
-    pub fn motor_step(&self, speed_rad_s: f64, command_rad_s: f64, dt_s: f64) -> f64 {
-        let c = self.limit(command_rad_s);
-        let tau = if c >= speed_rad_s { self.p.tau_up_s } else { self.p.tau_down_s };
-        c + (speed_rad_s - c) * (-dt_s / tau).exp()
-    }
-
     /// The rotor speeds for `wrench` `(thrust N, moments N·m about body x, y, z)`, within the
     /// speed limits. When the rotors cannot produce it, the priority policy gives up, in order:
     /// the yaw moment (scaled down as far as needed), then the roll and pitch moments (scaled,
@@ -367,11 +357,6 @@ impl Rotors {
             f.iter().map(|fi| self.limit((fi.max(0.0) / self.p.k_eta_n_per_rad2_s2).sqrt())).collect();
         let achieved = self.wrench(&speeds_rad_s);
         Allocation { speeds_rad_s, achieved, saturation }
-    }
-
-    /// The wrench matrix `A` of `(T, M_x, M_y, M_z) = A f` over the rotor thrusts.
-    pub fn thrust_to_wrench(&self) -> &DMatrix<f64> {
-        &self.thrust_to_wrench
     }
 }
 
@@ -418,25 +403,14 @@ mod tests {
     }
 
     #[test]
-    fn the_motor_lag_follows_its_closed_form_up_and_down() {
+    fn the_motor_lag_runs_at_its_own_time_constant_up_and_down_within_the_limits() {
         let r = Rotors::new(&RotorsParams { tau_up_s: 0.02, tau_down_s: 0.05, ..Default::default() }).expect("valid");
-        // A step from 400 to 1000 rad/s: ω(t) = 1000 − 600 e^{−t/τ_up}, stepped in 1 ms.
-        let mut w = 400.0;
-        for k in 1..=100 {
-            w = r.motor_step(w, 1000.0, 1e-3);
-            let t = k as f64 * 1e-3;
-            assert!((w - (1000.0 - 600.0 * (-t / 0.02).exp())).abs() < 1e-9, "up at {t}: {w}");
-        }
-        // Down to 200 with τ_down, and the rate form agrees at the start.
-        assert!((r.motor_rate(w, 200.0) - (200.0 - w) / 0.05).abs() < 1e-12);
-        let start = w;
-        for k in 1..=100 {
-            w = r.motor_step(w, 200.0, 1e-3);
-            let t = k as f64 * 1e-3;
-            assert!((w - (200.0 + (start - 200.0) * (-t / 0.05).exp())).abs() < 1e-9, "down at {t}");
-        }
-        // A command past the limit is followed to the limit, not beyond.
-        assert_eq!(r.motor_step(1500.0, 9000.0, 1.0), 1500.0);
+        // ω̇ = (ω_c − ω)/τ, τ_up speeding up and τ_down slowing down (the plant's closed-form climb
+        // test integrates it in the loop).
+        assert_eq!(r.motor_rate(400.0, 1000.0), 600.0 / 0.02);
+        assert_eq!(r.motor_rate(1000.0, 400.0), -600.0 / 0.05);
+        assert_eq!(r.motor_rate(700.0, 700.0), 0.0);
+        assert_eq!((r.limit(9000.0), r.limit(-5.0)), (1500.0, 0.0), "commands clipped to the speed limits");
     }
 
     #[test]
