@@ -148,10 +148,11 @@ pub fn command(
     lockstep::samples::CommandSample {
         tick: tick.tick,
         status: estimate.status & lockstep::samples::status::INPUT_FLAGS,
-        reserved: 0,
+        level: lockstep::samples::level::WRENCH,
         thrust_n: applied[0],
         torque_nm: [applied[1], applied[2], applied[3]],
         raw_thrust_n: raw[0],
         raw_torque_nm: [raw[1], raw[2], raw[3]],
+        rotor_cmd: [0.0; lockstep::samples::MAX_ROTORS],
     }
 }

@@ -106,6 +106,13 @@ pub fn all() -> Vec<TypeLayout> {
             acc_world_mps2: [f64; 3],
             applied_thrust_n: f64,
             applied_torque_nm: [f64; 3],
+            rotors: u32,
+            vehicle_flags: u32,
+            rotor_speed_rad_s: [f64; 8],
+            rotor_target_rad_s: [f64; 8],
+            battery_v: f64,
+            battery_current_a: f64,
+            battery_used_mah: f64,
         }),
         layout!(MeasurementSample {
             tick: u64,
@@ -116,6 +123,7 @@ pub fn all() -> Vec<TypeLayout> {
             gyro_body_rad_s: [f64; 3],
             accel_body_mps2: [f64; 3],
             stamp_tick: [u64; 4],
+            battery_v: f64,
         }),
         layout!(EstimateSample {
             tick: u64,
@@ -134,11 +142,12 @@ pub fn all() -> Vec<TypeLayout> {
         layout!(CommandSample {
             tick: u64,
             status: u32,
-            reserved: u32,
+            level: u32,
             thrust_n: f64,
             torque_nm: [f64; 3],
             raw_thrust_n: f64,
             raw_torque_nm: [f64; 3],
+            rotor_cmd: [f64; 8],
         }),
         layout!(HelloSample { role: u32, layout_version: u32, pid: u32, reserved: u32 }),
     ]

@@ -18,6 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use lockstep::Role;
+use lockstep::samples::level;
 use serde::Serialize;
 use trace::{Event, Level, TickRecord};
 
@@ -207,11 +208,15 @@ impl<'a> Flight<'a> {
 
     /// Tick `next()`'s record through every step; the ending if it ends the run.
     pub fn record(&mut self, r: &TickRecord) -> Option<Ending> {
+        let bad_level = if r.command.level == level::WRENCH { None } else { self.bad_level(r) };
         let bad = non_finite(r);
         let derived = Derived::of(r);
         self.tally.add(r, &derived);
         self.observer.tick(r);
         self.next += 1;
+        if let Some(reason) = bad_level {
+            return Some(Ending::aborted(reason));
+        }
         if let Some((role, field, value)) = bad {
             return Some(Ending::aborted(format!(
                 "{role}: published {field} = {value} at tick {} (t = {:.3} s): a number must be finite",
@@ -224,6 +229,26 @@ impl<'a> Flight<'a> {
         }
         if self.next.is_multiple_of(PROGRESS_TICKS) {
             self.observer.progress(self.next);
+        }
+        None
+    }
+}
+
+impl Flight<'_> {
+    /// Why the record's command level cannot be flown: a level this layout does not define, or
+    /// rotor commands to the built-in plant of a vehicle without rotors.
+    fn bad_level(&self, r: &TickRecord) -> Option<String> {
+        let c = &r.command;
+        let at = format!("at tick {} (t = {:.3} s)", r.tick.tick, r.tick.t_s());
+        let Some(name) = level::name(c.level) else {
+            let known = level::NAMES.map(|(v, n)| format!("{v} ({n})")).join(", ");
+            return Some(format!("controller: published command.level = {} {at}: the levels are {known}", c.level));
+        };
+        let builtin_plant = self.scenario.components.plant.command.is_none();
+        if builtin_plant && self.scenario.plant.rotors.is_none() {
+            return Some(format!(
+                "controller: published command.level = {name} {at}, but the vehicle has no rotors: declare [plant.rotors] or a plant.vehicle (hummingbird, crazyflie, ...), or command the wrench"
+            ));
         }
         None
     }
@@ -315,7 +340,10 @@ fn all_finite(r: &TickRecord) -> bool {
         + c.thrust_n * 0.0
         + zero(&c.torque_nm)
         + c.raw_thrust_n * 0.0
-        + zero(&c.raw_torque_nm);
+        + zero(&c.raw_torque_nm)
+        + zero(&c.rotor_cmd)
+        + zero(&s.rotor_speed_rad_s)
+        + m.battery_v * 0.0;
     z == 0.0
 }
 
@@ -347,10 +375,13 @@ pub fn non_finite(r: &TickRecord) -> Option<(Role, String, f64)> {
         (Role::Estimator, "estimate.acc_world_mps2", &e.acc_world_mps2),
         (Role::Controller, "command.thrust_n", std::slice::from_ref(&c.thrust_n)),
     ];
-    let more: [(Role, &str, &[f64]); 3] = [
+    let more: [(Role, &str, &[f64]); 6] = [
         (Role::Controller, "command.torque_nm", &c.torque_nm),
         (Role::Controller, "command.raw_thrust_n", std::slice::from_ref(&c.raw_thrust_n)),
         (Role::Controller, "command.raw_torque_nm", &c.raw_torque_nm),
+        (Role::Controller, "command.rotor_cmd", &c.rotor_cmd),
+        (Role::Plant, "state.rotor_speed_rad_s", &s.rotor_speed_rad_s),
+        (Role::Plant, "measurement.battery_v", std::slice::from_ref(&m.battery_v)),
     ];
     fields.iter().chain(&more).find_map(|(role, field, values)| {
         let i = values.iter().position(|v| !v.is_finite())?;

@@ -96,10 +96,10 @@ impl Tally {
     pub fn add(&mut self, r: &TickRecord, derived: &crate::envelope::Derived) {
         let h = &mut self.hasher;
         h.update(r.tick.digest_bytes());
-        h.update(samples::as_bytes(&r.state));
-        h.update(samples::as_bytes(&r.measurement));
+        h.update(r.state.digest_bytes());
+        h.update(r.measurement.digest_bytes());
         h.update(samples::as_bytes(&r.estimate));
-        h.update(samples::as_bytes(&r.command));
+        h.update(r.command.digest_bytes());
         self.ticks += 1;
 
         let t_s = r.tick.t_s();

@@ -7,8 +7,10 @@
 //!   per control period; what the plant process and the in-process loop both run.
 //! - [`node`]: the thin process wrapper on the lockstep runtime.
 //! - [`rotors`]: rotors and motors as flight software meets them (thrust and drag moment per
-//!   rotor, motor lag, speed limits, the allocation with its saturation policy); not yet in the
-//!   integration: the first layer of the vehicle issue.
+//!   rotor, motor lag, speed limits, the allocation with its saturation policy, RotorPy's
+//!   aerodynamics, the throttle curve).
+//! - [`battery`]: the pack whose voltage sags under the rotors' load and caps their speed.
+//! - [`Command`]: the three command levels a controller may choose, tick by tick.
 //!
 //! ```
 //! use plant::{Plant, PlantParams, Input, Disturbance, State};
@@ -20,6 +22,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod battery;
 pub mod model;
 pub mod node;
 pub mod rotors;
@@ -42,6 +45,14 @@ pub enum PlantError {
     /// A rotor or motor parameter (`[plant.rotors]`).
     #[error(transparent)]
     Rotors(#[from] rotors::RotorsError),
+    /// A battery parameter (`[plant.battery]`).
+    #[error("plant.battery.{field}: {reason}")]
+    Battery {
+        /// The key, relative to `[plant.battery]`.
+        field: &'static str,
+        /// What is wrong and what is allowed.
+        reason: String,
+    },
 }
 
 impl PlantError {
@@ -50,8 +61,21 @@ impl PlantError {
         match self {
             PlantError::Param { field, reason } => (field.to_string(), reason.clone()),
             PlantError::Rotors(e) => (format!("rotors.{}", e.field), e.reason.clone()),
+            PlantError::Battery { field, reason } => (format!("battery.{field}"), reason.clone()),
         }
     }
+}
+
+/// What a controller asks of the plant for one control period: one of the command levels
+/// (`lockstep::samples::level`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Command {
+    /// The wrench (the paper's level): applied as it is, or allocated to the rotors.
+    Wrench(Input),
+    /// Each rotor's target speed, rad/s (the first [`rotors::Rotors::count`]).
+    RotorSpeeds(rotors::Speeds),
+    /// Normalized motor outputs 0..1, through the throttle curve.
+    MotorOutputs(rotors::Speeds),
 }
 
 /// The rotors of a plant that has them, and their motors' state.
@@ -61,8 +85,36 @@ struct Motors {
     speeds: rotors::Speeds,
     /// Where a reset puts them: every rotor at the hover speed of the vehicle's weight.
     initial: rotors::Speeds,
-    /// The last allocation of a command: the speeds commanded and what had to give.
+    /// The last allocation of a wrench command: the speeds commanded and what had to give.
     last: Option<rotors::Allocation>,
+    /// What each motor was driven toward over the last period, rad/s.
+    targets: rotors::Speeds,
+    /// The battery capped a target over the last period.
+    battery_limited: bool,
+    /// The motors' noise draws.
+    noise: lockstep::random::Stream,
+}
+
+/// The motors' noise stream ("MOTR").
+const MOTOR_NOISE_STREAM: u64 = 0x4d4f_5452_0000;
+
+/// What the vehicle's parts report after a period: for the state sample's vehicle block.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct VehicleReport {
+    /// How many rotors (0: none).
+    pub rotors: u32,
+    /// `lockstep::samples::vehicle_flags` bits.
+    pub flags: u32,
+    /// Each rotor's speed, rad/s.
+    pub speeds_rad_s: rotors::Speeds,
+    /// Each motor's target over the last period, rad/s.
+    pub targets_rad_s: rotors::Speeds,
+    /// The battery's terminal voltage, current and charge drawn (zeros without one).
+    pub battery_v: f64,
+    /// A.
+    pub battery_current_a: f64,
+    /// mA·h.
+    pub battery_used_mah: f64,
 }
 
 /// The simulated vehicle: parameters, current state, fixed-step RK4.
@@ -80,6 +132,10 @@ pub struct Plant {
     sensors: sensors::Sensors,
     /// Rotors with motors, when `params.rotors` declares them.
     motors: Option<Motors>,
+    /// The battery, when `params.battery` declares one (with rotors only).
+    battery: Option<battery::Battery>,
+    /// The tick of the next step (the motors' noise is drawn by it).
+    tick: u64,
 }
 
 impl Plant {
@@ -93,9 +149,21 @@ impl Plant {
                 let start =
                     r.initial_speed_rad_s.unwrap_or(rotors.hover_speed_rad_s(params.mass_kg * params.gravity_mps2));
                 speeds[..rotors.count()].fill(start);
-                Some(Motors { rotors, speeds, initial: speeds, last: None })
+                Some(Motors {
+                    rotors,
+                    speeds,
+                    initial: speeds,
+                    last: None,
+                    targets: speeds,
+                    battery_limited: false,
+                    noise: lockstep::random::Stream::new(0, MOTOR_NOISE_STREAM),
+                })
             }
             None => None,
+        };
+        let battery = match (&params.battery, &params.rotors) {
+            (Some(b), Some(r)) => Some(battery::Battery::new(*b, r.speed_max_rad_s)),
+            _ => None,
         };
         Ok(Self {
             params,
@@ -105,7 +173,65 @@ impl Plant {
             disturbance: Disturbance::default(),
             sensors: sensors::Sensors::exact(),
             motors,
+            battery,
+            tick: 0,
         })
+    }
+
+    /// The same plant drawing its motors' noise from the run seeded with `seed`.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        if let Some(m) = &mut self.motors {
+            m.noise = lockstep::random::Stream::new(seed, MOTOR_NOISE_STREAM);
+        }
+        self
+    }
+
+    /// The tick the next step belongs to (the motors' noise is drawn by it); after each step
+    /// it counts on by itself.
+    pub fn at_tick(&mut self, tick: u64) {
+        self.tick = tick;
+    }
+
+    /// The battery, when the vehicle has one.
+    pub fn battery(&self) -> Option<&battery::Battery> {
+        self.battery.as_ref()
+    }
+
+    /// What the vehicle's parts did over the last period (all zero without rotors).
+    pub fn vehicle_report(&self) -> VehicleReport {
+        use lockstep::samples::vehicle_flags as f;
+        let Some(m) = &self.motors else { return VehicleReport::default() };
+        let mut flags = 0;
+        if let Some(g) = &self.params.ground
+            && self.state.pos_world_m.z <= g.contact_height_m
+        {
+            flags |= f::GROUND_CONTACT;
+        }
+        flags |= match m.last.as_ref().map(|a| a.saturation) {
+            Some(rotors::Saturation::Yaw) => f::SATURATED_YAW,
+            Some(rotors::Saturation::RollPitch) => f::SATURATED_YAW | f::SATURATED_ROLL_PITCH,
+            Some(rotors::Saturation::Thrust) => f::SATURATED_YAW | f::SATURATED_ROLL_PITCH | f::SATURATED_THRUST,
+            Some(rotors::Saturation::None) | None => 0,
+        };
+        if m.battery_limited {
+            flags |= f::BATTERY_LIMITED;
+        }
+        let (mut v, mut a, mut used) = (0.0, 0.0, 0.0);
+        if let Some(b) = &self.battery {
+            (v, a, used) = (b.terminal_v(), b.current_a(), b.used_mah());
+            if b.is_empty() {
+                flags |= f::BATTERY_EMPTY;
+            }
+        }
+        VehicleReport {
+            rotors: m.rotors.count() as u32,
+            flags,
+            speeds_rad_s: m.speeds,
+            targets_rad_s: m.targets,
+            battery_v: v,
+            battery_current_a: a,
+            battery_used_mah: used,
+        }
     }
 
     /// The same plant measuring itself with `sensors` (the paper's exact ones by default).
@@ -154,23 +280,58 @@ impl Plant {
         self.motors.as_ref().map(|m| (&m.speeds[..m.rotors.count()], m.last.as_ref()))
     }
 
-    /// Back to the initial state, the motors at their initial speeds.
+    /// Back to the initial state, the motors at their initial speeds, the battery as charged
+    /// as at the start.
     pub fn reset_state(&mut self) {
         self.state = self.initial;
         if let Some(m) = &mut self.motors {
-            (m.speeds, m.last) = (m.initial, None);
+            (m.speeds, m.last, m.targets, m.battery_limited) = (m.initial, None, m.initial, false);
+        }
+        if let (Some(b), Some(r)) = (&self.params.battery, &self.params.rotors) {
+            self.battery = Some(battery::Battery::new(*b, r.speed_max_rad_s));
+        }
+        self.tick = 0;
+    }
+
+    /// The fastest the motors can turn now: their limit, or the battery's ceiling below it.
+    fn top_speed_rad_s(&self) -> f64 {
+        let limit = self.params.rotors.as_ref().map_or(0.0, |r| r.speed_max_rad_s);
+        self.battery.as_ref().map_or(limit, |b| b.speed_ceiling_rad_s().min(limit))
+    }
+
+    /// Integrates one control period under `command` at whichever level it is. Rotor speeds
+    /// and motor outputs need rotors: without them the vehicle gets no input.
+    pub fn step_command(&mut self, command: &Command, disturbance: &Disturbance, period_s: f64) {
+        match command {
+            Command::Wrench(input) => self.step(input, disturbance, period_s),
+            Command::RotorSpeeds(w) => self.step_rotor_speeds(w, disturbance, period_s),
+            Command::MotorOutputs(u) => {
+                let top = self.top_speed_rad_s();
+                let Some(m) = &self.motors else { return self.step(&Input::default(), disturbance, period_s) };
+                let w: rotors::Speeds = std::array::from_fn(|i| m.rotors.throttle_speed_rad_s(u[i], top));
+                self.step_rotor_speeds(&w, disturbance, period_s);
+            }
         }
     }
 
-    /// Integrates one control period with each rotor's speed command held (clipped to the
-    /// motors' limits): the rotor-speed command level, open loop. Without rotors, nothing moves.
+    /// Integrates one control period with each rotor's speed command held (with the motors'
+    /// noise, clipped to their limits and the battery's ceiling): the rotor-speed command level,
+    /// open loop. Without rotors, the vehicle gets no input.
     pub fn step_rotor_speeds(&mut self, command_rad_s: &[f64], disturbance: &Disturbance, period_s: f64) {
-        let Some(m) = &mut self.motors else { return };
+        let top = self.top_speed_rad_s();
+        let Some(m) = &mut self.motors else { return self.step(&Input::default(), disturbance, period_s) };
+        m.last = None;
         let h = period_s / f64::from(self.params.substeps);
+        let sigma = m.rotors.params().noise_rad_s;
         let mut command = [0.0; rotors::MAX_ROTORS];
-        for (c, w) in command.iter_mut().zip(command_rad_s.iter().take(m.rotors.count())) {
-            *c = m.rotors.limit(*w);
+        m.battery_limited = false;
+        for (i, (c, w)) in command.iter_mut().zip(command_rad_s.iter().take(m.rotors.count())).enumerate() {
+            let noisy = if sigma > 0.0 { w + sigma * m.noise.normal(self.tick, i as u64) } else { *w };
+            let limited = m.rotors.limit(noisy);
+            m.battery_limited |= limited > top;
+            *c = limited.min(top);
         }
+        m.targets = command;
         for _ in 0..self.params.substeps {
             (self.state, m.speeds) =
                 rk4_step_rotors(&self.params, &m.rotors, (&self.state, &m.speeds), &command, disturbance, h);
@@ -178,9 +339,13 @@ impl Plant {
         if let Some(g) = &self.params.ground {
             g.settle(&mut self.state);
         }
+        if let Some(b) = &mut self.battery {
+            b.draw(m.rotors.shaft_power_w(&m.speeds), period_s);
+        }
         // What acts now, for the accelerometer: the rotors' force and moments at the step's end.
         let trig = model::Trig::of(&self.state.euler_rad);
         (self.applied, self.disturbance) = rotor_forces(&m.rotors, &self.state, &m.speeds, disturbance, &trig);
+        self.tick += 1;
     }
 
     /// Integrates one control period `period_s` with the input and disturbance held constant
@@ -198,6 +363,7 @@ impl Plant {
             }
             return;
         }
+        self.tick += 1;
         let applied = match &self.params.rotor {
             Some(rotor) => rotor.saturate(input),
             None => *input,

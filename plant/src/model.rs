@@ -105,6 +105,8 @@ pub struct PlantParams {
     pub drag: DragParams,
     /// The ground at `z = 0` (`[plant.ground]`): off unless given.
     pub ground: Option<Ground>,
+    /// The battery ([`crate::battery`], `[plant.battery]`; with rotors only): off unless given.
+    pub battery: Option<crate::battery::BatteryParams>,
 }
 
 /// The ground plane `z = 0`, as RotorPy models it (`Multirotor._on_ground`,
@@ -185,6 +187,7 @@ impl Default for PlantParams {
             rotors: None,
             drag: DragParams::default(),
             ground: None,
+            battery: None,
         }
     }
 }
@@ -244,6 +247,16 @@ impl PlantParams {
                 });
             }
             crate::rotors::Rotors::new(r)?;
+        }
+        if let Some(b) = &self.battery {
+            if self.rotors.is_none() {
+                return Err(PlantError::Param {
+                    field: "battery",
+                    reason: "a battery powers rotors with motors: declare [plant.rotors] (or a plant.vehicle) too"
+                        .into(),
+                });
+            }
+            b.check().map_err(|(field, reason)| PlantError::Battery { field, reason })?;
         }
         if let Some(r) = &self.rotor {
             positive("rotor.arm_length_m", r.arm_length_m)?;

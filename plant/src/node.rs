@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::sensors::{Sensors, SensorsConfig};
-use crate::{Disturbance, Input, Plant, PlantParams, State};
+use crate::{Command, Disturbance, Input, Plant, PlantParams, State};
 
 /// The vehicle's state at `t = 0` (the `initial` key of the plant's parameter table).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -71,7 +71,7 @@ impl PlantRole for Plant {
         let models = sensors.resolve(rate_hz).map_err(|e| ParamsError::Invalid(e.to_string()))?;
         let plant: PlantParams = Params::new(table).parse()?;
         let plant = Plant::new(plant, initial.state()).map_err(|e| ParamsError::Invalid(e.to_string()))?;
-        Ok(plant.with_sensors(Sensors::new(models, seed, 1.0 / rate_hz)))
+        Ok(plant.with_sensors(Sensors::new(models, seed, 1.0 / rate_hz)).with_seed(seed))
     }
 
     fn reset(&mut self) {
@@ -84,6 +84,7 @@ impl PlantRole for Plant {
     fn output(&mut self, tick: &PlantTick) -> (StateSample, MeasurementSample) {
         let x = self.state();
         let acc = self.acceleration_world_mps2();
+        let vehicle = self.vehicle_report();
         let state = StateSample {
             tick: tick.tick,
             status: 0,
@@ -95,14 +96,25 @@ impl PlantRole for Plant {
             acc_world_mps2: acc.into(),
             applied_thrust_n: self.applied().thrust_n,
             applied_torque_nm: self.applied().torque_body_nm.into(),
+            rotors: vehicle.rotors,
+            vehicle_flags: vehicle.flags,
+            rotor_speed_rad_s: vehicle.speeds_rad_s,
+            rotor_target_rad_s: vehicle.targets_rad_s,
+            battery_v: vehicle.battery_v,
+            battery_current_a: vehicle.battery_current_a,
+            battery_used_mah: vehicle.battery_used_mah,
         };
         let truth = self.sensed_truth(&acc);
-        let measurement = self.sensors.measure(tick.tick, &truth);
+        let mut measurement = self.sensors.measure(tick.tick, &truth);
+        if let Some(b) = self.battery() {
+            // The flight controller's voltage divider: read every tick, exactly.
+            measurement.battery_v = b.terminal_v();
+            measurement.fresh |= lockstep::samples::fresh::BATTERY;
+        }
         (state, measurement)
     }
 
     fn advance(&mut self, tick: &PlantTick, command: &CommandSample) {
-        let input = Input { thrust_n: command.thrust_n, torque_body_nm: Vector3::from(command.torque_nm) };
         let disturbance = Disturbance {
             force_world_n: Vector3::from(tick.disturbance.force_world_n),
             torque_body_nm: Vector3::from(tick.disturbance.torque_body_nm),
@@ -110,6 +122,19 @@ impl PlantRole for Plant {
             wind_shear_per_s: Vector3::from(tick.disturbance.wind_shear_per_s),
             wind_ref_altitude_m: tick.disturbance.wind_ref_altitude_m,
         };
-        self.step(&input, &disturbance, tick.period_s);
+        self.at_tick(tick.tick);
+        self.step_command(&command_of(command), &disturbance, tick.period_s);
+    }
+}
+
+/// The plant's [`Command`] of a command sample. A level this layout does not define gives no
+/// input (the orchestrator ends such a run, naming the controller, at the tick it arrives).
+pub fn command_of(c: &CommandSample) -> Command {
+    use lockstep::samples::level;
+    match c.level {
+        level::WRENCH => Command::Wrench(Input { thrust_n: c.thrust_n, torque_body_nm: Vector3::from(c.torque_nm) }),
+        level::ROTOR_SPEEDS => Command::RotorSpeeds(c.rotor_cmd),
+        level::MOTOR_OUTPUTS => Command::MotorOutputs(c.rotor_cmd),
+        _ => Command::Wrench(Input::default()),
     }
 }

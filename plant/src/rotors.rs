@@ -1,5 +1,4 @@
-//! Rotors and motors, as a flight controller meets them (issue 26's first layer; not yet wired
-//! into the plant's integration): each rotor's position and spin direction, its thrust
+//! Rotors and motors, as a flight controller meets them: each rotor's position and spin direction, its thrust
 //! `T_i = k_η ω_i²` along body z and its drag moment `±k_m ω_i²` about body z, the motor's
 //! first-order lag toward its commanded speed, the speed limits, and the allocation of a wrench
 //! to rotor speeds with a priority policy when the rotors cannot produce it.
@@ -66,6 +65,14 @@ pub struct RotorsParams {
     /// Every motor's speed at the start, rad/s (0 for a vehicle landed with its motors off).
     /// Default: the hover speed of the vehicle's weight (released in hover).
     pub initial_speed_rad_s: Option<f64>,
+    /// The throttle curve of normalized motor outputs `u` in 0..1 (the ESC's): the target speed
+    /// is `ω_min + (ω_top − ω_min) ((1 − a) u + a u²)` with `a` this value, in [0, 1], and `ω_top`
+    /// the top speed (the battery's ceiling when there is one). Default 0: speed linear in `u`.
+    pub throttle_quadratic: f64,
+    /// The motors' speed noise: each motor's target gets a normal draw of this standard
+    /// deviation every control period, rad/s (counter-based: the run's seed, the tick and the
+    /// rotor). Default 0.
+    pub noise_rad_s: f64,
 }
 
 /// The aerodynamic terms, as RotorPy models them (`rotorpy.vehicles.multirotor`,
@@ -120,6 +127,8 @@ impl Default for RotorsParams {
             speed_max_rad_s: 1500.0,
             aero: None,
             initial_speed_rad_s: None,
+            throttle_quadratic: 0.0,
+            noise_rad_s: 0.0,
         }
     }
 }
@@ -213,6 +222,12 @@ impl Rotors {
             if !(v.is_finite() && v > 0.0) {
                 return fail(field, format!("must be positive, got {v}"));
             }
+        }
+        if !(0.0..=1.0).contains(&p.throttle_quadratic) {
+            return fail("throttle_quadratic", format!("must lie in [0, 1], got {}", p.throttle_quadratic));
+        }
+        if !(p.noise_rad_s.is_finite() && p.noise_rad_s >= 0.0) {
+            return fail("noise_rad_s", format!("must be finite and not negative, got {}", p.noise_rad_s));
         }
         if !(p.speed_min_rad_s.is_finite() && p.speed_min_rad_s >= 0.0 && p.speed_min_rad_s < p.speed_max_rad_s) {
             return fail("speed_min_rad_s", format!("must lie in [0, speed_max_rad_s), got {}", p.speed_min_rad_s));
@@ -321,6 +336,24 @@ impl Rotors {
     /// plant with rotors starts, released in hover.
     pub fn hover_speed_rad_s(&self, weight_n: f64) -> f64 {
         self.limit((weight_n / (self.count() as f64 * self.p.k_eta_n_per_rad2_s2)).sqrt())
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &RotorsParams {
+        &self.p
+    }
+
+    /// The speed the throttle curve gives normalized output `u` (clamped to 0..1) when the
+    /// motors can reach `top_rad_s`.
+    pub fn throttle_speed_rad_s(&self, u: f64, top_rad_s: f64) -> f64 {
+        let (a, u) = (self.p.throttle_quadratic, u.clamp(0.0, 1.0));
+        let lo = self.p.speed_min_rad_s;
+        lo + (top_rad_s - lo).max(0.0) * ((1.0 - a) * u + a * u * u)
+    }
+
+    /// The rotors' shaft power at `speeds`: each drag moment times its speed, `Σ k_m ω³`, W.
+    pub fn shaft_power_w(&self, speeds_rad_s: &[f64]) -> f64 {
+        speeds_rad_s.iter().take(self.count()).map(|w| self.p.k_m_nm_per_rad2_s2 * w * w * w.abs()).sum()
     }
 
     /// The command a motor can follow: clipped to the speed limits.

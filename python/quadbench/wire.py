@@ -9,7 +9,7 @@ so the two cannot drift apart unnoticed.
 import ctypes
 
 #: The version of the sample layouts (Rust: `lockstep::samples::LAYOUT_VERSION`).
-LAYOUT_VERSION = 5
+LAYOUT_VERSION = 6
 
 u32 = ctypes.c_uint32
 u64 = ctypes.c_uint64
@@ -32,12 +32,12 @@ class FrameHeader(ctypes.Structure):
     _fields_ = [("publish_wall_ns", u64), ("next_due_wall_ns", u64)]
 
 
-@_named("quadbench.LinkDirective.v5")
+@_named("quadbench.LinkDirective.v6")
 class LinkDirective(ctypes.Structure):
     _fields_ = [("lag_ticks", u32), ("mode", u32), ("cause", u32), ("reserved", u32)]
 
 
-@_named("quadbench.RoleDirective.v5")
+@_named("quadbench.RoleDirective.v6")
 class RoleDirective(ctypes.Structure):
     _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
 
@@ -46,7 +46,7 @@ class RoleDirective(ctypes.Structure):
 SENSOR_CHANNELS = 10
 
 
-@_named("quadbench.SensorDirective.v5")
+@_named("quadbench.SensorDirective.v6")
 class SensorDirective(ctypes.Structure):
     _fields_ = [
         ("offset", f64 * SENSOR_CHANNELS),
@@ -56,7 +56,7 @@ class SensorDirective(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Faults.v5")
+@_named("quadbench.Faults.v6")
 class FaultDirectives(ctypes.Structure):
     _fields_ = [
         ("links", LinkDirective * 4),
@@ -66,7 +66,7 @@ class FaultDirectives(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Reference.v5")
+@_named("quadbench.Reference.v6")
 class ReferenceSample(ctypes.Structure):
     _fields_ = [
         ("pos_m", f64 * 3),
@@ -79,7 +79,7 @@ class ReferenceSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Disturbance.v5")
+@_named("quadbench.Disturbance.v6")
 class DisturbanceSample(ctypes.Structure):
     _fields_ = [
         ("force_world_n", f64 * 3),
@@ -90,7 +90,7 @@ class DisturbanceSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Tick.v5")
+@_named("quadbench.Tick.v6")
 class TickSample(ctypes.Structure):
     """One tick of the clock; it travels inside a `ClockSample`."""
 
@@ -110,7 +110,7 @@ class TickSample(ctypes.Structure):
 CLOCK_BATCH_TICKS = 16
 
 
-@_named("quadbench.Clock.v5")
+@_named("quadbench.Clock.v6")
 class ClockSample(ctypes.Structure):
     """What the clock topic carries: `count` consecutive ticks from `tick`, in `ticks`."""
 
@@ -123,7 +123,11 @@ class ClockSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.State.v5")
+#: At most how many rotors a vehicle has (Rust: `lockstep::samples::MAX_ROTORS`).
+MAX_ROTORS = 8
+
+
+@_named("quadbench.State.v6")
 class StateSample(ctypes.Structure):
     TOPIC = "quadbench/state"
     _fields_ = [
@@ -137,10 +141,17 @@ class StateSample(ctypes.Structure):
         ("acc_world_mps2", f64 * 3),
         ("applied_thrust_n", f64),
         ("applied_torque_nm", f64 * 3),
+        ("rotors", u32),
+        ("vehicle_flags", u32),
+        ("rotor_speed_rad_s", f64 * MAX_ROTORS),
+        ("rotor_target_rad_s", f64 * MAX_ROTORS),
+        ("battery_v", f64),
+        ("battery_current_a", f64),
+        ("battery_used_mah", f64),
     ]
 
 
-@_named("quadbench.Measurement.v5")
+@_named("quadbench.Measurement.v6")
 class MeasurementSample(ctypes.Structure):
     TOPIC = "quadbench/measurement"
     _fields_ = [
@@ -152,10 +163,11 @@ class MeasurementSample(ctypes.Structure):
         ("gyro_body_rad_s", f64 * 3),
         ("accel_body_mps2", f64 * 3),
         ("stamp_tick", u64 * 4),
+        ("battery_v", f64),
     ]
 
 
-@_named("quadbench.Estimate.v5")
+@_named("quadbench.Estimate.v6")
 class EstimateSample(ctypes.Structure):
     TOPIC = "quadbench/estimate"
     _fields_ = [
@@ -174,17 +186,18 @@ class EstimateSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Command.v5")
+@_named("quadbench.Command.v6")
 class CommandSample(ctypes.Structure):
     TOPIC = "quadbench/command"
     _fields_ = [
         ("tick", u64),
         ("status", u32),
-        ("reserved", u32),
+        ("level", u32),
         ("thrust_n", f64),
         ("torque_nm", f64 * 3),
         ("raw_thrust_n", f64),
         ("raw_torque_nm", f64 * 3),
+        ("rotor_cmd", f64 * MAX_ROTORS),
     ]
 
 
@@ -227,6 +240,12 @@ class status:
 
 #: `MeasurementSample.fresh` bits (Rust: `lockstep::samples::fresh`), in `stamp_tick` order.
 FRESH_POSITION, FRESH_YAW, FRESH_GYRO, FRESH_ACCEL = 1 << 0, 1 << 1, 1 << 2, 1 << 3
+#: `MeasurementSample.fresh`: the battery's voltage was read this tick.
+FRESH_BATTERY = 1 << 4
+
+#: `CommandSample.level` (Rust: `lockstep::samples::level`): the wrench, rotor speeds in rad/s,
+#: normalized motor outputs 0..1 (the latter two in `rotor_cmd`).
+LEVEL_WRENCH, LEVEL_ROTOR_SPEEDS, LEVEL_MOTOR_OUTPUTS = 0, 1, 2
 
 #: `TickSample.flags`: no more ticks.
 TICK_STOP = 1 << 0

@@ -15,7 +15,7 @@ pub use directives::*;
 
 /// The version of the sample layouts below. Bump it on any change to a field's meaning,
 /// order or type, and in every `#[type_name]`.
-pub const LAYOUT_VERSION: u32 = 5;
+pub const LAYOUT_VERSION: u32 = 6;
 
 /// The iceoryx2 user header of every sample: when it was published, in wall-clock time, and on
 /// a paced run's clock when the next tick is due. Timing lives here, outside the payload, so
@@ -104,7 +104,7 @@ pub mod tick_flags {
 
 /// The desired trajectory at one tick, with its analytic derivatives (what (23), (30), (36) need).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Reference.v5")]
+#[type_name("quadbench.Reference.v6")]
 #[repr(C)]
 pub struct ReferenceSample {
     /// `ξ_d`, world frame, m.
@@ -131,7 +131,7 @@ pub struct ReferenceSample {
 /// `wind_world_mps + wind_shear_per_s · (z − wind_ref_altitude_m)`: the orchestrator publishes
 /// ahead of the vehicle, so it linearizes the altitude profile around the reference altitude.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Disturbance.v5")]
+#[type_name("quadbench.Disturbance.v6")]
 #[repr(C)]
 pub struct DisturbanceSample {
     /// Force in the world frame (the paper's wind `d_F`), N.
@@ -150,7 +150,7 @@ pub struct DisturbanceSample {
 /// [`ClockSample`] batches), every component consumes them. It is the only source of simulated
 /// time: components never read the wall clock.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Tick.v5")]
+#[type_name("quadbench.Tick.v6")]
 #[repr(C)]
 pub struct TickSample {
     /// `k`.
@@ -206,7 +206,7 @@ pub const CLOCK_BATCH_TICKS: usize = 16;
 /// the end of the run; a paced run sends one tick per sample, when it is due, and its header
 /// says when the next one is.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Clock.v5")]
+#[type_name("quadbench.Clock.v6")]
 #[repr(C)]
 pub struct ClockSample {
     /// The tick of `ticks[0]`.
@@ -241,7 +241,7 @@ impl ClockSample {
 
 /// The plant's full true state at `t_k` (for recording and for full-state controllers).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.State.v5")]
+#[type_name("quadbench.State.v6")]
 #[repr(C)]
 pub struct StateSample {
     /// `k`.
@@ -264,6 +264,57 @@ pub struct StateSample {
     pub applied_thrust_n: f64,
     /// Torques applied over `[t_{k−1}, t_k)`, N·m.
     pub applied_torque_nm: [f64; 3],
+    /// The vehicle block (layout v6; all zero on a vehicle without rotors, and then outside
+    /// the trace digest: see [`StateSample::digest_bytes`]). How many rotors the vehicle has.
+    pub rotors: u32,
+    /// See [`vehicle_flags`]: ground contact, the allocation's saturation, the battery's state.
+    pub vehicle_flags: u32,
+    /// Each rotor's speed at `t_k`, rad/s (the first [`StateSample::rotors`]).
+    pub rotor_speed_rad_s: [f64; MAX_ROTORS],
+    /// The speed each motor was driven toward over `[t_{k−1}, t_k)`, rad/s: the command after
+    /// the command level's conversion, the allocation, the battery's ceiling, the limits and
+    /// the motor noise.
+    pub rotor_target_rad_s: [f64; MAX_ROTORS],
+    /// The battery's terminal voltage at `t_k`, V (0 without a battery).
+    pub battery_v: f64,
+    /// The current drawn from the battery over the last period, A.
+    pub battery_current_a: f64,
+    /// The charge drawn since the start, mA·h.
+    pub battery_used_mah: f64,
+}
+
+/// At most how many rotors a vehicle has (the length of the rotor arrays on the wire).
+pub const MAX_ROTORS: usize = 8;
+
+/// Bits of [`StateSample::vehicle_flags`].
+pub mod vehicle_flags {
+    /// The vehicle rests on (or touches) the ground.
+    pub const GROUND_CONTACT: u32 = 1 << 0;
+    /// The allocation scaled the yaw torque down (the first thing given up).
+    pub const SATURATED_YAW: u32 = 1 << 1;
+    /// The allocation scaled roll and pitch down too.
+    pub const SATURATED_ROLL_PITCH: u32 = 1 << 2;
+    /// Even the thrust could not be met: rotors clipped at their limits.
+    pub const SATURATED_THRUST: u32 = 1 << 3;
+    /// A rotor's target was above the speed the battery's voltage can reach, and capped.
+    pub const BATTERY_LIMITED: u32 = 1 << 4;
+    /// The battery is empty (its open-circuit voltage at the cut-off).
+    pub const BATTERY_EMPTY: u32 = 1 << 5;
+}
+
+impl StateSample {
+    /// The bytes the trace digest covers: the whole sample, or, when the vehicle block is all
+    /// zero (the paper's vehicle, no rotors), the part before it, so that every digest of layout
+    /// v5 holds.
+    pub fn digest_bytes(&self) -> &[u8] {
+        unless_zero_after(as_bytes(self), core::mem::offset_of!(StateSample, rotors))
+    }
+}
+
+/// `bytes` without its tail from `from` on when that tail is all zero: a block a later layout
+/// added is hashed only when it carries something.
+fn unless_zero_after(bytes: &[u8], from: usize) -> &[u8] {
+    if bytes[from..].iter().all(|b| *b == 0) { &bytes[..from] } else { bytes }
 }
 
 /// What the plant's sensors report at `t_k`: position and yaw (the paper's output feedback) and,
@@ -272,7 +323,7 @@ pub struct StateSample {
 /// sensor's latency and rate make it older than `tick`). The paper's setting, the default, is
 /// position and yaw sampled exactly every tick (both fresh, stamped `tick`) and no IMU (zeros).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Measurement.v5")]
+#[type_name("quadbench.Measurement.v6")]
 #[repr(C)]
 pub struct MeasurementSample {
     /// `k`.
@@ -292,9 +343,18 @@ pub struct MeasurementSample {
     /// The tick each reading was sampled at: position, yaw, gyroscope, accelerometer (the
     /// order of [`fresh::ALL`]).
     pub stamp_tick: [u64; 4],
+    /// The battery's voltage as the flight controller reads it, V (layout v6; zero without a
+    /// battery, and then outside the trace digest). Sampled every tick, flagged
+    /// [`fresh::BATTERY`].
+    pub battery_v: f64,
 }
 
 impl MeasurementSample {
+    /// The bytes the trace digest covers: without the battery's reading when there is none.
+    pub fn digest_bytes(&self) -> &[u8] {
+        unless_zero_after(as_bytes(self), core::mem::offset_of!(MeasurementSample, battery_v))
+    }
+
     /// Whether reading `bit` (one of [`fresh`]) was delivered this tick.
     #[inline]
     pub fn is_fresh(&self, bit: u32) -> bool {
@@ -314,12 +374,14 @@ pub mod fresh {
     pub const ACCEL: u32 = 1 << 3;
     /// Every sensor, in stamp order.
     pub const ALL: [u32; 4] = [POSITION, YAW, GYRO, ACCEL];
+    /// The battery's voltage (stamped with the sample's own tick).
+    pub const BATTERY: u32 = 1 << 4;
 }
 
 /// The estimator's output (57)-(58): tracking errors and their estimated derivatives, and, from
 /// a full-state estimator (flagged [`status::FULL_STATE`]), the vehicle's estimated state.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Estimate.v5")]
+#[type_name("quadbench.Estimate.v6")]
 #[repr(C)]
 pub struct EstimateSample {
     /// `k`.
@@ -348,17 +410,19 @@ pub struct EstimateSample {
     pub acc_world_mps2: [f64; 3],
 }
 
-/// The controller's output for `[t_k, t_{k+1})`: raw law and smoothed (applied) command.
+/// The controller's output for `[t_k, t_{k+1})`, at the [`level`] it chooses, sample by sample:
+/// the wrench (the paper's: raw law and smoothed, applied command), each rotor's speed, or
+/// normalized motor outputs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Command.v5")]
+#[type_name("quadbench.Command.v6")]
 #[repr(C)]
 pub struct CommandSample {
     /// `k`.
     pub tick: u64,
     /// See [`status`].
     pub status: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// What the command is: one of [`level`] (0, the wrench, is the default).
+    pub level: u32,
     /// `ū1`, the thrust the plant must apply (after the smoothing filter (60)), N.
     pub thrust_n: f64,
     /// `(ū2, ū3, ū4)`, the torques the plant must apply, N·m.
@@ -367,6 +431,38 @@ pub struct CommandSample {
     pub raw_thrust_n: f64,
     /// `(u2, u3, u4)` of the control law, before smoothing, N·m.
     pub raw_torque_nm: [f64; 3],
+    /// Per rotor, at [`level::ROTOR_SPEEDS`]: rad/s; at [`level::MOTOR_OUTPUTS`]: 0..1
+    /// (layout v6; all zero at the wrench level, and then outside the trace digest).
+    pub rotor_cmd: [f64; MAX_ROTORS],
+}
+
+/// Values of [`CommandSample::level`]: what the plant is asked to do.
+pub mod level {
+    /// The wrench: `thrust_n` and `torque_nm` (allocated to the rotors when the vehicle has
+    /// them).
+    pub const WRENCH: u32 = 0;
+    /// Each rotor's speed, rad/s, in `rotor_cmd` (the motors' controllers follow it, lagged,
+    /// within their limits and the battery's).
+    pub const ROTOR_SPEEDS: u32 = 1;
+    /// Normalized motor outputs 0..1 in `rotor_cmd`, as an ESC takes them: mapped to a speed by
+    /// the vehicle's throttle curve (`plant.rotors.throttle`).
+    pub const MOTOR_OUTPUTS: u32 = 2;
+    /// Every level, by name, as recordings and errors write them.
+    pub const NAMES: [(u32, &str); 3] =
+        [(WRENCH, "wrench"), (ROTOR_SPEEDS, "rotor_speeds"), (MOTOR_OUTPUTS, "motor_outputs")];
+
+    /// The name of level `v`, if it is one.
+    pub fn name(v: u32) -> Option<&'static str> {
+        NAMES.iter().find(|(l, _)| *l == v).map(|(_, n)| *n)
+    }
+}
+
+impl CommandSample {
+    /// The bytes the trace digest covers: without the rotor block at the wrench level with
+    /// nothing in it (so every digest of layout v5 holds).
+    pub fn digest_bytes(&self) -> &[u8] {
+        unless_zero_after(as_bytes(self), core::mem::offset_of!(CommandSample, rotor_cmd))
+    }
 }
 
 /// Sent once by every component when all its ports are open: the orchestrator starts the clock
@@ -509,10 +605,10 @@ mod tests {
         assert_eq!(size_of::<FaultDirectives>(), 4 * 16 + 3 * 16 + 168 + 8);
         assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 13 * 8 + 288);
         assert_eq!(size_of::<ClockSample>(), 8 + 2 * 4 + CLOCK_BATCH_TICKS * size_of::<TickSample>());
-        assert_eq!(size_of::<StateSample>(), 8 + 2 * 4 + 19 * 8);
-        assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 10 * 8 + 4 * 8);
+        assert_eq!(size_of::<StateSample>(), 8 + 2 * 4 + 19 * 8 + 2 * 4 + 19 * 8);
+        assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 10 * 8 + 4 * 8 + 8);
         assert_eq!(size_of::<EstimateSample>(), 8 + 2 * 4 + 27 * 8);
-        assert_eq!(size_of::<CommandSample>(), 8 + 2 * 4 + 8 * 8);
+        assert_eq!(size_of::<CommandSample>(), 8 + 2 * 4 + 8 * 8 + MAX_ROTORS * 8);
         assert_eq!(size_of::<HelloSample>(), 16);
     }
 
@@ -535,6 +631,26 @@ mod tests {
         for name in names {
             assert!(name.ends_with(&suffix), "{name}");
         }
+    }
+
+    #[test]
+    fn the_v6_blocks_enter_the_digest_only_when_they_carry_something() {
+        // The paper's vehicle at the wrench level hashes exactly its v5 bytes.
+        let c = CommandSample { tick: 3, thrust_n: 9.81, ..Default::default() };
+        assert_eq!(c.digest_bytes().len(), core::mem::offset_of!(CommandSample, rotor_cmd));
+        let mut speeds = c;
+        speeds.level = level::ROTOR_SPEEDS;
+        assert_eq!(speeds.digest_bytes().len(), core::mem::offset_of!(CommandSample, rotor_cmd));
+        assert_ne!(speeds.digest_bytes(), c.digest_bytes(), "the level is in the v5 part (its reserved word)");
+        speeds.rotor_cmd[7] = 1.0;
+        assert_eq!(speeds.digest_bytes().len(), size_of::<CommandSample>());
+        let s = StateSample { tick: 1, ..Default::default() };
+        assert_eq!(s.digest_bytes().len(), core::mem::offset_of!(StateSample, rotors));
+        let s = StateSample { battery_used_mah: 1e-300, ..s };
+        assert_eq!(s.digest_bytes().len(), size_of::<StateSample>());
+        let m = MeasurementSample { battery_v: 16.8, ..Default::default() };
+        assert_eq!(m.digest_bytes().len(), size_of::<MeasurementSample>());
+        assert_eq!(MeasurementSample::default().digest_bytes().len(), size_of::<MeasurementSample>() - 8);
     }
 
     #[test]
