@@ -1,8 +1,11 @@
 //! The plant's rotors and motors against a peer simulator nobody here wrote: RotorPy 3.0.0 (PyPI,
 //! installed into the tests' Python environment by the test command's own set-up), flown open
 //! loop through the same rotor-speed command sequence on its own integrator at tight tolerances.
-//! What is compared is what the plant models so far: the rigid body, each rotor's thrust and drag
-//! moment, the motor lag and the speed limits (no aerodynamics yet: RotorPy's `aero = False`).
+//! Compared: the rigid body, each rotor's thrust and drag moment, the motor lag and the speed
+//! limits, the aerodynamics (calm, constant and sinusoidal wind), the ground contact; the vehicle
+//! presets against RotorPy's parameter files; and RotorPy's `SE3Control`, imported unmodified,
+//! flying the circle in quadbench (on the EKF's estimate from realistic sensors) against the same
+//! controller in RotorPy's own simulation.
 // Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
 #![allow(clippy::expect_used)]
 
@@ -284,15 +287,117 @@ fn the_vehicle_presets_are_rotorpys_own_numbers() {
             "{vehicle}"
         );
         assert_eq!(o.aero, t.aero, "{vehicle}");
-        // The same rotors (RotorPy lists them in another order): each of ours is one of theirs,
+        // The same rotors in the same order (so a RotorPy controller's rotor i is ours), each
         // spinning the same way.
         let built = plant::rotors::Rotors::new(&o).expect("valid");
+        assert_eq!(built.count(), positions.len(), "{vehicle}");
         for (i, p) in built.positions().iter().enumerate() {
-            let j = positions
-                .iter()
-                .position(|q| (0..3).all(|k| (p[k] - q[k]).abs() < 1e-9))
-                .unwrap_or_else(|| panic!("{vehicle}: rotor {i} at {p:?} is not one of RotorPy's {positions:?}"));
-            assert_eq!(built.directions()[i], directions[j], "{vehicle}: rotor {i}'s spin");
+            let q = positions[i];
+            assert!((0..3).all(|k| (p[k] - q[k]).abs() < 1e-9), "{vehicle}: rotor {i} at {p:?}, RotorPy's at {q:?}");
+            assert_eq!(built.directions()[i], directions[i], "{vehicle}: rotor {i}'s spin");
         }
     }
+}
+
+/// The circle both fly: RotorPy's `ThreeDCircularTraj` in the plane z = 1 m, radius 1 m, one lap
+/// in 5 s (quadbench's helix with no climb is the same curve, started at the same point).
+const CIRCLE: (f64, f64, f64) = (1.0, 0.2, 1.0);
+
+#[test]
+fn rotorpy_se3_control_flown_unmodified_in_quadbench_tracks_as_in_rotorpy() {
+    let (radius_m, freq_hz, height_m) = CIRCLE;
+    let dir = common::TempDir::new("rotorpy-se3");
+    let (rate_hz, duration_s, settle_s) = (1000.0, 10.0, 2.0);
+    let hover = (0.5 * 9.81 / (4.0 * 5.57e-6f64)).sqrt();
+    let case = json!({
+        "radius_m": radius_m, "freq_hz": freq_hz, "center_m": [0.0, 0.0, height_m], "rate_hz": rate_hz,
+        "duration_s": duration_s, "settle_s": settle_s, "hover_speed_rad_s": hover,
+    });
+    let (case_path, peer_path) = (dir.path("case.json"), dir.path("rotorpy.json"));
+    std::fs::write(&case_path, case.to_string()).expect("case");
+    // RotorPy's own flight alongside ours (two cores).
+    let peer = Command::new(common::python())
+        .arg(common::root().join("tests/rotorpy_se3.py"))
+        .arg("--peer")
+        .args([&case_path, &peer_path])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("python starts");
+
+    let script = common::root().join("tests/rotorpy_se3.py");
+    let scenario = format!(
+        r#"name = "se3-circle"
+duration_s = {duration_s}
+rate_hz = {rate_hz}
+seed = 1
+settle_s = {settle_s}
+
+[initial]
+pos_world_m = [{radius_m}, 0.0, {height_m}]
+
+[plant]
+vehicle = "hummingbird"
+
+[reference]
+kind = "helix"
+center_m = [0.0, 0.0, {height_m}]
+radius_m = {radius_m}
+omega_rad_s = {omega}
+climb_mps = 0.0
+yaw_rad = 0.0
+
+# Realistic sensors: motion capture and a biased MEMS IMU, fused by the EKF.
+[sensors.position]
+preset = "mocap"
+[sensors.yaw]
+preset = "mocap-yaw"
+[sensors.gyro]
+preset = "mems-gyro"
+[sensors.accel]
+preset = "mems-accel"
+
+[estimator]
+kind = "ekf"
+
+[components.controller]
+command = ["python3", "{script}"]
+"#,
+        omega = std::f64::consts::TAU * freq_hz,
+        script = script.display()
+    );
+    let path = dir.path("se3-circle.toml");
+    std::fs::write(&path, scenario).expect("scenario");
+    let out = dir.path("out");
+    let (o, _) = common::quadbench_with_python(&[
+        "run",
+        path.to_str().expect("utf-8"),
+        "--no-record",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(
+        o.status.success(),
+        "quadbench with RotorPy's SE3Control:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary")).expect("json");
+    let peer = peer.wait_with_output().expect("peer runs");
+    assert!(peer.status.success(), "RotorPy's own flight:\n{}", String::from_utf8_lossy(&peer.stderr));
+    let theirs: Value = serde_json::from_str(&std::fs::read_to_string(&peer_path).expect("peer out")).expect("json");
+
+    let num = |v: &Value| v.as_f64().expect("number");
+    let ours_axes = ["x", "y", "z"].map(|a| num(&summary["rms_error_m"][a]));
+    let theirs_axes = [0, 1, 2].map(|i| num(&theirs["rms_error_m"][i]));
+    let norm = |a: [f64; 3]| a.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let (ours, peer_rms) = (norm(ours_axes), norm(theirs_axes));
+    println!(
+        "SE3Control on the circle, RMS position error after {settle_s} s: quadbench (EKF on mocap + MEMS IMU) {ours:.5} m {ours_axes:?}, RotorPy (true state) {peer_rms:.5} m {theirs_axes:?}: {:+.1} %; RotorPy's flight took {:.1} s wall",
+        100.0 * (ours / peer_rms - 1.0),
+        num(&theirs["wall_time_s"])
+    );
+    assert!(peer_rms > 0.01, "the circle is hard enough to leave an error to compare: {peer_rms} m");
+    assert!((ours / peer_rms - 1.0).abs() <= 0.10, "quadbench {ours} m against RotorPy's {peer_rms} m");
 }

@@ -15,6 +15,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod inner;
 pub mod law;
 pub mod model_based;
 pub mod paper;

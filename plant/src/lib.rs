@@ -676,4 +676,83 @@ mod tests {
         }
         assert_eq!(plant.state().pos_world_m, before.pos_world_m);
     }
+
+    #[test]
+    fn motor_outputs_map_through_the_throttle_curve_and_the_battery_caps_the_reachable_speed() {
+        let rotors = rotors::RotorsParams { throttle_quadratic: 0.5, speed_min_rad_s: 100.0, ..Default::default() };
+        let p = PlantParams { rotors: Some(rotors), ..with_rotors(0.005, 0.005) };
+        let mut plant = Plant::new(p.clone(), State::default()).expect("valid");
+        let mut u = [0.0; rotors::MAX_ROTORS];
+        u[..4].copy_from_slice(&[0.0, 0.25, 1.0, 7.0]);
+        plant.step_command(&Command::MotorOutputs(u), &Disturbance::default(), 1e-3);
+        // ω = ω_min + (ω_max − ω_min)((1 − a)u + a u²), u clamped to 0..1.
+        let curve = |u: f64| 100.0 + 1400.0 * (0.5 * u + 0.5 * u * u);
+        let report = plant.vehicle_report();
+        assert_eq!(report.rotors, 4);
+        assert_eq!(report.targets_rad_s[..4], [curve(0.0), curve(0.25), curve(1.0), curve(1.0)]);
+
+        // With a battery the top speed is k_v V: the full-throttle target follows the sagging
+        // voltage, and a speed command above it is capped and flagged.
+        let p = PlantParams { battery: Some(battery::BatteryParams::default()), ..p };
+        let mut plant = Plant::new(p, State::default()).expect("valid");
+        let full = [1.0; rotors::MAX_ROTORS];
+        plant.step_command(&Command::MotorOutputs(full), &Disturbance::default(), 1e-3);
+        let v0 = 16.8 - 0.024 * 0.5; // the voltage before the first draw
+        let r = plant.vehicle_report();
+        assert!((r.targets_rad_s[0] - 1500.0 * v0 / 16.8).abs() < 1e-9, "{:?}", r.targets_rad_s);
+        assert!(
+            r.battery_v < v0 && r.battery_current_a > 0.5,
+            "the load sags it: {} V, {} A",
+            r.battery_v,
+            r.battery_current_a
+        );
+        plant.step_command(&Command::RotorSpeeds([1500.0; rotors::MAX_ROTORS]), &Disturbance::default(), 1e-3);
+        let r2 = plant.vehicle_report();
+        assert!((r2.targets_rad_s[0] - 1500.0 * r.battery_v / 16.8).abs() < 1e-9);
+        assert!(r2.flags & lockstep::samples::vehicle_flags::BATTERY_LIMITED != 0);
+    }
+
+    #[test]
+    fn motor_noise_is_a_pure_function_of_seed_tick_and_rotor() {
+        let rotors = rotors::RotorsParams { noise_rad_s: 5.0, ..Default::default() };
+        let p = PlantParams { rotors: Some(rotors), ..with_rotors(0.005, 0.005) };
+        let fly = |seed: u64, from_tick: u64| {
+            let mut plant = Plant::new(p.clone(), State::default()).expect("valid").with_seed(seed);
+            plant.at_tick(from_tick);
+            let mut targets = Vec::new();
+            for _ in 0..2000 {
+                plant.step_command(&Command::RotorSpeeds([600.0; rotors::MAX_ROTORS]), &Disturbance::default(), 1e-3);
+                targets.push(plant.vehicle_report().targets_rad_s);
+            }
+            targets
+        };
+        let a = fly(1, 0);
+        assert_eq!(a, fly(1, 0), "the same seed and ticks: the same draws");
+        assert_ne!(a, fly(2, 0));
+        assert_eq!(a[1000..], fly(1, 1000)[..1000], "a draw depends on its tick, not on what came before");
+        let d: Vec<f64> = a.iter().flat_map(|t| t[..4].iter().map(|w| w - 600.0)).collect();
+        let mean = d.iter().sum::<f64>() / d.len() as f64;
+        let std = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
+        assert!(mean.abs() < 0.2 && (std - 5.0).abs() < 0.2, "mean {mean}, std {std}");
+        assert!(a.iter().all(|t| t[4..].iter().all(|w| *w == 0.0)), "unused rotors stay zero");
+    }
+
+    #[test]
+    fn landed_the_state_says_so_and_a_battery_without_rotors_is_refused() {
+        let p = PlantParams { ground: Some(Ground::default()), ..with_rotors(0.005, 0.005) };
+        let p = PlantParams {
+            rotors: p.rotors.clone().map(|r| rotors::RotorsParams { initial_speed_rad_s: Some(0.0), ..r }),
+            ..p
+        };
+        let mut plant = Plant::new(p, State::default()).expect("valid");
+        plant.step_command(&Command::RotorSpeeds([0.0; rotors::MAX_ROTORS]), &Disturbance::default(), 1e-3);
+        assert!(plant.vehicle_report().flags & lockstep::samples::vehicle_flags::GROUND_CONTACT != 0);
+        let none = PlantParams { battery: Some(battery::BatteryParams::default()), ..Default::default() };
+        assert_eq!(none.validate().map_err(|e| e.field_and_reason().0), Err("battery".to_string()));
+        let bad = PlantParams {
+            battery: Some(battery::BatteryParams { cells: 0, ..Default::default() }),
+            ..with_rotors(0.005, 0.005)
+        };
+        assert_eq!(bad.validate().map_err(|e| e.field_and_reason().0), Err("battery.cells".to_string()));
+    }
 }

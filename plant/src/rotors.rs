@@ -27,12 +27,12 @@ pub type Speeds = [f64; MAX_ROTORS];
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Layout {
-    /// Four rotors on the diagonals, at 45°, 135°, 225° and 315° from body x (front-left first,
-    /// counter-clockwise seen from above), spinning +1, −1, +1, −1: RotorPy's Hummingbird has the
-    /// same spin at each of these positions (the racing layout too).
+    /// Four rotors on the diagonals, at 45°, −45°, −135° and 135° from body x (front-left first,
+    /// then clockwise seen from above: RotorPy's order, so that a RotorPy controller's rotor `i`
+    /// is the plant's rotor `i`), spinning +1, −1, +1, −1, as RotorPy's Hummingbird does.
     #[default]
     X,
-    /// Four rotors on the axes: front, left, back, right.
+    /// Four rotors on the axes: front, right, back, left (clockwise, as `X`).
     Plus,
 }
 
@@ -411,8 +411,8 @@ fn largest_fit(base: &DVector<f64>, step: &DVector<f64>, lo: f64, hi: f64) -> Op
     Some(s.max(0.0))
 }
 
-/// The preset geometries: X on the diagonals, + on the axes, alternating spin directions so that
-/// opposite rotors turn the same way.
+/// The preset geometries: X on the diagonals, + on the axes, clockwise from the first, alternating
+/// spin directions so that opposite rotors turn the same way.
 fn preset(layout: Layout, arm_m: f64) -> (Vec<[f64; 3]>, Vec<f64>) {
     let first_deg = match layout {
         Layout::X => 45.0f64,
@@ -420,7 +420,7 @@ fn preset(layout: Layout, arm_m: f64) -> (Vec<[f64; 3]>, Vec<f64>) {
     };
     let positions = (0..4)
         .map(|i| {
-            let a = (first_deg + 90.0 * i as f64).to_radians();
+            let a = (first_deg - 90.0 * i as f64).to_radians();
             [arm_m * a.cos(), arm_m * a.sin(), 0.0]
         })
         .collect();

@@ -1,0 +1,107 @@
+"""RotorPy's SE3Control, unmodified, flown two ways.
+
+As a quadbench controller (`python tests/rotorpy_se3.py`, the scenario's controller command): the
+controller imported from the installed `rotorpy` package, handed the estimator's full state and
+the clock's reference, its motor speeds published at the rotor-speed command level. This file
+only converts: quadbench's estimate to RotorPy's state dict, the reference sample to RotorPy's
+flat output, and RotorPy's `cmd_motor_speeds` (its rotor order is the plant's, see the X layout)
+to the command sample. The wrench those speeds make goes in `thrust_n`/`torque_nm` for the
+recordings, as the built-in inner loop does.
+
+As the peer (`python tests/rotorpy_se3.py --peer CASE.json OUT.json`): the same controller in
+RotorPy's own simulation, its `Multirotor` with the Hummingbird's parameters and aerodynamics on
+the same circle (`ThreeDCircularTraj`), the same rate, from the same start, on the true state (as
+RotorPy's `simulate` hands it to its controller). OUT.json: the position error's RMS per axis
+over the settled window, and the wall time of the flight.
+"""
+
+import json
+import sys
+import time
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from rotorpy.controllers.quadrotor_control import SE3Control
+from rotorpy.vehicles.hummingbird_params import quad_params
+
+
+def flat_output(ref):
+    return {
+        "x": np.array(ref.pos_m[:]), "x_dot": np.array(ref.vel_mps[:]), "x_ddot": np.array(ref.acc_mps2[:]),
+        "x_dddot": np.array(ref.jerk_mps3[:]), "x_ddddot": np.array(ref.snap_mps4[:]),
+        "yaw": ref.yaw_rad, "yaw_dot": ref.yaw_rate_rad_s,
+    }
+
+
+def serve():
+    import quadbench
+
+    class Se3(quadbench.Controller):
+        def __init__(self, params):
+            self.se3 = SE3Control(quad_params)
+
+        def reset(self):
+            self.se3 = SE3Control(quad_params)
+
+        def step(self, tick, est):
+            # The plant's Euler angles are R = Rz(psi) Ry(theta) Rx(phi): extrinsic x, y, z.
+            q = Rotation.from_euler("xyz", est.euler_rad[:]).as_quat()
+            state = {
+                "x": np.array(est.pos_world_m[:]), "v": np.array(est.vel_world_mps[:]),
+                "q": q, "w": np.array(est.omega_body_rad_s[:]),
+            }
+            out = self.se3.update(tick.t_s, state, flat_output(tick.reference))
+            speeds = [float(w) for w in out["cmd_motor_speeds"]] + [0.0] * (quadbench.wire.MAX_ROTORS - 4)
+            moment = tuple(float(m) for m in out["cmd_moment"])
+            return quadbench.CommandSample(
+                tick=tick.tick,
+                status=est.status & quadbench.status.INPUT_FLAGS,
+                level=quadbench.wire.LEVEL_ROTOR_SPEEDS,
+                thrust_n=float(out["cmd_thrust"]),
+                torque_nm=moment,
+                raw_thrust_n=float(out["cmd_thrust"]),
+                raw_torque_nm=moment,
+                rotor_cmd=tuple(speeds),
+            )
+
+    quadbench.serve(Se3)
+
+
+def peer(case_path, out_path):
+    from rotorpy.trajectories.circular_traj import ThreeDCircularTraj
+    from rotorpy.vehicles.multirotor import Multirotor
+
+    with open(case_path) as f:
+        case = json.load(f)
+    r, f_hz, c = case["radius_m"], case["freq_hz"], np.array(case["center_m"])
+    traj = ThreeDCircularTraj(center=c, radius=np.array([r, r, 0.0]), freq=np.array([f_hz, f_hz, 0.0]))
+    start = traj.update(0.0)["x"]
+    state = {
+        "x": np.array(start), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
+        "wind": np.zeros(3), "rotor_speeds": np.full(4, case["hover_speed_rad_s"]),
+    }
+    vehicle = Multirotor(quad_params, initial_state=state, control_abstraction="cmd_motor_speeds", aero=True)
+    controller = SE3Control(quad_params)
+    dt, n, settle_s = 1.0 / case["rate_hz"], int(round(case["duration_s"] * case["rate_hz"])), case["settle_s"]
+    sum_sq, count = np.zeros(3), 0
+    started = time.perf_counter()
+    for k in range(n):
+        t = k * dt
+        flat = traj.update(t)
+        if t >= settle_s:
+            sum_sq += (state["x"] - flat["x"]) ** 2
+            count += 1
+        control = controller.update(t, state, flat)
+        state = vehicle.step(state, control, dt)
+    wall_s = time.perf_counter() - started
+    rms = np.sqrt(sum_sq / max(count, 1))
+    with open(out_path, "w") as f:
+        json.dump({"rms_error_m": list(rms), "wall_time_s": wall_s, "ticks": n}, f)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "--peer":
+        peer(sys.argv[2], sys.argv[3])
+    else:
+        serve()
