@@ -76,6 +76,9 @@ pub enum Vehicle {
     Hummingbird,
     /// RotorPy's Bitcraze Crazyflie 2.0 (30 g).
     Crazyflie,
+    /// A 5-inch FPV racing quad (0.6 kg, 2306 motors, 4S battery): the firmware-in-the-loop
+    /// vehicle.
+    Racer5,
 }
 
 /// Physical parameters of the vehicle and of its integration. Defaults are the paper's Section 4.

@@ -38,6 +38,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
 pub const VEHICLES: &[(plant::Vehicle, &str)] = &[
     (plant::Vehicle::Hummingbird, include_str!("../../vehicles/hummingbird.toml")),
     (plant::Vehicle::Crazyflie, include_str!("../../vehicles/crazyflie.toml")),
+    (plant::Vehicle::Racer5, include_str!("../../vehicles/racer5.toml")),
 ];
 
 /// The scenario `quadbench run` runs with no argument: the paper's headline case.
