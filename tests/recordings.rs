@@ -337,3 +337,64 @@ fn foxglove_live_serves_the_mcap_channels_to_a_websocket_client_and_changes_noth
     assert_eq!(summary(&out)["trace_digest"], summary(&plain)["trace_digest"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_vehicle_with_rotors_and_a_battery_is_recorded_losslessly_and_its_rotors_are_drawn() {
+    let install = common::root().join("tests/viewer/install.sh");
+    let o = Command::new("sh").arg(&install).output().expect("sh");
+    assert!(o.status.success(), "LAVAPIPE COULD NOT BE INSTALLED: {}", String::from_utf8_lossy(&o.stderr));
+    let dir = temp_dir("rotors");
+    let out = dir.join("run");
+    let o = run(&[
+        "run",
+        "paper-calm",
+        "--set",
+        "duration_s=6",
+        "--set",
+        "plant.vehicle=racer5",
+        "--set",
+        "controller.model.mass_kg=0.6",
+        "--set",
+        "controller.model.inertia_kg_m2=[1.02e-3,1.33e-3,2.23e-3]",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_ok(&o, "a racer5 run");
+    let s = summary(&out);
+    let (mcap, rrd) = recordings_of(&s);
+    rrd_verify(&rrd);
+    // Rotor speeds and targets, the battery and the command level are in the MCAP: the digest
+    // (which covers them on this vehicle) is recomputed from it alone.
+    let o = run(&["inspect", &mcap]);
+    assert_ok(&o, "quadbench inspect");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("digest recomputed from the MCAP matches the run's"), "{text}");
+    let o = python(&[
+        "-c",
+        &format!(
+            "from mcap_protobuf.decoder import DecoderFactory\nfrom mcap.reader import make_reader\n\
+             r = make_reader(open('{mcap}', 'rb'), decoder_factories=[DecoderFactory()])\n\
+             s = [m for _, _, _, m in r.iter_decoded_messages(topics=['/state'])]\n\
+             last = s[-1]\nprint(last.rotors, len(last.rotor_speed_rad_s), round(last.battery_v, 3), round(s[0].battery_v, 3), last.battery_used_mah)"
+        ),
+    ]);
+    assert_ok(&o, "reading /state with mcap's own reader");
+    let fields: Vec<f64> =
+        String::from_utf8_lossy(&o.stdout).split_whitespace().map(|v| v.parse().expect("number")).collect();
+    assert_eq!(&fields[..2], &[4.0, 4.0], "four rotors, four speeds: {fields:?}");
+    assert!(fields[2] > 14.0 && fields[2] < fields[3] + 1e-9, "the 4S pack sags and discharges: {fields:?}");
+    assert!(fields[4] > 1.0, "charge drawn, mA·h: {fields:?}");
+    // The Vehicle tab's rotor speeds and the 3D view with its rotors show data.
+    let pictures = dir.join("pictures");
+    let o = Command::new(common::python())
+        .arg(common::root().join("tests/render_views.py"))
+        .args([std::path::Path::new(&rrd), &pictures])
+        .arg("vehicle,rotors")
+        .env("PATH", common::path_with_python())
+        .output()
+        .expect("python runs");
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "a picture shows no data:\n{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.lines().any(|l| l.starts_with("rotors: ") && l.ends_with(" ok")), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

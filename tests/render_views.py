@@ -33,8 +33,12 @@ VIEWS = [
     ("timing", rrb.TimeSeriesView, "Timing", "/timing"),
     ("events", rrb.TextLogView, "Events", "/events"),
 ]
-# Views only a run with sensors has (the blueprint's Sensors tab).
-SENSOR_VIEWS = [("sensors", rrb.TimeSeriesView, "Sensors", "/sensors")]
+# Views only a run with sensors has (the blueprint's Sensors tab), and one with rotors (its
+# Vehicle tab: rotor speeds against targets, battery, contact and saturation).
+SENSOR_VIEWS = [
+    ("sensors", rrb.TimeSeriesView, "Sensors", "/sensors"),
+    ("rotors", rrb.TimeSeriesView, "Vehicle", "/vehicle"),
+]
 # An entity path the recording does not have: the controls.
 NOTHING = "/nothing-logged-here"
 # A view shows data when at least this share of its pixels differ from its control's...

@@ -57,6 +57,10 @@ pub struct RecordingConfig {
     /// adds each sensor against the truth and the estimated attitude and rates (a Sensors
     /// tab). The plant's `g` (m/s²) gives the true specific force.
     pub sensors: Option<SensorView>,
+    /// The vehicle has rotors: the `.rrd` draws them where they are, spinning, and adds a
+    /// Vehicle tab (each rotor's speed against its target, the battery, ground contact and the
+    /// allocation's saturation).
+    pub vehicle: Option<VehicleView>,
     /// Capacity of the channel to the writer thread, in ticks. 0 means 4096 (without a log).
     pub queue_ticks: usize,
     /// The raw tick log the files are derived from (see [`ticklog`]); without one, one writer
@@ -79,6 +83,17 @@ pub struct RecordingConfig {
 pub struct SensorView {
     /// `g`, m/s²: the accelerometer's truth is `Rᵀ (ξ̈ + g e₃)`.
     pub gravity_mps2: f64,
+}
+
+/// What the `.rrd`'s rotor views need to know of the vehicle.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct VehicleView {
+    /// Each rotor's hub in the body frame, m.
+    pub positions_m: Vec<[f64; 3]>,
+    /// Each rotor's spin, ±1.
+    pub directions: Vec<f64>,
+    /// The motors' top speed, rad/s (what a rotor's colour is relative to).
+    pub speed_max_rad_s: f64,
 }
 
 /// Why recording failed.

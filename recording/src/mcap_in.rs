@@ -183,6 +183,13 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
                 s.acc_world_mps2 = f.array("acc_world_mps2");
                 s.applied_thrust_n = f.f64("applied_thrust_n");
                 s.applied_torque_nm = f.array("applied_torque_nm");
+                s.rotors = f.u32("rotors");
+                s.vehicle_flags = f.u32("vehicle_flags");
+                s.rotor_speed_rad_s = f.array("rotor_speed_rad_s");
+                s.rotor_target_rad_s = f.array("rotor_target_rad_s");
+                s.battery_v = f.f64("battery_v");
+                s.battery_current_a = f.f64("battery_current_a");
+                s.battery_used_mah = f.f64("battery_used_mah");
             }
             topics::MEASUREMENT => {
                 let m = &mut ticks.entry(tick).or_default().measurement;
@@ -194,6 +201,7 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
                 m.gyro_body_rad_s = f.array("gyro_body_rad_s");
                 m.accel_body_mps2 = f.array("accel_body_mps2");
                 m.stamp_tick = f.u64_array("stamp_tick");
+                m.battery_v = f.f64("battery_v");
             }
             topics::ESTIMATE => {
                 let e = &mut ticks.entry(tick).or_default().estimate;
@@ -217,6 +225,8 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
                 c.torque_nm = f.array("torque_nm");
                 c.raw_thrust_n = f.f64("raw_thrust_n");
                 c.raw_torque_nm = f.array("raw_torque_nm");
+                c.level = f.u32("level");
+                c.rotor_cmd = f.array("rotor_cmd");
             }
             topics::TIMING => {
                 let ns = |name: &str| (f.f64(name) * 1e3).round() as u64;

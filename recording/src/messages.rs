@@ -54,6 +54,21 @@ pub struct TrueState {
     pub applied_thrust_n: f64,
     /// Torques applied over the last step, N·m.
     pub applied_torque_nm: [f64; 3],
+    /// How many rotors (0: the paper's vehicle, on the wrench; the rotor fields are then empty).
+    pub rotors: u32,
+    /// Ground contact, the allocation's saturation, the battery's limits (bits of
+    /// `lockstep::samples::vehicle_flags`).
+    pub vehicle_flags: u32,
+    /// Each rotor's speed, rad/s.
+    pub rotor_speed_rad_s: Vec<f64>,
+    /// What each motor was driven toward, rad/s.
+    pub rotor_target_rad_s: Vec<f64>,
+    /// The battery's terminal voltage, V.
+    pub battery_v: f64,
+    /// Its current, A.
+    pub battery_current_a: f64,
+    /// The charge drawn, mA·h.
+    pub battery_used_mah: f64,
 }
 
 /// The measurement as the estimator received it (after link and sensor faults).
@@ -77,6 +92,8 @@ pub struct Measurement {
     pub accel_body_mps2: [f64; 3],
     /// The tick each reading was sampled at (position, yaw, gyroscope, accelerometer).
     pub stamp_tick: [u64; 4],
+    /// The battery's voltage as read, V (0 without a battery).
+    pub battery_v: f64,
 }
 
 /// The estimator's output (`quadbench/estimate`).
@@ -121,6 +138,10 @@ pub struct Command {
     pub raw_thrust_n: f64,
     /// Raw law torques, N·m.
     pub raw_torque_nm: [f64; 3],
+    /// The command level: 0 the wrench, 1 rotor speeds, 2 motor outputs.
+    pub level: u32,
+    /// Per rotor at levels 1 and 2 (rad/s, or 0..1); empty at the wrench level.
+    pub rotor_cmd: Vec<f64>,
 }
 
 /// The clock and the reference of one tick.
@@ -237,6 +258,7 @@ impl TickMessages {
         let err = [0, 1, 2].map(|i| s.pos_world_m[i] - t.reference.pos_m[i]);
         let q = quaternion_xyzw(s.euler_rad);
         let us = |ns: u64| ns as f64 * 1e-3;
+        let rotors = (s.rotors as usize).min(lockstep::samples::MAX_ROTORS);
         Self {
             state: TrueState {
                 tick: s.tick,
@@ -248,6 +270,13 @@ impl TickMessages {
                 acc_world_mps2: s.acc_world_mps2,
                 applied_thrust_n: s.applied_thrust_n,
                 applied_torque_nm: s.applied_torque_nm,
+                rotors: s.rotors,
+                vehicle_flags: s.vehicle_flags,
+                rotor_speed_rad_s: s.rotor_speed_rad_s[..rotors].to_vec(),
+                rotor_target_rad_s: s.rotor_target_rad_s[..rotors].to_vec(),
+                battery_v: s.battery_v,
+                battery_current_a: s.battery_current_a,
+                battery_used_mah: s.battery_used_mah,
             },
             measurement: Measurement {
                 tick: t.tick,
@@ -259,6 +288,7 @@ impl TickMessages {
                 gyro_body_rad_s: m.gyro_body_rad_s,
                 accel_body_mps2: m.accel_body_mps2,
                 stamp_tick: m.stamp_tick,
+                battery_v: m.battery_v,
             },
             estimate: Estimate {
                 tick: e.tick,
@@ -280,6 +310,8 @@ impl TickMessages {
                 torque_nm: c.torque_nm,
                 raw_thrust_n: c.raw_thrust_n,
                 raw_torque_nm: c.raw_torque_nm,
+                level: c.level,
+                rotor_cmd: c.rotor_cmd[..c.rotor_cmd.iter().rposition(|w| *w != 0.0).map_or(0, |i| i + 1)].to_vec(),
             },
             reference: Reference {
                 tick: t.tick,

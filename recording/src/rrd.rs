@@ -8,6 +8,11 @@
 //! - `errors/position` (x, y, z in m), `attitude` (roll, pitch, yaw in degrees),
 //!   `commands/<channel>` (raw vs applied), `estimator/<axis>/d<n>` (estimate vs truth),
 //!   `wind` (force, N), `timing` (hop latencies, µs), `events` (text log).
+//! - With rotors ([`crate::VehicleView`]): `world/vehicle/arms` to the rotors' hubs and
+//!   `world/vehicle/rotors` their blades, turning at a hundredth of their speed and coloured from
+//!   green (idle) to red (top speed); `vehicle/rotors/<i>` each rotor's speed against the speed
+//!   its motor is driven toward (rad/s), `vehicle/battery` (V, A), `vehicle/state` (ground
+//!   contact 0/1, the allocation's saturation stage 0-3, the battery's limit 0/1).
 
 use std::path::{Path, PathBuf};
 
@@ -30,6 +35,33 @@ const THRUST_ARROW_M_PER_N: f32 = 0.03;
 const VOLUME_MARGIN: f32 = 0.3;
 /// Drawn length of the wind arrow per newton, m/N (display only).
 const WIND_ARROW_M_PER_N: f32 = 0.1;
+/// Drawn blades turn at this fraction of the rotors' speed, so that the spin stays visible
+/// between scene frames (display only).
+const BLADE_SPIN_FRACTION: f64 = 0.01;
+/// A drawn blade's half length, a fraction of the shortest arm (display only).
+const BLADE_FRACTION_OF_ARM: f32 = 0.45;
+
+/// Each rotor's series path (rotors are at most [`lockstep::samples::MAX_ROTORS`]).
+const ROTOR_SERIES: [&str; lockstep::samples::MAX_ROTORS] = [
+    "vehicle/rotors/1",
+    "vehicle/rotors/2",
+    "vehicle/rotors/3",
+    "vehicle/rotors/4",
+    "vehicle/rotors/5",
+    "vehicle/rotors/6",
+    "vehicle/rotors/7",
+    "vehicle/rotors/8",
+];
+
+/// The vehicle series (runs with [`crate::VehicleView`]): one per rotor, then the battery and
+/// the state flags, in the order of [`RrdOut::vehicle_rows`].
+fn vehicle_series(rotors: usize) -> Vec<Series> {
+    let mut v: Vec<Series> =
+        ROTOR_SERIES[..rotors].iter().map(|p| Series::new(p, &["speed (rad/s)", "target (rad/s)"])).collect();
+    v.push(Series::new("vehicle/battery", &["voltage (V)", "current (A)"]));
+    v.push(Series::new("vehicle/state", &["ground contact", "saturation stage", "battery limited"]));
+    v
+}
 
 /// One time-series entity: `width` scalars per row, named.
 struct Series {
@@ -109,6 +141,8 @@ pub struct RrdOut {
     previous_tick: u64,
     /// The sensors against the truth, when the run has them.
     sensors: Option<(crate::SensorView, Vec<Series>)>,
+    /// The rotors, when the vehicle has them: the view, its series, each blade's drawn angle.
+    vehicle: Option<(crate::VehicleView, Vec<Series>, Vec<f64>)>,
 }
 
 /// How long finishing a live stream waits for the viewer to take what is queued.
@@ -119,7 +153,7 @@ const LIVE_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2
 /// the events under them; on the `sim_time` timeline at real-time speed (a 40 s run plays in
 /// 40 s), with the cursor at the end so that every series shows the whole run, and the side
 /// panels folded away.
-fn blueprint(sensors: bool) -> Blueprint {
+fn blueprint(sensors: bool, vehicle: bool) -> Blueprint {
     let series = |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin);
     let mut tabs: Vec<rerun::blueprint::ContainerLike> = vec![
         series("Tracking error", "/errors").into(),
@@ -129,6 +163,18 @@ fn blueprint(sensors: bool) -> Blueprint {
     ];
     if sensors {
         tabs.push(series("Sensors", "/sensors").into());
+    }
+    if vehicle {
+        tabs.push(
+            Vertical::new([
+                series("Rotor speeds", "/vehicle/rotors").into(),
+                series("Battery", "/vehicle/battery").into(),
+                series("Contact and saturation", "/vehicle/state").into(),
+            ])
+            .with_name("Vehicle")
+            .with_row_shares([2.0, 1.0, 1.0])
+            .into(),
+        );
     }
     tabs.extend([series("Wind", "/wind").into(), series("Timing", "/timing").into()]);
     Blueprint::new(
@@ -166,7 +212,7 @@ impl RrdOut {
     pub fn create(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
         let err = |e: String| RecordingError::Rerun { path: path.to_path_buf(), reason: e };
         let rec = rerun::RecordingStreamBuilder::new("quadbench")
-            .with_default_blueprint(blueprint(config.sensors.is_some()))
+            .with_default_blueprint(blueprint(config.sensors.is_some(), config.vehicle.is_some()))
             .save(path)
             .map_err(|e| err(e.to_string()))?;
         let scene_every = if config.scene_every_ticks == 0 { 20 } else { config.scene_every_ticks };
@@ -183,8 +229,9 @@ impl RrdOut {
         flush_rows: usize,
         scene_every: u64,
     ) -> Result<Self, RecordingError> {
-        let rec = connect(builder.with_default_blueprint(blueprint(config.sensors.is_some())))
-            .map_err(|e| RecordingError::Rerun { path: label.into(), reason: e.to_string() })?;
+        let rec =
+            connect(builder.with_default_blueprint(blueprint(config.sensors.is_some(), config.vehicle.is_some())))
+                .map_err(|e| RecordingError::Rerun { path: label.into(), reason: e.to_string() })?;
         Self::on(rec, label.into(), config, flush_rows, scene_every, true)
     }
 
@@ -211,6 +258,10 @@ impl RrdOut {
             live,
             previous_tick: 0,
             sensors: config.sensors.map(|v| (v, sensor_series())),
+            vehicle: config.vehicle.clone().map(|v| {
+                let n = v.positions_m.len().min(lockstep::samples::MAX_ROTORS);
+                (v, vehicle_series(n), vec![0.0; n])
+            }),
         };
         out.static_scene(config).map_err(|e| out.error(e))?;
         Ok(out)
@@ -244,12 +295,16 @@ impl RrdOut {
             &rerun::Boxes3D::from_half_sizes([(0.06, 0.06, 0.02)]).with_colors([rerun::Color::from_rgb(230, 230, 230)]),
         )?;
         let a = ARM_LENGTH_M;
-        rec.log_static(
-            "world/vehicle/arms",
-            &rerun::LineStrips3D::new([[[-a, 0.0, 0.0], [a, 0.0, 0.0]], [[0.0, -a, 0.0], [0.0, a, 0.0]]])
-                .with_colors([rerun::Color::from_rgb(255, 140, 0)]),
-        )?;
-        for s in self.series.iter().chain(self.sensors.iter().flat_map(|(_, s)| s)) {
+        let arms = match &self.vehicle {
+            // The real geometry: an arm from the centre to each hub.
+            Some((v, _, _)) => rerun::LineStrips3D::new(
+                v.positions_m.iter().map(|p| [[0.0, 0.0, 0.0], p.map(|c| c as f32)]).collect::<Vec<_>>(),
+            ),
+            None => rerun::LineStrips3D::new([[[-a, 0.0, 0.0], [a, 0.0, 0.0]], [[0.0, -a, 0.0], [0.0, a, 0.0]]]),
+        };
+        rec.log_static("world/vehicle/arms", &arms.with_colors([rerun::Color::from_rgb(255, 140, 0)]))?;
+        let vehicle_series = self.vehicle.iter().flat_map(|(_, s, _)| s);
+        for s in self.series.iter().chain(self.sensors.iter().flat_map(|(_, s)| s)).chain(vehicle_series) {
             rec.log_static(s.path, &rerun::SeriesLines::new().with_names(s.names.iter().copied()))?;
         }
         Ok(())
@@ -302,6 +357,15 @@ impl RrdOut {
                 series.values.extend_from_slice(&row[..series.names.len()]);
             }
         }
+        if let Some((_, series, blades)) = &mut self.vehicle {
+            let n = blades.len();
+            for (series, row) in series.iter_mut().zip(Self::vehicle_rows(r, n)) {
+                series.values.extend_from_slice(&row[..series.names.len()]);
+            }
+            for (i, angle) in blades.iter_mut().enumerate() {
+                *angle += BLADE_SPIN_FRACTION * s.rotor_speed_rad_s[i] * period_s;
+            }
+        }
         self.times_s.push(t.t_s());
         self.ticks.push(t.tick as i64);
         let pos = s.pos_world_m.map(|v| v as f32);
@@ -337,6 +401,20 @@ impl RrdOut {
         [p, pair(m.yaw_rad, psi), g(0), g(1), g(2), a(0), a(1), a(2), att(0), att(1), att(2), w(0), w(1), w(2)]
     }
 
+    /// Each rotor's (speed, target), then the battery's (voltage, current), then (contact,
+    /// saturation stage, battery limited).
+    fn vehicle_rows(r: &TickRecord, rotors: usize) -> impl Iterator<Item = [f64; 3]> {
+        use lockstep::samples::vehicle_flags as f;
+        let s = r.state;
+        let flag = |bit: u32| f64::from(u8::from(s.vehicle_flags & bit != 0));
+        let stage = flag(f::SATURATED_YAW) + flag(f::SATURATED_ROLL_PITCH) + flag(f::SATURATED_THRUST);
+        let per_rotor = (0..rotors).map(move |i| [s.rotor_speed_rad_s[i], s.rotor_target_rad_s[i], 0.0]);
+        per_rotor.chain([
+            [s.battery_v, s.battery_current_a, 0.0],
+            [flag(f::GROUND_CONTACT), stage, flag(f::BATTERY_LIMITED)],
+        ])
+    }
+
     fn error(&self, e: impl ToString) -> RecordingError {
         RecordingError::Rerun { path: self.path.clone(), reason: e.to_string() }
     }
@@ -352,6 +430,9 @@ impl RrdOut {
             &rerun::Arrows3D::from_vectors([[0.0, 0.0, r.state.applied_thrust_n as f32 * THRUST_ARROW_M_PER_N]])
                 .with_colors([rerun::Color::from_rgb(255, 60, 60)]),
         )?;
+        if let Some((v, _, blades)) = &self.vehicle {
+            self.blades(v, blades, r)?;
+        }
         let f = r.tick.disturbance.force_world_n.map(|v| v as f32 * WIND_ARROW_M_PER_N);
         rec.log(
             "world/wind",
@@ -362,13 +443,33 @@ impl RrdOut {
         Ok(())
     }
 
+    /// Each rotor's blade at its hub, at its drawn angle (turning the way the rotor spins),
+    /// green at rest to red at the top speed.
+    fn blades(&self, v: &crate::VehicleView, angles: &[f64], r: &TickRecord) -> rerun::RecordingStreamResult<()> {
+        let arm = v.positions_m.iter().map(|p| p[0].hypot(p[1]) as f32).fold(f32::INFINITY, f32::min);
+        let half = BLADE_FRACTION_OF_ARM * if arm.is_finite() { arm } else { ARM_LENGTH_M };
+        let mut strips = Vec::with_capacity(angles.len());
+        let mut colors = Vec::with_capacity(angles.len());
+        for (i, angle) in angles.iter().enumerate() {
+            let a = (v.directions[i] * angle) as f32;
+            let (sa, ca) = a.sin_cos();
+            let hub = v.positions_m[i].map(|c| c as f32);
+            let tip = [half * ca, half * sa, 0.0];
+            strips.push([[hub[0] - tip[0], hub[1] - tip[1], hub[2]], [hub[0] + tip[0], hub[1] + tip[1], hub[2]]]);
+            let level = (r.state.rotor_speed_rad_s[i] / v.speed_max_rad_s.max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+            colors.push(rerun::Color::from_rgb((255.0 * level) as u8, (255.0 * (1.0 - level)) as u8, 40));
+        }
+        self.rec.log("world/vehicle/rotors", &rerun::LineStrips3D::new(strips).with_colors(colors).with_radii([0.006]))
+    }
+
     /// Sends the buffered rows now.
     pub fn flush(&mut self) -> Result<(), RecordingError> {
         if self.ticks.is_empty() {
             return Ok(());
         }
         let rows = self.ticks.len();
-        for s in self.series.iter_mut().chain(self.sensors.iter_mut().flat_map(|(_, s)| s.iter_mut())) {
+        let vehicle = self.vehicle.iter_mut().flat_map(|(_, s, _)| s.iter_mut());
+        for s in self.series.iter_mut().chain(self.sensors.iter_mut().flat_map(|(_, s)| s.iter_mut())).chain(vehicle) {
             let width = s.names.len();
             let times = [
                 TimeColumn::new_duration_secs("sim_time", self.times_s.iter().copied()),

@@ -64,6 +64,9 @@ pub struct Header {
     /// The sensor series (absent from older logs: none).
     #[serde(default)]
     pub sensors: Option<crate::SensorView>,
+    /// The rotor views (absent from older logs: none).
+    #[serde(default)]
+    pub vehicle: Option<crate::VehicleView>,
 }
 
 impl Header {
@@ -80,6 +83,7 @@ impl Header {
             reference_path: config.reference_path.clone(),
             scene_every_ticks: config.scene_every_ticks,
             sensors: config.sensors,
+            vehicle: config.vehicle.clone(),
         }
     }
 
@@ -93,6 +97,7 @@ impl Header {
             reference_path: self.reference_path.clone(),
             scene_every_ticks: self.scene_every_ticks,
             sensors: self.sensors,
+            vehicle: self.vehicle.clone(),
             ..RecordingConfig::default()
         }
     }

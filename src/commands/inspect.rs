@@ -25,6 +25,7 @@ pub fn export_rrd(mcap: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
     let config = RecordingConfig {
         rrd: Some(output.clone()),
         reference_path: super::run::reference_path(&s),
+        vehicle: super::run::vehicle_view(&s),
         ..RecordingConfig::default()
     };
     let recording = recording::Recording::start(config)?;

@@ -339,8 +339,19 @@ fn recording_config(loaded: &Loaded, dir: &Path, mode: &str, commands: &[(Role, 
         reference_path: reference_path(s),
         sensors: (s.sensors != Default::default() || s.estimator.kind == estimator::EstimatorKind::Ekf)
             .then_some(recording::SensorView { gravity_mps2: s.plant.gravity_mps2 }),
+        vehicle: vehicle_view(s),
         ..RecordingConfig::default()
     }
+}
+
+/// The rotor views of a vehicle with rotors (the `.rrd`'s spinning blades and Vehicle tab).
+pub fn vehicle_view(s: &orchestrator::scenario::Scenario) -> Option<recording::VehicleView> {
+    let rotors = plant::rotors::Rotors::new(s.plant.rotors.as_ref()?).ok()?;
+    Some(recording::VehicleView {
+        positions_m: rotors.positions().to_vec(),
+        directions: rotors.directions().to_vec(),
+        speed_max_rad_s: rotors.params().speed_max_rad_s,
+    })
 }
 
 /// The run's folder: `--out`, or `recordings/<scenario>-<UTC time>/` (made unique).
