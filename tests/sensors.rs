@@ -80,6 +80,41 @@ fn mocap_wind_flies_within_1_5_cm_on_three_seeds_and_multiprocess_equals_inproce
     assert!(text.lines().any(|l| l.starts_with("sensors: ") && l.ends_with(" ok")), "{text}");
 }
 
+/// The Hummingbird, told to the controller, with its sliding-mode gains scaled to it: the
+/// lateral torque gains by its inertia (4 N·m was set for 0.62 kg·m², it has 3.65e-3), the
+/// altitude's by its mass.
+const HUMMINGBIRD: [&str; 6] = [
+    "plant.vehicle=hummingbird",
+    "controller.model.mass_kg=0.5",
+    "controller.model.inertia_kg_m2=[3.65e-3,3.68e-3,7.03e-3]",
+    "controller.x.rho=0.0235",
+    "controller.y.rho=0.0235",
+    "controller.z.rho=1.0",
+];
+
+#[test]
+fn the_ekf_and_model_based_stack_flies_mocap_wind_on_the_hummingbird_with_motors() {
+    // The paper's wind force as it is (twice the acceleration on half the mass) and scaled to
+    // the vehicle's mass (the paper's acceleration).
+    for (wind, bound_m) in [(&[][..], 0.02), (&["wind.bias_n=[0.75,1.25]", "wind.amplitude_n=[1.25,0.75]"][..], 0.01)] {
+        let sets: Vec<&str> = HUMMINGBIRD.iter().chain(wind).copied().collect();
+        let s = load("mocap-wind", &sets);
+        assert!(s.plant.rotors.as_ref().is_some_and(|r| r.aero.is_some()), "rotors, motors and aerodynamics");
+        let (lost, m, _, records) = fly(&s);
+        assert_eq!(lost, None, "{wind:?}");
+        eprintln!(
+            "mocap-wind on the Hummingbird {wind:?}: lateral RMS {:.4} m, z RMS {:.5} m, settled tilt {:.1} deg",
+            m.lateral_rms_error_m, m.rms_error_m.z, m.settled_max_tilt_deg
+        );
+        assert!(m.lateral_rms_error_m <= bound_m, "{wind:?}: lateral RMS {} m", m.lateral_rms_error_m);
+        // The motors did the flying: the rotor speeds move with the wind, under their limit.
+        let speeds: Vec<f64> =
+            records.iter().skip(10_000).flat_map(|r| r.state.rotor_speed_rad_s[..4].to_vec()).collect();
+        let (lo, hi) = speeds.iter().fold((f64::INFINITY, 0.0f64), |(a, b), w| (a.min(*w), b.max(*w)));
+        assert!(hi - lo > 50.0 && hi < 1500.0, "rotor speeds {lo}..{hi} rad/s");
+    }
+}
+
 #[test]
 fn gnss_wind_flies_within_5_cm_on_three_seeds() {
     for seed in [1, 2, 3] {
