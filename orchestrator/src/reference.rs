@@ -67,6 +67,26 @@ pub enum ReferenceConfig {
         #[serde(default)]
         yaw_rad: f64,
     },
+    /// A test pilot's flight: points to be at, at given times, joined rest to rest by the
+    /// 9th-order smoothstep of [`ReferenceConfig::Step`] (the vehicle stops at each point).
+    /// Before the first time it holds the first point, after the last the last one.
+    Waypoints {
+        /// The points, in time order.
+        points: Vec<Waypoint>,
+        /// `ψ_d`, rad. Default 0.
+        #[serde(default)]
+        yaw_rad: f64,
+    },
+}
+
+/// One point of a [`ReferenceConfig::Waypoints`] flight.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Waypoint {
+    /// When to be there, s.
+    pub at_s: f64,
+    /// Where, m.
+    pub pos_m: [f64; 3],
 }
 
 fn one() -> f64 {
@@ -153,6 +173,32 @@ impl ReferenceConfig {
                 finite("amplitude_m", amplitude_m)?;
                 finite("omega_rad_s", &[*omega_rad_s, *yaw_rad])
             }
+            ReferenceConfig::Waypoints { points, yaw_rad } => {
+                finite("yaw_rad", &[*yaw_rad])?;
+                if points.is_empty() {
+                    return fail(
+                        "points",
+                        "give at least one point: { at_s = 0.0, pos_m = [0.0, 0.0, 1.0] }".to_string(),
+                    );
+                }
+                for (i, p) in points.iter().enumerate() {
+                    if !(p.at_s.is_finite() && p.pos_m.iter().all(|v| v.is_finite())) {
+                        return fail("points", format!("point {i}: at_s and pos_m must be finite"));
+                    }
+                    if i > 0 && p.at_s <= points[i - 1].at_s {
+                        return fail(
+                            "points",
+                            format!(
+                                "point {i}: at_s = {} must come after point {}'s {}",
+                                p.at_s,
+                                i - 1,
+                                points[i - 1].at_s
+                            ),
+                        );
+                    }
+                }
+                Ok(())
+            }
         }
     }
 
@@ -187,6 +233,30 @@ impl ReferenceConfig {
                         scale /= duration_s;
                     }
                     d[axis][0] += from_m[axis];
+                }
+                *yaw_rad
+            }
+            ReferenceConfig::Waypoints { points, yaw_rad } => {
+                // The leg under way: from the last point passed to the next (a point's own
+                // position once the last is passed).
+                let next = points.iter().position(|p| p.at_s > t_s);
+                let (from, to) = match next {
+                    Some(0) | None => {
+                        let p = if next.is_none() { points.last() } else { points.first() };
+                        let p = p.map_or([0.0; 3], |p| p.pos_m);
+                        (Waypoint { at_s: t_s, pos_m: p }, Waypoint { at_s: t_s + 1.0, pos_m: p })
+                    }
+                    Some(i) => (points[i - 1], points[i]),
+                };
+                let duration_s = to.at_s - from.at_s;
+                let s = smoothstep9((t_s - from.at_s) / duration_s);
+                for axis in 0..3 {
+                    let mut scale = to.pos_m[axis] - from.pos_m[axis];
+                    for n in 0..5 {
+                        d[axis][n] = scale * s[n];
+                        scale /= duration_s;
+                    }
+                    d[axis][0] += from.pos_m[axis];
                 }
                 *yaw_rad
             }
@@ -246,6 +316,32 @@ mod tests {
         assert!((s.pos_m[2] - 1.0).abs() < 1e-15);
         assert!((s.snap_mps4[0] - 0.0625 * 1.0f64.cos()).abs() < 1e-15);
         check_derivatives(&r, &[0.0, 1.3, 7.9]);
+    }
+
+    #[test]
+    fn waypoints_stop_at_each_point_on_time_and_hold_before_and_after() {
+        let at = |at_s, z, x| Waypoint { at_s, pos_m: [x, 0.0, z] };
+        let r = ReferenceConfig::Waypoints {
+            points: vec![at(1.0, 0.0, 0.0), at(3.0, 1.0, 0.0), at(6.0, 1.0, 2.0), at(8.0, 0.0, 2.0)],
+            yaw_rad: 0.0,
+        };
+        assert!(r.validate().is_ok());
+        for (t, z, x) in
+            [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (3.0, 1.0, 0.0), (6.0, 1.0, 2.0), (8.0, 0.0, 2.0), (20.0, 0.0, 2.0)]
+        {
+            let s = r.sample(t);
+            assert_eq!((s.pos_m[2], s.pos_m[0]), (z, x), "t = {t}");
+            assert!(
+                s.vel_mps.iter().chain(&s.acc_mps2).chain(&s.jerk_mps3).all(|v| v.abs() < 1e-12),
+                "at rest at t = {t}"
+            );
+        }
+        // Halfway up the first leg: half the climb, at the smoothstep's peak speed 315/128 · 1 m / 2 s.
+        let mid = r.sample(2.0);
+        assert!((mid.pos_m[2] - 0.5).abs() < 1e-15 && (mid.vel_mps[2] - 315.0 / 256.0).abs() < 1e-12);
+        check_derivatives(&r, &[1.5, 2.2, 4.0, 6.5, 7.9]);
+        let back = ReferenceConfig::Waypoints { points: vec![at(2.0, 0.0, 0.0), at(2.0, 1.0, 0.0)], yaw_rad: 0.0 };
+        assert!(back.validate().is_err_and(|e| e.to_string().contains("point 1")));
     }
 
     #[test]

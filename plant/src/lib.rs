@@ -332,12 +332,13 @@ impl Plant {
             *c = limited.min(top);
         }
         m.targets = command;
+        let before = self.state;
         for _ in 0..self.params.substeps {
             (self.state, m.speeds) =
                 rk4_step_rotors(&self.params, &m.rotors, (&self.state, &m.speeds), &command, disturbance, h);
         }
         if let Some(g) = &self.params.ground {
-            g.settle(&mut self.state);
+            g.settle(&mut self.state, &before);
         }
         if let Some(b) = &mut self.battery {
             b.draw(m.rotors.shaft_power_w(&m.speeds), period_s);
@@ -368,11 +369,12 @@ impl Plant {
             Some(rotor) => rotor.saturate(input),
             None => *input,
         };
+        let before = self.state;
         for _ in 0..self.params.substeps {
             self.state = rk4_step(&self.params, &self.state, &applied, disturbance, h);
         }
         if let Some(g) = &self.params.ground {
-            g.settle(&mut self.state);
+            g.settle(&mut self.state, &before);
         }
         self.applied = applied;
         self.disturbance = *disturbance;
@@ -669,12 +671,15 @@ mod tests {
         assert!((x.vel_world_mps.x - vx * 0.7f64.powi(periods)).abs() < 1e-12, "{}", x.vel_world_mps.x);
         assert_eq!((x.euler_rad.x, x.euler_rad.y, x.euler_rad.z), (0.0, 0.0, 0.3), "level, yaw kept");
         assert_eq!(x.omega_body_rad_s, Vector3::zeros(), "no spin");
-        // At rest with a hover-short thrust it stays exactly where it is.
+        // At rest with a hover-short thrust it stays exactly where it is, and a yaw moment does
+        // not turn it (static friction holds its heading).
         let before = *plant.state();
+        let u = Input { thrust_n: 5.0, torque_body_nm: Vector3::new(0.0, 0.0, 0.5) };
         for _ in 0..500 {
-            plant.step(&Input { thrust_n: 5.0, ..Input::default() }, &Disturbance::default(), 1e-3);
+            plant.step(&u, &Disturbance::default(), 1e-3);
         }
         assert_eq!(plant.state().pos_world_m, before.pos_world_m);
+        assert_eq!(plant.state().euler_rad, before.euler_rad);
     }
 
     #[test]

@@ -126,19 +126,29 @@ pub struct Ground {
     /// The share of the horizontal speed lost each control period on the ground, in [0.1, 0.5]
     /// (RotorPy clamps it so). Default 0.3 (RotorPy's).
     pub friction_beta: f64,
+    /// Static friction holds a landed vehicle's heading: one that was on the ground at the
+    /// start of a control period as well keeps that period's starting yaw. RotorPy has no such
+    /// term (a yaw moment turns its landed vehicle a little every period); `false` is its model
+    /// exactly. Default true.
+    pub hold_heading: bool,
 }
 
 impl Default for Ground {
     fn default() -> Self {
-        Self { contact_height_m: 0.001, friction_beta: 0.3 }
+        Self { contact_height_m: 0.001, friction_beta: 0.3, hold_heading: true }
     }
 }
 
 impl Ground {
     /// The vehicle after a control period on the ground (see [`Ground`]); untouched in the air.
-    pub fn settle(&self, x: &mut State) {
+    /// With [`Ground::hold_heading`], a vehicle that was on the ground at the period's start
+    /// (`before`) as well keeps the heading it had then.
+    pub fn settle(&self, x: &mut State, before: &State) {
         if x.pos_world_m.z > self.contact_height_m {
             return;
+        }
+        if self.hold_heading && before.pos_world_m.z <= self.contact_height_m {
+            x.euler_rad.z = before.euler_rad.z;
         }
         x.pos_world_m.z = 0.0;
         x.vel_world_mps.z = x.vel_world_mps.z.max(0.0);

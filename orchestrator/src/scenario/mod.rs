@@ -31,6 +31,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("sensor-faults", include_str!("../../scenarios/sensor-faults.toml")),
     ("mocap-wind", include_str!("../../scenarios/mocap-wind.toml")),
     ("gnss-wind", include_str!("../../scenarios/gnss-wind.toml")),
+    ("takeoff-land", include_str!("../../scenarios/takeoff-land.toml")),
 ];
 
 /// The vehicle presets (`plant.vehicle`), each a partial scenario with its sources: `(vehicle,
@@ -256,6 +257,10 @@ impl Scenario {
                     t.insert(plant::node::SENSORS_KEY.into(), toml::Value::Table(table(&self.sensors)));
                     t.insert(plant::node::SEED_KEY.into(), toml::Value::Integer(self.seed as i64));
                     t.insert(plant::node::RATE_KEY.into(), toml::Value::Float(self.rate_hz));
+                }
+                // The motors' noise is the run's seed's too.
+                if self.plant.rotors.as_ref().is_some_and(|r| r.noise_rad_s > 0.0) {
+                    t.insert(plant::node::SEED_KEY.into(), toml::Value::Integer(self.seed as i64));
                 }
                 (t, &self.components.plant)
             }

@@ -5,6 +5,14 @@ fn builtins_parse_and_match_the_paper() {
     for (name, _) in BUILTIN {
         let s = load(name, &[]).expect("builtin parses").scenario;
         assert_eq!(&s.name, name);
+        if *name == "takeoff-land" {
+            // The vehicle's: landed with its motors off, on rotors.
+            assert_eq!(s.initial.pos_world_m, [0.0; 3]);
+            assert!(
+                s.plant.ground.is_some() && s.plant.rotors.as_ref().and_then(|r| r.initial_speed_rad_s) == Some(0.0)
+            );
+            continue;
+        }
         assert_eq!(s.initial.pos_world_m, [0.5, 0.0, 0.0]);
         if name.starts_with("paper-") {
             assert_eq!((s.duration_s, s.rate_hz, s.ticks()), (40.0, 1000.0, 40_000));

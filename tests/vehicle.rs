@@ -1,0 +1,84 @@
+//! The vehicle as flight software meets it, end to end: the built-in `takeoff-land` (landed with
+//! its motors off, take off, a step, land) and a vehicle with every part on (rotors, motors with
+//! noise, aerodynamics, ground, battery) flown multi-process and in-process to one digest.
+// Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
+#![allow(clippy::expect_used)]
+
+use lockstep::samples::vehicle_flags;
+use orchestrator::scenario::{self, Scenario};
+use orchestrator::sim;
+use orchestrator::tally::Tally;
+use trace::TickRecord;
+
+mod common;
+use common::TempDir;
+
+fn load(name: &str, sets: &[&str]) -> Scenario {
+    let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
+    scenario::load(name, &sets).expect("loads").scenario
+}
+
+fn fly(s: &Scenario) -> (String, Vec<TickRecord>) {
+    let mut tally = Tally::new(s.settle_window_s());
+    let mut records = Vec::new();
+    let lost = sim::run(s, &mut tally, |r: &TickRecord| records.push(*r)).expect("runs").lost;
+    assert_eq!(lost, None);
+    (tally.digest(), records)
+}
+
+#[test]
+fn takeoff_land_starts_landed_takes_off_tracks_and_lands_to_rest() {
+    let (_, r) = fly(&load("takeoff-land", &[]));
+    let at = |t_s: f64| &r[(t_s * 1000.0) as usize];
+    let contact = |k: &TickRecord| k.state.vehicle_flags & vehicle_flags::GROUND_CONTACT != 0;
+    // Landed, motors off, and held there until the thrust exceeds the weight.
+    assert!(contact(at(0.0)) && at(0.0).state.rotor_speed_rad_s[..4] == [0.0; 4]);
+    assert!(r.iter().all(|k| k.state.pos_world_m[2] >= 0.0), "never below the ground");
+    let lift_off = r.iter().position(|k| !contact(k)).expect("it takes off") as f64 * 1e-3;
+    assert!((1.0..2.0).contains(&lift_off), "lifts off at {lift_off} s, once the climb begins");
+    // Up, across and back: within 2 cm of each point it stops at.
+    for (t, p) in [(6.5, [0.0, 0.0, 1.0]), (11.5, [1.0, 0.0, 1.0]), (14.8, [0.0, 0.0, 1.0])] {
+        let x = at(t).state.pos_world_m;
+        let e = (0..3).map(|i| (x[i] - p[i]).powi(2)).sum::<f64>().sqrt();
+        assert!(e < 0.02, "{e} m from {p:?} at {t} s");
+    }
+    // Landed again: on the ground, level, at rest, neither drifting nor spinning.
+    let touchdown = (15_000..r.len()).find(|&k| contact(&r[k])).expect("it lands") as f64 * 1e-3;
+    assert!(touchdown < 18.5, "touches down at {touchdown} s");
+    let (a, b) = (at(19.0).state, r.last().expect("ticks").state);
+    assert!(contact(at(19.0)) && contact(r.last().expect("ticks")));
+    assert_eq!((b.pos_world_m[2], b.euler_rad[0], b.euler_rad[1]), (0.0, 0.0, 0.0));
+    let drift = (0..2).map(|i| (b.pos_world_m[i] - a.pos_world_m[i]).abs()).fold(0.0, f64::max);
+    assert!(drift < 1e-6 && (b.euler_rad[2] - a.euler_rad[2]).abs() < 1e-9, "drift {drift} m");
+    println!("takeoff-land: lifts off at {lift_off:.3} s, touches down at {touchdown:.3} s");
+}
+
+#[test]
+fn every_part_on_multiprocess_equals_inprocess_and_the_seed_moves_the_motor_noise() {
+    // racer5: rotors, motors with noise, aerodynamics, the battery; the take-off flight's ground.
+    let sets = [
+        "duration_s=6",
+        "plant.vehicle=racer5",
+        "plant.rotors.noise_rad_s=5.0",
+        "controller.model.mass_kg=0.6",
+        "controller.model.inertia_kg_m2=[1.02e-3,1.33e-3,2.23e-3]",
+        "controller.x.rho=0.0065",
+        "controller.y.rho=0.0086",
+        "controller.z.rho=1.2",
+    ];
+    let (digest, records) = fly(&load("takeoff-land", &sets));
+    let last = records.last().expect("ticks");
+    assert!(last.state.battery_v > 14.0 && last.measurement.battery_v == last.state.battery_v);
+    let targets: Vec<f64> = records.iter().skip(3000).map(|r| r.state.rotor_target_rad_s[0]).collect();
+    assert!(targets.windows(2).any(|w| w[0] != w[1]), "the noise moves the targets");
+    let (other_seed, _) = fly(&load("takeoff-land", &[&sets[..], &["seed=2"]].concat()));
+    assert_ne!(other_seed, digest, "another seed, other motor noise");
+    let dir = TempDir::new("vehicle-mp");
+    let mut args = vec!["run", "takeoff-land", "--no-record"];
+    for s in &sets {
+        args.extend(["--set", s]);
+    }
+    let summary = common::run_for_summary(&args, &dir.path("mp"), &[0]);
+    assert_eq!(summary["mode"], "multiprocess");
+    assert_eq!(summary["trace_digest"].as_str(), Some(digest.as_str()), "multi-process = in-process");
+}
