@@ -561,7 +561,12 @@ fn python_inner_loops_match_the_rust_ones() {
         let (des, w, att) = (Vector3::from(des), Vector3::from(w), Vector3::from(att));
         let a = rust.rates(t, &des, &w);
         let b = rust.attitude(t, &rotation(&att), &rotation(&(att * 0.5)), &w, &Vector3::zeros());
-        expected.push((a.speeds_rad_s, b.speeds_rad_s, format!("{:?}", a.saturation), format!("{:?}", b.saturation)));
+        expected.push((
+            a.speeds().to_vec(),
+            b.speeds().to_vec(),
+            format!("{:?}", a.saturation),
+            format!("{:?}", b.saturation),
+        ));
     }
     let script = format!(
         "import json\nfrom quadbench.inner import InnerLoop, rotation\nl = InnerLoop()\nout = []\n\

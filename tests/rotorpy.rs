@@ -300,79 +300,27 @@ fn the_vehicle_presets_are_rotorpys_own_numbers() {
     }
 }
 
-/// The circle both fly: RotorPy's `ThreeDCircularTraj` in the plane z = 1 m, radius 1 m, one lap
-/// in 5 s (quadbench's helix with no climb is the same curve, started at the same point).
-const CIRCLE: (f64, f64, f64) = (1.0, 0.2, 1.0);
-
+/// RotorPy's SE3Control flown unmodified: `examples/rotorpy-se3/` (its controller and its peer
+/// mode, which flies the same scenario file in RotorPy's own simulation).
 #[test]
 fn rotorpy_se3_control_flown_unmodified_in_quadbench_tracks_as_in_rotorpy() {
-    let (radius_m, freq_hz, height_m) = CIRCLE;
     let dir = common::TempDir::new("rotorpy-se3");
-    let (rate_hz, duration_s, settle_s) = (1000.0, 10.0, 2.0);
-    let hover = (0.5 * 9.81 / (4.0 * 5.57e-6f64)).sqrt();
-    let case = json!({
-        "radius_m": radius_m, "freq_hz": freq_hz, "center_m": [0.0, 0.0, height_m], "rate_hz": rate_hz,
-        "duration_s": duration_s, "settle_s": settle_s, "hover_speed_rad_s": hover,
-    });
-    let (case_path, peer_path) = (dir.path("case.json"), dir.path("rotorpy.json"));
-    std::fs::write(&case_path, case.to_string()).expect("case");
+    let example = common::root().join("examples/rotorpy-se3");
+    let scenario = example.join("circle.toml");
+    let peer_path = dir.path("rotorpy.json");
     // RotorPy's own flight alongside ours (two cores).
     let peer = Command::new(common::python())
-        .arg(common::root().join("tests/rotorpy_se3.py"))
+        .arg(example.join("se3.py"))
         .arg("--peer")
-        .args([&case_path, &peer_path])
+        .args([&scenario, &peer_path])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("python starts");
-
-    let script = common::root().join("tests/rotorpy_se3.py");
-    let scenario = format!(
-        r#"name = "se3-circle"
-duration_s = {duration_s}
-rate_hz = {rate_hz}
-seed = 1
-settle_s = {settle_s}
-
-[initial]
-pos_world_m = [{radius_m}, 0.0, {height_m}]
-
-[plant]
-vehicle = "hummingbird"
-
-[reference]
-kind = "helix"
-center_m = [0.0, 0.0, {height_m}]
-radius_m = {radius_m}
-omega_rad_s = {omega}
-climb_mps = 0.0
-yaw_rad = 0.0
-
-# Realistic sensors: motion capture and a biased MEMS IMU, fused by the EKF.
-[sensors.position]
-preset = "mocap"
-[sensors.yaw]
-preset = "mocap-yaw"
-[sensors.gyro]
-preset = "mems-gyro"
-[sensors.accel]
-preset = "mems-accel"
-
-[estimator]
-kind = "ekf"
-
-[components.controller]
-command = ["python3", "{script}"]
-"#,
-        omega = std::f64::consts::TAU * freq_hz,
-        script = script.display()
-    );
-    let path = dir.path("se3-circle.toml");
-    std::fs::write(&path, scenario).expect("scenario");
     let out = dir.path("out");
     let (o, _) = common::quadbench_with_python(&[
         "run",
-        path.to_str().expect("utf-8"),
+        scenario.to_str().expect("utf-8"),
         "--no-record",
         "--out",
         out.to_str().expect("utf-8"),
@@ -395,7 +343,7 @@ command = ["python3", "{script}"]
     let norm = |a: [f64; 3]| a.iter().map(|v| v * v).sum::<f64>().sqrt();
     let (ours, peer_rms) = (norm(ours_axes), norm(theirs_axes));
     println!(
-        "SE3Control on the circle, RMS position error after {settle_s} s: quadbench (EKF on mocap + MEMS IMU) {ours:.5} m {ours_axes:?}, RotorPy (true state) {peer_rms:.5} m {theirs_axes:?}: {:+.1} %; RotorPy's flight took {:.1} s wall",
+        "SE3Control on the circle, RMS position error after the settling window: quadbench (EKF on mocap + MEMS IMU) {ours:.5} m {ours_axes:?}, RotorPy (true state) {peer_rms:.5} m {theirs_axes:?}: {:+.1} %; RotorPy's flight took {:.1} s wall",
         100.0 * (ours / peer_rms - 1.0),
         num(&theirs["wall_time_s"])
     );

@@ -102,8 +102,7 @@ impl InnerLoop {
     /// The command sample of an allocation: rotor speeds, with the wrench they achieve in
     /// `thrust_n`/`torque_nm` (and, raw, what was asked) for the recordings.
     pub fn command(&self, tick: u64, status: u32, asked: [f64; 4], allocation: &Allocation) -> CommandSample {
-        let mut rotor_cmd = [0.0; MAX_ROTORS];
-        rotor_cmd[..allocation.speeds_rad_s.len()].copy_from_slice(&allocation.speeds_rad_s);
+        let rotor_cmd: [f64; MAX_ROTORS] = allocation.speeds_rad_s;
         let a = allocation.achieved;
         CommandSample {
             tick,

@@ -13,7 +13,7 @@
 //! counter-clockwise seen from above and its drag moment on the body is `+k_m ω²` about z (the sign
 //! convention of RotorPy's `rotor_directions`).
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 /// The most rotors a plant integrates (an octorotor): their speeds are a fixed-size part of the
@@ -146,12 +146,22 @@ pub struct RotorsError {
 /// How an allocation met its wrench.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Allocation {
-    /// The commanded speed of each rotor, rad/s, within the limits.
-    pub speeds_rad_s: Vec<f64>,
+    /// The commanded speed of each rotor, rad/s, within the limits (the first `rotors`; the
+    /// rest zero).
+    pub speeds_rad_s: Speeds,
+    /// How many rotors.
+    pub rotors: usize,
     /// The wrench those speeds give: `(thrust N, moments N·m about body x, y, z)`.
     pub achieved: [f64; 4],
     /// What had to give, if anything.
     pub saturation: Saturation,
+}
+
+impl Allocation {
+    /// The speed of each rotor there is.
+    pub fn speeds(&self) -> &[f64] {
+        &self.speeds_rad_s[..self.rotors]
+    }
 }
 
 /// The priority policy, in the order it gives things up.
@@ -173,8 +183,10 @@ pub struct Rotors {
     p: RotorsParams,
     positions_m: Vec<[f64; 3]>,
     directions: Vec<f64>,
-    /// The least-norm rotor thrusts of a wrench: the right inverse of `(T, M_x, M_y, M_z) = A f`.
-    wrench_to_thrust: DMatrix<f64>,
+    /// The least-norm rotor thrusts of a wrench: the right inverse of `(T, M_x, M_y, M_z) = A f`,
+    /// row `i` rotor `i`'s thrust per unit of each wrench component (fixed size: the allocation
+    /// runs every tick, without allocating).
+    wrench_to_thrust: [[f64; 4]; MAX_ROTORS],
 }
 
 impl Rotors {
@@ -250,7 +262,11 @@ impl Rotors {
         if (&thrust_to_wrench * &wrench_to_thrust - DMatrix::identity(4, 4)).abs().max() > 1e-9 {
             return fail("positions_m", "the rotors cannot produce every wrench (the allocation is singular)".into());
         }
-        Ok(Self { p: p.clone(), positions_m, directions, wrench_to_thrust })
+        let mut rows = [[0.0; 4]; MAX_ROTORS];
+        for (i, row) in rows.iter_mut().enumerate().take(n) {
+            *row = std::array::from_fn(|j| wrench_to_thrust[(i, j)]);
+        }
+        Ok(Self { p: p.clone(), positions_m, directions, wrench_to_thrust: rows })
     }
 
     /// Each rotor's hub in the body frame, m.
@@ -374,28 +390,38 @@ impl Rotors {
     /// with no yaw), keeping the thrust; if the thrust alone does not fit, each rotor is clipped.
     pub fn allocate(&self, wrench: [f64; 4]) -> Allocation {
         let (lo, hi) = (self.thrust_n(self.p.speed_min_rad_s), self.thrust_n(self.p.speed_max_rad_s));
-        let thrusts = |w: [f64; 4]| &self.wrench_to_thrust * DVector::from_row_slice(&w);
+        let n = self.count();
+        let rows = &self.wrench_to_thrust[..n];
         let [t, mx, my, mz] = wrench;
-        let base = thrusts([t, 0.0, 0.0, 0.0]);
-        let roll_pitch = thrusts([0.0, mx, my, 0.0]);
-        let yaw = thrusts([0.0, 0.0, 0.0, mz]);
-        let (f, saturation) = if let Some(s) = largest_fit(&(&base + &roll_pitch), &yaw, lo, hi) {
-            (&base + &roll_pitch + &yaw * s, if s < 1.0 { Saturation::Yaw } else { Saturation::None })
-        } else if let Some(s) = largest_fit(&base, &roll_pitch, lo, hi) {
-            (&base + &roll_pitch * s, Saturation::RollPitch)
+        let mut base = [0.0; MAX_ROTORS];
+        let mut roll_pitch = [0.0; MAX_ROTORS];
+        let mut yaw = [0.0; MAX_ROTORS];
+        for (i, r) in rows.iter().enumerate() {
+            base[i] = r[0] * t;
+            roll_pitch[i] = r[1] * mx + r[2] * my;
+            yaw[i] = r[3] * mz;
+        }
+        let with_roll_pitch: Speeds = std::array::from_fn(|i| base[i] + roll_pitch[i]);
+        let (f, saturation) = if let Some(s) = largest_fit(&with_roll_pitch[..n], &yaw[..n], lo, hi) {
+            let f = std::array::from_fn(|i| with_roll_pitch[i] + yaw[i] * s);
+            (f, if s < 1.0 { Saturation::Yaw } else { Saturation::None })
+        } else if let Some(s) = largest_fit(&base[..n], &roll_pitch[..n], lo, hi) {
+            (std::array::from_fn(|i| base[i] + roll_pitch[i] * s), Saturation::RollPitch)
         } else {
             (base, Saturation::Thrust)
         };
-        let speeds_rad_s: Vec<f64> =
-            f.iter().map(|fi| self.limit((fi.max(0.0) / self.p.k_eta_n_per_rad2_s2).sqrt())).collect();
-        let achieved = self.wrench(&speeds_rad_s);
-        Allocation { speeds_rad_s, achieved, saturation }
+        let mut speeds_rad_s = [0.0; MAX_ROTORS];
+        for (w, fi) in speeds_rad_s.iter_mut().zip(&f[..n]) {
+            *w = self.limit((fi.max(0.0) / self.p.k_eta_n_per_rad2_s2).sqrt());
+        }
+        let achieved = self.wrench(&speeds_rad_s[..n]);
+        Allocation { speeds_rad_s, rotors: n, achieved, saturation }
     }
 }
 
 /// The largest `s` in `[0, 1]` with `lo ≤ base + s·step ≤ hi` on every rotor; `None` if even
 /// `s = 0` is outside.
-fn largest_fit(base: &DVector<f64>, step: &DVector<f64>, lo: f64, hi: f64) -> Option<f64> {
+fn largest_fit(base: &[f64], step: &[f64], lo: f64, hi: f64) -> Option<f64> {
     const SLACK: f64 = 1e-12;
     let mut s: f64 = 1.0;
     for (b, d) in base.iter().zip(step.iter()) {
@@ -451,7 +477,7 @@ mod tests {
         let r = rotors();
         let hover = r.allocate([0.5 * 9.81, 0.0, 0.0, 0.0]);
         let expected = (0.5 * 9.81 / 4.0 / 5.57e-6f64).sqrt();
-        assert!(hover.speeds_rad_s.iter().all(|w| (w - expected).abs() < 1e-9), "{:?}", hover.speeds_rad_s);
+        assert!(hover.speeds().iter().all(|w| (w - expected).abs() < 1e-9), "{:?}", hover.speeds_rad_s);
         assert_eq!(hover.saturation, Saturation::None);
         let asked = [6.0, 0.05, -0.03, 0.002];
         let a = r.allocate(asked);
@@ -483,7 +509,7 @@ mod tests {
         // More thrust than the rotors have: every rotor at its maximum.
         let a = r.allocate([2.0 * max_thrust, 0.0, 0.0, 0.0]);
         assert_eq!(a.saturation, Saturation::Thrust);
-        assert!(a.speeds_rad_s.iter().all(|w| *w == 1500.0));
+        assert!(a.speeds().iter().all(|w| *w == 1500.0));
     }
 
     #[test]

@@ -34,20 +34,54 @@ enum Kind {
     Direct(WaitStrategy),
     /// Recording on, and `--live` to an address where no viewer listens.
     LiveNoViewer(WaitStrategy),
-    /// The in-process loop, recording off, flying `paper-calm` on a vehicle: the paper's (on the
-    /// wrench) or, `true`, the Hummingbird with its rotors, motors and aerodynamics (the
-    /// controller told its model).
-    Vehicle {
-        hummingbird: bool,
+    /// The in-process loop, recording off, flying `paper-calm` on a vehicle.
+    Vehicle(VehicleCase),
+    /// The same flight in two simulators: RotorPy's SE3Control on the Hummingbird's circle
+    /// (`examples/rotorpy-se3/circle.toml`), `true` in RotorPy 3.0.0's own simulation, `false`
+    /// in quadbench (multi-process, the controller in Python, recording off).
+    Se3 {
+        rotorpy: bool,
     },
 }
 
-/// The `--set`s that put `paper-calm` on the Hummingbird with the controller told its model.
-const HUMMINGBIRD: [&str; 3] = [
+/// Which vehicle a [`Kind::Vehicle`] row flies.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum VehicleCase {
+    /// The paper's, on the wrench.
+    Paper,
+    /// The Hummingbird with its rotors, motors and aerodynamics (the controller told its model).
+    Hummingbird,
+    /// The Hummingbird with everything on: rotors, motors with noise, aerodynamics, the
+    /// ground, a battery.
+    Everything,
+}
+
+impl VehicleCase {
+    /// The `--set`s that put `paper-calm` on the vehicle.
+    fn sets(self) -> &'static [&'static str] {
+        match self {
+            VehicleCase::Paper => &[],
+            VehicleCase::Hummingbird => &HUMMINGBIRD[..3],
+            VehicleCase::Everything => &HUMMINGBIRD,
+        }
+    }
+}
+
+/// The `--set`s that put `paper-calm` on the Hummingbird with the controller told its model,
+/// then (for everything on) its 3S 2100 mA·h pack, the ground under it and 2 rad/s of motor
+/// noise. The helix starts at the ground's height: the vehicle takes off from it.
+const HUMMINGBIRD: [&str; 7] = [
     "plant.vehicle=hummingbird",
     "controller.model.mass_kg=0.5",
     "controller.model.inertia_kg_m2=[3.65e-3, 3.68e-3, 7.03e-3]",
+    "plant.battery.cells=3",
+    "plant.battery.capacity_mah=2100",
+    "plant.ground.friction_beta=0.3",
+    "plant.rotors.noise_rad_s=2.0",
 ];
+
+/// The ticks of the [`Kind::Se3`] rows: RotorPy's own simulation takes some 2.5 ms a tick.
+const SE3_TICKS: u64 = 4000;
 
 /// One busy process per core (`yes > /dev/null`), killed when dropped.
 struct CompetingLoad(Vec<std::process::Child>);
@@ -190,6 +224,42 @@ fn run_testbench(exe: &Path, scenario: &str, ticks: u64, args: &[String], out: &
     Ok((summary["ticks_per_s"].as_f64().context("summary.json has no ticks_per_s")?, rss, end_to_end_s))
 }
 
+/// One [`Kind::Se3`] row: its ticks/s over [`SE3_TICKS`] (RotorPy's counted inside its loop,
+/// quadbench's as every testbench row), no memory figures.
+fn run_se3(exe: &Path, repo: &Path, rotorpy: bool, out: &Path) -> Result<Measured> {
+    let example = repo.join("examples/rotorpy-se3");
+    let scenario = example.join("circle.toml");
+    let path = python_path(repo).context("no PATH")?;
+    if !rotorpy {
+        let file = scenario.to_str().context("non-UTF-8 path")?;
+        let duration = format!("duration_s={}", SE3_TICKS as f64 / 1000.0);
+        let o = Command::new(exe)
+            .args(["run", file, "--no-record", "--set", &duration, "--out"])
+            .arg(out)
+            .env("PATH", &path)
+            .stdin(Stdio::null())
+            .output()?;
+        anyhow::ensure!(o.status.success(), "the SE3Control flight failed:\n{}", String::from_utf8_lossy(&o.stderr));
+        let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+        let rate = s["ticks_per_s"].as_f64().context("no ticks_per_s in summary.json")?;
+        return Ok((rate, Vec::new(), f64::MAX));
+    }
+    std::fs::create_dir_all(out)?;
+    let result = out.join("rotorpy.json");
+    let o = Command::new("python3")
+        .arg(example.join("se3.py"))
+        .arg("--peer")
+        .args([&scenario, &result])
+        .arg(format!("{}", SE3_TICKS as f64 / 1000.0))
+        .env("PATH", &path)
+        .stdin(Stdio::null())
+        .output()?;
+    anyhow::ensure!(o.status.success(), "RotorPy's flight failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&result)?)?;
+    let (ticks, wall_s) = (r["ticks"].as_f64().context("ticks")?, r["wall_time_s"].as_f64().context("wall")?);
+    Ok((ticks / wall_s, Vec::new(), f64::MAX))
+}
+
 /// Runs every configuration and prints the table.
 pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     let exe = std::env::current_exe()?;
@@ -202,11 +272,15 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     add("in-process loop, recording on".into(), Kind::InProcess { record: true });
     add(
         "in-process loop, paper-calm, the paper's vehicle (wrench), recording off".into(),
-        Kind::Vehicle { hummingbird: false },
+        Kind::Vehicle(VehicleCase::Paper),
     );
     add(
         "in-process loop, paper-calm, the Hummingbird (rotors, motors, aerodynamics), recording off".into(),
-        Kind::Vehicle { hummingbird: true },
+        Kind::Vehicle(VehicleCase::Hummingbird),
+    );
+    add(
+        "in-process loop, paper-calm, the Hummingbird with everything on (+ ground, battery, motor noise), recording off".into(),
+        Kind::Vehicle(VehicleCase::Everything),
     );
     for w in strategies() {
         add(format!("bare iceoryx2 ring, {PROCESSES} processes, {}", w.name()), Kind::Ring(w));
@@ -236,6 +310,23 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
             Some(None) => add(name.into(), Kind::Plugin(plugin)),
             Some(Some(why)) => skipped.push(format!("{name}: skipped, {why}")),
             None => skipped.push(format!("{name}: skipped, no repository around {}", exe.display())),
+        }
+    }
+    let rotorpy = repo.as_deref().and_then(python_path).is_some_and(|path| {
+        Command::new("python3")
+            .args(["-c", "import quadbench, rotorpy"])
+            .env("PATH", path)
+            .output()
+            .is_ok_and(|o| o.status.success())
+    });
+    for (peer, name) in [
+        (true, "RotorPy 3.0.0's own simulation: SE3Control on the Hummingbird's circle (peer)"),
+        (false, "quadbench, the same flight: SE3Control in Python, EKF, multi-process, recording off"),
+    ] {
+        if rotorpy {
+            add(name.into(), Kind::Se3 { rotorpy: peer });
+        } else {
+            skipped.push(format!("{name}: skipped, no python3 with rotorpy and quadbench (run the tests once)"));
         }
     }
     let steal_before = crate::host::steal_ticks();
@@ -279,12 +370,16 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
                     let _load = CompetingLoad::start(cores)?;
                     run_testbench(&exe, scenario, ticks, &args, &out)?
                 }
-                Kind::Vehicle { hummingbird } => {
+                Kind::Vehicle(case) => {
                     let mut args = vec!["--inprocess".to_string(), "--no-record".into()];
-                    for set in HUMMINGBIRD.iter().filter(|_| hummingbird) {
+                    for set in case.sets() {
                         args.extend(["--set".to_string(), set.to_string()]);
                     }
                     run_testbench(&exe, "paper-calm", ticks, &args, &out)?
+                }
+                Kind::Se3 { rotorpy } => {
+                    let repo = repo.as_deref().context("no repository")?;
+                    run_se3(&exe, repo, rotorpy, &out)?
                 }
                 Kind::Plugin(plugin) => {
                     let file = repo.as_deref().map(|r| plugin.scenario(r)).context("no repository")?;
@@ -346,13 +441,22 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         find(&|k| matches!(k, Kind::InProcess { record: false })),
     );
     println!("| recording on / off, in-process | {:.3} |", rec_on / rec_off);
-    let (paper, hummingbird) = (
-        find(&|k| matches!(k, Kind::Vehicle { hummingbird: false })),
-        find(&|k| matches!(k, Kind::Vehicle { hummingbird: true })),
+    let vehicle = |case| find(&|k| matches!(k, Kind::Vehicle(c) if *c == case));
+    let paper = vehicle(VehicleCase::Paper);
+    println!(
+        "| cost per tick, the Hummingbird (rotors, motors, aerodynamics) / the paper's vehicle, in-process | {:.3} |",
+        paper / vehicle(VehicleCase::Hummingbird)
     );
     println!(
         "| cost per tick, the Hummingbird with everything on / the paper's vehicle, in-process | {:.3} |",
-        paper / hummingbird
+        paper / vehicle(VehicleCase::Everything)
+    );
+    let (peer, ours) =
+        (find(&|k| matches!(k, Kind::Se3 { rotorpy: true })), find(&|k| matches!(k, Kind::Se3 { rotorpy: false })));
+    println!("| the same flight, quadbench (multi-process) / RotorPy's own simulation, ticks/s | {:.3} |", ours / peer);
+    println!(
+        "| the Hummingbird with everything on, quadbench in-process / RotorPy's own simulation (with SE3Control), ticks/s | {:.1} |",
+        vehicle(VehicleCase::Everything) / peer
     );
     let default = WaitStrategy::default();
     let (loaded_default, loaded_block) = (

@@ -1,6 +1,6 @@
 """RotorPy's SE3Control, unmodified, flown two ways.
 
-As a quadbench controller (`python tests/rotorpy_se3.py`, the scenario's controller command): the
+As a quadbench controller (`python3 se3.py`, circle.toml's controller command): the
 controller imported from the installed `rotorpy` package, handed the estimator's full state and
 the clock's reference, its motor speeds published at the rotor-speed command level. This file
 only converts: quadbench's estimate to RotorPy's state dict, the reference sample to RotorPy's
@@ -8,11 +8,12 @@ flat output, and RotorPy's `cmd_motor_speeds` (its rotor order is the plant's, s
 to the command sample. The wrench those speeds make goes in `thrust_n`/`torque_nm` for the
 recordings, as the built-in inner loop does.
 
-As the peer (`python tests/rotorpy_se3.py --peer CASE.json OUT.json`): the same controller in
-RotorPy's own simulation, its `Multirotor` with the Hummingbird's parameters and aerodynamics on
-the same circle (`ThreeDCircularTraj`), the same rate, from the same start, on the true state (as
-RotorPy's `simulate` hands it to its controller). OUT.json: the position error's RMS per axis
-over the settled window, and the wall time of the flight.
+As the peer (`python3 se3.py --peer SCENARIO.toml OUT.json [DURATION_S]`): the same controller in RotorPy's
+own simulation, its `Multirotor` with the Hummingbird's parameters and aerodynamics on the
+scenario's circle (its helix with no climb is RotorPy's `ThreeDCircularTraj`), at its rate, for
+its duration, from rest at the circle's start, on the true state (as RotorPy's `simulate` hands it
+to its controller). OUT.json: the position error's RMS per axis over the scenario's settled
+window, and the wall time of the flight.
 """
 
 import json
@@ -68,22 +69,31 @@ def serve():
     quadbench.serve(Se3)
 
 
-def peer(case_path, out_path):
+def peer(scenario_path, out_path, duration_s=None):
+    import math
+    import tomllib
+
     from rotorpy.trajectories.circular_traj import ThreeDCircularTraj
     from rotorpy.vehicles.multirotor import Multirotor
 
-    with open(case_path) as f:
-        case = json.load(f)
-    r, f_hz, c = case["radius_m"], case["freq_hz"], np.array(case["center_m"])
+    with open(scenario_path, "rb") as f:
+        s = tomllib.load(f)
+    ref = s["reference"]
+    if ref.get("kind") != "helix" or ref.get("climb_mps", 0.5) != 0.0:
+        raise SystemExit(f"{scenario_path}: the peer flies a circle: a helix with climb_mps = 0")
+    r, f_hz, c = ref.get("radius_m", 1.0), ref.get("omega_rad_s", 0.5) / (2 * math.pi), np.array(ref["center_m"])
     traj = ThreeDCircularTraj(center=c, radius=np.array([r, r, 0.0]), freq=np.array([f_hz, f_hz, 0.0]))
     start = traj.update(0.0)["x"]
+    hover = math.sqrt(quad_params["mass"] * 9.81 / (4 * quad_params["k_eta"]))
     state = {
         "x": np.array(start), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
-        "wind": np.zeros(3), "rotor_speeds": np.full(4, case["hover_speed_rad_s"]),
+        "wind": np.zeros(3), "rotor_speeds": np.full(4, hover),
     }
     vehicle = Multirotor(quad_params, initial_state=state, control_abstraction="cmd_motor_speeds", aero=True)
     controller = SE3Control(quad_params)
-    dt, n, settle_s = 1.0 / case["rate_hz"], int(round(case["duration_s"] * case["rate_hz"])), case["settle_s"]
+    rate_hz = float(s.get("rate_hz", 1000.0))
+    duration_s = float(s["duration_s"]) if duration_s is None else duration_s
+    dt, n, settle_s = 1.0 / rate_hz, int(round(duration_s * rate_hz)), float(s["settle_s"])
     sum_sq, count = np.zeros(3), 0
     started = time.perf_counter()
     for k in range(n):
@@ -101,7 +111,8 @@ def peer(case_path, out_path):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 4 and sys.argv[1] == "--peer":
-        peer(sys.argv[2], sys.argv[3])
+    if len(sys.argv) in (4, 5) and sys.argv[1] == "--peer":
+        # An optional last argument flies another duration, s (the benchmark's).
+        peer(sys.argv[2], sys.argv[3], float(sys.argv[4]) if len(sys.argv) == 5 else None)
     else:
         serve()
