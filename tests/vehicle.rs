@@ -82,3 +82,34 @@ fn every_part_on_multiprocess_equals_inprocess_and_the_seed_moves_the_motor_nois
     assert_eq!(summary["mode"], "multiprocess");
     assert_eq!(summary["trace_digest"].as_str(), Some(digest.as_str()), "multi-process = in-process");
 }
+
+#[test]
+fn racer5_at_full_throttle_settles_where_its_sagging_battery_caps_the_motors() {
+    use plant::rotors::MAX_ROTORS;
+    let s = load("paper-calm", &["plant.vehicle=racer5"]);
+    let p = s.plant.clone();
+    let (r, b) = (p.rotors.clone().expect("rotors"), p.battery.expect("battery"));
+    let mut plant = plant::Plant::new(p, plant::State::default()).expect("valid");
+    let full = plant::Command::MotorOutputs([1.0; MAX_ROTORS]);
+    for _ in 0..2000 {
+        plant.step_command(&full, &plant::Disturbance::default(), 1e-3);
+    }
+    let v = plant.vehicle_report();
+    // The fixed point: ω = k_v V, P = 4 k_m ω³ / η, V = E − R (I_m + I_a), V I_m = P.
+    let k_v = r.speed_max_rad_s / b.open_circuit_v(1.0);
+    let e =
+        b.open_circuit_v(plant.battery().expect("battery").charge()) - b.internal_resistance_ohm * b.avionics_current_a;
+    let mut volts = e;
+    for _ in 0..200 {
+        let power = 4.0 * r.k_m_nm_per_rad2_s2 * (k_v * volts).powi(3) / b.efficiency;
+        let disc = e * e - 4.0 * b.internal_resistance_ohm * power;
+        volts = e - b.internal_resistance_ohm * 2.0 * power / (e + disc.sqrt());
+    }
+    println!(
+        "racer5 at full throttle: {:.2} V ({volts:.2} V closed form), {:.1} A, rotors {:.0} rad/s of {:.0}",
+        v.battery_v, v.battery_current_a, v.speeds_rad_s[0], r.speed_max_rad_s
+    );
+    assert!((v.battery_v - volts).abs() < 0.01, "{} V against {volts} V", v.battery_v);
+    assert!((v.speeds_rad_s[0] - k_v * volts).abs() < 2.0, "{} rad/s", v.speeds_rad_s[0]);
+    assert!(v.flags & vehicle_flags::BATTERY_LIMITED == 0, "u = 1 is the ceiling itself, not capped");
+}
