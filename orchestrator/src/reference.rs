@@ -119,6 +119,36 @@ fn sine_derivatives(amplitude: f64, omega: f64, phase: f64, t: f64) -> [f64; 5] 
     out
 }
 
+/// A rest-to-rest move from `from` to `to` over `[start_s, start_s + duration_s]` by the
+/// 9th-order smoothstep, at `t_s`: `d[axis][n]`, the n-th derivative of each axis.
+fn smooth_leg(from: &[f64; 3], to: &[f64; 3], start_s: f64, duration_s: f64, t_s: f64) -> [[f64; 5]; 3] {
+    let s = smoothstep9((t_s - start_s) / duration_s);
+    let mut d = [[0.0; 5]; 3];
+    for axis in 0..3 {
+        let mut scale = to[axis] - from[axis];
+        for n in 0..5 {
+            d[axis][n] = scale * s[n];
+            scale /= duration_s;
+        }
+        d[axis][0] += from[axis];
+    }
+    d
+}
+
+/// The leg of a waypoint flight under way at `t_s`: from the last point passed to the next; a
+/// standstill at the first point before it, at the last one after it.
+fn leg(points: &[Waypoint], t_s: f64) -> (Waypoint, Waypoint) {
+    let hold = |p: Option<&Waypoint>| {
+        let pos_m = p.map_or([0.0; 3], |p| p.pos_m);
+        (Waypoint { at_s: t_s, pos_m }, Waypoint { at_s: t_s + 1.0, pos_m })
+    };
+    match points.iter().position(|p| p.at_s > t_s) {
+        Some(0) => hold(points.first()),
+        None => hold(points.last()),
+        Some(i) => (points[i - 1], points[i]),
+    }
+}
+
 /// The 9th-order smoothstep `s(τ) = 126τ⁵ − 420τ⁶ + 540τ⁷ − 315τ⁸ + 70τ⁹` and its derivatives
 /// with respect to τ, for τ clamped to [0, 1].
 fn smoothstep9(tau: f64) -> [f64; 5] {
@@ -224,40 +254,12 @@ impl ReferenceConfig {
                 *yaw_rad
             }
             ReferenceConfig::Step { from_m, to_m, start_s, duration_s, yaw_rad } => {
-                let s = smoothstep9((t_s - start_s) / duration_s);
-                for axis in 0..3 {
-                    let span = to_m[axis] - from_m[axis];
-                    let mut scale = span;
-                    for n in 0..5 {
-                        d[axis][n] = scale * s[n];
-                        scale /= duration_s;
-                    }
-                    d[axis][0] += from_m[axis];
-                }
+                d = smooth_leg(from_m, to_m, *start_s, *duration_s, t_s);
                 *yaw_rad
             }
             ReferenceConfig::Waypoints { points, yaw_rad } => {
-                // The leg under way: from the last point passed to the next (a point's own
-                // position once the last is passed).
-                let next = points.iter().position(|p| p.at_s > t_s);
-                let (from, to) = match next {
-                    Some(0) | None => {
-                        let p = if next.is_none() { points.last() } else { points.first() };
-                        let p = p.map_or([0.0; 3], |p| p.pos_m);
-                        (Waypoint { at_s: t_s, pos_m: p }, Waypoint { at_s: t_s + 1.0, pos_m: p })
-                    }
-                    Some(i) => (points[i - 1], points[i]),
-                };
-                let duration_s = to.at_s - from.at_s;
-                let s = smoothstep9((t_s - from.at_s) / duration_s);
-                for axis in 0..3 {
-                    let mut scale = to.pos_m[axis] - from.pos_m[axis];
-                    for n in 0..5 {
-                        d[axis][n] = scale * s[n];
-                        scale /= duration_s;
-                    }
-                    d[axis][0] += from.pos_m[axis];
-                }
+                let (from, to) = leg(points, t_s);
+                d = smooth_leg(&from.pos_m, &to.pos_m, from.at_s, to.at_s - from.at_s, t_s);
                 *yaw_rad
             }
             ReferenceConfig::FigureEight { center_m, amplitude_m, omega_rad_s, yaw_rad } => {
