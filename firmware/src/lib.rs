@@ -8,9 +8,13 @@
 //!   (`save` writes the EEPROM and reboots it: it is started again), and stepped in lockstep: one
 //!   state packet out, one motor packet back, when built with `SIMULATOR_GYROPID_SYNC`.
 //!
-//! Layering: depends on no workspace crate; the bridge component that stands in the controller
-//! role builds on it.
+//! - [`pilot`]: the sticks, from a position loop in angle mode (replaceable).
+//! - `betaflight-bridge` (the binary): the controller-role component with the firmware as its
+//!   child.
+//!
+//! Layering: depends on the contract (`lockstep`) only.
 #![warn(missing_docs)]
 
+pub mod pilot;
 pub mod protocol;
 pub mod sitl;

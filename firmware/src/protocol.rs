@@ -7,8 +7,11 @@
 //!   simulator (`simulator.py`, `flu_to_frd`) sends them;
 //! - accelerometer: it takes `−packet` (scaled to 256 per g), so the packet carries the negated
 //!   specific force in the body frame (FLU): `(0, 0, −9.81)` level at rest;
-//! - attitude: the quaternion `(w, x, y, z)` as given (the firmware uses the simulator's attitude,
-//!   `USE_IMU_CALC` being off in its SITL target);
+//! - attitude: the firmware uses the simulator's quaternion as its own (`USE_IMU_CALC` is off in
+//!   its SITL target), in the NED/FRD convention: ours (world z up, body FLU) with `y` and `z`
+//!   negated. The package's `simulator.py` passes the FLU quaternion unchanged, and then the
+//!   firmware's angle loop pushes a pitched vehicle further over: measured, a 10° nose-down
+//!   attitude raised the rear motors (`sitl.c`'s Euler path says as much: "pitch was inverted");
 //! - pressure, Pa, for its virtual barometer; position and velocity only for a virtual GPS (off).
 
 /// Gravity as the firmware scales its accelerometer (`sitl.c`: 1 g = 9.80665 m/s²).
@@ -48,15 +51,16 @@ impl FdmPacket {
         t_s: f64,
         omega_flu: [f64; 3],
         specific_force_flu: [f64; 3],
-        quat_wxyz: [f64; 4],
+        quat_flu_wxyz: [f64; 4],
         altitude_m: f64,
     ) -> Self {
         let [p, q, r] = omega_flu;
+        let [w, x, y, z] = quat_flu_wxyz;
         Self {
             timestamp_s: t_s,
             gyro_frd_rad_s: [p, -q, -r],
             accel_neg_flu_mps2: specific_force_flu.map(|f| -f),
-            quat_wxyz,
+            quat_wxyz: [w, x, -y, -z],
             velocity_mps: [0.0; 3],
             position_m: [0.0; 3],
             pressure_pa: pressure_at(altitude_m),
@@ -146,6 +150,8 @@ mod tests {
         // and −accelerometer: +1 g on z, level at rest.
         assert_eq!([-at(4), -at(5), -at(6)], [0.0, 0.0, 9.80665]);
         assert_eq!([at(7), at(8), at(9), at(10)], [1.0, 0.0, 0.0, 0.0]);
+        let tilted = FdmPacket::from_flu(0.0, [0.0; 3], [0.0; 3], [0.9, 0.1, 0.2, 0.3], 0.0);
+        assert_eq!(tilted.quat_wxyz, [0.9, 0.1, -0.2, -0.3], "NED/FRD: y and z negated");
         assert_eq!(at(17), 101_325.0);
         assert!((pressure_at(100.0) - 100_129.0).abs() < 1.0, "{}", pressure_at(100.0));
         let rc = RcPacket::default().encode(2.0);

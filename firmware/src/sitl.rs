@@ -21,6 +21,8 @@ const START_TIMEOUT: Duration = Duration::from_secs(20);
 /// How long the CLI may take to answer one command (its main loop runs one pass per state
 /// packet; the link keeps those coming meanwhile).
 const CLI_ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long a reboot after `save` may take before the old process is stopped.
+const REBOOT_GRACE: Duration = Duration::from_secs(2);
 /// State packets sent before the CLI is opened, so that the main loop that serves it turns.
 const CLI_WARM_UP_PACKETS: usize = 300;
 /// The CLI's prompt, after every answer.
@@ -204,12 +206,13 @@ impl Sitl {
         let mut all = commands.to_vec();
         all.push("save".into());
         let transcript = self.cli(&all, keep_alive)?;
-        let deadline = Instant::now() + START_TIMEOUT;
-        while self.child.try_wait()?.is_none() {
-            if Instant::now() > deadline {
-                let _ = self.child.kill();
-                return Err(SitlError::Cli { command: "save".into(), reason: "the firmware did not reboot".into() });
-            }
+        if !transcript.contains("saving") {
+            return Err(SitlError::Cli { command: "save".into(), reason: format!("no `saving` in {transcript:?}") });
+        }
+        // It has written its EEPROM and reboots by exiting; its threads do not always let it
+        // (seen: about one start in five hangs in `exit`): past a grace time it is stopped.
+        let deadline = Instant::now() + REBOOT_GRACE;
+        while self.child.try_wait()?.is_none() && Instant::now() < deadline {
             keep_alive(&self);
         }
         let (exe, dir) = (self.exe.clone(), self.dir.clone());

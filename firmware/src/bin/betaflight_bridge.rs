@@ -1,0 +1,144 @@
+//! `betaflight-bridge`: Betaflight 4.6's SITL standing in the controller role.
+//!
+//! Before it says ready it starts the firmware (`firmware`, a SITL build with
+//! `SIMULATOR_GYROPID_SYNC`) in `<run folder>/betaflight/`, sets it up as a pilot would through
+//! its CLI (ANGLE always on, ARM on AUX1 1700..2100 µs, then the scenario's own `cli` lines),
+//! saves that to its EEPROM and starts it again, and holds the vehicle still for `settle_s` of
+//! simulated time so that its gyro calibration and boot grace time pass. Then, every tick: the
+//! plant's IMU (the measurement) and the estimator's attitude and altitude become one state
+//! packet, the pilot's sticks one RC packet, and the firmware's answer, its four motor outputs,
+//! the `motor_outputs` command (Betaflight's QUAD X motor order mapped to the plant's rotors).
+//! Timing: lockstep, one motor packet per state packet; the firmware's clock is scaled to the
+//! packets' timestamps.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use firmware::pilot::{Pilot, PilotParams, Seen};
+use firmware::protocol::{FdmPacket, STANDARD_GRAVITY_MPS2};
+use firmware::sitl::Sitl;
+use lockstep::samples::{CommandSample, EstimateSample, MAX_ROTORS, MeasurementSample, level, status};
+use lockstep::{Params, Runtime, role};
+
+/// The firmware the test command builds (`tests/betaflight.rs`), in `target/betaflight/`.
+const DEFAULT_FIRMWARE: &str = "betaflight_4.6.0_SITL_gyropid_sync";
+/// How long the bridge waits for the firmware's answer to one state packet.
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
+/// The plant's rotor `i` (front-left, then clockwise) is entry `BETAFLIGHT_MOTOR[i]` of the
+/// motor packet: `sitl.c` sends QUAD X's motors 2, 3, 4, 1 (front-right, rear-left, front-left,
+/// rear-right) in that order.
+const BETAFLIGHT_MOTOR: [usize; 4] = [2, 0, 3, 1];
+/// The set-up every run gets before the scenario's lines: ANGLE mode on over the whole range
+/// of AUX1 (box 1), ARM on its upper part (box 0).
+const SETUP: [&str; 2] = ["aux 0 0 0 1700 2100 0 0", "aux 1 1 0 900 2100 0 0"];
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("controller (betaflight-bridge): {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<(), Box<dyn std::error::Error>> {
+    let rt = Runtime::<role::Controller>::from_env()?;
+    let params = Params::from_env()?;
+    // By default the test command's build, next to this executable's folder:
+    // target/release/betaflight-bridge and target/betaflight/<firmware>.
+    let exe: PathBuf = match params.get::<String>("firmware")? {
+        Some(path) => path.into(),
+        None => std::env::current_exe()?
+            .parent()
+            .and_then(|d| d.parent())
+            .map(|t| t.join("betaflight").join(DEFAULT_FIRMWARE))
+            .ok_or("controller.firmware: the SITL executable to run")?,
+    };
+    let exe = exe.canonicalize().map_err(|e| {
+        format!("controller.firmware = {}: {e} (built by `cargo test --release --test betaflight`)", exe.display())
+    })?;
+    let extra: Vec<String> = params.get("cli")?.unwrap_or_default();
+    let pilot: PilotParams = params.get("pilot")?.unwrap_or_default();
+    let settle_s: f64 = params.get("settle_s")?.unwrap_or(6.0);
+    let run_dir = std::env::var_os(lockstep::ENV_RUN_DIR).map_or_else(|| PathBuf::from("."), PathBuf::from);
+    let dir = run_dir.join("betaflight");
+
+    // Set-up, on the firmware's own time from 0: still, level, on the ground.
+    let mut t_fw = 0.0;
+    let still = |t: f64| FdmPacket::from_flu(t, [0.0; 3], [0.0, 0.0, STANDARD_GRAVITY_MPS2], [1.0, 0.0, 0.0, 0.0], 0.0);
+    let idle = firmware::protocol::RcPacket::default();
+    let sitl = Sitl::start(&exe, &dir)?;
+    let mut keep_alive = |s: &Sitl| {
+        t_fw += 1e-3;
+        let _ = s.step(&still(t_fw), &idle, Duration::from_millis(1));
+    };
+    let mut lines: Vec<String> = SETUP.iter().map(|l| l.to_string()).collect();
+    lines.extend(extra);
+    let (sitl, transcript) = sitl.configure(&lines, &mut keep_alive)?;
+    std::fs::write(dir.join("cli.txt"), &transcript)?;
+    let settle_ticks = (settle_s * 1e3) as usize;
+    for _ in 0..settle_ticks {
+        t_fw += 1e-3;
+        sitl.step(&still(t_fw), &idle, ANSWER_TIMEOUT)?;
+    }
+    let offset_s = t_fw;
+
+    let mut clock = rt.clock()?;
+    let mut estimates = rt.input::<EstimateSample>()?;
+    let mut measurements = rt.input::<MeasurementSample>()?;
+    let commands = rt.output::<CommandSample>()?;
+    rt.ready()?;
+    let mut pilot = Pilot::new(pilot);
+    let (mut last, mut missed) = ([0f32; 4], 0u64);
+    while let Some(tick) = clock.next_tick()? {
+        let m = measurements.receive(&tick)?;
+        let e = estimates.receive(&tick)?;
+        let [phi, theta, psi] = e.euler_rad;
+        let fdm = FdmPacket::from_flu(
+            offset_s + tick.t_s,
+            m.gyro_body_rad_s,
+            m.accel_body_mps2,
+            quaternion_wxyz(phi, theta, psi),
+            e.pos_world_m[2],
+        );
+        let r = &tick.reference;
+        let seen = Seen {
+            t_s: tick.t_s,
+            pos_m: e.pos_world_m,
+            vel_mps: e.vel_world_mps,
+            yaw_rad: psi,
+            ref_pos_m: r.pos_m,
+            ref_vel_mps: r.vel_mps,
+            ref_acc_mps2: r.acc_mps2,
+            ref_yaw_rad: r.yaw_rad,
+        };
+        let rc = pilot.sticks(&seen, tick.period_s);
+        match sitl.step(&fdm, &rc, ANSWER_TIMEOUT)? {
+            Some(outputs) => last = outputs,
+            None => missed += 1,
+        }
+        let mut rotor_cmd = [0.0; MAX_ROTORS];
+        for (i, m) in BETAFLIGHT_MOTOR.iter().enumerate() {
+            rotor_cmd[i] = f64::from(last[*m]);
+        }
+        commands.publish(&CommandSample {
+            tick: tick.tick,
+            status: e.status & status::INPUT_FLAGS,
+            level: level::MOTOR_OUTPUTS,
+            rotor_cmd,
+            ..CommandSample::default()
+        })?;
+    }
+    eprintln!("betaflight-bridge: {missed} state packets unanswered (their ticks held the last outputs)");
+    Ok(())
+}
+
+/// `(w, x, y, z)` of `R = Rz(ψ) Ry(θ) Rx(φ)`, body to world.
+fn quaternion_wxyz(phi: f64, theta: f64, psi: f64) -> [f64; 4] {
+    let (sr, cr) = (0.5 * phi).sin_cos();
+    let (sp, cp) = (0.5 * theta).sin_cos();
+    let (sy, cy) = (0.5 * psi).sin_cos();
+    [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+}

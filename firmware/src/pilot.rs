@@ -1,0 +1,139 @@
+//! The pilot: something has to move the sticks. A position loop that flies the firmware in
+//! angle mode, as a documented, replaceable piece: roll and pitch stick from the horizontal
+//! position error (a desired acceleration, then the tilt that gives it), throttle from the
+//! altitude error around a hover throttle it learns (an integrator), yaw stick from the heading
+//! error. Sticks in µs, 1000..2000; the AUX1 switch arms.
+
+use serde::{Deserialize, Serialize};
+
+use crate::protocol::RcPacket;
+
+/// The pilot's gains and limits (`[controller.pilot]` of the bridge).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PilotParams {
+    /// Horizontal position loop: natural frequency, rad/s. Default 2.
+    pub position_omega_rad_s: f64,
+    /// Its damping ratio. Default 1.
+    pub position_zeta: f64,
+    /// The firmware's `angle_limit` the full stick gives, deg. Default 60 (Betaflight's).
+    pub angle_limit_deg: f64,
+    /// The largest tilt the pilot asks for, deg. Default 25.
+    pub max_tilt_deg: f64,
+    /// Altitude loop, stick µs per m of error. Default 120.
+    pub altitude_kp_us_per_m: f64,
+    /// Stick µs per m/s of climb-rate error. Default 80.
+    pub altitude_kd_us_per_mps: f64,
+    /// Stick µs per m·s of error: learns the hover throttle. Default 60.
+    pub altitude_ki_us_per_m_s: f64,
+    /// The hover throttle it starts from, µs. Default 1300.
+    pub hover_throttle_us: f64,
+    /// Yaw stick µs per rad of heading error. Default 200.
+    pub yaw_kp_us_per_rad: f64,
+    /// When the pilot flips the arming switch, s. Default 0.5.
+    pub arm_at_s: f64,
+    /// When it disarms, s (after landing); never when absent.
+    pub disarm_at_s: Option<f64>,
+}
+
+impl Default for PilotParams {
+    fn default() -> Self {
+        Self {
+            position_omega_rad_s: 2.0,
+            position_zeta: 1.0,
+            angle_limit_deg: 60.0,
+            max_tilt_deg: 25.0,
+            altitude_kp_us_per_m: 120.0,
+            altitude_kd_us_per_mps: 80.0,
+            altitude_ki_us_per_m_s: 60.0,
+            hover_throttle_us: 1300.0,
+            yaw_kp_us_per_rad: 200.0,
+            arm_at_s: 0.5,
+            disarm_at_s: None,
+        }
+    }
+}
+
+/// What the pilot sees: the estimate and the reference, world frame (z up), at `t_s`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Seen {
+    /// s.
+    pub t_s: f64,
+    /// Estimated position, velocity, m, m/s.
+    pub pos_m: [f64; 3],
+    /// m/s.
+    pub vel_mps: [f64; 3],
+    /// Estimated heading, rad.
+    pub yaw_rad: f64,
+    /// Where to be, m; how fast, m/s; the feed-forward acceleration, m/s².
+    pub ref_pos_m: [f64; 3],
+    /// m/s.
+    pub ref_vel_mps: [f64; 3],
+    /// m/s².
+    pub ref_acc_mps2: [f64; 3],
+    /// The heading to hold, rad.
+    pub ref_yaw_rad: f64,
+}
+
+/// The pilot's state: the learned hover throttle.
+#[derive(Clone, Debug)]
+pub struct Pilot {
+    p: PilotParams,
+    integral_m_s: f64,
+}
+
+/// How long the throttle stays low after the arming switch, s.
+const ARMING_HOLD_S: f64 = 0.3;
+/// g, for the tilt of a desired acceleration.
+const GRAVITY_MPS2: f64 = 9.81;
+
+impl Pilot {
+    /// A pilot with `p`.
+    pub fn new(p: PilotParams) -> Self {
+        Self { p, integral_m_s: 0.0 }
+    }
+
+    /// The sticks for what it sees, over `period_s`.
+    pub fn sticks(&mut self, s: &Seen, period_s: f64) -> RcPacket {
+        let p = &self.p;
+        let mut rc = RcPacket::default();
+        let armed = s.t_s >= p.arm_at_s && p.disarm_at_s.is_none_or(|t| s.t_s < t);
+        if !armed {
+            return rc;
+        }
+        rc.channels_us[4] = 2000;
+        // The firmware arms only with the throttle low: hold it there a moment first.
+        if s.t_s < p.arm_at_s + ARMING_HOLD_S {
+            return rc;
+        }
+        let (kp, kd) = (p.position_omega_rad_s.powi(2), 2.0 * p.position_zeta * p.position_omega_rad_s);
+        let acc =
+            |i: usize| s.ref_acc_mps2[i] + kp * (s.ref_pos_m[i] - s.pos_m[i]) + kd * (s.ref_vel_mps[i] - s.vel_mps[i]);
+        let (ax, ay) = (acc(0), acc(1));
+        // Into the heading's frame: forward and left.
+        let (sy, cy) = s.yaw_rad.sin_cos();
+        let (fwd, left) = (cy * ax + sy * ay, -sy * ax + cy * ay);
+        let limit = p.max_tilt_deg.to_radians();
+        let pitch_fwd = (fwd / GRAVITY_MPS2).atan().clamp(-limit, limit); // nose down to go forward
+        let roll_right = (-left / GRAVITY_MPS2).atan().clamp(-limit, limit); // roll right to go right
+        let stick = |angle: f64| (1500.0 + 500.0 * angle / p.angle_limit_deg.to_radians()).clamp(1000.0, 2000.0);
+        rc.channels_us[0] = stick(roll_right) as u16;
+        rc.channels_us[1] = stick(pitch_fwd) as u16;
+        let ez = s.ref_pos_m[2] - s.pos_m[2];
+        let ez_dot = s.ref_vel_mps[2] - s.vel_mps[2];
+        self.integral_m_s += ez * period_s;
+        let throttle = p.hover_throttle_us
+            + p.altitude_kp_us_per_m * ez
+            + p.altitude_kd_us_per_mps * ez_dot
+            + p.altitude_ki_us_per_m_s * self.integral_m_s;
+        rc.channels_us[2] = throttle.clamp(1000.0, 2000.0) as u16;
+        let yaw_err = wrap(s.ref_yaw_rad - s.yaw_rad);
+        // Yaw stick right turns the nose right (clockwise from above): a negative ψ error.
+        rc.channels_us[3] = (1500.0 - p.yaw_kp_us_per_rad * yaw_err).clamp(1000.0, 2000.0) as u16;
+        rc
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
