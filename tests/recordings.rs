@@ -175,8 +175,14 @@ fn a_sigkilled_orchestrator_leaves_a_tick_log_that_recover_turns_into_the_record
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The tests that render with the viewer take turns: two software renderers at once on two cores
+/// (beside the other tests) load a file slowly enough that the picture is taken before the
+/// events are in (seen: the events view blank three times).
+static ONE_VIEWER: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn the_viewer_opens_the_rrd_on_the_story_and_every_view_shows_data_rendered_headless() {
+    let _turn = ONE_VIEWER.lock().unwrap_or_else(|e| e.into_inner());
     // Mesa's software Vulkan, installed here if missing (root): without it there is no picture.
     let install = common::root().join("tests/viewer/install.sh");
     let o = Command::new("sh").arg(&install).output().expect("sh");
@@ -340,6 +346,7 @@ fn foxglove_live_serves_the_mcap_channels_to_a_websocket_client_and_changes_noth
 
 #[test]
 fn a_vehicle_with_rotors_and_a_battery_is_recorded_losslessly_and_its_rotors_are_drawn() {
+    let _turn = ONE_VIEWER.lock().unwrap_or_else(|e| e.into_inner());
     let install = common::root().join("tests/viewer/install.sh");
     let o = Command::new("sh").arg(&install).output().expect("sh");
     assert!(o.status.success(), "LAVAPIPE COULD NOT BE INSTALLED: {}", String::from_utf8_lossy(&o.stderr));

@@ -82,6 +82,8 @@ pub struct Pilot {
     integral_m_s: f64,
 }
 
+/// Below this height (the reference's and the vehicle's) the pilot is on the ground, m.
+const GROUND_M: f64 = 0.02;
 /// How long the throttle stays low after the arming switch, s.
 const ARMING_HOLD_S: f64 = 0.3;
 /// g, for the tilt of a desired acceleration.
@@ -102,8 +104,12 @@ impl Pilot {
             return rc;
         }
         rc.channels_us[4] = 2000;
-        // The firmware arms only with the throttle low: hold it there a moment first.
-        if s.t_s < p.arm_at_s + ARMING_HOLD_S {
+        // The firmware arms only with the throttle low: hold it there a moment first. And on the
+        // ground, before take-off and after touch-down, the throttle stays low: a flight
+        // controller's I-term winds up against a vehicle that cannot turn (Betaflight resets it
+        // at low throttle), and a pilot does not hover a vehicle into the ground.
+        let on_ground = s.ref_pos_m[2] <= GROUND_M && s.pos_m[2] <= GROUND_M;
+        if s.t_s < p.arm_at_s + ARMING_HOLD_S || on_ground {
             return rc;
         }
         let (kp, kd) = (p.position_omega_rad_s.powi(2), 2.0 * p.position_zeta * p.position_omega_rad_s);
