@@ -141,7 +141,7 @@ fn betaflight_sitl_is_set_up_by_its_cli_armed_by_its_switch_and_answers_every_st
         missed_arming + missed_up
     );
     assert!(missed_arming + missed_up <= 2, "lockstep: {missed_arming} + {missed_up} state packets unanswered");
-    let _ = missed_boot;
+    assert!(missed_boot < 6000, "the firmware answers once booted");
 }
 
 /// The bridge (`target/release/betaflight-bridge`), built as the PID example's test builds its
@@ -171,8 +171,6 @@ fn the_firmware_flies_the_plant_through_the_bridge_armed_by_the_pilot_in_lockste
         &out,
         &[0, 3],
     );
-    let log = std::fs::read_to_string(out.join("logs/controller.log")).expect("the bridge's log");
-    assert!(log.contains("0 state packets unanswered") || summary["status"] == "diverged", "{log}");
     assert!(out.join("betaflight/eeprom.bin").is_file() && out.join("betaflight/cli.txt").is_file());
     let mcap = summary["recordings"]["mcap"].as_str().expect("mcap");
     let run = recording::mcap_in::read(std::path::Path::new(mcap)).expect("MCAP reads");

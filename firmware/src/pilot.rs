@@ -133,13 +133,9 @@ impl Pilot {
             + p.altitude_kd_us_per_mps * ez_dot
             + p.altitude_ki_us_per_m_s * self.integral_m_s;
         rc.channels_us[2] = throttle.clamp(1000.0, 2000.0) as u16;
-        let yaw_err = wrap(s.ref_yaw_rad - s.yaw_rad);
+        let yaw_err = lockstep::frames::wrap_pi(s.ref_yaw_rad - s.yaw_rad);
         // Yaw stick right turns the nose right (clockwise from above): a negative ψ error.
         rc.channels_us[3] = (1500.0 - p.yaw_kp_us_per_rad * yaw_err).clamp(1000.0, 2000.0) as u16;
         rc
     }
-}
-
-fn wrap(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }

@@ -16,6 +16,16 @@ pub fn tilt_rad(euler_rad: &[f64; 3]) -> f64 {
     (euler_rad[0].cos() * euler_rad[1].cos()).clamp(-1.0, 1.0).acos()
 }
 
+/// The quaternion `(x, y, z, w)` of `R = Rz(ψ) Ry(θ) Rx(φ)`, body to world (the recordings'
+/// poses, a firmware's attitude).
+pub fn quaternion_xyzw(euler_rad: [f64; 3]) -> [f64; 4] {
+    let [roll, pitch, yaw] = euler_rad;
+    let (sr, cr) = (0.5 * roll).sin_cos();
+    let (sp, cp) = (0.5 * pitch).sin_cos();
+    let (sy, cy) = (0.5 * yaw).sin_cos();
+    [sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy]
+}
+
 /// The Euler-angle rates of body rates, `η̇ = W(η) ω` (the paper's (2)-(3), `Ω_B`), from
 /// `(sin φ, cos φ)`, `tan θ` and `cos θ`. The caller gives the trigonometric values because
 /// the callers compute `tan θ` differently (`sin θ / cos θ` in the plant, `tan` in the

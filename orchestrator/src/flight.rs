@@ -180,6 +180,8 @@ pub struct Flight<'a> {
     scenario: &'a Scenario,
     tally: &'a mut Tally,
     observer: &'a mut dyn Observer,
+    /// The built-in plant on a vehicle without rotors: only the wrench can fly it.
+    rotorless_builtin_plant: bool,
     /// Ticks recorded (the next tick to record).
     next: u64,
     started: Instant,
@@ -188,7 +190,8 @@ pub struct Flight<'a> {
 impl<'a> Flight<'a> {
     /// A flight of `scenario` that folds its records into `tally` and shows them to `observer`.
     pub fn new(scenario: &'a Scenario, tally: &'a mut Tally, observer: &'a mut dyn Observer) -> Self {
-        Self { scenario, tally, observer, next: 0, started: Instant::now() }
+        let rotorless_builtin_plant = scenario.components.plant.command.is_none() && scenario.plant.rotors.is_none();
+        Self { scenario, tally, observer, rotorless_builtin_plant, next: 0, started: Instant::now() }
     }
 
     /// The next tick to record (the ticks recorded so far).
@@ -239,18 +242,18 @@ impl Flight<'_> {
     /// rotor commands to the built-in plant of a vehicle without rotors.
     fn bad_level(&self, r: &TickRecord) -> Option<String> {
         let c = &r.command;
+        let name = level::name(c.level);
+        if name.is_some() && !self.rotorless_builtin_plant {
+            return None;
+        }
         let at = format!("at tick {} (t = {:.3} s)", r.tick.tick, r.tick.t_s());
-        let Some(name) = level::name(c.level) else {
+        let Some(name) = name else {
             let known = level::NAMES.map(|(v, n)| format!("{v} ({n})")).join(", ");
             return Some(format!("controller: published command.level = {} {at}: the levels are {known}", c.level));
         };
-        let builtin_plant = self.scenario.components.plant.command.is_none();
-        if builtin_plant && self.scenario.plant.rotors.is_none() {
-            return Some(format!(
-                "controller: published command.level = {name} {at}, but the vehicle has no rotors: declare [plant.rotors] or a plant.vehicle (hummingbird, crazyflie, ...), or command the wrench"
-            ));
-        }
-        None
+        Some(format!(
+            "controller: published command.level = {name} {at}, but the vehicle has no rotors: declare [plant.rotors] or a plant.vehicle (hummingbird, crazyflie, ...), or command the wrench"
+        ))
     }
 }
 

@@ -161,10 +161,7 @@ impl Plant {
             }
             None => None,
         };
-        let battery = match (&params.battery, &params.rotors) {
-            (Some(b), Some(r)) => Some(battery::Battery::new(*b, r.speed_max_rad_s)),
-            _ => None,
-        };
+        let battery = fresh_battery(&params);
         Ok(Self {
             params,
             state: initial,
@@ -287,9 +284,7 @@ impl Plant {
         if let Some(m) = &mut self.motors {
             (m.speeds, m.last, m.targets, m.battery_limited) = (m.initial, None, m.initial, false);
         }
-        if let (Some(b), Some(r)) = (&self.params.battery, &self.params.rotors) {
-            self.battery = Some(battery::Battery::new(*b, r.speed_max_rad_s));
-        }
+        self.battery = fresh_battery(&self.params);
         self.tick = 0;
     }
 
@@ -378,6 +373,15 @@ impl Plant {
         }
         self.applied = applied;
         self.disturbance = *disturbance;
+    }
+}
+
+/// The battery of `params` as charged at the start (with rotors only: its default `k_v` is the
+/// motors' top speed).
+fn fresh_battery(params: &PlantParams) -> Option<battery::Battery> {
+    match (&params.battery, &params.rotors) {
+        (Some(b), Some(r)) => Some(battery::Battery::new(*b, r.speed_max_rad_s)),
+        _ => None,
     }
 }
 

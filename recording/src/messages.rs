@@ -220,14 +220,7 @@ pub struct HopTiming {
     pub tick_us: f64,
 }
 
-/// Quaternion `(x, y, z, w)` of the body-to-world rotation `Rz(ψ) Ry(θ) Rx(φ)`.
-pub fn quaternion_xyzw(euler_rad: [f64; 3]) -> [f64; 4] {
-    let [roll, pitch, yaw] = euler_rad;
-    let (sr, cr) = (0.5 * roll).sin_cos();
-    let (sp, cp) = (0.5 * pitch).sin_cos();
-    let (sy, cy) = (0.5 * yaw).sin_cos();
-    [sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy]
-}
+pub use lockstep::frames::quaternion_xyzw;
 
 /// The messages of one tick.
 pub struct TickMessages {

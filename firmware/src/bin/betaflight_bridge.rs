@@ -95,12 +95,13 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     while let Some(tick) = clock.next_tick()? {
         let m = measurements.receive(&tick)?;
         let e = estimates.receive(&tick)?;
-        let [phi, theta, psi] = e.euler_rad;
+        let psi = e.euler_rad[2];
+        let [x, y, z, w] = lockstep::frames::quaternion_xyzw(e.euler_rad);
         let fdm = FdmPacket::from_flu(
             offset_s + tick.t_s,
             m.gyro_body_rad_s,
             m.accel_body_mps2,
-            quaternion_wxyz(phi, theta, psi),
+            [w, x, y, z],
             e.pos_world_m[2],
         );
         let r = &tick.reference;
@@ -133,12 +134,4 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     }
     eprintln!("betaflight-bridge: {missed} state packets unanswered (their ticks held the last outputs)");
     Ok(())
-}
-
-/// `(w, x, y, z)` of `R = Rz(ψ) Ry(θ) Rx(φ)`, body to world.
-fn quaternion_wxyz(phi: f64, theta: f64, psi: f64) -> [f64; 4] {
-    let (sr, cr) = (0.5 * phi).sin_cos();
-    let (sp, cp) = (0.5 * theta).sin_cos();
-    let (sy, cy) = (0.5 * psi).sin_cos();
-    [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
 }
