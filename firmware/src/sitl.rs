@@ -64,6 +64,43 @@ pub struct Sitl {
     state: UdpSocket,
     rc: UdpSocket,
     motors: UdpSocket,
+    pace: Duration,
+    window: Duration,
+    next_send: Option<Instant>,
+    stats: LinkStats,
+}
+
+/// What came back for one state packet.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Answer {
+    /// Its own answer, within its window.
+    OnTime([f32; 4]),
+    /// No answer of its own yet, but one to an earlier packet came after that packet's window:
+    /// the outputs the firmware drives now.
+    Late([f32; 4]),
+    /// Nothing new.
+    None,
+}
+
+impl Answer {
+    /// The outputs, if any came.
+    pub fn outputs(self) -> Option<[f32; 4]> {
+        match self {
+            Self::OnTime(m) | Self::Late(m) => Some(m),
+            Self::None => None,
+        }
+    }
+}
+
+/// The link's counts: state packets sent, answered within their window, answers that came late.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// State packets sent.
+    pub sent: u64,
+    /// Answered within their window.
+    pub on_time: u64,
+    /// Answers that came after their packet's window (taken at the next step).
+    pub late: u64,
 }
 
 impl Sitl {
@@ -83,7 +120,18 @@ impl Sitl {
             .map_err(|e| start_error(exe, &log, e.to_string()))?;
         let motors = UdpSocket::bind((HOST, MOTOR_PORT))?;
         let (state, rc) = (UdpSocket::bind((HOST, 0))?, UdpSocket::bind((HOST, 0))?);
-        let mut sitl = Self { exe: exe.to_path_buf(), dir: dir.to_path_buf(), child, state, rc, motors };
+        let mut sitl = Self {
+            exe: exe.to_path_buf(),
+            dir: dir.to_path_buf(),
+            child,
+            state,
+            rc,
+            motors,
+            pace: Duration::ZERO,
+            window: Duration::from_millis(1),
+            next_send: None,
+            stats: LinkStats::default(),
+        };
         sitl.wait_listening(bound_before)?;
         Ok(sitl)
     }
@@ -115,24 +163,82 @@ impl Sitl {
         }
     }
 
-    /// One lockstep step: the state and the sticks at `fdm.timestamp_s`, then the motor outputs
-    /// the firmware answers with (`None` if none came within `timeout`).
-    pub fn step(&self, fdm: &FdmPacket, rc: &RcPacket, timeout: Duration) -> Result<Option<[f32; 4]>, SitlError> {
+    /// Sets the link's pace: every state packet goes out `pace` of wall time after the one before
+    /// (zero: as soon as it is stepped), and its answer is waited for until the next one is due
+    /// (or `window`, with no pace).
+    pub fn pace(&mut self, pace: Duration, window: Duration) {
+        self.pace = pace;
+        self.window = window;
+    }
+
+    /// One step: the state and the sticks at `fdm.timestamp_s`, then the newest motor outputs
+    /// the firmware has sent, and whether they answer this packet.
+    ///
+    /// Betaflight's clock is the wall clock scaled by the packets' timestamps (`sitl.c`: the rate
+    /// is one packet's simulated interval over its wall interval), and its PID task waits for the
+    /// next gyro slot of that clock. An uneven pace feeds on itself: a late answer stretches the
+    /// next interval, which slows its clock, which makes the next answer later still. An even pace
+    /// keeps its clock at a constant rate, so each packet is answered within one pace.
+    pub fn step(&mut self, fdm: &FdmPacket, rc: &RcPacket) -> Result<Answer, SitlError> {
+        // Answers that came after their packet's window: the newest is what the firmware drives now.
+        let mut late = None;
+        self.motors.set_nonblocking(true)?;
+        let mut buf = [0u8; 64];
+        loop {
+            match self.motors.recv(&mut buf) {
+                Ok(n) => {
+                    if let Some(m) = decode_motors(&buf[..n]) {
+                        late = Some(m);
+                        self.stats.late += 1;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                Err(e) => return Err(e.into()),
+            }
+        }
+        self.motors.set_nonblocking(false)?;
+        let now = Instant::now();
+        let send_at = match self.next_send {
+            Some(at) if at > now => {
+                std::thread::sleep(at - now);
+                at
+            }
+            _ => now,
+        };
+        self.next_send = (!self.pace.is_zero()).then(|| send_at + self.pace);
         self.rc.send_to(&rc.encode(fdm.timestamp_s), (HOST, RC_PORT))?;
         self.state.send_to(&fdm.encode(), (HOST, STATE_PORT))?;
-        self.motors.set_read_timeout(Some(timeout.max(Duration::from_micros(1))))?;
-        let mut buf = [0u8; 64];
-        match self.motors.recv(&mut buf) {
-            Ok(n) => Ok(decode_motors(&buf[..n])),
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => Ok(None),
-            Err(e) => Err(e.into()),
+        self.stats.sent += 1;
+        let deadline = send_at + if self.pace.is_zero() { self.window } else { self.pace };
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            self.motors.set_read_timeout(Some(left))?;
+            match self.motors.recv(&mut buf) {
+                Ok(n) => {
+                    if let Some(m) = decode_motors(&buf[..n]) {
+                        self.stats.on_time += 1;
+                        return Ok(Answer::OnTime(m));
+                    }
+                }
+                Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => break,
+                Err(e) => return Err(e.into()),
+            }
         }
+        Ok(late.map_or(Answer::None, Answer::Late))
+    }
+
+    /// The link's counts so far.
+    pub fn stats(&self) -> LinkStats {
+        self.stats
     }
 
     /// Runs `commands` in the CLI while `keep_alive` steps the link (the CLI answers from the
     /// firmware's main loop, which runs one pass per state packet); its transcript. A command the
     /// CLI calls invalid or an error fails. Leaving the CLI (or `save`) reboots the firmware.
-    pub fn cli(&mut self, commands: &[String], keep_alive: &mut dyn FnMut(&Sitl)) -> Result<String, SitlError> {
+    pub fn cli(&mut self, commands: &[String], keep_alive: &mut dyn FnMut(&mut Sitl)) -> Result<String, SitlError> {
         // The serial port is served from the main loop: get it turning first.
         for _ in 0..CLI_WARM_UP_PACKETS {
             keep_alive(self);
@@ -167,11 +273,11 @@ impl Sitl {
     }
 
     fn read_until_prompt(
-        &self,
+        &mut self,
         tcp: &mut TcpStream,
         transcript: &mut String,
         command: &str,
-        keep_alive: &mut dyn FnMut(&Sitl),
+        keep_alive: &mut dyn FnMut(&mut Sitl),
     ) -> Result<(), SitlError> {
         let deadline = Instant::now() + CLI_ANSWER_TIMEOUT;
         let from = transcript.len();
@@ -201,7 +307,7 @@ impl Sitl {
     pub fn configure(
         mut self,
         commands: &[String],
-        keep_alive: &mut dyn FnMut(&Sitl),
+        keep_alive: &mut dyn FnMut(&mut Sitl),
     ) -> Result<(Self, String), SitlError> {
         let mut all = commands.to_vec();
         all.push("save".into());
@@ -213,7 +319,7 @@ impl Sitl {
         // (seen: about one start in five hangs in `exit`): past a grace time it is stopped.
         let deadline = Instant::now() + REBOOT_GRACE;
         while self.child.try_wait()?.is_none() && Instant::now() < deadline {
-            keep_alive(&self);
+            keep_alive(&mut self);
         }
         let (exe, dir) = (self.exe.clone(), self.dir.clone());
         drop(self);

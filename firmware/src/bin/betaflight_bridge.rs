@@ -23,8 +23,10 @@ use lockstep::{Params, Runtime, role};
 
 /// The firmware the test command builds (`tests/betaflight.rs`), in `target/betaflight/`.
 const DEFAULT_FIRMWARE: &str = "betaflight_4.6.0_SITL_gyropid_sync";
-/// How long the bridge waits for the firmware's answer to one state packet.
-const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
+/// Betaflight's virtual gyro is an 8 kHz one (`gyro_sync.c`'s default): its gyro slot, s. The
+/// PID's period, which its filters and its D and I terms take for `dT`, is this times
+/// `pid_process_denom`; it must be the packets' own period.
+const GYRO_SLOT_S: f64 = 125e-6;
 /// The plant's rotor `i` (front-left, then clockwise) is entry `BETAFLIGHT_MOTOR[i]` of the
 /// motor packet: `sitl.c` sends QUAD X's motors 2, 3, 4, 1 (front-right, rear-left, front-left,
 /// rear-right) in that order.
@@ -62,28 +64,38 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let extra: Vec<String> = params.get("cli")?.unwrap_or_default();
     let pilot: PilotParams = params.get("pilot")?.unwrap_or_default();
     let settle_s: f64 = params.get("settle_s")?.unwrap_or(6.0);
+    let timing: Timing = params.get("timing")?.unwrap_or_default();
+    let denom: u32 = params.get("pid_process_denom")?.unwrap_or(8);
+    let pace = Duration::from_secs_f64(params.get::<f64>("pace_ms")?.unwrap_or(timing.default_pace_ms()) * 1e-3);
+    let window = Duration::from_secs_f64(params.get::<f64>("window_ms")?.unwrap_or(0.0) * 1e-3);
     let run_dir = std::env::var_os(lockstep::ENV_RUN_DIR).map_or_else(|| PathBuf::from("."), PathBuf::from);
     let dir = run_dir.join("betaflight");
+    let period_fw_s = GYRO_SLOT_S * f64::from(denom);
 
-    // Set-up, on the firmware's own time from 0: still, level, on the ground.
+    // Set-up, on the firmware's own time from 0: still, level, on the ground, at the link's pace.
     let mut t_fw = 0.0;
     let still = |t: f64| FdmPacket::from_flu(t, [0.0; 3], [0.0, 0.0, STANDARD_GRAVITY_MPS2], [1.0, 0.0, 0.0, 0.0], 0.0);
     let idle = firmware::protocol::RcPacket::default();
-    let sitl = Sitl::start(&exe, &dir)?;
-    let mut keep_alive = |s: &Sitl| {
-        t_fw += 1e-3;
-        let _ = s.step(&still(t_fw), &idle, Duration::from_millis(1));
+    let setup_pace = if pace.is_zero() { Duration::from_secs_f64(period_fw_s) } else { pace };
+    let mut sitl = Sitl::start(&exe, &dir)?;
+    sitl.pace(setup_pace, window);
+    let mut keep_alive = |s: &mut Sitl| {
+        t_fw += period_fw_s;
+        let _ = s.step(&still(t_fw), &idle);
     };
     let mut lines: Vec<String> = SETUP.iter().map(|l| l.to_string()).collect();
+    lines.push(format!("set pid_process_denom = {denom}"));
     lines.extend(extra);
-    let (sitl, transcript) = sitl.configure(&lines, &mut keep_alive)?;
+    let (mut sitl, transcript) = sitl.configure(&lines, &mut keep_alive)?;
     std::fs::write(dir.join("cli.txt"), &transcript)?;
-    let settle_ticks = (settle_s * 1e3) as usize;
-    for _ in 0..settle_ticks {
-        t_fw += 1e-3;
-        sitl.step(&still(t_fw), &idle, ANSWER_TIMEOUT)?;
+    sitl.pace(setup_pace, window);
+    for _ in 0..(settle_s / period_fw_s).round() as usize {
+        t_fw += period_fw_s;
+        sitl.step(&still(t_fw), &idle)?;
     }
+    sitl.pace(pace, window);
     let offset_s = t_fw;
+    let before = sitl.stats();
 
     let mut clock = rt.clock()?;
     let mut estimates = rt.input::<EstimateSample>()?;
@@ -91,8 +103,19 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let commands = rt.output::<CommandSample>()?;
     rt.ready()?;
     let mut pilot = Pilot::new(pilot);
-    let (mut last, mut missed) = ([0f32; 4], 0u64);
+    let (mut last, mut missed, mut ticks) = ([0f32; 4], 0u64, 0u64);
+    let started = std::time::Instant::now();
     while let Some(tick) = clock.next_tick()? {
+        if ticks == 0 && (tick.period_s - period_fw_s).abs() > 1e-3 * period_fw_s {
+            return Err(format!(
+                "controller.pid_process_denom = {denom}: the firmware's PID period would be {:.0} us, the run's tick is \
+                 {:.0} us (its filters and D and I terms take the PID period for their dT: they must be equal)",
+                period_fw_s * 1e6,
+                tick.period_s * 1e6
+            )
+            .into());
+        }
+        ticks += 1;
         let m = measurements.receive(&tick)?;
         let e = estimates.receive(&tick)?;
         let psi = e.euler_rad[2];
@@ -116,7 +139,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             ref_yaw_rad: r.yaw_rad,
         };
         let rc = pilot.sticks(&seen, tick.period_s);
-        match sitl.step(&fdm, &rc, ANSWER_TIMEOUT)? {
+        match sitl.step(&fdm, &rc)?.outputs() {
             Some(outputs) => last = outputs,
             None => missed += 1,
         }
@@ -132,6 +155,60 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             ..CommandSample::default()
         })?;
     }
-    eprintln!("betaflight-bridge: {missed} state packets unanswered (their ticks held the last outputs)");
+    let link = sitl.stats();
+    let wall_s = started.elapsed().as_secs_f64();
+    let report = LinkReport {
+        timing,
+        pace_ms: pace.as_secs_f64() * 1e3,
+        ticks,
+        on_time: link.on_time - before.on_time,
+        late: link.late - before.late,
+        missed,
+        wall_s,
+        ticks_per_s: ticks as f64 / wall_s.max(1e-9),
+        firmware_pid_hz: 1.0 / period_fw_s,
+    };
+    std::fs::write(dir.join("link.json"), serde_json::to_string_pretty(&report)?)?;
+    eprintln!(
+        "betaflight-bridge: {} ticks, {} answered on time, {} late, {} with nothing new (held the last outputs)",
+        report.ticks, report.on_time, report.late, report.missed
+    );
     Ok(())
+}
+
+/// How the firmware's time is kept.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum Timing {
+    /// The bridge waits for each packet's answer and keeps the link at an even wall pace
+    /// (`pace_ms` per tick, default 2): the firmware's clock then runs at a constant fraction of
+    /// the wall clock.
+    #[default]
+    Lockstep,
+    /// The run is paced by `quadbench run --realtime`; the bridge waits `window_ms` (default 0)
+    /// and takes the newest outputs the firmware has sent.
+    Realtime,
+}
+
+impl Timing {
+    fn default_pace_ms(self) -> f64 {
+        match self {
+            Self::Lockstep => 2.0,
+            Self::Realtime => 0.0,
+        }
+    }
+}
+
+/// What the link did over the run (`betaflight/link.json`).
+#[derive(serde::Serialize)]
+struct LinkReport {
+    timing: Timing,
+    pace_ms: f64,
+    ticks: u64,
+    on_time: u64,
+    late: u64,
+    missed: u64,
+    wall_s: f64,
+    ticks_per_s: f64,
+    firmware_pid_hz: f64,
 }
