@@ -28,12 +28,21 @@ pub struct PilotParams {
     pub altitude_ki_us_per_m_s: f64,
     /// The hover throttle it starts from, µs. Default 1300.
     pub hover_throttle_us: f64,
+    /// Horizontal position loop's integral gain, 1/s³: the trim a pilot holds against a tilt
+    /// the firmware's level is off by (its attitude comes from the estimator). Default 1.
+    pub position_ki_per_s3: f64,
+    /// The most acceleration that trim may ask for, m/s². Default 1.
+    pub position_trim_max_mps2: f64,
     /// Yaw stick µs per rad of heading error. Default 200.
     pub yaw_kp_us_per_rad: f64,
     /// When the pilot flips the arming switch, s. Default 0.5.
     pub arm_at_s: f64,
-    /// When it disarms, s (after landing); never when absent.
+    /// When it disarms, s; when absent, once it has flown and sat landed for
+    /// `disarm_after_landing_s` (with airmode, the default, the firmware keeps its full authority
+    /// at low throttle, and its I-term winds up against a vehicle on the ground).
     pub disarm_at_s: Option<f64>,
+    /// How long after touch-down it disarms, s. Default 0.5.
+    pub disarm_after_landing_s: f64,
 }
 
 impl Default for PilotParams {
@@ -47,9 +56,12 @@ impl Default for PilotParams {
             altitude_kd_us_per_mps: 80.0,
             altitude_ki_us_per_m_s: 60.0,
             hover_throttle_us: 1300.0,
+            position_ki_per_s3: 1.0,
+            position_trim_max_mps2: 1.0,
             yaw_kp_us_per_rad: 200.0,
             arm_at_s: 0.5,
             disarm_at_s: None,
+            disarm_after_landing_s: 0.5,
         }
     }
 }
@@ -75,15 +87,32 @@ pub struct Seen {
     pub ref_yaw_rad: f64,
 }
 
-/// The pilot's state: the learned hover throttle.
+/// The pilot's state: the learned hover throttle and horizontal trim, and where the flight is.
 #[derive(Clone, Debug)]
 pub struct Pilot {
     p: PilotParams,
     integral_m_s: f64,
+    trim_mps2: [f64; 2],
+    flown: bool,
+    landed_at_s: Option<f64>,
+    disarmed: bool,
+}
+
+/// Where the flight is, as the pilot sees it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Switch low: before arming, or after the flight.
+    Disarmed,
+    /// Armed, throttle held low (the arming hold, or on the ground).
+    ArmedIdle,
+    /// Flying the reference.
+    Flying,
 }
 
 /// Below this height (the reference's and the vehicle's) the pilot is on the ground, m.
 const GROUND_M: f64 = 0.02;
+/// Above this height the vehicle has flown, m.
+const FLOWN_M: f64 = 0.2;
 /// How long the throttle stays low after the arming switch, s.
 const ARMING_HOLD_S: f64 = 0.3;
 /// g, for the tilt of a desired acceleration.
@@ -92,15 +121,37 @@ const GRAVITY_MPS2: f64 = 9.81;
 impl Pilot {
     /// A pilot with `p`.
     pub fn new(p: PilotParams) -> Self {
-        Self { p, integral_m_s: 0.0 }
+        Self { p, integral_m_s: 0.0, trim_mps2: [0.0; 2], flown: false, landed_at_s: None, disarmed: false }
+    }
+
+    /// Where the flight is now (after the last [`Self::sticks`]).
+    pub fn phase(&self, rc: &RcPacket) -> Phase {
+        if rc.channels_us[4] < 1500 {
+            Phase::Disarmed
+        } else if rc.channels_us[2] <= 1000 {
+            Phase::ArmedIdle
+        } else {
+            Phase::Flying
+        }
     }
 
     /// The sticks for what it sees, over `period_s`.
     pub fn sticks(&mut self, s: &Seen, period_s: f64) -> RcPacket {
         let p = &self.p;
         let mut rc = RcPacket::default();
-        let armed = s.t_s >= p.arm_at_s && p.disarm_at_s.is_none_or(|t| s.t_s < t);
-        if !armed {
+        let on_ground = s.ref_pos_m[2] <= GROUND_M && s.pos_m[2] <= GROUND_M;
+        self.flown |= s.pos_m[2] > FLOWN_M;
+        self.landed_at_s = match (self.flown && on_ground, self.landed_at_s) {
+            (true, None) => Some(s.t_s),
+            (true, at) => at,
+            (false, _) => None,
+        };
+        let landed_long = self.landed_at_s.is_some_and(|at| s.t_s - at >= p.disarm_after_landing_s);
+        self.disarmed |= match p.disarm_at_s {
+            Some(t) => s.t_s >= t,
+            None => landed_long,
+        };
+        if s.t_s < p.arm_at_s || self.disarmed {
             return rc;
         }
         rc.channels_us[4] = 2000;
@@ -108,14 +159,18 @@ impl Pilot {
         // ground, before take-off and after touch-down, the throttle stays low: a flight
         // controller's I-term winds up against a vehicle that cannot turn (Betaflight resets it
         // at low throttle), and a pilot does not hover a vehicle into the ground.
-        let on_ground = s.ref_pos_m[2] <= GROUND_M && s.pos_m[2] <= GROUND_M;
         if s.t_s < p.arm_at_s + ARMING_HOLD_S || on_ground {
             return rc;
         }
         let (kp, kd) = (p.position_omega_rad_s.powi(2), 2.0 * p.position_zeta * p.position_omega_rad_s);
         let acc =
             |i: usize| s.ref_acc_mps2[i] + kp * (s.ref_pos_m[i] - s.pos_m[i]) + kd * (s.ref_vel_mps[i] - s.vel_mps[i]);
-        let (ax, ay) = (acc(0), acc(1));
+        for (i, trim) in self.trim_mps2.iter_mut().enumerate() {
+            let e = s.ref_pos_m[i] - s.pos_m[i];
+            *trim = (*trim + p.position_ki_per_s3 * e * period_s)
+                .clamp(-p.position_trim_max_mps2, p.position_trim_max_mps2);
+        }
+        let (ax, ay) = (acc(0) + self.trim_mps2[0], acc(1) + self.trim_mps2[1]);
         // Into the heading's frame: forward and left.
         let (sy, cy) = s.yaw_rad.sin_cos();
         let (fwd, left) = (cy * ax + sy * ay, -sy * ax + cy * ay);

@@ -32,8 +32,22 @@ const GYRO_SLOT_S: f64 = 125e-6;
 /// rear-right) in that order.
 const BETAFLIGHT_MOTOR: [usize; 4] = [2, 0, 3, 1];
 /// The set-up every run gets before the scenario's lines: ANGLE mode on over the whole range
-/// of AUX1 (box 1), ARM on its upper part (box 0).
-const SETUP: [&str; 2] = ["aux 0 0 0 1700 2100 0 0", "aux 1 1 0 900 2100 0 0"];
+/// of AUX1 (box 1), ARM on its upper part (box 0); and linear roll and pitch sticks. Angle mode
+/// takes its target angle through the acro rate curve (`pidLevel`: the curve's rate over its
+/// largest, times `angle_limit`); Betaflight's default curve gives a centred stick a tenth of the
+/// angle a linear one would. ACTUAL rates with the centre sensitivity equal to the largest rate
+/// are a straight line, so a stick's travel is its angle, as the pilot assumes.
+const SETUP: [&str; 9] = [
+    "aux 0 0 0 1700 2100 0 0",
+    "aux 1 1 0 900 2100 0 0",
+    "set rates_type = ACTUAL",
+    "set roll_rc_rate = 67",
+    "set pitch_rc_rate = 67",
+    "set roll_srate = 67",
+    "set pitch_srate = 67",
+    "set roll_expo = 0",
+    "set pitch_expo = 0",
+];
 
 fn main() -> ExitCode {
     match run() {
