@@ -113,6 +113,7 @@ impl InnerLoop {
             raw_thrust_n: asked[0],
             raw_torque_nm: [asked[1], asked[2], asked[3]],
             rotor_cmd,
+            ..CommandSample::default()
         }
     }
 }

@@ -153,6 +153,6 @@ pub fn command(
         torque_nm: [applied[1], applied[2], applied[3]],
         raw_thrust_n: raw[0],
         raw_torque_nm: [raw[1], raw[2], raw[3]],
-        rotor_cmd: [0.0; lockstep::samples::MAX_ROTORS],
+        ..lockstep::samples::CommandSample::default()
     }
 }

@@ -8,6 +8,8 @@
 //!   (`save` writes the EEPROM and reboots it: it is started again), and stepped in lockstep: one
 //!   state packet out, one motor packet back, when built with `SIMULATOR_GYROPID_SYNC`.
 //!
+//! - [`msp`]: the firmware's own report of itself (`MSP_STATUS`: armed, its modes, its PID
+//!   cycle), read without blocking.
 //! - [`pilot`]: the sticks, from a position loop in angle mode (replaceable).
 //! - `betaflight-bridge` (the binary): the controller-role component with the firmware as its
 //!   child.
@@ -15,6 +17,7 @@
 //! Layering: depends on the contract (`lockstep`) only.
 #![warn(missing_docs)]
 
+pub mod msp;
 pub mod pilot;
 pub mod protocol;
 pub mod sitl;

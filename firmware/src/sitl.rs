@@ -4,6 +4,7 @@
 
 use std::io::{Read, Write};
 use std::net::{TcpStream, UdpSocket};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -14,7 +15,8 @@ use crate::protocol::{FdmPacket, RcPacket, decode_motors};
 const STATE_PORT: u16 = 9003;
 const RC_PORT: u16 = 9004;
 const MOTOR_PORT: u16 = 9002;
-const CLI_PORT: u16 = 5761;
+/// UART1: MSP and the CLI.
+pub const CLI_PORT: u16 = 5761;
 const HOST: &str = "127.0.0.1";
 /// How long a start may take before the firmware counts as failed to start.
 const START_TIMEOUT: Duration = Duration::from_secs(20);
@@ -92,7 +94,8 @@ impl Answer {
     }
 }
 
-/// The link's counts: state packets sent, answered within their window, answers that came late.
+/// The link's counts: state packets sent, answered within their window, answers that came late,
+/// steps skipped.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct LinkStats {
     /// State packets sent.
@@ -101,6 +104,8 @@ pub struct LinkStats {
     pub on_time: u64,
     /// Answers that came after their packet's window (taken at the next step).
     pub late: u64,
+    /// Steps with no state packet ([`Sitl::skip`]).
+    pub skipped: u64,
 }
 
 impl Sitl {
@@ -111,7 +116,21 @@ impl Sitl {
         let log = dir.join("betaflight.log");
         let bound_before = bound_count(&log);
         let out = std::fs::OpenOptions::new().create(true).append(true).open(&log)?;
-        let child = Command::new(exe)
+        let mut command = Command::new(exe);
+        // The firmware dies with the bridge, however the bridge ends (a supervisor's SIGKILL
+        // runs no destructor): a firmware left behind would hold the fixed ports.
+        // SAFETY: the closure runs in the child between fork and exec and calls only prctl,
+        // which is async-signal-safe.
+        #[allow(unsafe_code)]
+        unsafe {
+            command.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let child = command
             .current_dir(dir)
             .stdin(Stdio::null())
             .stdout(out.try_clone()?)
@@ -228,6 +247,16 @@ impl Sitl {
             }
         }
         Ok(late.map_or(Answer::None, Answer::Late))
+    }
+
+    /// No state packet this step (the IMU's sample was lost on its way): the firmware's PID
+    /// waits for the next one, and the next goes out one pace later, so that its clock still
+    /// sees the simulated time that passed.
+    pub fn skip(&mut self) {
+        if let Some(at) = &mut self.next_send {
+            *at += self.pace;
+        }
+        self.stats.skipped += 1;
     }
 
     /// The link's counts so far.

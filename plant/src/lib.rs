@@ -93,6 +93,22 @@ struct Motors {
     battery_limited: bool,
     /// The motors' noise draws.
     noise: lockstep::random::Stream,
+    /// Rotors that fail during the run.
+    failures: Vec<RotorFailure>,
+}
+
+/// One rotor failing from a tick on: its thrust cut (`thrust_scale` 0: the motor stops) or
+/// limited to a fraction of its largest (`speed ≤ √thrust_scale · top speed`, thrust going as
+/// the speed squared). Its drag torque goes with it: on a quad, the yaw balance is lost.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RotorFailure {
+    /// Which rotor (in the layout's order), from 0.
+    pub rotor: usize,
+    /// The first tick it has failed at.
+    pub from_tick: u64,
+    /// What is left of its largest thrust, in [0, 1).
+    pub thrust_scale: f64,
 }
 
 /// The motors' noise stream ("MOTR").
@@ -157,6 +173,7 @@ impl Plant {
                     targets: speeds,
                     battery_limited: false,
                     noise: lockstep::random::Stream::new(0, MOTOR_NOISE_STREAM),
+                    failures: Vec::new(),
                 })
             }
             None => None,
@@ -181,6 +198,30 @@ impl Plant {
             m.noise = lockstep::random::Stream::new(seed, MOTOR_NOISE_STREAM);
         }
         self
+    }
+
+    /// The same plant with rotors failing as `failures` say; a rotor it does not have is an
+    /// error.
+    pub fn with_rotor_failures(mut self, failures: &[RotorFailure]) -> Result<Self, PlantError> {
+        if failures.is_empty() {
+            return Ok(self);
+        }
+        let count = self.motors.as_ref().map_or(0, |m| m.rotors.count());
+        for f in failures {
+            if f.rotor >= count || !(0.0..1.0).contains(&f.thrust_scale) {
+                return Err(PlantError::Param {
+                    field: "rotor_failures",
+                    reason: format!(
+                        "rotor {} with thrust_scale {}: the vehicle has {count} rotors, and what is left must lie in [0, 1)",
+                        f.rotor, f.thrust_scale
+                    ),
+                });
+            }
+        }
+        if let Some(m) = &mut self.motors {
+            m.failures = failures.to_vec();
+        }
+        Ok(self)
     }
 
     /// The tick the next step belongs to (the motors' noise is drawn by it); after each step
@@ -325,6 +366,9 @@ impl Plant {
             let limited = m.rotors.limit(noisy);
             m.battery_limited |= limited > top;
             *c = limited.min(top);
+        }
+        for f in m.failures.iter().filter(|f| self.tick >= f.from_tick) {
+            command[f.rotor] = command[f.rotor].min(top * f.thrust_scale.sqrt());
         }
         m.targets = command;
         let before = self.state;

@@ -207,7 +207,7 @@ fn on_the_ground_it_neither_sinks_nor_bounces_and_friction_stops_it() {
     let x = plant.state();
     assert_eq!((x.pos_world_m.z, x.vel_world_mps.z), (0.0, 0.0), "no bounce");
     // Friction: the horizontal speed shrinks by 1 − β every period on the ground.
-    let periods = 2000 - 1 - k as i32;
+    let periods = 2000 - 1 - k;
     assert!((x.vel_world_mps.x - vx * 0.7f64.powi(periods)).abs() < 1e-12, "{}", x.vel_world_mps.x);
     assert_eq!((x.euler_rad.x, x.euler_rad.y, x.euler_rad.z), (0.0, 0.0, 0.3), "level, yaw kept");
     assert_eq!(x.omega_body_rad_s, Vector3::zeros(), "no spin");

@@ -9,7 +9,9 @@ so the two cannot drift apart unnoticed.
 import ctypes
 
 #: The version of the sample layouts (Rust: `lockstep::samples::LAYOUT_VERSION`).
-LAYOUT_VERSION = 6
+LAYOUT_VERSION = 7
+#: `CommandSample.rc_us` (Rust: `lockstep::samples::RC_CHANNELS`).
+RC_CHANNELS = 8
 
 u32 = ctypes.c_uint32
 u64 = ctypes.c_uint64
@@ -32,12 +34,12 @@ class FrameHeader(ctypes.Structure):
     _fields_ = [("publish_wall_ns", u64), ("next_due_wall_ns", u64)]
 
 
-@_named("quadbench.LinkDirective.v6")
+@_named("quadbench.LinkDirective.v7")
 class LinkDirective(ctypes.Structure):
     _fields_ = [("lag_ticks", u32), ("mode", u32), ("cause", u32), ("reserved", u32)]
 
 
-@_named("quadbench.RoleDirective.v6")
+@_named("quadbench.RoleDirective.v7")
 class RoleDirective(ctypes.Structure):
     _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
 
@@ -46,7 +48,7 @@ class RoleDirective(ctypes.Structure):
 SENSOR_CHANNELS = 10
 
 
-@_named("quadbench.SensorDirective.v6")
+@_named("quadbench.SensorDirective.v7")
 class SensorDirective(ctypes.Structure):
     _fields_ = [
         ("offset", f64 * SENSOR_CHANNELS),
@@ -56,7 +58,7 @@ class SensorDirective(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Faults.v6")
+@_named("quadbench.Faults.v7")
 class FaultDirectives(ctypes.Structure):
     _fields_ = [
         ("links", LinkDirective * 4),
@@ -66,7 +68,7 @@ class FaultDirectives(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Reference.v6")
+@_named("quadbench.Reference.v7")
 class ReferenceSample(ctypes.Structure):
     _fields_ = [
         ("pos_m", f64 * 3),
@@ -79,7 +81,7 @@ class ReferenceSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Disturbance.v6")
+@_named("quadbench.Disturbance.v7")
 class DisturbanceSample(ctypes.Structure):
     _fields_ = [
         ("force_world_n", f64 * 3),
@@ -90,7 +92,7 @@ class DisturbanceSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Tick.v6")
+@_named("quadbench.Tick.v7")
 class TickSample(ctypes.Structure):
     """One tick of the clock; it travels inside a `ClockSample`."""
 
@@ -110,7 +112,7 @@ class TickSample(ctypes.Structure):
 CLOCK_BATCH_TICKS = 16
 
 
-@_named("quadbench.Clock.v6")
+@_named("quadbench.Clock.v7")
 class ClockSample(ctypes.Structure):
     """What the clock topic carries: `count` consecutive ticks from `tick`, in `ticks`."""
 
@@ -127,7 +129,7 @@ class ClockSample(ctypes.Structure):
 MAX_ROTORS = 8
 
 
-@_named("quadbench.State.v6")
+@_named("quadbench.State.v7")
 class StateSample(ctypes.Structure):
     TOPIC = "quadbench/state"
     _fields_ = [
@@ -151,7 +153,7 @@ class StateSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Measurement.v6")
+@_named("quadbench.Measurement.v7")
 class MeasurementSample(ctypes.Structure):
     TOPIC = "quadbench/measurement"
     _fields_ = [
@@ -167,7 +169,7 @@ class MeasurementSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Estimate.v6")
+@_named("quadbench.Estimate.v7")
 class EstimateSample(ctypes.Structure):
     TOPIC = "quadbench/estimate"
     _fields_ = [
@@ -186,7 +188,7 @@ class EstimateSample(ctypes.Structure):
     ]
 
 
-@_named("quadbench.Command.v6")
+@_named("quadbench.Command.v7")
 class CommandSample(ctypes.Structure):
     TOPIC = "quadbench/command"
     _fields_ = [
@@ -198,6 +200,9 @@ class CommandSample(ctypes.Structure):
         ("raw_thrust_n", f64),
         ("raw_torque_nm", f64 * 3),
         ("rotor_cmd", f64 * MAX_ROTORS),
+        ("rc_us", ctypes.c_uint16 * RC_CHANNELS),
+        ("fc_flags", u32),
+        ("reserved", u32),
     ]
 
 

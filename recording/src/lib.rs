@@ -97,6 +97,9 @@ pub struct VehicleView {
     pub directions: Vec<f64>,
     /// The motors' top speed, rad/s (what a rotor's colour is relative to).
     pub speed_max_rad_s: f64,
+    /// A flight controller flies it (the command carries RC channels and the controller's own
+    /// state): its sticks and arming state get a tab of their own.
+    pub flight_controller: bool,
 }
 
 /// Why recording failed.

@@ -227,6 +227,9 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
                 c.raw_torque_nm = f.array("raw_torque_nm");
                 c.level = f.u32("level");
                 c.rotor_cmd = f.array("rotor_cmd");
+                let rc: [f64; lockstep::samples::RC_CHANNELS] = f.array("rc_us");
+                c.rc_us = rc.map(|v| v as u16);
+                c.fc_flags = f.u32("fc_flags");
             }
             topics::TIMING => {
                 let ns = |name: &str| (f.f64(name) * 1e3).round() as u64;

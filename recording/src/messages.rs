@@ -142,6 +142,10 @@ pub struct Command {
     pub level: u32,
     /// Per rotor at levels 1 and 2 (rad/s, or 0..1); empty at the wrench level.
     pub rotor_cmd: Vec<f64>,
+    /// The RC channels a flight controller in the loop flew on, µs; empty without one.
+    pub rc_us: Vec<f64>,
+    /// That flight controller's own state (`fc_flags`: reporting, armed, levelling).
+    pub fc_flags: u32,
 }
 
 /// The clock and the reference of one tick.
@@ -305,6 +309,12 @@ impl TickMessages {
                 raw_torque_nm: c.raw_torque_nm,
                 level: c.level,
                 rotor_cmd: c.rotor_cmd[..c.rotor_cmd.iter().rposition(|w| *w != 0.0).map_or(0, |i| i + 1)].to_vec(),
+                rc_us: if c.rc_us == [0; lockstep::samples::RC_CHANNELS] {
+                    Vec::new()
+                } else {
+                    c.rc_us.iter().map(|v| f64::from(*v)).collect()
+                },
+                fc_flags: c.fc_flags,
             },
             reference: Reference {
                 tick: t.tick,

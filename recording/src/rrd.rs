@@ -13,6 +13,9 @@
 //!   green (idle) to red (top speed); `vehicle/rotors/<i>` each rotor's speed against the speed
 //!   its motor is driven toward (rad/s), `vehicle/battery` (V, A), `vehicle/state` (ground
 //!   contact 0/1, the allocation's saturation stage 0-3, the battery's limit 0/1).
+//! - With a flight controller in the loop: `pilot/sticks` (the RC channels it flew on, µs),
+//!   `pilot/firmware` (armed, angle mode, reporting: what the firmware says of itself, 0/1) and
+//!   `pilot/motor_outputs` (its four outputs, 0..1).
 
 use std::path::{Path, PathBuf};
 
@@ -55,11 +58,19 @@ const ROTOR_SERIES: [&str; lockstep::samples::MAX_ROTORS] = [
 
 /// The vehicle series (runs with [`crate::VehicleView`]): one per rotor, then the battery and
 /// the state flags, in the order of [`RrdOut::vehicle_rows`].
-fn vehicle_series(rotors: usize) -> Vec<Series> {
+fn vehicle_series(rotors: usize, flight_controller: bool) -> Vec<Series> {
     let mut v: Vec<Series> =
         ROTOR_SERIES[..rotors].iter().map(|p| Series::new(p, &["speed (rad/s)", "target (rad/s)"])).collect();
     v.push(Series::new("vehicle/battery", &["voltage (V)", "current (A)"]));
     v.push(Series::new("vehicle/state", &["ground contact", "saturation stage", "battery limited"]));
+    if flight_controller {
+        v.push(Series::new("pilot/sticks", &["roll (µs)", "pitch (µs)", "throttle (µs)", "yaw (µs)", "AUX1 (µs)"]));
+        v.push(Series::new("pilot/firmware", &["armed", "angle mode", "reporting"]));
+        v.push(Series::new(
+            "pilot/motor_outputs",
+            &["front-left (0..1)", "front-right (0..1)", "rear-right (0..1)", "rear-left (0..1)"],
+        ));
+    }
     v
 }
 
@@ -153,7 +164,7 @@ const LIVE_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2
 /// the events under them; on the `sim_time` timeline at real-time speed (a 40 s run plays in
 /// 40 s), with the cursor at the end so that every series shows the whole run, and the side
 /// panels folded away.
-fn blueprint(sensors: bool, vehicle: bool) -> Blueprint {
+fn blueprint(sensors: bool, vehicle: bool, flight_controller: bool) -> Blueprint {
     let series = |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin);
     let mut tabs: Vec<rerun::blueprint::ContainerLike> = vec![
         series("Tracking error", "/errors").into(),
@@ -173,6 +184,18 @@ fn blueprint(sensors: bool, vehicle: bool) -> Blueprint {
             ])
             .with_name("Vehicle")
             .with_row_shares([2.0, 1.0, 1.0])
+            .into(),
+        );
+    }
+    if flight_controller {
+        tabs.push(
+            Vertical::new([
+                series("Sticks", "/pilot/sticks").into(),
+                series("Firmware", "/pilot/firmware").into(),
+                series("Motor outputs", "/pilot/motor_outputs").into(),
+            ])
+            .with_name("Flight controller")
+            .with_row_shares([2.0, 1.0, 2.0])
             .into(),
         );
     }
@@ -212,7 +235,11 @@ impl RrdOut {
     pub fn create(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
         let err = |e: String| RecordingError::Rerun { path: path.to_path_buf(), reason: e };
         let rec = rerun::RecordingStreamBuilder::new("quadbench")
-            .with_default_blueprint(blueprint(config.sensors.is_some(), config.vehicle.is_some()))
+            .with_default_blueprint(blueprint(
+                config.sensors.is_some(),
+                config.vehicle.is_some(),
+                config.vehicle.as_ref().is_some_and(|v| v.flight_controller),
+            ))
             .save(path)
             .map_err(|e| err(e.to_string()))?;
         let scene_every = if config.scene_every_ticks == 0 { 20 } else { config.scene_every_ticks };
@@ -229,9 +256,12 @@ impl RrdOut {
         flush_rows: usize,
         scene_every: u64,
     ) -> Result<Self, RecordingError> {
-        let rec =
-            connect(builder.with_default_blueprint(blueprint(config.sensors.is_some(), config.vehicle.is_some())))
-                .map_err(|e| RecordingError::Rerun { path: label.into(), reason: e.to_string() })?;
+        let rec = connect(builder.with_default_blueprint(blueprint(
+            config.sensors.is_some(),
+            config.vehicle.is_some(),
+            config.vehicle.as_ref().is_some_and(|v| v.flight_controller),
+        )))
+        .map_err(|e| RecordingError::Rerun { path: label.into(), reason: e.to_string() })?;
         Self::on(rec, label.into(), config, flush_rows, scene_every, true)
     }
 
@@ -260,7 +290,8 @@ impl RrdOut {
             sensors: config.sensors.map(|v| (v, sensor_series())),
             vehicle: config.vehicle.clone().map(|v| {
                 let n = v.positions_m.len().min(lockstep::samples::MAX_ROTORS);
-                (v, vehicle_series(n), vec![0.0; n])
+                let series = vehicle_series(n, v.flight_controller);
+                (v, series, vec![0.0; n])
             }),
         };
         out.static_scene(config).map_err(|e| out.error(e))?;
@@ -403,15 +434,22 @@ impl RrdOut {
 
     /// Each rotor's (speed, target), then the battery's (voltage, current), then (contact,
     /// saturation stage, battery limited).
-    fn vehicle_rows(r: &TickRecord, rotors: usize) -> impl Iterator<Item = [f64; 3]> {
-        use lockstep::samples::vehicle_flags as f;
-        let s = r.state;
+    fn vehicle_rows(r: &TickRecord, rotors: usize) -> impl Iterator<Item = [f64; 5]> {
+        use lockstep::samples::{fc_flags as fc, vehicle_flags as f};
+        let (s, c) = (r.state, r.command);
         let flag = |bit: u32| f64::from(u8::from(s.vehicle_flags & bit != 0));
+        let fc_flag = |bit: u32| f64::from(u8::from(c.fc_flags & bit != 0));
         let stage = flag(f::SATURATED_YAW) + flag(f::SATURATED_ROLL_PITCH) + flag(f::SATURATED_THRUST);
-        let per_rotor = (0..rotors).map(move |i| [s.rotor_speed_rad_s[i], s.rotor_target_rad_s[i], 0.0]);
+        let per_rotor = (0..rotors).map(move |i| [s.rotor_speed_rad_s[i], s.rotor_target_rad_s[i], 0.0, 0.0, 0.0]);
+        let rc = c.rc_us.map(f64::from);
+        let u = c.rotor_cmd;
+        // Taken only as far as each series is wide (the pilot's only with a flight controller).
         per_rotor.chain([
-            [s.battery_v, s.battery_current_a, 0.0],
-            [flag(f::GROUND_CONTACT), stage, flag(f::BATTERY_LIMITED)],
+            [s.battery_v, s.battery_current_a, 0.0, 0.0, 0.0],
+            [flag(f::GROUND_CONTACT), stage, flag(f::BATTERY_LIMITED), 0.0, 0.0],
+            [rc[0], rc[1], rc[2], rc[3], rc[4]],
+            [fc_flag(fc::ARMED), fc_flag(fc::LEVELLING), fc_flag(fc::REPORTED), 0.0, 0.0],
+            [u[0], u[1], u[2], u[3], 0.0],
         ])
     }
 

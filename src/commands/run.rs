@@ -351,7 +351,15 @@ pub fn vehicle_view(s: &orchestrator::scenario::Scenario) -> Option<recording::V
         positions_m: rotors.positions().to_vec(),
         directions: rotors.directions().to_vec(),
         speed_max_rad_s: rotors.params().speed_max_rad_s,
+        flight_controller: flies_firmware(s),
     })
+}
+
+/// Whether the controller role is a flight controller in the loop (the firmware bridge), whose
+/// commands carry its RC channels and its own arming state.
+fn flies_firmware(s: &orchestrator::scenario::Scenario) -> bool {
+    let program = s.components.controller.command.as_ref().and_then(|c| c.first());
+    program.and_then(|p| std::path::Path::new(p).file_name()).is_some_and(|n| n == "betaflight-bridge")
 }
 
 /// The run's folder: `--out`, or `recordings/<scenario>-<UTC time>/` (made unique).

@@ -18,7 +18,9 @@ use std::time::Duration;
 use firmware::pilot::{Pilot, PilotParams, Seen};
 use firmware::protocol::{FdmPacket, STANDARD_GRAVITY_MPS2};
 use firmware::sitl::Sitl;
-use lockstep::samples::{CommandSample, EstimateSample, MAX_ROTORS, MeasurementSample, level, status};
+use lockstep::samples::{
+    CommandSample, EstimateSample, MAX_ROTORS, MeasurementSample, RC_CHANNELS, fc_flags, level, status,
+};
 use lockstep::{Params, Runtime, role};
 
 /// The firmware the test command builds (`tests/betaflight.rs`), in `target/betaflight/`.
@@ -27,6 +29,8 @@ const DEFAULT_FIRMWARE: &str = "betaflight_4.6.0_SITL_gyropid_sync";
 /// PID's period, which its filters and its D and I terms take for `dT`, is this times
 /// `pid_process_denom`; it must be the packets' own period.
 const GYRO_SLOT_S: f64 = 125e-6;
+/// How often the firmware is asked for its status, ticks.
+const MSP_EVERY_TICKS: u64 = 10;
 /// The plant's rotor `i` (front-left, then clockwise) is entry `BETAFLIGHT_MOTOR[i]` of the
 /// motor packet: `sitl.c` sends QUAD X's motors 2, 3, 4, 1 (front-right, rear-left, front-left,
 /// rear-right) in that order.
@@ -77,6 +81,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     })?;
     let extra: Vec<String> = params.get("cli")?.unwrap_or_default();
     let pilot: PilotParams = params.get("pilot")?.unwrap_or_default();
+    pilot.validate().map_err(|e| format!("controller.{e}"))?;
     let settle_s: f64 = params.get("settle_s")?.unwrap_or(6.0);
     let timing: Timing = params.get("timing")?.unwrap_or_default();
     let denom: u32 = params.get("pid_process_denom")?.unwrap_or(8);
@@ -110,6 +115,10 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     sitl.pace(pace, window);
     let offset_s = t_fw;
     let before = sitl.stats();
+    // The firmware's own word on its state, asked every few ticks (UART1 is free again: the
+    // CLI session ended with the reboot).
+    let mut msp = firmware::msp::Msp::connect(firmware::sitl::CLI_PORT)?;
+    let (mut fc, mut cycles_us) = (None::<firmware::msp::FcStatus>, Vec::new());
 
     let mut clock = rt.clock()?;
     let mut estimates = rt.input::<EstimateSample>()?;
@@ -118,6 +127,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     rt.ready()?;
     let mut pilot = Pilot::new(pilot);
     let (mut last, mut missed, mut ticks) = ([0f32; 4], 0u64, 0u64);
+    let mut last_imu_tick = None;
     let started = std::time::Instant::now();
     while let Some(tick) = clock.next_tick()? {
         if ticks == 0 && (tick.period_s - period_fw_s).abs() > 1e-3 * period_fw_s {
@@ -153,10 +163,31 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             ref_yaw_rad: r.yaw_rad,
         };
         let rc = pilot.sticks(&seen, tick.period_s);
-        match sitl.step(&fdm, &rc)?.outputs() {
-            Some(outputs) => last = outputs,
-            None => missed += 1,
+        // A measurement that did not arrive (a dropped IMU sample: the link holds the last one)
+        // is no state packet: the firmware's PID runs on packets, so it skips this tick.
+        if last_imu_tick == Some(m.tick) {
+            sitl.skip();
+        } else {
+            match sitl.step(&fdm, &rc)?.outputs() {
+                Some(outputs) => last = outputs,
+                None => missed += 1,
+            }
         }
+        last_imu_tick = Some(m.tick);
+        if ticks % MSP_EVERY_TICKS == 1 {
+            msp.ask()?;
+        }
+        if let Some(status) = msp.poll()? {
+            cycles_us.push(f64::from(status.pid_cycle_us));
+            fc = Some(status);
+        }
+        let mut rc_us = [0u16; RC_CHANNELS];
+        rc_us.copy_from_slice(&rc.channels_us[..RC_CHANNELS]);
+        let fc_flags = fc.map_or(0, |s| {
+            fc_flags::REPORTED
+                | if s.armed() { fc_flags::ARMED } else { 0 }
+                | if s.angle() { fc_flags::LEVELLING } else { 0 }
+        });
         let mut rotor_cmd = [0.0; MAX_ROTORS];
         for (i, m) in BETAFLIGHT_MOTOR.iter().enumerate() {
             rotor_cmd[i] = f64::from(last[*m]);
@@ -166,6 +197,8 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             status: e.status & status::INPUT_FLAGS,
             level: level::MOTOR_OUTPUTS,
             rotor_cmd,
+            rc_us,
+            fc_flags,
             ..CommandSample::default()
         })?;
     }
@@ -178,14 +211,20 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
         on_time: link.on_time - before.on_time,
         late: link.late - before.late,
         missed,
+        skipped: link.skipped - before.skipped,
         wall_s,
         ticks_per_s: ticks as f64 / wall_s.max(1e-9),
         firmware_pid_hz: 1.0 / period_fw_s,
+        // Its own clock's measure of its PID cycle, as MSP_STATUS reports it.
+        firmware_pid_cycle_us: mean(&cycles_us),
+        firmware_pid_cycle_median_us: median(&mut cycles_us),
+        msp_reports: cycles_us.len() as u64,
     };
     std::fs::write(dir.join("link.json"), serde_json::to_string_pretty(&report)?)?;
     eprintln!(
-        "betaflight-bridge: {} ticks, {} answered on time, {} late, {} with nothing new (held the last outputs)",
-        report.ticks, report.on_time, report.late, report.missed
+        "betaflight-bridge: {} ticks, {} answered on time, {} late, {} with nothing new (held the last outputs), {} \
+         without an IMU sample (no state packet)",
+        report.ticks, report.on_time, report.late, report.missed, report.skipped
     );
     Ok(())
 }
@@ -222,7 +261,20 @@ struct LinkReport {
     on_time: u64,
     late: u64,
     missed: u64,
+    skipped: u64,
     wall_s: f64,
     ticks_per_s: f64,
     firmware_pid_hz: f64,
+    firmware_pid_cycle_us: f64,
+    firmware_pid_cycle_median_us: f64,
+    msp_reports: u64,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
 }

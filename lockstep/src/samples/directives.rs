@@ -8,7 +8,7 @@ use crate::Role;
 /// What the consumer of one link gets at one tick, decided by the orchestrator (see
 /// [`crate::faults`]). The default is the nominal lockstep: the producer's sample of this tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("quadbench.LinkDirective.v6")]
+#[type_name("quadbench.LinkDirective.v7")]
 #[repr(C)]
 pub struct LinkDirective {
     /// With [`Mode::Deliver`]: use the producer's sample of tick `k − lag_ticks`.
@@ -23,7 +23,7 @@ pub struct LinkDirective {
 
 /// How one role runs at one tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.RoleDirective.v6")]
+#[type_name("quadbench.RoleDirective.v7")]
 #[repr(C)]
 pub struct RoleDirective {
     /// The error of the role's idea of the period, ppm: its integrators use `T (1 + ppm·1e-6)`.
@@ -40,7 +40,7 @@ pub const SENSOR_CHANNELS: usize = 10;
 
 /// Sensor faults on the measured channels (position, yaw, gyroscope, accelerometer) at one tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.SensorDirective.v6")]
+#[type_name("quadbench.SensorDirective.v7")]
 #[repr(C)]
 pub struct SensorDirective {
     /// Added to each channel (bias plus this tick's noise), in [`SENSOR_CHANNELS`] order:
@@ -56,7 +56,7 @@ pub struct SensorDirective {
 
 /// Every fault the orchestrator schedules for one tick. All zero is the nominal run.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Faults.v6")]
+#[type_name("quadbench.Faults.v7")]
 #[repr(C)]
 pub struct FaultDirectives {
     /// Per link, indexed by [`LinkId::index`].

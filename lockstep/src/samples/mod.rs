@@ -10,12 +10,14 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+mod command;
 mod directives;
+pub use command::*;
 pub use directives::*;
 
 /// The version of the sample layouts below. Bump it on any change to a field's meaning,
 /// order or type, and in every `#[type_name]`.
-pub const LAYOUT_VERSION: u32 = 6;
+pub const LAYOUT_VERSION: u32 = 7;
 
 /// The iceoryx2 user header of every sample: when it was published, in wall-clock time, and on
 /// a paced run's clock when the next tick is due. Timing lives here, outside the payload, so
@@ -104,7 +106,7 @@ pub mod tick_flags {
 
 /// The desired trajectory at one tick, with its analytic derivatives (what (23), (30), (36) need).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Reference.v6")]
+#[type_name("quadbench.Reference.v7")]
 #[repr(C)]
 pub struct ReferenceSample {
     /// `ξ_d`, world frame, m.
@@ -131,7 +133,7 @@ pub struct ReferenceSample {
 /// `wind_world_mps + wind_shear_per_s · (z − wind_ref_altitude_m)`: the orchestrator publishes
 /// ahead of the vehicle, so it linearizes the altitude profile around the reference altitude.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Disturbance.v6")]
+#[type_name("quadbench.Disturbance.v7")]
 #[repr(C)]
 pub struct DisturbanceSample {
     /// Force in the world frame (the paper's wind `d_F`), N.
@@ -150,7 +152,7 @@ pub struct DisturbanceSample {
 /// [`ClockSample`] batches), every component consumes them. It is the only source of simulated
 /// time: components never read the wall clock.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Tick.v6")]
+#[type_name("quadbench.Tick.v7")]
 #[repr(C)]
 pub struct TickSample {
     /// `k`.
@@ -206,7 +208,7 @@ pub const CLOCK_BATCH_TICKS: usize = 16;
 /// the end of the run; a paced run sends one tick per sample, when it is due, and its header
 /// says when the next one is.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Clock.v6")]
+#[type_name("quadbench.Clock.v7")]
 #[repr(C)]
 pub struct ClockSample {
     /// The tick of `ticks[0]`.
@@ -241,7 +243,7 @@ impl ClockSample {
 
 /// The plant's full true state at `t_k` (for recording and for full-state controllers).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.State.v6")]
+#[type_name("quadbench.State.v7")]
 #[repr(C)]
 pub struct StateSample {
     /// `k`.
@@ -313,7 +315,7 @@ impl StateSample {
 
 /// `bytes` without its tail from `from` on when that tail is all zero: a block a later layout
 /// added is hashed only when it carries something.
-fn unless_zero_after(bytes: &[u8], from: usize) -> &[u8] {
+pub(crate) fn unless_zero_after(bytes: &[u8], from: usize) -> &[u8] {
     if bytes[from..].iter().all(|b| *b == 0) { &bytes[..from] } else { bytes }
 }
 
@@ -323,7 +325,7 @@ fn unless_zero_after(bytes: &[u8], from: usize) -> &[u8] {
 /// sensor's latency and rate make it older than `tick`). The paper's setting, the default, is
 /// position and yaw sampled exactly every tick (both fresh, stamped `tick`) and no IMU (zeros).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Measurement.v6")]
+#[type_name("quadbench.Measurement.v7")]
 #[repr(C)]
 pub struct MeasurementSample {
     /// `k`.
@@ -381,7 +383,7 @@ pub mod fresh {
 /// The estimator's output (57)-(58): tracking errors and their estimated derivatives, and, from
 /// a full-state estimator (flagged [`status::FULL_STATE`]), the vehicle's estimated state.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Estimate.v6")]
+#[type_name("quadbench.Estimate.v7")]
 #[repr(C)]
 pub struct EstimateSample {
     /// `k`.
@@ -408,61 +410,6 @@ pub struct EstimateSample {
     pub omega_body_rad_s: [f64; 3],
     /// Estimated `ξ̈` (everything that accelerates the vehicle, the wind included), m/s².
     pub acc_world_mps2: [f64; 3],
-}
-
-/// The controller's output for `[t_k, t_{k+1})`, at the [`level`] it chooses, sample by sample:
-/// the wrench (the paper's: raw law and smoothed, applied command), each rotor's speed, or
-/// normalized motor outputs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Command.v6")]
-#[repr(C)]
-pub struct CommandSample {
-    /// `k`.
-    pub tick: u64,
-    /// See [`status`].
-    pub status: u32,
-    /// What the command is: one of [`level`] (0, the wrench, is the default).
-    pub level: u32,
-    /// `ū1`, the thrust the plant must apply (after the smoothing filter (60)), N.
-    pub thrust_n: f64,
-    /// `(ū2, ū3, ū4)`, the torques the plant must apply, N·m.
-    pub torque_nm: [f64; 3],
-    /// `u1` of the control law (36), before smoothing, N.
-    pub raw_thrust_n: f64,
-    /// `(u2, u3, u4)` of the control law, before smoothing, N·m.
-    pub raw_torque_nm: [f64; 3],
-    /// Per rotor, at [`level::ROTOR_SPEEDS`]: rad/s; at [`level::MOTOR_OUTPUTS`]: 0..1
-    /// (layout v6; all zero at the wrench level, and then outside the trace digest).
-    pub rotor_cmd: [f64; MAX_ROTORS],
-}
-
-/// Values of [`CommandSample::level`]: what the plant is asked to do.
-pub mod level {
-    /// The wrench: `thrust_n` and `torque_nm` (allocated to the rotors when the vehicle has
-    /// them).
-    pub const WRENCH: u32 = 0;
-    /// Each rotor's speed, rad/s, in `rotor_cmd` (the motors' controllers follow it, lagged,
-    /// within their limits and the battery's).
-    pub const ROTOR_SPEEDS: u32 = 1;
-    /// Normalized motor outputs 0..1 in `rotor_cmd`, as an ESC takes them: mapped to a speed by
-    /// the vehicle's throttle curve (`plant.rotors.throttle`).
-    pub const MOTOR_OUTPUTS: u32 = 2;
-    /// Every level, by name, as recordings and errors write them.
-    pub const NAMES: [(u32, &str); 3] =
-        [(WRENCH, "wrench"), (ROTOR_SPEEDS, "rotor_speeds"), (MOTOR_OUTPUTS, "motor_outputs")];
-
-    /// The name of level `v`, if it is one.
-    pub fn name(v: u32) -> Option<&'static str> {
-        NAMES.iter().find(|(l, _)| *l == v).map(|(_, n)| *n)
-    }
-}
-
-impl CommandSample {
-    /// The bytes the trace digest covers: without the rotor block at the wrench level with
-    /// nothing in it (so every digest of layout v5 holds).
-    pub fn digest_bytes(&self) -> &[u8] {
-        unless_zero_after(as_bytes(self), core::mem::offset_of!(CommandSample, rotor_cmd))
-    }
 }
 
 /// Sent once by every component when all its ports are open: the orchestrator starts the clock

@@ -122,6 +122,18 @@ pub enum FaultConfig {
         #[serde(default)]
         down_policy: DownPolicy,
     },
+    /// One rotor fails from `from_s` on: its thrust cut (`thrust_scale` 0, the default: the
+    /// motor stops) or limited to that fraction of its largest. The vehicle's own fault: the
+    /// plant carries it out (a swapped-in plant gets it as `rotor_failures` in its parameters).
+    RotorFailure {
+        /// Which rotor, in the layout's order (X: front-left, then clockwise), from 0.
+        rotor: usize,
+        /// When it fails, s.
+        from_s: f64,
+        /// What is left of its largest thrust, in [0, 1). Default 0.
+        #[serde(default)]
+        thrust_scale: f64,
+    },
     /// Gaussian noise on the measured outputs.
     SensorNoise {
         /// Standard deviation on x, y, z, m.
@@ -259,6 +271,7 @@ impl FaultConfig {
             FaultConfig::SensorBias { .. } => "sensor_bias",
             FaultConfig::SensorQuantization { .. } => "sensor_quantization",
             FaultConfig::SensorStuck { .. } => "sensor_stuck",
+            FaultConfig::RotorFailure { .. } => "rotor_failure",
         }
     }
 
@@ -328,6 +341,21 @@ impl FaultConfig {
             FaultConfig::SensorStuck { channels, from_s, duration_s } => {
                 format!("sensor {} stuck, {}", channels.join(", "), span(*from_s, Some(from_s + duration_s)))
             }
+            FaultConfig::RotorFailure { rotor, from_s, thrust_scale } => {
+                format!("rotor {rotor} fails (thrust x {thrust_scale} of its largest), {}", span(*from_s, None))
+            }
+        }
+    }
+
+    /// The rotor failure this is, as the plant takes it (`from_s` to a tick at `rate_hz`).
+    pub fn rotor_failure(&self, rate_hz: f64) -> Option<plant::RotorFailure> {
+        match self {
+            FaultConfig::RotorFailure { rotor, from_s, thrust_scale } => Some(plant::RotorFailure {
+                rotor: *rotor,
+                from_tick: crate::time::tick_at(*from_s, rate_hz),
+                thrust_scale: *thrust_scale,
+            }),
+            _ => None,
         }
     }
 
@@ -389,6 +417,15 @@ impl FaultConfig {
             FaultConfig::SensorStuck { channels, from_s, duration_s: d } => {
                 check_channels(channels)?;
                 check_span(*from_s, *d)
+            }
+            FaultConfig::RotorFailure { rotor, from_s, thrust_scale } => {
+                if *rotor >= lockstep::samples::MAX_ROTORS {
+                    return fail("rotor", format!("must be below {}, got {rotor}", lockstep::samples::MAX_ROTORS));
+                }
+                if !(0.0..1.0).contains(thrust_scale) {
+                    return fail("thrust_scale", format!("must lie in [0, 1), got {thrust_scale}"));
+                }
+                time("from_s", *from_s)
             }
         }
     }

@@ -109,6 +109,7 @@ impl FaultSchedule {
                 FaultConfig::SensorStuck { from_s, duration_s, .. } => {
                     (*from_s, Some(from_s + duration_s), Vec::new(), None)
                 }
+                FaultConfig::RotorFailure { from_s, .. } => (*from_s, None, Vec::new(), None),
             };
             let mut at: Vec<u64> = at.iter().map(|t| tick_of(*t)).collect();
             at.sort_unstable();
@@ -339,6 +340,8 @@ impl Scheduled {
                 }
             }
             FaultConfig::SensorStuck { .. } => d.sensor.stuck_mask |= self.channels,
+            // Carried out by the plant, from its parameters; here only its event.
+            FaultConfig::RotorFailure { .. } => {}
             FaultConfig::Drop { .. } | FaultConfig::Late { .. } | FaultConfig::Crash { .. } => {}
         }
     }

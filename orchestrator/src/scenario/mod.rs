@@ -32,6 +32,8 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("mocap-wind", include_str!("../../scenarios/mocap-wind.toml")),
     ("gnss-wind", include_str!("../../scenarios/gnss-wind.toml")),
     ("takeoff-land", include_str!("../../scenarios/takeoff-land.toml")),
+    ("betaflight-hover", include_str!("../../scenarios/betaflight-hover.toml")),
+    ("betaflight-step", include_str!("../../scenarios/betaflight-step.toml")),
 ];
 
 /// The vehicle presets (`plant.vehicle`), each a partial scenario with its sources: `(vehicle,
@@ -243,8 +245,9 @@ impl Scenario {
     }
 
     /// What `role` is handed as its parameter table: its own section of the scenario (the
-    /// plant's with `initial`), with its component's `params` on top. Nothing else of the
-    /// scenario: not the plant's true parameters for the controller, not the faults, not the wind.
+    /// plant's with `initial`, and the vehicle's own faults, its rotor failures), with its
+    /// component's `params` on top. Nothing else of the scenario: not the plant's true parameters
+    /// for the controller, not the other faults, not the wind.
     pub fn role_params(&self, role: lockstep::Role) -> lockstep::Params {
         fn table(v: &impl Serialize) -> toml::Table {
             toml::Table::try_from(v).unwrap_or_default()
@@ -257,6 +260,15 @@ impl Scenario {
                     t.insert(plant::node::SENSORS_KEY.into(), toml::Value::Table(table(&self.sensors)));
                     t.insert(plant::node::SEED_KEY.into(), toml::Value::Integer(self.seed as i64));
                     t.insert(plant::node::RATE_KEY.into(), toml::Value::Float(self.rate_hz));
+                }
+                let failures: Vec<toml::Value> = self
+                    .faults
+                    .iter()
+                    .filter_map(|f| f.rotor_failure(self.rate_hz))
+                    .filter_map(|f| toml::Value::try_from(f).ok())
+                    .collect();
+                if !failures.is_empty() {
+                    t.insert(plant::node::FAILURES_KEY.into(), toml::Value::Array(failures));
                 }
                 // The motors' noise is the run's seed's too.
                 if self.plant.rotors.as_ref().is_some_and(|r| r.noise_rad_s > 0.0) {

@@ -85,6 +85,12 @@ impl Scenario {
     fn validate_faults(&self) -> Result<(), FieldError> {
         for (i, f) in self.faults.iter().enumerate() {
             f.validate().map_err(|e| e.within(&format!("faults[{i}]")))?;
+            if matches!(f, FaultConfig::RotorFailure { .. }) && self.plant.rotors.is_none() {
+                return fail(
+                    format!("faults[{i}].kind"),
+                    "a rotor_failure needs a vehicle with rotors ([plant.rotors] or plant.vehicle)",
+                );
+            }
         }
         let crashes: Vec<(usize, lockstep::Role, u64, u64)> = self
             .faults

@@ -62,9 +62,16 @@ pub fn resolve_command(loaded: &Loaded, role: Role, builtin_exe: &Path) -> Resul
         let p = Path::new(program);
         if p.is_absolute() { p.to_path_buf() } else { loaded.base_dir.join(p) }
     } else {
+        // In PATH, or beside this executable (the workspace's own components, e.g.
+        // `betaflight-bridge` in target/release/, which built-in scenarios name bare).
+        let beside = builtin_exe.parent().map(|d| d.join(program)).filter(|p| p.is_file());
         std::env::var_os("PATH")
             .and_then(|paths| std::env::split_paths(&paths).map(|d| d.join(program)).find(|p| p.is_file()))
-            .ok_or_else(|| err(format!("`{program}` is not in PATH")))?
+            .or(beside)
+            .ok_or_else(|| {
+                let folder = builtin_exe.parent().map_or_else(String::new, |d| d.display().to_string());
+                err(format!("`{program}` is neither in PATH nor beside quadbench in {folder}{}", build_hint(program)))
+            })?
     };
     let meta = std::fs::metadata(&path).map_err(|e| err(format!("`{}`: {e}", path.display())))?;
     if !meta.is_file() || meta.permissions().mode() & 0o111 == 0 {
@@ -76,6 +83,17 @@ pub fn resolve_command(loaded: &Loaded, role: Role, builtin_exe: &Path) -> Resul
         check_python(&mut resolved, &loaded.base_dir).map_err(err)?;
     }
     Ok(resolved)
+}
+
+/// How to build one of the workspace's own components, when `program` is one.
+fn build_hint(program: &str) -> &'static str {
+    match program {
+        "betaflight-bridge" => {
+            " (build it with `cargo build --release -p firmware --bin betaflight-bridge`; the firmware it runs is built by \
+             `cargo test --release --test betaflight`)"
+        }
+        _ => "",
+    }
 }
 
 /// Whether a component's program is a Python interpreter (`python`, `python3`, `python3.11`).
