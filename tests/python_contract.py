@@ -15,7 +15,7 @@ import sys
 from quadbench import faults, runtime, wire
 from quadbench.runtime import Tick
 
-SCALARS = {"u64": ctypes.c_uint64, "u32": ctypes.c_uint32, "f64": ctypes.c_double}
+SCALARS = {"u64": ctypes.c_uint64, "u32": ctypes.c_uint32, "u16": ctypes.c_uint16, "f64": ctypes.c_double}
 BY_RUST_NAME = {cls.__name__: cls for cls in wire.ALL}
 BY_RUST_NAME["FrameHeader"] = wire.FrameHeader
 

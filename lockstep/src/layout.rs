@@ -148,6 +148,9 @@ pub fn all() -> Vec<TypeLayout> {
             raw_thrust_n: f64,
             raw_torque_nm: [f64; 3],
             rotor_cmd: [f64; 8],
+            rc_us: [u16; 8],
+            fc_flags: u32,
+            reserved: u32,
         }),
         layout!(HelloSample { role: u32, layout_version: u32, pid: u32, reserved: u32 }),
     ]

@@ -29,6 +29,8 @@ const DEFAULT_FIRMWARE: &str = "betaflight_4.6.0_SITL_gyropid_sync";
 /// PID's period, which its filters and its D and I terms take for `dT`, is this times
 /// `pid_process_denom`; it must be the packets' own period.
 const GYRO_SLOT_S: f64 = 125e-6;
+/// After this many state packets in a row with no answer the firmware counts as stopped.
+const STOPPED_AFTER_PACKETS: u64 = 1000;
 /// How often the firmware is asked for its status, ticks.
 const MSP_EVERY_TICKS: u64 = 10;
 /// The plant's rotor `i` (front-left, then clockwise) is entry `BETAFLIGHT_MOTOR[i]` of the
@@ -128,6 +130,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let mut pilot = Pilot::new(pilot);
     let (mut last, mut missed, mut ticks) = ([0f32; 4], 0u64, 0u64);
     let mut last_imu_tick = None;
+    let mut silent = 0u64;
     let started = std::time::Instant::now();
     while let Some(tick) = clock.next_tick()? {
         if ticks == 0 && (tick.period_s - period_fw_s).abs() > 1e-3 * period_fw_s {
@@ -169,8 +172,17 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             sitl.skip();
         } else {
             match sitl.step(&fdm, &rc)?.outputs() {
-                Some(outputs) => last = outputs,
-                None => missed += 1,
+                Some(outputs) => (last, silent) = (outputs, 0),
+                None => (missed, silent) = (missed + 1, silent + 1),
+            }
+            if silent >= STOPPED_AFTER_PACKETS {
+                let state = if sitl.running() { "still running" } else { "exited" };
+                return Err(format!(
+                    "the firmware answered none of the last {silent} state packets, up to tick {} ({state}; its log: {})",
+                    tick.tick,
+                    dir.join("betaflight.log").display()
+                )
+                .into());
             }
         }
         last_imu_tick = Some(m.tick);
