@@ -229,7 +229,7 @@ fn a_missing_interpreter_package_or_module_is_reported_before_the_run_starts() {
     let toml = std::fs::read_to_string(&file).expect("scenario").replace("\"python3\"", "\"python3.99\"");
     std::fs::write(&file, toml).expect("scenario");
     let (out, _) = fail(&file, &dir.path("interp-run"), 2);
-    assert!(out.contains("`python3.99` is not in PATH"), "{out}");
+    assert!(out.contains("`python3.99` is neither in PATH nor beside quadbench"), "{out}");
     // An interpreter without the quadbench package.
     let bare = dir.path("bare");
     let o = Command::new("python3").args(["-m", "venv", "--without-pip"]).arg(&bare).output().expect("venv");

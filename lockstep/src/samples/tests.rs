@@ -17,7 +17,7 @@ fn layouts_have_no_padding() {
     assert_eq!(size_of::<StateSample>(), 8 + 2 * 4 + 19 * 8 + 2 * 4 + 19 * 8);
     assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 10 * 8 + 4 * 8 + 8);
     assert_eq!(size_of::<EstimateSample>(), 8 + 2 * 4 + 27 * 8);
-    assert_eq!(size_of::<CommandSample>(), 8 + 2 * 4 + 8 * 8 + MAX_ROTORS * 8);
+    assert_eq!(size_of::<CommandSample>(), 8 + 2 * 4 + 8 * 8 + MAX_ROTORS * 8 + RC_CHANNELS * 2 + 2 * 4);
     assert_eq!(size_of::<HelloSample>(), 16);
 }
 
@@ -53,6 +53,11 @@ fn the_v6_blocks_enter_the_digest_only_when_they_carry_something() {
     assert_ne!(speeds.digest_bytes(), c.digest_bytes(), "the level is in the v5 part (its reserved word)");
     speeds.rotor_cmd[7] = 1.0;
     assert_eq!(speeds.digest_bytes().len(), size_of::<CommandSample>());
+    // The v7 flight-controller block is in the same tail: hashed when it carries something.
+    let flown = CommandSample { rc_us: [1500; RC_CHANNELS], ..c };
+    assert_eq!(flown.digest_bytes().len(), size_of::<CommandSample>());
+    let reported = CommandSample { fc_flags: fc_flags::REPORTED, ..c };
+    assert_ne!(reported.digest_bytes(), c.digest_bytes());
     let s = StateSample { tick: 1, ..Default::default() };
     assert_eq!(s.digest_bytes().len(), core::mem::offset_of!(StateSample, rotors));
     let s = StateSample { battery_used_mah: 1e-300, ..s };

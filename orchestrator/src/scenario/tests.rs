@@ -5,12 +5,17 @@ fn builtins_parse_and_match_the_paper() {
     for (name, _) in BUILTIN {
         let s = load(name, &[]).expect("builtin parses").scenario;
         assert_eq!(&s.name, name);
-        if *name == "takeoff-land" {
+        if *name == "takeoff-land" || name.starts_with("betaflight-") {
             // The vehicle's: landed with its motors off, on rotors.
             assert_eq!(s.initial.pos_world_m, [0.0; 3]);
             assert!(
                 s.plant.ground.is_some() && s.plant.rotors.as_ref().and_then(|r| r.initial_speed_rad_s) == Some(0.0)
             );
+            if name.starts_with("betaflight-") {
+                // Betaflight flies it: the firmware's bridge in the controller role, on racer5.
+                let bridge = s.components.controller.command.as_ref().and_then(|c| c.first()).map(String::as_str);
+                assert_eq!((bridge, s.plant.vehicle), (Some("betaflight-bridge"), Some(plant::Vehicle::Racer5)));
+            }
             continue;
         }
         assert_eq!(s.initial.pos_world_m, [0.5, 0.0, 0.0]);
