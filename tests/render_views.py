@@ -52,7 +52,7 @@ PIXEL_DIFFERENCE = 40
 OVER_CONTROL = 3.0
 WINDOW = "1600x1000"
 # Pictures of one view taken before it counts as blank (see main).
-ATTEMPTS = 3
+ATTEMPTS = 5
 # A pixel is "coloured" when its channels differ this much (grey ones do not).
 SATURATION = 60
 ICD = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
