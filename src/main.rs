@@ -51,6 +51,11 @@ enum Cmd {
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
+    /// Draw a run's figures (the paper's first) as SVG and write report.md, from its MCAP alone.
+    Report {
+        /// The run folder (or its MCAP).
+        dir: PathBuf,
+    },
     /// Print a trace's metadata and the same metrics as summary.json, recomputed from the MCAP.
     Inspect {
         /// The MCAP trace.
@@ -159,6 +164,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             commands::run::run(scenario.as_deref().unwrap_or(scenario::DEFAULT_SCENARIO), out, sets, flags)
         }
         Cmd::ExportRrd { mcap, output } => commands::inspect::export_rrd(&mcap, output),
+        Cmd::Report { dir } => commands::report::report(&dir),
         Cmd::Inspect { mcap } => commands::inspect::inspect(&mcap),
         Cmd::Recover { dir } => commands::inspect::recover(&dir),
         Cmd::Bench { scenario, realtime: true, seconds, .. } => commands::realtime::bench(&scenario, seconds),

@@ -20,6 +20,7 @@
 //! ```
 #![warn(missing_docs)]
 
+#[cfg(feature = "foxglove-live")]
 mod foxglove_live;
 pub mod live;
 mod mcap_chunks;
@@ -27,7 +28,19 @@ pub mod mcap_in;
 pub mod mcap_out;
 pub mod messages;
 mod recover;
+#[cfg(feature = "rrd")]
 pub mod rrd;
+#[cfg(not(feature = "rrd"))]
+#[path = "rrd_off.rs"]
+pub mod rrd;
+
+/// Whether this build writes `.rrd` files and streams to Rerun's viewer (feature `rrd`).
+pub const RRD: bool = cfg!(feature = "rrd");
+/// Why a lean build has no `.rrd`.
+pub const RRD_NOT_BUILT: &str = "this quadbench was built without the Rerun SDK (feature `rrd`, on by default): \
+     no .rrd and no live Rerun view; the MCAP opens in Rerun's viewer too";
+/// Whether this build serves Foxglove's WebSocket protocol live (feature `foxglove-live`).
+pub const FOXGLOVE_LIVE: bool = cfg!(feature = "foxglove-live");
 pub mod ticklog;
 
 pub use recover::{Recovered, recover};

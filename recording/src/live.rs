@@ -14,6 +14,7 @@ use std::time::Duration;
 
 use crossbeam_channel::Receiver;
 
+#[cfg(feature = "foxglove-live")]
 use crate::foxglove_live::FoxgloveOut;
 use crate::rrd::RrdOut;
 use crate::ticklog::{Entry, LogReader};
@@ -53,6 +54,7 @@ impl LiveSink for RrdOut {
     }
 }
 
+#[cfg(feature = "foxglove-live")]
 impl LiveSink for FoxgloveOut {
     fn tick(&mut self, r: &trace::TickRecord) -> Result<(), RecordingError> {
         FoxgloveOut::tick(self, r);
@@ -130,7 +132,18 @@ fn try_stream(
     let mut reader = LogReader::open(log)?;
     // Foxglove's server listens at once, so that a client can connect before the first tick.
     let mut sink: Option<Box<dyn LiveSink>> = match target {
+        #[cfg(feature = "foxglove-live")]
         LiveTarget::Foxglove(addr) => Some(Box::new(FoxgloveOut::start(addr)?)),
+        #[cfg(not(feature = "foxglove-live"))]
+        LiveTarget::Foxglove(addr) => {
+            return Err(RecordingError::Io {
+                path: addr.into(),
+                reason: "this quadbench was built without Foxglove's WebSocket server (feature `foxglove-live`, on by default)".into(),
+            });
+        }
+        _ if !crate::RRD => {
+            return Err(RecordingError::Rerun { path: label.into(), reason: crate::RRD_NOT_BUILT.into() });
+        }
         _ => None,
     };
     let mut rows: Vec<Entry> = Vec::new();
@@ -160,6 +173,7 @@ fn try_stream(
         if rows.len() > MAX_BEHIND_ROWS {
             rows.drain(..rows.len() - MAX_BEHIND_ROWS);
         }
+        #[cfg(feature = "rrd")]
         if sink.is_none() && (every.is_some() || over) {
             let (_, scene) = every.unwrap_or((1, 1));
             let builder = rerun::RecordingStreamBuilder::new("quadbench");

@@ -11,7 +11,7 @@ use orchestrator::supervisor::Status;
 use orchestrator::tally::Tally;
 use recording::RecordingConfig;
 
-fn scenario_of(run: &recording::mcap_in::McapRun, mcap: &Path) -> Result<Scenario> {
+pub fn scenario_of(run: &recording::mcap_in::McapRun, mcap: &Path) -> Result<Scenario> {
     let toml =
         run.metadata.get("scenario_toml").with_context(|| format!("{}: no quadbench metadata", mcap.display()))?;
     Ok(scenario::parse(&format!("{} (metadata)", mcap.display()), toml)?)
@@ -19,6 +19,9 @@ fn scenario_of(run: &recording::mcap_in::McapRun, mcap: &Path) -> Result<Scenari
 
 /// `quadbench export-rrd`: rebuilds the `.rrd` from the MCAP with the same writer a run uses.
 pub fn export_rrd(mcap: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
+    if !recording::RRD {
+        anyhow::bail!("export-rrd: {}", recording::RRD_NOT_BUILT);
+    }
     let run = recording::mcap_in::read(mcap)?;
     let s = scenario_of(&run, mcap)?;
     let output = output.unwrap_or_else(|| mcap.with_extension("rrd"));
@@ -45,6 +48,21 @@ pub fn export_rrd(mcap: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The run's summary as its MCAP gives it: the metrics recomputed from the ticks, how it ended
+/// from the result record.
+pub fn recomputed_summary(run: &recording::mcap_in::McapRun, s: &Scenario) -> Summary {
+    let mut tally = Tally::for_scenario(s);
+    for r in &run.ticks {
+        tally.add(r, &orchestrator::flight::Derived::of(r));
+    }
+    let status = Status::recorded(run.result.get("status").map(String::as_str));
+    let reason = run.result.get("reason").filter(|r| !r.is_empty()).cloned();
+    let wall_time_s = run.result.get("wall_time_s").and_then(|w| w.parse().ok()).unwrap_or(0.0);
+    let mode = if run.metadata.get("mode").is_some_and(|m| m == "inprocess") { "inprocess" } else { "multiprocess" };
+    let origin = run.metadata.get("origin").cloned().unwrap_or_default();
+    Summary::new(s, &origin, mode, status, reason, &tally, wall_time_s, Vec::new())
+}
+
 /// `quadbench inspect`: the metadata, and the summary's metrics recomputed from the MCAP.
 pub fn inspect(mcap: &Path) -> Result<ExitCode> {
     let run = recording::mcap_in::read(mcap)?;
@@ -63,16 +81,7 @@ pub fn inspect(mcap: &Path) -> Result<ExitCode> {
     for (topic, count) in &run.message_counts {
         println!("  {topic:<20} {count} messages");
     }
-    let mut tally = Tally::for_scenario(&s);
-    for r in &run.ticks {
-        tally.add(r, &orchestrator::flight::Derived::of(r));
-    }
-    let status = Status::recorded(run.result.get("status").map(String::as_str));
-    let reason = run.result.get("reason").filter(|r| !r.is_empty()).cloned();
-    let wall_time_s = run.result.get("wall_time_s").and_then(|w| w.parse().ok()).unwrap_or(0.0);
-    let mode = if run.metadata.get("mode").is_some_and(|m| m == "inprocess") { "inprocess" } else { "multiprocess" };
-    let origin = run.metadata.get("origin").cloned().unwrap_or_default();
-    let summary = Summary::new(&s, &origin, mode, status, reason, &tally, wall_time_s, Vec::new());
+    let summary = recomputed_summary(&run, &s);
     super::summary::print(&summary, mcap.parent().unwrap_or(Path::new(".")));
     match run.result.get("trace_digest") {
         Some(d) if *d == summary.trace_digest => println!("  digest recomputed from the MCAP matches the run's"),

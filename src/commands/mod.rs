@@ -6,6 +6,7 @@ pub mod component;
 pub mod info;
 pub mod inspect;
 pub mod realtime;
+pub mod report;
 pub mod run;
 pub mod study;
 pub mod summary;

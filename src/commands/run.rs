@@ -42,6 +42,10 @@ pub struct Flags {
     /// 127.0.0.1:8765); open it in Foxglove with "Open connection".
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     pub foxglove: Option<String>,
+    /// Also draw the report from the MCAP: SVG figures in `report/` and `report.md` (see
+    /// `quadbench report`).
+    #[arg(long)]
+    pub report: bool,
     /// Record with one writer thread the run waits for (no tick log): for `bench`.
     #[arg(long, hide = true)]
     pub direct_writer: bool,
@@ -66,6 +70,7 @@ impl Default for Flags {
             keep_log: false,
             live: None,
             foxglove: None,
+            report: false,
             direct_writer: false,
             realtime: None,
             wait: None,
@@ -88,6 +93,9 @@ pub fn run(name: &str, out: Option<PathBuf>, mut sets: Vec<String>, flags: Flags
     {
         bail!("--realtime: the factor must be positive, got {f}");
     }
+    if flags.report && !flags.record {
+        bail!("--report draws from the run's MCAP, which --no-record does not write");
+    }
     if flags.inprocess && flags.realtime.is_some() {
         bail!("--realtime paces the multi-process testbench; it cannot be combined with --inprocess");
     }
@@ -103,6 +111,13 @@ pub fn run(name: &str, out: Option<PathBuf>, mut sets: Vec<String>, flags: Flags
     let summary = fly(&loaded, &dir, &commands, &flags, &interrupted, true)?;
     summary.write(&dir).with_context(|| format!("cannot write {}/summary.json", dir.display()))?;
     super::summary::print(&summary, &dir);
+    if flags.report {
+        // The run itself stands: a report that cannot be drawn is said, with the run's status.
+        match super::report::write(&dir) {
+            Ok(md) => println!("  report                   {}", md.display()),
+            Err(e) => eprintln!("warning: report: {e:#}"),
+        }
+    }
     Ok(ExitCode::from(summary.status.exit_code()))
 }
 
@@ -302,9 +317,10 @@ fn finish_recording(r: Recording, error: Option<RecordingError>, summary: &mut S
 /// Versions of what shaped a recording, for its metadata.
 fn versions() -> String {
     format!(
-        "quadbench {}; git {}; iceoryx2 0.10.0; mcap 0.26; foxglove 0.30; rerun 0.36.3",
+        "quadbench {}; git {}; iceoryx2 0.10.0; mcap 0.26; foxglove 0.30{}",
         env!("CARGO_PKG_VERSION"),
-        env!("QUADBENCH_GIT_REV")
+        env!("QUADBENCH_GIT_REV"),
+        if recording::RRD { "; rerun 0.36.3" } else { "; lean build, no rerun" }
     )
 }
 
@@ -330,7 +346,8 @@ fn recording_config(loaded: &Loaded, dir: &Path, mode: &str, commands: &[(Role, 
     }
     RecordingConfig {
         mcap: Some(dir.join(format!("{}.mcap", s.name))),
-        rrd: Some(dir.join(format!("{}.rrd", s.name))),
+        // A lean build (no `rrd` feature) writes the MCAP alone.
+        rrd: recording::RRD.then(|| dir.join(format!("{}.rrd", s.name))),
         metadata,
         attachments: vec![
             ("scenario.toml".into(), "application/toml".into(), loaded.source.clone().into_bytes()),

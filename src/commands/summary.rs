@@ -1,19 +1,27 @@
 //! The summary of a run as printed on the terminal (by `run` and by `inspect`).
 
+use std::fmt::Write;
 use std::path::Path;
 
 use orchestrator::summary::Summary;
-use orchestrator::tally;
 
 /// Prints the summary of a run whose files are in `dir`.
 pub fn print(s: &Summary, dir: &Path) {
+    let mut text = String::new();
+    write(&mut text, s, dir);
+    print!("{text}");
+}
+
+/// The summary as [`print`] shows it (`report.md` quotes it).
+pub fn write(out: &mut String, s: &Summary, dir: &Path) {
     let status = s.status.headline();
-    println!(
+    let _ = writeln!(
+        out,
         "{} ({}): {status}, {}/{} ticks, {:.3} s simulated in {:.3} s wall ({:.0} ticks/s, {})",
         s.scenario, s.origin, s.ticks, s.ticks_planned, s.sim_time_s, s.wall_time_s, s.ticks_per_s, s.mode
     );
     if let Some(reason) = &s.reason {
-        println!("  reason: {reason}");
+        let _ = writeln!(out, "  reason: {reason}");
     }
     if let Some(why) = s.no_metrics() {
         let because = match why {
@@ -21,41 +29,49 @@ pub fn print(s: &Summary, dir: &Path) {
             "aborted" => "a component failed",
             _ => "it stopped before the settled window began",
         };
-        println!("  metrics                  {why} ({because}: no flight to measure)");
+        let _ = writeln!(out, "  metrics                  {why} ({because}: no flight to measure)");
     } else {
         let m = &s.metrics;
-        println!("  error over {:.1} s .. end        x            y            z", m.settle_s);
-        let row =
-            |name: &str, v: &tally::Xyz| println!("    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
-        row("RMS", &m.rms_error_m);
-        row("max", &m.max_error_m);
-        println!("  lateral RMS error        {:.6} m", m.lateral_rms_error_m);
-        println!("  max tilt                 {:.2} deg (settled: {:.2} deg)", m.max_tilt_deg, m.settled_max_tilt_deg);
+        let _ = writeln!(out, "  error over {:.1} s .. end        x            y            z", m.settle_s);
+        for (name, v) in [("RMS", &m.rms_error_m), ("max", &m.max_error_m)] {
+            let _ = writeln!(out, "    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
+        }
+        let _ = writeln!(out, "  lateral RMS error        {:.6} m", m.lateral_rms_error_m);
+        let _ = writeln!(
+            out,
+            "  max tilt                 {:.2} deg (settled: {:.2} deg)",
+            m.max_tilt_deg, m.settled_max_tilt_deg
+        );
         let r = &m.max_command_rate;
-        println!(
+        let _ = writeln!(
+            out,
             "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
             r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s
         );
     }
     if let Some(rt) = &s.realtime {
-        println!(
+        let _ = writeln!(
+            out,
             "  real time ×{}            {} deadline misses; tick latency p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
             rt.factor, rt.deadline_misses, rt.p50_us, rt.p99_us, rt.p999_us, rt.max_us
         );
     }
     if let Some(steal) = s.cpu_steal_s.filter(|st| *st > 0.0) {
-        println!("  CPU stolen by the host   {steal:.2} s (a virtual machine's neighbours: slower, and misses)");
+        let _ = writeln!(
+            out,
+            "  CPU stolen by the host   {steal:.2} s (a virtual machine's neighbours: slower, and misses)"
+        );
     }
     for r in &s.recovery {
         let after = match r.recovered_after_s {
             Some(t) => format!("back within {:.1} cm {t:.2} s after its restart", r.bound_m * 100.0),
             None => format!("not back within {:.1} cm for {} s by the end", r.bound_m * 100.0, r.hold_s),
         };
-        println!("  recovery                 {} down {:.2}-{:.2} s: {after}", r.role, r.down_s, r.back_s);
+        let _ = writeln!(out, "  recovery                 {} down {:.2}-{:.2} s: {after}", r.role, r.down_s, r.back_s);
     }
-    println!("  trace digest             {}", s.trace_digest);
-    println!("  files                    {}", dir.join("summary.json").display());
+    let _ = writeln!(out, "  trace digest             {}", s.trace_digest);
+    let _ = writeln!(out, "  files                    {}", dir.join("summary.json").display());
     for path in s.recordings.values() {
-        println!("                           {path}");
+        let _ = writeln!(out, "                           {path}");
     }
 }

@@ -1,0 +1,142 @@
+//! `quadbench report RUN_DIR` (and `run --report`): a run's figures as SVG in `RUN_DIR/report/`
+//! and `RUN_DIR/report.md` showing them under the summary, from the run's MCAP alone, so a
+//! recovered run or one of a campaign gets the same report as a fresh one.
+
+mod figures;
+mod svg;
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use recording::messages::TickMessages;
+
+use self::figures::{MAX_MARKS, Run};
+use self::svg::Mark;
+
+/// The folder the figures go to, inside the run folder.
+pub const FOLDER: &str = "report";
+/// `report.md` lists at most this many events.
+const MAX_LISTED_EVENTS: usize = 50;
+
+/// The MCAP of a run folder (the one `summary.json` names, else the only one there), or the
+/// file itself.
+fn find_mcap(path: &Path) -> Result<PathBuf> {
+    if path.is_file() {
+        return Ok(path.to_path_buf());
+    }
+    let summary = path.join("summary.json");
+    if let Ok(text) = std::fs::read_to_string(&summary)
+        && let Ok(json) = serde_json::from_str::<serde_json::Value>(&text)
+        && let Some(mcap) = json["recordings"]["mcap"].as_str()
+    {
+        let mcap = PathBuf::from(mcap);
+        // A moved folder: its summary names where the file was.
+        let here = path.join(mcap.file_name().unwrap_or_default());
+        if here.is_file() {
+            return Ok(here);
+        }
+    }
+    let mut found: Vec<PathBuf> = std::fs::read_dir(path)
+        .with_context(|| format!("cannot read the run folder {}", path.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    found.sort();
+    match found.as_slice() {
+        [one] => Ok(one.clone()),
+        [] => bail!(
+            "{}: no MCAP here (a run with --no-record has none; `recover` rebuilds one from a tick log)",
+            path.display()
+        ),
+        many => bail!("{}: several MCAPs, name one: {many:?}", path.display()),
+    }
+}
+
+/// Writes the report of the run at `path` (a run folder or its MCAP); returns `report.md`.
+pub fn write(path: &Path) -> Result<PathBuf> {
+    let mcap = find_mcap(path)?;
+    let dir = mcap.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mcap_run = recording::mcap_in::read(&mcap)?;
+    if mcap_run.ticks.is_empty() {
+        bail!("{}: no ticks recorded, nothing to draw", mcap.display());
+    }
+    let scenario = super::inspect::scenario_of(&mcap_run, &mcap)?;
+    let summary = super::inspect::recomputed_summary(&mcap_run, &scenario);
+    let msgs: Vec<TickMessages> = mcap_run.ticks.iter().map(TickMessages::from_record).collect();
+    let noticed: Vec<&recording::Event> =
+        mcap_run.events.iter().filter(|e| e.level != recording::Level::Info).collect();
+    let run = Run {
+        t_s: msgs.iter().map(|m| m.reference.t_ns as f64 * 1e-9).collect(),
+        ticks: mcap_run.ticks.iter().map(|r| r.tick.tick).collect(),
+        marks: noticed
+            .iter()
+            .take(MAX_MARKS)
+            .map(|e| Mark { t_s: e.t_ns as f64 * 1e-9, label: format!("[{}] {}", e.source, e.message) })
+            .collect(),
+        sensors: scenario.sensors != Default::default(),
+        rotors: msgs.iter().map(|m| m.state.rotors as usize).max().unwrap_or(0),
+        msgs,
+    };
+    let drawn = figures::all(&run);
+    std::fs::create_dir_all(dir.join(FOLDER)).with_context(|| format!("cannot create {}/{FOLDER}", dir.display()))?;
+    let mut md = String::new();
+    let _ = writeln!(md, "# {}: report\n", summary.scenario);
+    let _ = writeln!(
+        md,
+        "From `{}` alone ({} ticks{}).\n",
+        mcap.file_name().unwrap_or_default().to_string_lossy(),
+        mcap_run.ticks.len(),
+        if mcap_run.finalized { "" } else { ", not finalized" }
+    );
+    let mut text = String::new();
+    super::summary::write(&mut text, &summary, &dir);
+    let _ = writeln!(md, "```\n{}```\n", text);
+    for (i, d) in drawn.iter().enumerate() {
+        if i == 0 {
+            let _ = writeln!(md, "## The paper's figures\n");
+        }
+        if d.file == "derivatives.svg" {
+            let _ = writeln!(md, "## Beyond the paper\n");
+        }
+        let file = format!("{FOLDER}/{}", d.file);
+        std::fs::write(dir.join(&file), d.figure.to_svg()).with_context(|| format!("cannot write {file}"))?;
+        let _ = writeln!(md, "{}\n\n![{}]({file})\n", d.caption, d.figure.title);
+    }
+    if !noticed.is_empty() {
+        let _ = writeln!(
+            md,
+            "## Events\n\nMarked on the time axes (red, dotted){}.\n\n| t (s) | tick | level | source | message |\n|---|---|---|---|---|",
+            if noticed.len() > MAX_MARKS {
+                format!(": the first {MAX_MARKS} of {}", noticed.len())
+            } else {
+                String::new()
+            }
+        );
+        for e in noticed.iter().take(MAX_LISTED_EVENTS) {
+            let _ = writeln!(
+                md,
+                "| {:.3} | {} | {:?} | {} | {} |",
+                e.t_ns as f64 * 1e-9,
+                e.tick,
+                e.level,
+                e.source,
+                e.message.replace('|', "\\|")
+            );
+        }
+        if noticed.len() > MAX_LISTED_EVENTS {
+            let _ = writeln!(md, "\n... and {} more in the MCAP's `/events`.", noticed.len() - MAX_LISTED_EVENTS);
+        }
+    }
+    let out = dir.join("report.md");
+    std::fs::write(&out, md).with_context(|| format!("cannot write {}", out.display()))?;
+    Ok(out)
+}
+
+/// `quadbench report`.
+pub fn report(path: &Path) -> Result<ExitCode> {
+    let out = write(path)?;
+    println!("report: {} (figures in {})", out.display(), out.with_file_name(FOLDER).display());
+    Ok(ExitCode::SUCCESS)
+}
