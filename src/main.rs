@@ -56,6 +56,14 @@ enum Cmd {
         /// The run folder (or its MCAP).
         dir: PathBuf,
     },
+    /// Open a run's .rrd in Rerun's viewer: the pinned one (target/pyenv) when there, else `rerun` on PATH.
+    View {
+        /// The run folder (or its .rrd).
+        dir: PathBuf,
+        /// This viewer executable instead.
+        #[arg(long)]
+        viewer: Option<PathBuf>,
+    },
     /// Print a trace's metadata and the same metrics as summary.json, recomputed from the MCAP.
     Inspect {
         /// The MCAP trace.
@@ -165,6 +173,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         }
         Cmd::ExportRrd { mcap, output } => commands::inspect::export_rrd(&mcap, output),
         Cmd::Report { dir } => commands::report::report(&dir),
+        Cmd::View { dir, viewer } => commands::view::view(&dir, viewer),
         Cmd::Inspect { mcap } => commands::inspect::inspect(&mcap),
         Cmd::Recover { dir } => commands::inspect::recover(&dir),
         Cmd::Bench { scenario, realtime: true, seconds, .. } => commands::realtime::bench(&scenario, seconds),

@@ -3,6 +3,14 @@ a person would first see it and view by view, and checks that every picture show
 
     python render_views.py RUN.rrd OUT_DIR [VIEW,VIEW,...]
 
+With the pinned viewer (rerun-sdk 0.36.3) each picture is `rerun --headless --screenshot-to`.
+A newer one (0.37 on: the suite uses the newest from PyPI too) loads an .rrd through its own
+in-process dataset server and fetches the chunks on demand, and `--screenshot-to` takes its
+picture before they arrive (seen with 0.46.1: the cursor at +0.1 s, every series empty, the
+events "Loading..."; a window fills in a moment later): with it, each picture is taken through
+its control API (`rerun.Viewer`: spawn headless, open, wait, `save_screenshot`), as a person
+looking at the window would see it once loaded.
+
 Writes OUT_DIR/layout.png (the blueprint the .rrd opens on) and OUT_DIR/<view>.png for each
 view of that layout (a blueprint with that view alone, on the same timeline and cursor), and
 prints one line per picture with its share of coloured pixels. A list of views renders those
@@ -15,10 +23,13 @@ any control (the data is drawn in colour; an empty view is mostly grey).
 """
 
 import os
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import rerun as rr
 import rerun.blueprint as rrb
 from PIL import Image, ImageChops
 
@@ -56,6 +67,92 @@ ATTEMPTS = 5
 # A pixel is "coloured" when its channels differ this much (grey ones do not).
 SATURATION = 60
 ICD = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
+VERSION = tuple(int(x) for x in rr.__version__.split(".")[:2])
+# From 0.37 the viewer fetches an .rrd's chunks on demand (see the module's doc).
+LAZY = VERSION >= (0, 37)
+# A lazily loading viewer gets this long after `open` before its picture, s (more on a retry).
+LOAD_S = 4.0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# The recording's own entities are data; these are its blueprint's.
+BLUEPRINT_ENTITIES = ("/__", "/blueprint_panel", "/container", "/selection_panel", "/time_panel", "/view", "/viewport")
+
+
+def data_entities(rrd: Path) -> list[str]:
+    stats = subprocess.run(["rerun", "rrd", "stats", str(rrd)], capture_output=True, text=True, timeout=120)
+    listed = stats.stdout.split("Num chunks per entity", 1)[-1].splitlines()
+    paths = [line.split(":")[0].strip() for line in listed if line.startswith("/")]
+    return [p for p in paths if not p.startswith(BLUEPRINT_ENTITIES)]
+
+
+def without_data(rrd: Path, out: Path) -> Path:
+    """The control of a lazily loading viewer: the same file, blueprint and all, with every data
+    entity dropped (`rerun rrd filter`), so that each view is laid out as in the file, empty."""
+    control = out / "control.rrd"
+    drops = [arg for e in data_entities(rrd) for arg in ("--drop-entity", e)]
+    if not drops:
+        raise SystemExit(f"rerun rrd stats found no entities in {rrd}")
+    done = subprocess.run(["rerun", "rrd", "filter", str(rrd), *drops, "-o", str(control)], capture_output=True, text=True)
+    if done.returncode != 0 or not control.is_file():
+        raise SystemExit(f"rerun rrd filter failed:\n{done.stderr[-2000:]}")
+    return control
+
+
+def slug(name: str) -> str:
+    return name.lower().replace(" ", "-")
+
+
+def shots_lazy(rrd: Path, out: Path, tag: str, wait_s: float) -> dict[str, Path]:
+    """The file's own layout as the viewer opens it, and each view it shows, one picture each."""
+    os.environ["VK_ICD_FILENAMES"] = ICD
+    viewer = rr.Viewer.spawn(headless=True, port=free_port(), extra_args=["--window-size", WINDOW])
+    pictures = {}
+    try:
+        viewer.open(str(rrd))
+        time.sleep(wait_s)
+        pictures["layout"] = out / f"{tag}layout.png"
+        viewer.save_screenshot(str(pictures["layout"]))
+        for view in viewer.get_state().views:
+            png = out / f"{tag}{slug(view.name)}.png"
+            try:
+                viewer.save_screenshot(str(png), view_id=view.view_id)
+            except ConnectionError:
+                continue  # a view in a tab that is not in front is not drawn
+            pictures[slug(view.name)] = png
+    finally:
+        viewer.quit()
+    return pictures
+
+
+def main_lazy(rrd: Path, out: Path) -> int:
+    """A lazily loading viewer: the file's own layout and each view it shows, against the same
+    file emptied of data."""
+    control = without_data(rrd, out)
+    empty = shots_lazy(control, out, "control-", LOAD_S)
+    failed = 0
+    for attempt in range(ATTEMPTS):
+        shown = shots_lazy(rrd, out, "", LOAD_S * (1 + attempt))
+        results = []
+        for name, png in shown.items():
+            if name not in empty:
+                continue
+            least = MIN_CHANGED_TEXT_LOG if name == "events" else MIN_CHANGED
+            changed = changed_share(png, empty[name])
+            results.append((name, changed, changed >= least))
+        if all(ok for _, _, ok in results) or attempt == ATTEMPTS - 1:
+            break
+        print(f"attempt {attempt + 1}: {[n for n, _, ok in results if not ok]} blank, again")
+    for name, changed, ok in results:
+        failed += not ok
+        print(f"{name}: {changed:.4f} of the pixels differ from the file emptied of data {'ok' if ok else 'BLANK'}")
+    control.unlink()
+    return 1 if failed or not results else 0
 
 
 def screenshot(rrd: Path, png: Path, blueprint: Path | None) -> None:
@@ -122,6 +219,11 @@ def main() -> int:
     if only and len(views) != len(only):
         raise SystemExit(f"unknown view in {only}; views: {[v[0] for v in VIEWS + SENSOR_VIEWS]}")
     out.mkdir(parents=True, exist_ok=True)
+    print(f"viewer: rerun {rr.__version__}{' (chunks on demand: pictures through its control API)' if LAZY else ''}")
+    if LAZY:
+        if only:
+            raise SystemExit("a lazily loading viewer is checked on the file's own layout only")
+        return main_lazy(rrd, out)
     controls = {}
     for kind in sorted({v[1] for v in views}, key=lambda k: k.__name__):
         controls[kind] = render(rrd, out, f"control-{kind.__name__}", kind(name="control", origin=NOTHING))

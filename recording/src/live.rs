@@ -129,6 +129,8 @@ fn try_stream(
             reason: "no viewer answers there (start one with `rerun`, or give --live alone to spawn one)".into(),
         });
     }
+    #[cfg(not(feature = "rrd"))]
+    let _ = (config, FLUSH_ROWS); // what the Rerun stream would be built with
     let mut reader = LogReader::open(log)?;
     // Foxglove's server listens at once, so that a client can connect before the first tick.
     let mut sink: Option<Box<dyn LiveSink>> = match target {

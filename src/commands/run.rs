@@ -34,7 +34,8 @@ pub struct Flags {
     /// Keep the raw tick log (`<scenario>.qbticks`) the recordings are derived from.
     #[arg(long)]
     pub keep_log: bool,
-    /// Stream the run to a Rerun viewer: spawn one, or give the URL of a running one
+    /// Stream the run to a Rerun viewer: spawn one (the pinned one of target/pyenv when there,
+    /// else `rerun` on PATH), or give the URL of a running one
     /// (`rerun+http://127.0.0.1:9876/proxy`). Decimated; never slows the run.
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "spawn")]
     pub live: Option<String>,
@@ -156,7 +157,11 @@ pub fn fly(
             .live
             .as_deref()
             .map(|l| match l {
-                "spawn" => recording::live::LiveTarget::Spawn,
+                // The viewer of the version that writes the stream, when the testbench has it.
+                "spawn" => match super::view::spawn_pinned_for_live() {
+                    Some(url) => recording::live::LiveTarget::Connect(url),
+                    None => recording::live::LiveTarget::Spawn,
+                },
                 url => recording::live::LiveTarget::Connect(url.to_string()),
             })
             .into_iter()

@@ -56,16 +56,29 @@ pub fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The newest Rerun viewer on PyPI when this was written (the pinned SDK's files must open well
+/// in it too), alone in its own environment: its `rerun` must not shadow the pinned one.
+pub const NEWEST_RERUN: &[&str] = &["rerun-sdk==0.46.1", "pillow"];
+
 /// The project-local Python environment (`target/pyenv`), made on first use: the test command
 /// does its own set-up, so nothing has to be installed by hand first. Test binaries run one
 /// after another and tests in threads, so making it is serialized by a lock file, and a stamp
 /// says which requirements it holds.
 pub fn python_env() -> PathBuf {
-    let env = root().join("target/pyenv");
+    python_env_with("pyenv", REQUIREMENTS)
+}
+
+/// The environment with the newest Rerun viewer (`target/pyenv-rerun-newest`).
+pub fn python_env_newest_rerun() -> PathBuf {
+    python_env_with("pyenv-rerun-newest", NEWEST_RERUN)
+}
+
+fn python_env_with(name: &str, requirements: &[&str]) -> PathBuf {
+    let env = root().join("target").join(name);
     let stamp = env.join("quadbench-requirements");
-    let wanted = REQUIREMENTS.join(" ");
+    let wanted = requirements.join(" ");
     std::fs::create_dir_all(root().join("target")).expect("target folder");
-    let lock = std::fs::File::create(root().join("target/pyenv.lock")).expect("lock file");
+    let lock = std::fs::File::create(root().join(format!("target/{name}.lock"))).expect("lock file");
     lock.lock().expect("lock the Python environment");
     if std::fs::read_to_string(&stamp).ok().as_deref() != Some(wanted.as_str()) {
         let run = |cmd: &mut Command, what: &str| {
@@ -77,12 +90,15 @@ pub fn python_env() -> PathBuf {
                 String::from_utf8_lossy(&o.stderr)
             );
         };
-        run(Command::new("python3").args(["-m", "venv", "--clear"]).arg(&env), "python3 -m venv target/pyenv");
+        run(
+            Command::new("python3").args(["-m", "venv", "--clear"]).arg(&env),
+            &format!("python3 -m venv target/{name}"),
+        );
         run(
             Command::new(env.join("bin/python"))
                 .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])
-                .args(REQUIREMENTS),
-            "pip install into target/pyenv",
+                .args(requirements),
+            &format!("pip install into target/{name}"),
         );
         std::fs::write(&stamp, &wanted).expect("stamp");
     }

@@ -252,11 +252,10 @@ fn derivatives(r: &Run) -> Figure {
             .dashed(),
         ],
     ));
-    panels.push(
-        r.panel(
-            "ψ: first derivative",
-            "rad/s",
-            vec![
+    panels.push(r.panel(
+        "ψ: first derivative",
+        "rad/s",
+        vec![
                 r.curve("estimate (rad/s)", "/estimate.yaw_err[1]", |m| m.estimate.yaw_err[1]),
                 // ψ̇ = (q sin φ + r cos φ) / cos θ (the paper's (3)); tilted 20° in the wind, r alone is not it.
                 r.curve("true (rad/s)", "yaw_rate(/state) - /reference.yaw_rate_rad_s", |m| {
@@ -271,8 +270,7 @@ fn derivatives(r: &Run) -> Figure {
                 })
                 .dashed(),
             ],
-        ),
-    );
+    ));
     for p in &mut panels {
         p.y_from = Some(DERIVATIVE_AXES_FROM_S);
     }

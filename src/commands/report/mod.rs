@@ -73,7 +73,7 @@ pub fn write(path: &Path) -> Result<PathBuf> {
         marks: noticed
             .iter()
             .take(MAX_MARKS)
-            .map(|e| Mark { t_s: e.t_ns as f64 * 1e-9, label: format!("[{}] {}", e.source, e.message) })
+            .map(|e| Mark { t_s: e.t_ns as f64 / 1e9, label: format!("[{}] {}", e.source, e.message) })
             .collect(),
         sensors: scenario.sensors != Default::default(),
         rotors: msgs.iter().map(|m| m.state.rotors as usize).max().unwrap_or(0),
