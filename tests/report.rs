@@ -193,5 +193,5 @@ fn view_opens_the_runs_rrd_in_the_viewer_it_is_given_and_says_when_that_viewer_i
     std::fs::create_dir_all(&empty).expect("folder");
     let o = Command::new(EXE).args(["view", empty.to_str().expect("utf-8")]).output().expect("runs");
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("no .rrd here") && err.contains("export-rrd"), "{err}");
+    assert!(!o.status.success() && err.contains("no .rrd file (*.rrd) here") && err.contains("export-rrd"), "{err}");
 }

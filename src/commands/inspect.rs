@@ -28,6 +28,7 @@ pub fn export_rrd(mcap: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
     let config = RecordingConfig {
         rrd: Some(output.clone()),
         reference_path: super::run::reference_path(&s),
+        sensors: super::run::sensor_view(&s),
         vehicle: super::run::vehicle_view(&s),
         ..RecordingConfig::default()
     };
@@ -96,24 +97,12 @@ pub fn inspect(mcap: &Path) -> Result<ExitCode> {
 
 /// The tick log of a run folder (or the log itself).
 fn find_log(path: &Path) -> Result<PathBuf> {
-    if path.is_file() {
-        return Ok(path.to_path_buf());
-    }
-    let ext = recording::ticklog::EXTENSION;
-    let mut logs: Vec<PathBuf> = std::fs::read_dir(path)
-        .with_context(|| format!("cannot read {}", path.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == ext))
-        .collect();
-    logs.sort();
-    match logs.as_slice() {
-        [one] => Ok(one.clone()),
-        [] => anyhow::bail!(
-            "{}: no tick log (*.{ext}) here: a run that finished deletes it unless run with --keep-log",
-            path.display()
-        ),
-        many => anyhow::bail!("{}: several tick logs, name one: {many:?}", path.display()),
-    }
+    super::run_file(
+        path,
+        recording::ticklog::EXTENSION,
+        "tick log",
+        "a run that finished deletes it unless run with --keep-log",
+    )
 }
 
 /// `quadbench recover RUN_DIR`: the MCAP and the `.rrd` rebuilt from the run's tick log, up to

@@ -359,11 +359,16 @@ fn recording_config(loaded: &Loaded, dir: &Path, mode: &str, commands: &[(Role, 
             ("scenario.resolved.toml".into(), "application/toml".into(), s.to_toml().into_bytes()),
         ],
         reference_path: reference_path(s),
-        sensors: (s.sensors != Default::default() || s.estimator.kind == estimator::EstimatorKind::Ekf)
-            .then_some(recording::SensorView { gravity_mps2: s.plant.gravity_mps2 }),
+        sensors: sensor_view(s),
         vehicle: vehicle_view(s),
         ..RecordingConfig::default()
     }
+}
+
+/// The sensor views of a run with sensors or a full-state estimate (the `.rrd`'s Sensors tab).
+pub fn sensor_view(s: &Scenario) -> Option<recording::SensorView> {
+    (s.sensors != Default::default() || s.estimator.kind == estimator::EstimatorKind::Ekf)
+        .then_some(recording::SensorView { gravity_mps2: s.plant.gravity_mps2 })
 }
 
 /// The rotor views of a vehicle with rotors (the `.rrd`'s spinning blades and Vehicle tab).

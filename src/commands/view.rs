@@ -35,23 +35,12 @@ fn version_of(rerun: &Path) -> Option<String> {
 
 /// The `.rrd` of a run folder (or the file itself).
 fn find_rrd(path: &Path) -> Result<PathBuf> {
-    if path.is_file() {
-        return Ok(path.to_path_buf());
-    }
-    let mut found: Vec<PathBuf> = std::fs::read_dir(path)
-        .with_context(|| format!("cannot read the run folder {}", path.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "rrd"))
-        .collect();
-    found.sort();
-    match found.as_slice() {
-        [one] => Ok(one.clone()),
-        [] => bail!(
-            "{}: no .rrd here (a lean build writes none: open the MCAP with `rerun FILE.mcap`, or `quadbench export-rrd` it)",
-            path.display()
-        ),
-        many => bail!("{}: several .rrd files, name one: {many:?}", path.display()),
-    }
+    super::run_file(
+        path,
+        "rrd",
+        ".rrd file",
+        "a lean build writes none: open the MCAP with `rerun FILE.mcap`, or `quadbench export-rrd` it",
+    )
 }
 
 /// `quadbench view`.

@@ -186,90 +186,85 @@ fn inputs(r: &Run) -> Figure {
     Figure { title: "Force and torques (the paper's Figs. 4, 7)".into(), panels, columns: 2 }
 }
 
+/// One estimated derivative (`estimate ({unit})` from `/estimate.{field}[d]`) against its truth.
+fn against_truth(r: &Run, title: &str, unit: &str, (field, d): (&str, usize), truth: Curve) -> Panel {
+    let values: Vec<f64> = r
+        .msgs
+        .iter()
+        .map(|m| match field {
+            "x_err" => m.estimate.x_err[d],
+            "y_err" => m.estimate.y_err[d],
+            "z_err" => m.estimate.z_err[d],
+            _ => m.estimate.yaw_err[d],
+        })
+        .collect();
+    let estimate = Curve::series(&format!("estimate ({unit})"), &format!("/estimate.{field}[{d}]"), &r.t_s, &values);
+    r.panel(title, unit, vec![estimate, truth.dashed()])
+}
+
 /// Each estimated derivative of the tracking error against the true one.
 fn derivatives(r: &Run) -> Figure {
     let mut panels = Vec::new();
-    for (i, (axis, est)) in
-        [("x", (|m| m.estimate.x_err) as fn(&TickMessages) -> [f64; 4]), ("y", |m| m.estimate.y_err)]
-            .into_iter()
-            .enumerate()
-    {
-        let e = |d: usize| move |m: &TickMessages| est(m)[d];
+    for (i, axis) in ["x", "y"].into_iter().enumerate() {
+        let field = format!("{axis}_err");
         let jerk_true: Vec<f64> = r
             .diff(|m| m.state.acc_world_mps2[i])
             .iter()
             .zip(&r.msgs)
             .map(|(d, m)| d - m.reference.jerk_mps3[i])
             .collect();
-        let field = format!("{axis}_err");
-        panels.push(r.panel(
+        panels.push(against_truth(
+            r,
             &format!("{axis}: first derivative"),
             "m/s",
-            vec![
-                r.curve("estimate (m/s)", &format!("/estimate.{field}[1]"), e(1)),
-                r.curve(
-                    "true (m/s)",
-                    &format!("/state.vel_world_mps[{i}] - /reference.vel_mps[{i}]"),
-                    |m| m.state.vel_world_mps[i] - m.reference.vel_mps[i],
-                )
-                .dashed(),
-            ],
+            (&field, 1),
+            r.curve("true (m/s)", &format!("/state.vel_world_mps[{i}] - /reference.vel_mps[{i}]"), |m| {
+                m.state.vel_world_mps[i] - m.reference.vel_mps[i]
+            }),
         ));
-        panels.push(r.panel(
+        panels.push(against_truth(
+            r,
             &format!("{axis}: second derivative"),
             "m/s²",
-            vec![
-                r.curve("estimate (m/s²)", &format!("/estimate.{field}[2]"), e(2)),
-                r.curve("true (m/s²)", &format!("/state.acc_world_mps2[{i}] - /reference.acc_mps2[{i}]"), |m| {
-                    m.state.acc_world_mps2[i] - m.reference.acc_mps2[i]
-                })
-                .dashed(),
-            ],
+            (&field, 2),
+            r.curve("true (m/s²)", &format!("/state.acc_world_mps2[{i}] - /reference.acc_mps2[{i}]"), |m| {
+                m.state.acc_world_mps2[i] - m.reference.acc_mps2[i]
+            }),
         ));
-        panels.push(r.panel(
+        panels.push(against_truth(
+            r,
             &format!("{axis}: third derivative"),
             "m/s³",
-            vec![
-                r.curve("estimate (m/s³)", &format!("/estimate.{field}[3]"), e(3)),
-                Curve::series(
-                    "true, differenced (m/s³)",
-                    &format!("diff(/state.acc_world_mps2[{i}]) - /reference.jerk_mps3[{i}]"),
-                    &r.t_s,
-                    &jerk_true,
-                )
-                .dashed(),
-            ],
+            (&field, 3),
+            Curve::series(
+                "true, differenced (m/s³)",
+                &format!("diff(/state.acc_world_mps2[{i}]) - /reference.jerk_mps3[{i}]"),
+                &r.t_s,
+                &jerk_true,
+            ),
         ));
     }
-    panels.push(r.panel(
+    panels.push(against_truth(
+        r,
         "z: first derivative",
         "m/s",
-        vec![
-            r.curve("estimate (m/s)", "/estimate.z_err[1]", |m| m.estimate.z_err[1]),
-            r.curve("true (m/s)", "/state.vel_world_mps[2] - /reference.vel_mps[2]", |m| {
-                m.state.vel_world_mps[2] - m.reference.vel_mps[2]
-            })
-            .dashed(),
-        ],
+        ("z_err", 1),
+        r.curve("true (m/s)", "/state.vel_world_mps[2] - /reference.vel_mps[2]", |m| {
+            m.state.vel_world_mps[2] - m.reference.vel_mps[2]
+        }),
     ));
-    panels.push(r.panel(
+    // ψ̇ = (q sin φ + r cos φ) / cos θ (the paper's (3)); tilted 20° in the wind, r alone is not it.
+    panels.push(against_truth(
+        r,
         "ψ: first derivative",
         "rad/s",
-        vec![
-                r.curve("estimate (rad/s)", "/estimate.yaw_err[1]", |m| m.estimate.yaw_err[1]),
-                // ψ̇ = (q sin φ + r cos φ) / cos θ (the paper's (3)); tilted 20° in the wind, r alone is not it.
-                r.curve("true (rad/s)", "yaw_rate(/state) - /reference.yaw_rate_rad_s", |m| {
-                    let [phi, theta, _] = m.state.euler_rad;
-                    let rates = lockstep::frames::euler_rates(
-                        phi.sin_cos(),
-                        theta.tan(),
-                        theta.cos(),
-                        m.state.omega_body_rad_s,
-                    );
-                    rates[2] - m.reference.yaw_rate_rad_s
-                })
-                .dashed(),
-            ],
+        ("yaw_err", 1),
+        r.curve("true (rad/s)", "yaw_rate(/state) - /reference.yaw_rate_rad_s", |m| {
+            let [phi, theta, _] = m.state.euler_rad;
+            let rates =
+                lockstep::frames::euler_rates(phi.sin_cos(), theta.tan(), theta.cos(), m.state.omega_body_rad_s);
+            rates[2] - m.reference.yaw_rate_rad_s
+        }),
     ));
     for p in &mut panels {
         p.y_from = Some(DERIVATIVE_AXES_FROM_S);

@@ -20,38 +20,9 @@ pub const FOLDER: &str = "report";
 /// `report.md` lists at most this many events.
 const MAX_LISTED_EVENTS: usize = 50;
 
-/// The MCAP of a run folder (the one `summary.json` names, else the only one there), or the
-/// file itself.
+/// The MCAP of a run folder (or the file itself).
 fn find_mcap(path: &Path) -> Result<PathBuf> {
-    if path.is_file() {
-        return Ok(path.to_path_buf());
-    }
-    let summary = path.join("summary.json");
-    if let Ok(text) = std::fs::read_to_string(&summary)
-        && let Ok(json) = serde_json::from_str::<serde_json::Value>(&text)
-        && let Some(mcap) = json["recordings"]["mcap"].as_str()
-    {
-        let mcap = PathBuf::from(mcap);
-        // A moved folder: its summary names where the file was.
-        let here = path.join(mcap.file_name().unwrap_or_default());
-        if here.is_file() {
-            return Ok(here);
-        }
-    }
-    let mut found: Vec<PathBuf> = std::fs::read_dir(path)
-        .with_context(|| format!("cannot read the run folder {}", path.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .collect();
-    found.sort();
-    match found.as_slice() {
-        [one] => Ok(one.clone()),
-        [] => bail!(
-            "{}: no MCAP here (a run with --no-record has none; `recover` rebuilds one from a tick log)",
-            path.display()
-        ),
-        many => bail!("{}: several MCAPs, name one: {many:?}", path.display()),
-    }
+    super::run_file(path, "mcap", "MCAP", "a run with --no-record has none; `recover` rebuilds one from a tick log")
 }
 
 /// Writes the report of the run at `path` (a run folder or its MCAP); returns `report.md`.

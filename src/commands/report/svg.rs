@@ -154,7 +154,9 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 fn ticks(lo: f64, hi: f64) -> Vec<f64> {
     let raw = (hi - lo) / TICKS;
     let magnitude = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * magnitude).find(|s| *s >= raw).unwrap_or(10.0 * magnitude);
+    // The finest round step that gives no more than about 1.5 × TICKS ticks.
+    let step =
+        [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * magnitude).find(|s| *s >= raw / 1.5).unwrap_or(10.0 * magnitude);
     let first = (lo / step).ceil() as i64;
     let last = (hi / step).floor() as i64;
     (first..=last).map(|i| i as f64 * step).collect()
