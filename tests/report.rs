@@ -195,3 +195,33 @@ fn view_opens_the_runs_rrd_in_the_viewer_it_is_given_and_says_when_that_viewer_i
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("no .rrd file (*.rrd) here") && err.contains("export-rrd"), "{err}");
 }
+
+#[test]
+fn a_recorded_campaign_run_gets_its_report_from_its_mcap() {
+    let t = common::TempDir::new("report-campaign");
+    let file = t.path("tiny.toml");
+    std::fs::write(
+        &file,
+        "name = \"tiny\"\nscenario = \"paper-wind-smc\"\nseed = 3\nruns = 2\n\n[[vary]]\nkey = \"wind.amplitude_n\"\nuniform = [0.5, 1.0]\nrelative = true\n",
+    )
+    .expect("campaign file");
+    let out = t.path("campaign");
+    quadbench(&[
+        "campaign",
+        "local",
+        file.to_str().expect("utf-8"),
+        "--set",
+        "duration_s=12",
+        "--record",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    let run = out.join("runs/1");
+    quadbench(&["report", run.to_str().expect("utf-8")]);
+    let checked = check(&run);
+    assert!(has_curve(&checked, "wind.svg", "x (N)"), "{checked}");
+    // Its own wind: run 1's amplitude differs from run 0's, and the figures show it.
+    let run0 = out.join("runs/0");
+    quadbench(&["report", run0.to_str().expect("utf-8")]);
+    assert_ne!(figures(&run)["wind.svg"], figures(&run0)["wind.svg"]);
+}
