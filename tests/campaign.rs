@@ -42,15 +42,7 @@ fn quadbench(args: &[&str]) -> Output {
 }
 
 fn ok(args: &[&str]) -> String {
-    let o = quadbench(args);
-    assert!(
-        o.status.success(),
-        "quadbench {args:?} failed ({}):\n{}\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
+    common::quadbench_ok(args)
 }
 
 fn write(dir: &TempDir, name: &str, text: &str) -> String {

@@ -10,20 +10,12 @@ mod common;
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 const EXE: &str = env!("CARGO_BIN_EXE_quadbench");
 
 fn quadbench(args: &[&str]) -> String {
-    let o = Command::new(EXE).args(args).stdin(Stdio::null()).output().expect("quadbench runs");
-    assert!(
-        o.status.success(),
-        "quadbench {args:?} failed ({}):\n{}\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
+    common::quadbench_ok(args)
 }
 
 /// `check_report.py` on a run folder: its output, after asserting it passed.

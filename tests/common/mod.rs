@@ -32,6 +32,23 @@ impl Drop for TempDir {
 const REQUIREMENTS: &[&str] =
     &["-e", "python", "rerun-sdk[datafusion]==0.36.3", "mcap", "mcap-protobuf-support", "websockets", "rotorpy==3.0.0"];
 
+/// Runs `quadbench` with `args`, requires it to succeed, and returns what it printed.
+pub fn quadbench_ok(args: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_quadbench"))
+        .args(args)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("quadbench runs");
+    assert!(
+        o.status.success(),
+        "quadbench {args:?} failed ({}):\n{}\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
 /// Runs `quadbench` with `args` and `--out out`, requires it to end with one of `codes` (0
 /// completed, 3 diverged), and returns its `summary.json`.
 pub fn run_for_summary(args: &[&str], out: &Path, codes: &[i32]) -> serde_json::Value {
