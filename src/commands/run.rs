@@ -157,11 +157,13 @@ pub fn fly(
             .live
             .as_deref()
             .map(|l| match l {
-                // The viewer of the version that writes the stream, when the testbench has it.
-                "spawn" => match super::view::spawn_pinned_for_live() {
+                // The viewer of the version that writes the stream, when the testbench has it
+                // (a lean build has no stream to give it: the live view says so).
+                "spawn" if recording::RRD => match super::view::spawn_pinned_for_live() {
                     Some(url) => recording::live::LiveTarget::Connect(url),
                     None => recording::live::LiveTarget::Spawn,
                 },
+                "spawn" => recording::live::LiveTarget::Spawn,
                 url => recording::live::LiveTarget::Connect(url.to_string()),
             })
             .into_iter()
