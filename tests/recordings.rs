@@ -175,89 +175,11 @@ fn a_sigkilled_orchestrator_leaves_a_tick_log_that_recover_turns_into_the_record
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The tests that render with the viewer take turns: two software renderers at once on two cores
+/// The tests that render with the viewer take turns (the headline's two viewer tests have a
+/// binary of their own, `tests/viewer.rs`, so that nothing else loads the cores beside them): two software renderers at once on two cores
 /// (beside the other tests) load a file slowly enough that the picture is taken before the
 /// events are in (seen: the events view blank three times).
 static ONE_VIEWER: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-#[test]
-fn the_viewer_opens_the_rrd_on_the_story_and_every_view_shows_data_rendered_headless() {
-    let _turn = ONE_VIEWER.lock().unwrap_or_else(|e| e.into_inner());
-    // Mesa's software Vulkan, installed here if missing (root): without it there is no picture.
-    let install = common::root().join("tests/viewer/install.sh");
-    let o = Command::new("sh").arg(&install).output().expect("sh");
-    assert!(
-        o.status.success(),
-        "LAVAPIPE COULD NOT BE INSTALLED: the viewer cannot render headless: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let dir = temp_dir("viewer");
-    let out = dir.join("run");
-    assert_ok(&run(&["run", "paper-wind-smc", "--out", out.to_str().expect("utf-8")]), "the headline run");
-    let (_, rrd) = recordings_of(&summary(&out));
-    let pictures = dir.join("pictures");
-    let script = common::root().join("tests/render_views.py");
-    let o = Command::new(common::python())
-        .arg(&script)
-        .arg(&rrd)
-        .arg(&pictures)
-        .env("PATH", common::path_with_python())
-        .output()
-        .expect("python runs");
-    let text = String::from_utf8_lossy(&o.stdout).into_owned();
-    assert!(o.status.success(), "a picture shows no data:\n{text}\n{}", String::from_utf8_lossy(&o.stderr));
-    for view in ["layout", "vehicle", "tracking-error", "attitude", "commands", "estimator", "wind", "timing", "events"]
-    {
-        assert!(text.lines().any(|l| l.starts_with(&format!("{view}: ")) && l.ends_with(" ok")), "{view}:\n{text}");
-        let png = pictures.join(format!("{view}.png"));
-        let bytes = std::fs::read(&png).expect("picture");
-        assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 50_000, "{}", png.display());
-    }
-    // A blank view is told apart: the controls rendered over nothing have less colour.
-    assert!(text.lines().filter(|l| l.starts_with("control ")).count() == 3, "{text}");
-    keep_picture(&pictures.join("layout.png"), "headline-rerun-0.36.3.png");
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// Keeps a picture a test took in `target/pictures/` (the README's come from there).
-fn keep_picture(png: &Path, name: &str) {
-    let kept = common::root().join("target/pictures");
-    std::fs::create_dir_all(&kept).expect("target/pictures");
-    std::fs::copy(png, kept.join(name)).expect("keep the picture");
-}
-
-#[test]
-fn the_newest_viewer_on_pypi_opens_the_rrd_on_the_story_too_once_its_chunks_are_in() {
-    let _turn = ONE_VIEWER.lock().unwrap_or_else(|e| e.into_inner());
-    let install = common::root().join("tests/viewer/install.sh");
-    let o = Command::new("sh").arg(&install).output().expect("sh");
-    assert!(o.status.success(), "LAVAPIPE COULD NOT BE INSTALLED: {}", String::from_utf8_lossy(&o.stderr));
-    let dir = temp_dir("viewer-newest");
-    let out = dir.join("run");
-    assert_ok(&run(&["run", "paper-wind-smc", "--out", out.to_str().expect("utf-8")]), "the headline run");
-    let (_, rrd) = recordings_of(&summary(&out));
-    let env = common::python_env_newest_rerun();
-    let mut path = vec![env.join("bin")];
-    path.extend(std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default()));
-    let pictures = dir.join("pictures");
-    let o = Command::new(env.join("bin/python"))
-        .arg(common::root().join("tests/render_views.py"))
-        .arg(&rrd)
-        .arg(&pictures)
-        .env("PATH", std::env::join_paths(path).expect("PATH"))
-        .output()
-        .expect("python runs");
-    let text = String::from_utf8_lossy(&o.stdout).into_owned();
-    assert!(o.status.success(), "a picture shows no data:\n{text}\n{}", String::from_utf8_lossy(&o.stderr));
-    let version = common::NEWEST_RERUN[0].trim_start_matches("rerun-sdk==");
-    assert!(text.contains(&format!("viewer: rerun {version}")), "{text}");
-    // What it shows of the file's own layout: the 3D scene, the front tab and the events.
-    for view in ["layout", "vehicle", "tracking-error", "events"] {
-        assert!(text.lines().any(|l| l.starts_with(&format!("{view}: ")) && l.ends_with(" ok")), "{view}:\n{text}");
-    }
-    keep_picture(&pictures.join("layout.png"), &format!("headline-rerun-{version}.png"));
-    let _ = std::fs::remove_dir_all(&dir);
-}
 
 /// A TCP port nothing listens on right now.
 fn free_port() -> u16 {
@@ -306,6 +228,9 @@ fn live_viewing_with_no_viewer_warns_and_changes_nothing_and_a_viewer_gets_the_r
     assert!(!stderr.contains("warning: live view"), "{stderr}");
     assert_eq!(watched["trace_digest"], plain["trace_digest"], "not in the digest");
     std::thread::sleep(Duration::from_millis(500));
+    // `bin/rerun` is pip's wrapper, which runs the viewer binary as its child: that child
+    // first, or it outlives the test (seen: one left listening per run of the suite).
+    let _ = Command::new("pkill").args(["-P", &receiver.id().to_string()]).status();
     let _ = receiver.kill();
     let _ = receiver.wait();
     let o = python(&["-m", "rerun", "rrd", "stats", received.to_str().expect("utf-8")]);
