@@ -91,6 +91,16 @@ def data_entities(rrd: Path) -> list[str]:
     return [p for p in paths if not p.startswith(BLUEPRINT_ENTITIES)]
 
 
+def keeping_only(rrd: Path, out: Path, keep: str) -> Path:
+    """The same file with every data entity but `keep` dropped (`rerun rrd filter`)."""
+    kept = out / f"only{keep.replace('/', '-')}.rrd"
+    drops = [arg for e in data_entities(rrd) if e != keep for arg in ("--drop-entity", e)]
+    done = subprocess.run(["rerun", "rrd", "filter", str(rrd), *drops, "-o", str(kept)], capture_output=True, text=True)
+    if done.returncode != 0 or not kept.is_file():
+        raise SystemExit(f"rerun rrd filter failed:\n{done.stderr[-2000:]}")
+    return kept
+
+
 def without_data(rrd: Path, out: Path) -> Path:
     """The control of a lazily loading viewer: the same file, blueprint and all, with every data
     entity dropped (`rerun rrd filter`), so that each view is laid out as in the file, empty."""
@@ -235,13 +245,21 @@ def main() -> int:
         ok = layout >= OVER_CONTROL * most
         failed += not ok
         print(f"layout: {layout:.4f} coloured against {most:.4f} for the most colourful control {'ok' if ok else 'BLANK'}")
+    # The pinned viewer takes its picture about a second after start, and a text log alone is
+    # drawn only once its rows are loaded: where the converter put the events in a 25 MB file
+    # varies from run to run, and with them late every picture was blank (seen: five in a row,
+    # twice in CI). The events' view is rendered from the file with its events alone.
+    events_only = keeping_only(rrd, out, "/events") if any(v[1] is rrb.TextLogView for v in views) else None
+    if events_only is not None:
+        controls[rrb.TextLogView] = render(events_only, out, "control-TextLogView", rrb.TextLogView(name="control", origin=NOTHING))
     for name, kind, title, origin in views:
+        source = events_only if kind is rrb.TextLogView else rrd
         # The headless viewer takes its picture while the file may still be loading (seen: the
         # cursor at 32.8 s of a 40 s run, the events not yet in): a blank picture is taken
         # again, up to ATTEMPTS times, before it counts as blank.
         least = MIN_CHANGED_TEXT_LOG if kind is rrb.TextLogView else MIN_CHANGED
         for attempt in range(ATTEMPTS):
-            changed = changed_share(render(rrd, out, name, kind(name=title, origin=origin)), controls[kind])
+            changed = changed_share(render(source, out, name, kind(name=title, origin=origin)), controls[kind])
             if changed >= least:
                 break
             print(f"{name}: attempt {attempt + 1} blank ({changed:.4f}), again")
