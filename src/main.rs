@@ -141,6 +141,14 @@ enum Cmd {
     /// Campaigns: Monte Carlo and grid studies, on this machine, on Slurm or on Kubernetes.
     #[command(subcommand)]
     Campaign(commands::campaign::cli::CampaignCmd),
+    /// Flight firmware in the loop: `firmware build betaflight` builds Betaflight 4.6.0 patched
+    /// for the testbench's clock, and its blackbox decoder, into target/betaflight/.
+    Firmware {
+        /// `build`.
+        action: FirmwareAction,
+        /// `betaflight`.
+        name: String,
+    },
     /// Run one built-in component (started by `quadbench run`; see README for the contract).
     Component {
         /// `plant`, `estimator` or `controller`.
@@ -152,6 +160,13 @@ enum Cmd {
         #[arg(long)]
         lipschitz: Option<f64>,
     },
+}
+
+/// What `quadbench firmware` does.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum FirmwareAction {
+    /// Build it (or find it built) with its decoder.
+    Build,
 }
 
 fn main() -> ExitCode {
@@ -194,6 +209,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             commands::study::sweep(scenario.as_deref(), &sets, out.as_deref(), jobs)
         }
         Cmd::Campaign(cmd) => commands::campaign::cli::dispatch(cmd),
+        Cmd::Firmware { action: FirmwareAction::Build, name } => commands::firmware::build_command(&name),
         Cmd::Component { role, differentiator, lipschitz } => {
             commands::component::serve(&role, differentiator.as_deref(), lipschitz)
         }

@@ -51,7 +51,7 @@ pub struct Lateral {
 impl Law {
     /// The law of `p` (validated by the caller).
     pub fn new(p: &ControllerParams) -> Self {
-        Self { p: *p, k_z: p.z.pd(), k_yaw: p.yaw.pd(), k_x: p.x.k(), k_y: p.y.k() }
+        Self { p: p.clone(), k_z: p.z.pd(), k_yaw: p.yaw.pd(), k_x: p.x.k(), k_y: p.y.k() }
     }
 
     /// `−ρ tanh(K s)` with the loop's `K` (or the controller's), or zero when the sliding-mode

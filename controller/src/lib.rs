@@ -135,14 +135,20 @@ pub enum ControllerKind {
     /// The same law on a full-state estimate, its derivatives through the model
     /// ([`model_based`]); needs an estimator that sends the full-state block.
     Model,
+    /// Real firmware: Betaflight 4.6's SITL on the testbench's clock, flown by a pilot in angle
+    /// mode on the plant's IMU and the estimate's attitude (`firmware::bridge`; its keys are
+    /// `[controller.betaflight]`).
+    Betaflight,
 }
 
 /// Everything the controller needs. Defaults are the paper's Section 4 (FLC+SMC+SMF).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerParams {
-    /// Which law: `paper` (the default) or `model`.
+    /// Which law: `paper` (the default), `model`, or the firmware `betaflight`.
     pub kind: ControllerKind,
+    /// The firmware's keys (`kind = "betaflight"`).
+    pub betaflight: firmware::bridge::BetaflightParams,
     /// The model-based law's parameters (`kind = "model"`).
     pub model_based: model_based::ModelBasedParams,
     /// Whether the sliding-mode parts `u_is` are on: false is the paper's FLC+SMF case, the same
@@ -173,6 +179,7 @@ impl Default for ControllerParams {
     fn default() -> Self {
         Self {
             kind: ControllerKind::Paper,
+            betaflight: firmware::bridge::BetaflightParams::default(),
             model_based: model_based::ModelBasedParams::default(),
             sliding_mode: true,
             model: ModelParams::default(),
@@ -220,6 +227,12 @@ fn not_negative(field: &str, v: f64) -> Result<(), ControllerError> {
 impl ControllerParams {
     /// Checks every gain, including the Hurwitz condition (51) `α₂ α₁ > α₀`.
     pub fn validate(&self) -> Result<(), ControllerError> {
+        if self.kind == ControllerKind::Betaflight {
+            self.betaflight.validate().map_err(|e| match e.split_once(": ") {
+                Some((field, reason)) => param(format!("betaflight.{field}"), reason),
+                None => param("betaflight", e),
+            })?;
+        }
         positive("model.mass_kg", self.model.mass_kg)?;
         for i in self.model.inertia_kg_m2 {
             positive("model.inertia_kg_m2", i)?;
@@ -277,22 +290,45 @@ impl ControllerParams {
 }
 
 /// The built-in controller: one kind, chosen by `kind`, each its own type behind the role trait
-/// (nothing is built that does not run). Both share the law ([`law`]).
-#[derive(Clone, Debug)]
+/// (nothing is built that does not run). The two laws share [`law`].
 pub enum FlightController {
     /// The paper's output-feedback law.
     Paper(PaperController),
     /// The same law on a full-state estimate.
     Model(ModelBasedController),
+    /// The firmware, with its run folder.
+    Betaflight(Box<firmware::bridge::Bridge>),
+}
+
+impl std::fmt::Debug for FlightController {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Paper(c) => c.fmt(f),
+            Self::Model(c) => c.fmt(f),
+            Self::Betaflight(_) => f.write_str("Betaflight"),
+        }
+    }
 }
 
 impl FlightController {
-    /// A cold controller of `params.kind`; the gains are validated.
-    pub fn new(params: &ControllerParams) -> Result<Self, ControllerError> {
+    /// A cold controller of `params.kind`; the gains are validated. A firmware runs in
+    /// `run_dir/betaflight/`.
+    pub fn new_in(params: &ControllerParams, run_dir: &std::path::Path) -> Result<Self, ControllerError> {
+        params.validate()?;
         Ok(match params.kind {
             ControllerKind::Paper => Self::Paper(PaperController::new(params)?),
             ControllerKind::Model => Self::Model(ModelBasedController::new(params)?),
+            ControllerKind::Betaflight => Self::Betaflight(Box::new(
+                firmware::bridge::Bridge::new(&params.betaflight, run_dir).map_err(|e| param("betaflight", e))?,
+            )),
         })
+    }
+
+    /// A cold controller of `params.kind` in the current folder (a component process is
+    /// started in its run folder).
+    pub fn new(params: &ControllerParams) -> Result<Self, ControllerError> {
+        let run_dir = std::env::var_os(lockstep::ENV_RUN_DIR).map_or_else(|| ".".into(), std::path::PathBuf::from);
+        Self::new_in(params, &run_dir)
     }
 }
 
@@ -305,6 +341,7 @@ impl ControllerRole for FlightController {
         match self {
             Self::Paper(c) => c.step(tick, estimate),
             Self::Model(c) => c.step(tick, estimate),
+            Self::Betaflight(c) => c.step(tick, estimate),
         }
     }
 
@@ -312,6 +349,31 @@ impl ControllerRole for FlightController {
         match self {
             Self::Paper(c) => c.reset(),
             Self::Model(c) => c.reset(),
+            Self::Betaflight(c) => c.reset(),
+        }
+    }
+
+    fn reads_measurement(&self) -> bool {
+        matches!(self, Self::Betaflight(_))
+    }
+
+    fn measurement(&mut self, tick: &ControllerTick, measurement: &lockstep::samples::MeasurementSample) {
+        if let Self::Betaflight(c) = self {
+            c.measurement(tick, measurement);
+        }
+    }
+
+    fn failure(&mut self) -> Option<String> {
+        match self {
+            Self::Betaflight(c) => c.failure(),
+            _ => None,
+        }
+    }
+
+    fn finish(&mut self) -> Result<(), String> {
+        match self {
+            Self::Betaflight(c) => c.finish(),
+            _ => Ok(()),
         }
     }
 }

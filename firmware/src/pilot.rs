@@ -7,9 +7,27 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::protocol::RcPacket;
+use crate::RC_CHANNELS;
 
-/// The pilot's gains and limits (`[controller.pilot]` of the bridge).
+/// The sticks and switches, µs (1000..2000): roll, pitch, throttle, yaw, AUX1 (arm), ...
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sticks {
+    /// The channels.
+    pub channels_us: [u16; RC_CHANNELS],
+}
+
+impl Default for Sticks {
+    /// Sticks centred, throttle low, every switch low.
+    fn default() -> Self {
+        let mut channels_us = [1000; RC_CHANNELS];
+        channels_us[0] = 1500;
+        channels_us[1] = 1500;
+        channels_us[3] = 1500;
+        Self { channels_us }
+    }
+}
+
+/// The pilot's gains and limits (`[controller.betaflight.pilot]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PilotParams {
@@ -106,8 +124,8 @@ impl PilotParams {
 
 impl StickPoint {
     /// As an RC packet (the other channels low).
-    pub fn rc(&self) -> RcPacket {
-        let mut rc = RcPacket::default();
+    pub fn rc(&self) -> Sticks {
+        let mut rc = Sticks::default();
         rc.channels_us[..4].copy_from_slice(&[self.roll_us, self.pitch_us, self.throttle_us, self.yaw_us]);
         rc.channels_us[4] = if self.armed { 2000 } else { 1000 };
         rc
@@ -196,7 +214,7 @@ impl Pilot {
     }
 
     /// Where the flight is now (after the last [`Self::sticks`]).
-    pub fn phase(&self, rc: &RcPacket) -> Phase {
+    pub fn phase(&self, rc: &Sticks) -> Phase {
         if rc.channels_us[4] < 1500 {
             Phase::Disarmed
         } else if rc.channels_us[2] <= 1000 {
@@ -207,14 +225,14 @@ impl Pilot {
     }
 
     /// The sticks for what it sees, over `period_s`.
-    pub fn sticks(&mut self, s: &Seen, period_s: f64) -> RcPacket {
+    pub fn sticks(&mut self, s: &Seen, period_s: f64) -> Sticks {
         let p = &self.p;
         if !p.script.is_empty() {
             // The last point at or before now; before the first, sticks at rest, disarmed.
             let point = p.script.iter().rev().find(|q| q.at_s <= s.t_s + 1e-9);
-            return point.map_or_else(RcPacket::default, StickPoint::rc);
+            return point.map_or_else(Sticks::default, StickPoint::rc);
         }
-        let mut rc = RcPacket::default();
+        let mut rc = Sticks::default();
         let on_ground = s.ref_pos_m[2] <= GROUND_M && s.pos_m[2] <= GROUND_M;
         self.flown |= s.pos_m[2] > FLOWN_M;
         self.landed_at_s = match (self.flown && on_ground, self.landed_at_s) {
@@ -294,7 +312,7 @@ mod tests {
         let p = PilotParams { script, ..PilotParams::default() };
         p.validate().expect("valid");
         let mut pilot = Pilot::new(p);
-        assert_eq!(pilot.sticks(&seen(0.5, 0.0), 1e-3), RcPacket::default(), "before the first point: at rest");
+        assert_eq!(pilot.sticks(&seen(0.5, 0.0), 1e-3), Sticks::default(), "before the first point: at rest");
         let armed = pilot.sticks(&seen(1.5, 0.0), 1e-3);
         assert_eq!((armed.channels_us[2], armed.channels_us[4]), (1000, 2000));
         let up = pilot.sticks(&seen(2.0, 0.0), 1e-3);

@@ -70,7 +70,7 @@ pub trait EstimatorRole: Sized {
     fn reset(&mut self);
 }
 
-/// The flight controller (output feedback: it sees estimates only).
+/// The flight controller (output feedback: it sees estimates, and if it asks, the measurement).
 pub trait ControllerRole: Sized {
     /// A cold controller, from its parameter table.
     fn from_params(params: &Params) -> Result<Self, ParamsError>;
@@ -78,6 +78,26 @@ pub trait ControllerRole: Sized {
     fn step(&mut self, tick: &ControllerTick, estimate: &EstimateSample) -> CommandSample;
     /// Back to the cold state, as after a restart.
     fn reset(&mut self);
+    /// Whether it flies on the plant's measurement too (a flight controller's firmware on its
+    /// own IMU): the serve loop then opens it (on the measurement link, faultable like every
+    /// other: it sees what the estimator sees) and hands it tick `k`'s before
+    /// [`ControllerRole::step`]. Asked once, after [`ControllerRole::from_params`].
+    fn reads_measurement(&self) -> bool {
+        false
+    }
+    /// Tick `k`'s measurement (only called when [`ControllerRole::reads_measurement`]).
+    fn measurement(&mut self, tick: &ControllerTick, measurement: &MeasurementSample) {
+        let _ = (tick, measurement);
+    }
+    /// Why it cannot go on, once it cannot (a firmware that stopped answering): asked after
+    /// every step; the serve loop then ends with it, naming the tick.
+    fn failure(&mut self) -> Option<String> {
+        None
+    }
+    /// The clock has stopped: what it must end before it exits (a firmware's log).
+    fn finish(&mut self) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 /// One tick of a plant: integrate over the previous tick with the command used for it, then
@@ -171,14 +191,22 @@ pub fn serve_controller(
     controller: &mut impl ControllerRole,
 ) -> Result<(), RuntimeError> {
     let mut clock = rt.clock()?;
+    let mut measurements = if controller.reads_measurement() { Some(rt.input::<MeasurementSample>()?) } else { None };
     let mut estimates = rt.input::<EstimateSample>()?;
     let commands = rt.output::<CommandSample>()?;
     rt.ready()?;
     while let Some(tick) = clock.next_tick()? {
+        if let Some(measurements) = measurements.as_mut() {
+            controller.measurement(&tick, &measurements.receive(&tick)?);
+        }
         let estimate = estimates.receive(&tick)?;
-        commands.publish(&controller_tick(controller, &tick, &estimate))?;
+        let command = controller_tick(controller, &tick, &estimate);
+        if let Some(reason) = controller.failure() {
+            return Err(RuntimeError::Component { tick: tick.tick, reason });
+        }
+        commands.publish(&command)?;
     }
-    Ok(())
+    controller.finish().map_err(|reason| RuntimeError::Component { tick: u64::MAX, reason })
 }
 
 /// Why a component's main loop stopped.

@@ -163,6 +163,7 @@ enum Msg {
     Tick(TickRecord),
     Event(Event),
     Metadata(String, BTreeMap<String, String>),
+    Firmware(Vec<trace::FirmwareFrame>),
 }
 
 /// A recording in progress: a writer thread fed over a bounded channel, or a tick log with
@@ -208,7 +209,7 @@ impl Recording {
                 // (Rerun's batcher and file writer) inherit its scheduling policy.
                 let opened = (|| {
                     let mcap = config.mcap.as_ref().map(|p| mcap_out::McapOut::create(p, &config)).transpose()?;
-                    let rrd = config.rrd.as_ref().map(|p| rrd::RrdOut::create(p, &config)).transpose()?;
+                    let rrd = config.rrd.as_ref().map(|p| rrd::RrdFile::create(p, &config)).transpose()?;
                     Ok::<_, RecordingError>((mcap, rrd))
                 })();
                 match opened {
@@ -326,6 +327,15 @@ impl Recording {
         }
     }
 
+    /// Records the frames of the firmware's own log (its blackbox, decoded after the run and
+    /// joined to the ticks): the MCAP's `/firmware/blackbox`, the `.rrd`'s Flight controller tab.
+    pub fn firmware(&self, frames: Vec<trace::FirmwareFrame>) -> Result<(), RecordingError> {
+        match &self.logged {
+            Some(l) => l.with(|w| w.firmware(&frames)),
+            None => self.send(Msg::Firmware(frames)),
+        }
+    }
+
     fn send(&self, msg: Msg) -> Result<(), RecordingError> {
         match &self.tx {
             Some(tx) => tx.send(msg).map_err(|_| RecordingError::Thread("writer gone".into())),
@@ -411,7 +421,7 @@ enum Output {
 /// A file being derived.
 enum Sink {
     Mcap(Box<mcap_out::McapPipeline>),
-    Rrd(Box<rrd::RrdOut>),
+    Rrd(Box<rrd::RrdFile>),
 }
 
 impl Output {
@@ -425,7 +435,7 @@ impl Output {
     fn create(&self, config: &RecordingConfig) -> Result<Sink, RecordingError> {
         Ok(match self {
             Output::Mcap(p) => Sink::Mcap(Box::new(mcap_out::McapPipeline::create(p, config)?)),
-            Output::Rrd(p) => Sink::Rrd(Box::new(rrd::RrdOut::create(p, config)?)),
+            Output::Rrd(p) => Sink::Rrd(Box::new(rrd::RrdFile::create(p, config)?)),
         })
     }
 }
@@ -437,9 +447,11 @@ impl Sink {
             (Sink::Mcap(m), Entry::Tick(r)) => m.tick(&r),
             (Sink::Mcap(m), Entry::Event(e)) => m.event(&e),
             (Sink::Mcap(m), Entry::Metadata(name, values)) => m.metadata(&name, &values),
+            (Sink::Mcap(m), Entry::Firmware(frames)) => m.firmware(&frames),
             (Sink::Rrd(o), Entry::Tick(r)) => o.tick(&r),
             (Sink::Rrd(o), Entry::Event(e)) => o.event(&e),
             (Sink::Rrd(_), Entry::Metadata(..)) => Ok(()),
+            (Sink::Rrd(o), Entry::Firmware(frames)) => o.firmware(&frames),
         }
     }
 
@@ -512,7 +524,7 @@ fn lower_to_idle() -> std::io::Result<()> {
 fn write_loop(
     rx: Receiver<Msg>,
     mut mcap: Option<mcap_out::McapOut>,
-    mut rrd: Option<rrd::RrdOut>,
+    mut rrd: Option<rrd::RrdFile>,
 ) -> Result<RecordingFiles, RecordingError> {
     let mut first_error = None;
     // Keep draining after an error so the producer never blocks on a dead writer.
@@ -528,6 +540,10 @@ fn write_loop(
                 mcap.as_mut().map_or(Ok(()), |m| m.event(e)).and_then(|()| rrd.as_mut().map_or(Ok(()), |o| o.event(e)))
             }
             Msg::Metadata(name, values) => mcap.as_mut().map_or(Ok(()), |m| m.metadata(name, values)),
+            Msg::Firmware(frames) => mcap
+                .as_mut()
+                .map_or(Ok(()), |m| m.firmware(frames))
+                .and_then(|()| rrd.as_mut().map_or(Ok(()), |o| o.firmware(frames))),
         };
         if let Err(e) = result {
             first_error = Some(e);

@@ -168,7 +168,7 @@ fn try_stream(
                     }
                 }
                 Entry::Event(_) => events.push(entry),
-                Entry::Metadata(..) => {}
+                Entry::Metadata(..) | Entry::Firmware(_) => {}
             }
             Ok(())
         })?;
@@ -192,7 +192,7 @@ fn try_stream(
                 match entry {
                     Entry::Tick(r) => out.tick(&r)?,
                     Entry::Event(e) => out.event(&e)?,
-                    Entry::Metadata(..) => {}
+                    Entry::Metadata(..) | Entry::Firmware(_) => {}
                 }
             }
             out.flush()?;

@@ -44,6 +44,8 @@ pub struct McapRun {
     pub ticks: Vec<TickRecord>,
     /// The events.
     pub events: Vec<Event>,
+    /// The firmware's own log (`/firmware/blackbox`), frame by frame, in file order.
+    pub firmware: Vec<trace::FirmwareFrame>,
     /// Messages per topic.
     pub message_counts: BTreeMap<String, u64>,
     /// Whether the file ends with its summary section and footer (it was finalized).
@@ -240,6 +242,21 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
                     tick_ns: ns("tick_us"),
                 };
             }
+            topics::FIRMWARE => run.firmware.push(trace::FirmwareFrame {
+                tick,
+                time_us: f.u64("time_us"),
+                loop_iteration: f.u64("loop_iteration"),
+                gyro_dps: f.array("gyro_dps"),
+                gyro_unfiltered_dps: f.array("gyro_unfiltered_dps"),
+                setpoint_dps: f.array("setpoint_dps"),
+                throttle_setpoint: f.f64("throttle_setpoint"),
+                pid_p: f.array("pid_p"),
+                pid_i: f.array("pid_i"),
+                pid_d: f.array("pid_d"),
+                pid_f: f.array("pid_f"),
+                rc_command: f.array("rc_command"),
+                motor: f.array("motor"),
+            }),
             topics::EVENTS => {
                 let level = match f.u64("level") {
                     4 | 5 => Level::Error,

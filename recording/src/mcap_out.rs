@@ -147,6 +147,13 @@ impl McapOut {
 
     /// Writes one message already encoded.
     fn write_encoded(&mut self, topic: &'static str, t_ns: u64, data: &[u8]) -> Result<(), RecordingError> {
+        // A firmware's log comes only with a firmware, after the run: its channel with it.
+        if topic == topics::FIRMWARE && !self.channels.contains_key(topic) {
+            let path = self.path.clone();
+            self.writer
+                .add_channel::<messages::FirmwareFrame>(topic, &mut self.channels)
+                .map_err(|reason| RecordingError::Mcap { path, reason })?;
+        }
         let path = &self.path;
         let Some((channel_id, sequence)) = self.channels.get_mut(topic) else {
             return Err(RecordingError::Mcap { path: path.clone(), reason: format!("no channel {topic}") });
@@ -167,6 +174,14 @@ impl McapOut {
     pub fn tick(&mut self, r: &TickRecord) -> Result<(), RecordingError> {
         let mut scratch = std::mem::take(&mut self.scratch);
         let written = scratch.tick(&self.path, r).and_then(|()| self.write_batch(&mut scratch));
+        self.scratch = scratch;
+        written
+    }
+
+    /// Writes frames of the firmware's own log on `/firmware/blackbox`.
+    pub fn firmware(&mut self, frames: &[trace::FirmwareFrame]) -> Result<(), RecordingError> {
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let written = scratch.firmware(&self.path, frames).and_then(|()| self.write_batch(&mut scratch));
         self.scratch = scratch;
         written
     }
@@ -231,6 +246,8 @@ struct Batch {
     items: Vec<Item>,
     data: Vec<u8>,
     ticks: usize,
+    /// The ticks' period, ns, as the last tick had it (a firmware frame is logged at its tick's time).
+    period_ns: u64,
 }
 
 impl Batch {
@@ -243,6 +260,7 @@ impl Batch {
     /// Every message of one tick, in the order both writers write them.
     fn tick(&mut self, path: &Path, r: &TickRecord) -> Result<(), RecordingError> {
         let t = r.tick.t_ns;
+        self.period_ns = r.tick.period_ns;
         let m = TickMessages::from_record(r);
         self.push(path, topics::REFERENCE, t, &m.reference)?;
         self.push(path, topics::DISTURBANCE, t, &m.disturbance)?;
@@ -254,6 +272,14 @@ impl Batch {
         self.push(path, topics::TIMING, t, &m.timing)?;
         self.push(path, topics::POSE, t, &m.pose)?;
         self.ticks += 1;
+        Ok(())
+    }
+
+    /// Frames of the firmware's own log, each at its tick's time.
+    fn firmware(&mut self, path: &Path, frames: &[trace::FirmwareFrame]) -> Result<(), RecordingError> {
+        for f in frames {
+            self.push(path, topics::FIRMWARE, f.tick * self.period_ns, &messages::FirmwareFrame::from(f))?;
+        }
         Ok(())
     }
 
@@ -320,6 +346,12 @@ impl McapPipeline {
         self.batch.event(&self.path, e)
     }
 
+    /// Encodes frames of the firmware's own log.
+    pub fn firmware(&mut self, frames: &[trace::FirmwareFrame]) -> Result<(), RecordingError> {
+        self.batch.firmware(&self.path, frames)?;
+        self.hand_over()
+    }
+
     /// Queues a metadata record, in order with the messages.
     pub fn metadata(&mut self, name: &str, values: &BTreeMap<String, String>) -> Result<(), RecordingError> {
         self.batch.items.push(Item::Metadata(name.to_string(), values.clone()));
@@ -330,7 +362,10 @@ impl McapPipeline {
     /// [`BATCHES`] behind). A writer that failed is joined for its error.
     fn hand_over(&mut self) -> Result<(), RecordingError> {
         let sent = match (&self.full, self.empty.recv()) {
-            (Some(full), Ok(next)) => full.send(std::mem::replace(&mut self.batch, next)).is_ok(),
+            (Some(full), Ok(mut next)) => {
+                next.period_ns = self.batch.period_ns;
+                full.send(std::mem::replace(&mut self.batch, next)).is_ok()
+            }
             _ => false,
         };
         if sent { Ok(()) } else { self.join().and(Err(RecordingError::Thread("the MCAP writer stopped".into()))) }

@@ -31,6 +31,60 @@ pub mod topics {
     pub const POSE: &str = "/tf";
     /// `foxglove.Log`: faults and component events.
     pub const EVENTS: &str = "/events";
+    /// [`super::FirmwareFrame`]: the flight controller's own log (Betaflight's blackbox), frame
+    /// by frame, at the tick whose PID loop wrote it (runs with a firmware only).
+    pub const FIRMWARE: &str = "/firmware/blackbox";
+}
+
+/// One main frame of the firmware's own log (`trace::FirmwareFrame`), in the log's units.
+#[derive(Clone, Debug, Default, PartialEq, Encode)]
+pub struct FirmwareFrame {
+    /// The tick whose PID loop wrote it.
+    pub tick: u64,
+    /// The firmware's clock, µs.
+    pub time_us: u64,
+    /// Its loop count.
+    pub loop_iteration: u64,
+    /// Filtered gyro, deg/s (roll, pitch, yaw).
+    pub gyro_dps: [f64; 3],
+    /// Unfiltered gyro, deg/s.
+    pub gyro_unfiltered_dps: [f64; 3],
+    /// Rate setpoints, deg/s.
+    pub setpoint_dps: [f64; 3],
+    /// Throttle setpoint, 0..1000.
+    pub throttle_setpoint: f64,
+    /// P terms per axis.
+    pub pid_p: [f64; 3],
+    /// I terms.
+    pub pid_i: [f64; 3],
+    /// D terms.
+    pub pid_d: [f64; 3],
+    /// Feed-forward terms.
+    pub pid_f: [f64; 3],
+    /// Stick commands.
+    pub rc_command: [f64; 4],
+    /// Motor outputs as logged, its motor order and range.
+    pub motor: [f64; 4],
+}
+
+impl From<&trace::FirmwareFrame> for FirmwareFrame {
+    fn from(f: &trace::FirmwareFrame) -> Self {
+        Self {
+            tick: f.tick,
+            time_us: f.time_us,
+            loop_iteration: f.loop_iteration,
+            gyro_dps: f.gyro_dps,
+            gyro_unfiltered_dps: f.gyro_unfiltered_dps,
+            setpoint_dps: f.setpoint_dps,
+            throttle_setpoint: f.throttle_setpoint,
+            pid_p: f.pid_p,
+            pid_i: f.pid_i,
+            pid_d: f.pid_d,
+            pid_f: f.pid_f,
+            rc_command: f.rc_command,
+            motor: f.motor,
+        }
+    }
 }
 
 /// The plant's true state (`quadbench/state`).

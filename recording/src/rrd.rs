@@ -15,7 +15,9 @@
 //!   contact 0/1, the allocation's saturation stage 0-3, the battery's limit 0/1).
 //! - With a flight controller in the loop: `pilot/sticks` (the RC channels it flew on, µs),
 //!   `pilot/firmware` (armed, angle mode, reporting: what the firmware says of itself, 0/1) and
-//!   `pilot/motor_outputs` (its four outputs, 0..1).
+//!   `pilot/motor_outputs` (its four outputs, 0..1); and its own log, once decoded
+//!   (`pilot/blackbox/...`: [`RrdFile::firmware`]). The tab comes with a run whose commands say a
+//!   flight controller reports its state (`fc_flags`), whatever component flies it.
 
 use std::path::{Path, PathBuf};
 
@@ -27,6 +29,10 @@ use rerun::{RecordingStream, TimeColumn};
 use trace::TickRecord;
 
 use crate::{Event, Level, RecordingConfig, RecordingError};
+
+#[path = "rrd_file.rs"]
+mod file;
+pub use file::RrdFile;
 
 /// Rows buffered before a column-wise send.
 const FLUSH_ROWS: usize = 4096;
@@ -193,9 +199,11 @@ fn blueprint(sensors: bool, vehicle: bool, flight_controller: bool) -> Blueprint
                 series("Sticks", "/pilot/sticks").into(),
                 series("Firmware", "/pilot/firmware").into(),
                 series("Motor outputs", "/pilot/motor_outputs").into(),
+                series("Blackbox: gyro and setpoint", "/pilot/blackbox/rates").into(),
+                series("Blackbox: PID terms", "/pilot/blackbox/pid").into(),
             ])
             .with_name("Flight controller")
-            .with_row_shares([2.0, 1.0, 2.0])
+            .with_row_shares([2.0, 1.0, 2.0, 2.0, 2.0])
             .into(),
         );
     }
@@ -451,6 +459,11 @@ impl RrdOut {
             [fc_flag(fc::ARMED), fc_flag(fc::LEVELLING), fc_flag(fc::REPORTED), 0.0, 0.0],
             [u[0], u[1], u[2], u[3], 0.0],
         ])
+    }
+
+    /// The stream, for the firmware's log ([`RrdFile::firmware`]).
+    fn stream(&self) -> &RecordingStream {
+        &self.rec
     }
 
     fn error(&self, e: impl ToString) -> RecordingError {

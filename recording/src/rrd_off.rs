@@ -34,3 +34,13 @@ impl RrdOut {
         match self.0 {}
     }
 }
+
+/// The file writer of a build without the SDK: the same unreachable writer.
+pub type RrdFile = RrdOut;
+
+impl RrdOut {
+    /// Unreachable.
+    pub fn firmware(&mut self, _frames: &[trace::FirmwareFrame]) -> Result<(), RecordingError> {
+        match self.0 {}
+    }
+}

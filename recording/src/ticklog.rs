@@ -10,6 +10,8 @@
 //!   1 tick       TickRecord::encode (TickRecord::BYTES, the layout the header names)
 //!   2 event      u64 t_ns, u64 tick, u8 level, u32 + source, u32 + message
 //!   3 metadata   JSON {"name": ..., "values": {...}}
+//!   4 firmware   frames of the firmware's own log: each 3 u64 (tick, time µs, loop count)
+//!                and 30 f64 (trace::FirmwareFrame's fields in order)
 //! ```
 //!
 //! All little-endian. The writer writes whole buffers of entries; whatever a kill leaves, the
@@ -38,6 +40,11 @@ pub const FLUSH_BYTES: usize = 64 * 1024;
 const TAG_TICK: u8 = 1;
 const TAG_EVENT: u8 = 2;
 const TAG_METADATA: u8 = 3;
+const TAG_FIRMWARE: u8 = 4;
+/// One firmware frame's bytes in the log.
+const FIRMWARE_FRAME_BYTES: usize = 3 * 8 + 30 * 8;
+/// Firmware frames per log entry (an entry stays far below [`MAX_ENTRY_BYTES`]).
+const FIRMWARE_FRAMES_PER_ENTRY: usize = 4096;
 /// How much of the log a reader takes in at a time.
 const READ_BYTES: u64 = 4 << 20;
 /// An entry longer than this is not one the writer wrote (a corrupt length).
@@ -112,6 +119,8 @@ pub enum Entry {
     Event(Event),
     /// A metadata record for the MCAP.
     Metadata(String, BTreeMap<String, String>),
+    /// Frames of the firmware's own log, joined to their ticks.
+    Firmware(Vec<trace::FirmwareFrame>),
 }
 
 /// Appends entries to a log; hands the file a buffer at a time.
@@ -193,6 +202,18 @@ impl LogWriter {
     pub fn metadata(&mut self, name: &str, values: &BTreeMap<String, String>) -> Result<(), RecordingError> {
         let json = serde_json::json!({ "name": name, "values": values }).to_string();
         self.entry(TAG_METADATA, |b| b.extend_from_slice(json.as_bytes()))
+    }
+
+    /// Appends frames of the firmware's own log.
+    pub fn firmware(&mut self, frames: &[trace::FirmwareFrame]) -> Result<(), RecordingError> {
+        for batch in frames.chunks(FIRMWARE_FRAMES_PER_ENTRY) {
+            self.entry(TAG_FIRMWARE, |b| {
+                for f in batch {
+                    encode_frame(f, b);
+                }
+            })?;
+        }
+        Ok(())
     }
 
     /// Hands the buffer to the file and tells the followers.
@@ -313,6 +334,12 @@ impl LogReader {
                 .map(|r| Some(Entry::Tick(Box::new(r))))
                 .ok_or_else(|| self.corrupt(format!("a tick of {} bytes", b.len()))),
             TAG_EVENT => decode_event(b).map(|e| Some(Entry::Event(e))).ok_or_else(|| self.corrupt("an event".into())),
+            TAG_FIRMWARE => b
+                .chunks(FIRMWARE_FRAME_BYTES)
+                .map(decode_frame)
+                .collect::<Option<Vec<_>>>()
+                .map(|f| Some(Entry::Firmware(f)))
+                .ok_or_else(|| self.corrupt(format!("firmware frames of {} bytes", b.len()))),
             TAG_METADATA => {
                 #[derive(Deserialize)]
                 struct Metadata {
@@ -326,6 +353,41 @@ impl LogReader {
             _ => Ok(None),
         }
     }
+}
+
+fn encode_frame(f: &trace::FirmwareFrame, b: &mut Vec<u8>) {
+    for v in [f.tick, f.time_us, f.loop_iteration] {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    let values = f.gyro_dps.iter().chain(&f.gyro_unfiltered_dps).chain(&f.setpoint_dps).chain([&f.throttle_setpoint]);
+    let terms = f.pid_p.iter().chain(&f.pid_i).chain(&f.pid_d).chain(&f.pid_f).chain(&f.rc_command).chain(&f.motor);
+    for v in values.chain(terms) {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+}
+
+fn decode_frame(b: &[u8]) -> Option<trace::FirmwareFrame> {
+    if b.len() != FIRMWARE_FRAME_BYTES {
+        return None;
+    }
+    let u = |i: usize| u64::from_le_bytes(b[8 * i..8 * i + 8].try_into().unwrap_or_default());
+    let f = |i: usize| f64::from_bits(u(i));
+    let three = |i: usize| [f(i), f(i + 1), f(i + 2)];
+    Some(trace::FirmwareFrame {
+        tick: u(0),
+        time_us: u(1),
+        loop_iteration: u(2),
+        gyro_dps: three(3),
+        gyro_unfiltered_dps: three(6),
+        setpoint_dps: three(9),
+        throttle_setpoint: f(12),
+        pid_p: three(13),
+        pid_i: three(16),
+        pid_d: three(19),
+        pid_f: three(22),
+        rc_command: [f(25), f(26), f(27), f(28)],
+        motor: [f(29), f(30), f(31), f(32)],
+    })
 }
 
 fn decode_event(b: &[u8]) -> Option<Event> {

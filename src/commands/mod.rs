@@ -26,6 +26,7 @@ pub fn run_file(path: &Path, ext: &str, what: &str, missing: &str) -> Result<Pat
 pub mod bench;
 pub mod campaign;
 pub mod component;
+pub mod firmware;
 pub mod info;
 pub mod inspect;
 pub mod realtime;

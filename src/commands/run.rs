@@ -145,6 +145,8 @@ pub fn fly(
     show_progress: bool,
 ) -> Result<Summary> {
     let mode = if flags.inprocess { "inprocess" } else { "multiprocess" };
+    // A firmware the scenario flies is built on first use (with progress), before anything starts.
+    let firmware = super::firmware::ensure_for(&loaded.scenario)?;
     // What flies, written before it flies, however it runs.
     orchestrator::flight::write_run_folder(&loaded.scenario, dir)
         .with_context(|| format!("cannot write the run folder {}", dir.display()))?;
@@ -208,10 +210,31 @@ pub fn fly(
         summary.cpu_steal_s = Some(crate::host::ticks_to_s(after.saturating_sub(before)));
     }
     let recording_error = observer.into_summary(&mut summary);
+    if let (Some(built), Some(r)) = (&firmware, &recording) {
+        join_blackbox(dir, &built.decoder, r, &mut summary);
+    }
     if let Some(r) = recording {
         finish_recording(r, recording_error, &mut summary);
     }
     Ok(summary)
+}
+
+/// The firmware's blackbox log (written on the run's clock, ended when the firmware stopped),
+/// decoded and handed to the recording, joined to the ticks. A log that cannot be read is said;
+/// the run stands.
+fn join_blackbox(dir: &Path, decoder: &Path, recording: &Recording, summary: &mut Summary) {
+    match firmware::blackbox::read(dir, decoder) {
+        Ok(Some(blackbox)) => {
+            if let Some(file) = blackbox.files.last() {
+                summary.recordings.insert("blackbox".into(), file.display().to_string());
+            }
+            if let Err(e) = recording.firmware(blackbox.frames) {
+                eprintln!("warning: the blackbox log could not be recorded: {e}");
+            }
+        }
+        Ok(None) => {}
+        Err(e) => eprintln!("warning: the blackbox log in {}: {e}", dir.join("betaflight").display()),
+    }
 }
 
 /// What the presets filled in, one line per preset, before the run.
@@ -380,15 +403,9 @@ pub fn vehicle_view(s: &orchestrator::scenario::Scenario) -> Option<recording::V
         positions_m: rotors.positions().to_vec(),
         directions: rotors.directions().to_vec(),
         speed_max_rad_s: rotors.params().speed_max_rad_s,
-        flight_controller: flies_firmware(s),
+        // The `.rrd` adds the tab once the commands say a flight controller reports its state.
+        flight_controller: false,
     })
-}
-
-/// Whether the controller role is a flight controller in the loop (the firmware bridge), whose
-/// commands carry its RC channels and its own arming state.
-fn flies_firmware(s: &orchestrator::scenario::Scenario) -> bool {
-    let program = s.components.controller.command.as_ref().and_then(|c| c.first());
-    program.and_then(|p| std::path::Path::new(p).file_name()).is_some_and(|n| n == "betaflight-bridge")
 }
 
 /// The run's folder: `--out`, or `recordings/<scenario>-<UTC time>/` (made unique).

@@ -142,6 +142,40 @@ pub struct Event {
     pub message: String,
 }
 
+/// One main frame of a flight controller's own log (Betaflight's blackbox), as its decoder read
+/// it and joined to the tick whose PID loop wrote it. The units are the log's own: rates and
+/// setpoints in deg/s, PID terms and commands in the firmware's fixed-point scale, motors in its
+/// motor-output range.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FirmwareFrame {
+    /// The tick whose PID loop wrote it.
+    pub tick: u64,
+    /// The firmware's clock, µs.
+    pub time_us: u64,
+    /// Its PID loop's count.
+    pub loop_iteration: u64,
+    /// Filtered gyro (`gyroADC`), deg/s: roll, pitch, yaw.
+    pub gyro_dps: [f64; 3],
+    /// Unfiltered gyro (`gyroUnfilt`), deg/s.
+    pub gyro_unfiltered_dps: [f64; 3],
+    /// Rate setpoints (`setpoint[0..3]`), deg/s.
+    pub setpoint_dps: [f64; 3],
+    /// Throttle setpoint (`setpoint[3]`), 0..1000.
+    pub throttle_setpoint: f64,
+    /// P, I, D and feed-forward terms per axis (`axisP`, `axisI`, `axisD`, `axisF`; absent: 0).
+    pub pid_p: [f64; 3],
+    /// I terms.
+    pub pid_i: [f64; 3],
+    /// D terms.
+    pub pid_d: [f64; 3],
+    /// Feed-forward terms.
+    pub pid_f: [f64; 3],
+    /// Stick commands (`rcCommand[0..4]`).
+    pub rc_command: [f64; 4],
+    /// Motor outputs as logged (`motor[0..4]`), the firmware's own motor order and range.
+    pub motor: [f64; 4],
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -94,6 +94,11 @@ impl OutputOf<role::Plant> for MeasurementSample {}
 impl OutputOf<role::Estimator> for EstimateSample {}
 impl OutputOf<role::Controller> for CommandSample {}
 
+/// `at tick k: ` before a component's reason (nothing after the last tick).
+fn at_tick(tick: u64) -> String {
+    if tick == u64::MAX { String::new() } else { format!("at tick {tick}: ") }
+}
+
 /// What can go wrong in a component's runtime. Each variant names the topic where it matters.
 #[derive(Debug, thiserror::Error)]
 pub enum RuntimeError {
@@ -128,6 +133,14 @@ pub enum RuntimeError {
         ours: String,
         /// The running service's payload type name (with its version).
         theirs: String,
+    },
+    /// The component itself cannot go on (at `tick`; `u64::MAX`: after the last one).
+    #[error("{}{reason}", at_tick(*.tick))]
+    Component {
+        /// The tick.
+        tick: u64,
+        /// Why.
+        reason: String,
     },
     /// Opening a port failed for another reason.
     #[error("cannot open `{topic}`: {reason}")]

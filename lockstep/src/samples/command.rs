@@ -48,6 +48,10 @@ pub mod fc_flags {
     pub const ARMED: u32 = 1 << 1;
     /// In a self-levelling mode (Betaflight's ANGLE).
     pub const LEVELLING: u32 = 1 << 2;
+    /// Its failsafe is active (its receiver heard no frame for too long).
+    pub const FAILSAFE: u32 = 1 << 3;
+    /// Its own flight log (a blackbox) is being written.
+    pub const LOGGING: u32 = 1 << 4;
 }
 
 /// Values of [`CommandSample::level`]: what the plant is asked to do.

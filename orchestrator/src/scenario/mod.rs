@@ -277,7 +277,16 @@ impl Scenario {
                 (t, &self.components.plant)
             }
             lockstep::Role::Estimator => (table(&self.estimator), &self.components.estimator),
-            lockstep::Role::Controller => (table(&self.controller), &self.components.controller),
+            lockstep::Role::Controller => {
+                let mut t = table(&self.controller);
+                // A firmware's loop runs at the tick's rate: it is told it before the first tick.
+                if self.controller.kind == controller::ControllerKind::Betaflight
+                    && let Some(toml::Value::Table(b)) = t.get_mut("betaflight")
+                {
+                    b.insert("tick_rate_hz".into(), toml::Value::Float(self.rate_hz));
+                }
+                (t, &self.components.controller)
+            }
         };
         if let Some(extra) = &spec.params {
             for (k, v) in extra {

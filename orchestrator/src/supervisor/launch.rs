@@ -88,10 +88,7 @@ pub fn resolve_command(loaded: &Loaded, role: Role, builtin_exe: &Path) -> Resul
 /// How to build one of the workspace's own components, when `program` is one.
 fn build_hint(program: &str) -> &'static str {
     match program {
-        "betaflight-bridge" => {
-            " (build it with `cargo build --release -p firmware --bin betaflight-bridge`; the firmware it runs is built by \
-             `cargo test --release --test betaflight`)"
-        }
+        "pid-controller" => " (build it with `cargo build --release -p pid-controller`)",
         _ => "",
     }
 }
