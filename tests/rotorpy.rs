@@ -241,8 +241,9 @@ fn with_aerodynamics_in_a_constant_and_a_sinusoidal_wind_too() {
 fn landed_with_the_motors_off_it_takes_off_as_rotorpy_says() {
     for (vehicle, _) in VEHICLES {
         let (mut params, positions, directions) = rotorpy_vehicle(vehicle);
-        // RotorPy's contact exactly: it lets a yaw moment turn a landed vehicle.
-        params.ground = Some(plant::Ground { hold_heading: false, ..plant::Ground::default() });
+        // RotorPy's contact exactly: it lets a yaw moment turn a landed vehicle, and holds a
+        // rising one under its contact height.
+        params.ground = Some(plant::Ground { hold_heading: false, hold_rising: true, ..plant::Ground::default() });
         let hover =
             (params.mass_kg * 9.81 / (4.0 * params.rotors.as_ref().expect("rotors").k_eta_n_per_rad2_s2)).sqrt();
         // Motors off on the ground; a ramp to 1.25 x hover over 0.8 s, a little more on one side

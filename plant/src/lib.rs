@@ -280,7 +280,11 @@ impl Plant {
 
     /// `ξ̈` now, under the last step's input and disturbance (the wind included), world frame.
     pub fn acceleration_world_mps2(&self) -> nalgebra::Vector3<f64> {
-        model::derivative(&self.params, &self.state, &self.applied, &self.disturbance).d_vel
+        let mut acc = model::derivative(&self.params, &self.state, &self.applied, &self.disturbance).d_vel;
+        if let Some(g) = &self.params.ground {
+            g.react(&self.state, &mut acc);
+        }
+        acc
     }
 
     /// What the sensors see now, given `acc_world` ([`Plant::acceleration_world_mps2`]): the true

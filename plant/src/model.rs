@@ -131,20 +131,36 @@ pub struct Ground {
     /// term (a yaw moment turns its landed vehicle a little every period); `false` is its model
     /// exactly. Default true.
     pub hold_heading: bool,
+    /// Whether a rising vehicle under `contact_height_m` is still held on the ground. RotorPy
+    /// holds it (true is its model exactly): then it leaves only once one period's climb passes
+    /// `contact_height_m`, so the climb speed it leaves with grows with the tick rate (1 m/s at
+    /// 1 kHz, 8 m/s at 8 kHz: a launch). Default false: the ground pushes, never pulls, and a
+    /// vehicle whose thrust lifts it leaves at once.
+    pub hold_rising: bool,
 }
 
 impl Default for Ground {
     fn default() -> Self {
-        Self { contact_height_m: 0.001, friction_beta: 0.3, hold_heading: true }
+        Self { contact_height_m: 0.001, friction_beta: 0.3, hold_heading: true, hold_rising: false }
     }
 }
 
 impl Ground {
+    /// `acc_world`, the free body's acceleration, with the ground's push: a vehicle on the ground
+    /// that the other forces press into it accelerates no further down (its accelerometer then
+    /// reads the ground's reaction, `+g` at rest).
+    pub fn react(&self, x: &State, acc_world: &mut Vector3<f64>) {
+        if x.pos_world_m.z <= self.contact_height_m && x.vel_world_mps.z <= 0.0 && acc_world.z < 0.0 {
+            acc_world.z = 0.0;
+        }
+    }
+
     /// The vehicle after a control period on the ground (see [`Ground`]); untouched in the air.
     /// With [`Ground::hold_heading`], a vehicle that was on the ground at the period's start
     /// (`before`) as well keeps the heading it had then.
     pub fn settle(&self, x: &mut State, before: &State) {
-        if x.pos_world_m.z > self.contact_height_m {
+        let rising = !self.hold_rising && x.vel_world_mps.z > 0.0 && x.pos_world_m.z >= 0.0;
+        if x.pos_world_m.z > self.contact_height_m || rising {
             return;
         }
         if self.hold_heading && before.pos_world_m.z <= self.contact_height_m {
