@@ -100,7 +100,7 @@ impl BetaflightParams {
             return Err(format!("blackbox: one of {}, got `{}`", RATES.join(", "), self.blackbox));
         }
         if let Some(hz) = self.tick_rate_hz {
-            Self::loop_hz(1.0 / hz)?;
+            Self::loop_hz(1.0 / hz).map_err(|e| format!("tick_rate_hz: {e}"))?;
         }
         if let Some(line) = self.cli.iter().find(|l| l.trim() == "save" || l.trim() == "exit" || l.contains('\n')) {
             return Err(format!("cli: `{line}`: the testbench saves the set-up itself; one command a line"));
@@ -114,7 +114,7 @@ impl BetaflightParams {
         let ok = hz.is_finite() && LOOP_HZ.contains(&(hz as u32)) && 1_000_000 % (hz as u32) == 0;
         if !ok || (hz * period_s - 1.0).abs() > 1e-9 {
             return Err(format!(
-                "tick_rate_hz: {} Hz (the scenario's rate_hz): the firmware's gyro and PID loop run at the tick's rate, which must be {}..{} Hz with a whole \
+                "{} Hz: the firmware's gyro and PID loop run at the tick's rate, which must be {}..{} Hz with a whole \
                  number of microseconds a tick (1000, 2000, 4000, 8000, ...)",
                 1.0 / period_s,
                 LOOP_HZ.start(),

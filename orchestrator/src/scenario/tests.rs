@@ -12,9 +12,12 @@ fn builtins_parse_and_match_the_paper() {
                 s.plant.ground.is_some() && s.plant.rotors.as_ref().and_then(|r| r.initial_speed_rad_s) == Some(0.0)
             );
             if name.starts_with("betaflight-") {
-                // Betaflight flies it: the firmware's bridge in the controller role, on racer5.
-                let bridge = s.components.controller.command.as_ref().and_then(|c| c.first()).map(String::as_str);
-                assert_eq!((bridge, s.plant.vehicle), (Some("betaflight-bridge"), Some(plant::Vehicle::Racer5)));
+                // Betaflight flies it: the firmware in the controller role, on racer5, told the
+                // tick rate its loop runs at.
+                assert_eq!((s.controller.kind, s.plant.vehicle), (controller::ControllerKind::Betaflight, Some(plant::Vehicle::Racer5)));
+                assert!(s.components.controller.command.is_none());
+                let params = s.role_params(lockstep::Role::Controller);
+                assert_eq!(params.get::<f64>("betaflight.tick_rate_hz").ok().flatten(), Some(s.rate_hz));
             }
             continue;
         }
@@ -40,6 +43,22 @@ fn builtins_parse_and_match_the_paper() {
     let smc = load("paper-wind-smc", &[]).expect("ok").scenario;
     assert!(smc.controller.sliding_mode);
     assert_eq!(smc.wind, WindConfig::paper());
+}
+
+#[test]
+fn a_firmware_key_it_does_not_know_or_a_rate_it_cannot_run_at_is_refused_by_name() {
+    let base = load("betaflight-hover", &[]).expect("ok").source;
+    let typo = base.replace("arm_at_s = 6.0", "arm_at_s = 6.0
+arm_at = 6.0");
+    let e = parse("bf.toml", &typo).expect_err("unknown key");
+    assert!(e.field.starts_with("controller.betaflight.pilot") && e.to_string().contains("arm_at"), "{e}");
+    assert_eq!(e.line, typo.lines().position(|l| l == "arm_at = 6.0").map(|i| i + 1), "{e}");
+    let e = load("betaflight-hover", &["rate_hz=3000".into()]).expect_err("3 kHz: 333.3 us a tick");
+    assert!(e.to_string().contains("rate_hz") && e.to_string().contains("whole number"), "{e}");
+    let e = load("betaflight-hover", &["controller.betaflight.blackbox=\"1/3\"".into()]).expect_err("no such rate");
+    assert!(e.to_string().contains("controller.betaflight.blackbox"), "{e}");
+    let e = load("betaflight-hover", &["controller.betaflight.cli=[\"save\"]".into()]).expect_err("save is ours");
+    assert!(e.to_string().contains("controller.betaflight.cli"), "{e}");
 }
 
 #[test]

@@ -159,6 +159,17 @@ impl Scenario {
                 "\"ekf\" fuses an IMU: declare [sensors.gyro] and [sensors.accel] (e.g. preset = \"mems-gyro\", \"mems-accel\")",
             );
         }
+        if self.controller.kind == controller::ControllerKind::Betaflight && built_in(&self.components.controller) {
+            // Its gyro and PID loop run at the tick's rate, one sample a tick.
+            firmware::bridge::BetaflightParams::loop_hz(1.0 / self.rate_hz)
+                .map_err(|reason| FieldError::new("rate_hz", format!("controller.kind = \"betaflight\": {reason}")))?;
+            if !self.sensors.has_imu() && built_in(&self.components.plant) {
+                return fail(
+                    "controller.kind",
+                    "\"betaflight\" flies on its own IMU: declare [sensors.gyro] and [sensors.accel] (e.g. preset = \"mems-gyro\", \"mems-accel\")",
+                );
+            }
+        }
         if self.controller.kind == controller::ControllerKind::Model
             && built_in(&self.components.estimator)
             && self.estimator.kind != estimator::EstimatorKind::Ekf

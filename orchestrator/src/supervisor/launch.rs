@@ -63,7 +63,7 @@ pub fn resolve_command(loaded: &Loaded, role: Role, builtin_exe: &Path) -> Resul
         if p.is_absolute() { p.to_path_buf() } else { loaded.base_dir.join(p) }
     } else {
         // In PATH, or beside this executable (the workspace's own components, e.g.
-        // `betaflight-bridge` in target/release/, which built-in scenarios name bare).
+        // `pid-controller` in target/release/).
         let beside = builtin_exe.parent().map(|d| d.join(program)).filter(|p| p.is_file());
         std::env::var_os("PATH")
             .and_then(|paths| std::env::split_paths(&paths).map(|d| d.join(program)).find(|p| p.is_file()))
