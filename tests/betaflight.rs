@@ -84,7 +84,7 @@ fn the_patched_firmware_is_configured_by_its_cli_arms_by_its_switch_and_answers_
     armed.channels_us[4] = 2000;
     let idle = fly(&mut fw, &mut t_us, &armed, 1000);
     let last = idle.last().expect("replies");
-    assert!(last.state.armed && last.state.levelling, "armed by the switch, ANGLE on: {:?}", last.state);
+    assert!(last.state.armed && !last.state.levelling, "armed by the switch, in acro (no ANGLE box set): {:?}", last.state);
     assert!(last.motors.iter().all(|m| *m > 0.0 && *m < 0.1), "armed: the motors idle: {:?}", last.motors);
     armed.channels_us[2] = 1400;
     let up = fly(&mut fw, &mut t_us, &armed, 1000);
