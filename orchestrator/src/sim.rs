@@ -9,6 +9,7 @@
 //! its view of the clock; a crashed role is rebuilt cold at its restart tick. What the record
 //! holds is decided by the same [`TickAssembler`] as in the supervisor.
 
+use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
@@ -43,6 +44,16 @@ pub enum SimError {
         /// What it said.
         error: ParamsError,
     },
+    /// A component cannot go on (its firmware stopped).
+    #[error("{role} at tick {tick}: {reason}")]
+    Component {
+        /// The role.
+        role: Role,
+        /// The tick.
+        tick: u64,
+        /// Why.
+        reason: String,
+    },
     /// A link lost a sample (a bug: the in-process loop produces every sample it needs).
     #[error("{link}: the sample needed at tick {tick} is not there")]
     Link {
@@ -64,14 +75,17 @@ pub struct BuiltIns {
 }
 
 impl BuiltIns {
-    /// Builds the three built-ins from their parameter tables, as their processes do.
-    pub fn new(s: &Scenario) -> Result<Self, SimError> {
+    /// Builds the three built-ins from their parameter tables, as their processes do; a
+    /// firmware in the controller role runs in `run_dir/betaflight/`, as its process's would.
+    pub fn new(s: &Scenario, run_dir: &Path) -> Result<Self, SimError> {
         let err = |role: Role| move |error: ParamsError| SimError::Params { role, error };
+        let controller_params: controller::ControllerParams =
+            s.role_params(Role::Controller).parse().map_err(err(Role::Controller))?;
         Ok(Self {
             plant: Plant::from_params(&s.role_params(Role::Plant)).map_err(err(Role::Plant))?,
             estimator: OutputEstimator::from_params(&s.role_params(Role::Estimator)).map_err(err(Role::Estimator))?,
-            controller: FlightController::from_params(&s.role_params(Role::Controller))
-                .map_err(err(Role::Controller))?,
+            controller: FlightController::new_in(&controller_params, run_dir)
+                .map_err(|e| err(Role::Controller)(ParamsError::Invalid(e.to_string())))?,
         })
     }
 }
@@ -95,8 +109,8 @@ struct Processes {
 }
 
 impl Processes {
-    fn new(s: &Scenario) -> Result<Self, SimError> {
-        let components = BuiltIns::new(s)?;
+    fn new(s: &Scenario, run_dir: &Path) -> Result<Self, SimError> {
+        let components = BuiltIns::new(s, run_dir)?;
         Ok(Self {
             feedback_in: components.estimator.wants_feedback().then(Link::new),
             components,
@@ -169,13 +183,21 @@ impl Processes {
         Ok(e)
     }
 
-    /// The controller's tick on the estimate it received.
-    fn controller(&mut self, tick: &TickSample) -> Result<CommandSample, SimError> {
+    /// The controller's tick on the estimate it received (and the measurement, if it reads it:
+    /// on the measurement link, as the estimator received it).
+    fn controller(&mut self, tick: &TickSample, measurement: &MeasurementSample) -> Result<CommandSample, SimError> {
+        let view = ControllerTick::from_wire(tick);
+        if self.components.controller.reads_measurement() {
+            self.components.controller.measurement(&view, measurement);
+        }
         let e = self
             .estimate_in
             .resolve(tick.tick, tick.faults.link(LinkId::Estimate), &SensorDirective::default())
             .map_err(|_| SimError::Link { link: LinkId::Estimate, tick: tick.tick })?;
-        let u = roles::controller_tick(&mut self.components.controller, &ControllerTick::from_wire(tick), &e);
+        let u = roles::controller_tick(&mut self.components.controller, &view, &e);
+        if let Some(reason) = self.components.controller.failure() {
+            return Err(SimError::Component { role: Role::Controller, tick: tick.tick, reason });
+        }
         let u = self.command_out.apply(tick.tick, stalled(tick, Role::Controller), u);
         self.command_in.push(u);
         if let Some(end) = &mut self.feedback_in {
@@ -186,7 +208,8 @@ impl Processes {
 }
 
 /// Runs a scenario in one process, tick by tick, through the one run loop ([`flight::fly`]);
-/// `on_tick` sees every completed tick.
+/// `on_tick` sees every completed tick. What a component writes (a firmware's folder) goes to a
+/// temporary folder, removed after.
 pub fn run(scenario: &Scenario, tally: &mut Tally, on_tick: impl FnMut(&TickRecord)) -> Result<Report, SimError> {
     struct Ticks<F>(F);
     impl<F: FnMut(&TickRecord)> Observer for Ticks<F> {
@@ -194,20 +217,33 @@ pub fn run(scenario: &Scenario, tally: &mut Tally, on_tick: impl FnMut(&TickReco
             (self.0)(record)
         }
     }
-    run_until(scenario, tally, &mut Ticks(on_tick), &AtomicBool::new(false))
+    static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("quadbench-inprocess-{}-{n}", std::process::id()));
+    let report = run_until(scenario, &dir, tally, &mut Ticks(on_tick), &AtomicBool::new(false));
+    let _ = std::fs::remove_dir_all(&dir);
+    report
 }
 
-/// As [`run`], but stops early once `stop` is set. The observer sees every tick and every
-/// event.
+/// As [`run`], in `run_dir`, but stops early once `stop` is set. The observer sees every tick
+/// and every event.
 pub fn run_until(
     scenario: &Scenario,
+    run_dir: &Path,
     tally: &mut Tally,
     observer: &mut dyn Observer,
     stop: &AtomicBool,
 ) -> Result<Report, SimError> {
-    let mut source = InProcess::new(scenario)?;
+    let mut source = InProcess::new(scenario, run_dir)?;
     let mut flight = Flight::new(scenario, tally, observer);
-    flight::fly(&mut source, &mut flight, stop)
+    let report = flight::fly(&mut source, &mut flight, stop);
+    // The run is over for its components too (a firmware ends its log).
+    if let Err(reason) = source.processes.components.controller.finish() {
+        if report.is_ok() {
+            return Err(SimError::Component { role: Role::Controller, tick: u64::MAX, reason });
+        }
+    }
+    report
 }
 
 /// The in-process run's records: the three roles called in order, tick by tick.
@@ -220,13 +256,13 @@ pub struct InProcess {
 }
 
 impl InProcess {
-    /// The built-ins of `scenario`, cold, before tick 0.
-    pub fn new(scenario: &Scenario) -> Result<Self, SimError> {
+    /// The built-ins of `scenario`, cold, before tick 0 (a firmware's folder in `run_dir`).
+    pub fn new(scenario: &Scenario, run_dir: &Path) -> Result<Self, SimError> {
         let world = World::new(scenario);
         let crashes = world.crashes().to_vec();
         Ok(Self {
             world,
-            processes: Processes::new(scenario)?,
+            processes: Processes::new(scenario, run_dir)?,
             assembler: TickAssembler::new(),
             crashes,
             previous: None,
@@ -278,7 +314,7 @@ fn step(
     let estimator_done = Instant::now();
     let command = match assembler.command_stand_in(&tick) {
         Some(stand_in) => stand_in,
-        None => p.controller(&tick)?,
+        None => p.controller(&tick, &measurement)?,
     };
     let done = Instant::now();
     let ns = |a: Instant, b: Instant| b.duration_since(a).as_nanos() as u64;

@@ -107,7 +107,7 @@ pub struct RotorFailure {
     pub rotor: usize,
     /// The first tick it has failed at.
     pub from_tick: u64,
-    /// What is left of its largest thrust, in [0, 1).
+    /// What is left of its largest thrust, in [0, 1] (1: none lost).
     pub thrust_scale: f64,
 }
 
@@ -208,11 +208,11 @@ impl Plant {
         }
         let count = self.motors.as_ref().map_or(0, |m| m.rotors.count());
         for f in failures {
-            if f.rotor >= count || !(0.0..1.0).contains(&f.thrust_scale) {
+            if f.rotor >= count || !(0.0..=1.0).contains(&f.thrust_scale) {
                 return Err(PlantError::Param {
                     field: "rotor_failures",
                     reason: format!(
-                        "rotor {} with thrust_scale {}: the vehicle has {count} rotors, and what is left must lie in [0, 1)",
+                        "rotor {} with thrust_scale {}: the vehicle has {count} rotors, and what is left must lie in [0, 1]",
                         f.rotor, f.thrust_scale
                     ),
                 });

@@ -42,7 +42,19 @@ enum Kind {
     Se3 {
         rotorpy: bool,
     },
+    /// Betaflight 4.6 in the loop (`betaflight-hover`, [`FIRMWARE_SECONDS`] of it), its loop at
+    /// `hz`, recording off.
+    Firmware {
+        hz: u32,
+        inprocess: bool,
+    },
 }
+
+/// How much of `betaflight-hover` a [`Kind::Firmware`] row flies, s: its take-off and 2.5 s of
+/// hover.
+const FIRMWARE_SECONDS: f64 = 12.0;
+/// The loop rates the firmware rows fly at.
+const FIRMWARE_HZ: [u32; 4] = [1000, 2000, 4000, 8000];
 
 /// Which vehicle a [`Kind::Vehicle`] row flies.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -224,6 +236,23 @@ fn run_testbench(exe: &Path, scenario: &str, ticks: u64, args: &[String], out: &
     Ok((summary["ticks_per_s"].as_f64().context("summary.json has no ticks_per_s")?, rss, end_to_end_s))
 }
 
+/// One [`Kind::Firmware`] row: `betaflight-hover` for [`FIRMWARE_SECONDS`] at `hz`.
+fn run_firmware(exe: &Path, hz: u32, inprocess: bool, out: &Path) -> Result<Measured> {
+    let mut command = Command::new(exe);
+    command.args(["run", "betaflight-hover", "--no-record", "--out"]).arg(out);
+    command.args(["--set", &format!("duration_s={FIRMWARE_SECONDS}"), "--set", &format!("rate_hz={hz}")]);
+    if inprocess {
+        command.arg("--inprocess");
+    }
+    let started = std::time::Instant::now();
+    let o = command.stdin(Stdio::null()).output().context("cannot run quadbench")?;
+    let end_to_end_s = started.elapsed().as_secs_f64();
+    anyhow::ensure!(o.status.success(), "the Betaflight flight failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    let rate = s["ticks_per_s"].as_f64().context("no ticks_per_s in summary.json")?;
+    Ok((rate, Vec::new(), end_to_end_s))
+}
+
 /// One [`Kind::Se3`] row: its ticks/s over [`SE3_TICKS`] (RotorPy's counted inside its loop,
 /// quadbench's as every testbench row), no memory figures.
 fn run_se3(exe: &Path, repo: &Path, rotorpy: bool, out: &Path) -> Result<Measured> {
@@ -329,6 +358,16 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
             skipped.push(format!("{name}: skipped, no python3 with rotorpy and quadbench (run the tests once)"));
         }
     }
+    for hz in FIRMWARE_HZ {
+        add(format!("Betaflight 4.6 in the loop, its loop at {hz} Hz, multi-process, recording off"), Kind::Firmware {
+            hz,
+            inprocess: false,
+        });
+    }
+    add("Betaflight 4.6 in the loop, its loop at 1000 Hz, in-process, recording off".into(), Kind::Firmware {
+        hz: 1000,
+        inprocess: true,
+    });
     let steal_before = crate::host::steal_ticks();
     let wall = std::time::Instant::now();
     for round in 0..repeat.max(1) {
@@ -377,6 +416,7 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
                     }
                     run_testbench(&exe, "paper-calm", ticks, &args, &out)?
                 }
+                Kind::Firmware { hz, inprocess } => run_firmware(&exe, hz, inprocess, &out)?,
                 Kind::Se3 { rotorpy } => {
                     let repo = repo.as_deref().context("no repository")?;
                     run_se3(&exe, repo, rotorpy, &out)?
@@ -407,7 +447,11 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     for r in &rows {
         let rss: Vec<String> =
             r.rss_kib.iter().map(|(who, kib)| format!("{who} {:.1}", *kib as f64 / 1024.0)).collect();
-        println!("| {} | {:.0} | {:.1} | {:.1} | {} |", r.name, r.best, 1e6 / r.best, r.best / 1000.0, rss.join(", "));
+        let tick_hz = match r.kind {
+            Kind::Firmware { hz, .. } => f64::from(hz),
+            _ => 1000.0,
+        };
+        println!("| {} | {:.0} | {:.1} | {:.1} | {} |", r.name, r.best, 1e6 / r.best, r.best / tick_hz, rss.join(", "));
     }
     let find = |pred: &dyn Fn(&Kind) -> bool| rows.iter().find(|r| pred(&r.kind)).map_or(f64::NAN, |r| r.best);
     println!();
@@ -429,6 +473,17 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
             );
         }
     }
+    let paper_stack = find(&|k| matches!(k, Kind::Testbench { wait, record: false } if *wait == WaitStrategy::default()));
+    for hz in FIRMWARE_HZ {
+        let fw = find(&|k| matches!(k, Kind::Firmware { hz: h, inprocess: false } if *h == hz));
+        println!("| Betaflight in the loop at {hz} Hz, multi-process: × real time | {:.2} |", fw / f64::from(hz));
+    }
+    let fw_1k = find(&|k| matches!(k, Kind::Firmware { hz: 1000, inprocess: false }));
+    println!(
+        "| Betaflight in the loop at 1 kHz / the paper's stack, multi-process ({}, recording off), ticks/s | {:.3} |",
+        WaitStrategy::default().name(),
+        fw_1k / paper_stack
+    );
     let live = find(&|k| matches!(k, Kind::LiveNoViewer(_)));
     let logged = find(&|k| matches!(k, Kind::Testbench { wait, record: true } if *wait == WaitStrategy::default()));
     println!(

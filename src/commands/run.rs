@@ -190,7 +190,7 @@ pub fn fly(
     let steal_before = crate::host::steal_ticks();
     let mut tally = Tally::for_scenario(&loaded.scenario);
     let report = if flags.inprocess {
-        sim::run_until(&loaded.scenario, &mut tally, &mut observer, interrupted)?
+        sim::run_until(&loaded.scenario, dir, &mut tally, &mut observer, interrupted)?
     } else {
         let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
         let opts = supervisor::Options {

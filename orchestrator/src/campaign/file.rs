@@ -13,6 +13,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("paper-robustness", include_str!("../../campaigns/paper-robustness.toml")),
     ("fault-sweep", include_str!("../../campaigns/fault-sweep.toml")),
     ("sensor-sweep", include_str!("../../campaigns/sensor-sweep.toml")),
+    ("betaflight-robustness", include_str!("../../campaigns/betaflight-robustness.toml")),
 ];
 
 /// Names of the built-in campaigns.

@@ -130,7 +130,8 @@ pub enum FaultConfig {
         rotor: usize,
         /// When it fails, s.
         from_s: f64,
-        /// What is left of its largest thrust, in [0, 1). Default 0.
+        /// What is left of its largest thrust, in [0, 1] (1: none lost, a sweep's baseline).
+        /// Default 0.
         #[serde(default)]
         thrust_scale: f64,
     },
@@ -422,8 +423,8 @@ impl FaultConfig {
                 if *rotor >= lockstep::samples::MAX_ROTORS {
                     return fail("rotor", format!("must be below {}, got {rotor}", lockstep::samples::MAX_ROTORS));
                 }
-                if !(0.0..1.0).contains(thrust_scale) {
-                    return fail("thrust_scale", format!("must lie in [0, 1), got {thrust_scale}"));
+                if !(0.0..=1.0).contains(thrust_scale) {
+                    return fail("thrust_scale", format!("must lie in [0, 1] (1: no loss), got {thrust_scale}"));
                 }
                 time("from_s", *from_s)
             }

@@ -69,13 +69,22 @@ impl Scenario {
         let moving_air = std::iter::once(("wind".to_string(), &self.wind))
             .chain(self.disturbances.iter().enumerate().map(|(i, w)| (format!("disturbances[{i}]"), w)))
             .find(|(_, w)| w.moves_air());
+        // Moving air acts through the airframe's drag, or through the rotors' aerodynamics (all of
+        // them from the airspeed).
+        let aero = self.plant.rotors.as_ref().and_then(|r| r.aero.as_ref()).is_some_and(|a| {
+            a.parasitic_drag_n_per_mps2.iter().any(|c| *c != 0.0)
+                || [a.rotor_drag_kg_per_rad, a.induced_inflow_kg_per_rad, a.translational_lift_n_per_mps2, a.flapping_kg_m_per_rad]
+                    .iter()
+                    .any(|c| *c != 0.0)
+        });
         if let Some((table, _)) = moving_air
             && !self.plant.drag.is_active()
+            && !aero
         {
             return fail(
                 format!("{table}.kind"),
                 "moves the air, which acts on the vehicle only through its drag: set plant.drag \
-                 (e.g. linear_n_s_per_m = [0.3, 0.3, 0.3])",
+                 (e.g. linear_n_s_per_m = [0.3, 0.3, 0.3]), or give the rotors their aerodynamics (plant.rotors.aero)",
             );
         }
         Ok(())
