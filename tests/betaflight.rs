@@ -84,7 +84,11 @@ fn the_patched_firmware_is_configured_by_its_cli_arms_by_its_switch_and_answers_
     armed.channels_us[4] = 2000;
     let idle = fly(&mut fw, &mut t_us, &armed, 1000);
     let last = idle.last().expect("replies");
-    assert!(last.state.armed && !last.state.levelling, "armed by the switch, in acro (no ANGLE box set): {:?}", last.state);
+    assert!(
+        last.state.armed && !last.state.levelling,
+        "armed by the switch, in acro (no ANGLE box set): {:?}",
+        last.state
+    );
     assert!(last.motors.iter().all(|m| *m > 0.0 && *m < 0.1), "armed: the motors idle: {:?}", last.motors);
     armed.channels_us[2] = 1400;
     let up = fly(&mut fw, &mut t_us, &armed, 1000);
@@ -202,7 +206,10 @@ fn assert_hover(f: &Flight, what: &str) {
     assert!(idle[..4].iter().all(|u| *u > 0.03 && *u < 0.1), "{what}: armed, idling: {idle:?}");
     assert!(f.at(6.9).state.pos_world_m[2].abs() < 1e-6, "{what}: on the ground until the climb");
     let (altitude, drift) = f.hover(9.5, 29.5);
-    println!("betaflight hover, {what}: altitude RMS {altitude:.4} m, horizontal drift RMS {drift:.4} m; link {}", f.link);
+    println!(
+        "betaflight hover, {what}: altitude RMS {altitude:.4} m, horizontal drift RMS {drift:.4} m; link {}",
+        f.link
+    );
     assert!(altitude <= 0.05, "{what}: altitude RMS {altitude} m over the 20 s hover (bar 5 cm)");
     assert!(drift <= 0.10, "{what}: horizontal drift RMS {drift} m over the 20 s hover (bar 10 cm)");
     let end = f.run.ticks.last().expect("ticks");
@@ -263,7 +270,9 @@ fn the_hover_and_the_step_fly_within_their_bars_at_4_khz_and_the_step_at_1_khz()
         assert_eq!(f.at(14.5).tick.reference.pos_m, [0.0, -1.0, 1.0]);
         let out = f.settling_s(14.0, 22.0, [0.0, -1.0, 1.0], 0.10);
         let back = f.settling_s(22.0, 29.0, [0.0, 0.0, 1.0], 0.10);
-        println!("betaflight step at {hz} Hz: within 10 cm {out:.3} s after the step out, {back:.3} s after the step back");
+        println!(
+            "betaflight step at {hz} Hz: within 10 cm {out:.3} s after the step out, {back:.3} s after the step back"
+        );
         assert!(out > 0.5 && out <= 3.0, "{hz} Hz: settled {out} s after the step (bar 3 s)");
         assert!(back > 0.5 && back <= 3.0, "{hz} Hz: settled {back} s after the step back (bar 3 s)");
     }
@@ -344,7 +353,8 @@ fn orangebox() -> PathBuf {
     let python = env.join("bin/python");
     let lock = std::fs::File::create(common::root().join("target/pyenv-orangebox.lock")).expect("lock file");
     lock.lock().expect("lock");
-    let imports = |p: &Path| Command::new(p).args(["-c", "import orangebox"]).output().is_ok_and(|o| o.status.success());
+    let imports =
+        |p: &Path| Command::new(p).args(["-c", "import orangebox"]).output().is_ok_and(|o| o.status.success());
     if !imports(&python) {
         let venv = Command::new("python3").args(["-m", "venv", "--clear"]).arg(&env).status().expect("python3 -m venv");
         assert!(venv.success(), "python3 -m venv target/pyenv-orangebox");
@@ -361,13 +371,17 @@ fn orangebox_frames(log: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let script = "import json, sys\nfrom orangebox import Parser\np = Parser.load(sys.argv[1])\n\
 print(json.dumps(p.field_names))\nfor f in p.frames():\n    print(json.dumps(list(f.data)))\n";
     let o = Command::new(orangebox()).args(["-c", script]).arg(log).output().expect("orangebox runs");
-    assert!(o.status.success(), "orangebox reads the log whole (a log left open ends in an IndexError): {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "orangebox reads the log whole (a log left open ends in an IndexError): {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let text = String::from_utf8_lossy(&o.stdout);
     let mut lines = text.lines();
     let names: Vec<String> = serde_json::from_str(lines.next().expect("field names")).expect("json");
-    let frames = lines.map(|l| serde_json::from_str::<Vec<serde_json::Value>>(l).expect("json")).map(|v| {
-        v.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect()
-    });
+    let frames = lines
+        .map(|l| serde_json::from_str::<Vec<serde_json::Value>>(l).expect("json"))
+        .map(|v| v.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect());
     (names, frames.collect())
 }
 

@@ -473,7 +473,15 @@ fn a_campaign_on_a_real_slurm_gives_the_rows_of_a_local_one() {
     // Flown one at a time, the same digests: the runs side by side did not touch each other.
     let alone = dir.path("betaflight-alone");
     for index in [0u64, 5, 34, 35, 70, 143] {
-        ok(&["campaign", "run", "betaflight-robustness", "--out", &alone.display().to_string(), "--index", &index.to_string()]);
+        ok(&[
+            "campaign",
+            "run",
+            "betaflight-robustness",
+            "--out",
+            &alone.display().to_string(),
+            "--index",
+            &index.to_string(),
+        ]);
         let run = format!("runs/{index}/summary.json");
         assert_eq!(digest_of(&alone.join(&run)), digest_of(&bf_local.join(&run)), "run {index} alone and in the pool");
     }
@@ -481,7 +489,8 @@ fn a_campaign_on_a_real_slurm_gives_the_rows_of_a_local_one() {
     // tenth of the fourth's the firmware cannot hold 1 m, whatever the air and the IMU; with 12 %
     // it holds in every condition flown.
     let report = std::fs::read_to_string(bf_local.join("report.md")).expect("report.md");
-    let row = |label: &str| report.lines().find(|l| l.contains(&format!("| {label} |"))).unwrap_or_default().to_string();
+    let row =
+        |label: &str| report.lines().find(|l| l.contains(&format!("| {label} |"))).unwrap_or_default().to_string();
     for imu in ["IMU as declared", "IMU noise x4", "10 % of IMU samples lost"] {
         assert_eq!(row(&format!("{imu}, rotor at 10 %")).matches("0 of 2 fly").count(), 4, "{imu}, 10 %:\n{report}");
         assert_eq!(row(&format!("{imu}, rotor at 12 %")).matches("2 of 2 fly").count(), 4, "{imu}, 12 %:\n{report}");

@@ -65,6 +65,11 @@ pub struct BetaflightParams {
     pub blackbox: String,
     /// The pilot.
     pub pilot: PilotParams,
+    /// How long each end of the firmware's link polls for the other's packet before it blocks,
+    /// µs of wall time (only the speed depends on it). Default: 50 in-process, 0 as a component
+    /// process (1000 if the run's wait strategy spins).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub link_spin_us: Option<u64>,
     /// The tick rate, Hz: the testbench sets it to the scenario's `rate_hz` (the firmware's
     /// gyro and PID loop run at it, one sample a tick).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -80,6 +85,7 @@ impl Default for BetaflightParams {
             rc_rate_hz: 500.0,
             blackbox: "1/1".into(),
             pilot: PilotParams::default(),
+            link_spin_us: None,
             tick_rate_hz: None,
         }
     }
@@ -230,13 +236,17 @@ impl Bridge {
         }
         self.period_us = 1_000_000 / u64::from(loop_hz);
         self.rc_every = ((f64::from(loop_hz) / self.params.rc_rate_hz).round() as u64).max(1);
-        let mut fw = Betaflight::start(&exe, &self.dir, loop_hz)?;
+        let mut fw = Betaflight::start_spinning(&exe, &self.dir, loop_hz, link_spin(&self.params))?;
         let transcript = fw.configure(&self.cli_lines())?;
         std::fs::write(self.dir.join("cli.txt"), &transcript)?;
         let mut t_us = 0;
         for _ in 0..(self.params.settle_s * f64::from(loop_hz)).round() as u64 {
             t_us += self.period_us;
-            fw.exchange(&Input { time_us: t_us, imu: Some(Imu::at_rest()), rc_us: Some(Sticks::default().channels_us) })?;
+            fw.exchange(&Input {
+                time_us: t_us,
+                imu: Some(Imu::at_rest()),
+                rc_us: Some(Sticks::default().channels_us),
+            })?;
         }
         self.offset_us = t_us + self.period_us;
         self.report.firmware =
@@ -290,6 +300,27 @@ impl Bridge {
         Ok(())
     }
 }
+
+/// How long the link's two ends poll for each other before they block, unless `link_spin_us`
+/// says: in the in-process loop (two processes, two cores) 50 µs, which doubles the rate
+/// (measured: 24-26 k against 51-59 k ticks/s at 1 kHz); as a component process not at all, unless
+/// the run spins (beside the three processes of the ring, on two cores, polling cost more than it
+/// saved: 18-25 k ticks/s with none, 10-13 k with 50 µs).
+fn link_spin(params: &BetaflightParams) -> std::time::Duration {
+    if let Some(us) = params.link_spin_us {
+        return std::time::Duration::from_micros(us);
+    }
+    if std::env::var_os(lockstep::ENV_ROLE).is_none() {
+        return std::time::Duration::from_micros(DEFAULT_IN_PROCESS_SPIN_US);
+    }
+    match lockstep::WaitStrategy::from_env().unwrap_or_default() {
+        lockstep::WaitStrategy::Spin => std::time::Duration::from_millis(1),
+        lockstep::WaitStrategy::Block | lockstep::WaitStrategy::Hybrid { .. } => std::time::Duration::ZERO,
+    }
+}
+
+/// The in-process loop's polling time on the firmware's link, µs.
+const DEFAULT_IN_PROCESS_SPIN_US: u64 = 50;
 
 impl lockstep::ControllerRole for Bridge {
     fn from_params(params: &lockstep::Params) -> Result<Self, lockstep::ParamsError> {

@@ -42,7 +42,8 @@ impl RrdFile {
     /// The file, to be opened at the first tick (its folder is checked now: a bad path fails
     /// before the run starts).
     pub fn create(path: &Path, config: &RecordingConfig) -> Result<Self, RecordingError> {
-        std::fs::File::create(path).map_err(|e| RecordingError::Io { path: path.to_path_buf(), reason: e.to_string() })?;
+        std::fs::File::create(path)
+            .map_err(|e| RecordingError::Io { path: path.to_path_buf(), reason: e.to_string() })?;
         Ok(Self { pending: Some((path.to_path_buf(), config.clone())), out: None, early: Vec::new(), period_s: 0.0 })
     }
 
@@ -95,7 +96,9 @@ impl RrdFile {
             out.stream()
                 .log_static(path, &rerun::SeriesLines::new().with_names(names.into_iter().take(width)))
                 .map_err(err)?;
-            let columns = rerun::Scalars::new(rows).columns(std::iter::repeat_n(width, frames.len())).map_err(|e| out.error(e))?;
+            let columns = rerun::Scalars::new(rows)
+                .columns(std::iter::repeat_n(width, frames.len()))
+                .map_err(|e| out.error(e))?;
             out.stream().send_columns(path, times(), columns).map_err(|e| out.error(e))?;
         }
         Ok(())

@@ -359,15 +359,15 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         }
     }
     for hz in FIRMWARE_HZ {
-        add(format!("Betaflight 4.6 in the loop, its loop at {hz} Hz, multi-process, recording off"), Kind::Firmware {
-            hz,
-            inprocess: false,
-        });
+        add(
+            format!("Betaflight 4.6 in the loop, its loop at {hz} Hz, multi-process, recording off"),
+            Kind::Firmware { hz, inprocess: false },
+        );
     }
-    add("Betaflight 4.6 in the loop, its loop at 1000 Hz, in-process, recording off".into(), Kind::Firmware {
-        hz: 1000,
-        inprocess: true,
-    });
+    add(
+        "Betaflight 4.6 in the loop, its loop at 1000 Hz, in-process, recording off".into(),
+        Kind::Firmware { hz: 1000, inprocess: true },
+    );
     let steal_before = crate::host::steal_ticks();
     let wall = std::time::Instant::now();
     for round in 0..repeat.max(1) {
@@ -473,7 +473,8 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
             );
         }
     }
-    let paper_stack = find(&|k| matches!(k, Kind::Testbench { wait, record: false } if *wait == WaitStrategy::default()));
+    let paper_stack =
+        find(&|k| matches!(k, Kind::Testbench { wait, record: false } if *wait == WaitStrategy::default()));
     for hz in FIRMWARE_HZ {
         let fw = find(&|k| matches!(k, Kind::Firmware { hz: h, inprocess: false } if *h == hz));
         println!("| Betaflight in the loop at {hz} Hz, multi-process: × real time | {:.2} |", fw / f64::from(hz));

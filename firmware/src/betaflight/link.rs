@@ -273,7 +273,10 @@ mod tests {
         b[52..56].copy_from_slice(&7000u32.to_le_bytes());
         b[64..66].copy_from_slice(&12u16.to_le_bytes());
         let r = Reply::decode(&b).expect("a reply");
-        assert_eq!((r.seq, r.time_us, r.motors, r.pid_cycles, r.uart_len), (9, 7_499_000, [0.25, 0.5, 0.75, 1.0], 7000, 12));
+        assert_eq!(
+            (r.seq, r.time_us, r.motors, r.pid_cycles, r.uart_len),
+            (9, 7_499_000, [0.25, 0.5, 0.75, 1.0], 7000, 12)
+        );
         let s = r.state();
         assert!(s.armed && s.levelling && !s.failsafe && !s.logging);
         b[0] = 0;

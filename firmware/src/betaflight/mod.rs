@@ -55,6 +55,8 @@ pub struct Betaflight {
     exited: bool,
     /// Replies that said a task was still due at the pass limit.
     busy_replies: u64,
+    /// How long each side polls for the other's packet before it blocks (wall time).
+    spin: Duration,
 }
 
 impl Betaflight {
@@ -77,14 +79,22 @@ impl Betaflight {
     }
 
     /// One packet out, its reply in (with its UART1 bytes appended to `uart_out`).
-    fn round_trip(&mut self, time_us: u64, imu: Option<&Imu>, rc: Option<&[u16; RC_CHANNELS]>, flags: u32) -> Result<Reply, FirmwareError> {
+    fn round_trip(
+        &mut self,
+        time_us: u64,
+        imu: Option<&Imu>,
+        rc: Option<&[u16; RC_CHANNELS]>,
+        flags: u32,
+    ) -> Result<Reply, FirmwareError> {
         if self.exited {
             return Err(self.stopped("it has exited".into()));
         }
         if let Some(last) = self.time_us
             && time_us < last
         {
-            return Err(self.stopped(format!("a state at {time_us} us after one at {last} us: its time never goes back")));
+            return Err(
+                self.stopped(format!("a state at {time_us} us after one at {last} us: its time never goes back"))
+            );
         }
         self.time_us = Some(time_us);
         self.seq += 1;
@@ -97,15 +107,18 @@ impl Betaflight {
             return Err(self.stopped(format!("state packet {} (at {time_us} us) could not be sent: {e}", self.seq)));
         }
         let mut head = [0u8; Reply::BYTES];
-        if let Err(e) = self.link.read_exact(&mut head) {
+        if let Err(e) = self.await_reply(&mut head) {
             let how = match e.kind() {
-                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut => format!("no reply in {REPLY_TIMEOUT:?}"),
+                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut => {
+                    format!("no reply in {REPLY_TIMEOUT:?}")
+                }
                 std::io::ErrorKind::UnexpectedEof => "it closed the link (it exited)".into(),
                 _ => e.to_string(),
             };
             return Err(self.stopped(format!("state packet {} (at {time_us} us): {how}", self.seq)));
         }
-        let reply = Reply::decode(&head).ok_or_else(|| self.stopped(format!("state packet {}: a reply that is not one", self.seq)))?;
+        let reply = Reply::decode(&head)
+            .ok_or_else(|| self.stopped(format!("state packet {}: a reply that is not one", self.seq)))?;
         if reply.seq != self.seq {
             return Err(self.stopped(format!("state packet {} answered as {}", self.seq, reply.seq)));
         }
@@ -119,6 +132,29 @@ impl Betaflight {
             self.exited = true;
         }
         Ok(reply)
+    }
+
+    /// The reply's fixed part: polled for up to the spin time, then blocked on.
+    fn await_reply(&mut self, head: &mut [u8; Reply::BYTES]) -> std::io::Result<()> {
+        let mut got = 0;
+        if !self.spin.is_zero() {
+            let until = Instant::now() + self.spin;
+            self.link.set_nonblocking(true)?;
+            while got < head.len() && Instant::now() < until {
+                match self.link.read(&mut head[got..]) {
+                    Ok(0) => break,
+                    Ok(n) => got += n,
+                    Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::hint::spin_loop(),
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                    Err(e) => {
+                        self.link.set_nonblocking(false)?;
+                        return Err(e);
+                    }
+                }
+            }
+            self.link.set_nonblocking(false)?;
+        }
+        self.link.read_exact(&mut head[got..])
     }
 
     /// A still, level vehicle on the ground one loop period after the last state, sticks at
@@ -177,6 +213,29 @@ impl Firmware for Betaflight {
     }
 
     fn start(exe: &Path, dir: &Path, loop_hz: u32) -> Result<Self, FirmwareError> {
+        Self::start_spinning(exe, dir, loop_hz, Duration::ZERO)
+    }
+
+    /// The lines, then `save` (it writes its EEPROM and exits), then a start on what it saved.
+    fn configure(&mut self, lines: &[String]) -> Result<String, FirmwareError> {
+        self.configure_lines(lines)
+    }
+
+    fn exchange(&mut self, input: &Input) -> Result<Output, FirmwareError> {
+        self.exchange_one(input)
+    }
+
+    fn finish(&mut self) -> Result<(), FirmwareError> {
+        self.finish_link()
+    }
+}
+
+impl Betaflight {
+    /// As [`Firmware::start`], each side polling for the other's packet for up to `spin` of
+    /// wall time before it blocks (the run's wait strategy: on a machine with a core to spare a
+    /// round trip is then a few microseconds instead of two wake-ups). It changes how soon a
+    /// packet is seen, never what is done with it.
+    pub fn start_spinning(exe: &Path, dir: &Path, loop_hz: u32, spin: Duration) -> Result<Self, FirmwareError> {
         std::fs::create_dir_all(dir)?;
         let log = dir.join(LOG);
         let out = std::fs::OpenOptions::new().create(true).append(true).open(&log)?;
@@ -184,6 +243,7 @@ impl Firmware for Betaflight {
         let fd = theirs.as_raw_fd();
         let mut command = Command::new(exe);
         command.arg(format!("--lockstep-fd={fd}")).arg(format!("--loop-hz={loop_hz}"));
+        command.arg(format!("--spin-us={}", spin.as_micros()));
         // The firmware dies with its parent, however the parent ends (a supervisor's SIGKILL
         // runs no destructor), and inherits its end of the link.
         // SAFETY: the closure runs in the child between fork and exec and calls only prctl and
@@ -219,16 +279,19 @@ impl Firmware for Betaflight {
             uart_out: Vec::new(),
             exited: false,
             busy_replies: 0,
+            spin,
         })
     }
 
-    /// The lines, then `save` (it writes its EEPROM and exits), then a start on what it saved.
-    fn configure(&mut self, lines: &[String]) -> Result<String, FirmwareError> {
+    fn configure_lines(&mut self, lines: &[String]) -> Result<String, FirmwareError> {
         // The CLI is entered 100 ms after a `#` on UART1 (MSP's guard time).
         let mut transcript = self.cli_line("#")?;
         for line in lines.iter().map(String::as_str).chain(["save"]) {
             if self.exited {
-                return Err(FirmwareError::Refused { line: line.into(), answer: format!("it exited before it: {transcript}") });
+                return Err(FirmwareError::Refused {
+                    line: line.into(),
+                    answer: format!("it exited before it: {transcript}"),
+                });
             }
             let answer = self.cli_line(&format!("{line}\n"))?;
             transcript.push_str(&answer);
@@ -240,11 +303,11 @@ impl Firmware for Betaflight {
             return Err(FirmwareError::Refused { line: "save".into(), answer: transcript });
         }
         self.wait_exit()?;
-        *self = Self::start(&self.exe.clone(), &self.dir.clone(), self.loop_hz)?;
+        *self = Self::start_spinning(&self.exe.clone(), &self.dir.clone(), self.loop_hz, self.spin)?;
         Ok(transcript)
     }
 
-    fn exchange(&mut self, input: &Input) -> Result<Output, FirmwareError> {
+    fn exchange_one(&mut self, input: &Input) -> Result<Output, FirmwareError> {
         let reply = self.round_trip(input.time_us, input.imu.as_ref(), input.rc_us.as_ref(), 0)?;
         if self.exited {
             return Err(self.stopped(format!("it exited at {} us (a reboot)", input.time_us)));
@@ -258,7 +321,7 @@ impl Firmware for Betaflight {
 
     /// SHUTDOWN: it disarms (as by a serial command), writes the end of its blackbox log in its
     /// own time, answers and exits.
-    fn finish(&mut self) -> Result<(), FirmwareError> {
+    fn finish_link(&mut self) -> Result<(), FirmwareError> {
         if self.exited {
             return Ok(());
         }

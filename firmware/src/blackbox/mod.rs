@@ -55,7 +55,15 @@ pub fn decoder_python(cache: &Path, progress: &mut dyn FnMut(&str)) -> Result<Pa
     };
     run(Command::new("python3").args(["-m", "venv"]).arg(&env), "python3 -m venv")?;
     run(
-        Command::new(&python).args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--no-deps", DECODER]),
+        Command::new(&python).args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--no-deps",
+            DECODER,
+        ]),
         "pip install",
     )?;
     run(Command::new(&python).args(["-c", "from betaflight_chirp_core import decoder"]), "import the decoder")?;
@@ -65,9 +73,8 @@ pub fn decoder_python(cache: &Path, progress: &mut dyn FnMut(&str)) -> Result<Pa
 
 /// The blackbox logs in a firmware folder, in order.
 pub fn log_files(firmware_dir: &Path) -> Vec<PathBuf> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(firmware_dir)
-        .map(|d| d.flatten().map(|e| e.path()).collect())
-        .unwrap_or_default();
+    let mut files: Vec<PathBuf> =
+        std::fs::read_dir(firmware_dir).map(|d| d.flatten().map(|e| e.path()).collect()).unwrap_or_default();
     files.retain(|p| {
         p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("LOG") && n.ends_with(".BFL"))
     });
@@ -98,7 +105,8 @@ pub fn read(run_dir: &Path, python: &Path) -> Result<Option<Blackbox>, FirmwareE
         }
         let text = String::from_utf8_lossy(&o.stdout);
         let mut lines = text.lines();
-        let head: serde_json::Value = serde_json::from_str(lines.next().unwrap_or("{}")).map_err(std::io::Error::other)?;
+        let head: serde_json::Value =
+            serde_json::from_str(lines.next().unwrap_or("{}")).map_err(std::io::Error::other)?;
         blackbox.looptime_us = head["looptime"].as_u64().unwrap_or(0);
         blackbox.events.extend(head["events"].as_array().into_iter().flatten().filter_map(|e| e.as_u64()));
         for line in lines {

@@ -14,7 +14,10 @@ fn builtins_parse_and_match_the_paper() {
             if name.starts_with("betaflight-") {
                 // Betaflight flies it: the firmware in the controller role, on racer5, told the
                 // tick rate its loop runs at.
-                assert_eq!((s.controller.kind, s.plant.vehicle), (controller::ControllerKind::Betaflight, Some(plant::Vehicle::Racer5)));
+                assert_eq!(
+                    (s.controller.kind, s.plant.vehicle),
+                    (controller::ControllerKind::Betaflight, Some(plant::Vehicle::Racer5))
+                );
                 assert!(s.components.controller.command.is_none());
                 let params = s.role_params(lockstep::Role::Controller);
                 assert_eq!(params.get::<f64>("betaflight.tick_rate_hz").ok().flatten(), Some(s.rate_hz));
@@ -48,8 +51,11 @@ fn builtins_parse_and_match_the_paper() {
 #[test]
 fn a_firmware_key_it_does_not_know_or_a_rate_it_cannot_run_at_is_refused_by_name() {
     let base = load("betaflight-hover", &[]).expect("ok").source;
-    let typo = base.replace("arm_at_s = 6.0", "arm_at_s = 6.0
-arm_at = 6.0");
+    let typo = base.replace(
+        "arm_at_s = 6.0",
+        "arm_at_s = 6.0
+arm_at = 6.0",
+    );
     let e = parse("bf.toml", &typo).expect_err("unknown key");
     assert!(e.field.starts_with("controller.betaflight.pilot") && e.to_string().contains("arm_at"), "{e}");
     assert_eq!(e.line, typo.lines().position(|l| l == "arm_at = 6.0").map(|i| i + 1), "{e}");

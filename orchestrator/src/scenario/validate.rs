@@ -73,9 +73,14 @@ impl Scenario {
         // them from the airspeed).
         let aero = self.plant.rotors.as_ref().and_then(|r| r.aero.as_ref()).is_some_and(|a| {
             a.parasitic_drag_n_per_mps2.iter().any(|c| *c != 0.0)
-                || [a.rotor_drag_kg_per_rad, a.induced_inflow_kg_per_rad, a.translational_lift_n_per_mps2, a.flapping_kg_m_per_rad]
-                    .iter()
-                    .any(|c| *c != 0.0)
+                || [
+                    a.rotor_drag_kg_per_rad,
+                    a.induced_inflow_kg_per_rad,
+                    a.translational_lift_n_per_mps2,
+                    a.flapping_kg_m_per_rad,
+                ]
+                .iter()
+                .any(|c| *c != 0.0)
         });
         if let Some((table, _)) = moving_air
             && !self.plant.drag.is_active()
