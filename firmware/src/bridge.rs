@@ -275,7 +275,7 @@ impl Bridge {
         });
         self.last_imu_tick = self.measurement.map(|m| m.tick);
         self.report.imu_lost += u64::from(imu.is_none());
-        let rc_us = (tick.tick % self.rc_every == 0).then_some(sticks.channels_us);
+        let rc_us = tick.tick.is_multiple_of(self.rc_every).then_some(sticks.channels_us);
         let input = Input { time_us: self.offset_us + tick.tick * self.period_us, imu, rc_us };
         let fw = self.firmware.as_mut().ok_or_else(|| std::io::Error::other("no firmware"))?;
         let out = fw.exchange(&input)?;

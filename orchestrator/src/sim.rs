@@ -238,10 +238,10 @@ pub fn run_until(
     let mut flight = Flight::new(scenario, tally, observer);
     let report = flight::fly(&mut source, &mut flight, stop);
     // The run is over for its components too (a firmware ends its log).
-    if let Err(reason) = source.processes.components.controller.finish() {
-        if report.is_ok() {
-            return Err(SimError::Component { role: Role::Controller, tick: u64::MAX, reason });
-        }
+    if let Err(reason) = source.processes.components.controller.finish()
+        && report.is_ok()
+    {
+        return Err(SimError::Component { role: Role::Controller, tick: u64::MAX, reason });
     }
     report
 }
