@@ -459,7 +459,7 @@ mod tests {
     #[test]
     fn sliding_parts_off_is_the_flc_case() {
         let on = ControllerParams::default();
-        let off = ControllerParams { sliding_mode: false, ..on };
+        let off = ControllerParams { sliding_mode: false, ..on.clone() };
         let tick = ControllerTick::from_wire(&TickSample { period_ns: 1_000_000, ..Default::default() });
         let e = EstimateSample { x_err: [0.1, 0.0, 0.0, 0.0], ..Default::default() };
         let a = PaperController::new(&on).expect("valid").law(&tick, &e);
