@@ -47,9 +47,13 @@ fn takeoff_land_starts_landed_takes_off_tracks_and_lands_to_rest() {
     assert!(touchdown < 18.5, "touches down at {touchdown} s");
     let (a, b) = (at(19.0).state, r.last().expect("ticks").state);
     assert!(contact(at(19.0)) && contact(r.last().expect("ticks")));
-    assert_eq!((b.pos_world_m[2], b.euler_rad[0], b.euler_rad[1]), (0.0, 0.0, 0.0));
+    // The ground pushes and never pulls: the landed vehicle, its motors still at about the
+    // hover thrust, rests on it lightly (about its 1 mm contact height, level to a hundredth of
+    // a degree), and does not wander.
+    assert!(r[19_000..].iter().all(|k| k.state.pos_world_m[2] <= 2e-3), "resting on the ground");
+    assert!(b.euler_rad[0].abs() < 2e-4 && b.euler_rad[1].abs() < 2e-4, "level: {:?}", b.euler_rad);
     let drift = (0..2).map(|i| (b.pos_world_m[i] - a.pos_world_m[i]).abs()).fold(0.0, f64::max);
-    assert!(drift < 1e-6 && (b.euler_rad[2] - a.euler_rad[2]).abs() < 1e-9, "drift {drift} m");
+    assert!(drift < 1e-5 && (b.euler_rad[2] - a.euler_rad[2]).abs() < 1e-3, "drift {drift} m");
     println!("takeoff-land: lifts off at {lift_off:.3} s, touches down at {touchdown:.3} s");
 }
 

@@ -148,6 +148,7 @@ pub struct ControllerParams {
     /// Which law: `paper` (the default), `model`, or the firmware `betaflight`.
     pub kind: ControllerKind,
     /// The firmware's keys (`kind = "betaflight"`).
+    #[serde(skip_serializing_if = "firmware::bridge::BetaflightParams::is_default")]
     pub betaflight: firmware::bridge::BetaflightParams,
     /// The model-based law's parameters (`kind = "model"`).
     pub model_based: model_based::ModelBasedParams,

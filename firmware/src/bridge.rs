@@ -92,6 +92,11 @@ impl Default for BetaflightParams {
 }
 
 impl BetaflightParams {
+    /// Whether these are the defaults (a controller of another kind records none of them).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
     /// Checks what can be checked before the firmware runs; the error names the key.
     pub fn validate(&self) -> Result<(), String> {
         self.pilot.validate()?;

@@ -281,7 +281,8 @@ impl Scenario {
                 let mut t = table(&self.controller);
                 // A firmware's loop runs at the tick's rate: it is told it before the first tick.
                 if self.controller.kind == controller::ControllerKind::Betaflight
-                    && let Some(toml::Value::Table(b)) = t.get_mut("betaflight")
+                    && let toml::Value::Table(b) =
+                        t.entry("betaflight").or_insert_with(|| toml::Value::Table(toml::Table::new()))
                 {
                     b.insert("tick_rate_hz".into(), toml::Value::Float(self.rate_hz));
                 }
