@@ -129,7 +129,8 @@ fn a_sigkilled_orchestrator_leaves_a_tick_log_that_recover_turns_into_the_record
         .spawn()
         .expect("spawn");
     let log = out.join("paper-wind-smc.qbticks");
-    common::wait_until_recording_grows(&log, 20, Duration::from_secs(60));
+    // Thirty buffers are about 1400 ticks.
+    common::wait_until_recording_grows(&log, 30, Duration::from_secs(60));
     child.kill().expect("SIGKILL");
     child.wait().expect("wait");
     // What the kill left: the log, and recordings no reader would finish.
@@ -286,9 +287,10 @@ fn foxglove_live_serves_the_mcap_channels_to_a_websocket_client_and_changes_noth
     assert_eq!(v["server"], "quadbench", "{v}");
     for topic in ["/state", "/tf", "/tracking_error", "/command"] {
         let n = v["topics"][topic].as_u64().unwrap_or(0);
-        // 8 s at 100 Hz is 800: a client that subscribes late or an idle stream that drops
-        // the oldest gets fewer, but data flows.
-        assert!((20..=1000).contains(&n), "{topic}: {n} messages\n{v}");
+        // 8 s at 100 Hz is 800: a client that subscribes late gets fewer, and the stream runs at
+        // idle priority, so beside busy cores it drops the oldest and sends a handful (9 seen
+        // with a busy loop on each core); but data flows, and never more than the run made.
+        assert!((1..=1000).contains(&n), "{topic}: {n} messages\n{v}");
         assert_eq!(v["encodings"][topic], "protobuf", "{v}");
     }
     // The run is the run: same digest as without the server.

@@ -187,7 +187,7 @@ struct Logged {
 }
 
 /// How long the end of a run waits for the live view to send what it has.
-const LIVE_JOIN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
+const LIVE_JOIN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
 
 impl Recording {
     /// Opens the files and starts the writer thread (or the log and its converters).

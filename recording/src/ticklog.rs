@@ -34,7 +34,7 @@ pub const MAGIC: &[u8; 8] = b"QBTICKS\n";
 pub const EXTENSION: &str = "qbticks";
 /// The log's own format version (the samples' layout is in the header).
 pub const LOG_VERSION: u32 = 1;
-/// The writer hands the file a buffer this full (about seventy ticks): the most a kill loses.
+/// The writer hands the file a buffer this full (about fifty ticks): the most a kill loses.
 pub const FLUSH_BYTES: usize = 64 * 1024;
 
 const TAG_TICK: u8 = 1;

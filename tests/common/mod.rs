@@ -151,23 +151,24 @@ pub fn shm_leftovers(orchestrator_pid: u32) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// Waits until a run's tick log (`<scenario>.qbticks`) has grown `chunks` times after it
-/// appeared: the run is ticking (the log is handed a buffer every seventy ticks or so).
+/// Waits until a run's tick log (`<scenario>.qbticks`) holds `chunks` of the writer's buffers:
+/// the run is ticking, and has passed about fifty ticks a buffer.
 /// Panics after `timeout`.
 pub fn wait_until_recording_grows(log: &Path, chunks: usize, timeout: std::time::Duration) {
+    // By bytes, not by growths seen: a buffer's write can be seen half done, which would count
+    // twice and cut the run short of the ticks a caller counts on.
     let deadline = std::time::Instant::now() + timeout;
-    let size = || std::fs::metadata(log).map(|m| m.len()).ok();
-    let mut last = None;
-    let mut grown = 0;
-    while grown < chunks {
-        assert!(std::time::Instant::now() < deadline, "{} did not grow {chunks} times in {timeout:?}", log.display());
-        let now = size();
-        if now.is_some() && last.is_some() && now > last {
-            grown += 1;
-        }
-        if now.is_some() {
-            last = last.max(now);
-        }
+    // Past the header (magic, version, the JSON's length, the JSON), which a long run's drawn
+    // reference path makes megabytes long.
+    let header = || {
+        use std::io::Read;
+        let mut b = [0u8; 16];
+        std::fs::File::open(log).ok()?.read_exact(&mut b).ok()?;
+        Some(16 + u64::from(u32::from_le_bytes([b[12], b[13], b[14], b[15]])))
+    };
+    let want = (chunks * recording::ticklog::FLUSH_BYTES) as u64;
+    while header().is_none_or(|h| std::fs::metadata(log).map_or(0, |m| m.len()) < h + want) {
+        assert!(std::time::Instant::now() < deadline, "{} did not grow {chunks} buffers in {timeout:?}", log.display());
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
 }
