@@ -66,3 +66,49 @@ quadbench.serve(Ahead)
     );
     assert_eq!(summary["ticks"], 200, "every tick before it recorded");
 }
+
+/// A Python controller at the rotor-speed level that sends `speeds` (rad/s) for the first 50
+/// ticks, then the Hummingbird's hover speed.
+fn rotor_speed_controller(speeds: &str) -> String {
+    format!(
+        r#"
+import ctypes, quadbench
+class Speeds(quadbench.Controller):
+    def step(self, tick, estimate):
+        w = {speeds} if tick.tick < 50 else [650.0] * 4
+        return quadbench.CommandSample(tick=tick.tick, level=1, rotor_cmd=(ctypes.c_double * 8)(*w))
+    def reset(self):
+        pass
+quadbench.serve(Speeds)
+"#
+    )
+}
+
+#[test]
+fn a_speed_the_motors_cannot_turn_at_is_clamped_and_said_and_one_no_esc_takes_ends_the_run() {
+    let dir = TempDir::new("py-clamp");
+    let vehicle = "[plant]\nvehicle = \"hummingbird\"\n";
+    // Too fast: clamped to the motors' top speed, as an ESC does; counted per rotor and said.
+    let file = python_scenario(&dir, "fast", &rotor_speed_controller("[1e300, 650.0, 650.0, 2000.0]"), vehicle);
+    let (o, _) = common::quadbench_with_python(&["run", &file, "--out", dir.path("fast").to_str().expect("utf-8")]);
+    let text = format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path("fast/summary.json")).expect("summary")).expect("json");
+    assert_eq!(summary["clamped_ticks"], serde_json::json!([50, 0, 0, 50]), "{text}");
+    assert!(text.contains("warning: rotor speed commands outside the motors' limits, clamped to them: rotor 0 on 50 ticks, rotor 3 on 50 ticks"), "{text}");
+    let mcap = recording::mcap_in::read(&dir.path("fast/fast.mcap")).expect("MCAP");
+    assert!(
+        mcap.events.iter().any(|e| e.message.contains("rotor 0, 3") && e.message.contains("clamped")),
+        "an event in the recording"
+    );
+    let flags = mcap.ticks[10].state.vehicle_flags;
+    assert_eq!(
+        flags & (lockstep::samples::vehicle_flags::clamped(0) | lockstep::samples::vehicle_flags::clamped(3)),
+        lockstep::samples::vehicle_flags::clamped(0) | lockstep::samples::vehicle_flags::clamped(3)
+    );
+    // A negative speed: no ESC's, the run ends, naming the controller, the rotor and the tick.
+    let file = python_scenario(&dir, "negative", &rotor_speed_controller("[650.0, -500.0, 650.0, 650.0]"), vehicle);
+    let (_, summary) = fail(&file, &dir.path("negative"), 1);
+    let reason = summary["reason"].as_str().expect("reason");
+    assert!(reason.starts_with("controller: published command.rotor_cmd[1] = -500 at tick 0"), "{reason}");
+}

@@ -228,11 +228,12 @@ fn not_negative(field: &str, v: f64) -> Result<(), ControllerError> {
 impl ControllerParams {
     /// Checks every gain, including the Hurwitz condition (51) `α₂ α₁ > α₀`.
     pub fn validate(&self) -> Result<(), ControllerError> {
+        // Only the kind that flies is checked: its keys are the only ones built.
         if self.kind == ControllerKind::Betaflight {
-            self.betaflight.validate().map_err(|e| match e.split_once(": ") {
+            return self.betaflight.validate().map_err(|e| match e.split_once(": ") {
                 Some((field, reason)) => param(format!("betaflight.{field}"), reason),
                 None => param("betaflight", e),
-            })?;
+            });
         }
         positive("model.mass_kg", self.model.mass_kg)?;
         for i in self.model.inertia_kg_m2 {
@@ -277,10 +278,12 @@ impl ControllerParams {
             }
         }
         self.thrust_filter.validate().map_err(|e| param("thrust_filter", e.to_string()))?;
-        positive("model_based.disturbance_bandwidth_rad_s", self.model_based.disturbance_bandwidth_rad_s)?;
-        let c = self.model_based.min_tilt_cosine;
-        if !(c > 0.0 && c <= 1.0) {
-            return Err(param("model_based.min_tilt_cosine", format!("must lie in (0, 1], got {c}")));
+        if self.kind == ControllerKind::Model {
+            positive("model_based.disturbance_bandwidth_rad_s", self.model_based.disturbance_bandwidth_rad_s)?;
+            let c = self.model_based.min_tilt_cosine;
+            if !(c > 0.0 && c <= 1.0) {
+                return Err(param("model_based.min_tilt_cosine", format!("must lie in (0, 1], got {c}")));
+            }
         }
         for i in 0..4 {
             positive("smoothing.rate_limit_per_s", self.smoothing.rate_limit_per_s[i])?;

@@ -81,37 +81,51 @@ impl Default for EkfParams {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("estimator.ekf.{field}: {reason}")]
 pub struct EkfError {
-    /// The key under `[estimator.ekf]`.
-    pub field: &'static str,
+    /// The key under `[estimator.ekf]`, with its index for an array (`initial_std[2]`).
+    pub field: String,
     /// What is wrong.
     pub reason: String,
 }
 
+/// The smallest standard deviation the filter accepts: below it a variance underflows (its
+/// square is 1e-24), and a filter that sure of anything stops listening to its sensors.
+const STD_MIN: f64 = 1e-12;
+
 impl EkfParams {
-    /// Every noise positive (a zero would make the filter claim certainty it does not have).
+    /// Every noise positive (a zero would make the filter claim certainty it does not have) and
+    /// no larger than anything a sensor on a vehicle could mean: the variances must stay finite
+    /// through the covariance's products, which a 1e300 does not.
     pub fn validate(&self) -> Result<(), EkfError> {
-        let positive = |field: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 {
+        let within = |field: String, v: f64, max: f64| {
+            if v.is_finite() && (STD_MIN..=max).contains(&v) {
                 Ok(())
             } else {
-                Err(EkfError { field, reason: format!("must be positive and finite, got {v}") })
+                Err(EkfError { field, reason: format!("must lie in [{STD_MIN:e}, {max}], got {v}") })
             }
         };
-        positive("gyro_noise_std_rad_s", self.gyro_noise_std_rad_s)?;
-        positive("accel_noise_std_mps2", self.accel_noise_std_mps2)?;
-        positive("gyro_bias_walk_rad_s_per_sqrt_s", self.gyro_bias_walk_rad_s_per_sqrt_s)?;
-        positive("accel_bias_walk_mps2_per_sqrt_s", self.accel_bias_walk_mps2_per_sqrt_s)?;
-        for v in self.position_noise_std_m {
-            positive("position_noise_std_m", v)?;
+        let one = |field: &str, v: f64, max: f64| within(field.to_string(), v, max);
+        one("gyro_noise_std_rad_s", self.gyro_noise_std_rad_s, 10.0)?;
+        one("accel_noise_std_mps2", self.accel_noise_std_mps2, 100.0)?;
+        one("gyro_bias_walk_rad_s_per_sqrt_s", self.gyro_bias_walk_rad_s_per_sqrt_s, 1.0)?;
+        one("accel_bias_walk_mps2_per_sqrt_s", self.accel_bias_walk_mps2_per_sqrt_s, 10.0)?;
+        for (i, v) in self.position_noise_std_m.iter().enumerate() {
+            within(format!("position_noise_std_m[{i}]"), *v, 1e3)?;
         }
-        positive("yaw_noise_std_rad", self.yaw_noise_std_rad)?;
-        for v in self.initial_std {
-            positive("initial_std", v)?;
+        one("yaw_noise_std_rad", self.yaw_noise_std_rad, std::f64::consts::PI)?;
+        // Position m, velocity m/s, tilt rad, yaw rad, gyro bias rad/s, accelerometer bias m/s².
+        let initial_max = [1e3, 1e2, std::f64::consts::PI, std::f64::consts::PI, 10.0, 100.0];
+        for (i, (v, max)) in self.initial_std.iter().zip(initial_max).enumerate() {
+            within(format!("initial_std[{i}]"), *v, max)?;
         }
-        positive("gravity_mps2", self.gravity_mps2)?;
+        if !(self.gravity_mps2.is_finite() && (0.1..=100.0).contains(&self.gravity_mps2)) {
+            return Err(EkfError {
+                field: "gravity_mps2".into(),
+                reason: format!("must lie in [0.1, 100] m/s², got {}", self.gravity_mps2),
+            });
+        }
         if !(2..=100_000).contains(&self.history_ticks) {
             return Err(EkfError {
-                field: "history_ticks",
+                field: "history_ticks".into(),
                 reason: format!("must lie in 2..=100000, got {}", self.history_ticks),
             });
         }

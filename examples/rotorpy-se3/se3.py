@@ -53,7 +53,11 @@ def serve():
                 "q": q, "w": np.array(est.omega_body_rad_s[:]),
             }
             out = self.se3.update(tick.t_s, state, flat_output(tick.reference))
-            speeds = [float(w) for w in out["cmd_motor_speeds"]] + [0.0] * (quadbench.wire.MAX_ROTORS - 4)
+            # SE3Control returns signed speeds, sign(f) * sqrt(|f| / k_eta): a thrust below zero
+            # becomes a negative speed, which RotorPy's own vehicle clips to its minimum. No
+            # ESC takes a negative speed and quadbench ends a run sent one, so the clip is
+            # RotorPy's, done here where it can be read (its vehicle's minimum is 0 rad/s).
+            speeds = [max(float(w), 0.0) for w in out["cmd_motor_speeds"]] + [0.0] * (quadbench.wire.MAX_ROTORS - 4)
             moment = tuple(float(m) for m in out["cmd_moment"])
             return quadbench.CommandSample(
                 tick=tick.tick,

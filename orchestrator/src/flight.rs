@@ -182,6 +182,8 @@ pub struct Flight<'a> {
     observer: &'a mut dyn Observer,
     /// The built-in plant on a vehicle without rotors: only the wrench can fly it.
     rotorless_builtin_plant: bool,
+    /// Whether the first clamped rotor command has been said.
+    clamp_said: bool,
     /// Ticks recorded (the next tick to record).
     next: u64,
     started: Instant,
@@ -191,7 +193,7 @@ impl<'a> Flight<'a> {
     /// A flight of `scenario` that folds its records into `tally` and shows them to `observer`.
     pub fn new(scenario: &'a Scenario, tally: &'a mut Tally, observer: &'a mut dyn Observer) -> Self {
         let rotorless_builtin_plant = scenario.components.plant.command.is_none() && scenario.plant.rotors.is_none();
-        Self { scenario, tally, observer, rotorless_builtin_plant, next: 0, started: Instant::now() }
+        Self { scenario, tally, observer, rotorless_builtin_plant, clamp_said: false, next: 0, started: Instant::now() }
     }
 
     /// The next tick to record (the ticks recorded so far).
@@ -212,6 +214,8 @@ impl<'a> Flight<'a> {
     /// Tick `next()`'s record through every step; the ending if it ends the run.
     pub fn record(&mut self, r: &TickRecord) -> Option<Ending> {
         let bad_level = if r.command.level == level::WRENCH { None } else { self.bad_level(r) };
+        let bad_level = bad_level.or_else(|| out_of_domain(r));
+        self.say_clamped(r);
         let bad = non_finite(r);
         let derived = Derived::of(r);
         self.tally.add(r, &derived);
@@ -238,6 +242,29 @@ impl<'a> Flight<'a> {
 }
 
 impl Flight<'_> {
+    /// The first tick a rotor command was clamped to the motors' limits is an event (the
+    /// summary counts them all, per rotor).
+    fn say_clamped(&mut self, r: &TickRecord) {
+        let clamped = r.state.vehicle_flags >> lockstep::samples::vehicle_flags::CLAMPED_ROTOR_0.trailing_zeros();
+        if self.clamp_said || clamped & 0xff == 0 {
+            return;
+        }
+        self.clamp_said = true;
+        let rotors: Vec<String> = (0..8).filter(|i| clamped & (1 << i) != 0).map(|i| i.to_string()).collect();
+        self.observer.event(Event {
+            t_ns: r.tick.t_ns,
+            tick: r.tick.tick,
+            level: trace::Level::Warning,
+            source: "plant".into(),
+            message: format!(
+                "the speed command of rotor {} (tick {}) was outside the motors' limits and clamped to them, as an ESC \
+                 does; the summary counts every clamped tick",
+                rotors.join(", "),
+                r.tick.tick.saturating_sub(1)
+            ),
+        });
+    }
+
     /// Why the record's command level cannot be flown: a level this layout does not define, or
     /// rotor commands to the built-in plant of a vehicle without rotors.
     fn bad_level(&self, r: &TickRecord) -> Option<String> {
@@ -256,6 +283,41 @@ impl Flight<'_> {
         ))
     }
 }
+
+/// A command no ESC could be sent: rotor commands at the wrench level or beyond the vehicle's
+/// rotors, a negative speed target, a motor output outside 0..1.
+fn out_of_domain(r: &TickRecord) -> Option<String> {
+    let c = &r.command;
+    let rotors = r.state.rotors as usize;
+    let at = format!("at tick {} (t = {:.3} s)", r.tick.tick, r.tick.t_s());
+    let say = |i: usize, why: String| {
+        Some(format!("controller: published command.rotor_cmd[{i}] = {} {at}: {why}", c.rotor_cmd[i]))
+    };
+    for (i, u) in c.rotor_cmd.iter().enumerate() {
+        match c.level {
+            level::WRENCH if *u != 0.0 => {
+                return say(
+                    i,
+                    "rotor commands are for the rotor_speeds and motor_outputs levels, not the wrench".into(),
+                );
+            }
+            level::ROTOR_SPEEDS | level::MOTOR_OUTPUTS if rotors > 0 && i >= rotors && *u != 0.0 => {
+                return say(i, format!("the vehicle has {rotors} rotors"));
+            }
+            level::ROTOR_SPEEDS if *u < 0.0 => {
+                return say(i, "a speed target is not negative (no ESC turns a motor at that)".into());
+            }
+            level::MOTOR_OUTPUTS if !(-MOTOR_OUTPUT_ROUNDING..=1.0 + MOTOR_OUTPUT_ROUNDING).contains(u) => {
+                return say(i, "a motor output lies in 0..1".into());
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+/// How far past 0..1 a motor output may be by rounding.
+const MOTOR_OUTPUT_ROUNDING: f64 = 1e-9;
 
 /// Flies `source` to the end of the scenario, or until it ends the run or `interrupted` is set.
 /// The orchestrator's last event says how it ended.
@@ -396,6 +458,7 @@ pub fn non_finite(r: &TickRecord) -> Option<(Role, String, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use lockstep::samples::CommandSample;
 
     #[test]
     fn the_first_non_finite_number_is_named_with_its_role_and_field() {
@@ -411,6 +474,34 @@ mod tests {
         assert_eq!(non_finite(&r).map(|b| (b.0, b.1)), Some((Role::Estimator, "estimate.yaw_err[1]".into())));
         r.state.omega_body_rad_s[0] = f64::NEG_INFINITY;
         assert_eq!(non_finite(&r).map(|b| (b.0, b.1)), Some((Role::Plant, "state.omega_body_rad_s[0]".into())));
+    }
+
+    #[test]
+    fn a_command_no_esc_could_be_sent_is_named_with_its_rotor_and_why() {
+        let mut r = TickRecord::default();
+        r.state.rotors = 4;
+        r.tick.tick = 7;
+        assert_eq!(out_of_domain(&r), None, "the wrench, no rotor commands");
+        r.command.rotor_cmd[0] = 1400.0;
+        let why = out_of_domain(&r).expect("rotor commands at the wrench level");
+        assert!(
+            why.starts_with("controller: published command.rotor_cmd[0] = 1400 at tick 7") && why.contains("wrench"),
+            "{why}"
+        );
+        r.command.level = level::ROTOR_SPEEDS;
+        assert_eq!(out_of_domain(&r), None, "1400 rad/s: a speed (clamped by the plant if too fast)");
+        r.command.rotor_cmd[2] = -500.0;
+        assert!(out_of_domain(&r).is_some_and(|w| w.contains("rotor_cmd[2] = -500") && w.contains("negative")));
+        r.command.rotor_cmd[2] = 0.0;
+        r.command.rotor_cmd[6] = 1e300;
+        assert!(out_of_domain(&r).is_some_and(|w| w.contains("rotor_cmd[6]") && w.contains("4 rotors")));
+        r.command = CommandSample { level: level::MOTOR_OUTPUTS, ..CommandSample::default() };
+        r.command.rotor_cmd[..4].copy_from_slice(&[0.5, 1.0, 0.0, 1.0 + 1e-12]);
+        assert_eq!(out_of_domain(&r), None, "0..1, rounding allowed");
+        for bad in [5.0, -3.0] {
+            r.command.rotor_cmd[1] = bad;
+            assert!(out_of_domain(&r).is_some_and(|w| w.contains("rotor_cmd[1]") && w.contains("0..1")), "{bad}");
+        }
     }
 
     /// Records of a still vehicle at the reference, one non-finite thrust at `nan_at`.

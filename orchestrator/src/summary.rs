@@ -56,6 +56,10 @@ pub struct Summary {
     /// how long after the restart it was inside for good (see [`crate::recovery`]).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub recovery: Vec<crate::recovery::Recovery>,
+    /// Ticks each rotor's speed command was outside the motors' limits and clamped to them (by
+    /// rotor; absent when none was).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub clamped_ticks: Vec<u64>,
     /// Fault and restart events, `tick: [source] message` (the first 1000; all of them are in
     /// the recordings).
     pub fault_events: Vec<String>,
@@ -108,6 +112,7 @@ impl Summary {
             components,
             fault_counts: Default::default(),
             recovery: tally.recoveries(),
+            clamped_ticks: tally.clamped_ticks(),
             fault_events: Vec::new(),
             realtime: None,
             cpu_steal_s: None,

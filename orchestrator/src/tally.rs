@@ -63,6 +63,8 @@ pub struct Tally {
     previous_command: Option<[f64; 4]>,
     ticks: u64,
     recoveries: crate::recovery::Recoveries,
+    /// Ticks each rotor's speed command was clamped to the motors' limits.
+    clamped: [u64; lockstep::samples::MAX_ROTORS],
 }
 
 impl Tally {
@@ -80,6 +82,7 @@ impl Tally {
             previous_command: None,
             ticks: 0,
             recoveries: Default::default(),
+            clamped: [0; lockstep::samples::MAX_ROTORS],
         }
     }
 
@@ -101,6 +104,9 @@ impl Tally {
         h.update(samples::as_bytes(&r.estimate));
         h.update(r.command.digest_bytes());
         self.ticks += 1;
+        for (i, n) in self.clamped.iter_mut().enumerate() {
+            *n += u64::from(r.state.vehicle_flags & samples::vehicle_flags::clamped(i) != 0);
+        }
 
         let t_s = r.tick.t_s();
         if t_s >= self.settle_s {
@@ -145,6 +151,12 @@ impl Tally {
     /// The digest over every sample so far, as 32 hex digits (xxh3-128).
     pub fn digest(&self) -> String {
         format!("{:032x}", self.hasher.digest128())
+    }
+
+    /// Ticks each rotor's speed command was clamped to the motors' limits (none: empty).
+    pub fn clamped_ticks(&self) -> Vec<u64> {
+        let last = self.clamped.iter().rposition(|n| *n > 0).map_or(0, |i| i + 1);
+        self.clamped[..last].to_vec()
     }
 
     /// The metrics so far.

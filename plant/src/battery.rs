@@ -59,30 +59,35 @@ impl Default for BatteryParams {
     }
 }
 
+/// The most cells in series a pack may have.
+const MAX_CELLS: u32 = 24;
+
 /// Coulombs in one mA·h.
 const COULOMB_PER_MAH: f64 = 3.6;
 
 impl BatteryParams {
     /// `Err((field, reason))` for a pack that cannot be.
     pub fn check(&self) -> Result<(), (&'static str, String)> {
-        if self.cells == 0 {
-            return Err(("cells", "must be at least 1".into()));
+        if !(1..=MAX_CELLS).contains(&self.cells) {
+            return Err(("cells", format!("must lie in 1..={MAX_CELLS} (a pack in series), got {}", self.cells)));
         }
-        for (field, v) in
-            [("capacity_mah", self.capacity_mah), ("cell_full_v", self.cell_full_v), ("efficiency", self.efficiency)]
-        {
+        for (field, v) in [
+            ("capacity_mah", self.capacity_mah),
+            ("cell_full_v", self.cell_full_v),
+            ("efficiency", self.efficiency),
+            // A pack without resistance would give any power, and an empty cell at 0 V none.
+            ("internal_resistance_ohm", self.internal_resistance_ohm),
+            ("cell_empty_v", self.cell_empty_v),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err((field, format!("must be positive, got {v}")));
             }
         }
-        for (field, v) in [
-            ("internal_resistance_ohm", self.internal_resistance_ohm),
-            ("cell_empty_v", self.cell_empty_v),
-            ("avionics_current_a", self.avionics_current_a),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err((field, format!("must be finite and not negative, got {v}")));
-            }
+        if !(self.avionics_current_a.is_finite() && self.avionics_current_a >= 0.0) {
+            return Err((
+                "avionics_current_a",
+                format!("must be finite and not negative, got {}", self.avionics_current_a),
+            ));
         }
         if self.cell_empty_v >= self.cell_full_v {
             return Err(("cell_empty_v", format!("must be below cell_full_v ({} V)", self.cell_full_v)));
@@ -97,6 +102,34 @@ impl BatteryParams {
             && !(k.is_finite() && k > 0.0)
         {
             return Err(("speed_per_volt_rad_s_per_v", format!("must be positive, got {k}")));
+        }
+        Ok(())
+    }
+
+    /// What the pack must do for the rotors it powers: a positive terminal voltage at the start
+    /// (the avionics alone must not pull it to zero), and a speed ceiling there above the motors'
+    /// lowest speed.
+    pub fn check_against(&self, rotors: &crate::rotors::RotorsParams) -> Result<(), (&'static str, String)> {
+        let start_v = self.open_circuit_v(self.initial_charge) - self.internal_resistance_ohm * self.avionics_current_a;
+        if start_v <= 0.0 {
+            return Err((
+                "avionics_current_a",
+                format!(
+                    "{} A through {} ohm leaves the pack {start_v:.3} V at the start: the terminal voltage must stay positive",
+                    self.avionics_current_a, self.internal_resistance_ohm
+                ),
+            ));
+        }
+        let k_v = self.speed_per_volt_rad_s_per_v.unwrap_or(rotors.speed_max_rad_s / self.open_circuit_v(1.0));
+        let ceiling = k_v * start_v;
+        if ceiling < rotors.speed_min_rad_s {
+            return Err((
+                "speed_per_volt_rad_s_per_v",
+                format!(
+                    "the pack lets the motors turn at most {ceiling:.1} rad/s at the start, below their speed_min_rad_s ({})",
+                    rotors.speed_min_rad_s
+                ),
+            ));
         }
         Ok(())
     }

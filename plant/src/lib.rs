@@ -91,6 +91,9 @@ struct Motors {
     targets: rotors::Speeds,
     /// The battery capped a target over the last period.
     battery_limited: bool,
+    /// Rotors whose speed command was outside the motors' limits over the last period
+    /// (`vehicle_flags::clamped` bits).
+    clamped: u32,
     /// The motors' noise draws.
     noise: lockstep::random::Stream,
     /// Rotors that fail during the run.
@@ -172,6 +175,7 @@ impl Plant {
                     last: None,
                     targets: speeds,
                     battery_limited: false,
+                    clamped: 0,
                     noise: lockstep::random::Stream::new(0, MOTOR_NOISE_STREAM),
                     failures: Vec::new(),
                 })
@@ -254,6 +258,7 @@ impl Plant {
         if m.battery_limited {
             flags |= f::BATTERY_LIMITED;
         }
+        flags |= m.clamped;
         let (mut v, mut a, mut used) = (0.0, 0.0, 0.0);
         if let Some(b) = &self.battery {
             (v, a, used) = (b.terminal_v(), b.current_a(), b.used_mah());
@@ -327,7 +332,7 @@ impl Plant {
     pub fn reset_state(&mut self) {
         self.state = self.initial;
         if let Some(m) = &mut self.motors {
-            (m.speeds, m.last, m.targets, m.battery_limited) = (m.initial, None, m.initial, false);
+            (m.speeds, m.last, m.targets, m.battery_limited, m.clamped) = (m.initial, None, m.initial, false, 0);
         }
         self.battery = fresh_battery(&self.params);
         self.tick = 0;
@@ -344,7 +349,22 @@ impl Plant {
     pub fn step_command(&mut self, command: &Command, disturbance: &Disturbance, period_s: f64) {
         match command {
             Command::Wrench(input) => self.step(input, disturbance, period_s),
-            Command::RotorSpeeds(w) => self.step_rotor_speeds(w, disturbance, period_s),
+            Command::RotorSpeeds(w) => {
+                // A speed the motors cannot turn at is clamped to their limits, as an ESC does;
+                // it is said so (the noise the motors add is theirs, not the command's).
+                let clamped = match &self.motors {
+                    Some(m) => {
+                        let p = m.rotors.params();
+                        let out = |w: f64| w < p.speed_min_rad_s || w > p.speed_max_rad_s;
+                        (0..m.rotors.count()).filter(|i| out(w[*i])).fold(0, |f, i| f | vehicle_flags_clamped(i))
+                    }
+                    None => 0,
+                };
+                self.step_rotor_speeds(w, disturbance, period_s);
+                if let Some(m) = &mut self.motors {
+                    m.clamped = clamped;
+                }
+            }
             Command::MotorOutputs(u) => {
                 let top = self.top_speed_rad_s();
                 let Some(m) = &self.motors else { return self.step(&Input::default(), disturbance, period_s) };
@@ -365,6 +385,7 @@ impl Plant {
         let sigma = m.rotors.params().noise_rad_s;
         let mut command = [0.0; rotors::MAX_ROTORS];
         m.battery_limited = false;
+        m.clamped = 0;
         for (i, (c, w)) in command.iter_mut().zip(command_rad_s.iter().take(m.rotors.count())).enumerate() {
             let noisy = if sigma > 0.0 { w + sigma * m.noise.normal(self.tick, i as u64) } else { *w };
             let limited = m.rotors.limit(noisy);
@@ -422,6 +443,10 @@ impl Plant {
         self.applied = applied;
         self.disturbance = *disturbance;
     }
+}
+
+fn vehicle_flags_clamped(i: usize) -> u32 {
+    lockstep::samples::vehicle_flags::clamped(i)
 }
 
 /// The battery of `params` as charged at the start (with rotors only: its default `k_v` is the

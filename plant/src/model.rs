@@ -257,16 +257,40 @@ impl PlantParams {
                 reason: "every coefficient must be finite and not negative".into(),
             });
         }
-        if let Some(g) = &self.ground
-            && !(g.contact_height_m.is_finite() && g.contact_height_m >= 0.0 && (0.1..=0.5).contains(&g.friction_beta))
-        {
-            return Err(PlantError::Param {
-                field: "ground",
-                reason: format!(
-                    "contact_height_m must be finite and not negative and friction_beta in [0.1, 0.5], got {} and {}",
-                    g.contact_height_m, g.friction_beta
-                ),
-            });
+        if let Some(g) = &self.ground {
+            // The vehicle is on the ground under this height: a skid's, not a building's.
+            if !(g.contact_height_m.is_finite() && (0.0..=MAX_CONTACT_HEIGHT_M).contains(&g.contact_height_m)) {
+                return Err(PlantError::Param {
+                    field: "ground.contact_height_m",
+                    reason: format!("must lie in [0, {MAX_CONTACT_HEIGHT_M}] m, got {}", g.contact_height_m),
+                });
+            }
+            if !(0.1..=0.5).contains(&g.friction_beta) {
+                return Err(PlantError::Param {
+                    field: "ground.friction_beta",
+                    reason: format!("must lie in [0.1, 0.5] (RotorPy clamps it so), got {}", g.friction_beta),
+                });
+            }
+        }
+        for (field, v, (lo, hi)) in [
+            ("mass_kg", self.mass_kg, MASS_KG),
+            (
+                "inertia_kg_m2",
+                self.inertia_kg_m2[0].min(self.inertia_kg_m2[1]).min(self.inertia_kg_m2[2]),
+                INERTIA_KG_M2,
+            ),
+            (
+                "inertia_kg_m2",
+                self.inertia_kg_m2[0].max(self.inertia_kg_m2[1]).max(self.inertia_kg_m2[2]),
+                INERTIA_KG_M2,
+            ),
+        ] {
+            if !(lo..=hi).contains(&v) {
+                return Err(PlantError::Param {
+                    field,
+                    reason: format!("{v} is outside [{lo}, {hi}], the vehicles this model is meant for"),
+                });
+            }
         }
         if let Some(r) = &self.rotors {
             if self.rotor.is_some() {
@@ -286,6 +310,9 @@ impl PlantParams {
                 });
             }
             b.check().map_err(|(field, reason)| PlantError::Battery { field, reason })?;
+            if let Some(r) = &self.rotors {
+                b.check_against(r).map_err(|(field, reason)| PlantError::Battery { field, reason })?;
+            }
         }
         if let Some(r) = &self.rotor {
             positive("rotor.arm_length_m", r.arm_length_m)?;
@@ -301,6 +328,13 @@ impl PlantParams {
         Ok(())
     }
 }
+
+/// The highest `plant.ground.contact_height_m`, m.
+const MAX_CONTACT_HEIGHT_M: f64 = 0.05;
+/// The masses this model is meant for, kg: a 1 g micro quad to a 1 t cargo one.
+const MASS_KG: (f64, f64) = (1e-3, 1e3);
+/// The principal inertias it is meant for, kg·m².
+const INERTIA_KG_M2: (f64, f64) = (1e-9, 1e4);
 
 /// The rigid-body state.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

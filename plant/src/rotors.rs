@@ -189,10 +189,20 @@ pub struct Rotors {
     wrench_to_thrust: [[f64; 4]; MAX_ROTORS],
 }
 
+/// The farthest a rotor may be from the centre, m.
+const MAX_ARM_M: f64 = 10.0;
+
 impl Rotors {
     /// The rotors of `p`, checked.
     pub fn new(p: &RotorsParams) -> Result<Self, RotorsError> {
         let fail = |field, reason: String| Err(RotorsError { field, reason });
+        if p.positions_m.is_empty() && !p.directions.is_empty() {
+            return fail(
+                "directions",
+                "given without positions_m: a layout's preset sets its rotors' spins; give positions_m with them"
+                    .into(),
+            );
+        }
         let (positions_m, directions) = if p.positions_m.is_empty() {
             preset(p.layout, p.arm_length_m)
         } else {
@@ -205,6 +215,19 @@ impl Rotors {
             return fail(
                 "directions",
                 format!("one +1 or -1 per rotor ({} rotors), got {directions:?}", positions_m.len()),
+            );
+        }
+        if !(p.speed_min_rad_s.is_finite() && p.speed_min_rad_s >= 0.0 && p.speed_min_rad_s < p.speed_max_rad_s) {
+            return fail(
+                "speed_min_rad_s",
+                format!("must lie in [0, speed_max_rad_s = {}), got {}", p.speed_max_rad_s, p.speed_min_rad_s),
+            );
+        }
+        if positions_m.iter().flatten().chain([&p.arm_length_m]).any(|c| c.abs() > MAX_ARM_M) {
+            let field = if p.positions_m.is_empty() { "arm_length_m" } else { "positions_m" };
+            return fail(
+                field,
+                format!("a rotor more than {MAX_ARM_M} m from the centre is outside what this model is for"),
             );
         }
         if let Some(w) = p.initial_speed_rad_s

@@ -68,7 +68,15 @@ fn vehicle_series(rotors: usize, flight_controller: bool) -> Vec<Series> {
     let mut v: Vec<Series> =
         ROTOR_SERIES[..rotors].iter().map(|p| Series::new(p, &["speed (rad/s)", "target (rad/s)"])).collect();
     v.push(Series::new("vehicle/battery", &["voltage (V)", "current (A)"]));
-    v.push(Series::new("vehicle/state", &["ground contact", "saturation stage", "battery limited"]));
+    v.push(Series::new(
+        "vehicle/state",
+        &[
+            "ground contact",
+            "saturation stage",
+            "battery limited",
+            "rotors clamped (speed commands outside the limits)",
+        ],
+    ));
     if flight_controller {
         v.push(Series::new("pilot/sticks", &["roll (µs)", "pitch (µs)", "throttle (µs)", "yaw (µs)", "AUX1 (µs)"]));
         v.push(Series::new("pilot/firmware", &["armed", "angle mode", "reporting"]));
@@ -441,20 +449,22 @@ impl RrdOut {
     }
 
     /// Each rotor's (speed, target), then the battery's (voltage, current), then (contact,
-    /// saturation stage, battery limited).
+    /// saturation stage, battery limited, how many rotors' commands were clamped).
     fn vehicle_rows(r: &TickRecord, rotors: usize) -> impl Iterator<Item = [f64; 5]> {
         use lockstep::samples::{fc_flags as fc, vehicle_flags as f};
         let (s, c) = (r.state, r.command);
         let flag = |bit: u32| f64::from(u8::from(s.vehicle_flags & bit != 0));
         let fc_flag = |bit: u32| f64::from(u8::from(c.fc_flags & bit != 0));
         let stage = flag(f::SATURATED_YAW) + flag(f::SATURATED_ROLL_PITCH) + flag(f::SATURATED_THRUST);
+        let clamped =
+            (0..lockstep::samples::MAX_ROTORS).filter(|i| s.vehicle_flags & f::clamped(*i) != 0).count() as f64;
         let per_rotor = (0..rotors).map(move |i| [s.rotor_speed_rad_s[i], s.rotor_target_rad_s[i], 0.0, 0.0, 0.0]);
         let rc = c.rc_us.map(f64::from);
         let u = c.rotor_cmd;
         // Taken only as far as each series is wide (the pilot's only with a flight controller).
         per_rotor.chain([
             [s.battery_v, s.battery_current_a, 0.0, 0.0, 0.0],
-            [flag(f::GROUND_CONTACT), stage, flag(f::BATTERY_LIMITED), 0.0, 0.0],
+            [flag(f::GROUND_CONTACT), stage, flag(f::BATTERY_LIMITED), clamped, 0.0],
             [rc[0], rc[1], rc[2], rc[3], rc[4]],
             [fc_flag(fc::ARMED), fc_flag(fc::LEVELLING), fc_flag(fc::REPORTED), 0.0, 0.0],
             [u[0], u[1], u[2], u[3], 0.0],

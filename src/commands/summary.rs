@@ -23,6 +23,20 @@ pub fn write(out: &mut String, s: &Summary, dir: &Path) {
     if let Some(reason) = &s.reason {
         let _ = writeln!(out, "  reason: {reason}");
     }
+    if !s.clamped_ticks.is_empty() {
+        let per: Vec<String> = s
+            .clamped_ticks
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| **n > 0)
+            .map(|(i, n)| format!("rotor {i} on {n} ticks"))
+            .collect();
+        let _ = writeln!(
+            out,
+            "  warning: rotor speed commands outside the motors' limits, clamped to them: {}",
+            per.join(", ")
+        );
+    }
     if let Some(why) = s.no_metrics() {
         let because = match why {
             "lost" => "the vehicle left the envelope",

@@ -302,6 +302,14 @@ pub mod vehicle_flags {
     pub const BATTERY_LIMITED: u32 = 1 << 4;
     /// The battery is empty (its open-circuit voltage at the cut-off).
     pub const BATTERY_EMPTY: u32 = 1 << 5;
+    /// Rotor `i`'s speed command was outside the motors' limits and clamped to them (bit 8 + i,
+    /// one per rotor up to `MAX_ROTORS`): what an ESC does, and what the testbench counts.
+    pub const CLAMPED_ROTOR_0: u32 = 1 << 8;
+
+    /// The bit of [`CLAMPED_ROTOR_0`] for rotor `i`.
+    pub const fn clamped(i: usize) -> u32 {
+        CLAMPED_ROTOR_0 << i
+    }
 }
 
 impl StateSample {

@@ -14,6 +14,7 @@ use crate::wind::WindConfig;
 
 pub(crate) mod locate;
 mod sets;
+mod shape;
 #[cfg(test)]
 mod tests;
 mod validate;
@@ -422,15 +423,19 @@ fn resolve(origin: &str, source: &str, sets: &[String]) -> Result<(Scenario, Vec
     let table: toml::Table = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
     let mut scenario = sets::overrides(&file, sets)?;
     let user = sets::user_tree(table, sets)?;
-    let presets = scenario.fill_presets(|key| sets::has_key(&user, key));
-    scenario.validate().map_err(|e| {
-        let by_set = sets.iter().any(|s| s.split_once('=').is_some_and(|(k, _)| e.field.starts_with(k.trim())));
+    // An error names the `--set` that gave the field, else the file's line that did.
+    let located = |field: String, message: String| {
+        let by_set = sets::giver(sets, &field);
         ScenarioError {
-            file: if by_set { "--set".into() } else { origin.to_string() },
-            line: if by_set { None } else { locate::locate(source, &e.field) },
-            field: e.field,
-            message: e.reason,
+            file: by_set.map_or_else(|| origin.to_string(), |set| format!("--set {set}")),
+            line: if by_set.is_some() { None } else { locate::locate(source, &field) },
+            field,
+            message,
         }
-    })?;
+    };
+    let read = toml::Value::try_from(&scenario).map_err(|e| located("(scenario)".into(), e.to_string()))?;
+    shape::check(&user, &read).map_err(|(field, reason)| located(field, reason))?;
+    let presets = scenario.fill_presets(|key| sets::has_key(&user, key));
+    scenario.validate().map_err(|e| located(e.field, e.reason))?;
     Ok((scenario, presets))
 }

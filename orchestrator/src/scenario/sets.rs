@@ -28,8 +28,26 @@ pub fn settable_keys(scenario: &Scenario) -> Vec<String> {
 /// `[1, 2]`, `"text"`) or bare text.
 pub fn apply_sets(scenario: &Scenario, sets: &[String]) -> Result<Scenario, ScenarioError> {
     let scenario = overrides(scenario, sets)?;
-    scenario.validate().map_err(|e| set_err(&e.field, e.reason))?;
+    scenario.validate().map_err(|e| {
+        let by = giver(sets, &e.field).unwrap_or_default();
+        ScenarioError {
+            file: format!("--set {by}").trim_end().to_string(),
+            line: None,
+            field: e.field,
+            message: e.reason,
+        }
+    })?;
     Ok(scenario)
+}
+
+/// The last `--set` whose key is `field` or a table above it: the one that gave the field.
+pub(super) fn giver<'a>(sets: &'a [String], field: &str) -> Option<&'a str> {
+    sets.iter().rev().map(String::as_str).find(|s| {
+        s.split_once('=').is_some_and(|(k, _)| {
+            let k = k.trim();
+            field == k || field.strip_prefix(k).is_some_and(|rest| rest.starts_with(['.', '[']))
+        })
+    })
 }
 
 fn set_err(field: &str, message: String) -> ScenarioError {
@@ -55,7 +73,12 @@ pub(super) fn overrides(scenario: &Scenario, sets: &[String]) -> Result<Scenario
             } else {
                 msg
             };
-            return Err(set_err(key, hint));
+            return Err(ScenarioError {
+                file: format!("--set {set}"),
+                line: None,
+                field: key.to_string(),
+                message: hint,
+            });
         }
     }
     root.try_into().map_err(|e: toml::de::Error| set_err("(scenario)", e.message().to_string()))

@@ -266,3 +266,157 @@ fn a_vehicle_preset_fills_the_plant_field_by_field_and_every_preset_parses() {
         s.validate().expect("a preset flies a valid plant");
     }
 }
+
+/// The vehicle the cases below start from (`H` in issue 35's list).
+const H: &str = "name = \"r\"\nduration_s = 1\n[plant]\nvehicle = \"hummingbird\"\n";
+
+/// What `check` says of `H` with `extra` (and `sets`): `(file, line, field, message)`.
+fn refused(extra: &str, sets: &[&str]) -> (String, Option<usize>, String, String) {
+    let dir = std::env::temp_dir().join(format!("qb-refused-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join(format!("{:x}.toml", xxhash_rust::xxh3::xxh3_64(format!("{extra}{sets:?}").as_bytes())));
+    std::fs::write(&path, format!("{H}{extra}")).expect("write");
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let e = load(path.to_str().expect("utf-8"), &sets).expect_err(extra);
+    let _ = std::fs::remove_file(&path);
+    let file = if e.file.starts_with("--set ") { "--set".to_string() } else { "file".to_string() };
+    (file, e.line, e.field, e.message)
+}
+
+/// A scenario's extra lines and `--set`s, and the refusal they must give: where (`file` or
+/// `--set`), the line, the field, and a part of the reason.
+type Refusal = (&'static str, &'static [&'static str], (&'static str, Option<usize>, &'static str, &'static str));
+
+/// Issue 35's numbered cases, each refused by the field the user wrote.
+const REFUSALS: &[Refusal] = &[
+    // 1. A rotor the vehicle does not have, in the file or by --set.
+    (
+        "[[faults]]\nkind = \"rotor_failure\"\nrotor = 5\nfrom_s = 0.1\n",
+        &[],
+        ("file", Some(7), "faults[0].rotor", "has 4 rotors"),
+    ),
+    (
+        "",
+        &["faults=[{kind=\"rotor_failure\", rotor=5, from_s=0.1}]"],
+        ("--set", None, "faults[0].rotor", "has 4 rotors"),
+    ),
+    // 2. A lag too fast for the integration step, and the substeps it would need.
+    (
+        "[plant.rotors]\ntau_up_s = 1e-5\ntau_down_s = 1e-5\n",
+        &[],
+        ("file", Some(6), "plant.rotors.tau_up_s", "plant.substeps >= 40"),
+    ),
+    ("[plant.rotors]\ntau_up_s = 5e-5\n", &[], ("file", Some(6), "plant.rotors.tau_up_s", "plant.substeps >= 8")),
+    ("mass_kg = 1e-6\n", &[], ("file", Some(5), "plant.mass_kg", "outside")),
+    ("[plant.rotors]\narm_length_m = 1e5\n", &[], ("file", Some(6), "plant.rotors.arm_length_m", "10 m")),
+    // 3. Arrays too long.
+    (
+        "[initial]\npos_world_m = [0.5, 0, 0, 7]\n",
+        &[],
+        ("file", Some(6), "initial.pos_world_m", "takes 3 values, got 4"),
+    ),
+    (
+        "[plant.rotors]\npositions_m = [[0.1, 0.1, 0, 9], [0.1, -0.1, 0], [-0.1, -0.1, 0], [-0.1, 0.1, 0]]\ndirections = [1.0, -1.0, 1.0, -1.0]\n",
+        &[],
+        ("file", Some(6), "plant.rotors.positions_m[0]", "takes 3 values, got 4"),
+    ),
+    (
+        "[plant.rotors.aero]\nparasitic_drag_n_per_mps2 = [1, 2, 3, 4]\n",
+        &[],
+        ("file", Some(6), "plant.rotors.aero.parasitic_drag_n_per_mps2", "takes 3 values"),
+    ),
+    // 4. A table as a positional array.
+    ("ground = [5.0, 0.3, true]\n", &[], ("file", Some(5), "plant.ground", "is a table")),
+    ("rotors = []\n", &[], ("file", Some(5), "plant.rotors", "is a table")),
+    ("battery = [1, 0.001]\n", &[], ("file", Some(5), "plant.battery", "is a table")),
+    // 5. The ground.
+    ("[plant.ground]\ncontact_height_m = 5\n", &[], ("file", Some(6), "plant.ground.contact_height_m", "[0, 0.05]")),
+    (
+        "[plant.ground]\n[initial]\npos_world_m = [0, 0, -1]\n",
+        &[],
+        ("file", Some(7), "initial.pos_world_m", "below the ground"),
+    ),
+    // 6. Spins without rotors to spin.
+    (
+        "[plant.rotors]\ndirections = [1.0, 1.0]\n",
+        &[],
+        ("file", Some(6), "plant.rotors.directions", "without positions_m"),
+    ),
+    // 8. The battery's physics.
+    (
+        "[plant.battery]\ninternal_resistance_ohm = 0\n",
+        &[],
+        ("file", Some(6), "plant.battery.internal_resistance_ohm", "positive"),
+    ),
+    ("[plant.battery]\ncell_empty_v = 0\n", &[], ("file", Some(6), "plant.battery.cell_empty_v", "positive")),
+    (
+        "[plant.battery]\navionics_current_a = 1e4\n",
+        &[],
+        ("file", Some(6), "plant.battery.avionics_current_a", "terminal voltage"),
+    ),
+    ("[plant.battery]\ncells = 1000\n", &[], ("file", Some(6), "plant.battery.cells", "1..=24")),
+    (
+        "[plant.battery]\nspeed_per_volt_rad_s_per_v = 1.0\n[plant.rotors]\nspeed_min_rad_s = 100\n",
+        &[],
+        ("file", Some(6), "plant.battery.speed_per_volt_rad_s_per_v", "below their speed_min_rad_s"),
+    ),
+    // 9. The field, not a value or a header, at the line or the --set that gave it.
+    ("[plant.rotors]\ntau_up_s = \"abc\"\n", &[], ("file", Some(6), "plant.rotors.tau_up_s", "invalid type")),
+    (
+        "[[faults]]\nkind = \"rotor_failure\"\nrotor = -1\nfrom_s = 0.1\n",
+        &[],
+        ("file", Some(7), "faults[0].rotor", "-1"),
+    ),
+    (
+        "[reference]\nkind = \"waypoints\"\npoints = [\n  { at_s = 0.0, pos_m = [0, 0, 0] },\n  { at_s = 1.0, pos_m = [0, 0] },\n]\n",
+        &[],
+        ("file", Some(9), "reference.points[1].pos_m", "invalid length 2"),
+    ),
+    ("rotors = {}\n[plant.rotors]\ntau_up_s = 0.01\n", &[], ("file", Some(6), "plant.rotors", "duplicate key")),
+    ("ground = true\n", &[], ("file", Some(5), "plant.ground", "invalid type")),
+    ("rotor = {  }\n", &[], ("file", Some(5), "plant.rotor", "missing field")),
+    (
+        "[plant.ground]\n",
+        &["plant.ground.friction_beta=2"],
+        ("--set", None, "plant.ground.friction_beta", "[0.1, 0.5]"),
+    ),
+    (
+        "[plant.rotors]\nspeed_min_rad_s = 2000\n",
+        &[],
+        ("file", Some(6), "plant.rotors.speed_min_rad_s", "speed_max_rad_s = 1500"),
+    ),
+    // What the suite's fuzzer found flew as NaN: drag too stiff for the step, air beyond any
+    // storm's, a sensor noise whose variance overflows.
+    (
+        "[plant.drag]\nlinear_n_s_per_m = [1e6, 0, 0]\n",
+        &[],
+        ("file", Some(6), "plant.drag.linear_n_s_per_m[0]", "plant.substeps >= "),
+    ),
+    (
+        "[wind]\nkind = \"constant\"\nwind_world_mps = [0, 1e300, 0]\n",
+        &[],
+        ("file", Some(7), "wind.wind_world_mps[1]", "[-120, 120] m/s"),
+    ),
+    (
+        "[estimator]\nkind = \"ekf\"\n[estimator.ekf]\nposition_noise_std_m = [2e305, 0.02, 0.05]\n",
+        &[],
+        ("file", Some(8), "estimator.ekf.position_noise_std_m[0]", "must lie in"),
+    ),
+];
+
+#[test]
+fn what_check_accepts_flies_as_written_and_each_refusal_names_the_field_the_user_wrote() {
+    for (extra, sets, (file, line, field, says)) in REFUSALS {
+        let got = refused(extra, sets);
+        assert_eq!((got.0.as_str(), got.1, got.2.as_str()), (*file, *line, *field), "{extra:?} {sets:?}: {}", got.3);
+        assert!(got.3.contains(says), "{extra:?}: {} (wanted {says:?})", got.3);
+    }
+    // 7. Moving air acts on a vehicle through its rotors' aerodynamics.
+    let windy = format!("{H}[wind]\nkind = \"constant\"\nwind_world_mps = [3, 0, 0]\n");
+    parse("w.toml", &windy).expect("a constant wind on the Hummingbird, whose rotors feel the airspeed");
+    // Only the kind that flies is checked: the observer's bandwidth bound does not refuse a slow
+    // rate that the paper's differentiators fly.
+    load("paper-calm", &["rate_hz=50".into()]).expect("the differentiators at 50 Hz");
+    let e = load("paper-calm", &["rate_hz=50".into(), "estimator.kind=\"observer\"".into()]).expect_err("the observer");
+    assert!(e.field.starts_with("estimator.observer"), "{e}");
+}

@@ -7,6 +7,12 @@ use crate::field::{FieldError, fail};
 
 use super::Scenario;
 
+/// The longest RK4 step for a first-order lag, in lags (its stability limit is about 2.785).
+const MAX_STEP_PER_LAG: f64 = 2.5;
+/// The airspeed at which quadratic drag's stiffness is checked, m/s: a quadrotor's top speed in
+/// a strong wind. Drag `k v²` acts on a speed change as a lag of `m / (2 k v)`.
+const DRAG_CHECK_AIRSPEED_MPS: f64 = 30.0;
+
 impl Scenario {
     /// Checks every value; the error's field is the dotted path from the scenario's root.
     pub fn validate(&self) -> Result<(), FieldError> {
@@ -34,6 +40,12 @@ impl Scenario {
         if self.ticks() == 0 {
             return fail("duration_s", "is shorter than one control period");
         }
+        if self.plant.ground.is_some() && self.initial.pos_world_m[2] < 0.0 {
+            return fail(
+                "initial.pos_world_m",
+                format!("starts {} m below the ground ([plant.ground] is at z = 0)", -self.initial.pos_world_m[2]),
+            );
+        }
         let settle = self.settle_window_s();
         if !(settle.is_finite() && settle >= 0.0 && settle < self.duration_s) {
             return fail("settle_s", format!("must lie in [0, duration_s = {}), got {settle}", self.duration_s));
@@ -57,6 +69,7 @@ impl Scenario {
             let (field, reason) = e.field_and_reason();
             FieldError { field: format!("plant.{field}"), reason }
         })?;
+        self.validate_step()?;
         self.sensors.resolve(self.rate_hz).map_err(|plant::sensors::SensorError { field, reason }| FieldError {
             field: format!("sensors.{field}"),
             reason,
@@ -95,15 +108,73 @@ impl Scenario {
         Ok(())
     }
 
+    /// The motors' lag against the integration step: RK4 integrates a first-order lag `τ` only
+    /// in steps up to about 2.8 τ (past it the speeds blow up at the first tick); this keeps a
+    /// margin.
+    fn validate_step(&self) -> Result<(), FieldError> {
+        let substeps = f64::from(self.plant.substeps.max(1));
+        let step_s = 1.0 / (self.rate_hz * substeps);
+        // Every first-order lag the integrator must follow: the motors', and drag's on the
+        // vehicle's speed (`m / c` for linear drag, `m / (2 k v)` for quadratic at a high airspeed).
+        let mut lags: Vec<(String, f64)> = Vec::new();
+        if let Some(r) = &self.plant.rotors {
+            lags.push(("plant.rotors.tau_up_s".into(), r.tau_up_s));
+            lags.push(("plant.rotors.tau_down_s".into(), r.tau_down_s));
+        }
+        let m = self.plant.mass_kg;
+        for (i, c) in self.plant.drag.linear_n_s_per_m.iter().enumerate() {
+            lags.push((format!("plant.drag.linear_n_s_per_m[{i}]"), m / c));
+        }
+        for (i, k) in self.plant.drag.quadratic_n_s2_per_m2.iter().enumerate() {
+            lags.push((format!("plant.drag.quadratic_n_s2_per_m2[{i}]"), m / (2.0 * k * DRAG_CHECK_AIRSPEED_MPS)));
+        }
+        let Some((field, tau)) = lags.into_iter().filter(|(_, tau)| *tau > 0.0).min_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            return Ok(());
+        };
+        if step_s > MAX_STEP_PER_LAG * tau {
+            let needed = (1.0 / (self.rate_hz * MAX_STEP_PER_LAG * tau)).ceil();
+            let what = if field.starts_with("plant.drag") {
+                format!("drag this strong on {m} kg acts as a lag of {tau:.3e} s")
+            } else {
+                format!("a lag of {tau} s")
+            };
+            return fail(
+                field,
+                format!(
+                    "{what}, which cannot be integrated in steps of {:.3e} s (rate_hz = {}, plant.substeps = {}): it \
+                     needs plant.substeps >= {needed}, or a lag of at least {:.3e} s",
+                    step_s,
+                    self.rate_hz,
+                    self.plant.substeps,
+                    step_s / MAX_STEP_PER_LAG
+                ),
+            );
+        }
+        Ok(())
+    }
+
     /// Each fault, and crashes against each other: a role cannot crash again before it is back.
     fn validate_faults(&self) -> Result<(), FieldError> {
+        let rotors = self.plant.rotors.as_ref().and_then(|r| plant::rotors::Rotors::new(r).ok()).map(|r| r.count());
         for (i, f) in self.faults.iter().enumerate() {
             f.validate().map_err(|e| e.within(&format!("faults[{i}]")))?;
-            if matches!(f, FaultConfig::RotorFailure { .. }) && self.plant.rotors.is_none() {
-                return fail(
-                    format!("faults[{i}].kind"),
-                    "a rotor_failure needs a vehicle with rotors ([plant.rotors] or plant.vehicle)",
-                );
+            if let FaultConfig::RotorFailure { rotor, .. } = f {
+                match rotors {
+                    None => {
+                        return fail(
+                            format!("faults[{i}].kind"),
+                            "a rotor_failure needs a vehicle with rotors ([plant.rotors] or plant.vehicle)",
+                        );
+                    }
+                    Some(n) if *rotor >= n => {
+                        return fail(
+                            format!("faults[{i}].rotor"),
+                            format!("the vehicle has {n} rotors, numbered 0 to {}; got {rotor}", n - 1),
+                        );
+                    }
+                    Some(_) => {}
+                }
             }
         }
         let crashes: Vec<(usize, lockstep::Role, u64, u64)> = self
@@ -130,16 +201,26 @@ impl Scenario {
 
     /// The estimator's and the controller's parameters, and the components' commands.
     fn validate_roles(&self) -> Result<(), FieldError> {
-        let differentiator = &self.estimator.differentiator;
-        differentiator.validate().map_err(|e| FieldError::new("estimator.differentiator", e.to_string()))?;
-        if let Some(z_yaw) = &self.estimator.z_yaw {
-            z_yaw.validate().map_err(|e| FieldError::new("estimator.z_yaw", e.to_string()))?;
+        // Only the kind that flies is checked: its keys are the only ones built.
+        match self.estimator.kind {
+            estimator::EstimatorKind::Differentiator => {
+                let differentiator = &self.estimator.differentiator;
+                differentiator.validate().map_err(|e| FieldError::new("estimator.differentiator", e.to_string()))?;
+                if let Some(z_yaw) = &self.estimator.z_yaw {
+                    z_yaw.validate().map_err(|e| FieldError::new("estimator.z_yaw", e.to_string()))?;
+                }
+            }
+            estimator::EstimatorKind::Observer => self
+                .estimator
+                .observer
+                .validate(Some(1.0 / self.rate_hz))
+                .map_err(|e| FieldError::new(format!("estimator.observer.{}", e.field), e.reason))?,
+            estimator::EstimatorKind::Ekf => self
+                .estimator
+                .ekf
+                .validate()
+                .map_err(|e| FieldError::new(format!("estimator.ekf.{}", e.field), e.reason))?,
         }
-        self.estimator
-            .observer
-            .validate(Some(1.0 / self.rate_hz))
-            .map_err(|e| FieldError::new(format!("estimator.observer.{}", e.field), e.reason))?;
-        self.estimator.ekf.validate().map_err(|e| FieldError::new(format!("estimator.ekf.{}", e.field), e.reason))?;
         self.controller.validate().map_err(|controller::ControllerError::Param { field, reason }| FieldError {
             field: format!("controller.{field}"),
             reason,

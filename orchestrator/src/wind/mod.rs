@@ -10,6 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::random::Stream;
 
+mod validate;
+
 /// One foot, m (MIL-F-8785C states its low-altitude model in feet).
 const FT_M: f64 = 0.3048;
 /// 20 ft, m: the height of the reference wind speed `W20`.
@@ -168,63 +170,6 @@ impl WindConfig {
             WindConfig::Constant { wind_world_mps, .. } => wind_world_mps.iter().any(|v| *v != 0.0),
             WindConfig::Gust { peak_wind_mps, .. } => peak_wind_mps.iter().any(|v| *v != 0.0),
             WindConfig::Dryden { .. } | WindConfig::Shear { .. } => true,
-        }
-    }
-
-    /// Checks the parameters; the error is `(field, reason)` relative to the model's table.
-    pub fn validate(&self) -> Result<(), crate::field::FieldError> {
-        use crate::field::fail;
-        let all_finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        let finite = |f: &'static str, v: &[f64]| {
-            if all_finite(v) { Ok(()) } else { fail(f, "every number must be finite".to_string()) }
-        };
-        let positive = |f: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { fail(f, format!("must be positive, got {v}")) }
-        };
-        match self {
-            WindConfig::None => Ok(()),
-            WindConfig::Paper { bias_n, amplitude_n, omega_rad_s } => {
-                finite("bias_n", bias_n)?;
-                finite("amplitude_n", amplitude_n)?;
-                finite("omega_rad_s", omega_rad_s)
-            }
-            WindConfig::Constant { force_world_n, torque_body_nm, wind_world_mps } => {
-                finite("force_world_n", force_world_n)?;
-                finite("torque_body_nm", torque_body_nm)?;
-                finite("wind_world_mps", wind_world_mps)
-            }
-            WindConfig::Gust { start_s, duration_s, peak_wind_mps, peak_force_n, peak_torque_nm } => {
-                if !(start_s.is_finite() && *start_s >= 0.0) {
-                    return fail("start_s", format!("must be finite and not negative, got {start_s}"));
-                }
-                positive("duration_s", *duration_s)?;
-                finite("peak_wind_mps", peak_wind_mps)?;
-                finite("peak_force_n", peak_force_n)?;
-                finite("peak_torque_nm", peak_torque_nm)
-            }
-            WindConfig::Dryden { w20_mps, origin_agl_m, direction_deg, airspeed_mps, .. } => {
-                if let Some(w) = w20_mps {
-                    positive("w20_mps", *w)?;
-                }
-                positive("origin_agl_m", *origin_agl_m)?;
-                finite("direction_deg", &[*direction_deg])?;
-                if let Some(v) = airspeed_mps {
-                    positive("airspeed_mps", *v)?;
-                }
-                Ok(())
-            }
-            WindConfig::Shear { w20_mps, direction_deg, origin_agl_m, roughness_m } => {
-                if !(w20_mps.is_finite() && *w20_mps >= 0.0) {
-                    return fail("w20_mps", format!("must be finite and not negative, got {w20_mps}"));
-                }
-                finite("direction_deg", &[*direction_deg])?;
-                positive("origin_agl_m", *origin_agl_m)?;
-                positive("roughness_m", *roughness_m)?;
-                if *roughness_m >= H20_M {
-                    return fail("roughness_m", format!("must be below 20 ft ({H20_M} m), got {roughness_m}"));
-                }
-                Ok(())
-            }
         }
     }
 }
