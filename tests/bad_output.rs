@@ -72,11 +72,12 @@ quadbench.serve(Ahead)
 fn rotor_speed_controller(speeds: &str) -> String {
     format!(
         r#"
-import ctypes, quadbench
+import quadbench
 class Speeds(quadbench.Controller):
     def step(self, tick, estimate):
         w = {speeds} if tick.tick < 50 else [650.0] * 4
-        return quadbench.CommandSample(tick=tick.tick, level=1, rotor_cmd=(ctypes.c_double * 8)(*w))
+        # A plain list, as the README shows.
+        return quadbench.CommandSample(tick=tick.tick, level=quadbench.wire.LEVEL_ROTOR_SPEEDS, rotor_cmd=w)
     def reset(self):
         pass
 quadbench.serve(Speeds)

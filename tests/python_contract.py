@@ -132,6 +132,20 @@ def main(path):
     del rt
     print("views, rounding and links agree with the Rust runtime; the controller cannot open the state")
 
+    # Array fields take plain lists, by keyword and by assignment; a shorter list leaves the
+    # rest zero, a longer one is refused by name (ctypes alone takes only its own array type).
+    c = wire.CommandSample(tick=3, level=1, rotor_cmd=[650.0] * 4)
+    assert list(c.rotor_cmd) == [650.0] * 4 + [0.0] * (wire.MAX_ROTORS - 4), list(c.rotor_cmd)
+    c.torque_nm = [0.1, 0.2, 0.3]
+    c.rc_us = (1500, 1500, 1000, 1500)
+    assert list(c.torque_nm) == [0.1, 0.2, 0.3] and c.rc_us[2] == 1000 and c.rc_us[4] == 0
+    try:
+        wire.CommandSample(rotor_cmd=[1.0] * (wire.MAX_ROTORS + 1))
+        raise AssertionError("a list longer than the field must be refused")
+    except ValueError as e:
+        assert "CommandSample.rotor_cmd takes at most" in str(e), e
+    print("array fields take plain lists")
+
     # Each role's tick, as `lockstep::roles` writes it: the plant integrates the previous tick with
     # its command, then outputs, its state flagged with the command's input flags and DOWN; the
     # estimator is fed back before it steps; the controller steps.

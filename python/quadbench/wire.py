@@ -26,8 +26,31 @@ def _named(name):
     return wrap
 
 
+class _Sample(ctypes.Structure):
+    """A wire type whose array fields also take plain lists (and tuples), as keywords or by
+    assignment: `CommandSample(rotor_cmd=[650.0] * 4)`. A shorter list leaves the rest zero; a
+    longer one is refused by name, as ctypes refuses nothing but its own array type."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **{k: self._as_field(k, v) for k, v in kwargs.items()})
+
+    def __setattr__(self, name, value):
+        super().__setattr__(name, self._as_field(name, value))
+
+    @classmethod
+    def _as_field(cls, name, value):
+        if not isinstance(value, (list, tuple)):
+            return value
+        kind = next((f[1] for f in cls._fields_ if f[0] == name), None)
+        if kind is None or not issubclass(kind, ctypes.Array):
+            return value
+        if len(value) > kind._length_:
+            raise ValueError(f"{cls.__name__}.{name} takes at most {kind._length_} values, got {len(value)}")
+        return kind(*value)
+
+
 @_named("quadbench.Header.v2")
-class FrameHeader(ctypes.Structure):
+class FrameHeader(_Sample):
     """The user header of every sample: its wall-clock publication time (never simulated time)
     and, on a paced run's clock, when the next tick is due (CLOCK_REALTIME ns; else 0)."""
 
@@ -35,12 +58,12 @@ class FrameHeader(ctypes.Structure):
 
 
 @_named("quadbench.LinkDirective.v7")
-class LinkDirective(ctypes.Structure):
+class LinkDirective(_Sample):
     _fields_ = [("lag_ticks", u32), ("mode", u32), ("cause", u32), ("reserved", u32)]
 
 
 @_named("quadbench.RoleDirective.v7")
-class RoleDirective(ctypes.Structure):
+class RoleDirective(_Sample):
     _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
 
 
@@ -49,7 +72,7 @@ SENSOR_CHANNELS = 10
 
 
 @_named("quadbench.SensorDirective.v7")
-class SensorDirective(ctypes.Structure):
+class SensorDirective(_Sample):
     _fields_ = [
         ("offset", f64 * SENSOR_CHANNELS),
         ("quantum", f64 * SENSOR_CHANNELS),
@@ -59,7 +82,7 @@ class SensorDirective(ctypes.Structure):
 
 
 @_named("quadbench.Faults.v7")
-class FaultDirectives(ctypes.Structure):
+class FaultDirectives(_Sample):
     _fields_ = [
         ("links", LinkDirective * 4),
         ("roles", RoleDirective * 3),
@@ -69,7 +92,7 @@ class FaultDirectives(ctypes.Structure):
 
 
 @_named("quadbench.Reference.v7")
-class ReferenceSample(ctypes.Structure):
+class ReferenceSample(_Sample):
     _fields_ = [
         ("pos_m", f64 * 3),
         ("vel_mps", f64 * 3),
@@ -82,7 +105,7 @@ class ReferenceSample(ctypes.Structure):
 
 
 @_named("quadbench.Disturbance.v7")
-class DisturbanceSample(ctypes.Structure):
+class DisturbanceSample(_Sample):
     _fields_ = [
         ("force_world_n", f64 * 3),
         ("torque_body_nm", f64 * 3),
@@ -93,7 +116,7 @@ class DisturbanceSample(ctypes.Structure):
 
 
 @_named("quadbench.Tick.v7")
-class TickSample(ctypes.Structure):
+class TickSample(_Sample):
     """One tick of the clock; it travels inside a `ClockSample`."""
 
     _fields_ = [
@@ -113,7 +136,7 @@ CLOCK_BATCH_TICKS = 16
 
 
 @_named("quadbench.Clock.v7")
-class ClockSample(ctypes.Structure):
+class ClockSample(_Sample):
     """What the clock topic carries: `count` consecutive ticks from `tick`, in `ticks`."""
 
     TOPIC = "quadbench/tick"
@@ -130,7 +153,7 @@ MAX_ROTORS = 8
 
 
 @_named("quadbench.State.v7")
-class StateSample(ctypes.Structure):
+class StateSample(_Sample):
     TOPIC = "quadbench/state"
     _fields_ = [
         ("tick", u64),
@@ -154,7 +177,7 @@ class StateSample(ctypes.Structure):
 
 
 @_named("quadbench.Measurement.v7")
-class MeasurementSample(ctypes.Structure):
+class MeasurementSample(_Sample):
     TOPIC = "quadbench/measurement"
     _fields_ = [
         ("tick", u64),
@@ -170,7 +193,7 @@ class MeasurementSample(ctypes.Structure):
 
 
 @_named("quadbench.Estimate.v7")
-class EstimateSample(ctypes.Structure):
+class EstimateSample(_Sample):
     TOPIC = "quadbench/estimate"
     _fields_ = [
         ("tick", u64),
@@ -189,7 +212,7 @@ class EstimateSample(ctypes.Structure):
 
 
 @_named("quadbench.Command.v7")
-class CommandSample(ctypes.Structure):
+class CommandSample(_Sample):
     TOPIC = "quadbench/command"
     _fields_ = [
         ("tick", u64),
@@ -207,7 +230,7 @@ class CommandSample(ctypes.Structure):
 
 
 @_named("quadbench.Hello")
-class HelloSample(ctypes.Structure):
+class HelloSample(_Sample):
     TOPIC = "quadbench/hello"
     _fields_ = [("role", u32), ("layout_version", u32), ("pid", u32), ("reserved", u32)]
 
