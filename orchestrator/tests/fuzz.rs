@@ -4,6 +4,9 @@
 //! that wrote it; a file that is accepted flies half a second in-process without a bad-input
 //! error (it may be lost: physical nonsense that is still a vehicle is the user's to fly).
 //!
+//! One file in four is instead a built-in by name with a mutated `--set`, whose refusal must blame
+//! that `--set` (or the line it clashed with).
+//!
 //! Seeded (`QUADBENCH_FUZZ_SEED` picks another run), at least [`FILES`] files, bounded in time.
 #![allow(clippy::expect_used)]
 
@@ -103,6 +106,26 @@ fn mutate(v: &mut toml::Value, d: &mut Draws) {
     };
 }
 
+/// The value at `path` in `root`, to read.
+fn at_ref<'a>(root: &'a toml::Value, path: &str) -> Option<&'a toml::Value> {
+    path.split('.').try_fold(root, |node, key| node.as_table()?.get(key))
+}
+
+/// Flies an accepted scenario half a second in-process: no panic, no bad-input abort. Whether
+/// the vehicle was lost (physical nonsense that is still a vehicle is the user's to fly).
+fn fly(s: &scenario::Scenario, what: &str) -> bool {
+    let mut s = s.clone();
+    s.duration_s = 0.5;
+    s.settle_s = Some(0.0);
+    let mut tally = Tally::for_scenario(&s);
+    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| orchestrator::sim::run(&s, &mut tally, |_| {})));
+    let Ok(report) = run else { panic!("{what} accepted, and the run panicked") };
+    let report = report.unwrap_or_else(|e| panic!("{what} accepted, then {e}"));
+    let bad = report.status == orchestrator::flight::Status::Aborted;
+    assert!(!bad, "{what} accepted, then aborted: {:?}", report.reason);
+    report.lost.is_some()
+}
+
 #[test]
 fn mutated_scenarios_are_refused_by_their_field_and_line_or_fly() {
     let seed: u64 = std::env::var("QUADBENCH_FUZZ_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(35);
@@ -112,9 +135,13 @@ fn mutated_scenarios_are_refused_by_their_field_and_line_or_fly() {
         .iter()
         .filter(|(name, _)| !name.starts_with("betaflight"))
         .flat_map(|(name, src)| {
-            let on = |vehicle: &str| src.replacen("[plant]", &format!("[plant]\nvehicle = \"{vehicle}\""), 1);
+            // The vehicle in the built-in's [plant], or in a [plant] of its own when it has none.
+            let on = |vehicle: &str| match src.contains("[plant]") {
+                true => src.replacen("[plant]", &format!("[plant]\nvehicle = \"{vehicle}\""), 1),
+                false => format!("{src}\n[plant]\nvehicle = \"{vehicle}\"\n"),
+            };
             let mut v = vec![(name.to_string(), src.to_string())];
-            if !src.contains("vehicle =") && src.contains("[plant]") {
+            if !src.contains("vehicle =") {
                 for vehicle in ["hummingbird", "racer5", "crazyflie"] {
                     v.push((format!("{name}+{vehicle}"), on(vehicle)));
                 }
@@ -123,10 +150,41 @@ fn mutated_scenarios_are_refused_by_their_field_and_line_or_fly() {
         })
         .collect();
     let started = Instant::now();
-    let (mut refused, mut flown, mut lost) = (0, 0, 0);
+    let (mut refused, mut flown, mut lost, mut by_set) = (0, 0, 0, 0);
     for n in 0..FILES {
         assert!(started.elapsed() < BUDGET, "{n} files in {BUDGET:?}: a run hangs or crawls");
         let (name, src) = &bases[d.below(bases.len())];
+        // One file in four is a built-in by name with one `--set` on it instead: a refusal must
+        // then name the field and blame that `--set` (or the line it clashed with).
+        if n % 4 == 3 && !name.contains('+') {
+            let root: toml::Value = toml::from_str(src).expect("a built-in parses");
+            let mut all = Vec::new();
+            paths("", &root, &mut all);
+            all.retain(|p| p != "name" && !p.contains('[') && !matches!(at_ref(&root, p), Some(toml::Value::Table(_))));
+            let Some(path) = all.get(d.below(all.len())).cloned() else { continue };
+            let mut v = at_ref(&root, &path).cloned().expect("a leaf");
+            mutate(&mut v, &mut d);
+            let set = format!("{path}={v}");
+            by_set += 1;
+            let loaded = std::panic::catch_unwind(|| scenario::load(name, std::slice::from_ref(&set)));
+            let Ok(loaded) = loaded else { panic!("{name} --set {set}: check panicked") };
+            match loaded {
+                Err(e) => {
+                    refused += 1;
+                    let named = !e.field.is_empty()
+                        && e.field.chars().all(|c| c.is_ascii_alphanumeric() || "._[]-".contains(c));
+                    assert!(
+                        named && (e.file.starts_with("--set ") || e.line.is_some()),
+                        "{name} --set {set}: {e}: no field, or neither the --set nor a line"
+                    );
+                }
+                Ok(l) => {
+                    fly(&l.scenario, &format!("{name} --set {set}"));
+                    flown += 1;
+                }
+            }
+            continue;
+        }
         let mut root: toml::Value = toml::from_str(src).expect("a built-in parses");
         let mut all = Vec::new();
         paths("", &root, &mut all);
@@ -147,28 +205,19 @@ fn mutated_scenarios_are_refused_by_their_field_and_line_or_fly() {
                     && e.field.chars().all(|c| c.is_ascii_alphanumeric() || "._[]-".contains(c));
                 assert!(named && e.line.is_some(), "{name}, {path} mutated: {e}: no field path and line\n{text}");
             }
-            Ok(mut s) => {
-                s.duration_s = 0.5;
-                s.settle_s = Some(0.0);
-                let mut tally = Tally::for_scenario(&s);
-                let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    orchestrator::sim::run(&s, &mut tally, |_| {})
-                }));
-                let Ok(report) = run else { panic!("{name}, {path} mutated: accepted, and the run panicked\n{text}") };
-                let report = report.unwrap_or_else(|e| panic!("{name}, {path} mutated: accepted, then {e}\n{text}"));
-                let bad = report.status == orchestrator::flight::Status::Aborted;
-                assert!(!bad, "{name}, {path} mutated: accepted, then aborted: {:?}\n{text}", report.reason);
+            Ok(s) => {
+                lost += usize::from(fly(&s, &format!("{name}, {path} mutated:\n{text}\n")));
                 flown += 1;
-                lost += usize::from(report.lost.is_some());
             }
         }
     }
     println!(
-        "fuzz (seed {seed}): {FILES} files, {refused} refused by field and line, {flown} flown ({lost} of them lost), in {:.1?}",
+        "fuzz (seed {seed}): {FILES} files ({by_set} a built-in with a mutated --set), {refused} refused by field and line \
+         or --set, {flown} flown ({lost} of them lost), in {:.1?}",
         started.elapsed()
     );
     assert!(
-        refused > FILES / 4 && flown > FILES / 10,
-        "the mutations exercise both sides: {refused} refused, {flown} flown"
+        refused > FILES / 4 && flown > FILES / 10 && by_set > FILES / 30,
+        "the mutations exercise both sides and both ways in: {refused} refused, {flown} flown, {by_set} by --set"
     );
 }
