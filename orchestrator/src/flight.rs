@@ -245,12 +245,13 @@ impl Flight<'_> {
     /// The first tick a rotor command was clamped to the motors' limits is an event (the
     /// summary counts them all, per rotor).
     fn say_clamped(&mut self, r: &TickRecord) {
-        let clamped = r.state.vehicle_flags >> lockstep::samples::vehicle_flags::CLAMPED_ROTOR_0.trailing_zeros();
-        if self.clamp_said || clamped & 0xff == 0 {
+        use lockstep::samples::{MAX_ROTORS, vehicle_flags::clamped};
+        let is_clamped = |i: usize| r.state.vehicle_flags & clamped(i) != 0;
+        if self.clamp_said || !(0..MAX_ROTORS).any(is_clamped) {
             return;
         }
         self.clamp_said = true;
-        let rotors: Vec<String> = (0..8).filter(|i| clamped & (1 << i) != 0).map(|i| i.to_string()).collect();
+        let rotors: Vec<String> = (0..MAX_ROTORS).filter(|i| is_clamped(*i)).map(|i| i.to_string()).collect();
         self.observer.event(Event {
             t_ns: r.tick.t_ns,
             tick: r.tick.tick,
@@ -289,9 +290,14 @@ impl Flight<'_> {
 fn out_of_domain(r: &TickRecord) -> Option<String> {
     let c = &r.command;
     let rotors = r.state.rotors as usize;
-    let at = format!("at tick {} (t = {:.3} s)", r.tick.tick, r.tick.t_s());
+    // Formatted only when a command is out: this runs every tick.
     let say = |i: usize, why: String| {
-        Some(format!("controller: published command.rotor_cmd[{i}] = {} {at}: {why}", c.rotor_cmd[i]))
+        Some(format!(
+            "controller: published command.rotor_cmd[{i}] = {} at tick {} (t = {:.3} s): {why}",
+            c.rotor_cmd[i],
+            r.tick.tick,
+            r.tick.t_s()
+        ))
     };
     for (i, u) in c.rotor_cmd.iter().enumerate() {
         match c.level {
