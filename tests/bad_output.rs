@@ -113,3 +113,116 @@ fn a_speed_the_motors_cannot_turn_at_is_clamped_and_said_and_one_no_esc_takes_en
     let reason = summary["reason"].as_str().expect("reason");
     assert!(reason.starts_with("controller: published command.rotor_cmd[1] = -500 at tick 0"), "{reason}");
 }
+
+/// One test component for every role: a plant that holds still, an estimator that estimates
+/// nothing, a controller that asks for the hover thrust, each of which publishes a NaN in one
+/// named float field (`argv`: field, index) at tick 3.
+const POISONER: &str = r#"
+import math, sys, quadbench
+from quadbench import wire
+ROLE, SAMPLE, FIELD, INDEX = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+def poison(tick, sample, name):
+    if name == SAMPLE and tick.tick == 3:
+        value = getattr(sample, FIELD)
+        if isinstance(value, float):
+            setattr(sample, FIELD, math.nan)
+        else:
+            value[INDEX] = math.nan
+    return sample
+class Plant(quadbench.Plant):
+    def output(self, tick):
+        state = poison(tick, wire.StateSample(tick=tick.tick), "state")
+        return state, poison(tick, wire.MeasurementSample(tick=tick.tick), "measurement")
+    def advance(self, tick, command):
+        pass
+    def reset(self):
+        pass
+class Estimator(quadbench.Estimator):
+    def step(self, tick, measurement):
+        return poison(tick, wire.EstimateSample(tick=tick.tick), "estimate")
+    def reset(self):
+        pass
+class Controller(quadbench.Controller):
+    def step(self, tick, estimate):
+        return poison(tick, wire.CommandSample(tick=tick.tick, thrust_n=9.81, raw_thrust_n=9.81), "command")
+    def reset(self):
+        pass
+quadbench.serve({"plant": Plant, "estimator": Estimator, "controller": Controller}[ROLE])
+"#;
+
+#[test]
+fn a_nan_in_any_float_field_of_any_published_sample_aborts_the_run_naming_the_role_and_field_at_its_tick() {
+    // The fields come from the wire's own table (`quadbench layouts`), not a list in this test:
+    // a float field added to a sample is poisoned here too.
+    let layouts: Value = serde_json::from_str(&common::quadbench_ok(&["layouts"])).expect("layouts JSON");
+    let owners = [
+        ("StateSample", "plant", "state"),
+        ("MeasurementSample", "plant", "measurement"),
+        ("EstimateSample", "estimator", "estimate"),
+        ("CommandSample", "controller", "command"),
+    ];
+    let mut cases = Vec::new();
+    for (rust, role, sample) in owners {
+        let layout = layouts.as_array().expect("array").iter().find(|t| t["rust"] == rust).expect(rust);
+        for f in layout["fields"].as_array().expect("fields") {
+            let (name, ty) = (f["name"].as_str().expect("name"), f["type"].as_str().expect("type"));
+            if ty == "f64" {
+                cases.push((role, sample, name.to_string(), None));
+            } else if let Some(n) = ty.strip_prefix("[f64; ").and_then(|t| t.strip_suffix(']')) {
+                // The last element, so that the index is seen to be named.
+                cases.push((role, sample, name.to_string(), Some(n.parse::<usize>().expect("length") - 1)));
+            }
+        }
+    }
+    assert!(cases.len() >= 31, "{} float fields", cases.len());
+    let dir = TempDir::new("py-nan-fields");
+    std::fs::write(dir.path("poison.py"), POISONER).expect("script");
+    // Two at a time: each is three processes, one of them Python.
+    let failures: Vec<String> = std::thread::scope(|scope| {
+        let chunks: Vec<_> = cases.chunks(cases.len().div_ceil(2)).collect();
+        let handles: Vec<_> = chunks
+            .into_iter()
+            .map(|chunk| {
+                let dir = &dir;
+                scope.spawn(move || {
+                    let mut failures = Vec::new();
+                    for (role, sample, field, index) in chunk {
+                        let tag = format!("{sample}-{field}");
+                        let toml = format!(
+                            "name = \"{tag}\"\nduration_s = 0.05\n[components.{role}]\ncommand = [\"python3\", \"poison.py\", \"{role}\", \"{sample}\", \"{field}\", \"{}\"]\n",
+                            index.unwrap_or(0)
+                        );
+                        let file = dir.path(&format!("{tag}.toml"));
+                        std::fs::write(&file, toml).expect("scenario");
+                        let out = dir.path(&tag);
+                        let (o, pid) = common::quadbench_with_python(&[
+                            "run", file.to_str().expect("utf-8"), "--no-record", "--out", out.to_str().expect("utf-8"),
+                        ]);
+                        let text = String::from_utf8_lossy(&o.stderr).to_string();
+                        let summary: Value = std::fs::read_to_string(out.join("summary.json"))
+                            .ok()
+                            .and_then(|s| serde_json::from_str(&s).ok())
+                            .unwrap_or(Value::Null);
+                        let named = match index {
+                            Some(i) => format!("{sample}.{field}[{i}]"),
+                            None => format!("{sample}.{field}"),
+                        };
+                        let want = format!("{role}: published {named} = NaN at tick 3 ");
+                        let reason = summary["reason"].as_str().unwrap_or_default();
+                        if o.status.code() != Some(1)
+                            || summary["status"] != "aborted"
+                            || !reason.starts_with(&want)
+                            || summary["ticks"] != 4
+                            || !shm_leftovers(pid).is_empty()
+                        {
+                            failures.push(format!("{named}: want \"{want}…\", got {summary}\n{text}"));
+                        }
+                    }
+                    failures
+                })
+            })
+            .collect();
+        handles.into_iter().flat_map(|h| h.join().expect("thread")).collect()
+    });
+    assert!(failures.is_empty(), "{} of {} fields not named:\n{}", failures.len(), cases.len(), failures.join("\n"));
+}

@@ -510,7 +510,7 @@ mod tests {
             m.accel_body_mps2 = (truth.f + bias_a + Vector3::new(n(3, 0.05), n(4, 0.05), n(5, 0.05))).into();
             m.stamp_tick[2] = k;
             m.stamp_tick[3] = k;
-            if k >= latency_ticks && (k - latency_ticks) % period_ticks == 0 {
+            if k >= latency_ticks && (k - latency_ticks).is_multiple_of(period_ticks) {
                 let s = k - latency_ticks;
                 let then = flight.at(s as f64 * 1e-3);
                 m.fresh |= fresh::POSITION | fresh::YAW;

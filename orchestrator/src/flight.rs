@@ -384,81 +384,22 @@ pub fn end<S: TickSource>(source: &mut S, flight: &mut Flight<'_>, ending: Optio
     }
 }
 
-/// Whether every number of the record's samples is finite: `x · 0` is 0 for a finite `x` and
-/// NaN for an infinite or NaN one, so the sum of them is 0 exactly when all are (no overflow:
-/// every term is 0). Branch-free, for every tick; [`non_finite`] names the culprit after.
-fn all_finite(r: &TickRecord) -> bool {
-    let (s, m, e, c) = (&r.state, &r.measurement, &r.estimate, &r.command);
-    let zero = |a: &[f64]| a.iter().fold(0.0, |acc, v| acc + v * 0.0);
-    let z = zero(&s.pos_world_m)
-        + zero(&s.vel_world_mps)
-        + zero(&s.euler_rad)
-        + zero(&s.omega_body_rad_s)
-        + zero(&s.acc_world_mps2)
-        + zero(&m.pos_world_m)
-        + m.yaw_rad * 0.0
-        + zero(&m.gyro_body_rad_s)
-        + zero(&m.accel_body_mps2)
-        + zero(&e.x_err)
-        + zero(&e.y_err)
-        + zero(&e.z_err)
-        + zero(&e.yaw_err)
-        + zero(&e.pos_world_m)
-        + zero(&e.vel_world_mps)
-        + zero(&e.euler_rad)
-        + zero(&e.omega_body_rad_s)
-        + zero(&e.acc_world_mps2)
-        + c.thrust_n * 0.0
-        + zero(&c.torque_nm)
-        + c.raw_thrust_n * 0.0
-        + zero(&c.raw_torque_nm)
-        + zero(&c.rotor_cmd)
-        + zero(&s.rotor_speed_rad_s)
-        + m.battery_v * 0.0;
-    z == 0.0
-}
-
 /// The first non-finite number of a record, in the order the ring produces them: the role that
-/// published it, the field, the value.
+/// published it, the field, the value. Every float field of every sample a component publishes
+/// is checked, from the samples' one declaration (`lockstep::samples::Described`).
 pub fn non_finite(r: &TickRecord) -> Option<(Role, String, f64)> {
-    if all_finite(r) {
+    use lockstep::samples::{all_finite, first_non_finite};
+    let (s, m, e, c) = (&r.state, &r.measurement, &r.estimate, &r.command);
+    if all_finite(s) && all_finite(m) && all_finite(e) && all_finite(c) {
         return None;
     }
-    let (s, m, e, c) = (&r.state, &r.measurement, &r.estimate, &r.command);
-    let fields: [(Role, &str, &[f64]); 19] = [
-        (Role::Plant, "state.pos_world_m", &s.pos_world_m),
-        (Role::Plant, "state.vel_world_mps", &s.vel_world_mps),
-        (Role::Plant, "state.euler_rad", &s.euler_rad),
-        (Role::Plant, "state.omega_body_rad_s", &s.omega_body_rad_s),
-        (Role::Plant, "state.acc_world_mps2", &s.acc_world_mps2),
-        (Role::Plant, "measurement.pos_world_m", &m.pos_world_m),
-        (Role::Plant, "measurement.yaw_rad", std::slice::from_ref(&m.yaw_rad)),
-        (Role::Plant, "measurement.gyro_body_rad_s", &m.gyro_body_rad_s),
-        (Role::Plant, "measurement.accel_body_mps2", &m.accel_body_mps2),
-        (Role::Estimator, "estimate.x_err", &e.x_err),
-        (Role::Estimator, "estimate.y_err", &e.y_err),
-        (Role::Estimator, "estimate.z_err", &e.z_err),
-        (Role::Estimator, "estimate.yaw_err", &e.yaw_err),
-        (Role::Estimator, "estimate.pos_world_m", &e.pos_world_m),
-        (Role::Estimator, "estimate.vel_world_mps", &e.vel_world_mps),
-        (Role::Estimator, "estimate.euler_rad", &e.euler_rad),
-        (Role::Estimator, "estimate.omega_body_rad_s", &e.omega_body_rad_s),
-        (Role::Estimator, "estimate.acc_world_mps2", &e.acc_world_mps2),
-        (Role::Controller, "command.thrust_n", std::slice::from_ref(&c.thrust_n)),
-    ];
-    let more: [(Role, &str, &[f64]); 6] = [
-        (Role::Controller, "command.torque_nm", &c.torque_nm),
-        (Role::Controller, "command.raw_thrust_n", std::slice::from_ref(&c.raw_thrust_n)),
-        (Role::Controller, "command.raw_torque_nm", &c.raw_torque_nm),
-        (Role::Controller, "command.rotor_cmd", &c.rotor_cmd),
-        (Role::Plant, "state.rotor_speed_rad_s", &s.rotor_speed_rad_s),
-        (Role::Plant, "measurement.battery_v", std::slice::from_ref(&m.battery_v)),
-    ];
-    fields.iter().chain(&more).find_map(|(role, field, values)| {
-        let i = values.iter().position(|v| !v.is_finite())?;
-        let field = if values.len() == 1 { field.to_string() } else { format!("{field}[{i}]") };
-        Some((*role, field, values[i]))
-    })
+    let named = |role: Role, sample: &str, found: Option<(String, f64)>| {
+        found.map(|(field, value)| (role, format!("{sample}.{field}"), value))
+    };
+    named(Role::Plant, "state", first_non_finite(s))
+        .or_else(|| named(Role::Plant, "measurement", first_non_finite(m)))
+        .or_else(|| named(Role::Estimator, "estimate", first_non_finite(e)))
+        .or_else(|| named(Role::Controller, "command", first_non_finite(c)))
 }
 
 #[cfg(test)]
@@ -480,6 +421,47 @@ mod tests {
         assert_eq!(non_finite(&r).map(|b| (b.0, b.1)), Some((Role::Estimator, "estimate.yaw_err[1]".into())));
         r.state.omega_body_rad_s[0] = f64::NEG_INFINITY;
         assert_eq!(non_finite(&r).map(|b| (b.0, b.1)), Some((Role::Plant, "state.omega_body_rad_s[0]".into())));
+    }
+
+    #[test]
+    fn every_float_of_every_published_sample_is_checked_by_the_table() {
+        use lockstep::samples::{Described, Field};
+        fn poison<T: lockstep::samples::Sample>(s: &mut T, field: &Field, i: usize) {
+            // Through the bytes, as a component's would arrive: no list of fields here.
+            let mut bytes = lockstep::samples::as_bytes(s).to_vec();
+            let at = field.offset + 8 * i;
+            bytes[at..at + 8].copy_from_slice(&f64::NAN.to_ne_bytes());
+            *s = lockstep::samples::from_bytes(&bytes).expect("same length");
+        }
+        fn poisoned(r: &TickRecord, sample: &str, field: &Field, i: usize) -> TickRecord {
+            let mut r = *r;
+            match sample {
+                "state" => poison(&mut r.state, field, i),
+                "measurement" => poison(&mut r.measurement, field, i),
+                "estimate" => poison(&mut r.estimate, field, i),
+                _ => poison(&mut r.command, field, i),
+            }
+            r
+        }
+        let r = TickRecord::default();
+        let samples: [(Role, &str, &[Field]); 4] = [
+            (Role::Plant, "state", lockstep::samples::StateSample::FIELDS),
+            (Role::Plant, "measurement", lockstep::samples::MeasurementSample::FIELDS),
+            (Role::Estimator, "estimate", lockstep::samples::EstimateSample::FIELDS),
+            (Role::Controller, "command", CommandSample::FIELDS),
+        ];
+        let mut checked = 0;
+        for (role, sample, fields) in samples {
+            for field in fields.iter().filter(|f| f.f64s > 0) {
+                let last = field.f64s - 1;
+                let (who, name, value) = non_finite(&poisoned(&r, sample, field, last)).expect("found");
+                let want = if field.f64s == 1 { field.name.to_string() } else { format!("{}[{last}]", field.name) };
+                assert_eq!((who, name), (role, format!("{sample}.{want}")));
+                assert!(value.is_nan());
+                checked += 1;
+            }
+        }
+        assert!(checked >= 31, "{checked} float fields");
     }
 
     #[test]

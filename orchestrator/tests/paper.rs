@@ -1,4 +1,6 @@
 //! The paper's three cases on the in-process loop (issue 2's "what it must show").
+// A failed set-up is a failed test.
+#![allow(clippy::expect_used)]
 
 use orchestrator::scenario::{self, Scenario};
 use orchestrator::sim;

@@ -435,10 +435,18 @@ mod tests {
         }
         w.event(&event).expect("event");
         w.metadata("m", &BTreeMap::from([("a".to_string(), "b".to_string())])).expect("metadata");
-        r.poll(&mut |e| Ok(got.push(e))).expect("poll");
+        r.poll(&mut |e| {
+            got.push(e);
+            Ok(())
+        })
+        .expect("poll");
         assert!(got.is_empty(), "nothing reached the file yet");
         w.flush().expect("flush");
-        r.poll(&mut |e| Ok(got.push(e))).expect("poll");
+        r.poll(&mut |e| {
+            got.push(e);
+            Ok(())
+        })
+        .expect("poll");
         assert_eq!(got.len(), 5);
         assert!(matches!(&got[2], Entry::Tick(t) if t.tick.tick == 2));
         assert_eq!(got[3], Entry::Event(event));
@@ -452,10 +460,18 @@ mod tests {
         f.write_all(&(bytes.len() as u32).to_le_bytes()).expect("write");
         f.write_all(&bytes[..10]).expect("write");
         got.clear();
-        r.poll(&mut |e| Ok(got.push(e))).expect("poll");
+        r.poll(&mut |e| {
+            got.push(e);
+            Ok(())
+        })
+        .expect("poll");
         assert!(got.is_empty());
         f.write_all(&bytes[10..]).expect("write");
-        r.poll(&mut |e| Ok(got.push(e))).expect("poll");
+        r.poll(&mut |e| {
+            got.push(e);
+            Ok(())
+        })
+        .expect("poll");
         assert!(matches!(&got[..], [Entry::Tick(t)] if t.tick.tick == 3));
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -4,37 +4,39 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use super::{MAX_ROTORS, as_bytes, unless_zero_after};
 
-/// The controller's output for `[t_k, t_{k+1})`, at the [`level`] it chooses, sample by sample:
-/// the wrench (the paper's: raw law and smoothed, applied command), each rotor's speed, or
-/// normalized motor outputs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Command.v7")]
-#[repr(C)]
-pub struct CommandSample {
-    /// `k`.
-    pub tick: u64,
-    /// See [`status`].
-    pub status: u32,
-    /// What the command is: one of [`level`] (0, the wrench, is the default).
-    pub level: u32,
-    /// `ū1`, the thrust the plant must apply (after the smoothing filter (60)), N.
-    pub thrust_n: f64,
-    /// `(ū2, ū3, ū4)`, the torques the plant must apply, N·m.
-    pub torque_nm: [f64; 3],
-    /// `u1` of the control law (36), before smoothing, N.
-    pub raw_thrust_n: f64,
-    /// `(u2, u3, u4)` of the control law, before smoothing, N·m.
-    pub raw_torque_nm: [f64; 3],
-    /// Per rotor, at [`level::ROTOR_SPEEDS`]: rad/s; at [`level::MOTOR_OUTPUTS`]: 0..1
-    /// (layout v6; all zero at the wrench level, and then outside the trace digest).
-    pub rotor_cmd: [f64; MAX_ROTORS],
-    /// The RC channels a flight controller in the loop flew on, µs (roll, pitch, throttle, yaw,
-    /// AUX1..AUX4), recorded and never applied (layout v7; zero without one).
-    pub rc_us: [u16; RC_CHANNELS],
-    /// What that flight controller says of itself: [`fc_flags`] (layout v7; zero without one).
-    pub fc_flags: u32,
-    /// Reserved, zero (keeps the layout free of padding).
-    pub reserved: u32,
+wire! {
+    /// The controller's output for `[t_k, t_{k+1})`, at the [`level`] it chooses, sample by sample:
+    /// the wrench (the paper's: raw law and smoothed, applied command), each rotor's speed, or
+    /// normalized motor outputs.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.Command.v7")]
+    #[repr(C)]
+    pub struct CommandSample {
+        /// `k`.
+        pub tick: u64,
+        /// See [`status`].
+        pub status: u32,
+        /// What the command is: one of [`level`] (0, the wrench, is the default).
+        pub level: u32,
+        /// `ū1`, the thrust the plant must apply (after the smoothing filter (60)), N.
+        pub thrust_n: f64,
+        /// `(ū2, ū3, ū4)`, the torques the plant must apply, N·m.
+        pub torque_nm: [f64; 3],
+        /// `u1` of the control law (36), before smoothing, N.
+        pub raw_thrust_n: f64,
+        /// `(u2, u3, u4)` of the control law, before smoothing, N·m.
+        pub raw_torque_nm: [f64; 3],
+        /// Per rotor, at [`level::ROTOR_SPEEDS`]: rad/s; at [`level::MOTOR_OUTPUTS`]: 0..1
+        /// (layout v6; all zero at the wrench level, and then outside the trace digest).
+        pub rotor_cmd: [f64; MAX_ROTORS],
+        /// The RC channels a flight controller in the loop flew on, µs (roll, pitch, throttle, yaw,
+        /// AUX1..AUX4), recorded and never applied (layout v7; zero without one).
+        pub rc_us: [u16; RC_CHANNELS],
+        /// What that flight controller says of itself: [`fc_flags`] (layout v7; zero without one).
+        pub fc_flags: u32,
+        /// Reserved, zero (keeps the layout free of padding).
+        pub reserved: u32,
+    }
 }
 
 /// How many RC channels [`CommandSample::rc_us`] carries.

@@ -5,69 +5,77 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use crate::Role;
 
-/// What the consumer of one link gets at one tick, decided by the orchestrator (see
-/// [`crate::faults`]). The default is the nominal lockstep: the producer's sample of this tick.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("quadbench.LinkDirective.v7")]
-#[repr(C)]
-pub struct LinkDirective {
-    /// With [`Mode::Deliver`]: use the producer's sample of tick `k − lag_ticks`.
-    pub lag_ticks: u32,
-    /// A [`Mode`], as `u32`.
-    pub mode: u32,
-    /// A set of [`Cause`] bits: which faults made this directive (for status and events).
-    pub cause: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+wire! {
+    /// What the consumer of one link gets at one tick, decided by the orchestrator (see
+    /// [`crate::faults`]). The default is the nominal lockstep: the producer's sample of this tick.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+    #[type_name("quadbench.LinkDirective.v7")]
+    #[repr(C)]
+    pub struct LinkDirective {
+        /// With [`Mode::Deliver`]: use the producer's sample of tick `k − lag_ticks`.
+        pub lag_ticks: u32,
+        /// A [`Mode`], as `u32`.
+        pub mode: u32,
+        /// A set of [`Cause`] bits: which faults made this directive (for status and events).
+        pub cause: u32,
+        /// Reserved, zero.
+        pub reserved: u32,
+    }
 }
 
-/// How one role runs at one tick.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.RoleDirective.v7")]
-#[repr(C)]
-pub struct RoleDirective {
-    /// The error of the role's idea of the period, ppm: its integrators use `T (1 + ppm·1e-6)`.
-    pub drift_ppm: f64,
-    /// A set of [`RoleFlag`] bits.
-    pub flags: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+wire! {
+    /// How one role runs at one tick.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.RoleDirective.v7")]
+    #[repr(C)]
+    pub struct RoleDirective {
+        /// The error of the role's idea of the period, ppm: its integrators use `T (1 + ppm·1e-6)`.
+        pub drift_ppm: f64,
+        /// A set of [`RoleFlag`] bits.
+        pub flags: u32,
+        /// Reserved, zero.
+        pub reserved: u32,
+    }
 }
 
 /// How many measured channels a sensor fault can act on: position (3), yaw, gyroscope (3),
 /// accelerometer (3).
 pub const SENSOR_CHANNELS: usize = 10;
 
-/// Sensor faults on the measured channels (position, yaw, gyroscope, accelerometer) at one tick.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.SensorDirective.v7")]
-#[repr(C)]
-pub struct SensorDirective {
-    /// Added to each channel (bias plus this tick's noise), in [`SENSOR_CHANNELS`] order:
-    /// x, y, z m; ψ rad; gyroscope p, q, r rad/s; accelerometer x, y, z m/s².
-    pub offset: [f64; SENSOR_CHANNELS],
-    /// Quantization step of each channel (0: none), same order and units.
-    pub quantum: [f64; SENSOR_CHANNELS],
-    /// Bit `i` set: channel `i` repeats its previous value (stuck sensor).
-    pub stuck_mask: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+wire! {
+    /// Sensor faults on the measured channels (position, yaw, gyroscope, accelerometer) at one tick.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.SensorDirective.v7")]
+    #[repr(C)]
+    pub struct SensorDirective {
+        /// Added to each channel (bias plus this tick's noise), in [`SENSOR_CHANNELS`] order:
+        /// x, y, z m; ψ rad; gyroscope p, q, r rad/s; accelerometer x, y, z m/s².
+        pub offset: [f64; SENSOR_CHANNELS],
+        /// Quantization step of each channel (0: none), same order and units.
+        pub quantum: [f64; SENSOR_CHANNELS],
+        /// Bit `i` set: channel `i` repeats its previous value (stuck sensor).
+        pub stuck_mask: u32,
+        /// Reserved, zero.
+        pub reserved: u32,
+    }
 }
 
-/// Every fault the orchestrator schedules for one tick. All zero is the nominal run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Faults.v7")]
-#[repr(C)]
-pub struct FaultDirectives {
-    /// Per link, indexed by [`LinkId::index`].
-    pub links: [LinkDirective; 4],
-    /// Per role, indexed by [`crate::Role`].
-    pub roles: [RoleDirective; 3],
-    /// Sensor faults on the measurement link.
-    pub sensor: SensorDirective,
-    /// The receiving role's `drift_ppm`, filled in by its [`crate::Clock`]: what
-    /// [`TickSample::period_s`] uses.
-    pub local_drift_ppm: f64,
+wire! {
+    /// Every fault the orchestrator schedules for one tick. All zero is the nominal run.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.Faults.v7")]
+    #[repr(C)]
+    pub struct FaultDirectives {
+        /// Per link, indexed by [`LinkId::index`].
+        pub links: [LinkDirective; 4],
+        /// Per role, indexed by [`crate::Role`].
+        pub roles: [RoleDirective; 3],
+        /// Sensor faults on the measurement link.
+        pub sensor: SensorDirective,
+        /// The receiving role's `drift_ppm`, filled in by its [`crate::Clock`]: what
+        /// [`TickSample::period_s`] uses.
+        pub local_drift_ppm: f64,
+    }
 }
 
 /// A faultable link: the index of [`FaultDirectives::links`].

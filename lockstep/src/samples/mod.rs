@@ -10,28 +10,33 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+#[macro_use]
+mod described;
 mod command;
 mod directives;
 pub use command::*;
+pub use described::{Described, Field, WireType, all_finite, first_non_finite};
 pub use directives::*;
 
 /// The version of the sample layouts below. Bump it on any change to a field's meaning,
 /// order or type, and in every `#[type_name]`.
 pub const LAYOUT_VERSION: u32 = 7;
 
-/// The iceoryx2 user header of every sample: when it was published, in wall-clock time, and on
-/// a paced run's clock when the next tick is due. Timing lives here, outside the payload, so
-/// that it never enters the trace digest.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("quadbench.Header.v2")]
-#[repr(C)]
-pub struct FrameHeader {
-    /// `CLOCK_REALTIME` at publication, ns since the Unix epoch (comparable across processes).
-    pub publish_wall_ns: u64,
-    /// On the clock of a paced (real-time) run: when the next tick's clock sample is due,
-    /// `CLOCK_REALTIME` ns, so that a component can sleep until just before it and meet it
-    /// spinning (see [`crate::WaitStrategy`]). 0 on every other sample.
-    pub next_due_wall_ns: u64,
+wire! {
+    /// The iceoryx2 user header of every sample: when it was published, in wall-clock time, and on
+    /// a paced run's clock when the next tick is due. Timing lives here, outside the payload, so
+    /// that it never enters the trace digest.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+    #[type_name("quadbench.Header.v2")]
+    #[repr(C)]
+    pub struct FrameHeader {
+        /// `CLOCK_REALTIME` at publication, ns since the Unix epoch (comparable across processes).
+        pub publish_wall_ns: u64,
+        /// On the clock of a paced (real-time) run: when the next tick's clock sample is due,
+        /// `CLOCK_REALTIME` ns, so that a component can sleep until just before it and meet it
+        /// spinning (see [`crate::WaitStrategy`]). 0 on every other sample.
+        pub next_due_wall_ns: u64,
+    }
 }
 
 impl FrameHeader {
@@ -104,74 +109,80 @@ pub mod tick_flags {
     pub const STOP: u32 = 1 << 0;
 }
 
-/// The desired trajectory at one tick, with its analytic derivatives (what (23), (30), (36) need).
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Reference.v7")]
-#[repr(C)]
-pub struct ReferenceSample {
-    /// `ξ_d`, world frame, m.
-    pub pos_m: [f64; 3],
-    /// `ξ̇_d`, m/s.
-    pub vel_mps: [f64; 3],
-    /// `ξ̈_d`, m/s².
-    pub acc_mps2: [f64; 3],
-    /// `ξ_d⁽³⁾`, m/s³.
-    pub jerk_mps3: [f64; 3],
-    /// `ξ_d⁽⁴⁾`, m/s⁴.
-    pub snap_mps4: [f64; 3],
-    /// `ψ_d`, rad.
-    pub yaw_rad: f64,
-    /// `ψ̇_d`, rad/s.
-    pub yaw_rate_rad_s: f64,
+wire! {
+    /// The desired trajectory at one tick, with its analytic derivatives (what (23), (30), (36) need).
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.Reference.v7")]
+    #[repr(C)]
+    pub struct ReferenceSample {
+        /// `ξ_d`, world frame, m.
+        pub pos_m: [f64; 3],
+        /// `ξ̇_d`, m/s.
+        pub vel_mps: [f64; 3],
+        /// `ξ̈_d`, m/s².
+        pub acc_mps2: [f64; 3],
+        /// `ξ_d⁽³⁾`, m/s³.
+        pub jerk_mps3: [f64; 3],
+        /// `ξ_d⁽⁴⁾`, m/s⁴.
+        pub snap_mps4: [f64; 3],
+        /// `ψ_d`, rad.
+        pub yaw_rad: f64,
+        /// `ψ̇_d`, rad/s.
+        pub yaw_rate_rad_s: f64,
+    }
 }
 
-/// External disturbances the orchestrator applies to the plant for one tick.
-///
-/// Force-based models act directly (`force_world_n`); velocity-based ones (gusts, turbulence,
-/// shear) give the air's velocity, which the plant turns into a force through its drag model
-/// from its own airspeed. The air velocity at the vehicle's altitude `z` is
-/// `wind_world_mps + wind_shear_per_s · (z − wind_ref_altitude_m)`: the orchestrator publishes
-/// ahead of the vehicle, so it linearizes the altitude profile around the reference altitude.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Disturbance.v7")]
-#[repr(C)]
-pub struct DisturbanceSample {
-    /// Force in the world frame (the paper's wind `d_F`), N.
-    pub force_world_n: [f64; 3],
-    /// Torque in the body frame (`d_τ`), N·m.
-    pub torque_body_nm: [f64; 3],
-    /// Air velocity at `wind_ref_altitude_m`, world frame, m/s.
-    pub wind_world_mps: [f64; 3],
-    /// `∂v_wind/∂z`, world frame, 1/s.
-    pub wind_shear_per_s: [f64; 3],
-    /// The altitude `wind_world_mps` holds at, m.
-    pub wind_ref_altitude_m: f64,
+wire! {
+    /// External disturbances the orchestrator applies to the plant for one tick.
+    ///
+    /// Force-based models act directly (`force_world_n`); velocity-based ones (gusts, turbulence,
+    /// shear) give the air's velocity, which the plant turns into a force through its drag model
+    /// from its own airspeed. The air velocity at the vehicle's altitude `z` is
+    /// `wind_world_mps + wind_shear_per_s · (z − wind_ref_altitude_m)`: the orchestrator publishes
+    /// ahead of the vehicle, so it linearizes the altitude profile around the reference altitude.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.Disturbance.v7")]
+    #[repr(C)]
+    pub struct DisturbanceSample {
+        /// Force in the world frame (the paper's wind `d_F`), N.
+        pub force_world_n: [f64; 3],
+        /// Torque in the body frame (`d_τ`), N·m.
+        pub torque_body_nm: [f64; 3],
+        /// Air velocity at `wind_ref_altitude_m`, world frame, m/s.
+        pub wind_world_mps: [f64; 3],
+        /// `∂v_wind/∂z`, world frame, 1/s.
+        pub wind_shear_per_s: [f64; 3],
+        /// The altitude `wind_world_mps` holds at, m.
+        pub wind_ref_altitude_m: f64,
+    }
 }
 
-/// One tick of the clock: the orchestrator publishes them ahead of time (a window of ticks, in
-/// [`ClockSample`] batches), every component consumes them. It is the only source of simulated
-/// time: components never read the wall clock.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Tick.v7")]
-#[repr(C)]
-pub struct TickSample {
-    /// `k`.
-    pub tick: u64,
-    /// `t_k = k · period_ns`, ns.
-    pub t_ns: u64,
-    /// The control period `T`, ns.
-    pub period_ns: u64,
-    /// See [`tick_flags`].
-    pub flags: u32,
-    /// Reserved, zero (keeps the layout free of padding).
-    pub reserved: u32,
-    /// The reference at `t_k`.
-    pub reference: ReferenceSample,
-    /// The disturbance acting on the plant over `[t_k, t_{k+1})`.
-    pub disturbance: DisturbanceSample,
-    /// The faults of this tick. Not part of the trace digest (their effects are): see
-    /// [`TickSample::digest_bytes`].
-    pub faults: FaultDirectives,
+wire! {
+    /// One tick of the clock: the orchestrator publishes them ahead of time (a window of ticks, in
+    /// [`ClockSample`] batches), every component consumes them. It is the only source of simulated
+    /// time: components never read the wall clock.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.Tick.v7")]
+    #[repr(C)]
+    pub struct TickSample {
+        /// `k`.
+        pub tick: u64,
+        /// `t_k = k · period_ns`, ns.
+        pub t_ns: u64,
+        /// The control period `T`, ns.
+        pub period_ns: u64,
+        /// See [`tick_flags`].
+        pub flags: u32,
+        /// Reserved, zero (keeps the layout free of padding).
+        pub reserved: u32,
+        /// The reference at `t_k`.
+        pub reference: ReferenceSample,
+        /// The disturbance acting on the plant over `[t_k, t_{k+1})`.
+        pub disturbance: DisturbanceSample,
+        /// The faults of this tick. Not part of the trace digest (their effects are): see
+        /// [`TickSample::digest_bytes`].
+        pub faults: FaultDirectives,
+    }
 }
 
 impl TickSample {
@@ -197,28 +208,30 @@ impl TickSample {
 /// At most how many ticks one [`ClockSample`] carries.
 pub const CLOCK_BATCH_TICKS: usize = 16;
 
-/// What the clock topic carries: up to [`CLOCK_BATCH_TICKS`] consecutive ticks in one sample.
-///
-/// The orchestrator publishes the clock a window ahead of the components, so it has many ticks
-/// to hand out at once; one sample per tick cost it a loan, a send and a reclaim each (its
-/// largest share of work per tick, 42 % in its profile) and every component a receive per tick.
-/// Measured against one tick per sample (`paper-wind-smc`, recording on, seven sets of
-/// interleaved rounds, median ticks/s): −4 to +11 %, +3 % on average, at the edge of the
-/// noise of the 2-core VM it was measured on; it stays for the work it removes. A batch ends early at a crash barrier (no tick past it may be out) and at
-/// the end of the run; a paced run sends one tick per sample, when it is due, and its header
-/// says when the next one is.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Clock.v7")]
-#[repr(C)]
-pub struct ClockSample {
-    /// The tick of `ticks[0]`.
-    pub tick: u64,
-    /// How many of `ticks` are in use, 1 to [`CLOCK_BATCH_TICKS`].
-    pub count: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
-    /// Ticks `tick`, `tick + 1`, …: the first `count` are the batch, the rest are zero.
-    pub ticks: [TickSample; CLOCK_BATCH_TICKS],
+wire! {
+    /// What the clock topic carries: up to [`CLOCK_BATCH_TICKS`] consecutive ticks in one sample.
+    ///
+    /// The orchestrator publishes the clock a window ahead of the components, so it has many ticks
+    /// to hand out at once; one sample per tick cost it a loan, a send and a reclaim each (its
+    /// largest share of work per tick, 42 % in its profile) and every component a receive per tick.
+    /// Measured against one tick per sample (`paper-wind-smc`, recording on, seven sets of
+    /// interleaved rounds, median ticks/s): −4 to +11 %, +3 % on average, at the edge of the
+    /// noise of the 2-core VM it was measured on; it stays for the work it removes. A batch ends early at a crash barrier (no tick past it may be out) and at
+    /// the end of the run; a paced run sends one tick per sample, when it is due, and its header
+    /// says when the next one is.
+    #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.Clock.v7")]
+    #[repr(C)]
+    pub struct ClockSample {
+        /// The tick of `ticks[0]`.
+        pub tick: u64,
+        /// How many of `ticks` are in use, 1 to [`CLOCK_BATCH_TICKS`].
+        pub count: u32,
+        /// Reserved, zero.
+        pub reserved: u32,
+        /// Ticks `tick`, `tick + 1`, …: the first `count` are the batch, the rest are zero.
+        pub ticks: [TickSample; CLOCK_BATCH_TICKS],
+    }
 }
 
 impl Default for ClockSample {
@@ -241,48 +254,50 @@ impl ClockSample {
     }
 }
 
-/// The plant's full true state at `t_k` (for recording and for full-state controllers).
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.State.v7")]
-#[repr(C)]
-pub struct StateSample {
-    /// `k`.
-    pub tick: u64,
-    /// See [`status`].
-    pub status: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
-    /// `ξ`, world frame, m.
-    pub pos_world_m: [f64; 3],
-    /// `ξ̇`, world frame, m/s.
-    pub vel_world_mps: [f64; 3],
-    /// `η = (φ, θ, ψ)`, rad.
-    pub euler_rad: [f64; 3],
-    /// `ω = (p, q, r)`, body frame, rad/s.
-    pub omega_body_rad_s: [f64; 3],
-    /// `ξ̈` at `t_k` under the input and the disturbance of the last step, world frame, m/s².
-    pub acc_world_mps2: [f64; 3],
-    /// Thrust applied over `[t_{k−1}, t_k)` (after the rotor layer), N.
-    pub applied_thrust_n: f64,
-    /// Torques applied over `[t_{k−1}, t_k)`, N·m.
-    pub applied_torque_nm: [f64; 3],
-    /// The vehicle block (layout v6; all zero on a vehicle without rotors, and then outside
-    /// the trace digest: see [`StateSample::digest_bytes`]). How many rotors the vehicle has.
-    pub rotors: u32,
-    /// See [`vehicle_flags`]: ground contact, the allocation's saturation, the battery's state.
-    pub vehicle_flags: u32,
-    /// Each rotor's speed at `t_k`, rad/s (the first [`StateSample::rotors`]).
-    pub rotor_speed_rad_s: [f64; MAX_ROTORS],
-    /// The speed each motor was driven toward over `[t_{k−1}, t_k)`, rad/s: the command after
-    /// the command level's conversion, the allocation, the battery's ceiling, the limits and
-    /// the motor noise.
-    pub rotor_target_rad_s: [f64; MAX_ROTORS],
-    /// The battery's terminal voltage at `t_k`, V (0 without a battery).
-    pub battery_v: f64,
-    /// The current drawn from the battery over the last period, A.
-    pub battery_current_a: f64,
-    /// The charge drawn since the start, mA·h.
-    pub battery_used_mah: f64,
+wire! {
+    /// The plant's full true state at `t_k` (for recording and for full-state controllers).
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.State.v7")]
+    #[repr(C)]
+    pub struct StateSample {
+        /// `k`.
+        pub tick: u64,
+        /// See [`status`].
+        pub status: u32,
+        /// Reserved, zero.
+        pub reserved: u32,
+        /// `ξ`, world frame, m.
+        pub pos_world_m: [f64; 3],
+        /// `ξ̇`, world frame, m/s.
+        pub vel_world_mps: [f64; 3],
+        /// `η = (φ, θ, ψ)`, rad.
+        pub euler_rad: [f64; 3],
+        /// `ω = (p, q, r)`, body frame, rad/s.
+        pub omega_body_rad_s: [f64; 3],
+        /// `ξ̈` at `t_k` under the input and the disturbance of the last step, world frame, m/s².
+        pub acc_world_mps2: [f64; 3],
+        /// Thrust applied over `[t_{k−1}, t_k)` (after the rotor layer), N.
+        pub applied_thrust_n: f64,
+        /// Torques applied over `[t_{k−1}, t_k)`, N·m.
+        pub applied_torque_nm: [f64; 3],
+        /// The vehicle block (layout v6; all zero on a vehicle without rotors, and then outside
+        /// the trace digest: see [`StateSample::digest_bytes`]). How many rotors the vehicle has.
+        pub rotors: u32,
+        /// See [`vehicle_flags`]: ground contact, the allocation's saturation, the battery's state.
+        pub vehicle_flags: u32,
+        /// Each rotor's speed at `t_k`, rad/s (the first [`StateSample::rotors`]).
+        pub rotor_speed_rad_s: [f64; MAX_ROTORS],
+        /// The speed each motor was driven toward over `[t_{k−1}, t_k)`, rad/s: the command after
+        /// the command level's conversion, the allocation, the battery's ceiling, the limits and
+        /// the motor noise.
+        pub rotor_target_rad_s: [f64; MAX_ROTORS],
+        /// The battery's terminal voltage at `t_k`, V (0 without a battery).
+        pub battery_v: f64,
+        /// The current drawn from the battery over the last period, A.
+        pub battery_current_a: f64,
+        /// The charge drawn since the start, mA·h.
+        pub battery_used_mah: f64,
+    }
 }
 
 /// At most how many rotors a vehicle has (the length of the rotor arrays on the wire).
@@ -327,36 +342,38 @@ pub(crate) fn unless_zero_after(bytes: &[u8], from: usize) -> &[u8] {
     if bytes[from..].iter().all(|b| *b == 0) { &bytes[..from] } else { bytes }
 }
 
-/// What the plant's sensors report at `t_k`: position and yaw (the paper's output feedback) and,
-/// when the scenario declares one, an IMU. Each reading is the latest the sensor has delivered by
-/// `t_k`: `fresh` says which were delivered this tick, `stamp_tick` when each was sampled (a
-/// sensor's latency and rate make it older than `tick`). The paper's setting, the default, is
-/// position and yaw sampled exactly every tick (both fresh, stamped `tick`) and no IMU (zeros).
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Measurement.v7")]
-#[repr(C)]
-pub struct MeasurementSample {
-    /// `k`.
-    pub tick: u64,
-    /// See [`status`].
-    pub status: u32,
-    /// See [`fresh`]: the readings delivered this tick.
-    pub fresh: u32,
-    /// Measured `(x, y, z)`, world frame, m.
-    pub pos_world_m: [f64; 3],
-    /// Measured `ψ`, rad.
-    pub yaw_rad: f64,
-    /// Gyroscope: body rates `(p, q, r)`, rad/s.
-    pub gyro_body_rad_s: [f64; 3],
-    /// Accelerometer: specific force (non-gravitational acceleration) in the body frame, m/s².
-    pub accel_body_mps2: [f64; 3],
-    /// The tick each reading was sampled at: position, yaw, gyroscope, accelerometer (the
-    /// order of [`fresh::ALL`]).
-    pub stamp_tick: [u64; 4],
-    /// The battery's voltage as the flight controller reads it, V (layout v6; zero without a
-    /// battery, and then outside the trace digest). Sampled every tick, flagged
-    /// [`fresh::BATTERY`].
-    pub battery_v: f64,
+wire! {
+    /// What the plant's sensors report at `t_k`: position and yaw (the paper's output feedback) and,
+    /// when the scenario declares one, an IMU. Each reading is the latest the sensor has delivered by
+    /// `t_k`: `fresh` says which were delivered this tick, `stamp_tick` when each was sampled (a
+    /// sensor's latency and rate make it older than `tick`). The paper's setting, the default, is
+    /// position and yaw sampled exactly every tick (both fresh, stamped `tick`) and no IMU (zeros).
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.Measurement.v7")]
+    #[repr(C)]
+    pub struct MeasurementSample {
+        /// `k`.
+        pub tick: u64,
+        /// See [`status`].
+        pub status: u32,
+        /// See [`fresh`]: the readings delivered this tick.
+        pub fresh: u32,
+        /// Measured `(x, y, z)`, world frame, m.
+        pub pos_world_m: [f64; 3],
+        /// Measured `ψ`, rad.
+        pub yaw_rad: f64,
+        /// Gyroscope: body rates `(p, q, r)`, rad/s.
+        pub gyro_body_rad_s: [f64; 3],
+        /// Accelerometer: specific force (non-gravitational acceleration) in the body frame, m/s².
+        pub accel_body_mps2: [f64; 3],
+        /// The tick each reading was sampled at: position, yaw, gyroscope, accelerometer (the
+        /// order of [`fresh::ALL`]).
+        pub stamp_tick: [u64; 4],
+        /// The battery's voltage as the flight controller reads it, V (layout v6; zero without a
+        /// battery, and then outside the trace digest). Sampled every tick, flagged
+        /// [`fresh::BATTERY`].
+        pub battery_v: f64,
+    }
 }
 
 impl MeasurementSample {
@@ -388,53 +405,57 @@ pub mod fresh {
     pub const BATTERY: u32 = 1 << 4;
 }
 
-/// The estimator's output (57)-(58): tracking errors and their estimated derivatives, and, from
-/// a full-state estimator (flagged [`status::FULL_STATE`]), the vehicle's estimated state.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Estimate.v7")]
-#[repr(C)]
-pub struct EstimateSample {
-    /// `k`.
-    pub tick: u64,
-    /// See [`status`].
-    pub status: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
-    /// `(x̃, x̃'ₑ, x̃''ₑ, x̃'''ₑ)`: m, m/s, m/s², m/s³.
-    pub x_err: [f64; 4],
-    /// `(ỹ, ỹ'ₑ, ỹ''ₑ, ỹ'''ₑ)`.
-    pub y_err: [f64; 4],
-    /// `(z̃, z̃'ₑ)`.
-    pub z_err: [f64; 2],
-    /// `(ψ − ψ_d, ψ̇ₑ − ψ̇_d)`: rad, rad/s.
-    pub yaw_err: [f64; 2],
-    /// Estimated `ξ`, world frame, m (full state only, as the rest of this block).
-    pub pos_world_m: [f64; 3],
-    /// Estimated `ξ̇`, m/s.
-    pub vel_world_mps: [f64; 3],
-    /// Estimated `(φ, θ, ψ)`, rad.
-    pub euler_rad: [f64; 3],
-    /// Estimated body rates, rad/s.
-    pub omega_body_rad_s: [f64; 3],
-    /// Estimated `ξ̈` (everything that accelerates the vehicle, the wind included), m/s².
-    pub acc_world_mps2: [f64; 3],
+wire! {
+    /// The estimator's output (57)-(58): tracking errors and their estimated derivatives, and, from
+    /// a full-state estimator (flagged [`status::FULL_STATE`]), the vehicle's estimated state.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.Estimate.v7")]
+    #[repr(C)]
+    pub struct EstimateSample {
+        /// `k`.
+        pub tick: u64,
+        /// See [`status`].
+        pub status: u32,
+        /// Reserved, zero.
+        pub reserved: u32,
+        /// `(x̃, x̃'ₑ, x̃''ₑ, x̃'''ₑ)`: m, m/s, m/s², m/s³.
+        pub x_err: [f64; 4],
+        /// `(ỹ, ỹ'ₑ, ỹ''ₑ, ỹ'''ₑ)`.
+        pub y_err: [f64; 4],
+        /// `(z̃, z̃'ₑ)`.
+        pub z_err: [f64; 2],
+        /// `(ψ − ψ_d, ψ̇ₑ − ψ̇_d)`: rad, rad/s.
+        pub yaw_err: [f64; 2],
+        /// Estimated `ξ`, world frame, m (full state only, as the rest of this block).
+        pub pos_world_m: [f64; 3],
+        /// Estimated `ξ̇`, m/s.
+        pub vel_world_mps: [f64; 3],
+        /// Estimated `(φ, θ, ψ)`, rad.
+        pub euler_rad: [f64; 3],
+        /// Estimated body rates, rad/s.
+        pub omega_body_rad_s: [f64; 3],
+        /// Estimated `ξ̈` (everything that accelerates the vehicle, the wind included), m/s².
+        pub acc_world_mps2: [f64; 3],
+    }
 }
 
-/// Sent once by every component when all its ports are open: the orchestrator starts the clock
-/// only when each role has said hello with the layout version it was built against.
-/// This type's layout never changes (its name has no version) so that a mismatch can be reported.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("quadbench.Hello")]
-#[repr(C)]
-pub struct HelloSample {
-    /// The role's index, see [`crate::Role`].
-    pub role: u32,
-    /// The [`LAYOUT_VERSION`] the component was built against.
-    pub layout_version: u32,
-    /// The component's process id.
-    pub pid: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+wire! {
+    /// Sent once by every component when all its ports are open: the orchestrator starts the clock
+    /// only when each role has said hello with the layout version it was built against.
+    /// This type's layout never changes (its name has no version) so that a mismatch can be reported.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.Hello")]
+    #[repr(C)]
+    pub struct HelloSample {
+        /// The role's index, see [`crate::Role`].
+        pub role: u32,
+        /// The [`LAYOUT_VERSION`] the component was built against.
+        pub layout_version: u32,
+        /// The component's process id.
+        pub pid: u32,
+        /// Reserved, zero.
+        pub reserved: u32,
+    }
 }
 
 macro_rules! ticked {
