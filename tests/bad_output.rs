@@ -74,6 +74,7 @@ fn rotor_speed_controller(speeds: &str) -> String {
         r#"
 import quadbench
 class Speeds(quadbench.Controller):
+    LEVELS = (quadbench.wire.LEVEL_ROTOR_SPEEDS,)
     def step(self, tick, estimate):
         w = {speeds} if tick.tick < 50 else [650.0] * 4
         # A plain list, as the README shows.
@@ -225,4 +226,69 @@ fn a_nan_in_any_float_field_of_any_published_sample_aborts_the_run_naming_the_ro
         handles.into_iter().flat_map(|h| h.join().expect("thread")).collect()
     });
     assert!(failures.is_empty(), "{} of {} fields not named:\n{}", failures.len(), cases.len(), failures.join("\n"));
+}
+
+/// A Python controller at the rotor-speed level: `class_body` declares (or not) what it does.
+fn declaring_controller(class_body: &str) -> String {
+    format!(
+        r#"
+import quadbench
+class Speeds(quadbench.Controller):
+{class_body}
+    def step(self, tick, estimate):
+        return quadbench.CommandSample(tick=tick.tick, level=quadbench.wire.LEVEL_ROTOR_SPEEDS, rotor_cmd=[650.0] * 4)
+    def reset(self):
+        pass
+quadbench.serve(Speeds)
+"#
+    )
+}
+
+#[test]
+fn what_a_component_declares_in_its_hello_decides_the_level_check_and_what_its_summary_shows() {
+    let dir = TempDir::new("py-declared");
+    let vehicle = "[plant]\nvehicle = \"hummingbird\"\n";
+    // A level it did not declare: named at the first such command, with what it did declare.
+    let file = python_scenario(&dir, "undeclared", &declaring_controller("    pass"), vehicle);
+    let (_, summary) = fail(&file, &dir.path("undeclared"), 1);
+    let reason = summary["reason"].as_str().expect("reason");
+    assert!(
+        reason.starts_with("controller: published command.level = rotor_speeds at tick 0")
+            && reason.contains("a level it did not declare (it declared wrench)"),
+        "{reason}"
+    );
+    assert_eq!(summary["capabilities"]["controller"], serde_json::json!(["wrench"]));
+
+    // Declared, on a plant that flies only the wrench: refused before the first tick, naming both.
+    let rotors = "    LEVELS = (quadbench.wire.LEVEL_ROTOR_SPEEDS,)";
+    let file = python_scenario(&dir, "rotorless", &declaring_controller(rotors), "");
+    let (_, summary) = fail(&file, &dir.path("rotorless"), 1);
+    let reason = summary["reason"].as_str().expect("reason");
+    assert!(
+        reason.starts_with(
+            "the controller sends rotor_speeds commands and the plant flies only wrench: the vehicle has no rotors"
+        ),
+        "{reason}"
+    );
+    assert_eq!(summary["ticks"], 0, "nothing flown");
+
+    // Open loop, declared: the summary measures no tracking and shows no wrench rates.
+    let open = format!("{rotors}\n    OPEN_LOOP = True");
+    let file = python_scenario(&dir, "open", &declaring_controller(&open), vehicle);
+    let (o, _) = common::quadbench_with_python(&[
+        "run",
+        &file,
+        "--no-record",
+        "--out",
+        dir.path("open").to_str().expect("utf-8"),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path("open/summary.json")).expect("summary")).expect("json");
+    assert_eq!(summary["status"], "completed", "{text}");
+    assert_eq!(summary["rms_error_m"], "open loop", "{summary}");
+    assert_eq!(summary["capabilities"]["controller"], serde_json::json!(["rotor_speeds", "open_loop"]));
+    assert_eq!(summary["wrench_ticks"], 0);
+    assert!(text.contains("metrics                  open loop (the controller declared it flies open loop"), "{text}");
+    assert!(!text.contains("RMS ") && !text.contains("max command rate"), "{text}");
 }

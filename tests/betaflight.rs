@@ -223,6 +223,16 @@ fn assert_hover(f: &Flight, what: &str) {
     assert_eq!(flags(20.0) & hovering, hovering, "{what}: the firmware's state is recorded");
     assert!(flags(34.9) & fc_flags::ARMED == 0, "{what}: it says it is disarmed after landing");
     assert_eq!(f.link["busy_replies"], 0, "{what}: every state packet served to idle");
+    // Its summary says what applies to a firmware: what it declared, its arming, no wrench rates.
+    let c = &f.summary["capabilities"]["controller"];
+    assert_eq!(*c, serde_json::json!(["motor_outputs", "reports_fc_state", "firmware"]), "{what}");
+    assert_eq!(f.summary["wrench_ticks"], 0, "{what}");
+    let fc = &f.summary["flight_controller"];
+    let first_armed = fc["first_armed_tick"].as_u64().expect("armed");
+    assert!(f.run.ticks[first_armed as usize].command.fc_flags & fc_flags::ARMED != 0, "{what}: {fc}");
+    assert!(f.run.ticks[first_armed as usize - 1].command.fc_flags & fc_flags::ARMED == 0, "{what}: {fc}");
+    let armed = f.run.ticks.iter().filter(|r| r.command.fc_flags & fc_flags::ARMED != 0).count();
+    assert_eq!(fc["armed_ticks"], armed as u64, "{what}");
 }
 
 #[test]

@@ -357,6 +357,14 @@ impl ControllerRole for FlightController {
         }
     }
 
+    fn capabilities(&self) -> u32 {
+        use lockstep::samples::{capabilities as caps, level};
+        match self {
+            Self::Paper(_) | Self::Model(_) => caps::level(level::WRENCH),
+            Self::Betaflight(c) => c.capabilities(),
+        }
+    }
+
     fn reads_measurement(&self) -> bool {
         matches!(self, Self::Betaflight(_))
     }

@@ -137,6 +137,13 @@ impl EstimatorRole for OutputEstimator {
         each_kind!(self, k => k.feedback(tick, c))
     }
 
+    fn capabilities(&self) -> u32 {
+        match self {
+            Self::Ekf(_) => lockstep::samples::capabilities::FULL_STATE,
+            _ => 0,
+        }
+    }
+
     fn step(&mut self, tick: &EstimatorTick, m: &MeasurementSample) -> EstimateSample {
         each_kind!(self, k => k.step(tick, m))
     }

@@ -39,6 +39,8 @@ def serve():
     import quadbench
 
     class Se3(quadbench.Controller):
+        LEVELS = (quadbench.wire.LEVEL_ROTOR_SPEEDS,)
+
         def __init__(self, params):
             self.se3 = SE3Control(quad_params)
 

@@ -334,6 +334,11 @@ impl lockstep::ControllerRole for Bridge {
         Self::new(&p, &run_dir).map_err(|e| lockstep::ParamsError::Invalid(format!("controller.betaflight.{e}")))
     }
 
+    fn capabilities(&self) -> u32 {
+        use lockstep::samples::{capabilities as caps, level};
+        caps::level(level::MOTOR_OUTPUTS) | caps::REPORTS_FC_STATE | caps::FIRMWARE
+    }
+
     fn step(&mut self, tick: &ControllerTick, e: &EstimateSample) -> CommandSample {
         let r = &tick.reference;
         let seen = Seen {

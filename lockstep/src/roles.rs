@@ -44,6 +44,11 @@ pub trait PlantRole: Sized {
     fn output(&mut self, tick: &PlantTick) -> (StateSample, MeasurementSample);
     /// Integrates over `[t_k, t_{k+1})` with the command of tick `k` and the disturbance of `tick`.
     fn advance(&mut self, tick: &PlantTick, command: &CommandSample);
+    /// What it declares in its hello (bits of [`crate::samples::capabilities`]): the command
+    /// levels it flies. The default: the wrench alone.
+    fn capabilities(&self) -> u32 {
+        crate::samples::capabilities::level(crate::samples::level::WRENCH)
+    }
     /// Back to the initial state.
     fn reset(&mut self);
 }
@@ -66,6 +71,11 @@ pub trait EstimatorRole: Sized {
     }
     /// Estimates from the measurement of tick `k`.
     fn step(&mut self, tick: &EstimatorTick, measurement: &MeasurementSample) -> EstimateSample;
+    /// What it declares in its hello: [`crate::samples::capabilities::FULL_STATE`] or nothing
+    /// (the default: the tracking errors alone).
+    fn capabilities(&self) -> u32 {
+        0
+    }
     /// Back to the cold state, as after a restart.
     fn reset(&mut self);
 }
@@ -76,6 +86,12 @@ pub trait ControllerRole: Sized {
     fn from_params(params: &Params) -> Result<Self, ParamsError>;
     /// The command for `[t_k, t_{k+1})` from the estimate of tick `k`.
     fn step(&mut self, tick: &ControllerTick, estimate: &EstimateSample) -> CommandSample;
+    /// What it declares in its hello (bits of [`crate::samples::capabilities`]): the command
+    /// levels it sends, whether it reports a flight controller's state, is firmware, flies open
+    /// loop. The default: the wrench alone, tracking the reference.
+    fn capabilities(&self) -> u32 {
+        crate::samples::capabilities::level(crate::samples::level::WRENCH)
+    }
     /// Back to the cold state, as after a restart.
     fn reset(&mut self);
     /// Whether it flies on the plant's measurement too (a flight controller's firmware on its
@@ -149,7 +165,7 @@ pub fn serve_plant(rt: &Runtime<role::Plant>, plant: &mut impl PlantRole) -> Res
     let mut commands = rt.input::<CommandSample>()?;
     let states = rt.output::<StateSample>()?;
     let measurements = rt.output::<MeasurementSample>()?;
-    rt.ready()?;
+    rt.ready_as(plant.capabilities())?;
     let mut previous: Option<PlantTick> = None;
     while let Some(tick) = clock.next_tick()? {
         let command = match &previous {
@@ -170,7 +186,7 @@ pub fn serve_estimator(rt: &Runtime<role::Estimator>, estimator: &mut impl Estim
     let mut measurements = rt.input::<MeasurementSample>()?;
     let mut commands = if estimator.wants_feedback() { Some(rt.input::<CommandSample>()?) } else { None };
     let estimates = rt.output::<EstimateSample>()?;
-    rt.ready()?;
+    rt.ready_as(estimator.capabilities())?;
     let mut previous: Option<EstimatorTick> = None;
     while let Some(tick) = clock.next_tick()? {
         let fed_back = match (commands.as_mut(), previous.as_ref()) {
@@ -194,7 +210,7 @@ pub fn serve_controller(
     let mut measurements = if controller.reads_measurement() { Some(rt.input::<MeasurementSample>()?) } else { None };
     let mut estimates = rt.input::<EstimateSample>()?;
     let commands = rt.output::<CommandSample>()?;
-    rt.ready()?;
+    rt.ready_as(controller.capabilities())?;
     while let Some(tick) = clock.next_tick()? {
         if let Some(measurements) = measurements.as_mut() {
             controller.measurement(&tick, &measurements.receive(&tick)?);

@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use lockstep::Role;
-use lockstep::samples::level;
+use lockstep::samples::{capabilities as caps, level};
 use serde::Serialize;
 use trace::{Event, Level, TickRecord};
 
@@ -153,6 +153,8 @@ pub struct Report {
     pub fault_counts: BTreeMap<String, u64>,
     /// Where and why the vehicle was lost, for a `diverged` run.
     pub lost: Option<Lost>,
+    /// What each role declared in its hello, by role index (0: nothing).
+    pub declared: [u32; 3],
 }
 
 /// Produces the records of a run, tick by tick, into a [`Flight`].
@@ -180,8 +182,11 @@ pub struct Flight<'a> {
     scenario: &'a Scenario,
     tally: &'a mut Tally,
     observer: &'a mut dyn Observer,
-    /// The built-in plant on a vehicle without rotors: only the wrench can fly it.
-    rotorless_builtin_plant: bool,
+    /// What each role declared in its hello (bits of `lockstep::samples::capabilities`, by
+    /// role index; 0: nothing declared).
+    declared: [u32; 3],
+    /// The command levels both the controller sends and the plant flies, as a level mask.
+    levels: u32,
     /// Whether the first clamped rotor command has been said.
     clamp_said: bool,
     /// Ticks recorded (the next tick to record).
@@ -192,8 +197,47 @@ pub struct Flight<'a> {
 impl<'a> Flight<'a> {
     /// A flight of `scenario` that folds its records into `tally` and shows them to `observer`.
     pub fn new(scenario: &'a Scenario, tally: &'a mut Tally, observer: &'a mut dyn Observer) -> Self {
-        let rotorless_builtin_plant = scenario.components.plant.command.is_none() && scenario.plant.rotors.is_none();
-        Self { scenario, tally, observer, rotorless_builtin_plant, clamp_said: false, next: 0, started: Instant::now() }
+        Self {
+            scenario,
+            tally,
+            observer,
+            declared: [0; 3],
+            levels: caps::ALL_LEVELS,
+            clamp_said: false,
+            next: 0,
+            started: Instant::now(),
+        }
+    }
+
+    /// What the components declared in their hellos (by role index), before the first tick; the
+    /// reason the run must not start if the controller sends no level the plant flies.
+    pub fn declare(&mut self, declared: [u32; 3]) -> Option<String> {
+        self.declared = declared;
+        let sent = caps::levels(declared[Role::Controller as usize]);
+        let flown = caps::levels(declared[Role::Plant as usize]);
+        self.levels = sent & flown;
+        (self.levels == 0).then(|| {
+            format!(
+                "the controller sends {} commands and the plant flies only {}{}",
+                caps::level_names(sent),
+                caps::level_names(flown),
+                self.rotorless_hint()
+            )
+        })
+    }
+
+    /// What the controller declared (0: nothing).
+    pub fn controller_declared(&self) -> u32 {
+        self.declared[Role::Controller as usize]
+    }
+
+    /// For the built-in plant on a vehicle without rotors, how to give it some.
+    fn rotorless_hint(&self) -> &'static str {
+        if self.scenario.components.plant.command.is_none() && self.scenario.plant.rotors.is_none() {
+            ": the vehicle has no rotors: declare [plant.rotors] or a plant.vehicle (hummingbird, crazyflie, ...), or command the wrench"
+        } else {
+            ""
+        }
     }
 
     /// The next tick to record (the ticks recorded so far).
@@ -213,7 +257,8 @@ impl<'a> Flight<'a> {
 
     /// Tick `next()`'s record through every step; the ending if it ends the run.
     pub fn record(&mut self, r: &TickRecord) -> Option<Ending> {
-        let bad_level = if r.command.level == level::WRENCH { None } else { self.bad_level(r) };
+        let ok = r.command.level < 32 && self.levels & caps::level(r.command.level) != 0;
+        let bad_level = if ok { None } else { self.bad_level(r) };
         let bad_level = bad_level.or_else(|| out_of_domain(r));
         self.say_clamped(r);
         let bad = non_finite(r);
@@ -270,17 +315,23 @@ impl Flight<'_> {
     /// rotor commands to the built-in plant of a vehicle without rotors.
     fn bad_level(&self, r: &TickRecord) -> Option<String> {
         let c = &r.command;
-        let name = level::name(c.level);
-        if name.is_some() && !self.rotorless_builtin_plant {
-            return None;
-        }
         let at = format!("at tick {} (t = {:.3} s)", r.tick.tick, r.tick.t_s());
-        let Some(name) = name else {
+        let Some(name) = level::name(c.level) else {
             let known = level::NAMES.map(|(v, n)| format!("{v} ({n})")).join(", ");
             return Some(format!("controller: published command.level = {} {at}: the levels are {known}", c.level));
         };
+        let sent = caps::levels(self.declared[Role::Controller as usize]);
+        if sent & caps::level(c.level) == 0 {
+            return Some(format!(
+                "controller: published command.level = {name} {at}, a level it did not declare (it declared {}): declare it in its hello (Rust: ControllerRole::capabilities; Python: LEVELS)",
+                caps::level_names(sent)
+            ));
+        }
+        let flown = caps::levels(self.declared[Role::Plant as usize]);
         Some(format!(
-            "controller: published command.level = {name} {at}, but the vehicle has no rotors: declare [plant.rotors] or a plant.vehicle (hummingbird, crazyflie, ...), or command the wrench"
+            "controller: published command.level = {name} {at}, but the plant flies only {}{}",
+            caps::level_names(flown),
+            self.rotorless_hint()
         ))
     }
 }
@@ -381,6 +432,7 @@ pub fn end<S: TickSource>(source: &mut S, flight: &mut Flight<'_>, ending: Optio
         realtime,
         fault_counts: source.fault_counts(),
         lost,
+        declared: flight.declared,
     }
 }
 

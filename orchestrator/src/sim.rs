@@ -236,6 +236,9 @@ pub fn run_until(
 ) -> Result<Report, SimError> {
     let mut source = InProcess::new(scenario, run_dir)?;
     let mut flight = Flight::new(scenario, tally, observer);
+    if let Some(reason) = flight.declare(source.declared()) {
+        return Ok(flight::end(&mut source, &mut flight, Some(flight::Ending::aborted(reason))));
+    }
     let report = flight::fly(&mut source, &mut flight, stop);
     // The run is over for its components too (a firmware ends its log).
     if let Err(reason) = source.processes.components.controller.finish()
@@ -267,6 +270,19 @@ impl InProcess {
             crashes,
             previous: None,
         })
+    }
+}
+
+impl InProcess {
+    /// What each built-in would declare in its hello, by role index (as its process does).
+    pub fn declared(&self) -> [u32; 3] {
+        use lockstep::samples::capabilities::DECLARED;
+        let c = &self.processes.components;
+        let mut d = [0; 3];
+        d[Role::Plant as usize] = DECLARED | c.plant.capabilities();
+        d[Role::Estimator as usize] = DECLARED | c.estimator.capabilities();
+        d[Role::Controller as usize] = DECLARED | c.controller.capabilities();
+        d
     }
 }
 

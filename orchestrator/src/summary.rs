@@ -8,7 +8,7 @@ use crate::supervisor::{ComponentReport, Status};
 use crate::tally::{Metrics, Tally};
 
 /// The metrics of `summary.json` that a run which did not fly reports as why (`"lost"`,
-/// `"aborted"`, `"not settled"`).
+/// `"aborted"`, `"not settled"`, or `"open loop"` for a controller that tracks nothing).
 pub const LOST_METRICS: [&str; 6] =
     ["rms_error_m", "max_error_m", "lateral_rms_error_m", "max_tilt_deg", "settled_max_tilt_deg", "max_command_rate"];
 
@@ -56,6 +56,20 @@ pub struct Summary {
     /// how long after the restart it was inside for good (see [`crate::recovery`]).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub recovery: Vec<crate::recovery::Recovery>,
+    /// What each component declared in its hello, by role: the command levels, and
+    /// `reports_fc_state`, `firmware`, `open_loop`, `full_state` (`["undeclared"]` for one that
+    /// declared nothing). The summary shows what applies to the run by these.
+    pub capabilities: std::collections::BTreeMap<&'static str, Vec<&'static str>>,
+    /// The same, as the hellos' bits (by role index).
+    #[serde(skip)]
+    pub declared: [u32; 3],
+    /// Ticks commanded at the wrench level: `max_command_rate` measures those (0 for a firmware
+    /// or a controller at the rotor level, whose summary shows no command rate).
+    pub wrench_ticks: u64,
+    /// What a flight controller in the loop said of itself: when it armed, how long it was armed,
+    /// in failsafe, logging (runs with one only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub flight_controller: Option<crate::tally::FlightControllerTally>,
     /// Ticks each rotor's speed command was outside the motors' limits and clamped to them (by
     /// rotor; absent when none was).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -113,6 +127,10 @@ impl Summary {
             fault_counts: Default::default(),
             recovery: tally.recoveries(),
             clamped_ticks: tally.clamped_ticks(),
+            capabilities: Default::default(),
+            declared: [0; 3],
+            wrench_ticks: tally.wrench_ticks(),
+            flight_controller: tally.flight_controller(),
             fault_events: Vec::new(),
             realtime: None,
             cpu_steal_s: None,
@@ -145,7 +163,22 @@ impl Summary {
         s.realtime = report.realtime;
         s.fault_counts = report.fault_counts;
         s.lost = report.lost;
+        s.declare(report.declared);
         s
+    }
+
+    /// Records what each role declared in its hello (by role index).
+    pub fn declare(&mut self, declared: [u32; 3]) {
+        self.declared = declared;
+        self.capabilities = lockstep::Role::ALL
+            .iter()
+            .map(|r| (r.name(), lockstep::samples::capabilities::names(declared[*r as usize])))
+            .collect();
+    }
+
+    /// Whether the controller declared that it flies open loop (no tracking to measure).
+    pub fn open_loop(&self) -> bool {
+        self.declared[lockstep::Role::Controller as usize] & lockstep::samples::capabilities::OPEN_LOOP != 0
     }
 
     /// Why the run's error metrics measure no flight, if they do not: `"lost"` (diverged),
@@ -155,6 +188,7 @@ impl Summary {
             _ if self.lost.is_some() => Some("lost"),
             Status::Diverged => Some("lost"),
             Status::Aborted => Some("aborted"),
+            _ if self.open_loop() => Some("open loop"),
             _ if self.sim_time_s <= self.metrics.settle_s => Some("not settled"),
             _ => None,
         }

@@ -65,6 +65,27 @@ pub struct Tally {
     recoveries: crate::recovery::Recoveries,
     /// Ticks each rotor's speed command was clamped to the motors' limits.
     clamped: [u64; lockstep::samples::MAX_ROTORS],
+    /// Ticks commanded at the wrench level (the command rates measure those).
+    wrench_ticks: u64,
+    /// What a flight controller in the loop said of itself.
+    fc: FlightControllerTally,
+}
+
+/// What a flight controller in the loop said of itself over a run (`CommandSample::fc_flags`,
+/// the ticks it reported on): when it armed, and how long it was armed, in failsafe, logging.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FlightControllerTally {
+    /// Ticks whose command carried the flight controller's own state.
+    pub reported_ticks: u64,
+    /// The first tick it was armed on.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_armed_tick: Option<u64>,
+    /// Ticks it was armed on.
+    pub armed_ticks: u64,
+    /// Ticks its failsafe was active on.
+    pub failsafe_ticks: u64,
+    /// Ticks its own log was being written on.
+    pub logging_ticks: u64,
 }
 
 impl Tally {
@@ -83,6 +104,8 @@ impl Tally {
             ticks: 0,
             recoveries: Default::default(),
             clamped: [0; lockstep::samples::MAX_ROTORS],
+            wrench_ticks: 0,
+            fc: FlightControllerTally::default(),
         }
     }
 
@@ -123,6 +146,18 @@ impl Tally {
             self.settled_max_tilt_rad = self.settled_max_tilt_rad.max(tilt);
         }
 
+        let fc = r.command.fc_flags;
+        if fc & samples::fc_flags::REPORTED != 0 {
+            let on = |bit: u32| u64::from(fc & bit != 0);
+            self.fc.reported_ticks += 1;
+            self.fc.armed_ticks += on(samples::fc_flags::ARMED);
+            self.fc.failsafe_ticks += on(samples::fc_flags::FAILSAFE);
+            self.fc.logging_ticks += on(samples::fc_flags::LOGGING);
+            if fc & samples::fc_flags::ARMED != 0 && self.fc.first_armed_tick.is_none() {
+                self.fc.first_armed_tick = Some(r.tick.tick);
+            }
+        }
+        self.wrench_ticks += u64::from(r.command.level == samples::level::WRENCH);
         let applied = [r.command.thrust_n, r.command.torque_nm[0], r.command.torque_nm[1], r.command.torque_nm[2]];
         // The plant starts from zero input, so the first command's rate counts from zero too.
         let previous = self.previous_command.unwrap_or([0.0; 4]);
@@ -157,6 +192,16 @@ impl Tally {
     pub fn clamped_ticks(&self) -> Vec<u64> {
         let last = self.clamped.iter().rposition(|n| *n > 0).map_or(0, |i| i + 1);
         self.clamped[..last].to_vec()
+    }
+
+    /// Ticks commanded at the wrench level.
+    pub fn wrench_ticks(&self) -> u64 {
+        self.wrench_ticks
+    }
+
+    /// What a flight controller in the loop said of itself, if one did.
+    pub fn flight_controller(&self) -> Option<FlightControllerTally> {
+        (self.fc.reported_ticks > 0).then_some(self.fc)
     }
 
     /// The metrics so far.

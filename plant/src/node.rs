@@ -122,6 +122,12 @@ impl PlantRole for Plant {
         (state, measurement)
     }
 
+    fn capabilities(&self) -> u32 {
+        use lockstep::samples::{capabilities as caps, level};
+        // A vehicle without rotors flies the wrench alone; with them, every level.
+        if self.params().rotors.is_some() { caps::ALL_LEVELS } else { caps::level(level::WRENCH) }
+    }
+
     fn advance(&mut self, tick: &PlantTick, command: &CommandSample) {
         let disturbance = Disturbance {
             force_world_n: Vector3::from(tick.disturbance.force_world_n),

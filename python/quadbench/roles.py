@@ -21,7 +21,17 @@ import tomllib
 import traceback
 
 from .runtime import ENV_PARAMS, Runtime
-from .wire import CommandSample, EstimateSample, MeasurementSample, StateSample, status
+from .wire import (
+    CAP_FULL_STATE,
+    CAP_OPEN_LOOP,
+    CAP_REPORTS_FC_STATE,
+    LEVEL_WRENCH,
+    CommandSample,
+    EstimateSample,
+    MeasurementSample,
+    StateSample,
+    status,
+)
 
 
 class Params:
@@ -55,10 +65,32 @@ class Params:
         return float(v)
 
 
+def _levels(levels):
+    bits = 0
+    for level in levels:
+        bits |= 1 << level
+    return bits
+
+
 class Controller:
-    """The flight controller: the command for `[t_k, t_{k+1})` from the estimate of tick `k`."""
+    """The flight controller: the command for `[t_k, t_{k+1})` from the estimate of tick `k`.
+
+    Declared in its hello (`lockstep::samples::capabilities`): `LEVELS`, the command levels it
+    sends (`wire.LEVEL_*`; a command at another level ends the run, naming it); `OPEN_LOOP`, that
+    it does not track the reference (a replayed sequence: the summary then has no tracking
+    error); `REPORTS_FC_STATE`, that it fills `fc_flags` as a flight controller does."""
 
     ROLE = "controller"
+    LEVELS = (LEVEL_WRENCH,)
+    OPEN_LOOP = False
+    REPORTS_FC_STATE = False
+
+    def capabilities(self):
+        return (
+            _levels(self.LEVELS)
+            | (CAP_OPEN_LOOP if self.OPEN_LOOP else 0)
+            | (CAP_REPORTS_FC_STATE if self.REPORTS_FC_STATE else 0)
+        )
 
     def __init__(self, params):
         pass
@@ -77,6 +109,11 @@ class Estimator:
 
     ROLE = "estimator"
     FEEDBACK = False
+    #: Declared in its hello: it gives the full state (`status.FULL_STATE`).
+    FULL_STATE = False
+
+    def capabilities(self):
+        return CAP_FULL_STATE if self.FULL_STATE else 0
 
     def feedback(self, tick, command):
         pass
@@ -96,6 +133,11 @@ class Plant:
     over `[t_k, t_{k+1})`."""
 
     ROLE = "plant"
+    #: Declared in its hello: the command levels it flies (`wire.LEVEL_*`).
+    LEVELS = (LEVEL_WRENCH,)
+
+    def capabilities(self):
+        return _levels(self.LEVELS)
 
     def __init__(self, params):
         pass
@@ -145,7 +187,7 @@ def serve_controller(rt, controller):
     clock = rt.clock()
     estimates = rt.input(EstimateSample)
     commands = rt.output(CommandSample)
-    rt.ready()
+    rt.ready(controller.capabilities())
     while (tick := clock.next_tick()) is not None:
         commands.publish(controller_tick(controller, tick, estimates.receive(tick)))
 
@@ -155,7 +197,7 @@ def serve_estimator(rt, estimator):
     measurements = rt.input(MeasurementSample)
     commands = rt.input(CommandSample) if estimator.FEEDBACK else None
     estimates = rt.output(EstimateSample)
-    rt.ready()
+    rt.ready(estimator.capabilities())
     previous = None
     while (tick := clock.next_tick()) is not None:
         feedback = None
@@ -171,7 +213,7 @@ def serve_plant(rt, plant):
     commands = rt.input(CommandSample)
     states = rt.output(StateSample)
     measurements = rt.output(MeasurementSample)
-    rt.ready()
+    rt.ready(plant.capabilities())
     previous = None
     while (tick := clock.next_tick()) is not None:
         command = commands.receive(previous) if previous is not None else None

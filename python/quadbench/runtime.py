@@ -452,6 +452,11 @@ class Runtime:
         """Opens the clock, which hands out this role's view of each tick."""
         return Clock(self._input(ClockSample), self.role_index, self.current)
 
-    def ready(self):
-        """Tells the orchestrator that every port is open. Call it once, after opening them."""
-        self.hello.publish(HelloSample(role=self.role_index, layout_version=wire.LAYOUT_VERSION, pid=os.getpid()))
+    def ready(self, capabilities=None):
+        """Tells the orchestrator that every port is open. Call it once, after opening them.
+        `capabilities` (bits `wire.CAP_*` and `1 << level`) declares what the component does;
+        None declares nothing (it is taken to do anything its role may)."""
+        caps = 0 if capabilities is None else capabilities | wire.CAP_DECLARED
+        self.hello.publish(
+            HelloSample(role=self.role_index, layout_version=wire.LAYOUT_VERSION, pid=os.getpid(), capabilities=caps)
+        )

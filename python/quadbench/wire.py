@@ -232,7 +232,7 @@ class CommandSample(_Sample):
 @_named("quadbench.Hello")
 class HelloSample(_Sample):
     TOPIC = "quadbench/hello"
-    _fields_ = [("role", u32), ("layout_version", u32), ("pid", u32), ("reserved", u32)]
+    _fields_ = [("role", u32), ("layout_version", u32), ("pid", u32), ("capabilities", u32)]
 
 
 #: Every type on the wire, in the order `quadbench layouts` prints them.
@@ -274,6 +274,14 @@ FRESH_BATTERY = 1 << 4
 #: `CommandSample.level` (Rust: `lockstep::samples::level`): the wrench, rotor speeds in rad/s,
 #: normalized motor outputs 0..1 (the latter two in `rotor_cmd`).
 LEVEL_WRENCH, LEVEL_ROTOR_SPEEDS, LEVEL_MOTOR_OUTPUTS = 0, 1, 2
+
+#: `HelloSample.capabilities` (Rust: `lockstep::samples::capabilities`): what a component
+#: declares of itself. A level's bit is `1 << level`; DECLARED says the rest mean something.
+CAP_DECLARED = 1 << 31
+CAP_REPORTS_FC_STATE = 1 << 8
+CAP_FIRMWARE = 1 << 9
+CAP_OPEN_LOOP = 1 << 10
+CAP_FULL_STATE = 1 << 11
 
 #: `TickSample.flags`: no more ticks.
 TICK_STOP = 1 << 0

@@ -61,7 +61,14 @@ pub fn recomputed_summary(run: &recording::mcap_in::McapRun, s: &Scenario) -> Su
     let wall_time_s = run.result.get("wall_time_s").and_then(|w| w.parse().ok()).unwrap_or(0.0);
     let mode = if run.metadata.get("mode").is_some_and(|m| m == "inprocess") { "inprocess" } else { "multiprocess" };
     let origin = run.metadata.get("origin").cloned().unwrap_or_default();
-    Summary::new(s, &origin, mode, status, reason, &tally, wall_time_s, Vec::new())
+    let mut summary = Summary::new(s, &origin, mode, status, reason, &tally, wall_time_s, Vec::new());
+    // What the components declared, as the run recorded it (`plant,estimator,controller` bits).
+    let declared: Vec<u32> =
+        run.result.get("declared").map(|d| d.split(',').filter_map(|v| v.parse().ok()).collect()).unwrap_or_default();
+    if let [p, e, c] = declared[..] {
+        summary.declare([p, e, c]);
+    }
+    summary
 }
 
 /// `quadbench inspect`: the metadata, and the summary's metrics recomputed from the MCAP.

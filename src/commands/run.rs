@@ -326,6 +326,7 @@ fn finish_recording(r: Recording, error: Option<RecordingError>, summary: &mut S
         ("wall_time_s", summary.wall_time_s.to_string()),
         ("ticks_per_s", summary.ticks_per_s.to_string()),
         ("trace_digest", summary.trace_digest.clone()),
+        ("declared", summary.declared.map(|d| d.to_string()).join(",")),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))

@@ -39,11 +39,12 @@ pub fn write(out: &mut String, s: &Summary, dir: &Path) {
     }
     if let Some(why) = s.no_metrics() {
         let because = match why {
-            "lost" => "the vehicle left the envelope",
-            "aborted" => "a component failed",
-            _ => "it stopped before the settled window began",
+            "lost" => "the vehicle left the envelope: no flight to measure",
+            "aborted" => "a component failed: no flight to measure",
+            "open loop" => "the controller declared it flies open loop: no tracking to measure",
+            _ => "it stopped before the settled window began: no flight to measure",
         };
-        let _ = writeln!(out, "  metrics                  {why} ({because}: no flight to measure)");
+        let _ = writeln!(out, "  metrics                  {why} ({because})");
     } else {
         let m = &s.metrics;
         let _ = writeln!(out, "  error over {:.1} s .. end        x            y            z", m.settle_s);
@@ -56,11 +57,25 @@ pub fn write(out: &mut String, s: &Summary, dir: &Path) {
             "  max tilt                 {:.2} deg (settled: {:.2} deg)",
             m.max_tilt_deg, m.settled_max_tilt_deg
         );
-        let r = &m.max_command_rate;
+        // The rates of the wrench: a controller at the rotor level or a firmware sends none.
+        if s.wrench_ticks > 0 {
+            let r = &m.max_command_rate;
+            let _ = writeln!(
+                out,
+                "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
+                r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s
+            );
+        }
+    }
+    if let Some(fc) = &s.flight_controller {
+        let armed = match fc.first_armed_tick {
+            Some(k) => format!("armed at tick {k} and on {} of its {} ticks", fc.armed_ticks, fc.reported_ticks),
+            None => format!("never armed in {} ticks", fc.reported_ticks),
+        };
         let _ = writeln!(
             out,
-            "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
-            r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s
+            "  flight controller        {armed}; failsafe on {} ticks; its log written on {} ticks",
+            fc.failsafe_ticks, fc.logging_ticks
         );
     }
     if let Some(rt) = &s.realtime {

@@ -330,15 +330,24 @@ impl<R: RoleKind> Runtime<R> {
         })
     }
 
-    /// Tells the orchestrator that every port is open. Call it once, after opening all ports:
-    /// the clock starts only when every role has said so.
+    /// Tells the orchestrator that every port is open, declaring nothing of what the component
+    /// does (it is then taken to do anything its role may). Call it, or [`Runtime::ready_as`],
+    /// once, after opening all ports: the clock starts only when every role has said so.
     pub fn ready(&self) -> Result<(), RuntimeError> {
+        self.ready_as(0)
+    }
+
+    /// [`Runtime::ready`], declaring `capabilities` (bits of
+    /// [`crate::samples::capabilities`], `DECLARED` set here): the levels a controller sends or
+    /// a plant flies, whether a controller reports a flight controller's state, is firmware or
+    /// flies open loop, whether an estimator gives the full state.
+    pub fn ready_as(&self, capabilities: u32) -> Result<(), RuntimeError> {
         let Some(hello) = &self.hello else { return Ok(()) };
         hello.publish(&HelloSample {
             role: R::ROLE as u32,
             layout_version: LAYOUT_VERSION,
             pid: std::process::id(),
-            reserved: 0,
+            capabilities: capabilities | crate::samples::capabilities::DECLARED,
         })
     }
 }

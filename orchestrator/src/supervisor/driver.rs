@@ -182,6 +182,9 @@ impl<'a, 'r, 'l> Driver<'a, 'r, 'l> {
         if let Some(reason) = self.launcher.await_hellos(&mut self.hello, &Role::ALL, timeout_s)? {
             return Ok(Some(reason));
         }
+        if let Some(reason) = flight.declare(self.launcher.declared) {
+            return Ok(Some(reason));
+        }
         flight.start_clock();
         self.watchdog.progress();
         self.out.start();

@@ -162,6 +162,8 @@ pub(super) struct Launcher<'a> {
     pub log_dir: PathBuf,
     pub params_dir: PathBuf,
     pub procs: Vec<Proc>,
+    /// What each role declared in its hello, by role index (0 until it said hello).
+    pub declared: [u32; 3],
 }
 
 impl Launcher<'_> {
@@ -282,6 +284,7 @@ impl Launcher<'_> {
                     )));
                 }
                 greeted[role as usize] = true;
+                self.declared[role as usize] = h.capabilities;
             }
             if let Some(reason) = self.check_exits("before connecting", &LastTicks::default()) {
                 return Ok(Some(reason));

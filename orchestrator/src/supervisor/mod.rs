@@ -107,8 +107,15 @@ pub fn run(
     let bus = Bus::create(&prefix, settings)?;
     crate::bus::sweep_dead_runs(&bus.config);
 
-    let mut launcher =
-        launch::Launcher { opts, origin: loaded.origin.clone(), prefix, log_dir, params_dir, procs: Vec::new() };
+    let mut launcher = launch::Launcher {
+        opts,
+        origin: loaded.origin.clone(),
+        prefix,
+        log_dir,
+        params_dir,
+        procs: Vec::new(),
+        declared: [0; 3],
+    };
     let mut last = LastTicks::default();
     let mut flight = Flight::new(scenario, tally, observer);
     let outcome = supervise(scenario, &bus, &commands, &mut launcher, &mut last, &mut flight);
