@@ -432,3 +432,56 @@ fn the_observer_preset_meets_the_issue_figures_in_calm_wind_noise_and_altitude()
         fly(&dir, "own", "paper-wind-smc", &["estimator.kind=observer", "estimator.observer.tune_controller=false"]);
     assert!(metric(&own, &["rms_error_m", "z"]) > 5e-2, "{own}");
 }
+
+#[test]
+fn a_rotor_failure_reaches_a_python_plant_as_a_directive_on_its_clock() {
+    // A swapped-in plant (Python) that turns its four rotors at 500 rad/s, held as the tick's
+    // vehicle directive says (√scale of the top speed, 800 rad/s): the failure must reach it
+    // from the scenario's [[faults]] alone, nothing in its parameters.
+    let dir = TempDir::new("py-rotor-failure");
+    let plant = r#"
+import math, quadbench
+from quadbench import wire
+class Rotors(quadbench.Plant):
+    def __init__(self, params):
+        self.speeds = [500.0] * 4
+    def output(self, tick):
+        s = wire.StateSample(tick=tick.tick, rotors=4, rotor_speed_rad_s=self.speeds)
+        return s, wire.MeasurementSample(tick=tick.tick)
+    def advance(self, tick, command):
+        self.speeds = [500.0] * 4
+        for i in range(4):
+            scale = tick.vehicle.failed(i)
+            if scale is not None:
+                self.speeds[i] = min(500.0, 800.0 * math.sqrt(scale))
+    def reset(self):
+        pass
+quadbench.serve(Rotors)
+"#;
+    std::fs::write(dir.path("rotors.py"), plant).expect("script");
+    let scenario = dir.path("failing.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"failing\"\nduration_s = 0.5\n[plant]\nvehicle = \"hummingbird\"\n\
+         [components.plant]\ncommand = [\"python3\", \"rotors.py\"]\n[[faults]]\nkind = \"rotor_failure\"\nrotor = 2\nfrom_s = 0.2\nthrust_scale = 0.09\n",
+    )
+    .expect("scenario");
+    let (o, _) = common::quadbench_with_python(&[
+        "run",
+        scenario.to_str().expect("utf-8"),
+        "--out",
+        dir.path("run").to_str().expect("utf-8"),
+    ]);
+    let text = format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{text}");
+    let run = recording::mcap_in::read(&dir.path("run/failing.mcap")).expect("MCAP");
+    // The directive of tick k acts over [t_k, t_{k+1}): seen in the state of tick k + 1.
+    let from = 200;
+    for r in &run.ticks {
+        let w = r.state.rotor_speed_rad_s;
+        let want_2 = if r.tick.tick > from { 800.0 * 0.09f64.sqrt() } else { 500.0 };
+        assert_eq!([w[0], w[1], w[3]], [500.0; 3], "tick {}", r.tick.tick);
+        assert!((w[2] - want_2).abs() < 1e-12, "tick {}: rotor 2 at {} rad/s, want {want_2}", r.tick.tick, w[2]);
+    }
+    assert!(run.events.iter().any(|e| e.tick == from && e.message.contains("rotor 2")), "{:?}", run.events);
+}

@@ -166,7 +166,7 @@ class Estimate(ctypes.Structure):
     _fields_ = [f for f in wire.EstimateSample._fields_ if f[0] != "yaw_err"]
     @staticmethod
     def type_name():
-        return "quadbench.Estimate.v7"
+        return "quadbench.Estimate.v8"
 quadbench.runtime.INPUTS["controller"] = {Estimate: 1}
 rt = quadbench.Runtime.from_env("controller")
 rt.input(Estimate)
@@ -175,8 +175,8 @@ rt.input(Estimate)
     let (reason, out) = aborted(&file, &dir);
     assert!(reason.contains("controller") && reason.contains("before connecting"), "{reason}");
     // Both type names and both sizes.
-    assert!(reason.contains("carries `quadbench.Estimate.v7` (232 bytes)"), "{reason}\n{out}");
-    assert!(reason.contains("declares `quadbench.Estimate.v7` (216 bytes"), "{reason}\n{out}");
+    assert!(reason.contains("carries `quadbench.Estimate.v8` (232 bytes)"), "{reason}\n{out}");
+    assert!(reason.contains("declares `quadbench.Estimate.v8` (216 bytes"), "{reason}\n{out}");
 }
 
 #[test]

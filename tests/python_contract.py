@@ -77,7 +77,7 @@ def main(path):
 
         @staticmethod
         def type_name():
-            return "quadbench.Estimate.v7"
+            return "quadbench.Estimate.v8"
 
     estimate = next(t for t in layouts if t["rust"] == "EstimateSample")
     d = differences(Broken, estimate)

@@ -245,3 +245,31 @@ fn the_stack_keeps_within_1_5_cm_to_5_mm_of_noise_50_ms_and_20_hz_but_not_a_0_2_
         fly(&load("mocap-wind", &["sensors.accel.noise_std = 0.2", "estimator.ekf.accel_noise_std_mps2 = 0.2"]));
     assert!(lost.is_some(), "an accelerometer four times noisier is where the stack ends");
 }
+
+#[test]
+fn the_ekf_says_nothing_of_the_state_before_its_first_fix_and_the_law_holds_level_meanwhile() {
+    use lockstep::samples::status;
+    // One metre out, on GNSS whose first fix arrives 100 ms late: the estimate used to put the
+    // vehicle at the origin for those 100 ticks, and the law flew toward a 1 m error.
+    let s = load("gnss-wind", &["initial.pos_world_m=[1.0, 0.0, 0.0]", "duration_s=2.0"]);
+    let (lost, _, _, records) = fly(&s);
+    assert_eq!(lost, None);
+    let first = records.iter().position(|r| r.estimate.status & status::FULL_STATE != 0).expect("a fix");
+    assert_eq!(first, 100, "valid at the first fix (10 Hz, 100 ms late), not before");
+    for r in &records[..first] {
+        assert_eq!(r.estimate.pos_world_m, [0.0; 3], "tick {}: no state claimed", r.tick.tick);
+        assert_eq!(r.command.raw_torque_nm, [0.0; 3], "tick {}: held level", r.tick.tick);
+        assert!(r.command.raw_thrust_n > 0.0, "tick {}: at the weight", r.tick.tick);
+    }
+    let r = &records[first];
+    let off = (0..3).map(|i| (r.estimate.pos_world_m[i] - r.state.pos_world_m[i]).powi(2)).sum::<f64>().sqrt();
+    assert!(off < 0.1, "at its first fix the estimate is {off} m from the truth (it was 1 m)");
+    // Declared where it starts, the filter is valid from tick 0, there.
+    let declared = load(
+        "gnss-wind",
+        &["initial.pos_world_m=[1.0, 0.0, 0.0]", "duration_s=0.5", "estimator.ekf.initial_pos_world_m=[1.0, 0.0, 0.0]"],
+    );
+    let (_, _, _, records) = fly(&declared);
+    assert_ne!(records[0].estimate.status & status::FULL_STATE, 0);
+    assert_eq!(records[0].estimate.pos_world_m, [1.0, 0.0, 0.0]);
+}

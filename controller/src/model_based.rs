@@ -169,7 +169,14 @@ impl ControllerRole for ModelBasedController {
     }
 
     fn step(&mut self, tick: &ControllerTick, estimate: &EstimateSample) -> CommandSample {
-        let raw = self.law(tick, estimate);
+        // No state to act on (an EKF before its first position fix says so): hold level at the
+        // weight, rather than fly the law on a vehicle put at the origin.
+        let raw = if estimate.status & lockstep::samples::status::FULL_STATE == 0 {
+            let weight_n = self.law.p.model.mass_kg * self.law.p.model.gravity_mps2;
+            [weight_n, 0.0, 0.0, 0.0]
+        } else {
+            self.law(tick, estimate)
+        };
         let applied = self.smoother.smooth(&self.law.p.smoothing, &raw, tick.period_s);
         crate::law::command(tick, estimate, &raw, &applied)
     }

@@ -59,6 +59,13 @@ pub struct EkfParams {
     pub history_ticks: u32,
     /// `g`, m/s². Default 9.81.
     pub gravity_mps2: f64,
+    /// Where the vehicle is known to start, world frame, m (placed on a pad, say). Declared, the
+    /// filter starts from it at its first tick and its estimate is valid at once; undeclared,
+    /// it starts at its first position fix and says nothing of the state before it.
+    pub initial_pos_world_m: Option<[f64; 3]>,
+    /// The heading it is known to start at, rad (with `initial_pos_world_m`; default: the yaw
+    /// sensor's first reading, else 0).
+    pub initial_yaw_rad: Option<f64>,
 }
 
 impl Default for EkfParams {
@@ -73,6 +80,8 @@ impl Default for EkfParams {
             initial_std: [0.5, 0.5, 0.05, 0.1, 0.02, 0.1],
             history_ticks: 256,
             gravity_mps2: 9.81,
+            initial_pos_world_m: None,
+            initial_yaw_rad: None,
         }
     }
 }
@@ -128,6 +137,28 @@ impl EkfParams {
                 field: "history_ticks".into(),
                 reason: format!("must lie in 2..=100000, got {}", self.history_ticks),
             });
+        }
+        for (i, v) in self.initial_pos_world_m.iter().flatten().enumerate() {
+            if !(v.is_finite() && v.abs() <= 1e6) {
+                return Err(EkfError {
+                    field: format!("initial_pos_world_m[{i}]"),
+                    reason: format!("must be finite, at most 1e6 m from the origin, got {v}"),
+                });
+            }
+        }
+        if let Some(yaw) = self.initial_yaw_rad {
+            if !(yaw.is_finite() && yaw.abs() <= 2.0 * std::f64::consts::PI) {
+                return Err(EkfError {
+                    field: "initial_yaw_rad".into(),
+                    reason: format!("must lie in ±2π, got {yaw}"),
+                });
+            }
+            if self.initial_pos_world_m.is_none() {
+                return Err(EkfError {
+                    field: "initial_yaw_rad".into(),
+                    reason: "declares a start, which needs initial_pos_world_m too".into(),
+                });
+            }
         }
         Ok(())
     }
@@ -229,10 +260,16 @@ impl Ekf {
         self.history[self.slot_index(tick)].as_ref().filter(|s| s.tick == tick)
     }
 
+    /// The state the filter starts from: the declared start, else the first position fix (the
+    /// filter does not start without one of them: [`Ekf::step`]).
     fn initial(&self, m: &MeasurementSample) -> (Nominal, Cov) {
         let [sp, sv, tilt, yaw, bg, ba] = self.params.initial_std;
-        let p = if m.is_fresh(fresh::POSITION) { Vector3::from(m.pos_world_m) } else { Vector3::zeros() };
-        let psi = if m.is_fresh(fresh::YAW) { m.yaw_rad } else { 0.0 };
+        let p = match self.params.initial_pos_world_m {
+            Some(p) => Vector3::from(p),
+            None => Vector3::from(m.pos_world_m),
+        };
+        let sensed_yaw = m.is_fresh(fresh::YAW).then_some(m.yaw_rad);
+        let psi = self.params.initial_yaw_rad.or(sensed_yaw).unwrap_or(0.0);
         let x = Nominal::level(p, psi);
         let diag = SVector::<f64, 15>::from_iterator(
             [sp, sp, sp, sv, sv, sv, tilt, tilt, yaw, bg, bg, bg, ba, ba, ba].iter().map(|s| s * s),
@@ -336,6 +373,15 @@ impl Ekf {
         };
         let start = match self.start {
             Some(s) => s,
+            // Nothing to start from yet: no declared start and no position fix. The estimate
+            // says so (no full state) rather than put the vehicle at the origin.
+            None if self.params.initial_pos_world_m.is_none() && !m.is_fresh(fresh::POSITION) => {
+                return EstimateSample {
+                    tick: tick.tick,
+                    status: m.status & status::INPUT_FLAGS,
+                    ..EstimateSample::default()
+                };
+            }
             None => {
                 (self.x, self.p) = self.initial(m);
                 self.start_state = (self.x, self.p);
@@ -584,5 +630,33 @@ mod tests {
         assert_eq!(e.status & status::FULL_STATE, status::FULL_STATE);
         let bad = EkfParams { yaw_noise_std_rad: 0.0, ..Default::default() };
         assert_eq!(bad.validate().expect_err("refused").field, "yaw_noise_std_rad");
+    }
+    #[test]
+    fn the_estimate_is_full_state_only_from_its_first_position_fix_or_a_declared_start() {
+        let tick = |k| EstimatorTick::from_wire(&TickSample { tick: k, period_ns: 1_000_000, ..Default::default() });
+        let imu_only = |k| MeasurementSample { tick: k, fresh: fresh::GYRO | fresh::ACCEL, ..Default::default() };
+        // The vehicle 1 m out; its first fix comes at tick 5 (a slow, late sensor).
+        let mut ekf = Ekf::new(&EkfParams::default());
+        for k in 0..5 {
+            let e = ekf.tick(&tick(k), &imu_only(k));
+            assert_eq!(e.status & status::FULL_STATE, 0, "tick {k}: nothing is known yet");
+            assert_eq!(e.pos_world_m, [0.0; 3]);
+        }
+        let mut fix = imu_only(5);
+        fix.fresh |= fresh::POSITION;
+        fix.pos_world_m = [1.0, 0.0, 0.5];
+        fix.stamp_tick[0] = 5;
+        let e = ekf.tick(&tick(5), &fix);
+        assert_eq!(e.status & status::FULL_STATE, status::FULL_STATE);
+        assert_eq!(e.pos_world_m, [1.0, 0.0, 0.5], "it starts where the fix says, not at the origin");
+        // Declared: valid from the first tick, where it was declared.
+        let declared = EkfParams { initial_pos_world_m: Some([1.0, 0.0, 0.5]), ..Default::default() };
+        let e = Ekf::new(&declared).tick(&tick(0), &imu_only(0));
+        assert_eq!(e.status & status::FULL_STATE, status::FULL_STATE);
+        assert_eq!(e.pos_world_m, [1.0, 0.0, 0.5]);
+        let yaw_alone = EkfParams { initial_yaw_rad: Some(0.5), ..Default::default() };
+        assert_eq!(yaw_alone.validate().expect_err("refused").field, "initial_yaw_rad");
+        let far = EkfParams { initial_pos_world_m: Some([0.0, f64::NAN, 0.0]), ..Default::default() };
+        assert_eq!(far.validate().expect_err("refused").field, "initial_pos_world_m[1]");
     }
 }

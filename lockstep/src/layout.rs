@@ -59,6 +59,7 @@ pub fn all() -> Vec<TypeLayout> {
         of::<LinkDirective>(),
         of::<RoleDirective>(),
         of::<SensorDirective>(),
+        of::<VehicleDirective>(),
         of::<FaultDirectives>(),
         of::<ReferenceSample>(),
         of::<DisturbanceSample>(),

@@ -50,6 +50,13 @@ pub struct PlantTick {
     directives: FaultDirectives,
 }
 
+impl PlantTick {
+    /// The vehicle's own faults over `[t_k, t_{k+1})`: which rotors have failed, and to what.
+    pub fn vehicle(&self) -> &crate::samples::VehicleDirective {
+        &self.directives.vehicle
+    }
+}
+
 /// The estimator's view of tick `k`.
 #[derive(Clone, Copy)]
 pub struct EstimatorTick {

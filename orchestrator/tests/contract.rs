@@ -40,7 +40,7 @@ fn a_component_built_against_another_layout_is_refused_naming_both_versions() {
     let err = rt.output::<OldCommand>().err().expect("must be refused");
     let msg = err.to_string();
     assert!(matches!(err, RuntimeError::LayoutMismatch { .. }), "{msg}");
-    assert!(msg.contains("quadbench.Command.v0") && msg.contains("quadbench.Command.v7"), "{msg}");
+    assert!(msg.contains("quadbench.Command.v0") && msg.contains("quadbench.Command.v8"), "{msg}");
     // The right layout connects, and samples flow with their tick.
     let out = rt.output::<CommandSample>().expect("same layout");
     let mut input = bus.command.input().expect("input");

@@ -96,22 +96,9 @@ struct Motors {
     clamped: u32,
     /// The motors' noise draws.
     noise: lockstep::random::Stream,
-    /// Rotors that fail during the run.
-    failures: Vec<RotorFailure>,
-}
-
-/// One rotor failing from a tick on: its thrust cut (`thrust_scale` 0: the motor stops) or
-/// limited to a fraction of its largest (`speed ≤ √thrust_scale · top speed`, thrust going as
-/// the speed squared). Its drag torque goes with it: on a quad, the yaw balance is lost.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RotorFailure {
-    /// Which rotor (in the layout's order), from 0.
-    pub rotor: usize,
-    /// The first tick it has failed at.
-    pub from_tick: u64,
-    /// What is left of its largest thrust, in [0, 1] (1: none lost).
-    pub thrust_scale: f64,
+    /// The vehicle's own faults over the step (which rotors have failed, to what): the tick's
+    /// directive, as every plant receives it.
+    faults: lockstep::samples::VehicleDirective,
 }
 
 /// The motors' noise stream ("MOTR").
@@ -177,7 +164,7 @@ impl Plant {
                     battery_limited: false,
                     clamped: 0,
                     noise: lockstep::random::Stream::new(0, MOTOR_NOISE_STREAM),
-                    failures: Vec::new(),
+                    faults: Default::default(),
                 })
             }
             None => None,
@@ -204,28 +191,13 @@ impl Plant {
         self
     }
 
-    /// The same plant with rotors failing as `failures` say; a rotor it does not have is an
-    /// error.
-    pub fn with_rotor_failures(mut self, failures: &[RotorFailure]) -> Result<Self, PlantError> {
-        if failures.is_empty() {
-            return Ok(self);
-        }
-        let count = self.motors.as_ref().map_or(0, |m| m.rotors.count());
-        for f in failures {
-            if f.rotor >= count || !(0.0..=1.0).contains(&f.thrust_scale) {
-                return Err(PlantError::Param {
-                    field: "rotor_failures",
-                    reason: format!(
-                        "rotor {} with thrust_scale {}: the vehicle has {count} rotors, and what is left must lie in [0, 1]",
-                        f.rotor, f.thrust_scale
-                    ),
-                });
-            }
-        }
+    /// The vehicle's own faults for the next step (the tick's directive): a failed rotor's speed
+    /// is held at or below `√scale ·` the top speed. A rotor it does not have is ignored (the
+    /// scenario's check refuses one).
+    pub fn set_vehicle_faults(&mut self, faults: &lockstep::samples::VehicleDirective) {
         if let Some(m) = &mut self.motors {
-            m.failures = failures.to_vec();
+            m.faults = *faults;
         }
-        Ok(self)
     }
 
     /// The tick the next step belongs to (the motors' noise is drawn by it); after each step
@@ -392,8 +364,10 @@ impl Plant {
             m.battery_limited |= limited > top;
             *c = limited.min(top);
         }
-        for f in m.failures.iter().filter(|f| self.tick >= f.from_tick) {
-            command[f.rotor] = command[f.rotor].min(top * f.thrust_scale.sqrt());
+        for (i, c) in command.iter_mut().enumerate().take(m.rotors.count()) {
+            if let Some(scale) = m.faults.failed(i) {
+                *c = c.min(top * scale.sqrt());
+            }
         }
         m.targets = command;
         let before = self.state;

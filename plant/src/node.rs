@@ -43,10 +43,6 @@ pub const SENSORS_KEY: &str = "sensors";
 pub const SEED_KEY: &str = "seed";
 /// The key that holds the tick rate, Hz (the sensors' presets are in seconds).
 pub const RATE_KEY: &str = "rate_hz";
-/// The key that holds the run's rotor failures ([`crate::RotorFailure`]s, from the scenario's
-/// `rotor_failure` faults: the vehicle's own faults are the physics').
-pub const FAILURES_KEY: &str = "rotor_failures";
-
 impl PlantRole for Plant {
     fn from_params(params: &Params) -> Result<Self, ParamsError> {
         let mut table = params.table().clone();
@@ -71,14 +67,9 @@ impl PlantRole for Plant {
                 .filter(|r| r.is_finite() && *r > 0.0)
                 .ok_or_else(|| invalid(RATE_KEY, &"must be a positive number"))?,
         };
-        let failures: Vec<crate::RotorFailure> = match table.remove(FAILURES_KEY) {
-            None => Vec::new(),
-            Some(v) => v.try_into().map_err(|e| invalid(FAILURES_KEY, &e))?,
-        };
         let models = sensors.resolve(rate_hz).map_err(|e| ParamsError::Invalid(e.to_string()))?;
         let plant: PlantParams = Params::new(table).parse()?;
         let plant = Plant::new(plant, initial.state()).map_err(|e| ParamsError::Invalid(e.to_string()))?;
-        let plant = plant.with_rotor_failures(&failures).map_err(|e| ParamsError::Invalid(e.to_string()))?;
         Ok(plant.with_sensors(Sensors::new(models, seed, 1.0 / rate_hz)).with_seed(seed))
     }
 
@@ -137,6 +128,7 @@ impl PlantRole for Plant {
             wind_ref_altitude_m: tick.disturbance.wind_ref_altitude_m,
         };
         self.at_tick(tick.tick);
+        self.set_vehicle_faults(tick.vehicle());
         self.step_command(&command_of(command), &disturbance, tick.period_s);
     }
 }

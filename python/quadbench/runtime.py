@@ -307,10 +307,10 @@ class Output:
 
 class Tick:
     """A role's view of one tick: `tick`, `t_s`, `period_s` (with this role's clock drift) and
-    `reference` (estimator, controller) or `disturbance` (plant). The fault directives stay in
-    the runtime."""
+    `reference` (estimator, controller) or `disturbance` and `vehicle`, its own faults (plant).
+    The other fault directives stay in the runtime."""
 
-    __slots__ = ("tick", "t_s", "period_s", "reference", "disturbance", "_directives")
+    __slots__ = ("tick", "t_s", "period_s", "reference", "disturbance", "vehicle", "_directives")
 
     def __init__(self, sample, role_index):
         self.tick = sample.tick
@@ -320,9 +320,12 @@ class Tick:
         if role_index == 0:
             self.disturbance = sample.disturbance
             self.reference = None
+            # The vehicle's own faults (`wire.VehicleDirective`), which the plant carries out.
+            self.vehicle = sample.faults.vehicle
         else:
             self.reference = sample.reference
             self.disturbance = None
+            self.vehicle = None
         self._directives = sample.faults
 
     def __repr__(self):

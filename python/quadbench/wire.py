@@ -9,7 +9,7 @@ so the two cannot drift apart unnoticed.
 import ctypes
 
 #: The version of the sample layouts (Rust: `lockstep::samples::LAYOUT_VERSION`).
-LAYOUT_VERSION = 7
+LAYOUT_VERSION = 8
 #: `CommandSample.rc_us` (Rust: `lockstep::samples::RC_CHANNELS`).
 RC_CHANNELS = 8
 
@@ -57,12 +57,12 @@ class FrameHeader(_Sample):
     _fields_ = [("publish_wall_ns", u64), ("next_due_wall_ns", u64)]
 
 
-@_named("quadbench.LinkDirective.v7")
+@_named("quadbench.LinkDirective.v8")
 class LinkDirective(_Sample):
     _fields_ = [("lag_ticks", u32), ("mode", u32), ("cause", u32), ("reserved", u32)]
 
 
-@_named("quadbench.RoleDirective.v7")
+@_named("quadbench.RoleDirective.v8")
 class RoleDirective(_Sample):
     _fields_ = [("drift_ppm", f64), ("flags", u32), ("reserved", u32)]
 
@@ -71,7 +71,7 @@ class RoleDirective(_Sample):
 SENSOR_CHANNELS = 10
 
 
-@_named("quadbench.SensorDirective.v7")
+@_named("quadbench.SensorDirective.v8")
 class SensorDirective(_Sample):
     _fields_ = [
         ("offset", f64 * SENSOR_CHANNELS),
@@ -81,17 +81,30 @@ class SensorDirective(_Sample):
     ]
 
 
-@_named("quadbench.Faults.v7")
+@_named("quadbench.VehicleDirective.v8")
+class VehicleDirective(_Sample):
+    """The vehicle's own faults at one tick (the plant's `tick.vehicle`): bit `i` of
+    `failed_rotors` set, rotor `i` keeps `rotor_thrust_scale[i]` of its largest thrust."""
+
+    _fields_ = [("rotor_thrust_scale", f64 * 8), ("failed_rotors", u32), ("reserved", u32)]
+
+    def failed(self, i):
+        """What is left of rotor `i`'s largest thrust if it has failed, else None."""
+        return self.rotor_thrust_scale[i] if self.failed_rotors & (1 << i) else None
+
+
+@_named("quadbench.Faults.v8")
 class FaultDirectives(_Sample):
     _fields_ = [
         ("links", LinkDirective * 4),
         ("roles", RoleDirective * 3),
         ("sensor", SensorDirective),
         ("local_drift_ppm", f64),
+        ("vehicle", VehicleDirective),
     ]
 
 
-@_named("quadbench.Reference.v7")
+@_named("quadbench.Reference.v8")
 class ReferenceSample(_Sample):
     _fields_ = [
         ("pos_m", f64 * 3),
@@ -104,7 +117,7 @@ class ReferenceSample(_Sample):
     ]
 
 
-@_named("quadbench.Disturbance.v7")
+@_named("quadbench.Disturbance.v8")
 class DisturbanceSample(_Sample):
     _fields_ = [
         ("force_world_n", f64 * 3),
@@ -115,7 +128,7 @@ class DisturbanceSample(_Sample):
     ]
 
 
-@_named("quadbench.Tick.v7")
+@_named("quadbench.Tick.v8")
 class TickSample(_Sample):
     """One tick of the clock; it travels inside a `ClockSample`."""
 
@@ -135,7 +148,7 @@ class TickSample(_Sample):
 CLOCK_BATCH_TICKS = 16
 
 
-@_named("quadbench.Clock.v7")
+@_named("quadbench.Clock.v8")
 class ClockSample(_Sample):
     """What the clock topic carries: `count` consecutive ticks from `tick`, in `ticks`."""
 
@@ -152,7 +165,7 @@ class ClockSample(_Sample):
 MAX_ROTORS = 8
 
 
-@_named("quadbench.State.v7")
+@_named("quadbench.State.v8")
 class StateSample(_Sample):
     TOPIC = "quadbench/state"
     _fields_ = [
@@ -176,7 +189,7 @@ class StateSample(_Sample):
     ]
 
 
-@_named("quadbench.Measurement.v7")
+@_named("quadbench.Measurement.v8")
 class MeasurementSample(_Sample):
     TOPIC = "quadbench/measurement"
     _fields_ = [
@@ -192,7 +205,7 @@ class MeasurementSample(_Sample):
     ]
 
 
-@_named("quadbench.Estimate.v7")
+@_named("quadbench.Estimate.v8")
 class EstimateSample(_Sample):
     TOPIC = "quadbench/estimate"
     _fields_ = [
@@ -211,7 +224,7 @@ class EstimateSample(_Sample):
     ]
 
 
-@_named("quadbench.Command.v7")
+@_named("quadbench.Command.v8")
 class CommandSample(_Sample):
     TOPIC = "quadbench/command"
     _fields_ = [
@@ -241,6 +254,7 @@ ALL = [
     LinkDirective,
     RoleDirective,
     SensorDirective,
+    VehicleDirective,
     FaultDirectives,
     ReferenceSample,
     DisturbanceSample,

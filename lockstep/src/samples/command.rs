@@ -9,7 +9,7 @@ wire! {
     /// the wrench (the paper's: raw law and smoothed, applied command), each rotor's speed, or
     /// normalized motor outputs.
     #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.Command.v7")]
+    #[type_name("quadbench.Command.v8")]
     #[repr(C)]
     pub struct CommandSample {
         /// `k`.

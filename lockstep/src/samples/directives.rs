@@ -9,7 +9,7 @@ wire! {
     /// What the consumer of one link gets at one tick, decided by the orchestrator (see
     /// [`crate::faults`]). The default is the nominal lockstep: the producer's sample of this tick.
     #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
-    #[type_name("quadbench.LinkDirective.v7")]
+    #[type_name("quadbench.LinkDirective.v8")]
     #[repr(C)]
     pub struct LinkDirective {
         /// With [`Mode::Deliver`]: use the producer's sample of tick `k − lag_ticks`.
@@ -26,7 +26,7 @@ wire! {
 wire! {
     /// How one role runs at one tick.
     #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.RoleDirective.v7")]
+    #[type_name("quadbench.RoleDirective.v8")]
     #[repr(C)]
     pub struct RoleDirective {
         /// The error of the role's idea of the period, ppm: its integrators use `T (1 + ppm·1e-6)`.
@@ -45,7 +45,7 @@ pub const SENSOR_CHANNELS: usize = 10;
 wire! {
     /// Sensor faults on the measured channels (position, yaw, gyroscope, accelerometer) at one tick.
     #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.SensorDirective.v7")]
+    #[type_name("quadbench.SensorDirective.v8")]
     #[repr(C)]
     pub struct SensorDirective {
         /// Added to each channel (bias plus this tick's noise), in [`SENSOR_CHANNELS`] order:
@@ -61,9 +61,43 @@ wire! {
 }
 
 wire! {
+    /// The vehicle's own faults at one tick, which the plant carries out over `[t_k, t_{k+1})`
+    /// (every plant: built in, swapped in, Python; see [`crate::PlantTick::vehicle`]). All zero:
+    /// nothing has failed.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+    #[type_name("quadbench.VehicleDirective.v8")]
+    #[repr(C)]
+    pub struct VehicleDirective {
+        /// What is left of each failed rotor's largest thrust, in [0, 1] (0: the motor stopped;
+        /// its speed is held at or below `√scale ·` the top speed, thrust going as its square).
+        pub rotor_thrust_scale: [f64; crate::samples::MAX_ROTORS],
+        /// Bit `i`: rotor `i` has failed, to `rotor_thrust_scale[i]`.
+        pub failed_rotors: u32,
+        /// Reserved, zero.
+        pub reserved: u32,
+    }
+}
+
+impl VehicleDirective {
+    /// What is left of rotor `i`'s largest thrust, if it has failed.
+    pub fn failed(&self, i: usize) -> Option<f64> {
+        (i < crate::samples::MAX_ROTORS && self.failed_rotors & (1 << i) != 0).then(|| self.rotor_thrust_scale[i])
+    }
+
+    /// Rotor `i` failed to `thrust_scale` (the smaller, if it had already failed).
+    pub fn fail(&mut self, i: usize, thrust_scale: f64) {
+        if i < crate::samples::MAX_ROTORS {
+            let left = self.failed(i).map_or(thrust_scale, |s| s.min(thrust_scale));
+            self.rotor_thrust_scale[i] = left;
+            self.failed_rotors |= 1 << i;
+        }
+    }
+}
+
+wire! {
     /// Every fault the orchestrator schedules for one tick. All zero is the nominal run.
     #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.Faults.v7")]
+    #[type_name("quadbench.Faults.v8")]
     #[repr(C)]
     pub struct FaultDirectives {
         /// Per link, indexed by [`LinkId::index`].
@@ -75,6 +109,8 @@ wire! {
         /// The receiving role's `drift_ppm`, filled in by its [`crate::Clock`]: what
         /// [`TickSample::period_s`] uses.
         pub local_drift_ppm: f64,
+        /// The vehicle's own faults (a failed rotor), for the plant (layout v8).
+        pub vehicle: VehicleDirective,
     }
 }
 

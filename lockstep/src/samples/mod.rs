@@ -20,7 +20,7 @@ pub use directives::*;
 
 /// The version of the sample layouts below. Bump it on any change to a field's meaning,
 /// order or type, and in every `#[type_name]`.
-pub const LAYOUT_VERSION: u32 = 7;
+pub const LAYOUT_VERSION: u32 = 8;
 
 wire! {
     /// The iceoryx2 user header of every sample: when it was published, in wall-clock time, and on
@@ -112,7 +112,7 @@ pub mod tick_flags {
 wire! {
     /// The desired trajectory at one tick, with its analytic derivatives (what (23), (30), (36) need).
     #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.Reference.v7")]
+    #[type_name("quadbench.Reference.v8")]
     #[repr(C)]
     pub struct ReferenceSample {
         /// `ξ_d`, world frame, m.
@@ -141,7 +141,7 @@ wire! {
     /// `wind_world_mps + wind_shear_per_s · (z − wind_ref_altitude_m)`: the orchestrator publishes
     /// ahead of the vehicle, so it linearizes the altitude profile around the reference altitude.
     #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.Disturbance.v7")]
+    #[type_name("quadbench.Disturbance.v8")]
     #[repr(C)]
     pub struct DisturbanceSample {
         /// Force in the world frame (the paper's wind `d_F`), N.
@@ -162,7 +162,7 @@ wire! {
     /// [`ClockSample`] batches), every component consumes them. It is the only source of simulated
     /// time: components never read the wall clock.
     #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.Tick.v7")]
+    #[type_name("quadbench.Tick.v8")]
     #[repr(C)]
     pub struct TickSample {
         /// `k`.
@@ -220,7 +220,7 @@ wire! {
     /// the end of the run; a paced run sends one tick per sample, when it is due, and its header
     /// says when the next one is.
     #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.Clock.v7")]
+    #[type_name("quadbench.Clock.v8")]
     #[repr(C)]
     pub struct ClockSample {
         /// The tick of `ticks[0]`.
@@ -257,7 +257,7 @@ impl ClockSample {
 wire! {
     /// The plant's full true state at `t_k` (for recording and for full-state controllers).
     #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.State.v7")]
+    #[type_name("quadbench.State.v8")]
     #[repr(C)]
     pub struct StateSample {
         /// `k`.
@@ -349,7 +349,7 @@ wire! {
     /// sensor's latency and rate make it older than `tick`). The paper's setting, the default, is
     /// position and yaw sampled exactly every tick (both fresh, stamped `tick`) and no IMU (zeros).
     #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.Measurement.v7")]
+    #[type_name("quadbench.Measurement.v8")]
     #[repr(C)]
     pub struct MeasurementSample {
         /// `k`.
@@ -409,7 +409,7 @@ wire! {
     /// The estimator's output (57)-(58): tracking errors and their estimated derivatives, and, from
     /// a full-state estimator (flagged [`status::FULL_STATE`]), the vehicle's estimated state.
     #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-    #[type_name("quadbench.Estimate.v7")]
+    #[type_name("quadbench.Estimate.v8")]
     #[repr(C)]
     pub struct EstimateSample {
         /// `k`.

@@ -11,8 +11,9 @@ fn layouts_have_no_padding() {
     assert_eq!(size_of::<LinkDirective>(), 4 * 4);
     assert_eq!(size_of::<RoleDirective>(), 8 + 2 * 4);
     assert_eq!(size_of::<SensorDirective>(), 20 * 8 + 2 * 4);
-    assert_eq!(size_of::<FaultDirectives>(), 4 * 16 + 3 * 16 + 168 + 8);
-    assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 13 * 8 + 288);
+    assert_eq!(size_of::<VehicleDirective>(), MAX_ROTORS * 8 + 2 * 4);
+    assert_eq!(size_of::<FaultDirectives>(), 4 * 16 + 3 * 16 + 168 + 8 + 72);
+    assert_eq!(size_of::<TickSample>(), 3 * 8 + 2 * 4 + 17 * 8 + 13 * 8 + 360);
     assert_eq!(size_of::<ClockSample>(), 8 + 2 * 4 + CLOCK_BATCH_TICKS * size_of::<TickSample>());
     assert_eq!(size_of::<StateSample>(), 8 + 2 * 4 + 19 * 8 + 2 * 4 + 19 * 8);
     assert_eq!(size_of::<MeasurementSample>(), 8 + 2 * 4 + 10 * 8 + 4 * 8 + 8);

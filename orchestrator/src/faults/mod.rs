@@ -123,8 +123,8 @@ pub enum FaultConfig {
         down_policy: DownPolicy,
     },
     /// One rotor fails from `from_s` on: its thrust cut (`thrust_scale` 0, the default: the
-    /// motor stops) or limited to that fraction of its largest. The vehicle's own fault: the
-    /// plant carries it out (a swapped-in plant gets it as `rotor_failures` in its parameters).
+    /// motor stops) or limited to that fraction of its largest. The vehicle's own fault: every
+    /// plant receives it as a directive on the clock (`PlantTick::vehicle`) and carries it out.
     RotorFailure {
         /// Which rotor, in the layout's order (X: front-left, then clockwise), from 0.
         rotor: usize,
@@ -345,18 +345,6 @@ impl FaultConfig {
             FaultConfig::RotorFailure { rotor, from_s, thrust_scale } => {
                 format!("rotor {rotor} fails (thrust x {thrust_scale} of its largest), {}", span(*from_s, None))
             }
-        }
-    }
-
-    /// The rotor failure this is, as the plant takes it (`from_s` to a tick at `rate_hz`).
-    pub fn rotor_failure(&self, rate_hz: f64) -> Option<plant::RotorFailure> {
-        match self {
-            FaultConfig::RotorFailure { rotor, from_s, thrust_scale } => Some(plant::RotorFailure {
-                rotor: *rotor,
-                from_tick: crate::time::tick_at(*from_s, rate_hz),
-                thrust_scale: *thrust_scale,
-            }),
-            _ => None,
         }
     }
 

@@ -340,8 +340,8 @@ impl Scheduled {
                 }
             }
             FaultConfig::SensorStuck { .. } => d.sensor.stuck_mask |= self.channels,
-            // Carried out by the plant, from its parameters; here only its event.
-            FaultConfig::RotorFailure { .. } => {}
+            // Carried out by the plant, from this directive.
+            FaultConfig::RotorFailure { rotor, thrust_scale, .. } => d.vehicle.fail(*rotor, *thrust_scale),
             FaultConfig::Drop { .. } | FaultConfig::Late { .. } | FaultConfig::Crash { .. } => {}
         }
     }

@@ -246,8 +246,8 @@ impl Scenario {
     }
 
     /// What `role` is handed as its parameter table: its own section of the scenario (the
-    /// plant's with `initial`, and the vehicle's own faults, its rotor failures), with its
-    /// component's `params` on top. Nothing else of the scenario: not the plant's true parameters
+    /// plant's with `initial`), with its component's `params` on top (the vehicle's own faults
+    /// travel on the clock, as every fault does). Nothing else of the scenario: not the plant's true parameters
     /// for the controller, not the other faults, not the wind.
     pub fn role_params(&self, role: lockstep::Role) -> lockstep::Params {
         fn table(v: &impl Serialize) -> toml::Table {
@@ -261,15 +261,6 @@ impl Scenario {
                     t.insert(plant::node::SENSORS_KEY.into(), toml::Value::Table(table(&self.sensors)));
                     t.insert(plant::node::SEED_KEY.into(), toml::Value::Integer(self.seed as i64));
                     t.insert(plant::node::RATE_KEY.into(), toml::Value::Float(self.rate_hz));
-                }
-                let failures: Vec<toml::Value> = self
-                    .faults
-                    .iter()
-                    .filter_map(|f| f.rotor_failure(self.rate_hz))
-                    .filter_map(|f| toml::Value::try_from(f).ok())
-                    .collect();
-                if !failures.is_empty() {
-                    t.insert(plant::node::FAILURES_KEY.into(), toml::Value::Array(failures));
                 }
                 // The motors' noise is the run's seed's too.
                 if self.plant.rotors.as_ref().is_some_and(|r| r.noise_rad_s > 0.0) {
