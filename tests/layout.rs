@@ -1,6 +1,8 @@
 //! The code's shape, as ARCHITECTURE.md promises it: no source file over 600 lines, no function
 //! of the orchestrator over 80, and the orchestrator's world (what happens) never reaching into
-//! the code that runs it.
+//! the code that runs it, and the crate graph as ARCHITECTURE.md orders it.
+// Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
+#![allow(clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 
@@ -206,6 +208,8 @@ fn one_run_loop_ends_every_run_and_the_commands_map_no_ending_to_a_status() {
     assert_eq!(count("pub fn fly<S: TickSource>"), 1, "one run loop");
     let sources_of_ticks: Vec<String> = all
         .iter()
+        // Test code (before a `#[cfg(test)]`, or a module's own `tests.rs`) may make sources of its own.
+        .filter(|(p, _)| !p.ends_with("tests.rs"))
         .filter(|(_, s)| s.split("#[cfg(test)]").next().is_some_and(|code| code.contains("impl TickSource for")))
         .map(|(p, _)| relative(p))
         .collect();
@@ -281,4 +285,56 @@ fn the_readme_layout_table_is_what_the_tree_measures() {
         "README.md's layout table is not what the tree measures; its rows are:\n{}",
         rows.join("\n")
     );
+}
+
+/// The workspace's crates as ARCHITECTURE.md lists them, in its order (the rule: a crate depends
+/// only on crates above it).
+fn architecture_crates() -> Vec<String> {
+    let text = std::fs::read_to_string(root().join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
+    text.lines()
+        .filter_map(|l| l.strip_prefix("| `"))
+        .filter_map(|l| l.split_once("/` |").map(|(name, _)| name.to_string()))
+        .filter(|name| !name.contains('/'))
+        .collect()
+}
+
+#[test]
+fn every_crate_depends_only_on_crates_above_it_in_architecture_md() {
+    // The crate graph as cargo resolves it, not as the sources spell their imports.
+    let out = std::process::Command::new(env!("CARGO"))
+        .args(["metadata", "--format-version", "1", "--no-deps", "--offline"])
+        .current_dir(root())
+        .output()
+        .expect("cargo metadata runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let order = architecture_crates();
+    let members: Vec<&serde_json::Value> =
+        meta["packages"].as_array().expect("packages").iter().filter(|p| p["source"].is_null()).collect();
+    let names: Vec<&str> = members.iter().filter_map(|p| p["name"].as_str()).collect();
+    let mut broken = Vec::new();
+    for p in &members {
+        let name = p["name"].as_str().expect("name");
+        let Some(at) = order.iter().position(|c| c == name) else {
+            if name != "quadbench" && !name.contains("example") && !name.contains("pid") {
+                broken.push(format!("{name} is not in ARCHITECTURE.md's crate table"));
+            }
+            continue;
+        };
+        for d in p["dependencies"].as_array().expect("dependencies") {
+            let dep = d["name"].as_str().expect("name");
+            if d["kind"].is_null() && names.contains(&dep) {
+                match order.iter().position(|c| c == dep) {
+                    Some(i) if i < at => {}
+                    _ => broken.push(format!("{name} depends on {dep}, which is not above it")),
+                }
+            }
+        }
+    }
+    assert!(broken.is_empty(), "{broken:#?}\n(the order: {order:?})");
+    // The airframe is shared: the controller needs it, not the plant.
+    let controller = members.iter().find(|p| p["name"] == "controller").expect("controller");
+    let deps: Vec<&str> =
+        controller["dependencies"].as_array().expect("deps").iter().filter_map(|d| d["name"].as_str()).collect();
+    assert!(deps.contains(&"airframe") && !deps.contains(&"plant"), "{deps:?}");
 }

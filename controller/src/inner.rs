@@ -7,15 +7,15 @@
 //! - Attitude: the geometric loop of Lee, Leok and McClamroch (2010), as RotorPy's `SE3Control`
 //!   closes it: `e_R = ½ (R_dᵀ R − Rᵀ R_d)^∨`, `M = I (−K_R e_R − K_ω (ω − ω_d)) + ω × I ω`.
 //! - The mixer: the wrench `(T, M)` to rotor speeds by the allocation of
-//!   [`plant::rotors::Rotors::allocate`], the same right inverse and priority policy (yaw given
+//!   [`airframe::rotors::Rotors::allocate`], the same right inverse and priority policy (yaw given
 //!   up first, then roll and pitch, the thrust kept) the plant applies to a wrench command, on
 //!   the controller's own model of the rotors (which may differ from the vehicle's).
 //!
 //! Python has the same two loops (`quadbench.inner`), checked against these in the test suite.
 
+use airframe::rotors::{Allocation, Rotors, RotorsError, RotorsParams};
 use lockstep::samples::{CommandSample, MAX_ROTORS, level};
 use nalgebra::{Matrix3, Vector3};
-use plant::rotors::{Allocation, Rotors, RotorsError, RotorsParams};
 use serde::{Deserialize, Serialize};
 
 /// The inner loops' tuning and the model they mix for (`[controller.inner]`).
@@ -55,7 +55,7 @@ pub struct InnerLoop {
 
 /// `R(φ, θ, ψ)`, body to world, as the plant's equations (1) have it.
 pub fn rotation(euler_rad: &Vector3<f64>) -> Matrix3<f64> {
-    plant::model::world_from_body(euler_rad)
+    airframe::frames::world_from_body(euler_rad)
 }
 
 impl InnerLoop {

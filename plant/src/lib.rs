@@ -25,7 +25,8 @@
 pub mod battery;
 pub mod model;
 pub mod node;
-pub mod rotors;
+/// The rotors, from the airframe every role shares.
+pub use airframe::rotors;
 pub mod sensors;
 
 pub use model::{Disturbance, DragParams, Ground, Input, Model, PlantParams, RotorParams, State, StateDot, Vehicle};

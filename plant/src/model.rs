@@ -5,7 +5,7 @@
 //! rotation `R = Rz(ψ) Ry(θ) Rx(φ)` whose third column is the thrust direction of eq (10); body
 //! rates `ω = (p, q, r)`.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::PlantError;
@@ -65,7 +65,7 @@ impl RotorParams {
 }
 
 /// A named vehicle: the scenario fills its parameters from the vehicle's preset where it leaves
-/// them unset (the presets, with their sources, are the orchestrator's `vehicles/*.toml`).
+/// them unset (the presets, with their sources, are `airframe/vehicles/*.toml`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Vehicle {
@@ -425,38 +425,7 @@ pub struct Disturbance {
     pub wind_ref_altitude_m: f64,
 }
 
-/// The sines and cosines of `(φ, θ, ψ)`: `(sin, cos)` of each, computed once where the
-/// rotation and the equations of motion both need them.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Trig(pub [(f64, f64); 3]);
-
-impl Trig {
-    /// Of these angles.
-    #[inline]
-    pub fn of(euler_rad: &Vector3<f64>) -> Self {
-        Self([euler_rad.x.sin_cos(), euler_rad.y.sin_cos(), euler_rad.z.sin_cos()])
-    }
-}
-
-/// `R = Rz(ψ) Ry(θ) Rx(φ)`, body to world; its third column is the thrust direction of (10).
-pub fn world_from_body(euler_rad: &Vector3<f64>) -> Matrix3<f64> {
-    rotation(&Trig::of(euler_rad))
-}
-
-/// [`world_from_body`] from the angles' sines and cosines.
-pub fn rotation(&Trig([(sphi, cphi), (sth, cth), (spsi, cpsi)]): &Trig) -> Matrix3<f64> {
-    Matrix3::new(
-        cpsi * cth,
-        cpsi * sth * sphi - spsi * cphi,
-        cpsi * sth * cphi + spsi * sphi,
-        spsi * cth,
-        spsi * sth * sphi + cpsi * cphi,
-        spsi * sth * cphi - cpsi * sphi,
-        -sth,
-        cth * sphi,
-        cth * cphi,
-    )
-}
+pub use airframe::frames::{Trig, rotation, world_from_body};
 
 /// The equations of motion: `ẋ = f(x, u, d)`.
 pub fn derivative(params: &PlantParams, x: &State, u: &Input, d: &Disturbance) -> StateDot {
@@ -540,7 +509,7 @@ mod tests {
     fn rotation_is_orthonormal_and_matches_thrust_direction() {
         let e = Vector3::new(0.3, -0.4, 1.1);
         let r = world_from_body(&e);
-        assert!((r.transpose() * r - Matrix3::identity()).norm() < 1e-12);
+        assert!((r.transpose() * r - nalgebra::Matrix3::identity()).norm() < 1e-12);
         assert!((r.determinant() - 1.0).abs() < 1e-12);
         let rot = nalgebra::Rotation3::from_euler_angles(e.x, e.y, e.z);
         assert!((rot.matrix() - r).norm() < 1e-12);

@@ -40,9 +40,9 @@ pub const BUILTIN: &[(&str, &str)] = &[
 /// The vehicle presets (`plant.vehicle`), each a partial scenario with its sources: `(vehicle,
 /// TOML)`.
 pub const VEHICLES: &[(plant::Vehicle, &str)] = &[
-    (plant::Vehicle::Hummingbird, include_str!("../../vehicles/hummingbird.toml")),
-    (plant::Vehicle::Crazyflie, include_str!("../../vehicles/crazyflie.toml")),
-    (plant::Vehicle::Racer5, include_str!("../../vehicles/racer5.toml")),
+    (plant::Vehicle::Hummingbird, airframe::presets::HUMMINGBIRD),
+    (plant::Vehicle::Crazyflie, airframe::presets::CRAZYFLIE),
+    (plant::Vehicle::Racer5, airframe::presets::RACER5),
 ];
 
 /// The scenario `quadbench run` runs with no argument: the paper's headline case.
