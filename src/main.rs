@@ -16,6 +16,7 @@ mod host;
 mod progress;
 mod ring;
 mod sched;
+mod views;
 
 #[derive(Parser)]
 #[command(

@@ -338,3 +338,94 @@ fn every_crate_depends_only_on_crates_above_it_in_architecture_md() {
         controller["dependencies"].as_array().expect("deps").iter().filter_map(|d| d["name"].as_str()).collect();
     assert!(deps.contains(&"airframe") && !deps.contains(&"plant"), "{deps:?}");
 }
+
+/// A module's path in its crate from its file (`commands/run.rs` → `commands::run`).
+fn module_of(src_dir: &Path, file: &Path) -> Vec<String> {
+    let rel = file.strip_prefix(src_dir).unwrap_or(file).with_extension("");
+    let mut parts: Vec<String> = rel.iter().map(|p| p.to_string_lossy().to_string()).collect();
+    if parts.last().is_some_and(|l| ["mod", "lib", "main"].contains(&l.as_str())) {
+        parts.pop();
+    }
+    parts
+}
+
+/// Each module's imports of other modules of its crate (`crate::x::…`, `super::x::…`), outside
+/// comments and tests, ancestors and descendants left out (a parent declares its children).
+fn module_imports(src_dir: &Path) -> std::collections::BTreeMap<Vec<String>, std::collections::BTreeSet<Vec<String>>> {
+    let files = sources(src_dir);
+    let modules: std::collections::BTreeSet<Vec<String>> = files.iter().map(|(p, _)| module_of(src_dir, p)).collect();
+    let mut edges = std::collections::BTreeMap::new();
+    for (path, source) in files.iter().filter(|(p, _)| !p.ends_with("tests.rs")) {
+        let from = module_of(src_dir, path);
+        let code = source.split("#[cfg(test)]").next().unwrap_or_default();
+        let mut to = std::collections::BTreeSet::new();
+        for line in code.lines().filter(|l| !l.trim_start().starts_with("//")) {
+            for (i, _) in line.match_indices("crate::").chain(line.match_indices("super::")) {
+                let is_crate = line[i..].starts_with("crate::");
+                let word_start =
+                    i == 0 || !line.as_bytes()[i - 1].is_ascii_alphanumeric() && line.as_bytes()[i - 1] != b'$';
+                if !word_start {
+                    continue;
+                }
+                let mut at: Vec<String> =
+                    if is_crate { Vec::new() } else { from[..from.len().saturating_sub(1)].to_vec() };
+                // `crate::` and `super::` are both 7 bytes.
+                let rest = &line[i + 7..];
+                for seg in
+                    rest.split("::").map(|s| s.split(|c: char| !(c.is_alphanumeric() || c == '_')).next().unwrap_or(""))
+                {
+                    if seg == "super" {
+                        at.pop();
+                        continue;
+                    }
+                    let mut next = at.clone();
+                    next.push(seg.to_string());
+                    if !modules.contains(&next) {
+                        break;
+                    }
+                    at = next;
+                }
+                let related = at.starts_with(&from) || from.starts_with(&at);
+                if !at.is_empty() && !related {
+                    to.insert(at);
+                }
+            }
+        }
+        edges.insert(from, to);
+    }
+    edges
+}
+
+#[test]
+fn no_module_imports_another_that_imports_it_back_directly_or_around_a_loop() {
+    let mut crates = vec![root().join("src")];
+    crates.extend(
+        std::fs::read_dir(root())
+            .expect("root")
+            .map_while(Result::ok)
+            .map(|e| e.path().join("src"))
+            .filter(|p| p.is_dir() && p.parent().is_some_and(|c| c.join("Cargo.toml").is_file())),
+    );
+    let mut loops = Vec::new();
+    for src in crates {
+        let edges = module_imports(&src);
+        // A depth-first walk from each module: a path back to it is a loop.
+        for start in edges.keys() {
+            let mut stack = vec![(start.clone(), vec![start.clone()])];
+            let mut seen = std::collections::BTreeSet::new();
+            while let Some((m, path)) = stack.pop() {
+                for next in edges.get(&m).into_iter().flatten() {
+                    if next == start {
+                        let names: Vec<String> = path.iter().chain([start]).map(|m| m.join("::")).collect();
+                        loops.push(format!("{}: {}", relative(&src), names.join(" → ")));
+                    } else if seen.insert(next.clone()) {
+                        let mut longer = path.clone();
+                        longer.push(next.clone());
+                        stack.push((next.clone(), longer));
+                    }
+                }
+            }
+        }
+    }
+    assert!(loops.is_empty(), "modules importing each other:\n{}", loops.join("\n"));
+}

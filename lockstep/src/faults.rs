@@ -15,6 +15,19 @@ use crate::samples::{
     TickSample, status,
 };
 
+// The measurement's link: sensor faults are applied here, where every other fault is.
+impl LinkSample for MeasurementSample {
+    fn status_mut(&mut self) -> &mut u32 {
+        &mut self.status
+    }
+    fn set_tick(&mut self, k: u64) {
+        self.tick = k;
+    }
+    fn corrupt(&mut self, sensor: &SensorDirective, memory: &mut [f64; SENSOR_CHANNELS]) {
+        corrupt_measurement(self, sensor, memory)
+    }
+}
+
 /// Samples a link keeps, by tick: at least the clock window (≤ 1024) plus the largest lag.
 pub const HISTORY_TICKS: usize = 2048;
 /// The largest delay a link can be given (delay plus jitter), ticks.

@@ -27,9 +27,9 @@ pub fn export_rrd(mcap: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
     let output = output.unwrap_or_else(|| mcap.with_extension("rrd"));
     let config = RecordingConfig {
         rrd: Some(output.clone()),
-        reference_path: super::run::reference_path(&s),
-        sensors: super::run::sensor_view(&s),
-        vehicle: super::run::vehicle_view(&s),
+        reference_path: crate::views::reference_path(&s),
+        sensors: crate::views::sensor_view(&s),
+        vehicle: crate::views::vehicle_view(&s),
         ..RecordingConfig::default()
     };
     let recording = recording::Recording::start(config)?;

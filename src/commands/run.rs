@@ -9,7 +9,7 @@ use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result, bail};
 use lockstep::Role;
-use orchestrator::scenario::{self, Loaded, Scenario};
+use orchestrator::scenario::{self, Loaded};
 use orchestrator::summary::Summary;
 use orchestrator::supervisor;
 use orchestrator::tally::Tally;
@@ -355,12 +355,6 @@ fn versions() -> String {
     )
 }
 
-/// The desired path, sampled at 20 Hz, for the 3D view.
-pub fn reference_path(s: &Scenario) -> Vec<[f64; 3]> {
-    let samples = (s.duration_s * 20.0).ceil() as u64;
-    (0..=samples).map(|i| s.reference.sample(i as f64 / 20.0).pos_m).collect()
-}
-
 /// The recording of a run into `dir`: `<scenario>.mcap` and `<scenario>.rrd`.
 fn recording_config(loaded: &Loaded, dir: &Path, mode: &str, commands: &[(Role, Vec<String>)]) -> RecordingConfig {
     let s = &loaded.scenario;
@@ -384,29 +378,11 @@ fn recording_config(loaded: &Loaded, dir: &Path, mode: &str, commands: &[(Role, 
             ("scenario.toml".into(), "application/toml".into(), loaded.source.clone().into_bytes()),
             ("scenario.resolved.toml".into(), "application/toml".into(), s.to_toml().into_bytes()),
         ],
-        reference_path: reference_path(s),
-        sensors: sensor_view(s),
-        vehicle: vehicle_view(s),
+        reference_path: crate::views::reference_path(s),
+        sensors: crate::views::sensor_view(s),
+        vehicle: crate::views::vehicle_view(s),
         ..RecordingConfig::default()
     }
-}
-
-/// The sensor views of a run with sensors or a full-state estimate (the `.rrd`'s Sensors tab).
-pub fn sensor_view(s: &Scenario) -> Option<recording::SensorView> {
-    (s.sensors != Default::default() || s.estimator.kind == estimator::EstimatorKind::Ekf)
-        .then_some(recording::SensorView { gravity_mps2: s.plant.gravity_mps2 })
-}
-
-/// The rotor views of a vehicle with rotors (the `.rrd`'s spinning blades and Vehicle tab).
-pub fn vehicle_view(s: &orchestrator::scenario::Scenario) -> Option<recording::VehicleView> {
-    let rotors = plant::rotors::Rotors::new(s.plant.rotors.as_ref()?).ok()?;
-    Some(recording::VehicleView {
-        positions_m: rotors.positions().to_vec(),
-        directions: rotors.directions().to_vec(),
-        speed_max_rad_s: rotors.params().speed_max_rad_s,
-        // The `.rrd` adds the tab once the commands say a flight controller reports its state.
-        flight_controller: false,
-    })
 }
 
 /// The run's folder: `--out`, or `recordings/<scenario>-<UTC time>/` (made unique).

@@ -518,8 +518,8 @@ macro_rules! linked {
     };
 }
 
-// Sensor faults are applied where every other fault is: `crate::faults`.
-linked!(MeasurementSample, crate::faults::corrupt_measurement);
+// The measurement's link is implemented in `crate::faults`, where its sensor faults are applied
+// with every other fault (so that the samples know nothing of the faults).
 linked!(EstimateSample);
 linked!(CommandSample);
 

@@ -26,7 +26,6 @@ use crate::Observer;
 pub use crate::envelope::Derived;
 use crate::envelope::Lost;
 use crate::scenario::Scenario;
-use crate::supervisor::{ComponentReport, RealtimeStats};
 use crate::tally::Tally;
 
 /// The run folder's parameter tables, one per role.
@@ -155,6 +154,44 @@ pub struct Report {
     pub lost: Option<Lost>,
     /// What each role declared in its hello, by role index (0: nothing).
     pub declared: [u32; 3],
+}
+
+/// One component of a run, as reported in the summary.
+#[derive(Clone, Debug, Serialize)]
+pub struct ComponentReport {
+    /// `plant`, `estimator` or `controller`.
+    pub role: String,
+    /// The command line it was started with.
+    pub command: Vec<String>,
+    /// Its process id.
+    pub pid: u32,
+    /// How it ended (`exit 0`, `signal 9 (SIGKILL)`, ...).
+    pub exit: String,
+    /// The last tick whose output it published, if any.
+    pub last_tick: Option<u64>,
+    /// Where its stdout and stderr went.
+    pub log: std::path::PathBuf,
+    /// Its peak resident set size (VmHWM), KiB, read just before the end of the run.
+    pub peak_rss_kib: Option<u64>,
+    /// How often it was restarted after a scheduled crash.
+    pub restarts: u32,
+}
+
+/// How a real-time (paced) run kept its deadlines.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct RealtimeStats {
+    /// Wall-clock pace: 1.0 is real time.
+    pub factor: f64,
+    /// Ticks not complete (command published) when the next tick was due.
+    pub deadline_misses: u64,
+    /// Median tick latency (plant start → command published), µs.
+    pub p50_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+    /// 99.9th percentile, µs.
+    pub p999_us: f64,
+    /// Worst, µs.
+    pub max_us: f64,
 }
 
 /// Produces the records of a run, tick by tick, into a [`Flight`].

@@ -11,31 +11,11 @@ use std::time::{Duration, Instant};
 
 use lockstep::samples::{HelloSample, LAYOUT_VERSION};
 use lockstep::{Input, Role};
-use serde::Serialize;
 
 use super::{LastTicks, Options, SetupError};
 use crate::scenario::{ComponentSpec, Loaded};
 
-/// One component of a run, as reported in the summary.
-#[derive(Clone, Debug, Serialize)]
-pub struct ComponentReport {
-    /// `plant`, `estimator` or `controller`.
-    pub role: String,
-    /// The command line it was started with.
-    pub command: Vec<String>,
-    /// Its process id.
-    pub pid: u32,
-    /// How it ended (`exit 0`, `signal 9 (SIGKILL)`, ...).
-    pub exit: String,
-    /// The last tick whose output it published, if any.
-    pub last_tick: Option<u64>,
-    /// Where its stdout and stderr went.
-    pub log: PathBuf,
-    /// Its peak resident set size (VmHWM), KiB, read just before the end of the run.
-    pub peak_rss_kib: Option<u64>,
-    /// How often it was restarted after a scheduled crash.
-    pub restarts: u32,
-}
+pub use crate::flight::ComponentReport;
 
 /// Peak resident set size (VmHWM) of a live process, KiB.
 pub fn peak_rss_kib(pid: u32) -> Option<u64> {

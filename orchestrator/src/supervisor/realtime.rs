@@ -2,24 +2,7 @@
 
 use std::time::Duration;
 
-use serde::Serialize;
-
-/// How a real-time (paced) run kept its deadlines.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct RealtimeStats {
-    /// Wall-clock pace: 1.0 is real time.
-    pub factor: f64,
-    /// Ticks not complete (command published) when the next tick was due.
-    pub deadline_misses: u64,
-    /// Median tick latency (plant start → command published), µs.
-    pub p50_us: f64,
-    /// 99th percentile, µs.
-    pub p99_us: f64,
-    /// 99.9th percentile, µs.
-    pub p999_us: f64,
-    /// Worst, µs.
-    pub max_us: f64,
-}
+pub use crate::flight::RealtimeStats;
 
 /// How long before a tick is due the supervisor stops sleeping and yields: a sleep's wake-up
 /// is late by up to this much on this kind of machine, a yield is not.

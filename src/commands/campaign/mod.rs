@@ -7,6 +7,7 @@
 pub mod cli;
 mod collect;
 mod plots;
+mod row;
 mod scheduler;
 
 use std::path::{Path, PathBuf};

@@ -8,7 +8,7 @@ use anyhow::{Result, anyhow};
 use orchestrator::campaign::Campaign;
 use plotters::prelude::*;
 
-use super::collect::{Row, quantile};
+use super::row::{Row, quantile};
 
 /// The metrics the report draws.
 const DRAWN: [&str; 2] = ["lateral_rms_error_m", "max_tilt_deg"];
