@@ -243,7 +243,7 @@ fn shared_math_is_written_once() {
     }
 }
 
-/// The README's layout table, as this tree measures it: the rows `tests/layout.rs` writes.
+/// ARCHITECTURE.md's layout table, as this tree measures it: the rows `tests/layout.rs` writes.
 fn layout_rows() -> Vec<String> {
     let all = sources(root());
     let (mut file, mut file_lines) = (String::new(), 0);
@@ -276,13 +276,13 @@ fn layout_rows() -> Vec<String> {
 }
 
 #[test]
-fn the_readme_layout_table_is_what_the_tree_measures() {
-    let readme = std::fs::read_to_string(root().join("README.md")).expect("README.md");
+fn the_layout_table_is_what_the_tree_measures() {
+    let readme = std::fs::read_to_string(root().join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
     let rows = layout_rows();
     let missing: Vec<&String> = rows.iter().filter(|r| !readme.contains(r.as_str())).collect();
     assert!(
         missing.is_empty(),
-        "README.md's layout table is not what the tree measures; its rows are:\n{}",
+        "ARCHITECTURE.md's layout table is not what the tree measures; its rows are:\n{}",
         rows.join("\n")
     );
 }

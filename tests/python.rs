@@ -248,9 +248,9 @@ fn a_missing_interpreter_package_or_module_is_reported_before_the_run_starts() {
     assert!(out.contains("gone.py") && out.contains("does not exist"), "{out}");
 }
 
-/// The code block of `lang` that follows `heading` in the README.
-fn readme_block(heading: &str, lang: &str, nth: usize) -> String {
-    let readme = std::fs::read_to_string(common::root().join("README.md")).expect("README");
+/// The code block of `lang` that follows `heading` in `doc` (the README, a guide page).
+fn doc_block(doc: &str, heading: &str, lang: &str, nth: usize) -> String {
+    let readme = std::fs::read_to_string(common::root().join(doc)).expect("the page");
     let section = &readme[readme.find(heading).expect("heading")..];
     let fence = format!("```{lang}\n");
     let mut rest = section;
@@ -263,10 +263,10 @@ fn readme_block(heading: &str, lang: &str, nth: usize) -> String {
 }
 
 #[test]
-fn the_readme_python_controller_runs_as_written_in_under_40_lines() {
+fn the_guide_s_python_controller_runs_as_written_in_under_40_lines() {
     let dir = TempDir::new("py-readme");
-    let script = readme_block("### Write a controller in Python", "python", 0);
-    let scenario = readme_block("### Write a controller in Python", "toml", 0);
+    let script = doc_block("docs/components.md", "## Write a controller in Python", "python", 0);
+    let scenario = doc_block("docs/components.md", "## Write a controller in Python", "toml", 0);
     assert!(script.lines().count() < 40, "{} lines", script.lines().count());
     std::fs::write(dir.path("hover.py"), &script).expect("script");
     std::fs::write(dir.path("hover.toml"), &scenario).expect("scenario");
@@ -540,4 +540,30 @@ fn on_a_paced_run_the_clock_says_when_the_next_tick_is_due_and_not_otherwise() {
     assert!(paced.iter().all(|&d| d > 0), "a paced clock carries its due times");
     let off: Vec<&i64> = steps.iter().filter(|&&d| (d - 1_000_000).abs() > 1).collect();
     assert!(off.is_empty(), "{} of {} steps not one period: {:?}", off.len(), steps.len(), &off[..off.len().min(5)]);
+}
+
+#[test]
+fn the_readme_s_rotor_speed_controller_flies_the_hummingbird_as_written() {
+    // What a newcomer copies from the README: the script and the scenario, as they stand there.
+    let dir = TempDir::new("py-readme-rotors");
+    let script = doc_block("README.md", "### Write a controller in Python", "python", 0);
+    let scenario = doc_block("README.md", "### Write a controller in Python", "toml", 0);
+    std::fs::write(dir.path("rotors.py"), &script).expect("script");
+    std::fs::write(dir.path("rotors.toml"), &scenario).expect("scenario");
+    let (o, _) = quadbench(&[
+        "run",
+        dir.path("rotors.toml").to_str().expect("utf-8"),
+        "--out",
+        dir.path("run").to_str().expect("utf-8"),
+    ]);
+    let text = format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{text}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path("run/summary.json")).expect("summary")).expect("json");
+    // From half a metre out, it holds the point (the README says within 3 mm RMS).
+    let lateral = s["lateral_rms_error_m"].as_f64().expect("metric");
+    assert!(lateral < 0.003, "lateral RMS {lateral} m\n{text}");
+    assert_eq!(s["capabilities"]["controller"], serde_json::json!(["rotor_speeds"]));
+    assert_eq!(s["wrench_ticks"], 0);
+    assert!(!text.contains("max command rate"), "no wrench, no wrench rates: {text}");
 }

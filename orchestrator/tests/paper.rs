@@ -59,7 +59,7 @@ fn paper_calm_converges_with_a_small_altitude_offset() {
         m.rms_error_m.z
     );
     // The tilt stays below 3° once settled. The start-up transient (thrust ramping up from zero
-    // through the smoothing filter while the cold filters converge) peaks higher: see README.
+    // through the smoothing filter while the cold filters converge) peaks higher: see docs/paper.md.
     assert!(m.settled_max_tilt_deg < 3.0, "settled tilt {}", m.settled_max_tilt_deg);
     assert!(m.max_tilt_deg < 10.0, "start-up tilt {}", m.max_tilt_deg);
 }
@@ -108,14 +108,18 @@ fn same_scenario_twice_gives_a_bit_identical_trace() {
 
 #[test]
 fn the_readme_scenario_example_parses_and_flies() {
-    let readme = include_str!("../../README.md");
-    let start =
-        readme.find("```toml\nname = \"my-case\"").expect("README has the scenario example") + "```toml\n".len();
+    let readme = include_str!("../../docs/scenario-file.md");
+    let start = readme.find("```toml\nname = \"my-case\"").expect("docs/scenario-file.md has the scenario example")
+        + "```toml\n".len();
     let end = start + readme[start..].find("```").expect("closed block");
-    let s = scenario::parse("README.md", &readme[start..end]).expect("the README example is a valid scenario");
+    let s = scenario::parse("docs/scenario-file.md", &readme[start..end]).expect("the example is a valid scenario");
     let o = run(&s);
     assert_eq!(o.lost, None);
-    assert!(o.metrics.lateral_rms_error_m < 0.05, "README example: lateral RMS {}", o.metrics.lateral_rms_error_m);
+    assert!(
+        o.metrics.lateral_rms_error_m < 0.05,
+        "the scenario-file example: lateral RMS {}",
+        o.metrics.lateral_rms_error_m
+    );
 }
 
 #[test]
@@ -166,7 +170,7 @@ fn x_sliding_saturation(s: &Scenario) -> (f64, f64) {
 
 #[test]
 fn with_the_papers_k_the_sliding_term_is_a_switch_and_the_observer_preset_keeps_it_in_the_layer() {
-    // README's finding: with K = 20 the sliding variable is outside the boundary layer nearly all
+    // docs/paper.md's finding: with K = 20 the sliding variable is outside the boundary layer nearly all
     // the time (the SMC acts as a rate-limited switch); the observer's preset (K = 4) keeps it in.
     let (paper, paper_median) = x_sliding_saturation(&builtin("paper-wind-smc"));
     assert!(paper > 0.9, "saturated {:.1} % of the ticks, median |s| {paper_median}", paper * 100.0);
