@@ -237,7 +237,9 @@ fn assert_hover(f: &Flight, what: &str) {
 
 #[test]
 fn the_hover_is_bit_for_bit_repeatable_quiet_or_beside_a_busy_loop_on_each_core() {
-    let quiet: Vec<Flight> = (0..3).map(|_| fly_scenario("betaflight-hover", "", &[], &[0])).collect();
+    // Two of each (the suite's time: the loaded ones run at a third of the speed); `bench` and
+    // the campaign test fly many more of the same firmware to their pooled digests.
+    let quiet: Vec<Flight> = (0..2).map(|_| fly_scenario("betaflight-hover", "", &[], &[0])).collect();
     let busy = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
     let spinners: Vec<_> = (0..2)
         .map(|_| {
@@ -251,13 +253,13 @@ fn the_hover_is_bit_for_bit_repeatable_quiet_or_beside_a_busy_loop_on_each_core(
             })
         })
         .collect();
-    let loaded: Vec<Flight> = (0..3).map(|_| fly_scenario("betaflight-hover", "", &[], &[0])).collect();
+    let loaded: Vec<Flight> = (0..2).map(|_| fly_scenario("betaflight-hover", "", &[], &[0])).collect();
     busy.store(false, std::sync::atomic::Ordering::Relaxed);
     for s in spinners {
         let _ = s.join();
     }
     let digests: Vec<String> = quiet.iter().chain(&loaded).map(Flight::digest).collect();
-    println!("betaflight hover digests, three quiet then three beside two busy loops: {digests:?}");
+    println!("betaflight hover digests, two quiet then two beside two busy loops: {digests:?}");
     assert!(digests.iter().all(|d| *d == digests[0]), "one digest: {digests:?}");
     let logs: Vec<Vec<u8>> = quiet
         .iter()

@@ -149,7 +149,12 @@ fn every_command_the_docs_show_runs() {
                 if args.is_empty() {
                     args.push("run".into());
                 }
-                args.extend(["--out".into(), dir.path(&format!("run-{i}")).display().to_string()]);
+                // Unrecorded (the recordings are the recording tests'): the command is what is tested.
+                args.extend([
+                    "--no-record".into(),
+                    "--out".into(),
+                    dir.path(&format!("run-{i}")).display().to_string(),
+                ]);
             }
             Some("view") => continue, // a viewer window: the viewer tests open one headless
             // Every run of the study, each cut short.

@@ -251,7 +251,13 @@ fn the_ekf_says_nothing_of_the_state_before_its_first_fix_and_the_law_holds_leve
     use lockstep::samples::status;
     // One metre out, on GNSS whose first fix arrives 100 ms late: the estimate used to put the
     // vehicle at the origin for those 100 ticks, and the law flew toward a 1 m error.
-    let s = load("gnss-wind", &["initial.pos_world_m=[1.0, 0.0, 0.0]", "duration_s=2.0"]);
+    // gnss-wind without its declared start (it declares where it starts): the filter must wait.
+    let source = std::fs::read_to_string(common::root().join("orchestrator/scenarios/gnss-wind.toml")).expect("toml");
+    let undeclared = source.replace(", initial_pos_world_m = [0.5, 0.0, 0.0]", "");
+    assert_ne!(undeclared, source, "gnss-wind declares its start");
+    let mut s = scenario::parse("gnss-wind, start undeclared", &undeclared).expect("valid");
+    s.initial.pos_world_m = [1.0, 0.0, 0.0];
+    s.duration_s = 2.0;
     let (lost, _, _, records) = fly(&s);
     assert_eq!(lost, None);
     let first = records.iter().position(|r| r.estimate.status & status::FULL_STATE != 0).expect("a fix");
@@ -269,6 +275,7 @@ fn the_ekf_says_nothing_of_the_state_before_its_first_fix_and_the_law_holds_leve
         "gnss-wind",
         &["initial.pos_world_m=[1.0, 0.0, 0.0]", "duration_s=0.5", "estimator.ekf.initial_pos_world_m=[1.0, 0.0, 0.0]"],
     );
+    assert_eq!(declared.estimator.ekf.initial_pos_world_m, Some([1.0, 0.0, 0.0]));
     let (_, _, _, records) = fly(&declared);
     assert_ne!(records[0].estimate.status & status::FULL_STATE, 0);
     assert_eq!(records[0].estimate.pos_world_m, [1.0, 0.0, 0.0]);

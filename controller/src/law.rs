@@ -137,6 +137,16 @@ impl Smoother {
     }
 }
 
+impl Smoother {
+    /// Holds the applied command at `value`, at rest (what the vehicle gets while the law has no
+    /// state to act on): the law then starts from it.
+    pub fn hold(&mut self, value: [f64; 4]) -> [f64; 4] {
+        self.smoothed = value;
+        self.smoothed_rate = [0.0; 4];
+        value
+    }
+}
+
 /// The command sample of a tick: the applied (smoothed) command and the raw law's, with the
 /// estimate's input flags passed on.
 pub fn command(

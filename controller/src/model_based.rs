@@ -170,13 +170,13 @@ impl ControllerRole for ModelBasedController {
 
     fn step(&mut self, tick: &ControllerTick, estimate: &EstimateSample) -> CommandSample {
         // No state to act on (an EKF before its first position fix says so): hold level at the
-        // weight, rather than fly the law on a vehicle put at the origin.
-        let raw = if estimate.status & lockstep::samples::status::FULL_STATE == 0 {
+        // weight, rather than fly the law on a vehicle put at the origin; the law starts from it.
+        if estimate.status & lockstep::samples::status::FULL_STATE == 0 {
             let weight_n = self.law.p.model.mass_kg * self.law.p.model.gravity_mps2;
-            [weight_n, 0.0, 0.0, 0.0]
-        } else {
-            self.law(tick, estimate)
-        };
+            let held = self.smoother.hold([weight_n, 0.0, 0.0, 0.0]);
+            return crate::law::command(tick, estimate, &held, &held);
+        }
+        let raw = self.law(tick, estimate);
         let applied = self.smoother.smooth(&self.law.p.smoothing, &raw, tick.period_s);
         crate::law::command(tick, estimate, &raw, &applied)
     }
