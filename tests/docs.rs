@@ -81,9 +81,8 @@ fn every_command_the_docs_show_runs() {
         let start = at + readme[at..].find(&fence).expect("block") + fence.len();
         readme[start..start + readme[start..].find("```").expect("end")].to_string()
     };
-    std::fs::write(root.join("target/docs-rotors.py"), block("python")).expect("script");
-    let scenario = block("toml").replace("\"rotors.py\"", "\"docs-rotors.py\"");
-    std::fs::write(root.join("target/docs-rotors.toml"), scenario).expect("scenario");
+    std::fs::write(dir.path("rotors.py"), block("python")).expect("script");
+    std::fs::write(dir.path("rotors.toml"), block("toml")).expect("scenario");
     // A run whose files the inspecting commands read, its tick log kept for `recover`.
     let made = dir.path("made");
     let o = run(
@@ -140,7 +139,7 @@ fn every_command_the_docs_show_runs() {
                 "RUN.mcap" | "run.mcap" => mcap.clone(),
                 "RUN_DIR" => made.display().to_string(),
                 "DIR" => dir.path(&format!("out-{i}")).display().to_string(),
-                "rotors.toml" => "target/docs-rotors.toml".into(),
+                "rotors.toml" => dir.path("rotors.toml").display().to_string(),
                 _ => a.clone(),
             };
         }

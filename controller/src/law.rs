@@ -135,9 +135,7 @@ impl Smoother {
         self.smoothed_rate = [0, 1, 2, 3].map(|i| (self.smoothed[i] - before[i]) / dt_s);
         self.smoothed
     }
-}
 
-impl Smoother {
     /// Holds the applied command at `value`, at rest (what the vehicle gets while the law has no
     /// state to act on): the law then starts from it.
     pub fn hold(&mut self, value: [f64; 4]) -> [f64; 4] {

@@ -334,7 +334,7 @@ impl<R: RoleKind> Runtime<R> {
     /// does (it is then taken to do anything its role may). Call it, or [`Runtime::ready_as`],
     /// once, after opening all ports: the clock starts only when every role has said so.
     pub fn ready(&self) -> Result<(), RuntimeError> {
-        self.ready_as(0)
+        self.hello(0)
     }
 
     /// [`Runtime::ready`], declaring `capabilities` (bits of
@@ -342,12 +342,17 @@ impl<R: RoleKind> Runtime<R> {
     /// a plant flies, whether a controller reports a flight controller's state, is firmware or
     /// flies open loop, whether an estimator gives the full state.
     pub fn ready_as(&self, capabilities: u32) -> Result<(), RuntimeError> {
+        self.hello(capabilities | crate::samples::capabilities::DECLARED)
+    }
+
+    /// The hello, with `capabilities` as they go on the wire (0: nothing declared).
+    fn hello(&self, capabilities: u32) -> Result<(), RuntimeError> {
         let Some(hello) = &self.hello else { return Ok(()) };
         hello.publish(&HelloSample {
             role: R::ROLE as u32,
             layout_version: LAYOUT_VERSION,
             pid: std::process::id(),
-            capabilities: capabilities | crate::samples::capabilities::DECLARED,
+            capabilities,
         })
     }
 }

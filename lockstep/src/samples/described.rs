@@ -106,9 +106,11 @@ fn f64_at(bytes: &[u8], field: &Field, i: usize) -> f64 {
 pub fn all_finite<T: Described + super::Sample>(sample: &T) -> bool {
     let bytes = super::as_bytes(sample);
     let mut zero = 0.0;
-    for field in T::FIELDS {
-        for i in 0..field.f64s {
-            zero += f64_at(bytes, field, i) * 0.0;
+    for field in T::FIELDS.iter().filter(|f| f.f64s > 0) {
+        // One slice per field, its f64s back to back (no bounds check per number).
+        let Some(run) = bytes.get(field.offset..field.offset + 8 * field.f64s) else { return false };
+        for b in run.chunks_exact(8) {
+            zero += f64::from_ne_bytes(<[u8; 8]>::try_from(b).unwrap_or([0xff; 8])) * 0.0;
         }
     }
     zero == 0.0

@@ -263,11 +263,6 @@ impl<'a> Flight<'a> {
         })
     }
 
-    /// What the controller declared (0: nothing).
-    pub fn controller_declared(&self) -> u32 {
-        self.declared[Role::Controller as usize]
-    }
-
     /// For the built-in plant on a vehicle without rotors, how to give it some.
     fn rotorless_hint(&self) -> &'static str {
         if self.scenario.components.plant.command.is_none() && self.scenario.plant.rotors.is_none() {
