@@ -2,7 +2,7 @@
 
 //!
 //! Each command is its own module under `commands/`; this file is the command line and the
-//! dispatch. The support modules (`host`, `progress`, `ring`, `sched`) serve several commands.
+//! dispatch. The support modules (`process`, `progress`, `sched`, `viewer`) serve several commands.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -12,11 +12,10 @@ use clap::{Parser, Subcommand};
 use orchestrator::scenario;
 
 mod commands;
-mod host;
+mod process;
 mod progress;
-mod ring;
 mod sched;
-mod views;
+mod viewer;
 
 #[derive(Parser)]
 #[command(
@@ -196,7 +195,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Cmd::Bench { scenario, ticks, repeat, .. } => commands::bench::run(&scenario, ticks, repeat),
         Cmd::RingMember { prefix, index, members, cycles, wait } => {
             let wait = lockstep::WaitStrategy::parse(&wait).context("bad --wait")?;
-            let rate = ring::member(&prefix, index, members, cycles, wait)?;
+            let rate = orchestrator::ring::member(&prefix, index, members, cycles, wait)?;
             if index == 0 {
                 println!("cycles_per_s {rate}");
             }

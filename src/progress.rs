@@ -8,8 +8,6 @@ pub struct Bar {
     bar: ProgressBar,
     started: Instant,
     shown: bool,
-    /// Never drawn (a run inside a campaign, which has its own bar).
-    off: bool,
 }
 
 impl Bar {
@@ -18,16 +16,11 @@ impl Bar {
         if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} ticks  {per_sec}  eta {eta}") {
             bar.set_style(style);
         }
-        Self { bar, started: Instant::now(), shown: false, off: false }
-    }
-
-    /// A bar that is never drawn.
-    pub fn off() -> Self {
-        Self { off: true, ..Self::new(0) }
+        Self { bar, started: Instant::now(), shown: false }
     }
 
     pub fn set(&mut self, ticks: u64) {
-        if !self.off && !self.shown && self.started.elapsed() > Duration::from_secs(1) {
+        if !self.shown && self.started.elapsed() > Duration::from_secs(1) {
             self.bar.set_draw_target(ProgressDrawTarget::stderr());
             self.shown = true;
         }
@@ -36,5 +29,15 @@ impl Bar {
 
     pub fn finish(&self) {
         self.bar.finish_and_clear();
+    }
+}
+
+impl orchestrator::run::Reporter for Bar {
+    fn progress(&mut self, ticks: u64) {
+        self.set(ticks);
+    }
+    fn say(&mut self, line: &str) {
+        // Above the bar, which draws itself again below.
+        self.bar.suspend(|| eprintln!("{line}"));
     }
 }

@@ -269,6 +269,45 @@ fn the_sweep_is_the_fault_sweep_campaign_its_table_is_the_collected_report_and_a
 }
 
 #[test]
+fn a_run_out_of_wall_time_is_ended_by_the_run_loop_as_timeout_with_its_recordings_whole() {
+    let dir = TempDir::new("campaign-timeout");
+    let file = write(&dir, "small.toml", SMALL);
+    let out = dir.path("out");
+    let out_s = out.display().to_string();
+    // A nanosecond: the run loop, which reads the wall clock every 64 ticks from tick 0, ends
+    // the run at tick 0 or, should the clock not have moved yet, at tick 64.
+    ok(&["campaign", "run", &file, "--out", &out_s, "--index", "3", "--timeout-s", "1e-9", "--record"]);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("runs/3/summary.json")).expect("summary"))
+            .expect("json");
+    assert_eq!(summary["status"], "timeout", "{summary}");
+    let reason = summary["reason"].as_str().expect("a reason");
+    assert!(
+        ["at tick 0", "at tick 63"]
+            .iter()
+            .any(|t| reason == format!("timed out after 0.000000001 s of wall time, {t}")),
+        "{reason}"
+    );
+    // The run loop ended it: its recording is finalized and says so.
+    let mcap = out.join("runs/3/paper-wind-smc.mcap");
+    let inspected = ok(&["inspect", &mcap.display().to_string()]);
+    assert!(inspected.contains("(finalized)"), "{inspected}");
+    assert!(inspected.contains("TIMED OUT"), "{inspected}");
+    // `collect` reads it back as a result, not a missing run.
+    let o = quadbench(&["campaign", "collect", &out_s]);
+    let csv = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
+    assert!(csv.lines().any(|l| l.starts_with("3,") && l.contains(",timeout,")), "{csv}");
+    assert_eq!(o.status.code(), Some(4), "the other eleven are missing");
+    let bad = quadbench(&["campaign", "run", &file, "--out", &out_s, "--index", "4", "--timeout-s=-1"]);
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        !bad.status.success() && stderr.contains("--timeout-s: a run's wall time must be positive, got -1"),
+        "{stderr}"
+    );
+    assert!(!out.join("runs/4/summary.json").exists());
+}
+
+#[test]
 fn a_bad_campaign_file_is_refused_before_anything_runs() {
     let dir = TempDir::new("campaign-bad");
     for (change, line, field) in [

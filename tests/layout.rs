@@ -7,12 +7,12 @@
 use std::path::{Path, PathBuf};
 
 const MAX_FILE_LINES: usize = 600;
-const MAX_ORCHESTRATOR_FN_LINES: usize = 80;
+const MAX_FN_LINES: usize = 80;
 
 /// The orchestrator's world: what happens in a run, decided from the scenario and its seed.
 const WORLD: &[&str] = &["world", "scenario", "reference", "wind", "faults", "envelope", "random", "time", "field"];
 /// The orchestrator's running of it.
-const RUNNING: &[&str] = &["flight", "sim", "supervisor", "assemble", "bus", "tally", "summary"];
+const RUNNING: &[&str] = &["flight", "sim", "supervisor", "assemble", "bus", "tally", "summary", "run"];
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -141,23 +141,34 @@ fn no_source_file_is_over_600_lines() {
     assert!(long.is_empty(), "over {MAX_FILE_LINES} lines:\n  {}", long.join("\n  "));
 }
 
+/// Every crate's code, file by file: not the tests (a test reads as the story it checks, start
+/// to end), neither the `tests/` folders and `tests.rs` modules nor what follows a `#[cfg(test)]`.
+fn crate_code() -> Vec<(PathBuf, String)> {
+    let is_test = |p: &Path| p.components().any(|c| c.as_os_str() == "tests") || p.ends_with("tests.rs");
+    sources(root())
+        .into_iter()
+        .filter(|(p, _)| !is_test(p))
+        .map(|(p, s)| {
+            let code = s.split("#[cfg(test)]").next().unwrap_or_default().to_string();
+            (p, code)
+        })
+        .collect()
+}
+
 #[test]
-fn no_orchestrator_function_is_over_80_lines() {
-    let mut files = Vec::new();
-    rust_files(&root().join("orchestrator/src"), &mut files);
+fn no_function_of_any_crate_is_over_80_lines() {
     let mut long = Vec::new();
     let mut seen = 0;
-    for p in &files {
-        let source = std::fs::read_to_string(p).expect("readable");
-        for (name, line, n) in functions(&source) {
+    for (p, code) in crate_code() {
+        for (name, line, n) in functions(&code) {
             seen += 1;
-            if n > MAX_ORCHESTRATOR_FN_LINES {
+            if n > MAX_FN_LINES {
                 long.push(format!("{}:{line} fn {name} ({n} lines)", p.display()));
             }
         }
     }
     assert!(seen > 100, "found only {seen} functions");
-    assert!(long.is_empty(), "over {MAX_ORCHESTRATOR_FN_LINES} lines:\n  {}", long.join("\n  "));
+    assert!(long.is_empty(), "over {MAX_FN_LINES} lines:\n  {}", long.join("\n  "));
 }
 
 #[test]
@@ -254,7 +265,7 @@ fn layout_rows() -> Vec<String> {
         }
     }
     let (mut func, mut func_lines) = (String::new(), 0);
-    for (p, s) in sources(&root().join("orchestrator/src")) {
+    for (p, s) in crate_code() {
         for (name, _, n) in functions(&s) {
             if n > func_lines {
                 (func, func_lines) = (format!("{}::{name}", relative(&p)), n);
@@ -262,17 +273,69 @@ fn layout_rows() -> Vec<String> {
         }
     }
     let main_lines = all.iter().find(|(p, _)| relative(p) == "src/main.rs").map_or(0, |(_, s)| s.lines().count());
+    let cli_lines = cli_lines();
     let fly_lines = sources(&root().join("orchestrator/src"))
         .iter()
         .flat_map(|(_, s)| functions(s))
         .find(|(name, _, _)| name == "fly")
         .map_or(0, |f| f.2);
     vec![
-        format!("| longest orchestrator function | {func_lines} lines (`{func}`) |"),
+        format!("| longest function | {func_lines} lines (`{func}`); none over {MAX_FN_LINES} |"),
         format!("| longest file | {file_lines} lines (`{file}`); none over {MAX_FILE_LINES} |"),
         format!("| the run loop | `orchestrator::flight::fly`, {fly_lines} lines, over 2 tick sources |"),
         format!("| `src/main.rs` | {main_lines} lines |"),
+        format!("| `src/`, the command line | {cli_lines} lines; under {MAX_CLI_LINES} |"),
     ]
+}
+
+/// The command line's lines: `src/`, whatever the command line holds.
+fn cli_lines() -> usize {
+    sources(&root().join("src")).iter().map(|(_, s)| s.lines().count()).sum()
+}
+
+/// The most the command line may hold: it parses arguments and prints; the work is the crates'.
+const MAX_CLI_LINES: usize = 2000;
+
+#[test]
+fn the_command_line_parses_and_prints_and_no_command_imports_another() {
+    assert!(cli_lines() < MAX_CLI_LINES, "src/ is {} lines: move the work into a crate", cli_lines());
+    let commands = root().join("src/commands");
+    let names: Vec<String> = std::fs::read_dir(&commands)
+        .expect("src/commands")
+        .map_while(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().trim_end_matches(".rs").to_string())
+        .filter(|n| n != "mod")
+        .collect();
+    assert!(names.len() >= 8, "found only the commands {names:?}");
+    let mut crossing = Vec::new();
+    for (path, source) in sources(&commands) {
+        let own = path
+            .strip_prefix(&commands)
+            .ok()
+            .and_then(|p| p.components().next())
+            .map(|c| c.as_os_str().to_string_lossy().trim_end_matches(".rs").to_string());
+        for other in names.iter().filter(|n| Some(*n) != own.as_ref()) {
+            // From a command's own folder, `super::` is the command; from a file of `commands/`,
+            // it is `commands`.
+            let depth_one = path.parent() == Some(commands.as_path());
+            let needles = [format!("crate::commands::{other}"), format!("commands::{other}::")];
+            let needles: Vec<String> = if depth_one {
+                needles.into_iter().chain([format!("super::{other}")]).collect()
+            } else {
+                needles.into_iter().chain([format!("super::super::{other}")]).collect()
+            };
+            for (i, line) in source.lines().enumerate() {
+                if needles.iter().any(|n| line.contains(n.as_str())) {
+                    crossing.push(format!("{}:{}: {}", relative(&path), i + 1, line.trim()));
+                }
+            }
+        }
+    }
+    assert!(
+        crossing.is_empty(),
+        "a command imports another (share through a crate or a support module):\n  {}",
+        crossing.join("\n  ")
+    );
 }
 
 #[test]

@@ -192,6 +192,59 @@ pub struct Rotors {
 /// The farthest a rotor may be from the centre, m.
 const MAX_ARM_M: f64 = 10.0;
 
+/// The checks of `p`'s numbers, once its rotors are placed at `positions_m`.
+fn check_values(p: &RotorsParams, positions_m: &[[f64; 3]]) -> Result<(), RotorsError> {
+    let fail = |field, reason: String| Err(RotorsError { field, reason });
+    if !(p.speed_min_rad_s.is_finite() && p.speed_min_rad_s >= 0.0 && p.speed_min_rad_s < p.speed_max_rad_s) {
+        return fail(
+            "speed_min_rad_s",
+            format!("must lie in [0, speed_max_rad_s = {}), got {}", p.speed_max_rad_s, p.speed_min_rad_s),
+        );
+    }
+    if positions_m.iter().flatten().chain([&p.arm_length_m]).any(|c| c.abs() > MAX_ARM_M) {
+        let field = if p.positions_m.is_empty() { "arm_length_m" } else { "positions_m" };
+        return fail(
+            field,
+            format!("a rotor more than {MAX_ARM_M} m from the centre is outside what this model is for"),
+        );
+    }
+    if let Some(w) = p.initial_speed_rad_s
+        && !(w.is_finite() && w >= p.speed_min_rad_s && w <= p.speed_max_rad_s)
+    {
+        return fail("initial_speed_rad_s", format!("must lie within the speed limits, got {w}"));
+    }
+    if let Some(a) = &p.aero {
+        let rotor_terms = [
+            a.rotor_drag_kg_per_rad,
+            a.induced_inflow_kg_per_rad,
+            a.translational_lift_n_per_mps2,
+            a.flapping_kg_m_per_rad,
+        ];
+        if !a.parasitic_drag_n_per_mps2.iter().chain(&rotor_terms).all(|v| v.is_finite() && *v >= 0.0) {
+            return fail("aero", "every coefficient must be finite and not negative".into());
+        }
+    }
+    for (field, v) in [
+        ("arm_length_m", p.arm_length_m),
+        ("k_eta_n_per_rad2_s2", p.k_eta_n_per_rad2_s2),
+        ("k_m_nm_per_rad2_s2", p.k_m_nm_per_rad2_s2),
+        ("tau_up_s", p.tau_up_s),
+        ("tau_down_s", p.tau_down_s),
+        ("speed_max_rad_s", p.speed_max_rad_s),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return fail(field, format!("must be positive, got {v}"));
+        }
+    }
+    if !(0.0..=1.0).contains(&p.throttle_quadratic) {
+        return fail("throttle_quadratic", format!("must lie in [0, 1], got {}", p.throttle_quadratic));
+    }
+    if !(p.noise_rad_s.is_finite() && p.noise_rad_s >= 0.0) {
+        return fail("noise_rad_s", format!("must be finite and not negative, got {}", p.noise_rad_s));
+    }
+    Ok(())
+}
+
 impl Rotors {
     /// The rotors of `p`, checked.
     pub fn new(p: &RotorsParams) -> Result<Self, RotorsError> {
@@ -217,56 +270,7 @@ impl Rotors {
                 format!("one +1 or -1 per rotor ({} rotors), got {directions:?}", positions_m.len()),
             );
         }
-        if !(p.speed_min_rad_s.is_finite() && p.speed_min_rad_s >= 0.0 && p.speed_min_rad_s < p.speed_max_rad_s) {
-            return fail(
-                "speed_min_rad_s",
-                format!("must lie in [0, speed_max_rad_s = {}), got {}", p.speed_max_rad_s, p.speed_min_rad_s),
-            );
-        }
-        if positions_m.iter().flatten().chain([&p.arm_length_m]).any(|c| c.abs() > MAX_ARM_M) {
-            let field = if p.positions_m.is_empty() { "arm_length_m" } else { "positions_m" };
-            return fail(
-                field,
-                format!("a rotor more than {MAX_ARM_M} m from the centre is outside what this model is for"),
-            );
-        }
-        if let Some(w) = p.initial_speed_rad_s
-            && !(w.is_finite() && w >= p.speed_min_rad_s && w <= p.speed_max_rad_s)
-        {
-            return fail("initial_speed_rad_s", format!("must lie within the speed limits, got {w}"));
-        }
-        if let Some(a) = &p.aero {
-            let rotor_terms = [
-                a.rotor_drag_kg_per_rad,
-                a.induced_inflow_kg_per_rad,
-                a.translational_lift_n_per_mps2,
-                a.flapping_kg_m_per_rad,
-            ];
-            if !a.parasitic_drag_n_per_mps2.iter().chain(&rotor_terms).all(|v| v.is_finite() && *v >= 0.0) {
-                return fail("aero", "every coefficient must be finite and not negative".into());
-            }
-        }
-        for (field, v) in [
-            ("arm_length_m", p.arm_length_m),
-            ("k_eta_n_per_rad2_s2", p.k_eta_n_per_rad2_s2),
-            ("k_m_nm_per_rad2_s2", p.k_m_nm_per_rad2_s2),
-            ("tau_up_s", p.tau_up_s),
-            ("tau_down_s", p.tau_down_s),
-            ("speed_max_rad_s", p.speed_max_rad_s),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return fail(field, format!("must be positive, got {v}"));
-            }
-        }
-        if !(0.0..=1.0).contains(&p.throttle_quadratic) {
-            return fail("throttle_quadratic", format!("must lie in [0, 1], got {}", p.throttle_quadratic));
-        }
-        if !(p.noise_rad_s.is_finite() && p.noise_rad_s >= 0.0) {
-            return fail("noise_rad_s", format!("must be finite and not negative, got {}", p.noise_rad_s));
-        }
-        if !(p.speed_min_rad_s.is_finite() && p.speed_min_rad_s >= 0.0 && p.speed_min_rad_s < p.speed_max_rad_s) {
-            return fail("speed_min_rad_s", format!("must lie in [0, speed_max_rad_s), got {}", p.speed_min_rad_s));
-        }
+        check_values(p, &positions_m)?;
         let n = positions_m.len();
         let ratio = p.k_m_nm_per_rad2_s2 / p.k_eta_n_per_rad2_s2;
         let thrust_to_wrench = DMatrix::from_fn(4, n, |row, i| match row {

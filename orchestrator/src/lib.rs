@@ -19,8 +19,13 @@
 //! processes), both building each tick's record with [`assemble`]; [`bus`] (the iceoryx2 services), [`tally`] (digest and
 //! metrics), [`summary`] (`summary.json`), [`recovery`] (whether a flight comes back after a crash).
 //!
-//! Layering: the top of the stack; it depends on the contract, the role crates and nothing
-//! above. Inside it the world never uses the modules that run it (`tests/layout.rs` checks).
+//! **The run API**: [`run`] (one run end to end: its firmware, its folder, its recordings, its
+//! flight, its summary; [`run::recorded`], a run read back from its files), [`campaign`] (campaign
+//! files, their runs flown through [`run`], their folder, their cluster jobs), and [`ring`] (the
+//! bare iceoryx2 ring `bench` measures the testbench against).
+//!
+//! Layering: above the contract, the role crates and the recordings; below `report` and the
+//! command line. Inside it the world never uses the modules that run it (`tests/layout.rs` checks).
 #![warn(missing_docs)]
 
 pub mod assemble;
@@ -33,6 +38,8 @@ pub mod flight;
 pub mod random;
 pub mod recovery;
 pub mod reference;
+pub mod ring;
+pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod summary;

@@ -220,7 +220,7 @@ pub fn run(scenario: &Scenario, tally: &mut Tally, on_tick: impl FnMut(&TickReco
     static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let n = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let dir = std::env::temp_dir().join(format!("quadbench-inprocess-{}-{n}", std::process::id()));
-    let report = run_until(scenario, &dir, tally, &mut Ticks(on_tick), &AtomicBool::new(false));
+    let report = run_until(scenario, &dir, tally, &mut Ticks(on_tick), &flight::Stop::on(&AtomicBool::new(false)));
     let _ = std::fs::remove_dir_all(&dir);
     report
 }
@@ -232,7 +232,7 @@ pub fn run_until(
     run_dir: &Path,
     tally: &mut Tally,
     observer: &mut dyn Observer,
-    stop: &AtomicBool,
+    stop: &flight::Stop<'_>,
 ) -> Result<Report, SimError> {
     let mut source = InProcess::new(scenario, run_dir)?;
     let mut flight = Flight::new(scenario, tally, observer);

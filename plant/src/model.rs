@@ -257,21 +257,7 @@ impl PlantParams {
                 reason: "every coefficient must be finite and not negative".into(),
             });
         }
-        if let Some(g) = &self.ground {
-            // The vehicle is on the ground under this height: a skid's, not a building's.
-            if !(g.contact_height_m.is_finite() && (0.0..=MAX_CONTACT_HEIGHT_M).contains(&g.contact_height_m)) {
-                return Err(PlantError::Param {
-                    field: "ground.contact_height_m",
-                    reason: format!("must lie in [0, {MAX_CONTACT_HEIGHT_M}] m, got {}", g.contact_height_m),
-                });
-            }
-            if !(0.1..=0.5).contains(&g.friction_beta) {
-                return Err(PlantError::Param {
-                    field: "ground.friction_beta",
-                    reason: format!("must lie in [0.1, 0.5] (RotorPy clamps it so), got {}", g.friction_beta),
-                });
-            }
-        }
+        self.validate_ground()?;
         for (field, v, (lo, hi)) in [
             ("mass_kg", self.mass_kg, MASS_KG),
             (
@@ -292,6 +278,32 @@ impl PlantParams {
                 });
             }
         }
+        self.validate_actuation()?;
+        Ok(())
+    }
+
+    /// The ground's contact, if there is a ground.
+    fn validate_ground(&self) -> Result<(), PlantError> {
+        if let Some(g) = &self.ground {
+            // The vehicle is on the ground under this height: a skid's, not a building's.
+            if !(g.contact_height_m.is_finite() && (0.0..=MAX_CONTACT_HEIGHT_M).contains(&g.contact_height_m)) {
+                return Err(PlantError::Param {
+                    field: "ground.contact_height_m",
+                    reason: format!("must lie in [0, {MAX_CONTACT_HEIGHT_M}] m, got {}", g.contact_height_m),
+                });
+            }
+            if !(0.1..=0.5).contains(&g.friction_beta) {
+                return Err(PlantError::Param {
+                    field: "ground.friction_beta",
+                    reason: format!("must lie in [0.1, 0.5] (RotorPy clamps it so), got {}", g.friction_beta),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// What flies it: the rotor layer (9) or the rotors with motors, with their battery.
+    fn validate_actuation(&self) -> Result<(), PlantError> {
         if let Some(r) = &self.rotors {
             if self.rotor.is_some() {
                 return Err(PlantError::Param {

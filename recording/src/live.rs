@@ -111,6 +111,34 @@ pub(crate) fn stream(target: LiveTarget, log: PathBuf, config: RecordingConfig, 
     }
 }
 
+/// The sink that starts before the first tick (Foxglove's server), if the target has one; a
+/// target this build cannot serve is refused.
+fn sink_at_start(target: &LiveTarget, label: &str) -> Result<Option<Box<dyn LiveSink>>, RecordingError> {
+    let sink: Option<Box<dyn LiveSink>> = match target {
+        #[cfg(feature = "foxglove-live")]
+        LiveTarget::Foxglove(addr) => Some(Box::new(FoxgloveOut::start(addr)?)),
+        #[cfg(not(feature = "foxglove-live"))]
+        LiveTarget::Foxglove(addr) => {
+            return Err(RecordingError::Io {
+                path: addr.into(),
+                reason: "this quadbench was built without Foxglove's WebSocket server (feature `foxglove-live`, on by default)".into(),
+            });
+        }
+        _ if !crate::RRD => {
+            return Err(RecordingError::Rerun { path: label.into(), reason: crate::RRD_NOT_BUILT.into() });
+        }
+        _ => None,
+    };
+    Ok(sink)
+}
+
+/// Every how many ticks of `period_s` a series and the 3D scene are sent.
+fn decimation(period_s: f64) -> (u64, u64) {
+    let series = ((1.0 / SERIES_HZ) / period_s).round().max(1.0) as u64;
+    let scene = (((1.0 / SCENE_HZ) / period_s / series as f64).round().max(1.0) as u64) * series;
+    (series, scene)
+}
+
 fn try_stream(
     target: &LiveTarget,
     log: &std::path::Path,
@@ -133,21 +161,7 @@ fn try_stream(
     let _ = (config, FLUSH_ROWS); // what the Rerun stream would be built with
     let mut reader = LogReader::open(log)?;
     // Foxglove's server listens at once, so that a client can connect before the first tick.
-    let mut sink: Option<Box<dyn LiveSink>> = match target {
-        #[cfg(feature = "foxglove-live")]
-        LiveTarget::Foxglove(addr) => Some(Box::new(FoxgloveOut::start(addr)?)),
-        #[cfg(not(feature = "foxglove-live"))]
-        LiveTarget::Foxglove(addr) => {
-            return Err(RecordingError::Io {
-                path: addr.into(),
-                reason: "this quadbench was built without Foxglove's WebSocket server (feature `foxglove-live`, on by default)".into(),
-            });
-        }
-        _ if !crate::RRD => {
-            return Err(RecordingError::Rerun { path: label.into(), reason: crate::RRD_NOT_BUILT.into() });
-        }
-        _ => None,
-    };
+    let mut sink = sink_at_start(target, &label)?;
     let mut rows: Vec<Entry> = Vec::new();
     let mut every: Option<(u64, u64)> = None;
     loop {
@@ -158,10 +172,7 @@ fn try_stream(
                 Entry::Tick(r) => {
                     // Decimation in ticks: the rate is known from the first tick after 0.
                     if every.is_none() && r.tick.tick > 0 {
-                        let period_s = r.tick.t_s() / r.tick.tick as f64;
-                        let series = ((1.0 / SERIES_HZ) / period_s).round().max(1.0) as u64;
-                        let scene = (((1.0 / SCENE_HZ) / period_s / series as f64).round().max(1.0) as u64) * series;
-                        every = Some((series, scene));
+                        every = Some(decimation(r.tick.t_s() / r.tick.tick as f64));
                     }
                     if r.tick.tick.is_multiple_of(every.map_or(1, |(s, _)| s)) {
                         rows.push(entry);

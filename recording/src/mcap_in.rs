@@ -152,111 +152,13 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
         let f = Fields(&msg);
         let tick = f.u64("tick");
         match topic {
-            topics::REFERENCE => {
-                let t = &mut ticks.entry(tick).or_default().tick;
-                t.tick = tick;
-                t.t_ns = f.u64("t_ns");
-                t.period_ns = f.u64("period_ns");
-                t.flags = f.u32("flags");
-                t.reference.pos_m = f.array("pos_m");
-                t.reference.vel_mps = f.array("vel_mps");
-                t.reference.acc_mps2 = f.array("acc_mps2");
-                t.reference.jerk_mps3 = f.array("jerk_mps3");
-                t.reference.snap_mps4 = f.array("snap_mps4");
-                t.reference.yaw_rad = f.f64("yaw_rad");
-                t.reference.yaw_rate_rad_s = f.f64("yaw_rate_rad_s");
+            topics::REFERENCE | topics::DISTURBANCE | topics::TIMING => {
+                read_tick_sample(topic, tick, &f, ticks.entry(tick).or_default());
             }
-            topics::DISTURBANCE => {
-                let d = &mut ticks.entry(tick).or_default().tick.disturbance;
-                d.force_world_n = f.array("force_world_n");
-                d.torque_body_nm = f.array("torque_body_nm");
-                d.wind_world_mps = f.array("wind_world_mps");
-                d.wind_shear_per_s = f.array("wind_shear_per_s");
-                d.wind_ref_altitude_m = f.f64("wind_ref_altitude_m");
+            topics::STATE | topics::MEASUREMENT | topics::ESTIMATE | topics::COMMAND => {
+                read_role_sample(topic, tick, &f, ticks.entry(tick).or_default());
             }
-            topics::STATE => {
-                let s = &mut ticks.entry(tick).or_default().state;
-                s.tick = tick;
-                s.status = f.u32("status");
-                s.pos_world_m = f.array("pos_world_m");
-                s.vel_world_mps = f.array("vel_world_mps");
-                s.euler_rad = f.array("euler_rad");
-                s.omega_body_rad_s = f.array("omega_body_rad_s");
-                s.acc_world_mps2 = f.array("acc_world_mps2");
-                s.applied_thrust_n = f.f64("applied_thrust_n");
-                s.applied_torque_nm = f.array("applied_torque_nm");
-                s.rotors = f.u32("rotors");
-                s.vehicle_flags = f.u32("vehicle_flags");
-                s.rotor_speed_rad_s = f.array("rotor_speed_rad_s");
-                s.rotor_target_rad_s = f.array("rotor_target_rad_s");
-                s.battery_v = f.f64("battery_v");
-                s.battery_current_a = f.f64("battery_current_a");
-                s.battery_used_mah = f.f64("battery_used_mah");
-            }
-            topics::MEASUREMENT => {
-                let m = &mut ticks.entry(tick).or_default().measurement;
-                m.tick = f.u64("source_tick");
-                m.status = f.u32("status");
-                m.pos_world_m = f.array("pos_world_m");
-                m.yaw_rad = f.f64("yaw_rad");
-                m.fresh = f.u32("fresh");
-                m.gyro_body_rad_s = f.array("gyro_body_rad_s");
-                m.accel_body_mps2 = f.array("accel_body_mps2");
-                m.stamp_tick = f.u64_array("stamp_tick");
-                m.battery_v = f.f64("battery_v");
-            }
-            topics::ESTIMATE => {
-                let e = &mut ticks.entry(tick).or_default().estimate;
-                e.tick = tick;
-                e.status = f.u32("status");
-                e.x_err = f.array("x_err");
-                e.y_err = f.array("y_err");
-                e.z_err = f.array("z_err");
-                e.yaw_err = f.array("yaw_err");
-                e.pos_world_m = f.array("pos_world_m");
-                e.vel_world_mps = f.array("vel_world_mps");
-                e.euler_rad = f.array("euler_rad");
-                e.omega_body_rad_s = f.array("omega_body_rad_s");
-                e.acc_world_mps2 = f.array("acc_world_mps2");
-            }
-            topics::COMMAND => {
-                let c = &mut ticks.entry(tick).or_default().command;
-                c.tick = tick;
-                c.status = f.u32("status");
-                c.thrust_n = f.f64("thrust_n");
-                c.torque_nm = f.array("torque_nm");
-                c.raw_thrust_n = f.f64("raw_thrust_n");
-                c.raw_torque_nm = f.array("raw_torque_nm");
-                c.level = f.u32("level");
-                c.rotor_cmd = f.array("rotor_cmd");
-                let rc: [f64; lockstep::samples::RC_CHANNELS] = f.array("rc_us");
-                c.rc_us = rc.map(|v| v as u16);
-                c.fc_flags = f.u32("fc_flags");
-            }
-            topics::TIMING => {
-                let ns = |name: &str| (f.f64(name) * 1e3).round() as u64;
-                ticks.entry(tick).or_default().timing = HopTiming {
-                    plant_ns: ns("plant_us"),
-                    estimator_ns: ns("estimator_us"),
-                    controller_ns: ns("controller_us"),
-                    tick_ns: ns("tick_us"),
-                };
-            }
-            topics::FIRMWARE => run.firmware.push(trace::FirmwareFrame {
-                tick,
-                time_us: f.u64("time_us"),
-                loop_iteration: f.u64("loop_iteration"),
-                gyro_dps: f.array("gyro_dps"),
-                gyro_unfiltered_dps: f.array("gyro_unfiltered_dps"),
-                setpoint_dps: f.array("setpoint_dps"),
-                throttle_setpoint: f.f64("throttle_setpoint"),
-                pid_p: f.array("pid_p"),
-                pid_i: f.array("pid_i"),
-                pid_d: f.array("pid_d"),
-                pid_f: f.array("pid_f"),
-                rc_command: f.array("rc_command"),
-                motor: f.array("motor"),
-            }),
+            topics::FIRMWARE => run.firmware.push(firmware_frame(tick, &f)),
             topics::EVENTS => {
                 let level = match f.u64("level") {
                     4 | 5 => Level::Error,
@@ -275,4 +177,128 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
         .map(|(t_ns, level, source, message)| Event { t_ns, tick: t_ns / period_ns, level, source, message })
         .collect();
     Ok(run)
+}
+
+/// The clock sample's part of a tick's record (reference, disturbance) and its hop timing, from
+/// one message of `topic`.
+fn read_tick_sample(topic: &str, tick: u64, f: &Fields<'_>, record: &mut TickRecord) {
+    match topic {
+        topics::REFERENCE => {
+            let t = &mut record.tick;
+            t.tick = tick;
+            t.t_ns = f.u64("t_ns");
+            t.period_ns = f.u64("period_ns");
+            t.flags = f.u32("flags");
+            t.reference.pos_m = f.array("pos_m");
+            t.reference.vel_mps = f.array("vel_mps");
+            t.reference.acc_mps2 = f.array("acc_mps2");
+            t.reference.jerk_mps3 = f.array("jerk_mps3");
+            t.reference.snap_mps4 = f.array("snap_mps4");
+            t.reference.yaw_rad = f.f64("yaw_rad");
+            t.reference.yaw_rate_rad_s = f.f64("yaw_rate_rad_s");
+        }
+        topics::DISTURBANCE => {
+            let d = &mut record.tick.disturbance;
+            d.force_world_n = f.array("force_world_n");
+            d.torque_body_nm = f.array("torque_body_nm");
+            d.wind_world_mps = f.array("wind_world_mps");
+            d.wind_shear_per_s = f.array("wind_shear_per_s");
+            d.wind_ref_altitude_m = f.f64("wind_ref_altitude_m");
+        }
+        topics::TIMING => {
+            let ns = |name: &str| (f.f64(name) * 1e3).round() as u64;
+            record.timing = HopTiming {
+                plant_ns: ns("plant_us"),
+                estimator_ns: ns("estimator_us"),
+                controller_ns: ns("controller_us"),
+                tick_ns: ns("tick_us"),
+            };
+        }
+        _ => {}
+    }
+}
+
+/// One role's sample of a tick's record, from one message of `topic`.
+fn read_role_sample(topic: &str, tick: u64, f: &Fields<'_>, record: &mut TickRecord) {
+    match topic {
+        topics::STATE => {
+            let s = &mut record.state;
+            s.tick = tick;
+            s.status = f.u32("status");
+            s.pos_world_m = f.array("pos_world_m");
+            s.vel_world_mps = f.array("vel_world_mps");
+            s.euler_rad = f.array("euler_rad");
+            s.omega_body_rad_s = f.array("omega_body_rad_s");
+            s.acc_world_mps2 = f.array("acc_world_mps2");
+            s.applied_thrust_n = f.f64("applied_thrust_n");
+            s.applied_torque_nm = f.array("applied_torque_nm");
+            s.rotors = f.u32("rotors");
+            s.vehicle_flags = f.u32("vehicle_flags");
+            s.rotor_speed_rad_s = f.array("rotor_speed_rad_s");
+            s.rotor_target_rad_s = f.array("rotor_target_rad_s");
+            s.battery_v = f.f64("battery_v");
+            s.battery_current_a = f.f64("battery_current_a");
+            s.battery_used_mah = f.f64("battery_used_mah");
+        }
+        topics::MEASUREMENT => {
+            let m = &mut record.measurement;
+            m.tick = f.u64("source_tick");
+            m.status = f.u32("status");
+            m.pos_world_m = f.array("pos_world_m");
+            m.yaw_rad = f.f64("yaw_rad");
+            m.fresh = f.u32("fresh");
+            m.gyro_body_rad_s = f.array("gyro_body_rad_s");
+            m.accel_body_mps2 = f.array("accel_body_mps2");
+            m.stamp_tick = f.u64_array("stamp_tick");
+            m.battery_v = f.f64("battery_v");
+        }
+        topics::ESTIMATE => {
+            let e = &mut record.estimate;
+            e.tick = tick;
+            e.status = f.u32("status");
+            e.x_err = f.array("x_err");
+            e.y_err = f.array("y_err");
+            e.z_err = f.array("z_err");
+            e.yaw_err = f.array("yaw_err");
+            e.pos_world_m = f.array("pos_world_m");
+            e.vel_world_mps = f.array("vel_world_mps");
+            e.euler_rad = f.array("euler_rad");
+            e.omega_body_rad_s = f.array("omega_body_rad_s");
+            e.acc_world_mps2 = f.array("acc_world_mps2");
+        }
+        topics::COMMAND => {
+            let c = &mut record.command;
+            c.tick = tick;
+            c.status = f.u32("status");
+            c.thrust_n = f.f64("thrust_n");
+            c.torque_nm = f.array("torque_nm");
+            c.raw_thrust_n = f.f64("raw_thrust_n");
+            c.raw_torque_nm = f.array("raw_torque_nm");
+            c.level = f.u32("level");
+            c.rotor_cmd = f.array("rotor_cmd");
+            let rc: [f64; lockstep::samples::RC_CHANNELS] = f.array("rc_us");
+            c.rc_us = rc.map(|v| v as u16);
+            c.fc_flags = f.u32("fc_flags");
+        }
+        _ => {}
+    }
+}
+
+/// A firmware's blackbox frame, joined to `tick`.
+fn firmware_frame(tick: u64, f: &Fields<'_>) -> trace::FirmwareFrame {
+    trace::FirmwareFrame {
+        tick,
+        time_us: f.u64("time_us"),
+        loop_iteration: f.u64("loop_iteration"),
+        gyro_dps: f.array("gyro_dps"),
+        gyro_unfiltered_dps: f.array("gyro_unfiltered_dps"),
+        setpoint_dps: f.array("setpoint_dps"),
+        throttle_setpoint: f.f64("throttle_setpoint"),
+        pid_p: f.array("pid_p"),
+        pid_i: f.array("pid_i"),
+        pid_d: f.array("pid_d"),
+        pid_f: f.array("pid_f"),
+        rc_command: f.array("rc_command"),
+        motor: f.array("motor"),
+    }
 }

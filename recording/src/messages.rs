@@ -309,67 +309,11 @@ impl TickMessages {
         let err = [0, 1, 2].map(|i| s.pos_world_m[i] - t.reference.pos_m[i]);
         let q = quaternion_xyzw(s.euler_rad);
         let us = |ns: u64| ns as f64 * 1e-3;
-        let rotors = (s.rotors as usize).min(lockstep::samples::MAX_ROTORS);
         Self {
-            state: TrueState {
-                tick: s.tick,
-                status: s.status,
-                pos_world_m: s.pos_world_m,
-                vel_world_mps: s.vel_world_mps,
-                euler_rad: s.euler_rad,
-                omega_body_rad_s: s.omega_body_rad_s,
-                acc_world_mps2: s.acc_world_mps2,
-                applied_thrust_n: s.applied_thrust_n,
-                applied_torque_nm: s.applied_torque_nm,
-                rotors: s.rotors,
-                vehicle_flags: s.vehicle_flags,
-                rotor_speed_rad_s: s.rotor_speed_rad_s[..rotors].to_vec(),
-                rotor_target_rad_s: s.rotor_target_rad_s[..rotors].to_vec(),
-                battery_v: s.battery_v,
-                battery_current_a: s.battery_current_a,
-                battery_used_mah: s.battery_used_mah,
-            },
-            measurement: Measurement {
-                tick: t.tick,
-                source_tick: m.tick,
-                status: m.status,
-                pos_world_m: m.pos_world_m,
-                yaw_rad: m.yaw_rad,
-                fresh: m.fresh,
-                gyro_body_rad_s: m.gyro_body_rad_s,
-                accel_body_mps2: m.accel_body_mps2,
-                stamp_tick: m.stamp_tick,
-                battery_v: m.battery_v,
-            },
-            estimate: Estimate {
-                tick: e.tick,
-                status: e.status,
-                x_err: e.x_err,
-                y_err: e.y_err,
-                z_err: e.z_err,
-                yaw_err: e.yaw_err,
-                pos_world_m: e.pos_world_m,
-                vel_world_mps: e.vel_world_mps,
-                euler_rad: e.euler_rad,
-                omega_body_rad_s: e.omega_body_rad_s,
-                acc_world_mps2: e.acc_world_mps2,
-            },
-            command: Command {
-                tick: c.tick,
-                status: c.status,
-                thrust_n: c.thrust_n,
-                torque_nm: c.torque_nm,
-                raw_thrust_n: c.raw_thrust_n,
-                raw_torque_nm: c.raw_torque_nm,
-                level: c.level,
-                rotor_cmd: c.rotor_cmd[..c.rotor_cmd.iter().rposition(|w| *w != 0.0).map_or(0, |i| i + 1)].to_vec(),
-                rc_us: if c.rc_us == [0; lockstep::samples::RC_CHANNELS] {
-                    Vec::new()
-                } else {
-                    c.rc_us.iter().map(|v| f64::from(*v)).collect()
-                },
-                fc_flags: c.fc_flags,
-            },
+            state: true_state(s),
+            measurement: measurement(t.tick, m),
+            estimate: estimate(e),
+            command: command(c),
             reference: Reference {
                 tick: t.tick,
                 t_ns: t.t_ns,
@@ -418,6 +362,82 @@ impl TickMessages {
                 rotation: Some(foxglove::schemas::Quaternion { x: q[0], y: q[1], z: q[2], w: q[3] }),
             },
         }
+    }
+}
+
+/// The true state's message.
+fn true_state(s: &lockstep::samples::StateSample) -> TrueState {
+    let rotors = (s.rotors as usize).min(lockstep::samples::MAX_ROTORS);
+    TrueState {
+        tick: s.tick,
+        status: s.status,
+        pos_world_m: s.pos_world_m,
+        vel_world_mps: s.vel_world_mps,
+        euler_rad: s.euler_rad,
+        omega_body_rad_s: s.omega_body_rad_s,
+        acc_world_mps2: s.acc_world_mps2,
+        applied_thrust_n: s.applied_thrust_n,
+        applied_torque_nm: s.applied_torque_nm,
+        rotors: s.rotors,
+        vehicle_flags: s.vehicle_flags,
+        rotor_speed_rad_s: s.rotor_speed_rad_s[..rotors].to_vec(),
+        rotor_target_rad_s: s.rotor_target_rad_s[..rotors].to_vec(),
+        battery_v: s.battery_v,
+        battery_current_a: s.battery_current_a,
+        battery_used_mah: s.battery_used_mah,
+    }
+}
+
+/// The measurement's message, in the record of tick `tick`.
+fn measurement(tick: u64, m: &lockstep::samples::MeasurementSample) -> Measurement {
+    Measurement {
+        tick,
+        source_tick: m.tick,
+        status: m.status,
+        pos_world_m: m.pos_world_m,
+        yaw_rad: m.yaw_rad,
+        fresh: m.fresh,
+        gyro_body_rad_s: m.gyro_body_rad_s,
+        accel_body_mps2: m.accel_body_mps2,
+        stamp_tick: m.stamp_tick,
+        battery_v: m.battery_v,
+    }
+}
+
+/// The estimate's message.
+fn estimate(e: &lockstep::samples::EstimateSample) -> Estimate {
+    Estimate {
+        tick: e.tick,
+        status: e.status,
+        x_err: e.x_err,
+        y_err: e.y_err,
+        z_err: e.z_err,
+        yaw_err: e.yaw_err,
+        pos_world_m: e.pos_world_m,
+        vel_world_mps: e.vel_world_mps,
+        euler_rad: e.euler_rad,
+        omega_body_rad_s: e.omega_body_rad_s,
+        acc_world_mps2: e.acc_world_mps2,
+    }
+}
+
+/// The command's message: its rotor commands up to the last one set, its sticks if it has any.
+fn command(c: &lockstep::samples::CommandSample) -> Command {
+    Command {
+        tick: c.tick,
+        status: c.status,
+        thrust_n: c.thrust_n,
+        torque_nm: c.torque_nm,
+        raw_thrust_n: c.raw_thrust_n,
+        raw_torque_nm: c.raw_torque_nm,
+        level: c.level,
+        rotor_cmd: c.rotor_cmd[..c.rotor_cmd.iter().rposition(|w| *w != 0.0).map_or(0, |i| i + 1)].to_vec(),
+        rc_us: if c.rc_us == [0; lockstep::samples::RC_CHANNELS] {
+            Vec::new()
+        } else {
+            c.rc_us.iter().map(|v| f64::from(*v)).collect()
+        },
+        fc_flags: c.fc_flags,
     }
 }
 

@@ -26,13 +26,16 @@ pub fn sweep(scenario: Option<&str>, sets: &[String], out: Option<&Path>, jobs: 
         None => std::env::temp_dir().join(format!("quadbench-sweep-{}", std::process::id())),
     };
     let started = Instant::now();
-    let opts = super::campaign::RunOptions { multiprocess: false, record: false, timeout_s: None };
-    let (code, flown) = super::campaign::local(c.clone(), &out, super::campaign::default_jobs(jobs), &opts)?;
-    if code != ExitCode::SUCCESS {
-        return Ok(code);
+    let opts = campaign::fly::RunOptions { built_from: crate::process::built_from(), ..Default::default() };
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pooled = campaign::fly::local(&c, &out, jobs, &opts, &*crate::process::interrupt_flag()?, &|| {})?;
+    if pooled.interrupted {
+        eprintln!("interrupted: {} runs flown into {}", pooled.recorded, out.display());
+        return Ok(ExitCode::from(130));
     }
-    let (rows, missing) = super::campaign::rows(&c, &out);
-    let table = super::campaign::case_table(&c, &rows).context("the fault sweep has no cases")?;
+    let flown = pooled.recorded;
+    let (rows, missing) = report::campaign::rows(&c, &out);
+    let table = report::campaign::case_table(&c, &rows).context("the fault sweep has no cases")?;
     print!("{table}");
     eprintln!(
         "{} cases, {flown} flights of {} in {:.1} s (in-process){}",

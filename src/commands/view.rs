@@ -8,49 +8,30 @@
 //! beside the `release` folder this binary runs from); without it, `rerun` on `PATH`.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, ExitCode};
+
+use crate::viewer::PINNED;
 
 use anyhow::{Context, Result, bail};
 
-/// The viewer version the `.rrd` writer is (the `rerun` crate's).
-pub const PINNED: &str = "0.36.3";
-/// How long a spawned viewer gets to answer, for `run --live`.
-const START_TIMEOUT: Duration = Duration::from_secs(20);
-
-/// The pinned viewer of the testbench's own environment, if the test command made it.
-pub fn pinned_viewer() -> Option<PathBuf> {
-    let exe = std::env::current_exe().ok()?;
-    // target/release/quadbench → target/pyenv/bin/rerun
-    let rerun = exe.parent()?.parent()?.join("pyenv/bin/rerun");
-    (rerun.is_file() && version_of(&rerun).is_some_and(|v| v == PINNED)).then_some(rerun)
-}
-
-/// `rerun --version`'s version number (`rerun-cli 0.36.3 [...]`).
-fn version_of(rerun: &Path) -> Option<String> {
-    let o = Command::new(rerun).arg("--version").stdin(Stdio::null()).output().ok()?;
-    let text = String::from_utf8_lossy(&o.stdout).into_owned();
-    text.split_whitespace().nth(1).map(str::to_string)
-}
-
 /// The `.rrd` of a run folder (or the file itself).
 fn find_rrd(path: &Path) -> Result<PathBuf> {
-    super::run_file(
+    Ok(orchestrator::run::recorded::run_file(
         path,
         "rrd",
         ".rrd file",
         "a lean build writes none: open the MCAP with `rerun FILE.mcap`, or `quadbench export-rrd` it",
-    )
+    )?)
 }
 
 /// `quadbench view`.
 pub fn view(path: &Path, viewer: Option<PathBuf>) -> Result<ExitCode> {
     let rrd = find_rrd(path)?;
-    let rerun = match viewer.or_else(pinned_viewer) {
+    let rerun = match viewer.or_else(crate::viewer::pinned_viewer) {
         Some(v) => v,
         None => PathBuf::from("rerun"),
     };
-    let Some(version) = version_of(&rerun) else {
+    let Some(version) = crate::viewer::version_of(&rerun) else {
         bail!(
             "no Rerun viewer: `{}` does not run. The test command installs the matching one ({PINNED}) in \
              target/pyenv; or `pip install rerun-sdk=={PINNED}`, or give --viewer PATH",
@@ -67,27 +48,4 @@ pub fn view(path: &Path, viewer: Option<PathBuf>) -> Result<ExitCode> {
     let status =
         Command::new(&rerun).arg(&rrd).status().with_context(|| format!("cannot start {}", rerun.display()))?;
     Ok(if status.success() { ExitCode::SUCCESS } else { ExitCode::from(2) })
-}
-
-/// For `run --live` with no URL: the pinned viewer started and listening, its URL; `None`
-/// without one (the live stream then spawns `rerun` from `PATH`).
-pub fn spawn_pinned_for_live() -> Option<String> {
-    let rerun = pinned_viewer()?;
-    let port = std::net::TcpListener::bind("127.0.0.1:0").ok()?.local_addr().ok()?.port();
-    // Left running when the run ends (it is the user's window now).
-    let _viewer = Command::new(&rerun)
-        .args(["--port", &port.to_string()])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .ok()?;
-    let deadline = Instant::now() + START_TIMEOUT;
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        if Instant::now() > deadline {
-            return None;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    Some(format!("rerun+http://127.0.0.1:{port}/proxy"))
 }

@@ -8,11 +8,14 @@
 //! [`Campaign::scenario`] resolves them exactly as `quadbench run <scenario> --set …` would, which
 //! is the command that reproduces a run.
 //!
-//! Where the runs are carried out (one process, a pool of workers, Slurm array tasks,
-//! Kubernetes indexed jobs) is not this module's business: [`store`] is the folder layout they
-//! all share, with atomic writes, so that a killed worker never leaves a half-written result.
+//! [`fly`] flies the runs here (one index, a shard, a pool of workers) through the run API;
+//! Slurm array tasks and Kubernetes indexed jobs call it on their own index. [`store`] is the
+//! folder layout they all share, with atomic writes, so that a killed worker never leaves a
+//! half-written result.
 
 mod file;
+pub mod fly;
+pub mod jobs;
 pub mod store;
 
 use crate::random::Stream;

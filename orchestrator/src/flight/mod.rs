@@ -10,8 +10,8 @@
 //! 4. the envelope (`run.abort_if`: `diverged`);
 //! 5. the progress, now and then;
 //!
-//! then the ending (completed, aborted, interrupted, diverged), the orchestrator's last event
-//! and the [`Report`]. `src/commands` only turns the report into a summary.
+//! then the ending (completed, aborted, interrupted, diverged, timeout), the orchestrator's last event
+//! and the [`Report`]. The run API ([`crate::run`]) only turns the report into a summary.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -63,6 +63,9 @@ pub enum Status {
     Interrupted,
     /// The vehicle was lost: its true state left `run.abort_if`.
     Diverged,
+    /// It had its wall time ([`Stop::wall_limit_s`], a campaign's `--timeout-s`) and was stopped.
+    #[serde(rename = "timeout")]
+    TimedOut,
 }
 
 impl Status {
@@ -73,6 +76,8 @@ impl Status {
             Status::Aborted => 1,
             Status::Diverged => 3,
             Status::Interrupted => 130,
+            // As coreutils' `timeout`.
+            Status::TimedOut => 124,
         }
     }
 
@@ -83,12 +88,13 @@ impl Status {
             Status::Aborted => "aborted",
             Status::Interrupted => "interrupted",
             Status::Diverged => "diverged",
+            Status::TimedOut => "timeout",
         }
     }
 
     /// The status of that name.
     pub fn from_name(name: &str) -> Option<Self> {
-        [Status::Completed, Status::Aborted, Status::Interrupted, Status::Diverged]
+        [Status::Completed, Status::Aborted, Status::Interrupted, Status::Diverged, Status::TimedOut]
             .into_iter()
             .find(|s| s.name() == name)
     }
@@ -105,13 +111,14 @@ impl Status {
             Status::Aborted => "ABORTED",
             Status::Interrupted => "INTERRUPTED",
             Status::Diverged => "DIVERGED",
+            Status::TimedOut => "TIMED OUT",
         }
     }
 
     /// Whether the run's error metrics measure a flight: it flew to the end, or was stopped by
-    /// hand (over what it flew). An aborted or lost run has none.
+    /// hand or by its time limit (over what it flew). An aborted or lost run has none.
     pub fn flew(self) -> bool {
-        matches!(self, Status::Completed | Status::Interrupted)
+        matches!(self, Status::Completed | Status::Interrupted | Status::TimedOut)
     }
 }
 
@@ -408,19 +415,49 @@ fn out_of_domain(r: &TickRecord) -> Option<String> {
 /// How far past 0..1 a motor output may be by rounding.
 const MOTOR_OUTPUT_ROUNDING: f64 = 1e-9;
 
-/// Flies `source` to the end of the scenario, or until it ends the run or `interrupted` is set.
+/// What stops a run from outside before its last tick: a signal, or its wall time running out.
+#[derive(Clone, Copy, Debug)]
+pub struct Stop<'a> {
+    /// Set by a SIGINT/SIGTERM handler: the run ends `interrupted`.
+    pub interrupted: &'a AtomicBool,
+    /// Wall time the run may take from its first tick, s: past it, the run ends `timeout`.
+    pub wall_limit_s: Option<f64>,
+}
+
+impl<'a> Stop<'a> {
+    /// Stopped only by `interrupted`.
+    pub fn on(interrupted: &'a AtomicBool) -> Self {
+        Self { interrupted, wall_limit_s: None }
+    }
+
+    /// How the run ends here, if it does (`flight` started at its first tick).
+    fn ending(&self, flight: &Flight<'_>) -> Option<Ending> {
+        let last = flight.next.saturating_sub(1);
+        if self.interrupted.load(Ordering::Relaxed) {
+            let reason = format!("interrupted (SIGINT/SIGTERM) after tick {last}");
+            return Some(Ending { status: Status::Interrupted, reason, lost: None });
+        }
+        // The clock is read once per WALL_CHECK_TICKS ticks, not on every one.
+        let limit_s = self.wall_limit_s.filter(|_| flight.next.is_multiple_of(WALL_CHECK_TICKS))?;
+        (flight.started.elapsed().as_secs_f64() >= limit_s).then(|| Ending {
+            status: Status::TimedOut,
+            reason: format!("timed out after {limit_s} s of wall time, at tick {last}"),
+            lost: None,
+        })
+    }
+}
+
+/// How often (in ticks) the run loop looks at the wall clock for [`Stop::wall_limit_s`].
+const WALL_CHECK_TICKS: u64 = 64;
+
+/// Flies `source` to the end of the scenario, or until it ends the run or `stop` stops it.
 /// The orchestrator's last event says how it ended.
-pub fn fly<S: TickSource>(
-    source: &mut S,
-    flight: &mut Flight<'_>,
-    interrupted: &AtomicBool,
-) -> Result<Report, S::Error> {
+pub fn fly<S: TickSource>(source: &mut S, flight: &mut Flight<'_>, stop: &Stop<'_>) -> Result<Report, S::Error> {
     let total = flight.scenario.ticks();
     let mut ending = None;
     while flight.next < total {
-        if interrupted.load(Ordering::Relaxed) {
-            let reason = format!("interrupted (SIGINT/SIGTERM) after tick {}", flight.next.saturating_sub(1));
-            ending = Some(Ending { status: Status::Interrupted, reason, lost: None });
+        if let Some(e) = stop.ending(flight) {
+            ending = Some(e);
             break;
         }
         if let Some(e) = source.advance(flight)? {
@@ -444,7 +481,7 @@ pub fn end<S: TickSource>(source: &mut S, flight: &mut Flight<'_>, ending: Optio
     };
     let level = match status {
         Status::Completed => Level::Info,
-        Status::Interrupted => Level::Warning,
+        Status::Interrupted | Status::TimedOut => Level::Warning,
         Status::Aborted | Status::Diverged => Level::Error,
     };
     let ticks = flight.next;

@@ -123,18 +123,37 @@ impl Observer for Seen {
 }
 
 fn fly_still(nan_at: Option<u64>, interrupted: bool) -> (Report, Seen) {
-    let s = crate::scenario::load("paper-calm", &["duration_s=0.01".into()]).expect("scenario").scenario;
+    fly_still_within(nan_at, interrupted, None)
+}
+
+fn fly_still_within(nan_at: Option<u64>, interrupted: bool, wall_limit_s: Option<f64>) -> (Report, Seen) {
+    let s = crate::scenario::load("paper-calm", &["duration_s=0.2".into()]).expect("scenario").scenario;
     let (mut tally, mut seen) = (Tally::for_scenario(&s), Seen::default());
     let mut flight = Flight::new(&s, &mut tally, &mut seen);
-    let report = fly(&mut Still { nan_at }, &mut flight, &AtomicBool::new(interrupted)).expect("flies");
+    let stop = Stop { interrupted: &AtomicBool::new(interrupted), wall_limit_s };
+    let report = fly(&mut Still { nan_at }, &mut flight, &stop).expect("flies");
     (report, seen)
+}
+
+#[test]
+fn a_run_past_its_wall_time_ends_timed_out_in_the_run_loop_and_says_so_last() {
+    let (out, seen) = fly_still_within(None, false, Some(0.0));
+    assert_eq!((out.status, out.ticks, seen.ticks), (Status::TimedOut, 0, 0));
+    let reason = out.reason.expect("a reason");
+    assert_eq!(reason, "timed out after 0 s of wall time, at tick 0");
+    let last = seen.last.expect("the last event");
+    assert_eq!((last.level, last.message), (Level::Warning, reason));
+    assert_eq!((Status::TimedOut.name(), Status::TimedOut.exit_code()), ("timeout", 124));
+    assert_eq!(Status::from_name("timeout"), Some(Status::TimedOut), "read back from a campaign's results");
+    let (ample, _) = fly_still_within(None, false, Some(1e9));
+    assert_eq!((ample.status, ample.ticks), (Status::Completed, 200));
 }
 
 #[test]
 fn the_run_loop_ends_at_the_first_bad_output_and_says_so_last() {
     let (done, seen) = fly_still(None, false);
-    assert_eq!((done.status, done.ticks, seen.ticks), (Status::Completed, 10, 10));
-    assert_eq!(seen.last.map(|e| e.message), Some("completed 10 ticks".into()));
+    assert_eq!((done.status, done.ticks, seen.ticks), (Status::Completed, 200, 200));
+    assert_eq!(seen.last.map(|e| e.message), Some("completed 200 ticks".into()));
     let (bad, seen) = fly_still(Some(3), false);
     assert_eq!((bad.status, bad.ticks, seen.ticks), (Status::Aborted, 4, 4), "recorded up to the bad tick");
     let reason = bad.reason.expect("a reason");

@@ -247,7 +247,7 @@ impl Launcher<'_> {
             greeted[*r as usize] = false;
         }
         while !greeted.iter().all(|g| *g) {
-            if self.opts.interrupted.load(Ordering::Relaxed) {
+            if self.opts.stop.interrupted.load(Ordering::Relaxed) {
                 return Ok(Some("interrupted during start-up".into()));
             }
             while let Some(h) = hello.try_receive()? {

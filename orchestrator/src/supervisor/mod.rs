@@ -20,7 +20,6 @@ mod launch;
 mod realtime;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use lockstep::{Role, RuntimeError, WaitStrategy};
@@ -78,8 +77,9 @@ pub struct Options<'a> {
     pub builtin_exe: &'a Path,
     /// Print each component's pid and command line on stderr.
     pub verbose: bool,
-    /// Set by a SIGINT/SIGTERM handler: stop the run, clean up, report.
-    pub interrupted: &'a AtomicBool,
+    /// What stops the run early (a SIGINT/SIGTERM handler's flag, a wall-time limit): stop the
+    /// run, clean up, report.
+    pub stop: crate::flight::Stop<'a>,
     /// How every process of the run waits for its inputs.
     pub wait: WaitStrategy,
     /// Pace the clock to the wall clock at this factor (1.0 = real time); `None`: as fast as possible.
@@ -184,12 +184,12 @@ fn supervise(
     let mut driver = driver::Driver::new(scenario, opts, bus, clock, (inputs, hello), launcher);
     // Start-up: every role says hello once all its ports are open.
     if let Some(reason) = driver.start(flight)? {
-        let interrupted = opts.interrupted.load(std::sync::atomic::Ordering::Relaxed);
+        let interrupted = opts.stop.interrupted.load(std::sync::atomic::Ordering::Relaxed);
         let status = if interrupted { Status::Interrupted } else { Status::Aborted };
         let ending = crate::flight::Ending { status, reason, lost: None };
         return Ok(crate::flight::end(&mut driver, flight, Some(ending)));
     }
-    let report = crate::flight::fly(&mut driver, flight, opts.interrupted);
+    let report = crate::flight::fly(&mut driver, flight, &opts.stop);
     *last = driver.last_ticks();
     report
 }

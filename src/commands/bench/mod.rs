@@ -116,6 +116,50 @@ fn strategies() -> [WaitStrategy; 3] {
 pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     let exe = std::env::current_exe()?;
     let tmp = std::env::temp_dir().join(format!("quadbench-bench-{}", std::process::id()));
+    // The executable is target/release/quadbench: the repository is three folders up.
+    let repo = exe.parent().and_then(|d| d.parent()).and_then(|t| t.parent()).map(Path::to_path_buf);
+    let (mut rows, skipped) = plan(&exe, repo.as_deref());
+    let steal_before = orchestrator::run::host::steal_ticks();
+    let wall = std::time::Instant::now();
+    for round in 0..repeat.max(1) {
+        for (i, row) in rows.iter_mut().enumerate() {
+            let out = tmp.join(format!("{i}-{round}"));
+            let (rate, rss, end_to_end_s) = measure(row.kind, &exe, repo.as_deref(), scenario, ticks, &out)?;
+            if rate > row.best {
+                row.best = rate;
+                row.rss_kib = rss;
+            }
+            row.end_to_end_s = row.end_to_end_s.min(end_to_end_s);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    let wall_s = wall.elapsed().as_secs_f64();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    print_table(&rows, scenario, ticks, repeat);
+    print_ratios(&rows);
+    end_to_end(&rows, ticks, repeat);
+    for s in &skipped {
+        println!();
+        println!("{s}");
+    }
+    campaign_rows(&exe, ticks, repeat, &tmp)?;
+    let _ = std::fs::remove_dir_all(&tmp);
+    // On a virtual machine the hypervisor may run other guests on "our" cores: figures taken
+    // under steal are not comparable with figures taken without.
+    if let (Some(before), Some(after)) = (steal_before, orchestrator::run::host::steal_ticks()) {
+        let steal_s = orchestrator::run::host::ticks_to_s(after - before);
+        println!();
+        println!(
+            "CPU time stolen by the hypervisor during the benchmark: {steal_s:.1} s of {:.1} s ({:.1} % of the cores)",
+            wall_s * cores as f64,
+            100.0 * steal_s / (wall_s * cores as f64)
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Every configuration this machine can run, and a line for each it cannot.
+fn plan(exe: &Path, repo: Option<&Path>) -> (Vec<Row>, Vec<String>) {
     let mut rows: Vec<Row> = Vec::new();
     let mut add = |name: String, kind: Kind| {
         rows.push(Row { name, kind, best: 0.0, rss_kib: Vec::new(), end_to_end_s: f64::MAX })
@@ -151,20 +195,18 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
     for w in [WaitStrategy::default(), WaitStrategy::Block] {
         add(format!("testbench, {}, recording off, one busy loop per core alongside", w.name()), Kind::Loaded(w));
     }
-    // The executable is target/release/quadbench: the repository is three folders up.
-    let repo = exe.parent().and_then(|d| d.parent()).and_then(|t| t.parent()).map(Path::to_path_buf);
     let mut skipped = Vec::new();
     for (plugin, name) in [
         (Plugin::RustPid, "swapped-in Rust PID controller (examples/pid-controller), hybrid:50, recording off"),
         (Plugin::PythonPid, "swapped-in Python PID controller (examples/python-pid), hybrid:50, recording off"),
     ] {
-        match repo.as_deref().map(|r| plugin.missing(r)) {
+        match repo.map(|r| plugin.missing(r)) {
             Some(None) => add(name.into(), Kind::Plugin(plugin)),
             Some(Some(why)) => skipped.push(format!("{name}: skipped, {why}")),
             None => skipped.push(format!("{name}: skipped, no repository around {}", exe.display())),
         }
     }
-    let rotorpy = repo.as_deref().and_then(python_path).is_some_and(|path| {
+    let rotorpy = repo.and_then(python_path).is_some_and(|path| {
         Command::new("python3")
             .args(["-c", "import quadbench, rotorpy"])
             .env("PATH", path)
@@ -191,83 +233,83 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         "Betaflight 4.6 in the loop, its loop at 1000 Hz, in-process, recording off".into(),
         Kind::Firmware { hz: 1000, inprocess: true },
     );
-    let steal_before = crate::host::steal_ticks();
-    let wall = std::time::Instant::now();
-    for round in 0..repeat.max(1) {
-        for (i, row) in rows.iter_mut().enumerate() {
-            let out = tmp.join(format!("{i}-{round}"));
-            let (rate, rss, end_to_end_s) = match row.kind {
-                Kind::Ring(w) => (run_ring(&exe, ticks, w)?, Vec::new(), f64::MAX),
-                Kind::InProcess { record } => {
-                    let mut args = vec!["--inprocess".to_string()];
-                    if !record {
-                        args.push("--no-record".into());
-                    }
-                    run_testbench(&exe, scenario, ticks, &args, &out)?
-                }
-                Kind::Testbench { wait, record } => {
-                    let mut args = vec!["--set".to_string(), format!("run.wait={}", wait.name())];
-                    if !record {
-                        args.push("--no-record".into());
-                    }
-                    run_testbench(&exe, scenario, ticks, &args, &out)?
-                }
-                Kind::LiveNoViewer(wait) => {
-                    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
-                    let args = [
-                        "--set".to_string(),
-                        format!("run.wait={}", wait.name()),
-                        "--live".into(),
-                        format!("rerun+http://127.0.0.1:{port}/proxy"),
-                    ];
-                    run_testbench(&exe, scenario, ticks, &args, &out)?
-                }
-                Kind::Direct(wait) => {
-                    let args = ["--set".to_string(), format!("run.wait={}", wait.name()), "--direct-writer".into()];
-                    run_testbench(&exe, scenario, ticks, &args, &out)?
-                }
-                Kind::Loaded(wait) => {
-                    let args = ["--set".to_string(), format!("run.wait={}", wait.name()), "--no-record".into()];
-                    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-                    let _load = CompetingLoad::start(cores)?;
-                    run_testbench(&exe, scenario, ticks, &args, &out)?
-                }
-                Kind::Vehicle(case) => {
-                    let mut args = vec!["--inprocess".to_string(), "--no-record".into()];
-                    for set in case.sets() {
-                        args.extend(["--set".to_string(), set.to_string()]);
-                    }
-                    run_testbench(&exe, "paper-calm", ticks, &args, &out)?
-                }
-                Kind::Firmware { hz, inprocess } => run_firmware(&exe, hz, inprocess, &out)?,
-                Kind::Se3 { rotorpy } => {
-                    let repo = repo.as_deref().context("no repository")?;
-                    run_se3(&exe, repo, rotorpy, &out)?
-                }
-                Kind::Plugin(plugin) => {
-                    let file = repo.as_deref().map(|r| plugin.scenario(r)).context("no repository")?;
-                    let file = file.to_str().context("non-UTF-8 path")?;
-                    run_testbench(&exe, file, ticks, &["--no-record".to_string()], &out)?
-                }
-            };
-            if rate > row.best {
-                row.best = rate;
-                row.rss_kib = rss;
-            }
-            row.end_to_end_s = row.end_to_end_s.min(end_to_end_s);
-        }
-    }
-    let _ = std::fs::remove_dir_all(&tmp);
-    let wall_s = wall.elapsed().as_secs_f64();
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    (rows, skipped)
+}
 
+/// One measurement of a configuration: ticks/s, peak RSS per process, end-to-end wall time.
+fn measure(
+    kind: Kind,
+    exe: &Path,
+    repo: Option<&Path>,
+    scenario: &str,
+    ticks: u64,
+    out: &Path,
+) -> Result<runs::Measured> {
+    Ok(match kind {
+        Kind::Ring(w) => (run_ring(exe, ticks, w)?, Vec::new(), f64::MAX),
+        Kind::InProcess { record } => {
+            let mut args = vec!["--inprocess".to_string()];
+            if !record {
+                args.push("--no-record".into());
+            }
+            run_testbench(exe, scenario, ticks, &args, out)?
+        }
+        Kind::Testbench { wait, record } => {
+            let mut args = vec!["--set".to_string(), format!("run.wait={}", wait.name())];
+            if !record {
+                args.push("--no-record".into());
+            }
+            run_testbench(exe, scenario, ticks, &args, out)?
+        }
+        Kind::LiveNoViewer(wait) => {
+            let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+            let args = [
+                "--set".to_string(),
+                format!("run.wait={}", wait.name()),
+                "--live".into(),
+                format!("rerun+http://127.0.0.1:{port}/proxy"),
+            ];
+            run_testbench(exe, scenario, ticks, &args, out)?
+        }
+        Kind::Direct(wait) => {
+            let args = ["--set".to_string(), format!("run.wait={}", wait.name()), "--direct-writer".into()];
+            run_testbench(exe, scenario, ticks, &args, out)?
+        }
+        Kind::Loaded(wait) => {
+            let args = ["--set".to_string(), format!("run.wait={}", wait.name()), "--no-record".into()];
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let _load = CompetingLoad::start(cores)?;
+            run_testbench(exe, scenario, ticks, &args, out)?
+        }
+        Kind::Vehicle(case) => {
+            let mut args = vec!["--inprocess".to_string(), "--no-record".into()];
+            for set in case.sets() {
+                args.extend(["--set".to_string(), set.to_string()]);
+            }
+            run_testbench(exe, "paper-calm", ticks, &args, out)?
+        }
+        Kind::Firmware { hz, inprocess } => run_firmware(exe, hz, inprocess, out)?,
+        Kind::Se3 { rotorpy } => {
+            let repo = repo.context("no repository")?;
+            run_se3(exe, repo, rotorpy, out)?
+        }
+        Kind::Plugin(plugin) => {
+            let file = repo.map(|r| plugin.scenario(r)).context("no repository")?;
+            let file = file.to_str().context("non-UTF-8 path")?;
+            run_testbench(exe, file, ticks, &["--no-record".to_string()], out)?
+        }
+    })
+}
+
+/// The configurations' figures.
+fn print_table(rows: &[Row], scenario: &str, ticks: u64, repeat: u32) {
     println!(
         "scenario {scenario}, {ticks} ticks (ring: cycles) at 1 kHz, best of {repeat}; {} cores",
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     println!("| configuration | ticks/s | µs per tick | × real time | peak RSS (MiB) |");
     println!("|---|---:|---:|---:|---|");
-    for r in &rows {
+    for r in rows {
         let rss: Vec<String> =
             r.rss_kib.iter().map(|(who, kib)| format!("{who} {:.1}", *kib as f64 / 1024.0)).collect();
         let tick_hz = match r.kind {
@@ -276,6 +318,10 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         };
         println!("| {} | {:.0} | {:.1} | {:.1} | {} |", r.name, r.best, 1e6 / r.best, r.best / tick_hz, rss.join(", "));
     }
+}
+
+/// The ratios between figures of this one invocation.
+fn print_ratios(rows: &[Row]) {
     let find = |pred: &dyn Fn(&Kind) -> bool| rows.iter().find(|r| pred(&r.kind)).map_or(f64::NAN, |r| r.best);
     println!();
     println!("| ratio | value |");
@@ -350,25 +396,6 @@ pub fn run(scenario: &str, ticks: u64, repeat: u32) -> Result<ExitCode> {
         find(&|k| matches!(k, Kind::Plugin(Plugin::PythonPid))),
     );
     println!("| Python PID / Rust PID, swapped-in controller, hybrid:50 | {:.3} |", python_pid / rust_pid);
-    end_to_end(&rows, ticks, repeat);
-    for s in &skipped {
-        println!();
-        println!("{s}");
-    }
-    campaign_rows(&exe, ticks, repeat, &tmp)?;
-    let _ = std::fs::remove_dir_all(&tmp);
-    // On a virtual machine the hypervisor may run other guests on "our" cores: figures taken
-    // under steal are not comparable with figures taken without.
-    if let (Some(before), Some(after)) = (steal_before, crate::host::steal_ticks()) {
-        let steal_s = crate::host::ticks_to_s(after - before);
-        println!();
-        println!(
-            "CPU time stolen by the hypervisor during the benchmark: {steal_s:.1} s of {:.1} s ({:.1} % of the cores)",
-            wall_s * cores as f64,
-            100.0 * steal_s / (wall_s * cores as f64)
-        );
-    }
-    Ok(ExitCode::SUCCESS)
 }
 
 /// The wall time of whole runs, recording with the tick log against the direct writer.

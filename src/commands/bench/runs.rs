@@ -76,34 +76,7 @@ pub(super) fn python_path(repo: &Path) -> Option<std::ffi::OsString> {
 }
 
 pub(super) fn run_ring(exe: &Path, cycles: u64, wait: WaitStrategy) -> Result<f64> {
-    let prefix = orchestrator::bus::unique_prefix();
-    let mut children = Vec::new();
-    for index in (0..PROCESSES).rev() {
-        let child = Command::new(exe)
-            .args(["ring-member", "--prefix", &prefix, "--index", &index.to_string()])
-            .args(["--members", &PROCESSES.to_string(), "--cycles", &cycles.to_string(), "--wait", &wait.name()])
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .spawn()
-            .context("cannot start a ring member")?;
-        children.push(child);
-    }
-    let mut rate = None;
-    for child in children {
-        let o = child.wait_with_output()?;
-        if !o.status.success() {
-            bail!("ring member failed: {}", o.status);
-        }
-        let text = String::from_utf8_lossy(&o.stdout);
-        if let Some(v) = text.lines().find_map(|l| l.strip_prefix("cycles_per_s ")) {
-            rate = v.trim().parse().ok();
-        }
-    }
-    if let Ok(config) = lockstep::iox::config(&prefix) {
-        orchestrator::bus::cleanup_dead_nodes(&config);
-        orchestrator::bus::remove_prefixed_files(&config, &prefix);
-    }
-    rate.context("ring member 0 printed no rate")
+    Ok(orchestrator::ring::fly(exe, PROCESSES, cycles, wait)?)
 }
 
 /// What one run measured: ticks per second, each process's peak RSS (KiB), and the whole

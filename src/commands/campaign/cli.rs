@@ -140,8 +140,13 @@ pub struct CampaignRunArgs {
 }
 
 impl CampaignRunArgs {
-    fn options(&self) -> super::RunOptions {
-        super::RunOptions { multiprocess: self.multiprocess, record: self.record, timeout_s: self.timeout_s }
+    fn options(&self) -> orchestrator::campaign::fly::RunOptions {
+        orchestrator::campaign::fly::RunOptions {
+            multiprocess: self.multiprocess,
+            record: self.record,
+            timeout_s: self.timeout_s,
+            built_from: crate::process::built_from(),
+        }
     }
 }
 
@@ -154,7 +159,7 @@ pub fn dispatch(cmd: CampaignCmd) -> Result<ExitCode> {
             c::run(&rebase.load(&file)?, &out, index, shard.as_deref(), &opts.options())
         }
         CampaignCmd::Local { file, rebase, out, jobs, opts } => {
-            let (code, _) = c::local(rebase.load(&file)?, &out, c::default_jobs(jobs), &opts.options())?;
+            let (code, _) = c::local(&rebase.load(&file)?, &out, c::default_jobs(jobs), &opts.options())?;
             if code == ExitCode::SUCCESS {
                 println!("collect with: quadbench campaign collect {}", out.display());
             }

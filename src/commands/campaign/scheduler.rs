@@ -1,74 +1,24 @@
-//! Handing a campaign to a cluster's own scheduler: a Slurm job array (`sbatch --array`) or a
-//! Kubernetes indexed Job. Each task runs `quadbench campaign run` on its index (or its shard,
-//! when there are more runs than the array may have tasks); the folder is the same as a local
-//! campaign's, so `campaign collect` does not care who ran what.
+//! `campaign slurm` and `campaign k8s`: the job `orchestrator::campaign::jobs` writes for a
+//! cluster's own scheduler, saved into the campaign folder and, for Slurm, submitted if asked.
 
 use std::path::Path;
 use std::process::{Command, ExitCode};
 
 use anyhow::{Context, Result, bail};
+use orchestrator::campaign::jobs::SlurmOptions;
 use orchestrator::campaign::{self, Campaign, store};
 
 use super::absolute;
-
-/// Slurm's default `MaxArraySize` is 1001: at most 1000 tasks per array by default.
-pub const DEFAULT_MAX_TASKS: u64 = 1000;
-
-/// What `campaign slurm` was asked for.
-#[derive(Clone, Debug)]
-pub struct SlurmOptions {
-    /// Tasks running at once (`%P` of `--array`).
-    pub parallel: Option<u64>,
-    /// At most this many array tasks; with fewer tasks than runs each task flies a shard.
-    pub max_tasks: u64,
-    /// Submit it (`sbatch`), else only write the script.
-    pub submit: bool,
-    /// With `submit`: wait until every task has ended (`sbatch --wait`).
-    pub wait: bool,
-    /// More `#SBATCH` options, each as `--opt=value`.
-    pub sbatch_args: Vec<String>,
-    /// Fly each run multi-process.
-    pub multiprocess: bool,
-}
 
 /// `quadbench campaign slurm`: writes `DIR/campaign.sbatch`, and submits it if asked.
 pub fn slurm(c: &Campaign, out: &Path, o: &SlurmOptions) -> Result<ExitCode> {
     let out = absolute(out)?;
     store::write_manifest(&out, c).map_err(anyhow::Error::msg)?;
     let n = c.len();
-    let tasks = n.min(o.max_tasks.max(1));
     let exe = std::env::current_exe().context("cannot find the quadbench executable")?;
     let logs = out.join("slurm");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
-    let throttle = o.parallel.map(|p| format!("%{p}")).unwrap_or_default();
-    let mut script = format!(
-        "#!/bin/bash\n\
-         # The campaign `{name}` ({n} runs) as a Slurm job array, written by `quadbench campaign slurm`.\n\
-         # Each task flies its run{s} into {out}; resubmitting skips the runs already done.\n\
-         #SBATCH --job-name=qb-{name}\n\
-         #SBATCH --array=0-{last}{throttle}\n\
-         #SBATCH --output={logs}/%A_%a.out\n\
-         #SBATCH --cpus-per-task={cpus}\n",
-        name = c.name,
-        s = if tasks < n { "s (a shard of the campaign)" } else { "" },
-        out = out.display(),
-        last = tasks - 1,
-        logs = logs.display(),
-        cpus = if o.multiprocess { 2 } else { 1 },
-    );
-    for arg in &o.sbatch_args {
-        script.push_str(&format!("#SBATCH {arg}\n"));
-    }
-    let mut command = vec![campaign::shell_quote(&exe.display().to_string()), "campaign".into(), "run".into()];
-    command.extend(c.file_args().iter().map(|a| campaign::shell_quote(a)));
-    command.extend(["--out".into(), campaign::shell_quote(&out.display().to_string())]);
-    if tasks < n {
-        command.push(format!("--shard \"$SLURM_ARRAY_TASK_ID/{tasks}\""));
-    }
-    if o.multiprocess {
-        command.push("--multiprocess".into());
-    }
-    script.push_str(&format!("set -euo pipefail\nexec {}\n", command.join(" ")));
+    let (script, tasks) = campaign::jobs::slurm_script(c, &out, &logs, &exe, o);
     let path = out.join("campaign.sbatch");
     store::write_atomic(&path, script.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
     println!("wrote {} ({tasks} array tasks for {n} runs)", path.display());
@@ -103,30 +53,7 @@ pub fn slurm(c: &Campaign, out: &Path, o: &SlurmOptions) -> Result<ExitCode> {
 pub fn k8s(c: &Campaign, out: &Path, image: &str, parallel: u64, claim: &str) -> Result<ExitCode> {
     let out = absolute(out)?;
     store::write_manifest(&out, c).map_err(anyhow::Error::msg)?;
-    let json = |s: &str| serde_json::to_string(s).unwrap_or_default();
-    let job = format!("qb-{}", c.name.to_lowercase().replace('_', "-"));
-    let manifest = format!(
-        "# The campaign `{name}` ({n} runs) as a Kubernetes indexed Job, written by `quadbench campaign k8s`.\n\
-         # Each pod flies run $JOB_COMPLETION_INDEX into the volume at {out}; collect there with\n\
-         # `quadbench campaign collect {out}`. Apply with: kubectl apply -f campaign-job.yaml\n\
-         apiVersion: batch/v1\n\
-         kind: Job\n\
-         metadata:\n  name: {job}\n\
-         spec:\n  completionMode: Indexed\n  completions: {n}\n  parallelism: {parallel}\n  backoffLimitPerIndex: 2\n\
-         \x20 template:\n    spec:\n      restartPolicy: Never\n      containers:\n\
-         \x20       - name: run\n          image: {image}\n\
-         \x20         command: [\"quadbench\", \"campaign\", \"run\", {file}, \"--out\", {outj}]\n\
-         \x20         resources:\n            requests:\n              cpu: \"1\"\n\
-         \x20         volumeMounts:\n            - name: results\n              mountPath: {outj}\n\
-         \x20     volumes:\n        - name: results\n          persistentVolumeClaim:\n            claimName: {claim}\n",
-        name = c.name,
-        n = c.len(),
-        out = out.display(),
-        image = json(image),
-        file = c.file_args().iter().map(|a| json(a)).collect::<Vec<_>>().join(", "),
-        outj = json(&out.display().to_string()),
-        claim = json(claim),
-    );
+    let manifest = campaign::jobs::k8s_manifest(c, &out, image, parallel, claim);
     let path = out.join("campaign-job.yaml");
     store::write_atomic(&path, manifest.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
     println!("wrote {} ({} completions, {parallel} at a time)", path.display(), c.len());

@@ -230,27 +230,7 @@ impl Panel {
             escape(&self.title)
         );
         if self.axes == Axes::Plain {
-            for x in ticks(xlo, xhi) {
-                let px = sx * x + tx;
-                let _ = writeln!(
-                    s,
-                    r##"<line x1="{px:.2}" y1="{top}" x2="{px:.2}" y2="{}" stroke="#ddd"/><text x="{px:.2}" y="{}" text-anchor="middle">{}</text>"##,
-                    top + h,
-                    top + h + 14.0,
-                    label(x)
-                );
-            }
-            for y in ticks(ylo, yhi) {
-                let py = -sy * y + ty;
-                let _ = writeln!(
-                    s,
-                    r##"<line x1="{left}" y1="{py:.2}" x2="{}" y2="{py:.2}" stroke="#ddd"/><text x="{}" y="{:.2}" text-anchor="end">{}</text>"##,
-                    left + w,
-                    left - 4.0,
-                    py + 4.0,
-                    label(y)
-                );
-            }
+            grid(s, (left, top, w, h), (xlo, xhi, ylo, yhi), (sx, tx, sy, ty));
         }
         let _ = writeln!(
             s,
@@ -292,9 +272,15 @@ impl Panel {
             s.push_str("\"/>\n");
         }
         s.push_str("</g>\n");
+        self.legend(s, left + w, top);
+        s.push_str("</g>\n");
+    }
+
+    /// The legend, top right inside the plot whose right edge is `right`.
+    fn legend(&self, s: &mut String, right: f64, top: f64) {
         // The legend, top right inside the plot.
         for (i, c) in self.curves.iter().enumerate() {
-            let (lx, ly) = (left + w - 170.0, top + 12.0 + 14.0 * i as f64);
+            let (lx, ly) = (right - 170.0, top + 12.0 + 14.0 * i as f64);
             let dash = if c.dashed { r#" stroke-dasharray="6,3""# } else { "" };
             let _ = writeln!(
                 s,
@@ -308,7 +294,37 @@ impl Panel {
                 escape(&c.name)
             );
         }
-        s.push_str("</g>\n");
+    }
+}
+
+/// The grid lines and their labels of a plain panel: its plot rectangle `(left, top, w, h)`,
+/// the data ranges `(xlo, xhi, ylo, yhi)`, and the data → page transform `(sx, tx, sy, ty)`.
+fn grid(
+    s: &mut String,
+    (left, top, w, h): (f64, f64, f64, f64),
+    (xlo, xhi, ylo, yhi): (f64, f64, f64, f64),
+    (sx, tx, sy, ty): (f64, f64, f64, f64),
+) {
+    for x in ticks(xlo, xhi) {
+        let px = sx * x + tx;
+        let _ = writeln!(
+            s,
+            r##"<line x1="{px:.2}" y1="{top}" x2="{px:.2}" y2="{}" stroke="#ddd"/><text x="{px:.2}" y="{}" text-anchor="middle">{}</text>"##,
+            top + h,
+            top + h + 14.0,
+            label(x)
+        );
+    }
+    for y in ticks(ylo, yhi) {
+        let py = -sy * y + ty;
+        let _ = writeln!(
+            s,
+            r##"<line x1="{left}" y1="{py:.2}" x2="{}" y2="{py:.2}" stroke="#ddd"/><text x="{}" y="{:.2}" text-anchor="end">{}</text>"##,
+            left + w,
+            left - 4.0,
+            py + 4.0,
+            label(y)
+        );
     }
 }
 

@@ -1,18 +1,18 @@
-//! The summary of a run as printed on the terminal (by `run` and by `inspect`).
+//! The summary of a run as text: what `run` and `inspect` print, what `report.md` quotes.
 
 use std::fmt::Write;
 use std::path::Path;
 
 use orchestrator::summary::Summary;
 
-/// Prints the summary of a run whose files are in `dir`.
-pub fn print(s: &Summary, dir: &Path) {
+/// The summary of a run whose files are in `dir`, as the terminal shows it.
+pub fn of(s: &Summary, dir: &Path) -> String {
     let mut text = String::new();
     write(&mut text, s, dir);
-    print!("{text}");
+    text
 }
 
-/// The summary as [`print`] shows it (`report.md` quotes it).
+/// Appends [`of`] to `out` (`report.md` quotes it).
 pub fn write(out: &mut String, s: &Summary, dir: &Path) {
     let status = s.status.headline();
     let _ = writeln!(
@@ -37,36 +37,7 @@ pub fn write(out: &mut String, s: &Summary, dir: &Path) {
             per.join(", ")
         );
     }
-    if let Some(why) = s.no_metrics() {
-        let because = match why {
-            "lost" => "the vehicle left the envelope: no flight to measure",
-            "aborted" => "a component failed: no flight to measure",
-            "open loop" => "the controller declared it flies open loop: no tracking to measure",
-            _ => "it stopped before the settled window began: no flight to measure",
-        };
-        let _ = writeln!(out, "  metrics                  {why} ({because})");
-    } else {
-        let m = &s.metrics;
-        let _ = writeln!(out, "  error over {:.1} s .. end        x            y            z", m.settle_s);
-        for (name, v) in [("RMS", &m.rms_error_m), ("max", &m.max_error_m)] {
-            let _ = writeln!(out, "    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
-        }
-        let _ = writeln!(out, "  lateral RMS error        {:.6} m", m.lateral_rms_error_m);
-        let _ = writeln!(
-            out,
-            "  max tilt                 {:.2} deg (settled: {:.2} deg)",
-            m.max_tilt_deg, m.settled_max_tilt_deg
-        );
-        // The rates of the wrench: a controller at the rotor level or a firmware sends none.
-        if s.wrench_ticks > 0 {
-            let r = &m.max_command_rate;
-            let _ = writeln!(
-                out,
-                "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
-                r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s
-            );
-        }
-    }
+    write_metrics(out, s);
     if let Some(fc) = &s.flight_controller {
         let armed = match fc.first_armed_tick {
             Some(k) => format!("armed at tick {k} and on {} of its {} ticks", fc.armed_ticks, fc.reported_ticks),
@@ -102,5 +73,39 @@ pub fn write(out: &mut String, s: &Summary, dir: &Path) {
     let _ = writeln!(out, "  files                    {}", dir.join("summary.json").display());
     for path in s.recordings.values() {
         let _ = writeln!(out, "                           {path}");
+    }
+}
+
+/// The tracking metrics, or why the run has none.
+fn write_metrics(out: &mut String, s: &Summary) {
+    if let Some(why) = s.no_metrics() {
+        let because = match why {
+            "lost" => "the vehicle left the envelope: no flight to measure",
+            "aborted" => "a component failed: no flight to measure",
+            "open loop" => "the controller declared it flies open loop: no tracking to measure",
+            _ => "it stopped before the settled window began: no flight to measure",
+        };
+        let _ = writeln!(out, "  metrics                  {why} ({because})");
+    } else {
+        let m = &s.metrics;
+        let _ = writeln!(out, "  error over {:.1} s .. end        x            y            z", m.settle_s);
+        for (name, v) in [("RMS", &m.rms_error_m), ("max", &m.max_error_m)] {
+            let _ = writeln!(out, "    {name:<24} {:>10.6} m {:>10.6} m {:>10.6} m", v.x, v.y, v.z);
+        }
+        let _ = writeln!(out, "  lateral RMS error        {:.6} m", m.lateral_rms_error_m);
+        let _ = writeln!(
+            out,
+            "  max tilt                 {:.2} deg (settled: {:.2} deg)",
+            m.max_tilt_deg, m.settled_max_tilt_deg
+        );
+        // The rates of the wrench: a controller at the rotor level or a firmware sends none.
+        if s.wrench_ticks > 0 {
+            let r = &m.max_command_rate;
+            let _ = writeln!(
+                out,
+                "  max command rate         thrust {:.1} N/s, torques {:.1} / {:.1} / {:.1} N·m/s",
+                r.thrust_n_per_s, r.roll_torque_nm_per_s, r.pitch_torque_nm_per_s, r.yaw_torque_nm_per_s
+            );
+        }
     }
 }

@@ -1,8 +1,10 @@
 //! The baseline the testbench is measured against: a bare iceoryx2 ring of `n` processes that pass
 //! one token around, written against iceoryx2 directly (no clock, no runtime, no recording), with
 //! the same wait strategies as the runtime. `quadbench bench` runs it side by side with the
-//! testbench.
+//! testbench, each member a process of its own (`quadbench ring-member`).
 
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
@@ -31,6 +33,9 @@ pub enum RingError {
     /// The other members did not connect in time.
     #[error("ring: the other members did not connect within 20 s")]
     Timeout,
+    /// A member process could not start or failed.
+    #[error("ring member: {0}")]
+    Member(String),
 }
 
 fn io(e: impl core::fmt::Display) -> RingError {
@@ -99,21 +104,7 @@ pub fn member(prefix: &str, index: usize, members: usize, cycles: u64, wait: Wai
         }
     }
     // Member 0 waits until every member is subscribed, warms up, then times the cycles.
-    let deadline = Instant::now() + Duration::from_secs(20);
-    loop {
-        let mut all = true;
-        for i in 0..members {
-            let (p, _) = open(i)?;
-            all &= p.dynamic_config().number_of_subscribers() >= 1;
-        }
-        if all {
-            break;
-        }
-        if Instant::now() > deadline {
-            return Err(RingError::Timeout);
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    await_members(members, |i| Ok(open(i)?.0.dynamic_config().number_of_subscribers() >= 1))?;
     let warmup = (cycles / 10).max(1);
     let mut started = Instant::now();
     for seq in 1..=cycles {
@@ -124,4 +115,58 @@ pub fn member(prefix: &str, index: usize, members: usize, cycles: u64, wait: Wai
         receive()?;
     }
     Ok((cycles - warmup + 1) as f64 / started.elapsed().as_secs_f64())
+}
+
+/// Waits until `subscribed(i)` holds for every member `i`, for [`CONNECT_TIMEOUT`] at most.
+fn await_members(members: usize, subscribed: impl Fn(usize) -> Result<bool, RingError>) -> Result<(), RingError> {
+    let deadline = Instant::now() + CONNECT_TIMEOUT;
+    loop {
+        let mut all = true;
+        for i in 0..members {
+            all &= subscribed(i)?;
+        }
+        if all {
+            return Ok(());
+        }
+        if Instant::now() > deadline {
+            return Err(RingError::Timeout);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// How long the members get to connect.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// A ring of `members` processes (`exe ring-member ...`) passing the token `cycles` times with
+/// `wait`; member 0's cycles per second. Its iceoryx2 files are removed after it.
+pub fn fly(exe: &Path, members: usize, cycles: u64, wait: WaitStrategy) -> Result<f64, RingError> {
+    let prefix = crate::bus::unique_prefix();
+    let mut children = Vec::new();
+    for index in (0..members).rev() {
+        let child = Command::new(exe)
+            .args(["ring-member", "--prefix", &prefix, "--index", &index.to_string()])
+            .args(["--members", &members.to_string(), "--cycles", &cycles.to_string(), "--wait", &wait.name()])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .spawn()
+            .map_err(|e| RingError::Member(format!("cannot start one: {e}")))?;
+        children.push(child);
+    }
+    let mut rate = None;
+    for child in children {
+        let o = child.wait_with_output().map_err(io)?;
+        if !o.status.success() {
+            return Err(RingError::Member(format!("failed: {}", o.status)));
+        }
+        let text = String::from_utf8_lossy(&o.stdout);
+        if let Some(v) = text.lines().find_map(|l| l.strip_prefix("cycles_per_s ")) {
+            rate = v.trim().parse().ok();
+        }
+    }
+    if let Ok(config) = bus::config(&prefix) {
+        crate::bus::cleanup_dead_nodes(&config);
+        crate::bus::remove_prefixed_files(&config, &prefix);
+    }
+    rate.ok_or_else(|| RingError::Member("member 0 printed no rate".into()))
 }

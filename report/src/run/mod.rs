@@ -1,16 +1,15 @@
-//! `quadbench report RUN_DIR` (and `run --report`): a run's figures as SVG in `RUN_DIR/report/`
+//! A run's report (`quadbench report RUN_DIR`, `run --report`): its figures as SVG in `RUN_DIR/report/`
 //! and `RUN_DIR/report.md` showing them under the summary, from the run's MCAP alone, so a
 //! recovered run or one of a campaign gets the same report as a fresh one.
 
 mod figures;
 mod svg;
 
+use anyhow::{Context, Result, bail};
+use orchestrator::run::recorded;
+use recording::messages::TickMessages;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
-
-use anyhow::{Context, Result, bail};
-use recording::messages::TickMessages;
 
 use self::figures::{MAX_MARKS, Run};
 use self::svg::Mark;
@@ -20,21 +19,16 @@ pub const FOLDER: &str = "report";
 /// `report.md` lists at most this many events.
 const MAX_LISTED_EVENTS: usize = 50;
 
-/// The MCAP of a run folder (or the file itself).
-fn find_mcap(path: &Path) -> Result<PathBuf> {
-    super::run_file(path, "mcap", "MCAP", "a run with --no-record has none; `recover` rebuilds one from a tick log")
-}
-
 /// Writes the report of the run at `path` (a run folder or its MCAP); returns `report.md`.
 pub fn write(path: &Path) -> Result<PathBuf> {
-    let mcap = find_mcap(path)?;
+    let mcap = recorded::mcap_of(path)?;
     let dir = mcap.parent().map(Path::to_path_buf).unwrap_or_default();
     let mcap_run = recording::mcap_in::read(&mcap)?;
     if mcap_run.ticks.is_empty() {
         bail!("{}: no ticks recorded, nothing to draw", mcap.display());
     }
-    let scenario = super::inspect::scenario_of(&mcap_run, &mcap)?;
-    let summary = super::inspect::recomputed_summary(&mcap_run, &scenario);
+    let scenario = recorded::scenario_of(&mcap_run, &mcap)?;
+    let summary = recorded::recomputed_summary(&mcap_run, &scenario);
     let msgs: Vec<TickMessages> = mcap_run.ticks.iter().map(TickMessages::from_record).collect();
     let noticed: Vec<&recording::Event> =
         mcap_run.events.iter().filter(|e| e.level != recording::Level::Info).collect();
@@ -62,7 +56,7 @@ pub fn write(path: &Path) -> Result<PathBuf> {
         if mcap_run.finalized { "" } else { ", not finalized" }
     );
     let mut text = String::new();
-    super::summary::write(&mut text, &summary, &dir);
+    crate::text::write(&mut text, &summary, &dir);
     let _ = writeln!(md, "```\n{}```\n", text);
     for (i, d) in drawn.iter().enumerate() {
         if i == 0 {
@@ -103,11 +97,4 @@ pub fn write(path: &Path) -> Result<PathBuf> {
     let out = dir.join("report.md");
     std::fs::write(&out, md).with_context(|| format!("cannot write {}", out.display()))?;
     Ok(out)
-}
-
-/// `quadbench report`.
-pub fn report(path: &Path) -> Result<ExitCode> {
-    let out = write(path)?;
-    println!("report: {} (figures in {})", out.display(), out.with_file_name(FOLDER).display());
-    Ok(ExitCode::SUCCESS)
 }

@@ -1,14 +1,30 @@
-//! `quadbench campaign collect DIR`: one row per run in `results.csv`, the missing indices with
-//! the command that reruns each, and `report.md` with its pictures.
+//! A campaign collected (`quadbench campaign collect DIR`): one row per run in `results.csv`,
+//! the missing indices with the command that reruns each, and `report.md` with its pictures.
 
-use std::path::Path;
-use std::process::ExitCode;
+mod plots;
+mod row;
+
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use orchestrator::campaign::{Campaign, shell_quote, store};
 
-use super::plots;
-pub use super::row::{METRICS, Row, TIMING, quantile};
+pub use self::row::{METRICS, Row, TIMING, quantile};
+
+/// What collecting a campaign's folder wrote and found.
+#[derive(Debug)]
+pub struct Collected {
+    /// The campaign.
+    pub campaign: Campaign,
+    /// Its runs with a result, in index order.
+    pub rows: Vec<Row>,
+    /// `results.csv`.
+    pub csv: PathBuf,
+    /// `report.md`.
+    pub report: PathBuf,
+    /// Each index without a result, with the command that flies it.
+    pub missing: Vec<(u64, String)>,
+}
 
 /// Every run's row (in index order) and the indices without a result.
 pub fn rows(c: &Campaign, out: &Path) -> (Vec<Row>, Vec<u64>) {
@@ -51,8 +67,8 @@ fn record(r: &Row) -> Vec<String> {
     out
 }
 
-/// `quadbench campaign collect`.
-pub fn collect(out: &Path) -> Result<ExitCode> {
+/// Collects the campaign folder `out`: writes `results.csv`, the pictures and `report.md`.
+pub fn collect(out: &Path) -> Result<Collected> {
     let c = store::read_manifest(out)?;
     let (rows, missing) = rows(&c, out);
     let csv_path = out.join("results.csv");
@@ -68,23 +84,8 @@ pub fn collect(out: &Path) -> Result<ExitCode> {
     let report_path = out.join("report.md");
     store::write_atomic(&report_path, report.as_bytes())
         .with_context(|| format!("cannot write {}", report_path.display()))?;
-    let ok = rows.iter().filter(|r| r.status == "completed").count();
-    println!(
-        "{}: {} of {} runs collected, {ok} completed ({:.1} %), {} missing",
-        c.name,
-        rows.len(),
-        c.len(),
-        100.0 * ok as f64 / rows.len().max(1) as f64,
-        missing.len()
-    );
-    println!("  {}\n  {}", csv_path.display(), report_path.display());
-    for i in missing.iter().take(20) {
-        println!("  missing {i}: {}", rerun_command(&c, out, *i));
-    }
-    if missing.len() > 20 {
-        println!("  ... {} more missing (all listed in report.md)", missing.len() - 20);
-    }
-    Ok(ExitCode::from(if missing.is_empty() { 0 } else { 4 }))
+    let missing = missing.into_iter().map(|i| (i, rerun_command(&c, out, i))).collect();
+    Ok(Collected { campaign: c, rows, csv: csv_path, report: report_path, missing })
 }
 
 fn rerun_command(c: &Campaign, out: &Path, i: u64) -> String {
