@@ -42,23 +42,24 @@ pub enum Layout {
 pub struct RotorsParams {
     /// The preset geometry, used when `positions_m` is empty. Default X.
     pub layout: Layout,
-    /// Distance from the centre of mass to each rotor hub for `layout`, m. Default 0.17.
+    /// Distance from the centre of mass to each rotor hub for `layout`, m. Default: the Hummingbird's.
     pub arm_length_m: f64,
     /// Each rotor's hub in the body frame, m; any number of rotors (overrides `layout`).
     pub positions_m: Vec<[f64; 3]>,
     /// Each rotor's spin direction, `+1` or `−1` (with `positions_m`; a preset alternates).
     pub directions: Vec<f64>,
-    /// `k_η`, thrust per squared speed, N/(rad/s)². Default 5.57e-6 (RotorPy's Hummingbird).
+    /// `k_η`, thrust per squared speed, N/(rad/s)². Default: the Hummingbird's (every default of
+    /// this table is read from `vehicles/hummingbird.toml`).
     pub k_eta_n_per_rad2_s2: f64,
-    /// `k_m`, drag moment per squared speed, N·m/(rad/s)². Default 1.36e-7 (Hummingbird).
+    /// `k_m`, drag moment per squared speed, N·m/(rad/s)². Default: the Hummingbird's.
     pub k_m_nm_per_rad2_s2: f64,
-    /// The motor's time constant spinning up, s. Default 0.005 (Hummingbird's `tau_m`).
+    /// The motor's time constant spinning up, s. Default: the Hummingbird's `tau_m`.
     pub tau_up_s: f64,
-    /// The motor's time constant spinning down, s. Default 0.005.
+    /// The motor's time constant spinning down, s. Default: the Hummingbird's.
     pub tau_down_s: f64,
-    /// The slowest a motor turns, rad/s. Default 0.
+    /// The slowest a motor turns, rad/s. Default: the Hummingbird's.
     pub speed_min_rad_s: f64,
-    /// The fastest a motor turns, rad/s. Default 1500 (Hummingbird).
+    /// The fastest a motor turns, rad/s. Default: the Hummingbird's.
     pub speed_max_rad_s: f64,
     /// The aerodynamics of RotorPy's `compute_body_wrench`, off unless given (`[plant.rotors.aero]`).
     pub aero: Option<Aero>,
@@ -84,47 +85,59 @@ pub struct RotorsParams {
 /// - translational lift, along body z: `ΔT_i = k_h (v_{i,x}² + v_{i,y}²)`;
 /// - blade flapping, a moment at each hub: `M_i = −k_flap ω_i (v_i × e_z)`.
 ///
-/// Defaults: RotorPy 3.0.0's Hummingbird (`hummingbird_params.py`; its `k_flap` is 0).
+/// Defaults: RotorPy 3.0.0's Hummingbird (`hummingbird_params.py`; its `k_flap` is 0), read
+/// from its preset file.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Aero {
-    /// `(c_Dx, c_Dy, c_Dz)`, N/(m/s)². Default (0.5e-2, 0.5e-2, 1e-2).
+    /// `(c_Dx, c_Dy, c_Dz)`, N/(m/s)².
     pub parasitic_drag_n_per_mps2: [f64; 3],
-    /// `k_d`, N/(rad·m/s²) = kg/rad. Default 1.19e-4.
+    /// `k_d`, N/(rad·m/s²) = kg/rad.
     pub rotor_drag_kg_per_rad: f64,
-    /// `k_z`, kg/rad. Default 2.32e-4.
+    /// `k_z`, kg/rad.
     pub induced_inflow_kg_per_rad: f64,
-    /// `k_h`, N/(m/s)². Default 3.39e-3.
+    /// `k_h`, N/(m/s)².
     pub translational_lift_n_per_mps2: f64,
-    /// `k_flap`, kg·m/rad. Default 0.
+    /// `k_flap`, kg·m/rad.
     pub flapping_kg_m_per_rad: f64,
 }
 
 impl Default for Aero {
+    /// The Hummingbird's, from its preset file.
     fn default() -> Self {
+        let n = |key: &str| crate::presets::hummingbird_number(&format!("plant.rotors.aero.{key}"));
         Self {
-            parasitic_drag_n_per_mps2: [0.5e-2, 0.5e-2, 1e-2],
-            rotor_drag_kg_per_rad: 1.19e-4,
-            induced_inflow_kg_per_rad: 2.32e-4,
-            translational_lift_n_per_mps2: 3.39e-3,
-            flapping_kg_m_per_rad: 0.0,
+            parasitic_drag_n_per_mps2: crate::presets::hummingbird_numbers(
+                "plant.rotors.aero.parasitic_drag_n_per_mps2",
+            ),
+            rotor_drag_kg_per_rad: n("rotor_drag_kg_per_rad"),
+            induced_inflow_kg_per_rad: n("induced_inflow_kg_per_rad"),
+            translational_lift_n_per_mps2: n("translational_lift_n_per_mps2"),
+            flapping_kg_m_per_rad: n("flapping_kg_m_per_rad"),
         }
     }
 }
 
 impl Default for RotorsParams {
+    /// The Hummingbird's rotors and motors, read from its preset file (`vehicles/hummingbird.toml`,
+    /// the one place a vehicle's numbers are written): what a `[plant.rotors]` table leaves
+    /// unset. No aerodynamics, no noise, a linear throttle, the hover speed at the start.
     fn default() -> Self {
+        let n = |key: &str| crate::presets::hummingbird_number(&format!("plant.rotors.{key}"));
+        let layout = crate::presets::hummingbird_value("plant.rotors.layout")
+            .and_then(|v| v.clone().try_into().ok())
+            .unwrap_or_default();
         Self {
-            layout: Layout::X,
-            arm_length_m: 0.17,
+            layout,
+            arm_length_m: n("arm_length_m"),
             positions_m: Vec::new(),
             directions: Vec::new(),
-            k_eta_n_per_rad2_s2: 5.57e-6,
-            k_m_nm_per_rad2_s2: 1.36e-7,
-            tau_up_s: 0.005,
-            tau_down_s: 0.005,
-            speed_min_rad_s: 0.0,
-            speed_max_rad_s: 1500.0,
+            k_eta_n_per_rad2_s2: n("k_eta_n_per_rad2_s2"),
+            k_m_nm_per_rad2_s2: n("k_m_nm_per_rad2_s2"),
+            tau_up_s: n("tau_up_s"),
+            tau_down_s: n("tau_down_s"),
+            speed_min_rad_s: n("speed_min_rad_s"),
+            speed_max_rad_s: n("speed_max_rad_s"),
             aero: None,
             initial_speed_rad_s: None,
             throttle_quadratic: 0.0,

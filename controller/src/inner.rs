@@ -36,7 +36,8 @@ pub struct InnerParams {
 impl Default for InnerParams {
     fn default() -> Self {
         Self {
-            inertia_kg_m2: [3.65e-3, 3.68e-3, 7.03e-3],
+            // The model the inner loops mix for: the Hummingbird's, from its preset file.
+            inertia_kg_m2: airframe::presets::hummingbird_numbers("plant.inertia_kg_m2"),
             attitude_gain_per_s2: [544.0, 544.0, 544.0],
             rate_gain_per_s: [46.64, 46.64, 46.64],
             rotors: RotorsParams::default(),

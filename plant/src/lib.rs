@@ -79,6 +79,17 @@ pub enum Command {
     MotorOutputs(rotors::Speeds),
 }
 
+/// How commands reach the body: chosen once, when the plant is built from its parameters.
+#[derive(Clone, Debug)]
+enum Actuation {
+    /// The paper's vehicle: the wrench acts as commanded, through the rotor layer (9) when
+    /// `params.rotor` declares it. A rotor-speed or motor-output command gives it no input.
+    Wrench(Option<model::RotorParams>),
+    /// Rotors with motors (`params.rotors`): every command level reaches them, a wrench
+    /// allocated to rotor speeds once per period.
+    Rotors(Box<Motors>),
+}
+
 /// The rotors of a plant that has them, and their motors' state.
 #[derive(Clone, Debug)]
 struct Motors {
@@ -137,8 +148,8 @@ pub struct Plant {
     disturbance: Disturbance,
     /// What the plant measures of itself.
     sensors: sensors::Sensors,
-    /// Rotors with motors, when `params.rotors` declares them.
-    motors: Option<Motors>,
+    /// How commands reach the body.
+    actuation: Actuation,
     /// The battery, when `params.battery` declares one (with rotors only).
     battery: Option<battery::Battery>,
     /// The tick of the next step (the motors' noise is drawn by it).
@@ -149,14 +160,14 @@ impl Plant {
     /// A plant at `initial` state; parameters are validated.
     pub fn new(params: PlantParams, initial: State) -> Result<Self, PlantError> {
         params.validate()?;
-        let motors = match &params.rotors {
+        let actuation = match &params.rotors {
             Some(r) => {
                 let rotors = rotors::Rotors::new(r)?;
                 let mut speeds = [0.0; rotors::MAX_ROTORS];
                 let start =
                     r.initial_speed_rad_s.unwrap_or(rotors.hover_speed_rad_s(params.mass_kg * params.gravity_mps2));
                 speeds[..rotors.count()].fill(start);
-                Some(Motors {
+                Actuation::Rotors(Box::new(Motors {
                     rotors,
                     speeds,
                     initial: speeds,
@@ -166,9 +177,9 @@ impl Plant {
                     clamped: 0,
                     noise: lockstep::random::Stream::new(0, MOTOR_NOISE_STREAM),
                     faults: Default::default(),
-                })
+                }))
             }
-            None => None,
+            None => Actuation::Wrench(params.rotor),
         };
         let battery = fresh_battery(&params);
         Ok(Self {
@@ -178,7 +189,7 @@ impl Plant {
             applied: Input::default(),
             disturbance: Disturbance::default(),
             sensors: sensors::Sensors::exact(),
-            motors,
+            actuation,
             battery,
             tick: 0,
         })
@@ -186,7 +197,7 @@ impl Plant {
 
     /// The same plant drawing its motors' noise from the run seeded with `seed`.
     pub fn with_seed(mut self, seed: u64) -> Self {
-        if let Some(m) = &mut self.motors {
+        if let Actuation::Rotors(m) = &mut self.actuation {
             m.noise = lockstep::random::Stream::new(seed, MOTOR_NOISE_STREAM);
         }
         self
@@ -196,7 +207,7 @@ impl Plant {
     /// is held at or below `√scale ·` the top speed. A rotor it does not have is ignored (the
     /// scenario's check refuses one).
     pub fn set_vehicle_faults(&mut self, faults: &lockstep::samples::VehicleDirective) {
-        if let Some(m) = &mut self.motors {
+        if let Actuation::Rotors(m) = &mut self.actuation {
             m.faults = *faults;
         }
     }
@@ -215,7 +226,7 @@ impl Plant {
     /// What the vehicle's parts did over the last period (all zero without rotors).
     pub fn vehicle_report(&self) -> VehicleReport {
         use lockstep::samples::vehicle_flags as f;
-        let Some(m) = &self.motors else { return VehicleReport::default() };
+        let Actuation::Rotors(m) = &self.actuation else { return VehicleReport::default() };
         let mut flags = 0;
         if let Some(g) = &self.params.ground
             && self.state.pos_world_m.z <= g.contact_height_m
@@ -297,14 +308,17 @@ impl Plant {
 
     /// The rotor speeds now, rad/s, and the last allocation (with rotors only).
     pub fn rotor_speeds(&self) -> Option<(&[f64], Option<&rotors::Allocation>)> {
-        self.motors.as_ref().map(|m| (&m.speeds[..m.rotors.count()], m.last.as_ref()))
+        match &self.actuation {
+            Actuation::Rotors(m) => Some((&m.speeds[..m.rotors.count()], m.last.as_ref())),
+            Actuation::Wrench(_) => None,
+        }
     }
 
     /// Back to the initial state, the motors at their initial speeds, the battery as charged
     /// as at the start.
     pub fn reset_state(&mut self) {
         self.state = self.initial;
-        if let Some(m) = &mut self.motors {
+        if let Actuation::Rotors(m) = &mut self.actuation {
             (m.speeds, m.last, m.targets, m.battery_limited, m.clamped) = (m.initial, None, m.initial, false, 0);
         }
         self.battery = fresh_battery(&self.params);
@@ -320,27 +334,37 @@ impl Plant {
     /// Integrates one control period under `command` at whichever level it is. Rotor speeds
     /// and motor outputs need rotors: without them the vehicle gets no input.
     pub fn step_command(&mut self, command: &Command, disturbance: &Disturbance, period_s: f64) {
+        let Actuation::Rotors(m) = &self.actuation else {
+            let input = match command {
+                Command::Wrench(input) => *input,
+                Command::RotorSpeeds(_) | Command::MotorOutputs(_) => Input::default(),
+            };
+            return self.step_body(&input, disturbance, period_s);
+        };
         match command {
-            Command::Wrench(input) => self.step(input, disturbance, period_s),
+            Command::Wrench(input) => {
+                // Allocated once; the motors then follow within the integration (their speeds
+                // are part of the integrated state).
+                let t = input.torque_body_nm;
+                let allocation = m.rotors.allocate([input.thrust_n, t.x, t.y, t.z]);
+                self.step_rotor_speeds(&allocation.speeds_rad_s, disturbance, period_s);
+                if let Actuation::Rotors(m) = &mut self.actuation {
+                    m.last = Some(allocation);
+                }
+            }
             Command::RotorSpeeds(w) => {
                 // A speed the motors cannot turn at is clamped to their limits, as an ESC does;
                 // it is said so (the noise the motors add is theirs, not the command's).
-                let clamped = match &self.motors {
-                    Some(m) => {
-                        let p = m.rotors.params();
-                        let out = |w: f64| w < p.speed_min_rad_s || w > p.speed_max_rad_s;
-                        (0..m.rotors.count()).filter(|i| out(w[*i])).fold(0, |f, i| f | vehicle_flags_clamped(i))
-                    }
-                    None => 0,
-                };
+                let p = m.rotors.params();
+                let out = |w: f64| w < p.speed_min_rad_s || w > p.speed_max_rad_s;
+                let clamped = (0..m.rotors.count()).filter(|i| out(w[*i])).fold(0, |f, i| f | vehicle_flags_clamped(i));
                 self.step_rotor_speeds(w, disturbance, period_s);
-                if let Some(m) = &mut self.motors {
+                if let Actuation::Rotors(m) = &mut self.actuation {
                     m.clamped = clamped;
                 }
             }
             Command::MotorOutputs(u) => {
                 let top = self.top_speed_rad_s();
-                let Some(m) = &self.motors else { return self.step(&Input::default(), disturbance, period_s) };
                 let w: rotors::Speeds = std::array::from_fn(|i| m.rotors.throttle_speed_rad_s(u[i], top));
                 self.step_rotor_speeds(&w, disturbance, period_s);
             }
@@ -352,7 +376,9 @@ impl Plant {
     /// open loop. Without rotors, the vehicle gets no input.
     pub fn step_rotor_speeds(&mut self, command_rad_s: &[f64], disturbance: &Disturbance, period_s: f64) {
         let top = self.top_speed_rad_s();
-        let Some(m) = &mut self.motors else { return self.step(&Input::default(), disturbance, period_s) };
+        let Actuation::Rotors(m) = &mut self.actuation else {
+            return self.step_body(&Input::default(), disturbance, period_s);
+        };
         m.last = None;
         let h = period_s / f64::from(self.params.substeps);
         let sigma = m.rotors.params().noise_rad_s;
@@ -388,25 +414,20 @@ impl Plant {
         self.tick += 1;
     }
 
-    /// Integrates one control period `period_s` with the input and disturbance held constant
-    /// (zero-order hold), in `params.substeps` RK4 substeps. With rotors, the input is the
-    /// wrench asked of them: allocated to rotor speeds once, which the motors then follow
-    /// within the integration (their speeds are part of the integrated state).
+    /// Integrates one control period `period_s` under the wrench `input` with the input and
+    /// disturbance held constant (zero-order hold), in `params.substeps` RK4 substeps: the
+    /// wrench command level ([`Plant::step_command`] with [`Command::Wrench`]).
     pub fn step(&mut self, input: &Input, disturbance: &Disturbance, period_s: f64) {
+        self.step_command(&Command::Wrench(*input), disturbance, period_s);
+    }
+
+    /// The body alone under `input`, saturated by the rotor layer (9) when there is one.
+    fn step_body(&mut self, input: &Input, disturbance: &Disturbance, period_s: f64) {
         let h = period_s / f64::from(self.params.substeps);
-        if let Some(m) = &mut self.motors {
-            let t = input.torque_body_nm;
-            let allocation = m.rotors.allocate([input.thrust_n, t.x, t.y, t.z]);
-            self.step_rotor_speeds(&allocation.speeds_rad_s, disturbance, period_s);
-            if let Some(m) = &mut self.motors {
-                m.last = Some(allocation);
-            }
-            return;
-        }
         self.tick += 1;
-        let applied = match &self.params.rotor {
-            Some(rotor) => rotor.saturate(input),
-            None => *input,
+        let applied = match &self.actuation {
+            Actuation::Wrench(Some(rotor)) => rotor.saturate(input),
+            Actuation::Wrench(None) | Actuation::Rotors(_) => *input,
         };
         let before = self.state;
         for _ in 0..self.params.substeps {
