@@ -99,6 +99,19 @@ pub struct RecordingConfig {
 pub struct SensorView {
     /// `g`, m/s²: the accelerometer's truth is `Rᵀ (ξ̈ + g e₃)`.
     pub gravity_mps2: f64,
+    /// The scenario declares sensors: the Sensors tab is shown. Otherwise it is shown only if
+    /// the plant's first measurement brings an IMU reading (a swapped-in plant measuring itself):
+    /// the layout follows what the components report, not which estimator the scenario named.
+    #[serde(default)]
+    pub declared: bool,
+}
+
+impl SensorView {
+    /// Whether the `.rrd` shows the Sensors tab, given the run's first tick.
+    pub fn shown(&self, first: &trace::TickRecord) -> bool {
+        use lockstep::samples::fresh;
+        self.declared || first.measurement.fresh & (fresh::GYRO | fresh::ACCEL) != 0
+    }
 }
 
 /// What the `.rrd`'s rotor views need to know of the vehicle.

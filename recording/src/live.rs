@@ -189,6 +189,12 @@ fn try_stream(
         #[cfg(feature = "rrd")]
         if sink.is_none() && (every.is_some() || over) {
             let (_, scene) = every.unwrap_or((1, 1));
+            // The layout as the first tick shows it, as the file's.
+            let mut shown = config.clone();
+            if let Some(Entry::Tick(first)) = rows.first() {
+                crate::rrd::shown(&mut shown, first);
+            }
+            let config = &shown;
             let builder = rerun::RecordingStreamBuilder::new("quadbench");
             let out = match target {
                 LiveTarget::Connect(url) => {

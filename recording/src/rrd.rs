@@ -33,6 +33,7 @@ use crate::{Event, Level, RecordingConfig, RecordingError};
 #[path = "rrd_file.rs"]
 mod file;
 pub use file::RrdFile;
+pub(crate) use file::shown;
 
 /// Rows buffered before a column-wise send.
 const FLUSH_ROWS: usize = 4096;

@@ -28,6 +28,18 @@ const FIRMWARE_SERIES: [FrameSeries; 6] = [
     ("pilot/blackbox/pid/yaw", ["P", "I", "D", "F"], |f| [f.pid_p[2], f.pid_i[2], f.pid_d[2], f.pid_f[2]]),
 ];
 
+/// The layout as the run's first tick shows it: a flight controller's tab when the commands say
+/// one reports its state, the Sensors tab when the scenario declares sensors or the plant
+/// measures its IMU.
+pub(crate) fn shown(config: &mut RecordingConfig, first: &TickRecord) {
+    if let Some(v) = config.vehicle.as_mut() {
+        v.flight_controller |= first.command.fc_flags & lockstep::samples::fc_flags::REPORTED != 0;
+    }
+    if config.sensors.is_some_and(|v| !v.shown(first)) {
+        config.sensors = None;
+    }
+}
+
 /// A `.rrd` being written: waiting for its first tick, then open.
 pub struct RrdFile {
     pending: Option<(PathBuf, RecordingConfig)>,
@@ -47,10 +59,12 @@ impl RrdFile {
         Ok(Self { pending: Some((path.to_path_buf(), config.clone())), out: None, early: Vec::new(), period_s: 0.0 })
     }
 
-    fn open(&mut self, flight_controller: bool) -> Result<&mut RrdOut, RecordingError> {
+    fn open(&mut self, first: Option<&TickRecord>) -> Result<&mut RrdOut, RecordingError> {
         if let Some((path, mut config)) = self.pending.take() {
-            if let Some(v) = config.vehicle.as_mut() {
-                v.flight_controller |= flight_controller;
+            match first {
+                Some(first) => shown(&mut config, first),
+                // No tick: only what the scenario declares.
+                None => config.sensors = config.sensors.filter(|v| v.declared),
             }
             let mut out = RrdOut::create(&path, &config)?;
             for e in self.early.drain(..) {
@@ -64,8 +78,7 @@ impl RrdFile {
     /// One tick (the first opens the file).
     pub fn tick(&mut self, r: &TickRecord) -> Result<(), RecordingError> {
         self.period_s = r.tick.period_s();
-        let reports = r.command.fc_flags & lockstep::samples::fc_flags::REPORTED != 0;
-        self.open(reports)?.tick(r)
+        self.open(Some(r))?.tick(r)
     }
 
     /// An event.
@@ -82,7 +95,12 @@ impl RrdFile {
     /// The firmware's own log, each frame at its tick's time, sent column-wise.
     pub fn firmware(&mut self, frames: &[FirmwareFrame]) -> Result<(), RecordingError> {
         let period_s = self.period_s;
-        let out = self.open(true)?;
+        if let Some((_, config)) = self.pending.as_mut()
+            && let Some(v) = config.vehicle.as_mut()
+        {
+            v.flight_controller = true;
+        }
+        let out = self.open(None)?;
         let times = || {
             [
                 TimeColumn::new_duration_secs("sim_time", frames.iter().map(|f| f.tick as f64 * period_s)),
@@ -106,10 +124,44 @@ impl RrdFile {
 
     /// Closes the file (an empty one if no tick came).
     pub fn finish(mut self) -> Result<PathBuf, RecordingError> {
-        self.open(false)?;
+        self.open(None)?;
         match self.out.take() {
             Some(out) => out.finish(),
             None => Err(RecordingError::Thread("the .rrd writer is gone".into())),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{SensorView, VehicleView};
+    use lockstep::samples::{fc_flags, fresh};
+
+    #[test]
+    fn the_layout_follows_the_declared_sensors_and_what_the_first_tick_reports() {
+        let undeclared = SensorView { gravity_mps2: 9.81, declared: false };
+        let vehicle = VehicleView {
+            positions_m: vec![[0.1, 0.1, 0.0]; 4],
+            directions: vec![1.0, -1.0, 1.0, -1.0],
+            speed_max_rad_s: 1500.0,
+            flight_controller: false,
+        };
+        let config = RecordingConfig { sensors: Some(undeclared), vehicle: Some(vehicle), ..Default::default() };
+        let mut first = TickRecord::default();
+        let layout = |first: &TickRecord, config: &RecordingConfig| {
+            let mut c = config.clone();
+            shown(&mut c, first);
+            (c.sensors.is_some(), c.vehicle.is_some_and(|v| v.flight_controller))
+        };
+        assert_eq!(layout(&first, &config), (false, false), "no sensors declared, none measured, no firmware");
+        first.measurement.fresh = fresh::POSITION;
+        assert_eq!(layout(&first, &config), (false, false), "a position fix alone is no IMU");
+        first.measurement.fresh = fresh::GYRO;
+        assert_eq!(layout(&first, &config), (true, false), "a plant that measures its gyro");
+        first.command.fc_flags = fc_flags::REPORTED;
+        assert_eq!(layout(&first, &config), (true, true), "a flight controller that reports its state");
+        let declared = RecordingConfig { sensors: Some(SensorView { declared: true, ..undeclared }), ..config };
+        assert!(layout(&TickRecord::default(), &declared).0, "declared sensors show whatever comes");
     }
 }

@@ -94,10 +94,10 @@ pub fn reference_path(s: &Scenario) -> Vec<[f64; 3]> {
     (0..=samples).map(|i| s.reference.sample(i as f64 / PATH_RATE_HZ).pos_m).collect()
 }
 
-/// The sensor views of a run with sensors or a full-state estimate (the `.rrd`'s Sensors tab).
+/// The sensor views (the `.rrd`'s Sensors tab): shown when the scenario declares sensors, or
+/// when the plant's first measurement brings an IMU reading.
 pub fn sensor_view(s: &Scenario) -> Option<recording::SensorView> {
-    (s.sensors != Default::default() || s.estimator.kind == estimator::EstimatorKind::Ekf)
-        .then_some(recording::SensorView { gravity_mps2: s.plant.gravity_mps2 })
+    Some(recording::SensorView { gravity_mps2: s.plant.gravity_mps2, declared: s.sensors != Default::default() })
 }
 
 /// The rotor views of a vehicle with rotors (the `.rrd`'s spinning blades and Vehicle tab).
