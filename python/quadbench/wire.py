@@ -18,6 +18,24 @@ u64 = ctypes.c_uint64
 f64 = ctypes.c_double
 
 
+def quaternion_xyzw(euler_rad):
+    """The quaternion (x, y, z, w) of R = Rz(psi) Ry(theta) Rx(phi), body to world, from
+    (phi, theta, psi): the same operations in the same order as lockstep::frames::quaternion_xyzw,
+    so the same bits."""
+    import math
+
+    roll, pitch, yaw = euler_rad
+    sr, cr = math.sin(0.5 * roll), math.cos(0.5 * roll)
+    sp, cp = math.sin(0.5 * pitch), math.cos(0.5 * pitch)
+    sy, cy = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
+
+
 def _named(name):
     def wrap(cls):
         cls.type_name = staticmethod(lambda: name)
@@ -188,6 +206,11 @@ class StateSample(_Sample):
         ("battery_used_mah", f64),
     ]
 
+    def quaternion_xyzw(self):
+        """The attitude as the quaternion (x, y, z, w) of R = Rz(psi) Ry(theta) Rx(phi), body to
+        world: lockstep::frames::quaternion_xyzw, bit for bit (the wire carries the Euler angles)."""
+        return quaternion_xyzw(self.euler_rad)
+
 
 @_named("quadbench.Measurement.v8")
 class MeasurementSample(_Sample):
@@ -222,6 +245,10 @@ class EstimateSample(_Sample):
         ("omega_body_rad_s", f64 * 3),
         ("acc_world_mps2", f64 * 3),
     ]
+
+    def quaternion_xyzw(self):
+        """The estimated attitude as the quaternion (x, y, z, w), as StateSample's."""
+        return quaternion_xyzw(self.euler_rad)
 
 
 @_named("quadbench.Command.v8")

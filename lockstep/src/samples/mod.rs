@@ -328,6 +328,13 @@ pub mod vehicle_flags {
 }
 
 impl StateSample {
+    /// The attitude as the quaternion `(x, y, z, w)` of `R = Rz(ψ) Ry(θ) Rx(φ)`, body to world
+    /// ([`crate::frames::quaternion_xyzw`]). The wire carries the Euler angles, which the
+    /// digest covers; every reader gets the quaternion from this one function.
+    pub fn quaternion_xyzw(&self) -> [f64; 4] {
+        crate::frames::quaternion_xyzw(self.euler_rad)
+    }
+
     /// The bytes the trace digest covers: the whole sample, or, when the vehicle block is all
     /// zero (the paper's vehicle, no rotors), the part before it, so that every digest of layout
     /// v5 holds.
@@ -456,6 +463,14 @@ wire! {
         /// What it declares it does: bits of [`capabilities`] (0: a component that declares
         /// nothing, taken to do anything its role may).
         pub capabilities: u32,
+    }
+}
+
+impl EstimateSample {
+    /// The estimated attitude as the quaternion `(x, y, z, w)` of `R(η)`, body to world, as
+    /// [`StateSample::quaternion_xyzw`] (meaningful with [`status::FULL_STATE`]).
+    pub fn quaternion_xyzw(&self) -> [f64; 4] {
+        crate::frames::quaternion_xyzw(self.euler_rad)
     }
 }
 

@@ -3,6 +3,22 @@
 //! through the one run loop (in this process, or each role in its own), joins a firmware's
 //! blackbox log, finalizes the recordings whatever the ending, and gives the summary back.
 //! The command line only parses its flags into [`Options`] and prints what it is handed.
+//!
+//! ```
+//! use std::sync::atomic::AtomicBool;
+//! use orchestrator::flight::{Status, Stop};
+//! use orchestrator::{run, scenario};
+//!
+//! let loaded = scenario::load("paper-wind-smc", &["duration_s=0.5".to_string()]).unwrap();
+//! let dir = std::env::temp_dir().join(format!("quadbench-run-api-{}", std::process::id()));
+//! std::fs::create_dir_all(&dir).unwrap();
+//! let opts = run::Options { inprocess: true, record: false, ..run::Options::default() };
+//! let stop = Stop::on(&AtomicBool::new(false));
+//! let summary = run::fly(&loaded, &dir, &opts, &stop, &mut run::Stderr).unwrap();
+//! assert_eq!((summary.status, summary.ticks), (Status::Completed, 500));
+//! assert!(dir.join("scenario.toml").is_file(), "the run folder holds what flew");
+//! std::fs::remove_dir_all(&dir).unwrap();
+//! ```
 
 mod firmware;
 pub mod host;
