@@ -1,5 +1,5 @@
-//! The built-in inner loops in both languages: `quadbench.inner` (pure Python) against
-//! `controller::inner` (Rust).
+//! The built-in inner loops in both languages, `quadbench.inner` (pure Python) against
+//! `controller::inner` (Rust), and the attitude's quaternion (`quaternion_xyzw()`).
 // Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
 #![allow(clippy::expect_used)]
 
@@ -66,4 +66,43 @@ fn python_inner_loops_match_the_rust_ones() {
         saturations.iter().any(|s| s == "Yaw") && saturations.iter().any(|s| s == "RollPitch"),
         "the cases reach both saturation stages: {saturations:?}"
     );
+}
+
+/// The quaternion of the state and the estimate: Python's `quaternion_xyzw()` gives the Rust
+/// one's bits, over angles of every quadrant (the wire carries the Euler angles only).
+#[test]
+fn the_python_quaternion_of_a_state_and_an_estimate_is_the_rust_one_bit_for_bit() {
+    let mut x: u64 = 777;
+    let mut angle = || {
+        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 4.0 * std::f64::consts::PI
+    };
+    let eulers: Vec<[f64; 3]> = (0..500).map(|_| [angle(), angle(), angle()]).collect();
+    let rust: Vec<String> = eulers
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            let q = if i % 2 == 0 {
+                lockstep::samples::StateSample { euler_rad: *e, ..Default::default() }.quaternion_xyzw()
+            } else {
+                lockstep::samples::EstimateSample { euler_rad: *e, ..Default::default() }.quaternion_xyzw()
+            };
+            q.iter().map(|v| format!("{:016x}", v.to_bits())).collect::<Vec<_>>().join(" ")
+        })
+        .collect();
+    let list: Vec<String> = eulers.iter().map(|e| format!("({:?},{:?},{:?})", e[0], e[1], e[2])).collect();
+    let script = format!(
+        "import struct, quadbench\n\
+         for i, e in enumerate([{}]):\n\
+         \x20   s = quadbench.StateSample(euler_rad=e) if i % 2 == 0 else quadbench.EstimateSample(euler_rad=e)\n\
+         \x20   print(' '.join('%016x' % struct.unpack('<Q', struct.pack('<d', v))[0] for v in s.quaternion_xyzw()))\n",
+        list.join(",")
+    );
+    let o = Command::new(common::python()).args(["-c", &script]).output().expect("python runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let python: Vec<String> = String::from_utf8_lossy(&o.stdout).lines().map(str::to_string).collect();
+    assert_eq!(python.len(), rust.len());
+    for (i, (p, r)) in python.iter().zip(&rust).enumerate() {
+        assert_eq!(p, r, "euler {:?}", eulers[i]);
+    }
 }

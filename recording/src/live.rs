@@ -139,6 +139,30 @@ fn decimation(period_s: f64) -> (u64, u64) {
     (series, scene)
 }
 
+/// The Rerun stream, once the first ticks have come: the layout as the first tick shows it (as
+/// the file's), the scene every `scene` ticks.
+#[cfg(feature = "rrd")]
+fn rerun_sink(
+    target: &LiveTarget,
+    label: &str,
+    config: &RecordingConfig,
+    first: Option<&Entry>,
+    scene: u64,
+) -> Result<Box<dyn LiveSink>, RecordingError> {
+    let mut shown = config.clone();
+    if let Some(Entry::Tick(first)) = first {
+        crate::rrd::shown(&mut shown, first);
+    }
+    let builder = rerun::RecordingStreamBuilder::new("quadbench");
+    let out = match target {
+        LiveTarget::Connect(url) => {
+            RrdOut::live(builder, |b| b.connect_grpc_opts(url.clone()), label, &shown, FLUSH_ROWS, scene)?
+        }
+        _ => RrdOut::live(builder, |b| b.spawn(), label, &shown, FLUSH_ROWS, scene)?,
+    };
+    Ok(Box::new(out))
+}
+
 fn try_stream(
     target: &LiveTarget,
     log: &std::path::Path,
@@ -188,21 +212,7 @@ fn try_stream(
         }
         #[cfg(feature = "rrd")]
         if sink.is_none() && (every.is_some() || over) {
-            let (_, scene) = every.unwrap_or((1, 1));
-            // The layout as the first tick shows it, as the file's.
-            let mut shown = config.clone();
-            if let Some(Entry::Tick(first)) = rows.first() {
-                crate::rrd::shown(&mut shown, first);
-            }
-            let config = &shown;
-            let builder = rerun::RecordingStreamBuilder::new("quadbench");
-            let out = match target {
-                LiveTarget::Connect(url) => {
-                    RrdOut::live(builder, |b| b.connect_grpc_opts(url.clone()), &label, config, FLUSH_ROWS, scene)?
-                }
-                _ => RrdOut::live(builder, |b| b.spawn(), &label, config, FLUSH_ROWS, scene)?,
-            };
-            sink = Some(Box::new(out));
+            sink = Some(rerun_sink(target, &label, config, rows.first(), every.unwrap_or((1, 1)).1)?);
         }
         if let Some(out) = sink.as_mut() {
             for entry in events.drain(..).chain(rows.drain(..)) {

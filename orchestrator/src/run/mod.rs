@@ -13,7 +13,8 @@
 //! let dir = std::env::temp_dir().join(format!("quadbench-run-api-{}", std::process::id()));
 //! std::fs::create_dir_all(&dir).unwrap();
 //! let opts = run::Options { inprocess: true, record: false, ..run::Options::default() };
-//! let stop = Stop::on(&AtomicBool::new(false));
+//! let interrupted = AtomicBool::new(false);
+//! let stop = Stop::on(&interrupted);
 //! let summary = run::fly(&loaded, &dir, &opts, &stop, &mut run::Stderr).unwrap();
 //! assert_eq!((summary.status, summary.ticks), (Status::Completed, 500));
 //! assert!(dir.join("scenario.toml").is_file(), "the run folder holds what flew");
