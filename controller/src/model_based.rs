@@ -23,7 +23,7 @@
 use differentiator::{Differentiator, SmfCascade};
 use lockstep::samples::{CommandSample, EstimateSample};
 use lockstep::{ControllerRole, ControllerTick, Params, frames};
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::law::{Lateral, Law, Smoother, Thrust};
@@ -111,7 +111,8 @@ impl ModelBasedController {
         let r = &tick.reference;
         let [phi, theta, psi] = e.euler_rad;
         let [wp, wq, _] = e.omega_body_rad_s;
-        let rot = Rotation3::from_euler_angles(phi, theta, psi);
+        // R(η), body to world (1), the airframe's one rotation.
+        let rot = airframe::frames::world_from_body(&Vector3::new(phi, theta, psi));
         let thrust_dir = rot * Vector3::z();
         let acc = Vector3::from(e.acc_world_mps2);
 

@@ -431,10 +431,9 @@ impl RrdOut {
     /// rates against the true ones (zeros from an estimator without a full state).
     fn sensor_rows(view: &crate::SensorView, r: &TickRecord) -> [[f64; 3]; 14] {
         let (s, m, e) = (&r.state, &r.measurement, &r.estimate);
-        let [phi, theta, psi] = s.euler_rad;
-        let rot = nalgebra::Rotation3::from_euler_angles(phi, theta, psi);
+        let rot = airframe::frames::world_from_body(&nalgebra::Vector3::from(s.euler_rad));
         let acc = nalgebra::Vector3::from(s.acc_world_mps2) + nalgebra::Vector3::new(0.0, 0.0, view.gravity_mps2);
-        let specific = rot.inverse() * acc;
+        let specific = rot.transpose() * acc;
         // The position as the consumer holds it against where the vehicle is now: noise, bias,
         // the sensor's latency and its rate all show. The others: (measured or estimated, true).
         // Until the sensor has delivered its first reading there is nothing to compare.
@@ -446,7 +445,22 @@ impl RrdOut {
         let a = |i: usize| pair(m.accel_body_mps2[i], specific[i]);
         let att = |i: usize| pair(e.euler_rad[i].to_degrees(), s.euler_rad[i].to_degrees());
         let w = |i: usize| pair(e.omega_body_rad_s[i], s.omega_body_rad_s[i]);
-        [p, pair(m.yaw_rad, psi), g(0), g(1), g(2), a(0), a(1), a(2), att(0), att(1), att(2), w(0), w(1), w(2)]
+        [
+            p,
+            pair(m.yaw_rad, s.euler_rad[2]),
+            g(0),
+            g(1),
+            g(2),
+            a(0),
+            a(1),
+            a(2),
+            att(0),
+            att(1),
+            att(2),
+            w(0),
+            w(1),
+            w(2),
+        ]
     }
 
     /// Each rotor's (speed, target), then the battery's (voltage, current), then (contact,
