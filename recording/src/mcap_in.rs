@@ -98,9 +98,6 @@ impl Fields<'_> {
         }
         out
     }
-    fn u64_array<const N: usize>(&self, name: &str) -> [u64; N] {
-        self.list(name, u64_of)
-    }
     fn array<const N: usize>(&self, name: &str) -> [f64; N] {
         self.list(name, f64_of)
     }
@@ -156,7 +153,7 @@ pub fn read(path: &Path) -> Result<McapRun, ReadError> {
                 read_tick_sample(topic, tick, &f, ticks.entry(tick).or_default());
             }
             topics::STATE | topics::MEASUREMENT | topics::ESTIMATE | topics::COMMAND => {
-                read_role_sample(topic, tick, &f, ticks.entry(tick).or_default());
+                read_role_sample(topic, &f, ticks.entry(tick).or_default());
             }
             topics::FIRMWARE => run.firmware.push(firmware_frame(tick, &f)),
             topics::EVENTS => {
@@ -218,70 +215,57 @@ fn read_tick_sample(topic: &str, tick: u64, f: &Fields<'_>, record: &mut TickRec
     }
 }
 
-/// One role's sample of a tick's record, from one message of `topic`.
-fn read_role_sample(topic: &str, tick: u64, f: &Fields<'_>, record: &mut TickRecord) {
+/// One role's sample of a tick's record, from one message of `topic`, field by field through
+/// its table (`Described::FIELDS`): a field added to a sample is read back with no line here.
+fn read_role_sample(topic: &str, f: &Fields<'_>, record: &mut TickRecord) {
     match topic {
-        topics::STATE => {
-            let s = &mut record.state;
-            s.tick = tick;
-            s.status = f.u32("status");
-            s.pos_world_m = f.array("pos_world_m");
-            s.vel_world_mps = f.array("vel_world_mps");
-            s.euler_rad = f.array("euler_rad");
-            s.omega_body_rad_s = f.array("omega_body_rad_s");
-            s.acc_world_mps2 = f.array("acc_world_mps2");
-            s.applied_thrust_n = f.f64("applied_thrust_n");
-            s.applied_torque_nm = f.array("applied_torque_nm");
-            s.rotors = f.u32("rotors");
-            s.vehicle_flags = f.u32("vehicle_flags");
-            s.rotor_speed_rad_s = f.array("rotor_speed_rad_s");
-            s.rotor_target_rad_s = f.array("rotor_target_rad_s");
-            s.battery_v = f.f64("battery_v");
-            s.battery_current_a = f.f64("battery_current_a");
-            s.battery_used_mah = f.f64("battery_used_mah");
-        }
-        topics::MEASUREMENT => {
-            let m = &mut record.measurement;
-            m.tick = f.u64("source_tick");
-            m.status = f.u32("status");
-            m.pos_world_m = f.array("pos_world_m");
-            m.yaw_rad = f.f64("yaw_rad");
-            m.fresh = f.u32("fresh");
-            m.gyro_body_rad_s = f.array("gyro_body_rad_s");
-            m.accel_body_mps2 = f.array("accel_body_mps2");
-            m.stamp_tick = f.u64_array("stamp_tick");
-            m.battery_v = f.f64("battery_v");
-        }
-        topics::ESTIMATE => {
-            let e = &mut record.estimate;
-            e.tick = tick;
-            e.status = f.u32("status");
-            e.x_err = f.array("x_err");
-            e.y_err = f.array("y_err");
-            e.z_err = f.array("z_err");
-            e.yaw_err = f.array("yaw_err");
-            e.pos_world_m = f.array("pos_world_m");
-            e.vel_world_mps = f.array("vel_world_mps");
-            e.euler_rad = f.array("euler_rad");
-            e.omega_body_rad_s = f.array("omega_body_rad_s");
-            e.acc_world_mps2 = f.array("acc_world_mps2");
-        }
-        topics::COMMAND => {
-            let c = &mut record.command;
-            c.tick = tick;
-            c.status = f.u32("status");
-            c.thrust_n = f.f64("thrust_n");
-            c.torque_nm = f.array("torque_nm");
-            c.raw_thrust_n = f.f64("raw_thrust_n");
-            c.raw_torque_nm = f.array("raw_torque_nm");
-            c.level = f.u32("level");
-            c.rotor_cmd = f.array("rotor_cmd");
-            let rc: [f64; lockstep::samples::RC_CHANNELS] = f.array("rc_us");
-            c.rc_us = rc.map(|v| v as u16);
-            c.fc_flags = f.u32("fc_flags");
-        }
+        topics::STATE => record.state = sample_of(f, &[]),
+        // The message's `tick` is the record's; the sample's own is `source_tick`.
+        topics::MEASUREMENT => record.measurement = sample_of(f, &[("tick", "source_tick")]),
+        topics::ESTIMATE => record.estimate = sample_of(f, &[]),
+        topics::COMMAND => record.command = sample_of(f, &[]),
         _ => {}
     }
+}
+
+/// A sample read from its message by its field table: each field from the message's field of
+/// the same name (`renamed` maps a sample field to the message's name for it), converted to the
+/// field's type; a list shorter than the field gives its first entries (the rotors a vehicle
+/// has), the rest zero; a field the message does not carry (`reserved`) stays zero.
+fn sample_of<T: lockstep::samples::Sample + lockstep::samples::Described + Default>(
+    f: &Fields<'_>,
+    renamed: &[(&str, &str)],
+) -> T {
+    let mut bytes = lockstep::samples::as_bytes(&T::default()).to_vec();
+    for field in T::FIELDS {
+        let name = renamed.iter().find(|(s, _)| *s == field.name).map_or(field.name, |(_, m)| *m);
+        let Some(value) = f.0.get_field_by_name(name) else { continue };
+        let values: Vec<&Value> = match value.as_ref() {
+            Value::List(items) => items.iter().collect(),
+            one => vec![one],
+        };
+        let ty = (field.rust_type)();
+        let scalar = ty.trim_start_matches('[').split(';').next().unwrap_or_default().trim();
+        let width = match scalar {
+            "f64" | "u64" => 8,
+            "u32" => 4,
+            "u16" => 2,
+            // A nested sample: not one a role publishes.
+            _ => continue,
+        };
+        for (i, v) in values.iter().take(field.size / width).enumerate() {
+            let at = field.offset + i * width;
+            let out = &mut bytes[at..at + width];
+            match scalar {
+                "f64" => out.copy_from_slice(&f64_of(v).to_ne_bytes()),
+                "u64" => out.copy_from_slice(&u64_of(v).to_ne_bytes()),
+                "u32" => out.copy_from_slice(&u32::try_from(u64_of(v)).unwrap_or(u32::MAX).to_ne_bytes()),
+                // A stick's microseconds, carried as a number.
+                _ => out.copy_from_slice(&(f64_of(v) as u16).to_ne_bytes()),
+            }
+        }
+    }
+    lockstep::samples::from_bytes(&bytes).unwrap_or_default()
 }
 
 /// A firmware's blackbox frame, joined to `tick`.
