@@ -56,12 +56,11 @@ pub struct Summary {
     /// how long after the restart it was inside for good (see [`crate::recovery`]).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub recovery: Vec<crate::recovery::Recovery>,
-    /// What each component declared in its hello, by role: the command levels, and
-    /// `reports_fc_state`, `firmware`, `open_loop`, `full_state` (`["undeclared"]` for one that
-    /// declared nothing). The summary shows what applies to the run by these.
-    pub capabilities: std::collections::BTreeMap<&'static str, Vec<&'static str>>,
-    /// The same, as the hellos' bits (by role index).
-    #[serde(skip)]
+    /// What each component declared in its hello, as its bits (by role index); `summary.json`'s
+    /// `capabilities`, by role: the command levels, and `reports_fc_state`, `firmware`,
+    /// `open_loop`, `full_state` (`["undeclared"]` for one that declared nothing). The summary
+    /// shows what applies to the run by these.
+    #[serde(rename = "capabilities", serialize_with = "by_role")]
     pub declared: [u32; 3],
     /// Ticks commanded at the wrench level: `max_command_rate` measures those (0 for a firmware
     /// or a controller at the rotor level, whose summary shows no command rate).
@@ -127,7 +126,6 @@ impl Summary {
             fault_counts: Default::default(),
             recovery: tally.recoveries(),
             clamped_ticks: tally.clamped_ticks(),
-            capabilities: Default::default(),
             declared: [0; 3],
             wrench_ticks: tally.wrench_ticks(),
             flight_controller: tally.flight_controller(),
@@ -170,10 +168,6 @@ impl Summary {
     /// Records what each role declared in its hello (by role index).
     pub fn declare(&mut self, declared: [u32; 3]) {
         self.declared = declared;
-        self.capabilities = lockstep::Role::ALL
-            .iter()
-            .map(|r| (r.name(), lockstep::samples::capabilities::names(declared[*r as usize])))
-            .collect();
     }
 
     /// Whether the controller declared that it flies open loop (no tracking to measure).
@@ -213,4 +207,17 @@ impl Summary {
         let json = serde_json::to_string_pretty(&self.to_json()).map_err(std::io::Error::other)?;
         std::fs::write(dir.join("summary.json"), json + "\n")
     }
+}
+
+/// The hellos' bits as `summary.json` gives them: each role's declared capabilities by name.
+fn by_role<S: serde::Serializer>(declared: &[u32; 3], out: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let mut map = out.serialize_map(Some(declared.len()))?;
+    let mut roles = lockstep::Role::ALL;
+    // In the roles' names' order, as the map it replaces had them.
+    roles.sort_by_key(|r| r.name());
+    for r in roles {
+        map.serialize_entry(r.name(), &lockstep::samples::capabilities::names(declared[r as usize]))?;
+    }
+    map.end()
 }
