@@ -445,22 +445,8 @@ impl RrdOut {
         let a = |i: usize| pair(m.accel_body_mps2[i], specific[i]);
         let att = |i: usize| pair(e.euler_rad[i].to_degrees(), s.euler_rad[i].to_degrees());
         let w = |i: usize| pair(e.omega_body_rad_s[i], s.omega_body_rad_s[i]);
-        [
-            p,
-            pair(m.yaw_rad, s.euler_rad[2]),
-            g(0),
-            g(1),
-            g(2),
-            a(0),
-            a(1),
-            a(2),
-            att(0),
-            att(1),
-            att(2),
-            w(0),
-            w(1),
-            w(2),
-        ]
+        let yaw = pair(m.yaw_rad, s.euler_rad[2]);
+        [p, yaw, g(0), g(1), g(2), a(0), a(1), a(2), att(0), att(1), att(2), w(0), w(1), w(2)]
     }
 
     /// Each rotor's (speed, target), then the battery's (voltage, current), then (contact,
