@@ -238,28 +238,24 @@ fn sample_of<T: lockstep::samples::Sample + lockstep::samples::Described + Defau
 ) -> T {
     let mut bytes = lockstep::samples::as_bytes(&T::default()).to_vec();
     for field in T::FIELDS {
+        // A nested sample (width 0) is not one a role publishes.
+        let width = field.scalar_bytes;
+        if width == 0 {
+            continue;
+        }
         let name = renamed.iter().find(|(s, _)| *s == field.name).map_or(field.name, |(_, m)| *m);
         let Some(value) = f.0.get_field_by_name(name) else { continue };
-        let values: Vec<&Value> = match value.as_ref() {
-            Value::List(items) => items.iter().collect(),
-            one => vec![one],
-        };
-        let ty = (field.rust_type)();
-        let scalar = ty.trim_start_matches('[').split(';').next().unwrap_or_default().trim();
-        let width = match scalar {
-            "f64" | "u64" => 8,
-            "u32" => 4,
-            "u16" => 2,
-            // A nested sample: not one a role publishes.
-            _ => continue,
+        let values: &[Value] = match value.as_ref() {
+            Value::List(items) => items,
+            one => std::slice::from_ref(one),
         };
         for (i, v) in values.iter().take(field.size / width).enumerate() {
             let at = field.offset + i * width;
             let out = &mut bytes[at..at + width];
-            match scalar {
-                "f64" => out.copy_from_slice(&f64_of(v).to_ne_bytes()),
-                "u64" => out.copy_from_slice(&u64_of(v).to_ne_bytes()),
-                "u32" => out.copy_from_slice(&u32::try_from(u64_of(v)).unwrap_or(u32::MAX).to_ne_bytes()),
+            match (width, field.f64s > 0) {
+                (8, true) => out.copy_from_slice(&f64_of(v).to_ne_bytes()),
+                (8, false) => out.copy_from_slice(&u64_of(v).to_ne_bytes()),
+                (4, _) => out.copy_from_slice(&u32::try_from(u64_of(v)).unwrap_or(u32::MAX).to_ne_bytes()),
                 // A stick's microseconds, carried as a number.
                 _ => out.copy_from_slice(&(f64_of(v) as u16).to_ne_bytes()),
             }

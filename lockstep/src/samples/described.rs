@@ -10,6 +10,8 @@ pub trait WireType {
     /// How many `f64` values it holds, back to back from its first byte (0 for integers and for
     /// nested samples, which belong to whoever wrote them: the orchestrator's clock, say).
     const F64S: usize = 0;
+    /// The width of its scalar, bytes (of each element for an array; 0 for a nested sample).
+    const SCALAR_BYTES: usize = 0;
     /// Its Rust name, array lengths as numbers (`[f64; 8]`, `ReferenceSample`).
     fn rust_name() -> String;
 }
@@ -17,6 +19,7 @@ pub trait WireType {
 macro_rules! scalar {
     ($($t:ty),*) => {$(
         impl WireType for $t {
+            const SCALAR_BYTES: usize = core::mem::size_of::<$t>();
             fn rust_name() -> String {
                 stringify!($t).to_string()
             }
@@ -27,6 +30,7 @@ scalar!(u16, u32, u64);
 
 impl WireType for f64 {
     const F64S: usize = 1;
+    const SCALAR_BYTES: usize = 8;
     fn rust_name() -> String {
         "f64".to_string()
     }
@@ -34,6 +38,7 @@ impl WireType for f64 {
 
 impl<T: WireType, const N: usize> WireType for [T; N] {
     const F64S: usize = T::F64S * N;
+    const SCALAR_BYTES: usize = T::SCALAR_BYTES;
     fn rust_name() -> String {
         format!("[{}; {N}]", T::rust_name())
     }
@@ -50,6 +55,8 @@ pub struct Field {
     pub size: usize,
     /// How many `f64`s it holds from `offset` (0: not a float field).
     pub f64s: usize,
+    /// The width of its scalar (each element's, for an array), bytes; 0 for a nested sample.
+    pub scalar_bytes: usize,
     /// Its Rust type's name.
     pub rust_type: fn() -> String,
 }
@@ -87,6 +94,7 @@ macro_rules! wire {
                     offset: core::mem::offset_of!($name, $field),
                     size: core::mem::size_of::<$ty>(),
                     f64s: <$ty as $crate::samples::WireType>::F64S,
+                    scalar_bytes: <$ty as $crate::samples::WireType>::SCALAR_BYTES,
                     rust_type: <$ty as $crate::samples::WireType>::rust_name,
                 }
             ),*];
