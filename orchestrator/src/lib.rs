@@ -34,6 +34,7 @@ pub mod campaign;
 pub mod envelope;
 pub mod faults;
 pub mod field;
+pub mod fleet;
 pub mod flight;
 pub mod random;
 pub mod recovery;

@@ -174,6 +174,20 @@ fn smoothstep9(tau: f64) -> [f64; 5] {
 }
 
 impl ReferenceConfig {
+    /// The same trajectory moved: `add` applied to each point it is given by (a fleet's formation
+    /// offset).
+    pub fn shift(&mut self, add: &impl Fn(&mut [f64; 3])) {
+        match self {
+            ReferenceConfig::Helix { center_m, .. } | ReferenceConfig::FigureEight { center_m, .. } => add(center_m),
+            ReferenceConfig::Hover { pos_m, .. } => add(pos_m),
+            ReferenceConfig::Step { from_m, to_m, .. } => {
+                add(from_m);
+                add(to_m);
+            }
+            ReferenceConfig::Waypoints { points, .. } => points.iter_mut().for_each(|p| add(&mut p.pos_m)),
+        }
+    }
+
     /// Checks the parameters; the error is `(field, reason)` relative to `[reference]`.
     pub fn validate(&self) -> Result<(), crate::field::FieldError> {
         use crate::field::fail;

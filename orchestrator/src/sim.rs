@@ -249,6 +249,39 @@ pub fn run_until(
     report
 }
 
+/// A fleet in this process: vehicle `i` flies `scenarios[i]` in `run_dirs[i]`, its records into
+/// `tallies[i]` and `observers[i]`, every vehicle a tick at a time ([`crate::fleet::lockstep`]).
+pub fn run_fleet(
+    vehicles: &[(&Scenario, &Path)],
+    tallies: &mut [Tally],
+    observers: &mut [&mut dyn Observer],
+    fleet: &mut crate::fleet::Interactions,
+    stop: &flight::Stop<'_>,
+    progress: &mut dyn FnMut(u64),
+) -> Result<crate::fleet::lockstep::FleetReport, SimError> {
+    let mut sources = vehicles.iter().map(|(s, dir)| InProcess::new(s, dir)).collect::<Result<Vec<_>, _>>()?;
+    let mut flights: Vec<Flight<'_>> = vehicles
+        .iter()
+        .zip(tallies.iter_mut().zip(observers.iter_mut()))
+        .map(|((s, _), (tally, observer))| Flight::new(s, tally, &mut **observer))
+        .collect();
+    let refused = sources.iter().zip(flights.iter_mut()).find_map(|(source, flight)| flight.declare(source.declared()));
+    let mut report = match refused {
+        Some(reason) => {
+            let ending = flight::Ending::aborted(reason);
+            crate::fleet::lockstep::refused(&mut sources, &mut flights, ending)
+        }
+        None => crate::fleet::lockstep::fly(&mut sources, &mut flights, fleet, stop, progress)?,
+    };
+    // The run is over for every vehicle's components (a firmware ends its log).
+    for (i, source) in sources.iter_mut().enumerate() {
+        if let Err(reason) = source.processes.components.controller.finish() {
+            report.reason.get_or_insert(format!("vehicle {}: controller: {reason}", fleet.names()[i]));
+        }
+    }
+    Ok(report)
+}
+
 /// The in-process run's records: the three roles called in order, tick by tick.
 pub struct InProcess {
     world: World,

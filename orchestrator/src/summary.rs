@@ -182,6 +182,7 @@ impl Summary {
             _ if self.lost.is_some() => Some("lost"),
             Status::Diverged => Some("lost"),
             Status::Aborted => Some("aborted"),
+            Status::Collided => Some("collided"),
             _ if self.open_loop() => Some("open loop"),
             _ if self.sim_time_s <= self.metrics.settle_s => Some("not settled"),
             _ => None,

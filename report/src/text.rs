@@ -109,3 +109,53 @@ fn write_metrics(out: &mut String, s: &Summary) {
         }
     }
 }
+
+/// A fleet's run as the terminal shows it: how it ended, the closest two vehicles came, and
+/// one line per vehicle.
+pub fn fleet(s: &orchestrator::run::FleetSummary, dir: &Path) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{} ({}): {}, {} vehicles, {}/{} ticks in {:.3} s wall ({:.0} ticks/s, {:.0} vehicle ticks/s, {})",
+        s.fleet,
+        s.origin,
+        s.status.headline(),
+        s.vehicles.len(),
+        s.ticks,
+        s.ticks_planned,
+        s.wall_time_s,
+        s.ticks_per_s,
+        s.vehicle_ticks_per_s,
+        s.mode
+    );
+    if let Some(reason) = &s.reason {
+        let _ = writeln!(out, "  reason: {reason}");
+    }
+    if let Some(p) = &s.min_separation {
+        let _ = writeln!(
+            out,
+            "  min separation           {:.3} m ({} and {}, tick {}, t = {:.3} s)",
+            p.distance_m, p.vehicles[0], p.vehicles[1], p.tick, p.t_s
+        );
+    }
+    let _ = writeln!(out, "  fleet digest             {}", s.fleet_digest);
+    let _ = writeln!(
+        out,
+        "  {:<12} {:<10} {:>10} {:>10} {:>9}  trace digest",
+        "vehicle", "status", "lat. RMS", "z RMS", "tilt"
+    );
+    for v in &s.vehicles {
+        let _ = writeln!(
+            out,
+            "  {:<12} {:<10} {:>8.4} m {:>8.4} m {:>7.2}°  {}",
+            v.name,
+            v.status.name(),
+            v.lateral_rms_error_m,
+            v.rms_error_m.z,
+            v.max_tilt_deg,
+            v.trace_digest
+        );
+    }
+    let _ = writeln!(out, "  folder                   {}", dir.display());
+    out
+}

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use orchestrator::flight::Stop;
 use orchestrator::run;
-use orchestrator::scenario::{self, Loaded};
+use orchestrator::scenario::Loaded;
 use recording::live::LiveTarget;
 
 /// How to run, from the command line (`quadbench run`'s flags).
@@ -83,7 +83,10 @@ pub fn run(name: &str, out: Option<PathBuf>, mut sets: Vec<String>, flags: Flags
     if flags.report && !flags.record {
         bail!("--report draws from the run's MCAP, which --no-record does not write");
     }
-    let loaded = scenario::load(name, &sets)?;
+    let loaded = match orchestrator::fleet::load(name, &sets)? {
+        orchestrator::fleet::Plan::One(loaded) => *loaded,
+        orchestrator::fleet::Plan::Fleet(fleet) => return run_fleet(&fleet, out, &flags),
+    };
     let opts = options(&flags);
     run::check(&opts)?;
     // Bad component commands are reported before anything is created or started.
@@ -104,6 +107,23 @@ pub fn run(name: &str, out: Option<PathBuf>, mut sets: Vec<String>, flags: Flags
             Err(e) => eprintln!("warning: report: {e:#}"),
         }
     }
+    Ok(ExitCode::from(summary.status.exit_code()))
+}
+
+/// `quadbench run` of a fleet: every vehicle in one lockstep.
+fn run_fleet(fleet: &orchestrator::fleet::Fleet, out: Option<PathBuf>, flags: &Flags) -> Result<ExitCode> {
+    let opts = options(flags);
+    run::check(&opts)?;
+    for m in &fleet.vehicles {
+        run::resolve_commands(&m.loaded, opts.inprocess)?;
+    }
+    let dir = run::output_folder(out, &fleet.name)?;
+    let interrupted = crate::process::interrupt_flag()?;
+    let mut bar = crate::progress::Bar::new(fleet.ticks());
+    let flown = run::fly_fleet(fleet, &dir, &opts, &Stop::on(&interrupted), &mut bar);
+    bar.finish();
+    let (summary, _) = flown?;
+    print!("{}", report::text::fleet(&summary, &dir));
     Ok(ExitCode::from(summary.status.exit_code()))
 }
 

@@ -66,6 +66,9 @@ pub enum Status {
     /// It had its wall time ([`Stop::wall_limit_s`], a campaign's `--timeout-s`) and was stopped.
     #[serde(rename = "timeout")]
     TimedOut,
+    /// Two vehicles of a fleet came closer than their spheres allow ([`crate::fleet`]).
+    #[serde(rename = "collision")]
+    Collided,
 }
 
 impl Status {
@@ -78,6 +81,7 @@ impl Status {
             Status::Interrupted => 130,
             // As coreutils' `timeout`.
             Status::TimedOut => 124,
+            Status::Collided => 4,
         }
     }
 
@@ -89,12 +93,13 @@ impl Status {
             Status::Interrupted => "interrupted",
             Status::Diverged => "diverged",
             Status::TimedOut => "timeout",
+            Status::Collided => "collision",
         }
     }
 
     /// The status of that name.
     pub fn from_name(name: &str) -> Option<Self> {
-        [Status::Completed, Status::Aborted, Status::Interrupted, Status::Diverged, Status::TimedOut]
+        [Status::Completed, Status::Aborted, Status::Interrupted, Status::Diverged, Status::TimedOut, Status::Collided]
             .into_iter()
             .find(|s| s.name() == name)
     }
@@ -112,6 +117,7 @@ impl Status {
             Status::Interrupted => "INTERRUPTED",
             Status::Diverged => "DIVERGED",
             Status::TimedOut => "TIMED OUT",
+            Status::Collided => "COLLISION",
         }
     }
 
@@ -235,6 +241,10 @@ pub struct Flight<'a> {
     clamp_said: bool,
     /// Ticks recorded (the next tick to record).
     next: u64,
+    /// The tick it may not record yet (a fleet's lockstep holds every vehicle to the same tick).
+    until: u64,
+    /// The true position of the last tick recorded, m (what a fleet's separation is measured on).
+    position_m: [f64; 3],
     started: Instant,
 }
 
@@ -249,6 +259,8 @@ impl<'a> Flight<'a> {
             levels: caps::ALL_LEVELS,
             clamp_said: false,
             next: 0,
+            until: u64::MAX,
+            position_m: [0.0; 3],
             started: Instant::now(),
         }
     }
@@ -284,6 +296,26 @@ impl<'a> Flight<'a> {
         self.next
     }
 
+    /// Whether tick `next()` may be recorded now (a tick source holds it back otherwise).
+    pub fn may_record(&self) -> bool {
+        self.next < self.until
+    }
+
+    /// Records no tick from `tick` on until told otherwise (a fleet's lockstep).
+    pub fn hold_at(&mut self, tick: u64) {
+        self.until = tick;
+    }
+
+    /// The true position of the last tick recorded, m.
+    pub fn position_m(&self) -> [f64; 3] {
+        self.position_m
+    }
+
+    /// The scenario it flies.
+    pub fn scenario(&self) -> &Scenario {
+        self.scenario
+    }
+
     /// A component or fault event.
     pub fn event(&mut self, event: Event) {
         self.observer.event(event);
@@ -304,6 +336,7 @@ impl<'a> Flight<'a> {
         let derived = Derived::of(r);
         self.tally.add(r, &derived);
         self.observer.tick(r);
+        self.position_m = r.state.pos_world_m;
         self.next += 1;
         if let Some(reason) = bad_level {
             return Some(Ending::aborted(reason));
@@ -431,7 +464,7 @@ impl<'a> Stop<'a> {
     }
 
     /// How the run ends here, if it does (`flight` started at its first tick).
-    fn ending(&self, flight: &Flight<'_>) -> Option<Ending> {
+    pub(crate) fn ending(&self, flight: &Flight<'_>) -> Option<Ending> {
         let last = flight.next.saturating_sub(1);
         if self.interrupted.load(Ordering::Relaxed) {
             let reason = format!("interrupted (SIGINT/SIGTERM) after tick {last}");
@@ -482,7 +515,7 @@ pub fn end<S: TickSource>(source: &mut S, flight: &mut Flight<'_>, ending: Optio
     let level = match status {
         Status::Completed => Level::Info,
         Status::Interrupted | Status::TimedOut => Level::Warning,
-        Status::Aborted | Status::Diverged => Level::Error,
+        Status::Aborted | Status::Diverged | Status::Collided => Level::Error,
     };
     let ticks = flight.next;
     flight.observer.event(Event {

@@ -22,6 +22,7 @@
 //! ```
 
 mod firmware;
+mod fleet;
 pub mod host;
 mod record;
 pub mod recorded;
@@ -40,6 +41,7 @@ use crate::supervisor::{self, SetupError};
 use crate::tally::Tally;
 
 pub use self::firmware::{Built, ensure as ensure_firmware, ensure_for as ensure_firmware_for};
+pub use self::fleet::{FleetSummary, VehicleLine, fleet_digest, fly_fleet};
 pub use self::record::{reference_path, sensor_view, vehicle_view};
 
 /// How to fly one run.

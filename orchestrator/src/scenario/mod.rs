@@ -13,7 +13,7 @@ use crate::reference::ReferenceConfig;
 use crate::wind::WindConfig;
 
 pub(crate) mod locate;
-mod sets;
+pub(crate) mod sets;
 mod shape;
 #[cfg(test)]
 mod tests;
@@ -409,7 +409,11 @@ pub fn parse(origin: &str, source: &str) -> Result<Scenario, ScenarioError> {
 
 /// The scenario of `source` with the `sets` on it, the presets filling what neither set, then
 /// validated: an error names the `--set` when it gave the field, else the file's line.
-fn resolve(origin: &str, source: &str, sets: &[String]) -> Result<(Scenario, Vec<PresetChoice>), ScenarioError> {
+pub(crate) fn resolve(
+    origin: &str,
+    source: &str,
+    sets: &[String],
+) -> Result<(Scenario, Vec<PresetChoice>), ScenarioError> {
     let file: Scenario = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
     let table: toml::Table = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
     let mut scenario = sets::overrides(&file, sets)?;

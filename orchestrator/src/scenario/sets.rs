@@ -96,7 +96,7 @@ pub(super) fn user_tree(file: toml::Table, sets: &[String]) -> Result<toml::Valu
 }
 
 /// Whether the dotted `key` is in `tree` (as a value or a table).
-pub(super) fn has_key(tree: &toml::Value, key: &str) -> bool {
+pub(crate) fn has_key(tree: &toml::Value, key: &str) -> bool {
     key.split('.').try_fold(tree, |node, part| node.as_table()?.get(part)).is_some()
 }
 

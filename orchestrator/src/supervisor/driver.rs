@@ -170,6 +170,12 @@ impl<'a, 'r, 'l> Driver<'a, 'r, 'l> {
         }
     }
 
+    /// Never naps (a fleet's driver: its nap would hold every other vehicle).
+    pub fn without_naps(mut self) -> Self {
+        self.napper = None;
+        self
+    }
+
     /// The last tick each role published.
     pub fn last_ticks(&self) -> LastTicks {
         self.arrivals.last_ticks()
@@ -243,7 +249,7 @@ impl<'a, 'r, 'l> Driver<'a, 'r, 'l> {
     /// Hands every published tick whose samples have all arrived to the flight, in order; the
     /// ending if one ends the run or a measurement can never arrive.
     fn record_complete_ticks(&mut self, flight: &mut Flight<'_>) -> Option<Ending> {
-        while self.next < self.total && self.next < self.out.published {
+        while self.next < self.total && self.next < self.out.published && flight.may_record() {
             let (tick, tick_ns) = *self.out.get(self.next);
             let (record, command_ns) = match self.arrivals.assemble(&tick, tick_ns) {
                 Ok(Some(complete)) => complete,

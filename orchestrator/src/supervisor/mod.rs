@@ -16,6 +16,7 @@
 mod clock;
 mod collect;
 mod driver;
+mod fleet;
 mod launch;
 mod realtime;
 
@@ -34,6 +35,7 @@ use crate::world::World;
 
 pub use clock::{Action, Barrier, Barriers};
 pub use collect::{Arrivals, LastTicks, MeasurementLost, Queue, Refused};
+pub use fleet::run_fleet;
 pub use launch::{ComponentReport, peak_rss_kib, resolve_command};
 pub use realtime::RealtimeStats;
 

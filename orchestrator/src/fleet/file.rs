@@ -1,0 +1,249 @@
+//! A fleet file: a scenario's keys, the vehicles' defaults, with `[fleet]` and `[[vehicles]]`.
+//! Each vehicle is resolved as a scenario of its own (the top level with its table over it,
+//! then its formation offset), through the same checks and presets as any scenario, so an error
+//! names the field where the user wrote it: `vehicles[2].plant.mass_kg` at its line, or the top
+//! level's key when the vehicle took it from there.
+
+use serde::Deserialize;
+
+use super::{Fleet, Member};
+use crate::scenario::{self, Loaded, ScenarioError, locate, sets};
+
+/// The keys a vehicle may not set: the clock is the fleet's.
+const SHARED: &[&str] = &["duration_s", "rate_hz", "description"];
+
+/// The fleet's own settings (`[fleet]`).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FleetSettings {
+    /// Each vehicle's collision sphere, m (a vehicle may set its own `radius_m`).
+    #[serde(default = "default_radius_m")]
+    radius_m: f64,
+}
+
+impl Default for FleetSettings {
+    fn default() -> Self {
+        Self { radius_m: default_radius_m() }
+    }
+}
+
+/// A Hummingbird's rotor tips lie 0.17 + 0.10 m from its centre (`airframe/vehicles/hummingbird.toml`).
+fn default_radius_m() -> f64 {
+    0.3
+}
+
+/// Whether `source` describes a fleet (it has `[[vehicles]]`).
+pub fn is_fleet_source(source: &str) -> bool {
+    toml::from_str::<toml::Table>(source).is_ok_and(|t| t.contains_key("vehicles"))
+}
+
+/// The fleet of `source` (from `origin`), with `sets` on every vehicle (`key=value`) or on one
+/// (`vehicles.<name>.key=value`).
+pub fn parse(origin: &str, source: &str, sets: &[String]) -> Result<Fleet, ScenarioError> {
+    let mut top: toml::Table = toml::from_str(source).map_err(|e| locate::from_toml_error(origin, source, &e))?;
+    let at = |field: &str, message: String| ScenarioError {
+        file: origin.to_string(),
+        line: locate::locate(source, field),
+        field: field.to_string(),
+        message,
+    };
+    let vehicles = match top.remove("vehicles") {
+        Some(toml::Value::Array(v)) if !v.is_empty() => v,
+        _ => return Err(at("vehicles", "a fleet lists its vehicles as [[vehicles]], each with a name".into())),
+    };
+    let settings: FleetSettings = match top.remove("fleet") {
+        Some(v) => v.try_into().map_err(|e: toml::de::Error| at("fleet", e.message().to_string()))?,
+        None => FleetSettings::default(),
+    };
+    if !(settings.radius_m.is_finite() && settings.radius_m >= 0.0) {
+        return Err(at("fleet.radius_m", format!("must be a distance (>= 0), got {}", settings.radius_m)));
+    }
+    let name = top.get("name").and_then(|v| v.as_str()).unwrap_or("fleet").to_string();
+    let description = top.get("description").and_then(|v| v.as_str()).unwrap_or("").to_string();
+    let seed = top.get("seed").and_then(|v| v.as_integer()).unwrap_or(0) as u64;
+    let mut members: Vec<Member> = Vec::new();
+    for (i, v) in vehicles.into_iter().enumerate() {
+        let field = |key: &str| format!("vehicles[{i}].{key}");
+        let toml::Value::Table(mut own) = v else {
+            return Err(at(&format!("vehicles[{i}]"), "a vehicle is a table ([[vehicles]])".into()));
+        };
+        let vehicle = match own.remove("name") {
+            Some(toml::Value::String(n)) if is_name(&n) => n,
+            Some(other) => {
+                return Err(vehicle_err(origin, source, i, "name", format!("letters, digits, - and _, got {other}")));
+            }
+            None => return Err(vehicle_err(origin, source, i, "name", "every vehicle has a name".into())),
+        };
+        if members.iter().any(|m| m.name == vehicle) {
+            return Err(vehicle_err(origin, source, i, "name", format!("{vehicle:?} names two vehicles")));
+        }
+        let offset_m = take_vector(&mut own, "offset_m").map_err(|m| vehicle_err(origin, source, i, "offset_m", m))?;
+        let radius_m = match own.remove("radius_m") {
+            None => settings.radius_m,
+            Some(v) => {
+                v.as_float().or(v.as_integer().map(|n| n as f64)).filter(|r| r.is_finite() && *r >= 0.0).ok_or_else(
+                    || vehicle_err(origin, source, i, "radius_m", format!("must be a distance (>= 0), got {v}")),
+                )?
+            }
+        };
+        if let Some(key) = SHARED.iter().find(|k| own.contains_key(**k)) {
+            let why = "is the fleet's: every vehicle flies the same clock; set it at the top level".to_string();
+            return Err(vehicle_err(origin, source, i, key, why));
+        }
+        if !own.contains_key("seed") {
+            // Each vehicle draws its own noise and faults.
+            own.insert("seed".into(), toml::Value::Integer(vehicle_seed(seed, i) as i64));
+        }
+        let mut merged = top.clone();
+        merge(&mut merged, own.clone());
+        merged.insert("name".into(), toml::Value::String(vehicle.clone()));
+        let text = toml::to_string(&merged).map_err(|e| at(&field("(table)"), e.to_string()))?;
+        let own_sets = vehicle_sets(sets, &vehicle);
+        let (mut resolved, presets) =
+            scenario::resolve(origin, &text, &own_sets).map_err(|e| relocate(e, origin, source, i, &own, &vehicle))?;
+        shift(&mut resolved, offset_m);
+        resolved.validate().map_err(|e| vehicle_err(origin, source, i, "offset_m", e.to_string()))?;
+        let base_dir = std::path::Path::new(origin).parent().map(std::path::Path::to_path_buf).unwrap_or_default();
+        let loaded = Loaded { scenario: resolved, origin: origin.to_string(), base_dir, source: text, presets };
+        members.push(Member { name: vehicle, radius_m, offset_m, loaded });
+    }
+    if let Some(set) = sets.iter().find(|s| {
+        s.strip_prefix("vehicles.")
+            .and_then(|r| r.split('.').next())
+            .is_some_and(|n| !members.iter().any(|m| m.name == n))
+    }) {
+        let names: Vec<&str> = members.iter().map(|m| m.name.as_str()).collect();
+        return Err(ScenarioError {
+            file: format!("--set {set}"),
+            line: None,
+            field: set.split('=').next().unwrap_or("").to_string(),
+            message: format!("no vehicle of that name; the vehicles are {}", names.join(", ")),
+        });
+    }
+    Ok(Fleet { name, description, origin: origin.to_string(), source: source.to_string(), vehicles: members })
+}
+
+fn is_name(n: &str) -> bool {
+    !n.is_empty() && n.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
+/// Vehicle `i`'s seed when it sets none: the fleet's, mixed with `i` (splitmix64), so that no
+/// two vehicles, nor vehicle 0 of a fleet and the next seed's, draw the same numbers.
+pub fn vehicle_seed(seed: u64, i: usize) -> u64 {
+    let mut z = seed ^ (i as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    // A scenario's seed is a TOML integer: 63 bits.
+    (z ^ (z >> 31)) >> 1
+}
+
+/// A vehicle's `[x, y, z]` key, taken out of its table (zero when absent).
+fn take_vector(own: &mut toml::Table, key: &str) -> Result<[f64; 3], String> {
+    let Some(v) = own.remove(key) else { return Ok([0.0; 3]) };
+    let values: Option<Vec<f64>> =
+        v.as_array().map(|a| a.iter().filter_map(|x| x.as_float().or(x.as_integer().map(|n| n as f64))).collect());
+    match values {
+        Some(xs) if xs.len() == 3 && xs.iter().all(|x| x.is_finite()) => Ok([xs[0], xs[1], xs[2]]),
+        _ => Err(format!("must be [x, y, z] in m, got {v}")),
+    }
+}
+
+/// `own` over `base`, table by table; a tagged table of another `kind` replaces the base's.
+fn merge(base: &mut toml::Table, own: toml::Table) {
+    for (k, v) in own {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o))
+                if o.get("kind").is_none_or(|kind| b.get("kind") == Some(kind)) =>
+            {
+                merge(b, o)
+            }
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+/// The `--set`s for vehicle `name`: the fleet's, then its own with the prefix taken off.
+fn vehicle_sets(sets: &[String], name: &str) -> Vec<String> {
+    let own = format!("vehicles.{name}.");
+    sets.iter()
+        .filter_map(|s| match s.strip_prefix("vehicles.") {
+            None => Some(s.clone()),
+            Some(_) => s.strip_prefix(&own).map(str::to_string),
+        })
+        .collect()
+}
+
+/// The vehicle's place in the formation: its reference and its start moved by `offset_m`.
+fn shift(s: &mut scenario::Scenario, offset_m: [f64; 3]) {
+    if offset_m == [0.0; 3] {
+        return;
+    }
+    let add = |p: &mut [f64; 3]| {
+        for (x, d) in p.iter_mut().zip(offset_m) {
+            *x += d;
+        }
+    };
+    s.reference.shift(&add);
+    add(&mut s.initial.pos_world_m);
+    if let Some(p) = s.estimator.ekf.initial_pos_world_m.as_mut() {
+        add(p);
+    }
+}
+
+/// An error about vehicle `i`'s own key `key`, at its line.
+fn vehicle_err(origin: &str, source: &str, i: usize, key: &str, message: String) -> ScenarioError {
+    ScenarioError {
+        file: origin.to_string(),
+        line: locate_in_vehicle(source, i, key),
+        field: format!("vehicles[{i}].{key}"),
+        message,
+    }
+}
+
+/// A vehicle's scenario error, named where the user wrote the field: in the vehicle's own table
+/// (`vehicles[i].…`), at the top level, or by a `--set`.
+fn relocate(e: ScenarioError, origin: &str, source: &str, i: usize, own: &toml::Table, name: &str) -> ScenarioError {
+    let message = format!("{} (vehicle {name})", e.message);
+    if e.file.starts_with("--set") {
+        return ScenarioError { message, ..e };
+    }
+    let own_tree = toml::Value::Table(own.clone());
+    let given = e.field.split(['.', '[']).scan(String::new(), |path, part| {
+        if !path.is_empty() {
+            path.push('.');
+        }
+        path.push_str(part);
+        Some(path.clone())
+    });
+    let mut by_vehicle = false;
+    for prefix in given {
+        if sets::has_key(&own_tree, &prefix) {
+            by_vehicle = true;
+            break;
+        }
+    }
+    if by_vehicle {
+        return ScenarioError { message, ..vehicle_err(origin, source, i, &e.field, String::new()) };
+    }
+    ScenarioError { file: origin.to_string(), line: locate::locate(source, &e.field), field: e.field, message }
+}
+
+/// The line of vehicle `i`'s `key` in `source`: its `[[vehicles]]` block read as a scenario of
+/// its own (`[vehicles.plant]` as `[plant]`), its header's line for a key it does not write.
+fn locate_in_vehicle(source: &str, i: usize, key: &str) -> Option<usize> {
+    let lines: Vec<&str> = source.lines().collect();
+    let starts: Vec<usize> =
+        lines.iter().enumerate().filter(|(_, l)| l.trim().starts_with("[[vehicles]]")).map(|(n, _)| n).collect();
+    let start = *starts.get(i)?;
+    let mut block = vec![String::new()];
+    for l in &lines[start + 1..] {
+        let t = l.trim();
+        if t.starts_with('[') && !t.starts_with("[vehicles.") && !t.starts_with("[[vehicles.") {
+            break;
+        }
+        block.push(t.replacen("[vehicles.", "[", 1).replacen("[[vehicles.", "[[", 1));
+    }
+    Some(start + locate::locate(&block.join("\n"), key).unwrap_or(1))
+}

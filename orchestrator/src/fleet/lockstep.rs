@@ -1,0 +1,178 @@
+//! The fleet's run loop: tick `k` of every vehicle, in the fleet's order, then the interactions
+//! on that tick, then `k + 1`. Each vehicle's records go through its own [`Flight`] (checks,
+//! tally, recordings, envelope) exactly as they would alone; its tick source is held at `k + 1`
+//! ([`Flight::hold_at`]) so that no vehicle records past a tick the fleet may end at. The
+//! vehicles do not act on each other's dynamics (no downwash): each flies as it would alone, and
+//! the fleet adds what only a fleet has, a collision and the separation.
+
+use serde::Serialize;
+
+use crate::flight::{Ending, Flight, Report, Status, Stop, TickSource};
+
+/// How often (ticks) the fleet's progress is said.
+const PROGRESS_TICKS: u64 = 1000;
+
+/// Two vehicles at one tick: how far apart their centres were.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Pair {
+    /// The two vehicles, in the fleet's order.
+    pub vehicles: [String; 2],
+    /// The tick.
+    pub tick: u64,
+    /// Its time, s.
+    pub t_s: f64,
+    /// Centre to centre, m.
+    pub distance_m: f64,
+}
+
+/// What the vehicles do to each other: their spheres, the closest they came, a collision.
+#[derive(Clone, Debug)]
+pub struct Interactions {
+    names: Vec<String>,
+    radii_m: Vec<f64>,
+    period_s: f64,
+    /// The closest two vehicles came, over the whole run.
+    pub min_separation: Option<Pair>,
+    /// The first two whose spheres touched, which ended the run.
+    pub collision: Option<Pair>,
+    /// The closest pair's distance at each tick, m (the fleet's separation over time).
+    pub separation_m: Vec<f64>,
+}
+
+impl Interactions {
+    /// For vehicles `names` with collision spheres `radii_m`, ticking every `period_s`.
+    pub fn new(names: Vec<String>, radii_m: Vec<f64>, period_s: f64) -> Self {
+        Self { names, radii_m, period_s, min_separation: None, collision: None, separation_m: Vec::new() }
+    }
+
+    /// Tick `k`'s true positions: the separation, and the ending if two spheres touch.
+    pub fn judge(&mut self, k: u64, positions_m: &[[f64; 3]]) -> Option<Ending> {
+        let mut closest: Option<(usize, usize, f64)> = None;
+        let mut touching: Option<(usize, usize, f64)> = None;
+        for i in 0..positions_m.len() {
+            for j in i + 1..positions_m.len() {
+                let d = distance_m(&positions_m[i], &positions_m[j]);
+                if closest.is_none_or(|(_, _, c)| d < c) {
+                    closest = Some((i, j, d));
+                }
+                if touching.is_none() && d < self.radii_m[i] + self.radii_m[j] {
+                    touching = Some((i, j, d));
+                }
+            }
+        }
+        let pair = |(i, j, d): (usize, usize, f64)| Pair {
+            vehicles: [self.names[i].clone(), self.names[j].clone()],
+            tick: k,
+            t_s: k as f64 * self.period_s,
+            distance_m: d,
+        };
+        if let Some(c) = closest {
+            self.separation_m.push(c.2);
+            if self.min_separation.as_ref().is_none_or(|m| c.2 < m.distance_m) {
+                self.min_separation = Some(pair(c));
+            }
+        }
+        let (i, j, d) = touching?;
+        let hit = pair((i, j, d));
+        let reason = format!(
+            "vehicles {} and {} collided at tick {k} (t = {:.3} s): {d:.3} m apart, closer than their spheres ({} m + {} m)",
+            hit.vehicles[0], hit.vehicles[1], hit.t_s, self.radii_m[i], self.radii_m[j]
+        );
+        self.collision = Some(hit);
+        Some(Ending { status: Status::Collided, reason, lost: None })
+    }
+
+    /// The vehicles' names, in order.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+}
+
+fn distance_m(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
+}
+
+/// How the fleet's run ended: each vehicle's report, and the fleet's status with its reason.
+#[derive(Debug)]
+pub struct FleetReport {
+    /// Each vehicle's report, in the fleet's order.
+    pub reports: Vec<Report>,
+    /// How the fleet's run ended.
+    pub status: Status,
+    /// Why it ended early (naming the vehicle, or the two that collided).
+    pub reason: Option<String>,
+    /// Ticks every vehicle completed.
+    pub ticks: u64,
+}
+
+/// Flies every vehicle's `sources[i]` through its `flights[i]`, one tick of all at a time, until
+/// the last tick, a vehicle's ending, a collision, or `stop`. `progress` hears the ticks done.
+pub fn fly<S: TickSource>(
+    sources: &mut [S],
+    flights: &mut [Flight<'_>],
+    fleet: &mut Interactions,
+    stop: &Stop<'_>,
+    progress: &mut dyn FnMut(u64),
+) -> Result<FleetReport, S::Error> {
+    let total = flights.first().map_or(0, |f| f.scenario().ticks());
+    let mut ending: Option<(Option<usize>, Ending)> = None;
+    let mut positions_m = vec![[0.0; 3]; flights.len()];
+    let mut k = 0;
+    while k < total && ending.is_none() {
+        if let Some(e) = stop.ending(&flights[0]) {
+            ending = Some((None, e));
+            break;
+        }
+        for (i, (source, flight)) in sources.iter_mut().zip(flights.iter_mut()).enumerate() {
+            flight.hold_at(k + 1);
+            while flight.next() <= k {
+                if let Some(e) = source.advance(flight)? {
+                    ending.get_or_insert((Some(i), e));
+                    break;
+                }
+            }
+            positions_m[i] = flight.position_m();
+        }
+        if ending.is_none()
+            && let Some(e) = fleet.judge(k, &positions_m)
+        {
+            ending = Some((None, e));
+        }
+        k += 1;
+        if k.is_multiple_of(PROGRESS_TICKS) {
+            progress(k);
+        }
+    }
+    let mut reports = Vec::with_capacity(flights.len());
+    let (status, reason) = match &ending {
+        None => (Status::Completed, None),
+        Some((Some(i), e)) => (e.status, Some(format!("vehicle {}: {}", fleet.names[*i], e.reason))),
+        Some((None, e)) => (e.status, Some(e.reason.clone())),
+    };
+    for (i, (source, flight)) in sources.iter_mut().zip(flights.iter_mut()).enumerate() {
+        flight.hold_at(u64::MAX);
+        let own = match &ending {
+            None => {
+                source.complete(flight)?;
+                None
+            }
+            Some((Some(j), e)) if *j == i => Some(e.clone()),
+            Some(_) => Some(Ending { status, reason: reason.clone().unwrap_or_default(), lost: None }),
+        };
+        reports.push(crate::flight::end(source, flight, own));
+    }
+    progress(k);
+    let ticks = reports.iter().map(|r| r.ticks).min().unwrap_or(0);
+    Ok(FleetReport { reports, status, reason, ticks })
+}
+
+/// Ends every vehicle before its first tick with `ending` (a vehicle's components do not go
+/// together).
+pub fn refused<S: TickSource>(sources: &mut [S], flights: &mut [Flight<'_>], ending: Ending) -> FleetReport {
+    let reports: Vec<Report> = sources
+        .iter_mut()
+        .zip(flights.iter_mut())
+        .map(|(source, flight)| crate::flight::end(source, flight, Some(ending.clone())))
+        .collect();
+    FleetReport { reports, status: ending.status, reason: Some(ending.reason), ticks: 0 }
+}

@@ -1,0 +1,90 @@
+//! Several vehicles in one lockstep. A fleet file is a scenario whose top level holds the
+//! vehicles' defaults, with `[[vehicles]]` (each a name, its formation `offset_m`, its collision
+//! `radius_m` and any scenario key it flies otherwise) and `[fleet]` ([`file`]). Each vehicle
+//! resolves to a scenario of its own and flies with its own components, in this process or in
+//! processes of its own on a bus of its own; one tick advances every vehicle, in their order,
+//! before the next ([`lockstep`]): the interactions (a collision, the separation) are judged on
+//! tick `k` of all of them, and a run that ends, ends every vehicle at the same tick.
+
+pub mod file;
+pub mod lockstep;
+
+use crate::scenario::{Loaded, ScenarioError};
+
+pub use lockstep::{Interactions, Pair};
+
+/// The built-in fleets, embedded in the binary: `(name, TOML)`.
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("formation-4", include_str!("../../scenarios/formation-4.toml")),
+    ("swarm-16", include_str!("../../scenarios/swarm-16.toml")),
+    ("betaflight-pair", include_str!("../../scenarios/betaflight-pair.toml")),
+];
+
+/// A fleet, resolved: each vehicle a scenario of its own.
+#[derive(Clone, Debug)]
+pub struct Fleet {
+    /// Its name (the output folder's).
+    pub name: String,
+    /// One line on what it shows.
+    pub description: String,
+    /// `builtin:<name>` or the file path.
+    pub origin: String,
+    /// The file as given.
+    pub source: String,
+    /// The vehicles, in the order every tick steps them.
+    pub vehicles: Vec<Member>,
+}
+
+/// One vehicle of a fleet.
+#[derive(Clone, Debug)]
+pub struct Member {
+    /// Its name (`/vehicles/<name>/` in the recordings, its folder under `vehicles/`).
+    pub name: String,
+    /// Its collision sphere, m.
+    pub radius_m: f64,
+    /// Its place in the formation: its reference and start are the fleet's moved by this, m.
+    pub offset_m: [f64; 3],
+    /// Its scenario, resolved (flown alone, it flies the same).
+    pub loaded: Loaded,
+}
+
+impl Fleet {
+    /// The ticks every vehicle flies.
+    pub fn ticks(&self) -> u64 {
+        self.vehicles.first().map_or(0, |v| v.loaded.scenario.ticks())
+    }
+}
+
+/// What a name or path holds: one vehicle's scenario, or a fleet.
+#[derive(Clone, Debug)]
+pub enum Plan {
+    /// A scenario.
+    One(Box<Loaded>),
+    /// Several vehicles.
+    Fleet(Fleet),
+}
+
+/// Names of the built-in fleets.
+pub fn builtin_names() -> impl Iterator<Item = &'static str> {
+    BUILTIN.iter().map(|(n, _)| *n)
+}
+
+/// A built-in scenario or fleet by name, or a file (a fleet if it has `[[vehicles]]`), with the
+/// `--set`s on it.
+pub fn load(name_or_path: &str, sets: &[String]) -> Result<Plan, ScenarioError> {
+    if let Some((name, src)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
+        return file::parse(&format!("builtin:{name}"), src, sets).map(Plan::Fleet);
+    }
+    if crate::scenario::builtin_names().any(|n| n == name_or_path) {
+        return crate::scenario::load(name_or_path, sets).map(|l| Plan::One(Box::new(l)));
+    }
+    let all = crate::scenario::builtin_names().chain(builtin_names());
+    let source = crate::scenario::read_file(name_or_path, "scenario", all)?;
+    if file::is_fleet_source(&source) {
+        return file::parse(name_or_path, &source, sets).map(Plan::Fleet);
+    }
+    crate::scenario::load(name_or_path, sets).map(|l| Plan::One(Box::new(l)))
+}
+
+#[cfg(test)]
+mod tests;

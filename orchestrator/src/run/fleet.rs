@@ -1,0 +1,221 @@
+//! A fleet's run, end to end (the run API's [`fly_fleet`]): each vehicle gets the folder a run of
+//! its scenario alone would (`vehicles/<name>/`: its resolved scenario, its parameter tables, its
+//! MCAP and `.rrd`, its `summary.json`), the fleet flies in one lockstep, and the fleet's folder
+//! gets what only the fleet has: `fleet.toml` (the file as given), `summary.json` (how it ended,
+//! a collision, the closest two vehicles came, the fleet's digest, each vehicle's figures) and
+//! the recordings of every vehicle together.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::{Options, Reporter, RunError, firmware, io, record};
+use crate::fleet::{Fleet, Interactions, Pair};
+use crate::flight::{Status, Stop};
+use crate::sim;
+use crate::summary::Summary;
+use crate::supervisor;
+use crate::tally::Tally;
+
+/// What a fleet's run leaves in its `summary.json`.
+#[derive(Debug, Serialize)]
+pub struct FleetSummary {
+    /// The fleet's name.
+    pub fleet: String,
+    /// `builtin:<name>` or the file.
+    pub origin: String,
+    /// `inprocess` or `multiprocess`.
+    pub mode: &'static str,
+    /// How the run ended (`collision` when two vehicles touched).
+    pub status: Status,
+    /// Why it ended early, naming the vehicle or the two that collided.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Ticks every vehicle flew.
+    pub ticks: u64,
+    /// Ticks the scenario asked for.
+    pub ticks_planned: u64,
+    /// Wall time of the lockstep, s (the slowest vehicle's, from its first tick).
+    pub wall_time_s: f64,
+    /// Fleet ticks (every vehicle advanced once) per wall second.
+    pub ticks_per_s: f64,
+    /// Vehicle ticks per wall second: `ticks_per_s` × vehicles.
+    pub vehicle_ticks_per_s: f64,
+    /// The two vehicles whose spheres touched, and when.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub collision: Option<Pair>,
+    /// The closest two vehicles came, centre to centre.
+    pub min_separation: Option<Pair>,
+    /// xxh3-128 over each vehicle's name and trace digest, in the fleet's order.
+    pub fleet_digest: String,
+    /// Each vehicle's figures (its own `summary.json` has all of them).
+    pub vehicles: Vec<VehicleLine>,
+    /// The fleet's own recordings, by kind.
+    pub recordings: std::collections::BTreeMap<String, String>,
+}
+
+/// One vehicle in the fleet's summary.
+#[derive(Debug, Serialize)]
+pub struct VehicleLine {
+    /// Its name.
+    pub name: String,
+    /// Its run folder.
+    pub folder: PathBuf,
+    /// Its own status.
+    pub status: Status,
+    /// Its trace digest.
+    pub trace_digest: String,
+    /// Its RMS position error over the settled window, m.
+    pub rms_error_m: crate::tally::Xyz,
+    /// Its lateral (x, y) RMS error over the settled window, m.
+    pub lateral_rms_error_m: f64,
+    /// Its largest tilt, deg.
+    pub max_tilt_deg: f64,
+}
+
+impl FleetSummary {
+    /// Writes `summary.json` into `dir`.
+    pub fn write(&self, dir: &Path) -> std::io::Result<()> {
+        let json = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join("summary.json"), json + "\n")
+    }
+}
+
+/// A reporter that keeps nothing: a vehicle's progress is the fleet's, said once.
+struct Quiet;
+impl Reporter for Quiet {
+    fn say(&mut self, _line: &str) {}
+}
+
+/// One flight of `fleet` into `dir` (which exists): every vehicle's folder and recordings, the
+/// lockstep, then the fleet's summary (written) and recordings.
+pub fn fly_fleet(
+    fleet: &Fleet,
+    dir: &Path,
+    opts: &Options,
+    stop: &Stop<'_>,
+    reporter: &mut dyn Reporter,
+) -> Result<(FleetSummary, Vec<Summary>), RunError> {
+    super::check(opts)?;
+    if opts.realtime.is_some() {
+        return Err(RunError::Options("--realtime paces one vehicle; a fleet runs as fast as it can".into()));
+    }
+    let mode = if opts.inprocess { "inprocess" } else { "multiprocess" };
+    // One live view shows one vehicle: a fleet records to files only.
+    let opts = &Options { live: Vec::new(), ..opts.clone() };
+    std::fs::write(dir.join("fleet.toml"), &fleet.source).map_err(io(format!("cannot write {}", dir.display())))?;
+    let mut folders = Vec::new();
+    let mut recordings = Vec::new();
+    let mut firmwares = Vec::new();
+    for m in &fleet.vehicles {
+        let commands = super::resolve_commands(&m.loaded, opts.inprocess)?;
+        firmwares.push(firmware::ensure_for(&m.loaded.scenario, &mut |line| reporter.say(line))?);
+        let vdir = dir.join("vehicles").join(&m.name);
+        std::fs::create_dir_all(&vdir).map_err(io(format!("cannot create {}", vdir.display())))?;
+        crate::flight::write_run_folder(&m.loaded.scenario, &vdir)
+            .map_err(io(format!("cannot write the run folder {}", vdir.display())))?;
+        recordings.push(record::start(&m.loaded, &vdir, mode, &commands, opts)?);
+        folders.push(vdir);
+    }
+    let mut quiet: Vec<Quiet> = fleet.vehicles.iter().map(|_| Quiet).collect();
+    let mut observers: Vec<record::RunObserver<'_, '_>> =
+        recordings.iter().zip(quiet.iter_mut()).map(|(r, q)| record::RunObserver::new(r.as_ref(), q)).collect();
+    let mut tallies: Vec<Tally> = fleet.vehicles.iter().map(|m| Tally::for_scenario(&m.loaded.scenario)).collect();
+    let names = fleet.vehicles.iter().map(|m| m.name.clone()).collect();
+    let radii = fleet.vehicles.iter().map(|m| m.radius_m).collect();
+    let period_s = fleet.vehicles[0].loaded.scenario.period_ns() as f64 * 1e-9;
+    let mut interactions = Interactions::new(names, radii, period_s);
+    let report = {
+        let mut refs: Vec<&mut dyn crate::Observer> =
+            observers.iter_mut().map(|o| o as &mut dyn crate::Observer).collect();
+        let mut progress = |k: u64| reporter.progress(k);
+        if opts.inprocess {
+            let vehicles: Vec<_> =
+                fleet.vehicles.iter().zip(&folders).map(|(m, d)| (&m.loaded.scenario, d.as_path())).collect();
+            sim::run_fleet(&vehicles, &mut tallies, &mut refs, &mut interactions, stop, &mut progress)?
+        } else {
+            let exe = super::builtin_exe()?;
+            let vehicles: Vec<_> = fleet
+                .vehicles
+                .iter()
+                .zip(&folders)
+                .map(|(m, d)| {
+                    let sup = supervisor::Options {
+                        run_dir: d,
+                        builtin_exe: &exe,
+                        verbose: opts.verbose,
+                        stop: *stop,
+                        wait: m.loaded.scenario.run.wait_strategy(),
+                        realtime: None,
+                    };
+                    (&m.loaded, sup)
+                })
+                .collect();
+            supervisor::run_fleet(&vehicles, &mut tallies, &mut refs, &mut interactions, &mut progress)?
+        }
+    };
+    let wall_time_s = report.reports.iter().map(|r| r.wall_time_s).fold(0.0, f64::max);
+    let mut summaries = Vec::new();
+    let mut lines = Vec::new();
+    let mut pending = Vec::new();
+    for (i, (r, observer)) in report.reports.into_iter().zip(observers).enumerate() {
+        let m = &fleet.vehicles[i];
+        let mut summary = Summary::of_report(&m.loaded.scenario, &m.loaded.origin, mode, r, &tallies[i]);
+        summary.sched = opts.sched.clone();
+        let (recording_error, _) = observer.into_summary(&mut summary);
+        pending.push((summary, recording_error));
+    }
+    for (i, (((mut summary, recording_error), recording), built)) in
+        pending.into_iter().zip(recordings).zip(firmwares).enumerate()
+    {
+        let (m, vdir) = (&fleet.vehicles[i], &folders[i]);
+        if let (Some(built), Some(rec)) = (&built, &recording) {
+            record::join_blackbox(vdir, &built.decoder, rec, &mut summary, reporter);
+        }
+        if let Some(rec) = recording {
+            record::finish(rec, recording_error, &mut summary, reporter);
+        }
+        summary.write(vdir).map_err(io(format!("cannot write {}/summary.json", vdir.display())))?;
+        lines.push(VehicleLine {
+            name: m.name.clone(),
+            folder: vdir.clone(),
+            status: summary.status,
+            trace_digest: summary.trace_digest.clone(),
+            rms_error_m: summary.metrics.rms_error_m,
+            lateral_rms_error_m: summary.metrics.lateral_rms_error_m,
+            max_tilt_deg: summary.metrics.max_tilt_deg,
+        });
+        summaries.push(summary);
+    }
+    let ticks_per_s = if wall_time_s > 0.0 { report.ticks as f64 / wall_time_s } else { 0.0 };
+    let fleet_summary = FleetSummary {
+        fleet: fleet.name.clone(),
+        origin: fleet.origin.clone(),
+        mode,
+        status: report.status,
+        reason: report.reason,
+        ticks: report.ticks,
+        ticks_planned: fleet.ticks(),
+        wall_time_s,
+        ticks_per_s,
+        vehicle_ticks_per_s: ticks_per_s * fleet.vehicles.len() as f64,
+        collision: interactions.collision.clone(),
+        min_separation: interactions.min_separation.clone(),
+        fleet_digest: fleet_digest(&lines),
+        vehicles: lines,
+        recordings: Default::default(),
+    };
+    fleet_summary.write(dir).map_err(io(format!("cannot write {}/summary.json", dir.display())))?;
+    Ok((fleet_summary, summaries))
+}
+
+/// xxh3-128 over each vehicle's name and digest, in order.
+pub fn fleet_digest(lines: &[VehicleLine]) -> String {
+    let mut h = xxhash_rust::xxh3::Xxh3::new();
+    for l in lines {
+        h.update(l.name.as_bytes());
+        h.update(&[0]);
+        h.update(l.trace_digest.as_bytes());
+    }
+    format!("{:032x}", h.digest128())
+}

@@ -1,0 +1,145 @@
+//! A fleet's processes: every vehicle's three roles on a bus of its own (its own prefix, so its
+//! services are its own), one driver per vehicle, all driven a tick at a time by the fleet's
+//! lockstep from this one thread. No driver naps (a nap would hold every other vehicle): each
+//! waits on its own vehicle's samples only when that vehicle owes the tick the fleet is at.
+
+use std::time::Duration;
+
+use lockstep::Role;
+use trace::{Event, Level};
+
+use super::{LastTicks, Options, SetupError, Status, collect, driver, launch, prepare_run_dir, resolve_command};
+use crate::Observer;
+use crate::bus::{Bus, BusSettings};
+use crate::fleet::Interactions;
+use crate::fleet::lockstep::FleetReport;
+use crate::flight::{Ending, Flight};
+use crate::scenario::Loaded;
+use crate::tally::Tally;
+use crate::world::World;
+
+/// Flies vehicle `i`'s `vehicles[i]` (its scenario and its options, the run folder among them)
+/// with each role in its own process, every vehicle a tick at a time.
+pub fn run_fleet(
+    vehicles: &[(&Loaded, Options<'_>)],
+    tallies: &mut [Tally],
+    observers: &mut [&mut dyn Observer],
+    fleet: &mut Interactions,
+    progress: &mut dyn FnMut(u64),
+) -> Result<FleetReport, SetupError> {
+    let mut commands = Vec::new();
+    let mut dirs = Vec::new();
+    let mut buses = Vec::new();
+    for (loaded, opts) in vehicles {
+        let c: Vec<(Role, Vec<String>)> = Role::ALL
+            .iter()
+            .map(|&role| resolve_command(loaded, role, opts.builtin_exe).map(|c| (role, c)))
+            .collect::<Result<_, _>>()?;
+        commands.push(c);
+        dirs.push(prepare_run_dir(opts.run_dir)?);
+        let window_ticks = loaded.scenario.run.window_ticks as usize;
+        buses.push(Bus::create(&crate::bus::unique_prefix(), BusSettings { window_ticks, ..BusSettings::default() })?);
+    }
+    if let Some(bus) = buses.first() {
+        crate::bus::sweep_dead_runs(&bus.config);
+    }
+    let mut launchers: Vec<launch::Launcher<'_>> = vehicles
+        .iter()
+        .zip(dirs)
+        .zip(&buses)
+        .map(|(((loaded, opts), (log_dir, params_dir)), bus)| launch::Launcher {
+            opts,
+            origin: loaded.origin.clone(),
+            prefix: bus.prefix.clone(),
+            log_dir,
+            params_dir,
+            procs: Vec::new(),
+            declared: [0; 3],
+        })
+        .collect();
+    let mut flights: Vec<Flight<'_>> = vehicles
+        .iter()
+        .zip(tallies.iter_mut().zip(observers.iter_mut()))
+        .map(|((loaded, _), (tally, observer))| Flight::new(&loaded.scenario, tally, &mut **observer))
+        .collect();
+    let mut last = vec![LastTicks::default(); vehicles.len()];
+    let outcome = supervise(vehicles, &buses, &commands, &mut launchers, &mut last, &mut flights, fleet, progress);
+    let completed = matches!(&outcome, Ok(r) if r.status == Status::Completed);
+    for ((loaded, _), bus) in vehicles.iter().zip(&buses) {
+        if !completed && let Ok(clock) = bus.tick.output() {
+            let stop = World::new(&loaded.scenario).stop(u64::MAX);
+            let _ = clock.publish(&lockstep::samples::ClockSample::single(stop));
+        }
+    }
+    for launcher in &mut launchers {
+        launcher.reap(if completed { Duration::from_secs(5) } else { Duration::from_millis(300) });
+    }
+    for bus in buses {
+        bus.close();
+    }
+    let mut report = outcome?;
+    for ((r, launcher), last) in report.reports.iter_mut().zip(launchers).zip(&last) {
+        r.components = launcher.reports(last);
+    }
+    Ok(report)
+}
+
+/// Starts every vehicle's processes, waits for their hellos and flies the fleet's lockstep.
+#[allow(clippy::too_many_arguments)]
+fn supervise(
+    vehicles: &[(&Loaded, Options<'_>)],
+    buses: &[Bus],
+    commands: &[Vec<(Role, Vec<String>)>],
+    launchers: &mut [launch::Launcher<'_>],
+    last: &mut [LastTicks],
+    flights: &mut [Flight<'_>],
+    fleet: &mut Interactions,
+    progress: &mut dyn FnMut(u64),
+) -> Result<FleetReport, SetupError> {
+    // Every port of the orchestrator is open before any process starts (a hello is not kept).
+    let mut ports = Vec::with_capacity(vehicles.len());
+    for ((_, opts), bus) in vehicles.iter().zip(buses) {
+        let mut clock = bus.tick.output()?;
+        clock.set_wait(opts.wait);
+        let inputs = collect::Inputs {
+            states: bus.state.passive()?,
+            measurements: bus.measurement.passive()?,
+            estimates: bus.estimate.passive()?,
+            commands: bus.command.input()?,
+        };
+        ports.push((clock, (inputs, bus.hello.input()?)));
+    }
+    for ((launcher, commands), flight) in launchers.iter_mut().zip(commands).zip(flights.iter_mut()) {
+        for (role, command) in commands {
+            let p = launcher.spawn(*role, command, false)?;
+            flight.event(Event {
+                t_ns: 0,
+                tick: 0,
+                level: Level::Info,
+                source: role.name().into(),
+                message: format!("started (pid {}): {}", p.child.id(), command.join(" ")),
+            });
+            launcher.procs.push(p);
+        }
+    }
+    let mut drivers = Vec::with_capacity(vehicles.len());
+    let parts = vehicles.iter().zip(buses).zip(launchers.iter_mut()).zip(ports);
+    for ((((loaded, opts), bus), launcher), (clock, inputs)) in parts {
+        drivers.push(driver::Driver::new(&loaded.scenario, opts, bus, clock, inputs, launcher).without_naps());
+    }
+    for (i, (d, flight)) in drivers.iter_mut().zip(flights.iter_mut()).enumerate() {
+        if let Some(reason) = d.start(flight)? {
+            let stop = &vehicles[i].1.stop;
+            let interrupted = stop.interrupted.load(std::sync::atomic::Ordering::Relaxed);
+            let status = if interrupted { Status::Interrupted } else { Status::Aborted };
+            let reason = format!("vehicle {}: {reason}", fleet.names()[i]);
+            return Ok(crate::fleet::lockstep::refused(&mut drivers, flights, Ending { status, reason, lost: None }));
+        }
+    }
+    let stop = vehicles[0].1.stop;
+    let report = crate::fleet::lockstep::fly(&mut drivers, flights, fleet, &stop, progress);
+    for (l, d) in last.iter_mut().zip(&drivers) {
+        *l = d.last_ticks();
+    }
+    report
+}
