@@ -1,0 +1,208 @@
+//! Fleets: several vehicles in one lockstep (`[[vehicles]]`), each vehicle its own scenario and
+//! components. What must hold: multi-process equals in-process with faults on, each vehicle
+//! flies as it would alone, the formation keeps its single-vehicle figure, a collision ends the
+//! run naming both vehicles and the tick, and a vehicle's bad field is named where it was written.
+
+mod common;
+
+use std::path::Path;
+
+use common::TempDir;
+use serde_json::Value;
+
+fn fly(args: &[&str], out: &Path, codes: &[i32]) -> Value {
+    common::run_for_summary(args, out, codes)
+}
+
+fn vehicle_summary(fleet_dir: &Path, name: &str) -> Value {
+    let text = std::fs::read_to_string(fleet_dir.join("vehicles").join(name).join("summary.json")).expect("summary");
+    serde_json::from_str(&text).expect("json")
+}
+
+fn digests(s: &Value) -> Vec<(String, String)> {
+    s["vehicles"]
+        .as_array()
+        .expect("vehicles")
+        .iter()
+        .map(|v| (v["name"].as_str().unwrap().to_string(), v["trace_digest"].as_str().unwrap().to_string()))
+        .collect()
+}
+
+#[test]
+fn a_fleet_with_faults_flies_alike_in_process_and_multi_process_and_each_vehicle_as_it_would_alone() {
+    let dir = TempDir::new("fleet-faults");
+    let file = common::root().join("tests/fleet-faults.toml");
+    let file = file.to_str().unwrap();
+    let inproc = fly(&["run", file, "--inprocess"], &dir.path("in"), &[0]);
+    let multi = fly(&["run", file], &dir.path("multi"), &[0]);
+    assert_eq!(inproc["status"], "completed");
+    assert_eq!(digests(&inproc), digests(&multi), "every vehicle's digest, in-process and multi-process");
+    assert_eq!(inproc["fleet_digest"], multi["fleet_digest"]);
+    assert_eq!(inproc["min_separation"], multi["min_separation"]);
+    assert_eq!(digests(&inproc).len(), 4);
+
+    // The faults are each vehicle's own: `a` has the top level's, `b` its controller crash (its
+    // process restarted once while the others flew on), `c` none.
+    let a = vehicle_summary(&dir.path("multi"), "a");
+    let kinds: Vec<&String> = a["fault_counts"].as_object().expect("counts").keys().collect();
+    for kind in ["delayed", "drop", "stall", "sensor"] {
+        assert!(kinds.iter().any(|k| k.as_str() == kind), "vehicle a saw no {kind} fault: {kinds:?}");
+    }
+    let b = vehicle_summary(&dir.path("multi"), "b");
+    let restarts: Vec<u64> = b["components"].as_array().unwrap().iter().map(|c| c["restarts"].as_u64().unwrap()).collect();
+    assert_eq!(restarts.iter().sum::<u64>(), 1, "b's controller restarted once: {restarts:?}");
+    for other in ["a", "c", "d"] {
+        let s = vehicle_summary(&dir.path("multi"), other);
+        let n: u64 = s["components"].as_array().unwrap().iter().map(|c| c["restarts"].as_u64().unwrap()).sum();
+        assert_eq!(n, if other == "a" { 2 } else { 0 }, "{other}'s restarts are its own faults'");
+    }
+    let c = vehicle_summary(&dir.path("in"), "c");
+    assert!(c["fault_counts"].as_object().unwrap().is_empty(), "c flies with no fault: {}", c["fault_counts"]);
+
+    // Each vehicle's folder holds the scenario it flew: flown alone, it flies the same bits.
+    for (name, digest) in digests(&inproc) {
+        let alone = dir.path(&format!("alone-{name}"));
+        let scenario = dir.path("in").join("vehicles").join(&name).join("scenario.toml");
+        let s = fly(&["run", scenario.to_str().unwrap(), "--inprocess", "--no-record"], &alone, &[0]);
+        assert_eq!(s["trace_digest"].as_str().unwrap(), digest, "vehicle {name} alone");
+    }
+
+    // `d`'s rotor fault is d's: without it, only d's flight changes.
+    let healthy = fly(&["run", file, "--inprocess", "--no-record", "--set", "vehicles.d.faults=[]"], &dir.path("healthy"), &[0]);
+    let (with, without) = (digests(&inproc), digests(&healthy));
+    for ((name, a), (_, b)) in with.iter().zip(&without) {
+        assert_eq!(a == b, name != "d", "vehicle {name}: the rotor fault is d's alone");
+    }
+}
+
+#[test]
+fn formation_4_keeps_each_vehicle_within_its_single_vehicle_figure_and_two_meters_apart() {
+    let dir = TempDir::new("fleet-formation");
+    let fleet = fly(&["run", "formation-4", "--inprocess", "--no-record"], &dir.path("fleet"), &[0]);
+    assert_eq!(fleet["status"], "completed");
+    assert!(fleet.get("collision").is_none());
+    // The square is 2 m a side; each vehicle tracks its corner to within centimetres.
+    let sep = fleet["min_separation"]["distance_m"].as_f64().unwrap();
+    assert!((1.9..2.0).contains(&sep), "min separation {sep} m");
+    // The single-vehicle figure: the fleet's defaults flown alone (vehicle ne's scenario moved
+    // back to the centre, on the fleet's seed).
+    let ne = dir.path("fleet").join("vehicles/ne/scenario.toml");
+    let single = fly(
+        &[
+            "run",
+            ne.to_str().unwrap(),
+            "--inprocess",
+            "--no-record",
+            "--set",
+            "seed=1",
+            "--set",
+            "reference.center_m=[0.0, 0.0, 0.0]",
+            "--set",
+            "initial.pos_world_m=[0.5, 0.0, 0.0]",
+            "--set",
+            "estimator.ekf.initial_pos_world_m=[0.5, 0.0, 0.0]",
+        ],
+        &dir.path("single"),
+        &[0],
+    );
+    let alone = single["lateral_rms_error_m"].as_f64().unwrap();
+    assert!(alone > 0.0 && alone < 0.05, "the single Hummingbird tracks: {alone} m");
+    for v in fleet["vehicles"].as_array().unwrap() {
+        let rms = v["lateral_rms_error_m"].as_f64().unwrap();
+        assert!(rms <= 1.5 * alone, "{}: lateral RMS {rms} m against {alone} m alone", v["name"]);
+    }
+}
+
+const HEAD_ON: &str = r#"
+name = "head-on"
+duration_s = 6.0
+seed = 3
+
+[fleet]
+radius_m = 0.25
+
+[wind]
+kind = "none"
+
+[controller]
+sliding_mode = true
+
+[[vehicles]]
+name = "left"
+initial.pos_world_m = [-2.0, 0.0, 1.0]
+reference = { kind = "waypoints", points = [{ at_s = 1.0, pos_m = [-2.0, 0.0, 1.0] }, { at_s = 5.0, pos_m = [2.0, 0.0, 1.0] }] }
+
+[[vehicles]]
+name = "right"
+initial.pos_world_m = [2.0, 0.0, 1.0]
+reference = { kind = "waypoints", points = [{ at_s = 1.0, pos_m = [2.0, 0.0, 1.0] }, { at_s = 5.0, pos_m = [-2.0, 0.0, 1.0] }] }
+"#;
+
+#[test]
+fn two_vehicles_steered_into_each_other_end_the_run_as_a_collision_naming_both_and_the_tick() {
+    let dir = TempDir::new("fleet-collision");
+    let file = dir.path("head-on.toml");
+    std::fs::write(&file, HEAD_ON).unwrap();
+    let file = file.to_str().unwrap();
+    let inproc = fly(&["run", file, "--inprocess"], &dir.path("in"), &[4]);
+    let multi = fly(&["run", file], &dir.path("multi"), &[4]);
+    for s in [&inproc, &multi] {
+        assert_eq!(s["status"], "collision");
+        let c = &s["collision"];
+        assert_eq!(c["vehicles"], serde_json::json!(["left", "right"]));
+        let tick = c["tick"].as_u64().unwrap();
+        // They meet half way, at 3 s, closing at up to 2 × 2.46 m/s: inside 0.5 m some 0.1 s before.
+        assert!((2700..3000).contains(&tick), "collision at tick {tick}");
+        assert!(c["distance_m"].as_f64().unwrap() < 0.5);
+        assert_eq!(s["ticks"].as_u64().unwrap(), tick + 1, "every vehicle stopped at the collision's tick");
+        let reason = s["reason"].as_str().unwrap();
+        assert!(reason.contains("left and right collided at tick") && reason.contains(&tick.to_string()), "{reason}");
+    }
+    assert_eq!(inproc["collision"], multi["collision"], "the same tick, either way");
+    assert_eq!(digests(&inproc), digests(&multi));
+    // Each vehicle's recording is finalized and says why it stopped.
+    let left = vehicle_summary(&dir.path("multi"), "left");
+    assert_eq!(left["status"], "collision");
+    assert!(left["recordings"]["mcap"].as_str().is_some_and(|p| Path::new(p).is_file()));
+    // Apart by a metre in height, they pass.
+    let passing = fly(&["run", file, "--inprocess", "--no-record", "--set", "vehicles.right.initial.pos_world_m=[2.0, 0.0, 2.0]", "--set", "vehicles.right.reference.points=[{ at_s = 1.0, pos_m = [2.0, 0.0, 2.0] }, { at_s = 5.0, pos_m = [-2.0, 0.0, 2.0] }]"], &dir.path("passing"), &[0]);
+    let sep = passing["min_separation"]["distance_m"].as_f64().unwrap();
+    assert!((0.9..1.01).contains(&sep), "they pass a metre apart: {sep} m");
+}
+
+#[test]
+fn swarm_16_flies_alike_in_process_and_multi_process_with_a_crash_on_one_vehicle() {
+    let dir = TempDir::new("fleet-swarm");
+    let crash = r#"vehicles.v05.faults=[{ kind = "crash", role = "estimator", at_s = 2.0, restart_after_ticks = 50 }]"#;
+    let args = |mode: &'static [&'static str]| {
+        let mut a = vec!["run", "swarm-16", "--no-record", "--set", "duration_s=8.0", "--set", crash];
+        a.extend_from_slice(mode);
+        a
+    };
+    let inproc = fly(&args(&["--inprocess"]), &dir.path("in"), &[0]);
+    let multi = fly(&args(&[]), &dir.path("multi"), &[0]);
+    assert_eq!(digests(&inproc).len(), 16);
+    assert_eq!(digests(&inproc), digests(&multi));
+    let sep = inproc["min_separation"]["distance_m"].as_f64().unwrap();
+    assert!(sep > 0.5, "the crossing keeps them apart: {sep} m");
+    let v05 = vehicle_summary(&dir.path("multi"), "v05");
+    let restarts: u64 = v05["components"].as_array().unwrap().iter().map(|c| c["restarts"].as_u64().unwrap()).sum();
+    assert_eq!(restarts, 1);
+}
+
+#[test]
+fn a_fleet_refuses_a_vehicle_field_naming_where_it_was_written() {
+    let dir = TempDir::new("fleet-check");
+    let bad = HEAD_ON.replace("name = \"right\"\n", "name = \"right\"\nplant.mass_kg = -1.0\n");
+    let file = dir.path("bad.toml");
+    std::fs::write(&file, &bad).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_quadbench"))
+        .args(["run", file.to_str().unwrap(), "--inprocess", "--out", dir.path("out").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let line = bad.lines().position(|l| l.contains("mass_kg")).unwrap() + 1;
+    assert!(!o.status.success());
+    assert!(err.contains(&format!("bad.toml:{line}: vehicles[1].plant.mass_kg")), "{err}");
+    assert!(!dir.path("out").exists(), "nothing is made for a fleet that does not load");
+}
