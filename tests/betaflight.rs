@@ -517,3 +517,51 @@ fn a_killed_betaflight_run_is_recovered_up_to_its_last_tick_and_leaves_no_firmwa
         .collect();
     assert!(left.is_empty(), "firmware processes left running in {}: {left:?}", folder.display());
 }
+
+/// One vehicle of a fleet's run: its summary and its recorded ticks.
+fn fleet_vehicle(run: &Path, name: &str) -> (serde_json::Value, Vec<trace::TickRecord>) {
+    let dir = run.join("vehicles").join(name);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary")).expect("json");
+    let mcap = summary["recordings"]["mcap"].as_str().expect("mcap").to_string();
+    (summary, recording::mcap_in::read(Path::new(&mcap)).expect("MCAP reads").ticks)
+}
+
+#[test]
+fn two_firmwares_fly_side_by_side_in_one_lockstep_within_the_hover_bars_and_repeat_bit_for_bit() {
+    firmware();
+    let dir = common::TempDir::new("betaflight-pair");
+    let fly = |mode: &[&str], out: &str| {
+        let mut args = vec!["run", "betaflight-pair"];
+        args.extend_from_slice(mode);
+        common::run_for_summary(&args, &dir.path(out), &[0])
+    };
+    let runs = [fly(&["--inprocess"], "in"), fly(&["--inprocess"], "again"), fly(&[], "multi")];
+    let digests: Vec<&serde_json::Value> = runs.iter().map(|s| &s["fleet_digest"]).collect();
+    assert!(digests.iter().all(|d| *d == digests[0]), "in-process twice and multi-process: {digests:?}");
+    for (name, y_m) in [("left", 0.5), ("right", -0.5)] {
+        let (summary, ticks) = fleet_vehicle(&dir.path("in"), name);
+        assert_eq!(summary["status"], "completed", "{name}");
+        // The hover's bars, each around its own point of the pair.
+        let hover = &ticks[9_500..29_500];
+        let rms = |f: &dyn Fn(&trace::TickRecord) -> f64| {
+            (hover.iter().map(|r| f(r).powi(2)).sum::<f64>() / hover.len() as f64).sqrt()
+        };
+        let altitude = rms(&|r| r.state.pos_world_m[2] - 1.0);
+        let drift = rms(&|r| r.state.pos_world_m[0].hypot(r.state.pos_world_m[1] - y_m));
+        println!("betaflight pair, {name}: altitude RMS {altitude:.4} m, drift RMS {drift:.4} m");
+        assert!(
+            altitude <= 0.05 && drift <= 0.10,
+            "{name}: altitude {altitude} m (bar 5 cm), drift {drift} m (bar 10 cm)"
+        );
+        let end = ticks.last().expect("ticks");
+        assert!(end.state.pos_world_m[2] < 0.02 && end.command.rotor_cmd[..4] == [0.0; 4], "{name}: landed, disarmed");
+        // Each firmware its own blackbox log, the same byte for byte when flown again.
+        let log = |run: &str| std::fs::read(dir.path(run).join("vehicles").join(name).join("betaflight/LOG00001.BFL"));
+        let first = log("in").expect("its blackbox");
+        assert!(first.len() > 10_000, "{name}: a blackbox log of {} bytes", first.len());
+        assert_eq!(first, log("again").expect("again"), "{name}: its log repeats");
+    }
+    let sep = runs[0]["min_separation"]["distance_m"].as_f64().expect("separation");
+    assert!((0.9..1.1).contains(&sep), "a metre apart: {sep} m");
+}

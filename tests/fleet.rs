@@ -2,6 +2,8 @@
 //! components. What must hold: multi-process equals in-process with faults on, each vehicle
 //! flies as it would alone, the formation keeps its single-vehicle figure, a collision ends the
 //! run naming both vehicles and the tick, and a vehicle's bad field is named where it was written.
+// Helpers outside #[test] functions panic on purpose too: a failed set-up is a failed test.
+#![allow(clippy::expect_used)]
 
 mod common;
 
@@ -24,7 +26,12 @@ fn digests(s: &Value) -> Vec<(String, String)> {
         .as_array()
         .expect("vehicles")
         .iter()
-        .map(|v| (v["name"].as_str().unwrap().to_string(), v["trace_digest"].as_str().unwrap().to_string()))
+        .map(|v| {
+            (
+                v["name"].as_str().expect("as the run wrote it").to_string(),
+                v["trace_digest"].as_str().expect("as the run wrote it").to_string(),
+            )
+        })
         .collect()
 }
 
@@ -32,7 +39,7 @@ fn digests(s: &Value) -> Vec<(String, String)> {
 fn a_fleet_with_faults_flies_alike_in_process_and_multi_process_and_each_vehicle_as_it_would_alone() {
     let dir = TempDir::new("fleet-faults");
     let file = common::root().join("tests/fleet-faults.toml");
-    let file = file.to_str().unwrap();
+    let file = file.to_str().expect("as the run wrote it");
     let inproc = fly(&["run", file, "--inprocess"], &dir.path("in"), &[0]);
     let multi = fly(&["run", file], &dir.path("multi"), &[0]);
     assert_eq!(inproc["status"], "completed");
@@ -49,26 +56,42 @@ fn a_fleet_with_faults_flies_alike_in_process_and_multi_process_and_each_vehicle
         assert!(kinds.iter().any(|k| k.as_str() == kind), "vehicle a saw no {kind} fault: {kinds:?}");
     }
     let b = vehicle_summary(&dir.path("multi"), "b");
-    let restarts: Vec<u64> = b["components"].as_array().unwrap().iter().map(|c| c["restarts"].as_u64().unwrap()).collect();
+    let restarts: Vec<u64> = b["components"]
+        .as_array()
+        .expect("as the run wrote it")
+        .iter()
+        .map(|c| c["restarts"].as_u64().expect("as the run wrote it"))
+        .collect();
     assert_eq!(restarts.iter().sum::<u64>(), 1, "b's controller restarted once: {restarts:?}");
     for other in ["a", "c", "d"] {
         let s = vehicle_summary(&dir.path("multi"), other);
-        let n: u64 = s["components"].as_array().unwrap().iter().map(|c| c["restarts"].as_u64().unwrap()).sum();
+        let n: u64 = s["components"]
+            .as_array()
+            .expect("as the run wrote it")
+            .iter()
+            .map(|c| c["restarts"].as_u64().expect("as the run wrote it"))
+            .sum();
         assert_eq!(n, if other == "a" { 2 } else { 0 }, "{other}'s restarts are its own faults'");
     }
     let c = vehicle_summary(&dir.path("in"), "c");
-    assert!(c["fault_counts"].as_object().unwrap().is_empty(), "c flies with no fault: {}", c["fault_counts"]);
+    assert!(
+        c["fault_counts"].as_object().expect("as the run wrote it").is_empty(),
+        "c flies with no fault: {}",
+        c["fault_counts"]
+    );
 
     // Each vehicle's folder holds the scenario it flew: flown alone, it flies the same bits.
     for (name, digest) in digests(&inproc) {
         let alone = dir.path(&format!("alone-{name}"));
         let scenario = dir.path("in").join("vehicles").join(&name).join("scenario.toml");
-        let s = fly(&["run", scenario.to_str().unwrap(), "--inprocess", "--no-record"], &alone, &[0]);
-        assert_eq!(s["trace_digest"].as_str().unwrap(), digest, "vehicle {name} alone");
+        let s =
+            fly(&["run", scenario.to_str().expect("as the run wrote it"), "--inprocess", "--no-record"], &alone, &[0]);
+        assert_eq!(s["trace_digest"].as_str().expect("as the run wrote it"), digest, "vehicle {name} alone");
     }
 
     // `d`'s rotor fault is d's: without it, only d's flight changes.
-    let healthy = fly(&["run", file, "--inprocess", "--no-record", "--set", "vehicles.d.faults=[]"], &dir.path("healthy"), &[0]);
+    let healthy =
+        fly(&["run", file, "--inprocess", "--no-record", "--set", "vehicles.d.faults=[]"], &dir.path("healthy"), &[0]);
     let (with, without) = (digests(&inproc), digests(&healthy));
     for ((name, a), (_, b)) in with.iter().zip(&without) {
         assert_eq!(a == b, name != "d", "vehicle {name}: the rotor fault is d's alone");
@@ -82,7 +105,7 @@ fn formation_4_keeps_each_vehicle_within_its_single_vehicle_figure_and_two_meter
     assert_eq!(fleet["status"], "completed");
     assert!(fleet.get("collision").is_none());
     // The square is 2 m a side; each vehicle tracks its corner to within centimetres.
-    let sep = fleet["min_separation"]["distance_m"].as_f64().unwrap();
+    let sep = fleet["min_separation"]["distance_m"].as_f64().expect("as the run wrote it");
     assert!((1.9..2.0).contains(&sep), "min separation {sep} m");
     // The single-vehicle figure: the fleet's defaults flown alone (vehicle ne's scenario moved
     // back to the centre, on the fleet's seed).
@@ -90,7 +113,7 @@ fn formation_4_keeps_each_vehicle_within_its_single_vehicle_figure_and_two_meter
     let single = fly(
         &[
             "run",
-            ne.to_str().unwrap(),
+            ne.to_str().expect("as the run wrote it"),
             "--inprocess",
             "--no-record",
             "--set",
@@ -105,10 +128,10 @@ fn formation_4_keeps_each_vehicle_within_its_single_vehicle_figure_and_two_meter
         &dir.path("single"),
         &[0],
     );
-    let alone = single["lateral_rms_error_m"].as_f64().unwrap();
+    let alone = single["lateral_rms_error_m"].as_f64().expect("as the run wrote it");
     assert!(alone > 0.0 && alone < 0.05, "the single Hummingbird tracks: {alone} m");
-    for v in fleet["vehicles"].as_array().unwrap() {
-        let rms = v["lateral_rms_error_m"].as_f64().unwrap();
+    for v in fleet["vehicles"].as_array().expect("as the run wrote it") {
+        let rms = v["lateral_rms_error_m"].as_f64().expect("as the run wrote it");
         assert!(rms <= 1.5 * alone, "{}: lateral RMS {rms} m against {alone} m alone", v["name"]);
     }
 }
@@ -142,20 +165,24 @@ reference = { kind = "waypoints", points = [{ at_s = 1.0, pos_m = [2.0, 0.0, 1.0
 fn two_vehicles_steered_into_each_other_end_the_run_as_a_collision_naming_both_and_the_tick() {
     let dir = TempDir::new("fleet-collision");
     let file = dir.path("head-on.toml");
-    std::fs::write(&file, HEAD_ON).unwrap();
-    let file = file.to_str().unwrap();
+    std::fs::write(&file, HEAD_ON).expect("as the run wrote it");
+    let file = file.to_str().expect("as the run wrote it");
     let inproc = fly(&["run", file, "--inprocess"], &dir.path("in"), &[4]);
     let multi = fly(&["run", file], &dir.path("multi"), &[4]);
     for s in [&inproc, &multi] {
         assert_eq!(s["status"], "collision");
         let c = &s["collision"];
         assert_eq!(c["vehicles"], serde_json::json!(["left", "right"]));
-        let tick = c["tick"].as_u64().unwrap();
+        let tick = c["tick"].as_u64().expect("as the run wrote it");
         // They meet half way, at 3 s, closing at up to 2 × 2.46 m/s: inside 0.5 m some 0.1 s before.
         assert!((2700..3000).contains(&tick), "collision at tick {tick}");
-        assert!(c["distance_m"].as_f64().unwrap() < 0.5);
-        assert_eq!(s["ticks"].as_u64().unwrap(), tick + 1, "every vehicle stopped at the collision's tick");
-        let reason = s["reason"].as_str().unwrap();
+        assert!(c["distance_m"].as_f64().expect("as the run wrote it") < 0.5);
+        assert_eq!(
+            s["ticks"].as_u64().expect("as the run wrote it"),
+            tick + 1,
+            "every vehicle stopped at the collision's tick"
+        );
+        let reason = s["reason"].as_str().expect("as the run wrote it");
         assert!(reason.contains("left and right collided at tick") && reason.contains(&tick.to_string()), "{reason}");
     }
     assert_eq!(inproc["collision"], multi["collision"], "the same tick, either way");
@@ -165,8 +192,21 @@ fn two_vehicles_steered_into_each_other_end_the_run_as_a_collision_naming_both_a
     assert_eq!(left["status"], "collision");
     assert!(left["recordings"]["mcap"].as_str().is_some_and(|p| Path::new(p).is_file()));
     // Apart by a metre in height, they pass.
-    let passing = fly(&["run", file, "--inprocess", "--no-record", "--set", "vehicles.right.initial.pos_world_m=[2.0, 0.0, 2.0]", "--set", "vehicles.right.reference.points=[{ at_s = 1.0, pos_m = [2.0, 0.0, 2.0] }, { at_s = 5.0, pos_m = [-2.0, 0.0, 2.0] }]"], &dir.path("passing"), &[0]);
-    let sep = passing["min_separation"]["distance_m"].as_f64().unwrap();
+    let passing = fly(
+        &[
+            "run",
+            file,
+            "--inprocess",
+            "--no-record",
+            "--set",
+            "vehicles.right.initial.pos_world_m=[2.0, 0.0, 2.0]",
+            "--set",
+            "vehicles.right.reference.points=[{ at_s = 1.0, pos_m = [2.0, 0.0, 2.0] }, { at_s = 5.0, pos_m = [-2.0, 0.0, 2.0] }]",
+        ],
+        &dir.path("passing"),
+        &[0],
+    );
+    let sep = passing["min_separation"]["distance_m"].as_f64().expect("as the run wrote it");
     assert!((0.9..1.01).contains(&sep), "they pass a metre apart: {sep} m");
 }
 
@@ -183,10 +223,15 @@ fn swarm_16_flies_alike_in_process_and_multi_process_with_a_crash_on_one_vehicle
     let multi = fly(&args(&[]), &dir.path("multi"), &[0]);
     assert_eq!(digests(&inproc).len(), 16);
     assert_eq!(digests(&inproc), digests(&multi));
-    let sep = inproc["min_separation"]["distance_m"].as_f64().unwrap();
+    let sep = inproc["min_separation"]["distance_m"].as_f64().expect("as the run wrote it");
     assert!(sep > 0.5, "the crossing keeps them apart: {sep} m");
     let v05 = vehicle_summary(&dir.path("multi"), "v05");
-    let restarts: u64 = v05["components"].as_array().unwrap().iter().map(|c| c["restarts"].as_u64().unwrap()).sum();
+    let restarts: u64 = v05["components"]
+        .as_array()
+        .expect("as the run wrote it")
+        .iter()
+        .map(|c| c["restarts"].as_u64().expect("as the run wrote it"))
+        .sum();
     assert_eq!(restarts, 1);
 }
 
@@ -195,13 +240,19 @@ fn a_fleet_refuses_a_vehicle_field_naming_where_it_was_written() {
     let dir = TempDir::new("fleet-check");
     let bad = HEAD_ON.replace("name = \"right\"\n", "name = \"right\"\nplant.mass_kg = -1.0\n");
     let file = dir.path("bad.toml");
-    std::fs::write(&file, &bad).unwrap();
+    std::fs::write(&file, &bad).expect("as the run wrote it");
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_quadbench"))
-        .args(["run", file.to_str().unwrap(), "--inprocess", "--out", dir.path("out").to_str().unwrap()])
+        .args([
+            "run",
+            file.to_str().expect("as the run wrote it"),
+            "--inprocess",
+            "--out",
+            dir.path("out").to_str().expect("as the run wrote it"),
+        ])
         .output()
-        .unwrap();
+        .expect("as the run wrote it");
     let err = String::from_utf8_lossy(&o.stderr);
-    let line = bad.lines().position(|l| l.contains("mass_kg")).unwrap() + 1;
+    let line = bad.lines().position(|l| l.contains("mass_kg")).expect("as the run wrote it") + 1;
     assert!(!o.status.success());
     assert!(err.contains(&format!("bad.toml:{line}: vehicles[1].plant.mass_kg")), "{err}");
     assert!(!dir.path("out").exists(), "nothing is made for a fleet that does not load");

@@ -159,3 +159,93 @@ pub fn fleet(s: &orchestrator::run::FleetSummary, dir: &Path) -> String {
     let _ = writeln!(out, "  folder                   {}", dir.display());
     out
 }
+
+/// `writeln!` into a String (which cannot fail).
+macro_rules! wln {
+    ($out:expr, $($arg:tt)*) => {{
+        let _ = writeln!($out, $($arg)*);
+    }};
+}
+
+/// `bench --realtime`'s tables for one window: the paced run's tick latency beside cyclictest's
+/// wake-ups, and the goals they are judged by (`period_us`: the control period).
+pub fn realtime(
+    scenario: &str,
+    seconds: f64,
+    label: &str,
+    wake: &orchestrator::run::host::WakeUps,
+    rt: &serde_json::Value,
+    steal_s: Option<f64>,
+    period_us: f64,
+) -> anyhow::Result<String> {
+    use anyhow::Context;
+    let mut out = String::new();
+    let tick = |k: &str| rt[k].as_f64().with_context(|| format!("the paced run's summary has no realtime.{k}"));
+    let (p50, p99, p999, max) = (tick("p50_us")?, tick("p99_us")?, tick("p999_us")?, tick("max_us")?);
+    let misses = rt["deadline_misses"].as_u64().context("no realtime.deadline_misses")?;
+    let (c50, c99, c999) = (wake.quantile_us(0.5), wake.quantile_us(0.99), wake.quantile_us(0.999));
+    let late = wake.later_than(period_us - p50);
+    let spanned = wake.deadlines_spanned(period_us, p50);
+    wln!(
+        out,
+        "real time, {label}: {scenario} paced at 1 kHz for {seconds} s (recording off), and cyclictest -m -p 80 -t 2 \
+         -i 1000 over the same window ({} wake-ups){}",
+        wake.total(),
+        steal_s.map(|s| format!("; the hypervisor stole {s:.2} s of CPU during the run")).unwrap_or_default()
+    );
+    wln!(out, "| latency (µs) | p50 | p99 | p99.9 | max | late |");
+    wln!(out, "|---|---:|---:|---:|---:|---:|");
+    wln!(
+        out,
+        "| cyclictest wake-up | {c50:.0} | {c99:.0} | {c999:.0} | {} | {late} later than {:.0} µs (period − tick p50) |",
+        wake.max_us,
+        period_us - p50
+    );
+    wln!(
+        out,
+        "| testbench tick (plant start → command) | {p50:.0} | {p99:.0} | {p999:.0} | {max:.0} | {misses} deadline misses |"
+    );
+    out.push('\n');
+    let bound = p50 + 2.0 * c999;
+    wln!(out, "| goal | measured | met |");
+    wln!(out, "|---|---|---|");
+    wln!(
+        out,
+        "| tick p99.9 ≤ tick p50 + 2 × cyclictest p99.9 | {p999:.0} µs against {bound:.0} µs | {} |",
+        if p999 <= bound { "yes" } else { "no" }
+    );
+    wln!(
+        out,
+        "| deadline misses ≤ cyclictest's wake-ups later than (period − tick p50) | {misses} against {late} | {} |",
+        if misses <= late { "yes" } else { "no" }
+    );
+    wln!(
+        out,
+        "| deadline misses ≤ the deadlines cyclictest's late wake-ups span (one pause, counted as the testbench counts it) | {misses} against {spanned} | {} |",
+        if misses <= spanned { "yes" } else { "no" }
+    );
+    Ok(out)
+}
+
+/// `bench --fleet`'s table: fleet ticks/s and the cost per vehicle tick against the number of
+/// vehicles, in-process and multi-process, with each cost's ratio to one vehicle's.
+pub fn scaling(fleet: &str, ticks: u64, rows: &[orchestrator::fleet::scaling::Row]) -> String {
+    let mut out = String::new();
+    wln!(out, "Fleet scaling: the first n vehicles of {fleet}, {ticks} ticks each, recording off, best of the rounds");
+    wln!(out, "| vehicles | mode | fleet ticks/s | vehicle ticks/s | µs per vehicle tick | × one vehicle's |");
+    wln!(out, "|---:|---|---:|---:|---:|---:|");
+    for r in rows {
+        let one = rows.iter().find(|o| o.vehicles == 1 && o.multiprocess == r.multiprocess);
+        let ratio = one.map_or(f64::NAN, |o| r.per_vehicle_us() / o.per_vehicle_us());
+        let mode = if r.multiprocess { "multi-process" } else { "in-process" };
+        wln!(
+            out,
+            "| {} | {mode} | {:.0} | {:.0} | {:.2} | {ratio:.2} |",
+            r.vehicles,
+            r.ticks_per_s,
+            r.vehicle_ticks_per_s(),
+            r.per_vehicle_us()
+        );
+    }
+    out
+}

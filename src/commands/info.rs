@@ -19,12 +19,29 @@ pub fn scenarios() -> Result<ExitCode> {
         let description = scenario::parse(name, src).map(|s| s.description).unwrap_or_default();
         println!("{name:<16} {description}");
     }
+    for (name, src) in orchestrator::fleet::BUILTIN {
+        let origin = format!("builtin:{name}");
+        let fleet = orchestrator::fleet::file::parse(&origin, src, &[]);
+        let (n, description) = fleet.map(|f| (f.vehicles.len(), f.description)).unwrap_or_default();
+        println!("{name:<16} {description} (a fleet of {n})");
+    }
     Ok(ExitCode::SUCCESS)
 }
 
 /// `quadbench check`: a scenario validated, its component commands resolved, its faults in ticks.
 pub fn check(file: &str, sets: &[String]) -> Result<ExitCode> {
-    let loaded = scenario::load(file, sets)?;
+    let loaded = match orchestrator::fleet::load(file, sets)? {
+        orchestrator::fleet::Plan::One(loaded) => *loaded,
+        orchestrator::fleet::Plan::Fleet(fleet) => {
+            for m in &fleet.vehicles {
+                for role in Role::ALL {
+                    supervisor::resolve_command(&m.loaded, role, Path::new("quadbench"))?;
+                }
+            }
+            println!("{}", fleet.describe().join("\n"));
+            return Ok(ExitCode::SUCCESS);
+        }
+    };
     for role in Role::ALL {
         supervisor::resolve_command(&loaded, role, Path::new("quadbench"))?;
     }

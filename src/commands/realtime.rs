@@ -29,7 +29,11 @@ pub fn bench(scenario: &str, seconds: f64) -> Result<ExitCode> {
     }
     for (label, extra) in [("default scheduling", None), ("--sched-fifo 10", Some("--sched-fifo=10"))] {
         let (wake, summary) = window(scenario, seconds, extra)?;
-        print(scenario, seconds, label, &wake, &summary["realtime"], summary["cpu_steal_s"].as_f64())?;
+        let rt = &summary["realtime"];
+        print!(
+            "{}",
+            report::text::realtime(scenario, seconds, label, &wake, rt, summary["cpu_steal_s"].as_f64(), PERIOD_US)?
+        );
         println!();
     }
     Ok(ExitCode::SUCCESS)
@@ -67,53 +71,4 @@ fn window(scenario: &str, seconds: f64, extra: Option<&str>) -> Result<(WakeUps,
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
     let _ = std::fs::remove_dir_all(&out);
     Ok((wake, summary))
-}
-
-fn print(
-    scenario: &str,
-    seconds: f64,
-    label: &str,
-    wake: &WakeUps,
-    rt: &serde_json::Value,
-    steal_s: Option<f64>,
-) -> Result<()> {
-    let tick = |k: &str| rt[k].as_f64().with_context(|| format!("the paced run's summary has no realtime.{k}"));
-    let (p50, p99, p999, max) = (tick("p50_us")?, tick("p99_us")?, tick("p999_us")?, tick("max_us")?);
-    let misses = rt["deadline_misses"].as_u64().context("no realtime.deadline_misses")?;
-    let (c50, c99, c999) = (wake.quantile_us(0.5), wake.quantile_us(0.99), wake.quantile_us(0.999));
-    let late = wake.later_than(PERIOD_US - p50);
-    let spanned = wake.deadlines_spanned(PERIOD_US, p50);
-    println!(
-        "real time, {label}: {scenario} paced at 1 kHz for {seconds} s (recording off), and cyclictest -m -p 80 -t 2 \
-         -i 1000 over the same window ({} wake-ups){}",
-        wake.total(),
-        steal_s.map(|s| format!("; the hypervisor stole {s:.2} s of CPU during the run")).unwrap_or_default()
-    );
-    println!("| latency (µs) | p50 | p99 | p99.9 | max | late |");
-    println!("|---|---:|---:|---:|---:|---:|");
-    println!(
-        "| cyclictest wake-up | {c50:.0} | {c99:.0} | {c999:.0} | {} | {late} later than {:.0} µs (period − tick p50) |",
-        wake.max_us,
-        PERIOD_US - p50
-    );
-    println!(
-        "| testbench tick (plant start → command) | {p50:.0} | {p99:.0} | {p999:.0} | {max:.0} | {misses} deadline misses |"
-    );
-    println!();
-    let bound = p50 + 2.0 * c999;
-    println!("| goal | measured | met |");
-    println!("|---|---|---|");
-    println!(
-        "| tick p99.9 ≤ tick p50 + 2 × cyclictest p99.9 | {p999:.0} µs against {bound:.0} µs | {} |",
-        if p999 <= bound { "yes" } else { "no" }
-    );
-    println!(
-        "| deadline misses ≤ cyclictest's wake-ups later than (period − tick p50) | {misses} against {late} | {} |",
-        if misses <= late { "yes" } else { "no" }
-    );
-    println!(
-        "| deadline misses ≤ the deadlines cyclictest's late wake-ups span (one pause, counted as the testbench counts it) | {misses} against {spanned} | {} |",
-        if misses <= spanned { "yes" } else { "no" }
-    );
-    Ok(())
 }

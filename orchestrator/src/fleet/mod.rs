@@ -8,6 +8,7 @@
 
 pub mod file;
 pub mod lockstep;
+pub mod scaling;
 
 use crate::scenario::{Loaded, ScenarioError};
 
@@ -49,6 +50,24 @@ pub struct Member {
 }
 
 impl Fleet {
+    /// What `check` says of it: one line for the fleet, one per vehicle.
+    pub fn describe(&self) -> Vec<String> {
+        let mut lines =
+            vec![format!("{}: ok, a fleet of {} ({} ticks)", self.origin, self.vehicles.len(), self.ticks())];
+        for m in &self.vehicles {
+            let s = &m.loaded.scenario;
+            lines.push(format!(
+                "  vehicles {:<8} offset {:?} m, sphere {} m, seed {}, {} faults",
+                m.name,
+                m.offset_m,
+                m.radius_m,
+                s.seed,
+                s.faults.len()
+            ));
+        }
+        lines
+    }
+
     /// The ticks every vehicle flies.
     pub fn ticks(&self) -> u64 {
         self.vehicles.first().map_or(0, |v| v.loaded.scenario.ticks())

@@ -1,0 +1,74 @@
+//! How a fleet's cost grows with its vehicles: the first `n` vehicles of a fleet flown through
+//! the run API, in this process and with every vehicle's roles in processes of their own, side by
+//! side in one sitting (`quadbench bench --fleet`).
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use super::Fleet;
+use crate::flight::Stop;
+use crate::run::{self, Options, RunError};
+
+/// One measured configuration.
+#[derive(Clone, Debug)]
+pub struct Row {
+    /// Vehicles flown.
+    pub vehicles: usize,
+    /// Each vehicle's roles in processes of their own.
+    pub multiprocess: bool,
+    /// The best of the rounds: fleet ticks (every vehicle advanced once) per wall second.
+    pub ticks_per_s: f64,
+}
+
+impl Row {
+    /// Vehicle ticks per wall second.
+    pub fn vehicle_ticks_per_s(&self) -> f64 {
+        self.ticks_per_s * self.vehicles as f64
+    }
+
+    /// Wall time per vehicle tick, µs.
+    pub fn per_vehicle_us(&self) -> f64 {
+        1e6 / self.vehicle_ticks_per_s()
+    }
+}
+
+/// The fleet of its first `n` vehicles.
+pub fn first(fleet: &Fleet, n: usize) -> Fleet {
+    Fleet { vehicles: fleet.vehicles.iter().take(n).cloned().collect(), ..fleet.clone() }
+}
+
+/// Flies the first `n` vehicles of `fleet` for each `n` of `counts`, both ways, `rounds` times
+/// each (interleaved, so that the machine's drift falls on every row alike), in folders under
+/// `tmp`; unrecorded, so that it is the lockstep that is measured.
+pub fn measure(fleet: &Fleet, counts: &[usize], rounds: u32, tmp: &Path) -> Result<Vec<Row>, RunError> {
+    let mut rows: Vec<Row> = counts
+        .iter()
+        .flat_map(|&vehicles| [false, true].map(|multiprocess| Row { vehicles, multiprocess, ticks_per_s: 0.0 }))
+        .collect();
+    let never = AtomicBool::new(false);
+    for round in 0..rounds.max(1) {
+        for (i, row) in rows.iter_mut().enumerate() {
+            let dir = tmp.join(format!("{i}-{round}"));
+            std::fs::create_dir_all(&dir)
+                .map_err(|source| RunError::Io { what: format!("cannot create {}", dir.display()), source })?;
+            let opts = Options { inprocess: !row.multiprocess, record: false, ..Options::default() };
+            let (summary, _) = run::fly_fleet(&first(fleet, row.vehicles), &dir, &opts, &Stop::on(&never), &mut Quiet)?;
+            if summary.status != crate::flight::Status::Completed {
+                return Err(RunError::Recorded(format!(
+                    "{} vehicles ({}): {}",
+                    row.vehicles,
+                    summary.mode,
+                    summary.reason.unwrap_or_default()
+                )));
+            }
+            row.ticks_per_s = row.ticks_per_s.max(summary.ticks_per_s);
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+    Ok(rows)
+}
+
+struct Quiet;
+impl run::Reporter for Quiet {
+    fn say(&mut self, _line: &str) {}
+}
