@@ -191,6 +191,22 @@ fn two_vehicles_steered_into_each_other_end_the_run_as_a_collision_naming_both_a
     let left = vehicle_summary(&dir.path("multi"), "left");
     assert_eq!(left["status"], "collision");
     assert!(left["recordings"]["mcap"].as_str().is_some_and(|p| Path::new(p).is_file()));
+    // The fleet's own recordings: one MCAP with both vehicles under /vehicles/<name>/, their
+    // frames apart, the separation beside them; one .rrd.
+    let ticks = multi["ticks"].as_u64().expect("ticks");
+    let mcap = multi["recordings"]["mcap"].as_str().expect("the fleet's MCAP");
+    let fleet = recording::fleet::read_mcap(Path::new(mcap)).expect("finalized, it reads");
+    assert_eq!(fleet.metadata["status"], "collision");
+    assert_eq!(fleet.metadata["fleet_digest"], multi["fleet_digest"].as_str().expect("digest"));
+    for name in ["left", "right"] {
+        assert_eq!(fleet.topics[&format!("/vehicles/{name}/state")], ticks, "{name}: every tick");
+        assert_eq!(fleet.frames[&format!("/vehicles/{name}/tf")], format!("{name}/body"));
+    }
+    assert_eq!(fleet.topics[recording::fleet::SEPARATION_TOPIC], ticks.div_ceil(20), "at 50 Hz");
+    if recording::RRD {
+        let rrd = multi["recordings"]["rrd"].as_str().expect("the fleet's .rrd");
+        assert!(std::fs::metadata(rrd).is_ok_and(|m| m.len() > 10_000), "{rrd}");
+    }
     // Apart by a metre in height, they pass.
     let passing = fly(
         &[

@@ -20,6 +20,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod fleet;
 #[cfg(feature = "foxglove-live")]
 mod foxglove_live;
 pub mod live;

@@ -12,6 +12,10 @@ use crate::flight::{Ending, Flight, Report, Status, Stop, TickSource};
 /// How often (ticks) the fleet's progress is said.
 const PROGRESS_TICKS: u64 = 1000;
 
+/// How often (ticks) the fleet's track keeps every vehicle's position for its recordings (50 Hz
+/// at 1 kHz: the 3D view's rate).
+const TRACK_TICKS: u64 = 20;
+
 /// Two vehicles at one tick: how far apart their centres were.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Pair {
@@ -35,18 +39,20 @@ pub struct Interactions {
     pub min_separation: Option<Pair>,
     /// The first two whose spheres touched, which ended the run.
     pub collision: Option<Pair>,
-    /// The closest pair's distance at each tick, m (the fleet's separation over time).
-    pub separation_m: Vec<f64>,
+    /// Every vehicle every [`TRACK_TICKS`] ticks, and the separation then, for the recordings.
+    pub track: recording::fleet::FleetTrack,
 }
 
 impl Interactions {
     /// For vehicles `names` with collision spheres `radii_m`, ticking every `period_s`.
     pub fn new(names: Vec<String>, radii_m: Vec<f64>, period_s: f64) -> Self {
-        Self { names, radii_m, period_s, min_separation: None, collision: None, separation_m: Vec::new() }
+        let track =
+            recording::fleet::FleetTrack { names: names.clone(), radii_m: radii_m.clone(), ..Default::default() };
+        Self { names, radii_m, period_s, min_separation: None, collision: None, track }
     }
 
-    /// Tick `k`'s true positions: the separation, and the ending if two spheres touch.
-    pub fn judge(&mut self, k: u64, positions_m: &[[f64; 3]]) -> Option<Ending> {
+    /// Tick `k`'s true and desired positions: the separation, and the ending if two spheres touch.
+    pub fn judge(&mut self, k: u64, positions_m: &[[f64; 3]], references_m: &[[f64; 3]]) -> Option<Ending> {
         let mut closest: Option<(usize, usize, f64)> = None;
         let mut touching: Option<(usize, usize, f64)> = None;
         for i in 0..positions_m.len() {
@@ -67,7 +73,13 @@ impl Interactions {
             distance_m: d,
         };
         if let Some(c) = closest {
-            self.separation_m.push(c.2);
+            if k.is_multiple_of(TRACK_TICKS) {
+                let t = &mut self.track;
+                t.t_s.push(k as f64 * self.period_s);
+                t.positions_m.push(positions_m.to_vec());
+                t.errors_m.push(positions_m.iter().zip(references_m).map(|(p, r)| distance_m(p, r)).collect());
+                t.separation_m.push(c.2);
+            }
             if self.min_separation.as_ref().is_none_or(|m| c.2 < m.distance_m) {
                 self.min_separation = Some(pair(c));
             }
@@ -117,6 +129,7 @@ pub fn fly<S: TickSource>(
     let total = flights.first().map_or(0, |f| f.scenario().ticks());
     let mut ending: Option<(Option<usize>, Ending)> = None;
     let mut positions_m = vec![[0.0; 3]; flights.len()];
+    let mut references_m = vec![[0.0; 3]; flights.len()];
     let mut k = 0;
     while k < total && ending.is_none() {
         if let Some(e) = stop.ending(&flights[0]) {
@@ -132,9 +145,10 @@ pub fn fly<S: TickSource>(
                 }
             }
             positions_m[i] = flight.position_m();
+            references_m[i] = flight.reference_m();
         }
         if ending.is_none()
-            && let Some(e) = fleet.judge(k, &positions_m)
+            && let Some(e) = fleet.judge(k, &positions_m, &references_m)
         {
             ending = Some((None, e));
         }

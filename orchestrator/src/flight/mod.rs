@@ -245,6 +245,8 @@ pub struct Flight<'a> {
     until: u64,
     /// The true position of the last tick recorded, m (what a fleet's separation is measured on).
     position_m: [f64; 3],
+    /// The desired position of the last tick recorded, m.
+    reference_m: [f64; 3],
     started: Instant,
 }
 
@@ -261,6 +263,7 @@ impl<'a> Flight<'a> {
             next: 0,
             until: u64::MAX,
             position_m: [0.0; 3],
+            reference_m: [0.0; 3],
             started: Instant::now(),
         }
     }
@@ -311,6 +314,11 @@ impl<'a> Flight<'a> {
         self.position_m
     }
 
+    /// The desired position of the last tick recorded, m.
+    pub fn reference_m(&self) -> [f64; 3] {
+        self.reference_m
+    }
+
     /// The scenario it flies.
     pub fn scenario(&self) -> &Scenario {
         self.scenario
@@ -337,6 +345,7 @@ impl<'a> Flight<'a> {
         self.tally.add(r, &derived);
         self.observer.tick(r);
         self.position_m = r.state.pos_world_m;
+        self.reference_m = r.tick.reference.pos_m;
         self.next += 1;
         if let Some(reason) = bad_level {
             return Some(Ending::aborted(reason));

@@ -101,8 +101,11 @@ pub fn fly_fleet(
         return Err(RunError::Options("--realtime paces one vehicle; a fleet runs as fast as it can".into()));
     }
     let mode = if opts.inprocess { "inprocess" } else { "multiprocess" };
-    // One live view shows one vehicle: a fleet records to files only.
-    let opts = &Options { live: Vec::new(), ..opts.clone() };
+    if !opts.live.is_empty() {
+        return Err(RunError::Options(
+            "--live and --foxglove stream one vehicle; a fleet records to files: open its .rrd (every vehicle) or a vehicle's own".into(),
+        ));
+    }
     std::fs::write(dir.join("fleet.toml"), &fleet.source).map_err(io(format!("cannot write {}", dir.display())))?;
     let mut folders = Vec::new();
     let mut recordings = Vec::new();
@@ -205,8 +208,62 @@ pub fn fly_fleet(
         vehicles: lines,
         recordings: Default::default(),
     };
+    let mut fleet_summary = fleet_summary;
+    if opts.record {
+        let mut track = std::mem::take(&mut interactions.track);
+        track.references_m = fleet.vehicles.iter().map(|m| record::reference_path(&m.loaded.scenario)).collect();
+        fleet_summary.recordings = fleet_recordings(fleet, dir, &fleet_summary, &summaries, &track, reporter);
+    }
     fleet_summary.write(dir).map_err(io(format!("cannot write {}/summary.json", dir.display())))?;
     Ok((fleet_summary, summaries))
+}
+
+/// The fleet's MCAP (every vehicle's, under `/vehicles/<name>/`) and `.rrd` (every vehicle in one
+/// view), by kind; one that cannot be written is said, and the run stands.
+fn fleet_recordings(
+    fleet: &Fleet,
+    dir: &Path,
+    summary: &FleetSummary,
+    vehicles: &[Summary],
+    track: &recording::fleet::FleetTrack,
+    reporter: &mut dyn Reporter,
+) -> std::collections::BTreeMap<String, String> {
+    let mut files = std::collections::BTreeMap::new();
+    let mcaps: Vec<(String, PathBuf)> = fleet
+        .vehicles
+        .iter()
+        .zip(vehicles)
+        .filter_map(|(m, s)| s.recordings.get("mcap").map(|p| (m.name.clone(), PathBuf::from(p))))
+        .collect();
+    let metadata = [
+        ("fleet", summary.fleet.clone()),
+        ("origin", summary.origin.clone()),
+        ("fleet_toml", fleet.source.clone()),
+        ("status", summary.status.name().to_string()),
+        ("reason", summary.reason.clone().unwrap_or_default()),
+        ("ticks", summary.ticks.to_string()),
+        ("fleet_digest", summary.fleet_digest.clone()),
+        ("vehicles", fleet.vehicles.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(",")),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let mcap = dir.join(format!("{}.mcap", fleet.name));
+    match recording::fleet::merge_mcap(&mcap, &mcaps, track, metadata) {
+        Ok(p) => {
+            files.insert("mcap".into(), p.display().to_string());
+        }
+        Err(e) => reporter.say(&format!("warning: the fleet's MCAP: {e}")),
+    }
+    if recording::RRD {
+        match recording::fleet::write_rrd(&dir.join(format!("{}.rrd", fleet.name)), track) {
+            Ok(p) => {
+                files.insert("rrd".into(), p.display().to_string());
+            }
+            Err(e) => reporter.say(&format!("warning: the fleet's .rrd: {e}")),
+        }
+    }
+    files
 }
 
 /// xxh3-128 over each vehicle's name and digest, in order.
