@@ -148,8 +148,10 @@ pub fn write_rrd(out: &Path, _track: &FleetTrack) -> Result<PathBuf, RecordingEr
 
 #[cfg(feature = "rrd")]
 mod rrd {
-    use rerun::blueprint::components::PanelState;
-    use rerun::blueprint::{Blueprint, Horizontal, Spatial3DView, Tabs, TimePanel, TimeSeriesView, Vertical};
+    use rerun::blueprint::components::{PanelState, PlayState};
+    use rerun::blueprint::{
+        Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial3DView, Tabs, TimePanel, TimeSeriesView, Vertical,
+    };
 
     use super::FleetTrack;
 
@@ -181,7 +183,14 @@ mod rrd {
             ])
             .with_column_shares([3.0, 2.0]),
         )
-        .with_time_panel(TimePanel::new().with_timeline("sim_time").with_state(PanelState::Collapsed))
+        .with_time_panel(
+            TimePanel::new()
+                .with_timeline("sim_time")
+                .with_play_state(PlayState::Following)
+                .with_state(PanelState::Collapsed),
+        )
+        .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
     }
 
     pub(super) fn write(out: &std::path::Path, t: &FleetTrack) -> Result<(), String> {
@@ -194,6 +203,22 @@ mod rrd {
         rec.set_log_time_enabled(false);
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
         let n = t.names.len();
+        // The flight volume, so that the 3D view's automatic camera frames every vehicle's
+        // whole flight (as a run's `.rrd` does).
+        let all = t.references_m.iter().flatten().chain(t.positions_m.iter().flatten());
+        let (lo, hi) = all.fold(([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]), |(lo, hi), p| {
+            ([0, 1, 2].map(|i| lo[i].min(p[i])), [0, 1, 2].map(|i| hi[i].max(p[i])))
+        });
+        if lo.iter().chain(&hi).all(|v| v.is_finite()) {
+            let center = [0, 1, 2].map(|i| (0.5 * (lo[i] + hi[i])) as f32);
+            let half = [0, 1, 2].map(|i| (0.5 * (hi[i] - lo[i]) + 0.3) as f32);
+            rec.log_static(
+                "world/volume",
+                &rerun::Boxes3D::from_centers_and_half_sizes([center], [half])
+                    .with_colors([rerun::Color::from_unmultiplied_rgba(160, 160, 160, 90)])
+                    .with_radii([0.01]),
+            )?;
+        }
         for (i, name) in t.names.iter().enumerate() {
             let path: Vec<[f32; 3]> = t.references_m[i].iter().map(|p| p.map(|v| v as f32)).collect();
             rec.log_static(

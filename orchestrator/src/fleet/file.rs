@@ -103,7 +103,10 @@ pub fn parse(origin: &str, source: &str, sets: &[String]) -> Result<Fleet, Scena
             scenario::resolve(origin, &text, &own_sets).map_err(|e| relocate(e, origin, source, i, &own, &vehicle))?;
         shift(&mut resolved, offset_m);
         resolved.validate().map_err(|e| vehicle_err(origin, source, i, "offset_m", e.to_string()))?;
-        let base_dir = std::path::Path::new(origin).parent().map(std::path::Path::to_path_buf).unwrap_or_default();
+        let base_dir = match std::path::Path::new(origin).parent() {
+            Some(p) if !p.as_os_str().is_empty() && !origin.starts_with("builtin:") => p.to_path_buf(),
+            _ => std::path::PathBuf::from("."),
+        };
         let loaded = Loaded { scenario: resolved, origin: origin.to_string(), base_dir, source: text, presets };
         members.push(Member { name: vehicle, radius_m, offset_m, loaded });
     }
@@ -118,6 +121,19 @@ pub fn parse(origin: &str, source: &str, sets: &[String]) -> Result<Fleet, Scena
             line: None,
             field: set.split('=').next().unwrap_or("").to_string(),
             message: format!("no vehicle of that name; the vehicles are {}", names.join(", ")),
+        });
+    }
+    let clock = |m: &Member| (m.loaded.scenario.duration_s, m.loaded.scenario.rate_hz);
+    if members.iter().any(|m| clock(m) != clock(&members[0])) {
+        let key =
+            |s: &&String| s.split('=').next().is_some_and(|k| k.ends_with(".duration_s") || k.ends_with(".rate_hz"));
+        let set = sets.iter().filter(|s| s.starts_with("vehicles.")).find(key).cloned().unwrap_or_default();
+        return Err(ScenarioError {
+            file: format!("--set {set}"),
+            line: None,
+            field: set.split('=').next().unwrap_or("").to_string(),
+            message: "duration_s and rate_hz are the fleet's: every vehicle flies the same clock; set them for all"
+                .into(),
         });
     }
     Ok(Fleet { name, description, origin: origin.to_string(), source: source.to_string(), vehicles: members })
