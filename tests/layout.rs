@@ -215,8 +215,14 @@ fn relative(p: &Path) -> String {
 fn one_run_loop_ends_every_run_and_the_commands_map_no_ending_to_a_status() {
     let this = root().join("tests/layout.rs");
     let all: Vec<_> = sources(root()).into_iter().filter(|(p, _)| *p != this).collect();
-    let count = |needle: &str| all.iter().filter(|(_, s)| s.contains(needle)).count();
-    assert_eq!(count("pub fn fly<S: TickSource>"), 1, "one run loop");
+    // One run loop for a vehicle, and one for a fleet of them that puts each vehicle's records
+    // through that vehicle's own flight and ends each vehicle's run the same way.
+    let loops: Vec<(String, &String)> =
+        all.iter().filter(|(_, s)| s.contains("pub fn fly<S: TickSource>")).map(|(p, s)| (relative(p), s)).collect();
+    let files: Vec<&str> = loops.iter().map(|(p, _)| p.as_str()).collect();
+    assert_eq!(files, ["orchestrator/src/fleet/lockstep.rs", "orchestrator/src/flight/mod.rs"], "the run loops");
+    let fleet = loops[0].1;
+    assert!(fleet.contains("source.advance(flight)") && fleet.contains("crate::flight::end(source, flight"));
     let sources_of_ticks: Vec<String> = all
         .iter()
         // Test code (before a `#[cfg(test)]`, or a module's own `tests.rs`) may make sources of its own.
@@ -228,7 +234,7 @@ fn one_run_loop_ends_every_run_and_the_commands_map_no_ending_to_a_status() {
     // What the commands may do with a status: compare it, print it, read it back. Never make one.
     for (path, source) in sources(&root().join("src/commands")) {
         for (i, line) in source.lines().enumerate() {
-            for variant in ["Completed", "Aborted", "Interrupted", "Diverged"] {
+            for variant in ["Completed", "Aborted", "Interrupted", "Diverged", "TimedOut", "Collided"] {
                 let named = format!("Status::{variant}");
                 if line.contains(&named) {
                     assert!(
@@ -274,15 +280,20 @@ fn layout_rows() -> Vec<String> {
     }
     let main_lines = all.iter().find(|(p, _)| relative(p) == "src/main.rs").map_or(0, |(_, s)| s.lines().count());
     let cli_lines = cli_lines();
-    let fly_lines = sources(&root().join("orchestrator/src"))
-        .iter()
-        .flat_map(|(_, s)| functions(s))
-        .find(|(name, _, _)| name == "fly")
-        .map_or(0, |f| f.2);
+    let fly_lines = |file: &str| {
+        functions(&std::fs::read_to_string(root().join(file)).unwrap_or_default())
+            .into_iter()
+            .find(|(name, _, _)| name == "fly")
+            .map_or(0, |f| f.2)
+    };
+    let (one, fleet) = (fly_lines("orchestrator/src/flight/mod.rs"), fly_lines("orchestrator/src/fleet/lockstep.rs"));
     vec![
         format!("| longest function | {func_lines} lines (`{func}`); none over {MAX_FN_LINES} |"),
         format!("| longest file | {file_lines} lines (`{file}`); none over {MAX_FILE_LINES} |"),
-        format!("| the run loop | `orchestrator::flight::fly`, {fly_lines} lines, over 2 tick sources |"),
+        format!("| the run loop | `orchestrator::flight::fly`, {one} lines, over 2 tick sources |"),
+        format!(
+            "| a fleet's run loop | `orchestrator::fleet::lockstep::fly`, {fleet} lines, over each vehicle's flight |"
+        ),
         format!("| `src/main.rs` | {main_lines} lines |"),
         format!("| `src/`, the command line | {cli_lines} lines; under {MAX_CLI_LINES} |"),
     ]

@@ -61,54 +61,17 @@ pub fn parse(origin: &str, source: &str, sets: &[String]) -> Result<Fleet, Scena
     let name = top.get("name").and_then(|v| v.as_str()).unwrap_or("fleet").to_string();
     let description = top.get("description").and_then(|v| v.as_str()).unwrap_or("").to_string();
     let seed = top.get("seed").and_then(|v| v.as_integer()).unwrap_or(0) as u64;
+    let file = Defaults { origin, source, top: &top, radius_m: settings.radius_m, seed };
     let mut members: Vec<Member> = Vec::new();
     for (i, v) in vehicles.into_iter().enumerate() {
-        let field = |key: &str| format!("vehicles[{i}].{key}");
-        let toml::Value::Table(mut own) = v else {
+        let toml::Value::Table(own) = v else {
             return Err(at(&format!("vehicles[{i}]"), "a vehicle is a table ([[vehicles]])".into()));
         };
-        let vehicle = match own.remove("name") {
-            Some(toml::Value::String(n)) if is_name(&n) => n,
-            Some(other) => {
-                return Err(vehicle_err(origin, source, i, "name", format!("letters, digits, - and _, got {other}")));
-            }
-            None => return Err(vehicle_err(origin, source, i, "name", "every vehicle has a name".into())),
-        };
-        if members.iter().any(|m| m.name == vehicle) {
-            return Err(vehicle_err(origin, source, i, "name", format!("{vehicle:?} names two vehicles")));
+        let member = file.member(i, own, sets)?;
+        if members.iter().any(|m| m.name == member.name) {
+            return Err(vehicle_err(origin, source, i, "name", format!("{:?} names two vehicles", member.name)));
         }
-        let offset_m = take_vector(&mut own, "offset_m").map_err(|m| vehicle_err(origin, source, i, "offset_m", m))?;
-        let radius_m = match own.remove("radius_m") {
-            None => settings.radius_m,
-            Some(v) => {
-                v.as_float().or(v.as_integer().map(|n| n as f64)).filter(|r| r.is_finite() && *r >= 0.0).ok_or_else(
-                    || vehicle_err(origin, source, i, "radius_m", format!("must be a distance (>= 0), got {v}")),
-                )?
-            }
-        };
-        if let Some(key) = SHARED.iter().find(|k| own.contains_key(**k)) {
-            let why = "is the fleet's: every vehicle flies the same clock; set it at the top level".to_string();
-            return Err(vehicle_err(origin, source, i, key, why));
-        }
-        if !own.contains_key("seed") {
-            // Each vehicle draws its own noise and faults.
-            own.insert("seed".into(), toml::Value::Integer(vehicle_seed(seed, i) as i64));
-        }
-        let mut merged = top.clone();
-        merge(&mut merged, own.clone());
-        merged.insert("name".into(), toml::Value::String(vehicle.clone()));
-        let text = toml::to_string(&merged).map_err(|e| at(&field("(table)"), e.to_string()))?;
-        let own_sets = vehicle_sets(sets, &vehicle);
-        let (mut resolved, presets) =
-            scenario::resolve(origin, &text, &own_sets).map_err(|e| relocate(e, origin, source, i, &own, &vehicle))?;
-        shift(&mut resolved, offset_m);
-        resolved.validate().map_err(|e| vehicle_err(origin, source, i, "offset_m", e.to_string()))?;
-        let base_dir = match std::path::Path::new(origin).parent() {
-            Some(p) if !p.as_os_str().is_empty() && !origin.starts_with("builtin:") => p.to_path_buf(),
-            _ => std::path::PathBuf::from("."),
-        };
-        let loaded = Loaded { scenario: resolved, origin: origin.to_string(), base_dir, source: text, presets };
-        members.push(Member { name: vehicle, radius_m, offset_m, loaded });
+        members.push(member);
     }
     if let Some(set) = sets.iter().find(|s| {
         s.strip_prefix("vehicles.")
@@ -137,6 +100,61 @@ pub fn parse(origin: &str, source: &str, sets: &[String]) -> Result<Fleet, Scena
         });
     }
     Ok(Fleet { name, description, origin: origin.to_string(), source: source.to_string(), vehicles: members })
+}
+
+/// The file's top level: every vehicle's defaults.
+struct Defaults<'a> {
+    origin: &'a str,
+    source: &'a str,
+    top: &'a toml::Table,
+    radius_m: f64,
+    seed: u64,
+}
+
+impl Defaults<'_> {
+    /// Vehicle `i` of table `own`: the top level with its table over it, its `--set`s, resolved
+    /// as a scenario, then moved to its place in the formation.
+    fn member(&self, i: usize, mut own: toml::Table, sets: &[String]) -> Result<Member, ScenarioError> {
+        let (origin, source) = (self.origin, self.source);
+        let vehicle = match own.remove("name") {
+            Some(toml::Value::String(n)) if is_name(&n) => n,
+            Some(other) => {
+                return Err(vehicle_err(origin, source, i, "name", format!("letters, digits, - and _, got {other}")));
+            }
+            None => return Err(vehicle_err(origin, source, i, "name", "every vehicle has a name".into())),
+        };
+        let offset_m = take_vector(&mut own, "offset_m").map_err(|m| vehicle_err(origin, source, i, "offset_m", m))?;
+        let radius_m = match own.remove("radius_m") {
+            None => self.radius_m,
+            Some(v) => {
+                v.as_float().or(v.as_integer().map(|n| n as f64)).filter(|r| r.is_finite() && *r >= 0.0).ok_or_else(
+                    || vehicle_err(origin, source, i, "radius_m", format!("must be a distance (>= 0), got {v}")),
+                )?
+            }
+        };
+        if let Some(key) = SHARED.iter().find(|k| own.contains_key(**k)) {
+            let why = "is the fleet's: every vehicle flies the same clock; set it at the top level".to_string();
+            return Err(vehicle_err(origin, source, i, key, why));
+        }
+        if !own.contains_key("seed") {
+            // Each vehicle draws its own noise and faults.
+            own.insert("seed".into(), toml::Value::Integer(vehicle_seed(self.seed, i) as i64));
+        }
+        let mut merged = self.top.clone();
+        merge(&mut merged, own.clone());
+        merged.insert("name".into(), toml::Value::String(vehicle.clone()));
+        let text = toml::to_string(&merged).map_err(|e| vehicle_err(origin, source, i, "(table)", e.to_string()))?;
+        let (mut resolved, presets) = scenario::resolve(origin, &text, &vehicle_sets(sets, &vehicle))
+            .map_err(|e| relocate(e, origin, source, i, &own, &vehicle))?;
+        shift(&mut resolved, offset_m);
+        resolved.validate().map_err(|e| vehicle_err(origin, source, i, "offset_m", e.to_string()))?;
+        let base_dir = match std::path::Path::new(origin).parent() {
+            Some(p) if !p.as_os_str().is_empty() && !origin.starts_with("builtin:") => p.to_path_buf(),
+            _ => std::path::PathBuf::from("."),
+        };
+        let loaded = Loaded { scenario: resolved, origin: origin.to_string(), base_dir, source: text, presets };
+        Ok(Member { name: vehicle, radius_m, offset_m, loaded })
+    }
 }
 
 fn is_name(n: &str) -> bool {

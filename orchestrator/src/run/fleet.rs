@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::{Options, Reporter, RunError, firmware, io, record};
-use crate::fleet::{Fleet, Interactions, Pair};
+use crate::fleet::{Fleet, Interactions, Member, Pair};
 use crate::flight::{Status, Stop};
 use crate::sim;
 use crate::summary::Summary;
@@ -100,66 +100,33 @@ pub fn fly_fleet(
     if opts.realtime.is_some() {
         return Err(RunError::Options("--realtime paces one vehicle; a fleet runs as fast as it can".into()));
     }
-    let mode = if opts.inprocess { "inprocess" } else { "multiprocess" };
     if !opts.live.is_empty() {
         return Err(RunError::Options(
             "--live and --foxglove stream one vehicle; a fleet records to files: open its .rrd (every vehicle) or a vehicle's own".into(),
         ));
     }
+    let mode = if opts.inprocess { "inprocess" } else { "multiprocess" };
     std::fs::write(dir.join("fleet.toml"), &fleet.source).map_err(io(format!("cannot write {}", dir.display())))?;
-    let mut folders = Vec::new();
-    let mut recordings = Vec::new();
-    let mut firmwares = Vec::new();
+    let mut vehicles = Vec::new();
     for m in &fleet.vehicles {
-        let commands = super::resolve_commands(&m.loaded, opts.inprocess)?;
-        firmwares.push(firmware::ensure_for(&m.loaded.scenario, &mut |line| reporter.say(line))?);
-        let vdir = dir.join("vehicles").join(&m.name);
-        std::fs::create_dir_all(&vdir).map_err(io(format!("cannot create {}", vdir.display())))?;
-        crate::flight::write_run_folder(&m.loaded.scenario, &vdir)
-            .map_err(io(format!("cannot write the run folder {}", vdir.display())))?;
-        recordings.push(record::start(&m.loaded, &vdir, mode, &commands, opts)?);
-        folders.push(vdir);
+        vehicles.push(Prepared::new(m, dir, mode, opts, reporter)?);
     }
-    let mut quiet: Vec<Quiet> = fleet.vehicles.iter().map(|_| Quiet).collect();
-    let mut observers: Vec<record::RunObserver<'_, '_>> =
-        recordings.iter().zip(quiet.iter_mut()).map(|(r, q)| record::RunObserver::new(r.as_ref(), q)).collect();
-    let mut tallies: Vec<Tally> = fleet.vehicles.iter().map(|m| Tally::for_scenario(&m.loaded.scenario)).collect();
     let names = fleet.vehicles.iter().map(|m| m.name.clone()).collect();
     let radii = fleet.vehicles.iter().map(|m| m.radius_m).collect();
     let period_s = fleet.vehicles[0].loaded.scenario.period_ns() as f64 * 1e-9;
     let mut interactions = Interactions::new(names, radii, period_s);
+    let mut tallies: Vec<Tally> = fleet.vehicles.iter().map(|m| Tally::for_scenario(&m.loaded.scenario)).collect();
+    let mut quiet: Vec<Quiet> = fleet.vehicles.iter().map(|_| Quiet).collect();
+    let mut observers: Vec<record::RunObserver<'_, '_>> =
+        vehicles.iter().zip(quiet.iter_mut()).map(|(v, q)| record::RunObserver::new(v.recording.as_ref(), q)).collect();
     let report = {
         let mut refs: Vec<&mut dyn crate::Observer> =
             observers.iter_mut().map(|o| o as &mut dyn crate::Observer).collect();
         let mut progress = |k: u64| reporter.progress(k);
-        if opts.inprocess {
-            let vehicles: Vec<_> =
-                fleet.vehicles.iter().zip(&folders).map(|(m, d)| (&m.loaded.scenario, d.as_path())).collect();
-            sim::run_fleet(&vehicles, &mut tallies, &mut refs, &mut interactions, stop, &mut progress)?
-        } else {
-            let exe = super::builtin_exe()?;
-            let vehicles: Vec<_> = fleet
-                .vehicles
-                .iter()
-                .zip(&folders)
-                .map(|(m, d)| {
-                    let sup = supervisor::Options {
-                        run_dir: d,
-                        builtin_exe: &exe,
-                        verbose: opts.verbose,
-                        stop: *stop,
-                        wait: m.loaded.scenario.run.wait_strategy(),
-                        realtime: None,
-                    };
-                    (&m.loaded, sup)
-                })
-                .collect();
-            supervisor::run_fleet(&vehicles, &mut tallies, &mut refs, &mut interactions, &mut progress)?
-        }
+        let folders: Vec<&Path> = vehicles.iter().map(|v| v.dir.as_path()).collect();
+        fly_all(fleet, &folders, &mut tallies, &mut refs, opts, &mut interactions, stop, &mut progress)?
     };
     let wall_time_s = report.reports.iter().map(|r| r.wall_time_s).fold(0.0, f64::max);
-    let mut summaries = Vec::new();
-    let mut lines = Vec::new();
     let mut pending = Vec::new();
     for (i, (r, observer)) in report.reports.into_iter().zip(observers).enumerate() {
         let m = &fleet.vehicles[i];
@@ -168,30 +135,15 @@ pub fn fly_fleet(
         let (recording_error, _) = observer.into_summary(&mut summary);
         pending.push((summary, recording_error));
     }
-    for (i, (((mut summary, recording_error), recording), built)) in
-        pending.into_iter().zip(recordings).zip(firmwares).enumerate()
-    {
-        let (m, vdir) = (&fleet.vehicles[i], &folders[i]);
-        if let (Some(built), Some(rec)) = (&built, &recording) {
-            record::join_blackbox(vdir, &built.decoder, rec, &mut summary, reporter);
-        }
-        if let Some(rec) = recording {
-            record::finish(rec, recording_error, &mut summary, reporter);
-        }
-        summary.write(vdir).map_err(io(format!("cannot write {}/summary.json", vdir.display())))?;
-        lines.push(VehicleLine {
-            name: m.name.clone(),
-            folder: vdir.clone(),
-            status: summary.status,
-            trace_digest: summary.trace_digest.clone(),
-            rms_error_m: summary.metrics.rms_error_m,
-            lateral_rms_error_m: summary.metrics.lateral_rms_error_m,
-            max_tilt_deg: summary.metrics.max_tilt_deg,
-        });
+    let mut summaries = Vec::new();
+    let mut lines = Vec::new();
+    for ((m, v), (summary, recording_error)) in fleet.vehicles.iter().zip(vehicles).zip(pending) {
+        let (line, summary) = v.finish(m, summary, recording_error, reporter)?;
+        lines.push(line);
         summaries.push(summary);
     }
     let ticks_per_s = if wall_time_s > 0.0 { report.ticks as f64 / wall_time_s } else { 0.0 };
-    let fleet_summary = FleetSummary {
+    let mut fleet_summary = FleetSummary {
         fleet: fleet.name.clone(),
         origin: fleet.origin.clone(),
         mode,
@@ -208,7 +160,6 @@ pub fn fly_fleet(
         vehicles: lines,
         recordings: Default::default(),
     };
-    let mut fleet_summary = fleet_summary;
     if opts.record {
         let mut track = std::mem::take(&mut interactions.track);
         track.references_m = fleet.vehicles.iter().map(|m| record::reference_path(&m.loaded.scenario)).collect();
@@ -216,6 +167,87 @@ pub fn fly_fleet(
     }
     fleet_summary.write(dir).map_err(io(format!("cannot write {}/summary.json", dir.display())))?;
     Ok((fleet_summary, summaries))
+}
+
+/// A vehicle made ready to fly: its folder written, its firmware built, its recordings started.
+struct Prepared {
+    dir: PathBuf,
+    recording: Option<recording::Recording>,
+    firmware: Option<super::Built>,
+}
+
+impl Prepared {
+    fn new(m: &Member, dir: &Path, mode: &str, opts: &Options, reporter: &mut dyn Reporter) -> Result<Self, RunError> {
+        let commands = super::resolve_commands(&m.loaded, opts.inprocess)?;
+        let firmware = firmware::ensure_for(&m.loaded.scenario, &mut |line| reporter.say(line))?;
+        let vdir = dir.join("vehicles").join(&m.name);
+        std::fs::create_dir_all(&vdir).map_err(io(format!("cannot create {}", vdir.display())))?;
+        crate::flight::write_run_folder(&m.loaded.scenario, &vdir)
+            .map_err(io(format!("cannot write the run folder {}", vdir.display())))?;
+        let recording = record::start(&m.loaded, &vdir, mode, &commands, opts)?;
+        Ok(Self { dir: vdir, recording, firmware })
+    }
+
+    /// Its blackbox joined, its recordings finalized, its `summary.json` written: its line.
+    fn finish(
+        self,
+        m: &Member,
+        mut summary: Summary,
+        recording_error: Option<recording::RecordingError>,
+        reporter: &mut dyn Reporter,
+    ) -> Result<(VehicleLine, Summary), RunError> {
+        if let (Some(built), Some(rec)) = (&self.firmware, &self.recording) {
+            record::join_blackbox(&self.dir, &built.decoder, rec, &mut summary, reporter);
+        }
+        if let Some(rec) = self.recording {
+            record::finish(rec, recording_error, &mut summary, reporter);
+        }
+        summary.write(&self.dir).map_err(io(format!("cannot write {}/summary.json", self.dir.display())))?;
+        let line = VehicleLine {
+            name: m.name.clone(),
+            folder: self.dir,
+            status: summary.status,
+            trace_digest: summary.trace_digest.clone(),
+            rms_error_m: summary.metrics.rms_error_m,
+            lateral_rms_error_m: summary.metrics.lateral_rms_error_m,
+            max_tilt_deg: summary.metrics.max_tilt_deg,
+        };
+        Ok((line, summary))
+    }
+}
+
+/// The lockstep, in this process or with every vehicle's roles in processes of their own.
+#[allow(clippy::too_many_arguments)]
+fn fly_all(
+    fleet: &Fleet,
+    folders: &[&Path],
+    tallies: &mut [Tally],
+    observers: &mut [&mut dyn crate::Observer],
+    opts: &Options,
+    interactions: &mut Interactions,
+    stop: &Stop<'_>,
+    progress: &mut dyn FnMut(u64),
+) -> Result<crate::fleet::lockstep::FleetReport, RunError> {
+    let members = fleet.vehicles.iter().zip(folders.iter());
+    if opts.inprocess {
+        let vehicles: Vec<_> = members.map(|(m, d)| (&m.loaded.scenario, *d)).collect();
+        return Ok(sim::run_fleet(&vehicles, tallies, observers, interactions, stop, progress)?);
+    }
+    let exe = super::builtin_exe()?;
+    let vehicles: Vec<_> = members
+        .map(|(m, d)| {
+            let sup = supervisor::Options {
+                run_dir: d,
+                builtin_exe: &exe,
+                verbose: opts.verbose,
+                stop: *stop,
+                wait: m.loaded.scenario.run.wait_strategy(),
+                realtime: None,
+            };
+            (&m.loaded, sup)
+        })
+        .collect();
+    Ok(supervisor::run_fleet(&vehicles, tallies, observers, interactions, progress)?)
 }
 
 /// The fleet's MCAP (every vehicle's, under `/vehicles/<name>/`) and `.rrd` (every vehicle in one
