@@ -145,16 +145,11 @@ pub fn fleet(s: &orchestrator::run::FleetSummary, dir: &Path) -> String {
         "vehicle", "status", "lat. RMS", "z RMS", "tilt"
     );
     for v in &s.vehicles {
-        let _ = writeln!(
-            out,
-            "  {:<12} {:<10} {:>8.4} m {:>8.4} m {:>7.2}°  {}",
-            v.name,
-            v.status.name(),
-            v.lateral_rms_error_m,
-            v.rms_error_m.z,
-            v.max_tilt_deg,
-            v.trace_digest
-        );
+        let figures = match v.no_metrics {
+            Some(why) => format!("{:>30}", format!("({why})")),
+            None => format!("{:>8.4} m {:>8.4} m {:>7.2}°", v.lateral_rms_error_m, v.rms_error_m.z, v.max_tilt_deg),
+        };
+        let _ = writeln!(out, "  {:<12} {:<10} {figures}  {}", v.name, v.status.name(), v.trace_digest);
     }
     let _ = writeln!(out, "  folder                   {}", dir.display());
     out

@@ -71,6 +71,9 @@ pub struct VehicleLine {
     pub lateral_rms_error_m: f64,
     /// Its largest tilt, deg.
     pub max_tilt_deg: f64,
+    /// Why its error metrics measure no flight, if they do not (`Summary::no_metrics`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub no_metrics: Option<&'static str>,
 }
 
 impl FleetSummary {
@@ -211,6 +214,7 @@ impl Prepared {
             rms_error_m: summary.metrics.rms_error_m,
             lateral_rms_error_m: summary.metrics.lateral_rms_error_m,
             max_tilt_deg: summary.metrics.max_tilt_deg,
+            no_metrics: summary.no_metrics(),
         };
         Ok((line, summary))
     }
