@@ -207,6 +207,15 @@ fn two_vehicles_steered_into_each_other_end_the_run_as_a_collision_naming_both_a
         let rrd = multi["recordings"]["rrd"].as_str().expect("the fleet's .rrd");
         assert!(std::fs::metadata(rrd).is_ok_and(|m| m.len() > 10_000), "{rrd}");
     }
+    // Its report: the separation over time, and each vehicle's own report.
+    common::quadbench_ok(&["report", dir.path("multi").to_str().expect("utf-8")]);
+    let md = std::fs::read_to_string(dir.path("multi").join("report.md")).expect("report.md");
+    assert!(md.contains("collision: vehicles left and right collided"), "{md}");
+    let svg = std::fs::read_to_string(dir.path("multi").join("report/separation.svg")).expect("separation.svg");
+    assert!(svg.contains("/fleet/separation.min_separation_m"), "the curve names its MCAP source");
+    for name in ["left", "right"] {
+        assert!(dir.path("multi").join("vehicles").join(name).join("report.md").is_file(), "{name}'s report");
+    }
     // Apart by a metre in height, they pass.
     let passing = fly(
         &[

@@ -309,3 +309,22 @@ pub fn read_mcap(path: &Path) -> Result<FleetMcap, RecordingError> {
     }
     Ok(out)
 }
+
+/// The fleet's separation over time from its MCAP: `(t_s, min_separation_m)` at 50 Hz.
+pub fn read_separation(path: &Path) -> Result<Vec<(f64, f64)>, RecordingError> {
+    let err = |reason: String| RecordingError::Mcap { path: path.to_path_buf(), reason };
+    let bytes =
+        std::fs::read(path).map_err(|e| RecordingError::Io { path: path.to_path_buf(), reason: e.to_string() })?;
+    let mut out = Vec::new();
+    for message in mcap::MessageStream::new(&bytes).map_err(|e| err(e.to_string()))? {
+        let m = message.map_err(|e| err(e.to_string()))?;
+        if m.channel.topic != SEPARATION_TOPIC {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| err(e.to_string()))?;
+        if let Some(d) = v["min_separation_m"].as_f64() {
+            out.push((m.log_time as f64 * 1e-9, d));
+        }
+    }
+    Ok(out)
+}

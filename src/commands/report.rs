@@ -8,7 +8,8 @@ use anyhow::Result;
 
 /// `quadbench report`.
 pub fn report(path: &Path) -> Result<ExitCode> {
-    let out = report::run::write(path)?;
+    let out =
+        if report::run::fleet::is_fleet(path) { report::run::fleet::write(path)? } else { report::run::write(path)? };
     println!("report: {} (figures in {})", out.display(), out.with_file_name(report::run::FOLDER).display());
     Ok(ExitCode::SUCCESS)
 }

@@ -3,6 +3,7 @@
 //! recovered run or one of a campaign gets the same report as a fresh one.
 
 mod figures;
+pub mod fleet;
 mod svg;
 
 use anyhow::{Context, Result, bail};
