@@ -236,28 +236,63 @@ fn two_vehicles_steered_into_each_other_end_the_run_as_a_collision_naming_both_a
 }
 
 #[test]
-fn swarm_16_flies_alike_in_process_and_multi_process_with_a_crash_on_one_vehicle() {
+fn swarm_16_flies_alike_in_process_and_multi_process_with_every_fault_on_and_a_crash_on_one_vehicle() {
     let dir = TempDir::new("fleet-swarm");
-    let crash = r#"vehicles.v05.faults=[{ kind = "crash", role = "estimator", at_s = 2.0, restart_after_ticks = 50 }]"#;
+    // The swarm's vehicles have no rotors to fail, and a controller held 20 ticks mid-crossing
+    // tips the paper's law over (v00 at 3.5 s): every other kind on every vehicle, and the
+    // crash on v05's estimator.
+    let every = EVERY_FAULT
+        .replace(r#", { kind = "rotor_failure", rotor = 1, from_s = 2.8, thrust_scale = 0.5 }"#, "")
+        .replace(
+            r#", { kind = "crash", role = "controller", at_s = 2.1, restart_after_ticks = 20, down_policy = "hold" }"#,
+            "",
+        );
+    let crash = r#"vehicles.v05.faults=[{ kind = "crash", role = "estimator", at_s = 4.0, restart_after_ticks = 50 }]"#;
+    let args = |mode: &'static str| {
+        let mut a =
+            vec!["run", "swarm-16", "--no-record", "--set", "duration_s=8.0", "--set", every.as_str(), "--set", crash];
+        a.extend([mode].into_iter().filter(|m| !m.is_empty()));
+        a
+    };
+    let inproc = fly(&args("--inprocess"), &dir.path("in"), &[0]);
+    let multi = fly(&args(""), &dir.path("multi"), &[0]);
+    assert_eq!(digests(&inproc).len(), 16);
+    assert_eq!(digests(&inproc), digests(&multi));
+    let sep = inproc["min_separation"]["distance_m"].as_f64().expect("as the run wrote it");
+    assert!(sep > 0.5, "the crossing keeps them apart: {sep} m");
+    let restarts = |name: &str| -> u64 {
+        let s = vehicle_summary(&dir.path("multi"), name);
+        s["components"].as_array().expect("components").iter().map(|c| c["restarts"].as_u64().expect("restarts")).sum()
+    };
+    assert_eq!(restarts("v05"), 1, "v05's own crash");
+    assert_eq!(restarts("v04"), 0, "no crash of its own");
+    let v04 = vehicle_summary(&dir.path("multi"), "v04");
+    for kind in ["delayed", "drop", "sensor", "stall"] {
+        assert!(v04["fault_counts"][kind].as_u64().is_some_and(|n| n > 0), "v04: no {kind}: {}", v04["fault_counts"]);
+    }
+}
+
+/// Every kind of fault, one after another in 3.5 s, as one `--set` (every vehicle's).
+const EVERY_FAULT: &str = r#"faults=[{ kind = "delay", link = "plant->estimator", ticks = 3, from_s = 0.5, until_s = 1.0 }, { kind = "jitter", link = "estimator->controller", max_ticks = 3, from_s = 1.0, until_s = 1.5 }, { kind = "drop", link = "controller->plant", probability = 0.05, from_s = 1.5, until_s = 1.9 }, { kind = "stall", role = "estimator", from_s = 2.0, duration_s = 0.02 }, { kind = "crash", role = "controller", at_s = 2.1, restart_after_ticks = 20, down_policy = "hold" }, { kind = "sensor_bias", offset_m = [0.0, 0.01, 0.0], from_s = 2.5, until_s = 2.6 }, { kind = "sensor_noise", std_m = 0.0001, channels = ["x"], from_s = 2.6, until_s = 2.7 }, { kind = "rotor_failure", rotor = 1, from_s = 2.8, thrust_scale = 0.5 }]"#;
+
+#[test]
+fn formation_4_with_every_fault_on_flies_alike_in_process_and_multi_process() {
+    let dir = TempDir::new("fleet-formation-faults");
     let args = |mode: &'static [&'static str]| {
-        let mut a = vec!["run", "swarm-16", "--no-record", "--set", "duration_s=8.0", "--set", crash];
+        let mut a = vec!["run", "formation-4", "--no-record", "--set", "duration_s=3.5", "--set", EVERY_FAULT];
         a.extend_from_slice(mode);
         a
     };
     let inproc = fly(&args(&["--inprocess"]), &dir.path("in"), &[0]);
     let multi = fly(&args(&[]), &dir.path("multi"), &[0]);
-    assert_eq!(digests(&inproc).len(), 16);
     assert_eq!(digests(&inproc), digests(&multi));
-    let sep = inproc["min_separation"]["distance_m"].as_f64().expect("as the run wrote it");
-    assert!(sep > 0.5, "the crossing keeps them apart: {sep} m");
-    let v05 = vehicle_summary(&dir.path("multi"), "v05");
-    let restarts: u64 = v05["components"]
-        .as_array()
-        .expect("as the run wrote it")
-        .iter()
-        .map(|c| c["restarts"].as_u64().expect("as the run wrote it"))
-        .sum();
-    assert_eq!(restarts, 1);
+    for name in ["ne", "nw", "sw", "se"] {
+        let s = vehicle_summary(&dir.path("multi"), name);
+        let counts = s["fault_counts"].as_object().expect("counts");
+        for kind in ["delayed", "down", "drop", "sensor", "stall"] {
+            assert!(counts.get(kind).and_then(Value::as_u64).is_some_and(|n| n > 0), "{name}: no {kind}: {counts:?}");
+        }
+    }
 }
 
 #[test]
