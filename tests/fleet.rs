@@ -317,3 +317,66 @@ fn a_fleet_refuses_a_vehicle_field_naming_where_it_was_written() {
     assert!(err.contains(&format!("bad.toml:{line}: vehicles[1].plant.mass_kg")), "{err}");
     assert!(!dir.path("out").exists(), "nothing is made for a fleet that does not load");
 }
+
+const FLEET_CAMPAIGN: &str = r#"name = "formation-seeds"
+description = "formation-4 for 3 s, the wind's amplitude and the fleet's seed drawn per run"
+scenario = "formation-4"
+seed = 11
+runs = 3
+sets = ["duration_s = 3"]
+
+[[vary]]
+key = "wind.amplitude_n"
+uniform = [0.5, 1.5]
+relative = true
+
+[[vary]]
+key = "seed"
+seeds = true
+"#;
+
+#[test]
+fn a_campaign_flies_a_fleet_per_run_and_collects_its_worst_vehicle() {
+    let dir = TempDir::new("fleet-campaign");
+    let file = dir.path("formation-seeds.toml");
+    std::fs::write(&file, FLEET_CAMPAIGN).expect("campaign file");
+    let out = dir.path("out");
+    let (file, out_s) = (file.to_str().expect("utf-8"), out.to_str().expect("utf-8"));
+    common::quadbench_ok(&["campaign", "local", file, "--out", out_s, "-j", "2"]);
+    common::quadbench_ok(&["campaign", "collect", out_s]);
+    let mut reader = csv::Reader::from_path(out.join("results.csv")).expect("results.csv");
+    let header = reader.headers().expect("a header").clone();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no {name} in {header:?}"));
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.expect("a row")).collect();
+    assert_eq!(rows.len(), 3, "three runs");
+    let mut digests = std::collections::BTreeSet::new();
+    for (i, cells) in rows.iter().enumerate() {
+        assert_eq!(&cells[col("status")], "completed", "{cells:?}");
+        // The row's figures are the worst vehicle's.
+        let run: Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join(format!("runs/{i}/summary.json"))).expect("the run's record"),
+        )
+        .expect("json");
+        let worst = run["vehicles"]
+            .as_array()
+            .expect("vehicles")
+            .iter()
+            .map(|v| v["lateral_rms_error_m"].as_f64().expect("rms"))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let cell: f64 = cells[col("lateral_rms_error_m")].parse().expect("a number");
+        assert!((cell - worst).abs() <= 1e-9 * worst.max(1.0), "run {i}: {cell} against {worst}");
+        assert_eq!(run["vehicles"].as_array().expect("vehicles").len(), 4);
+        digests.insert(run["fleet_digest"].as_str().expect("digest").to_string());
+        // Each vehicle draws its own seed from the run's.
+        let seeds: std::collections::BTreeSet<u64> = ["ne", "nw", "sw", "se"]
+            .iter()
+            .map(|v| {
+                let s =
+                    std::fs::read_to_string(out.join(format!("runs/{i}/vehicles/{v}/scenario.toml"))).expect("toml");
+                s.lines().find_map(|l| l.strip_prefix("seed = ")).expect("seed").parse().expect("number")
+            })
+            .collect();
+        assert_eq!(seeds.len(), 4, "run {i}: four seeds of their own");
+    }
+    assert_eq!(digests.len(), 3, "three runs, three fleets");
+}

@@ -99,10 +99,14 @@ pub(super) fn parse(origin: &str, source: &str, rebase: &Rebase) -> Result<Campa
         return Err(err("name", format!("must be non-empty and use only letters, digits, - and _, got {:?}", f.name)));
     }
     let scenario_ref = scenario_ref(origin, &f.scenario);
-    let base = scenario::load(&scenario_ref, &f.sets).map_err(|e| ScenarioError {
+    let with_sets = |e: ScenarioError| ScenarioError {
         message: format!("{} (the campaign's base scenario, with its sets)", e.message),
         ..e
-    })?;
+    };
+    let (base, fleet) = match crate::fleet::load(&scenario_ref, &f.sets).map_err(with_sets)? {
+        crate::fleet::Plan::One(loaded) => (*loaded, false),
+        crate::fleet::Plan::Fleet(mut fleet) => (fleet.vehicles.swap_remove(0).loaded, true),
+    };
     let mut vary = Vec::with_capacity(f.vary.len() + 1);
     for (i, v) in f.vary.iter().enumerate() {
         vary.push(check_vary(i, v, &base.scenario).map_err(|(field, m)| err(&field, m))?);
@@ -121,6 +125,7 @@ pub(super) fn parse(origin: &str, source: &str, rebase: &Rebase) -> Result<Campa
         source: source.to_string(),
         scenario_ref,
         base,
+        fleet,
         seed: f.seed,
         mode,
         sets: f.sets,
@@ -150,7 +155,9 @@ pub(super) fn parse(origin: &str, source: &str, rebase: &Rebase) -> Result<Campa
 /// The base scenario as `quadbench run` takes it: a built-in name, or an absolute path (a
 /// relative one is relative to the campaign file).
 fn scenario_ref(origin: &str, scenario: &str) -> String {
-    if scenario::builtin_names().any(|n| n == scenario) || Path::new(scenario).is_absolute() {
+    if scenario::builtin_names().chain(crate::fleet::builtin_names()).any(|n| n == scenario)
+        || Path::new(scenario).is_absolute()
+    {
         return scenario.to_string();
     }
     let base_dir = match origin.strip_prefix("builtin:") {
@@ -306,7 +313,7 @@ fn check_values(v: &Vary, base: &scenario::Scenario) -> Result<(), (String, Stri
 /// The rebase with a scenario path made absolute (scheduled tasks may start elsewhere).
 fn absolute_rebase(rebase: &Rebase) -> Rebase {
     let scenario = rebase.scenario.as_ref().map(|s| {
-        if scenario::builtin_names().any(|n| n == s) {
+        if scenario::builtin_names().chain(crate::fleet::builtin_names()).any(|n| n == s) {
             s.clone()
         } else {
             std::fs::canonicalize(s).map_or_else(|_| s.clone(), |p| p.display().to_string())

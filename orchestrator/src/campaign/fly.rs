@@ -224,10 +224,6 @@ pub fn fly_index(
             .map_err(|source| CampaignError::Io { what: format!("cannot write the result of run {i}"), source })?;
         Ok(Outcome::Recorded)
     };
-    let loaded = match c.scenario(i) {
-        Ok(loaded) => loaded,
-        Err(e) => return write(store::failed_record(c, &spec, "failed", &e.to_string())),
-    };
     let dir = store::run_dir(out, i);
     std::fs::create_dir_all(&dir)
         .map_err(|source| CampaignError::Io { what: format!("cannot create {}", dir.display()), source })?;
@@ -238,6 +234,24 @@ pub fn fly_index(
         ..run::Options::default()
     };
     let stop = Stop { interrupted, wall_limit_s: opts.timeout_s };
+    if c.fleet {
+        let fleet = match crate::fleet::load(&c.scenario_ref, &spec.sets) {
+            Ok(crate::fleet::Plan::Fleet(fleet)) => fleet,
+            Ok(crate::fleet::Plan::One(_)) => {
+                return write(store::failed_record(c, &spec, "failed", "the base is no longer a fleet"));
+            }
+            Err(e) => return write(store::failed_record(c, &spec, "failed", &e.to_string())),
+        };
+        return match run::fly_fleet(&fleet, &dir, &run_opts, &stop, &mut run::Stderr) {
+            Err(e) => write(store::failed_record(c, &spec, "failed", &e.to_string())),
+            Ok((summary, _)) if summary.status == Status::Interrupted => Ok(Outcome::Interrupted),
+            Ok((summary, _)) => write(store::run_record(c, &spec, summary.to_json())),
+        };
+    }
+    let loaded = match c.scenario(i) {
+        Ok(loaded) => loaded,
+        Err(e) => return write(store::failed_record(c, &spec, "failed", &e.to_string())),
+    };
     match run::fly(&loaded, &dir, &run_opts, &stop, &mut run::Stderr) {
         Err(e) => write(store::failed_record(c, &spec, "failed", &e.to_string())),
         Ok(summary) if summary.status == Status::Interrupted => Ok(Outcome::Interrupted),

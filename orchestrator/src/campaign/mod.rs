@@ -123,6 +123,9 @@ pub struct Campaign {
     pub scenario_ref: String,
     /// The base scenario, with the fixed `sets` applied.
     pub base: Loaded,
+    /// Whether the base is a fleet (`base` is then its first vehicle's scenario, which the varied
+    /// keys are checked against; each run flies the whole fleet with its sets on every vehicle).
+    pub fleet: bool,
     /// Seed of every draw.
     pub seed: u64,
     /// Runs or grid.

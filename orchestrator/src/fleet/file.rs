@@ -60,7 +60,17 @@ pub fn parse(origin: &str, source: &str, sets: &[String]) -> Result<Fleet, Scena
     }
     let name = top.get("name").and_then(|v| v.as_str()).unwrap_or("fleet").to_string();
     let description = top.get("description").and_then(|v| v.as_str()).unwrap_or("").to_string();
-    let seed = top.get("seed").and_then(|v| v.as_integer()).unwrap_or(0) as u64;
+    // A fleet-wide `seed=` set is the fleet's seed, which every vehicle's is drawn from.
+    let seed_set = sets.iter().rev().find_map(|s| s.split_once('=').filter(|(k, _)| k.trim() == "seed"));
+    let seed = match seed_set {
+        Some((_, v)) => v.trim().parse::<u64>().map_err(|e| ScenarioError {
+            file: format!("--set seed={}", v.trim()),
+            line: None,
+            field: "seed".into(),
+            message: format!("a seed is a whole number: {e}"),
+        })?,
+        None => top.get("seed").and_then(|v| v.as_integer()).unwrap_or(0) as u64,
+    };
     let file = Defaults { origin, source, top: &top, radius_m: settings.radius_m, seed };
     let mut members: Vec<Member> = Vec::new();
     for (i, v) in vehicles.into_iter().enumerate() {
@@ -198,10 +208,12 @@ fn merge(base: &mut toml::Table, own: toml::Table) {
     }
 }
 
-/// The `--set`s for vehicle `name`: the fleet's, then its own with the prefix taken off.
+/// The `--set`s for vehicle `name`: the fleet's (but `seed`, which it draws its own from), then
+/// its own with the prefix taken off.
 fn vehicle_sets(sets: &[String], name: &str) -> Vec<String> {
     let own = format!("vehicles.{name}.");
     sets.iter()
+        .filter(|s| s.split_once('=').is_none_or(|(k, _)| k.trim() != "seed"))
         .filter_map(|s| match s.strip_prefix("vehicles.") {
             None => Some(s.clone()),
             Some(_) => s.strip_prefix(&own).map(str::to_string),

@@ -73,6 +73,10 @@ fn a_set_reaches_every_vehicle_or_the_one_it_names() {
     let (a, b) = (&f.vehicles[0].loaded.scenario, &f.vehicles[1].loaded.scenario);
     assert_eq!((a.plant.mass_kg, b.plant.mass_kg), (2.0, 2.0), "a set is the user's last word");
     assert_eq!((a.plant.gravity_mps2, b.plant.gravity_mps2), (9.8, 9.81));
+    // The fleet's seed is what each vehicle's own is drawn from; a vehicle's own seed stays.
+    let reseeded = pair(&["seed=6"]).expect("parses");
+    assert_eq!(reseeded.vehicles[0].loaded.scenario.seed, vehicle_seed(6, 0));
+    assert_eq!(reseeded.vehicles[1].loaded.scenario.seed, 9);
     let e = pair(&["vehicles.c.seed=1"]).expect_err("no vehicle c");
     assert!(e.message.contains("the vehicles are a, b"), "{e}");
     let e = pair(&["vehicles.a.duration_s=1.0"]).expect_err("the clock is the fleet's");

@@ -77,9 +77,30 @@ pub struct VehicleLine {
 }
 
 impl FleetSummary {
+    /// The summary as JSON, with the fleet's figures under the names a run's summary gives its
+    /// own (what a campaign's row reads): `trace_digest` (the fleet digest), and the worst
+    /// vehicle's `lateral_rms_error_m`, `rms_error_m` (per axis) and `max_tilt_deg`, over the
+    /// vehicles whose metrics measure a flight (absent if none does).
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(self).unwrap_or_default();
+        v["trace_digest"] = self.fleet_digest.clone().into();
+        let flew: Vec<&VehicleLine> = self.vehicles.iter().filter(|l| l.no_metrics.is_none()).collect();
+        if !flew.is_empty() {
+            let worst = |f: &dyn Fn(&VehicleLine) -> f64| flew.iter().map(|l| f(l)).fold(f64::NEG_INFINITY, f64::max);
+            v["lateral_rms_error_m"] = worst(&|l| l.lateral_rms_error_m).into();
+            v["max_tilt_deg"] = worst(&|l| l.max_tilt_deg).into();
+            v["rms_error_m"] = serde_json::json!({
+                "x": worst(&|l| l.rms_error_m.x),
+                "y": worst(&|l| l.rms_error_m.y),
+                "z": worst(&|l| l.rms_error_m.z),
+            });
+        }
+        v
+    }
+
     /// Writes `summary.json` into `dir`.
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
-        let json = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        let json = serde_json::to_string_pretty(&self.to_json()).map_err(std::io::Error::other)?;
         std::fs::write(dir.join("summary.json"), json + "\n")
     }
 }
