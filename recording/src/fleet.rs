@@ -212,12 +212,7 @@ mod rrd {
         if lo.iter().chain(&hi).all(|v| v.is_finite()) {
             let center = [0, 1, 2].map(|i| (0.5 * (lo[i] + hi[i])) as f32);
             let half = [0, 1, 2].map(|i| (0.5 * (hi[i] - lo[i]) + 0.3) as f32);
-            rec.log_static(
-                "world/volume",
-                &rerun::Boxes3D::from_centers_and_half_sizes([center], [half])
-                    .with_colors([rerun::Color::from_unmultiplied_rgba(160, 160, 160, 90)])
-                    .with_radii([0.01]),
-            )?;
+            rec.log_static("world/volume", &crate::rrd::volume_box(center, half))?;
         }
         for (i, name) in t.names.iter().enumerate() {
             let path: Vec<[f32; 3]> = t.references_m[i].iter().map(|p| p.map(|v| v as f32)).collect();

@@ -237,6 +237,13 @@ fn blueprint(sensors: bool, vehicle: bool, flight_controller: bool) -> Blueprint
     .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
 }
 
+/// The flight volume's box, translucent grey: it gives the 3D view's camera the whole flight.
+pub(crate) fn volume_box(center: [f32; 3], half: [f32; 3]) -> rerun::Boxes3D {
+    rerun::Boxes3D::from_centers_and_half_sizes([center], [half])
+        .with_colors([rerun::Color::from_unmultiplied_rgba(160, 160, 160, 90)])
+        .with_radii([0.01])
+}
+
 /// The smallest box around `points`, `(low, high)`.
 fn bounds(points: &[[f32; 3]]) -> Option<([f32; 3], [f32; 3])> {
     let first = *points.first()?;
@@ -331,12 +338,7 @@ impl RrdOut {
             let pad = (0..3).map(|i| hi[i] - lo[i]).fold(0.0f32, f32::max) * VOLUME_MARGIN;
             let center = [0, 1, 2].map(|i| 0.5 * (lo[i] + hi[i]));
             let half = [0, 1, 2].map(|i| 0.5 * (hi[i] - lo[i]) + pad);
-            rec.log_static(
-                "world/volume",
-                &rerun::Boxes3D::from_centers_and_half_sizes([center], [half])
-                    .with_colors([rerun::Color::from_unmultiplied_rgba(160, 160, 160, 90)])
-                    .with_radii([0.01]),
-            )?;
+            rec.log_static("world/volume", &volume_box(center, half))?;
         }
         rec.log_static(
             "world/vehicle/body",

@@ -6,9 +6,8 @@
 use std::time::Duration;
 
 use lockstep::Role;
-use trace::{Event, Level};
 
-use super::{LastTicks, Options, SetupError, Status, collect, driver, launch, prepare_run_dir, resolve_command};
+use super::{LastTicks, Options, SetupError, Status, driver, launch, prepare_run_dir, resolve_command};
 use crate::Observer;
 use crate::bus::{Bus, BusSettings};
 use crate::fleet::Interactions;
@@ -99,28 +98,10 @@ fn supervise(
     // Every port of the orchestrator is open before any process starts (a hello is not kept).
     let mut ports = Vec::with_capacity(vehicles.len());
     for ((_, opts), bus) in vehicles.iter().zip(buses) {
-        let mut clock = bus.tick.output()?;
-        clock.set_wait(opts.wait);
-        let inputs = collect::Inputs {
-            states: bus.state.passive()?,
-            measurements: bus.measurement.passive()?,
-            estimates: bus.estimate.passive()?,
-            commands: bus.command.input()?,
-        };
-        ports.push((clock, (inputs, bus.hello.input()?)));
+        ports.push(super::open_ports(bus, opts)?);
     }
     for ((launcher, commands), flight) in launchers.iter_mut().zip(commands).zip(flights.iter_mut()) {
-        for (role, command) in commands {
-            let p = launcher.spawn(*role, command, false)?;
-            flight.event(Event {
-                t_ns: 0,
-                tick: 0,
-                level: Level::Info,
-                source: role.name().into(),
-                message: format!("started (pid {}): {}", p.child.id(), command.join(" ")),
-            });
-            launcher.procs.push(p);
-        }
+        super::spawn_all(launcher, commands, flight)?;
     }
     let mut drivers = Vec::with_capacity(vehicles.len());
     let parts = vehicles.iter().zip(buses).zip(launchers.iter_mut()).zip(ports);

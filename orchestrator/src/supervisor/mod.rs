@@ -152,17 +152,15 @@ fn prepare_run_dir(run_dir: &Path) -> Result<(PathBuf, PathBuf), SetupError> {
     Ok((log_dir, params_dir))
 }
 
-/// Starts the processes, waits for their hellos and runs the lockstep; `last` gets the last
-/// tick each role published, however the run ends.
-fn supervise(
-    scenario: &Scenario,
-    bus: &Bus,
-    commands: &[(Role, Vec<String>)],
-    launcher: &mut launch::Launcher<'_>,
-    last: &mut LastTicks,
-    flight: &mut Flight<'_>,
-) -> Result<Report, SetupError> {
-    let opts = launcher.opts;
+/// The orchestrator's ports of a run: the clock it publishes, and what it collects with the hellos.
+type Ports = (
+    lockstep::Output<lockstep::samples::ClockSample>,
+    (collect::Inputs, lockstep::Input<lockstep::samples::HelloSample>),
+);
+
+/// The orchestrator's ports of a run: the clock it publishes, what it collects, the hellos. All
+/// are open before any process starts (a hello is not kept for a late subscriber).
+fn open_ports(bus: &Bus, opts: &Options<'_>) -> Result<Ports, SetupError> {
     let mut clock = bus.tick.output()?;
     clock.set_wait(opts.wait);
     let inputs = collect::Inputs {
@@ -171,7 +169,15 @@ fn supervise(
         estimates: bus.estimate.passive()?,
         commands: bus.command.input()?,
     };
-    let hello = bus.hello.input()?;
+    Ok((clock, (inputs, bus.hello.input()?)))
+}
+
+/// Starts every role's process, each start an event of the flight.
+fn spawn_all(
+    launcher: &mut launch::Launcher<'_>,
+    commands: &[(Role, Vec<String>)],
+    flight: &mut Flight<'_>,
+) -> Result<(), SetupError> {
     for (role, command) in commands {
         let p = launcher.spawn(*role, command, false)?;
         flight.event(Event {
@@ -183,7 +189,23 @@ fn supervise(
         });
         launcher.procs.push(p);
     }
-    let mut driver = driver::Driver::new(scenario, opts, bus, clock, (inputs, hello), launcher);
+    Ok(())
+}
+
+/// Starts the processes, waits for their hellos and runs the lockstep; `last` gets the last
+/// tick each role published, however the run ends.
+fn supervise(
+    scenario: &Scenario,
+    bus: &Bus,
+    commands: &[(Role, Vec<String>)],
+    launcher: &mut launch::Launcher<'_>,
+    last: &mut LastTicks,
+    flight: &mut Flight<'_>,
+) -> Result<Report, SetupError> {
+    let opts = launcher.opts;
+    let (clock, ports) = open_ports(bus, opts)?;
+    spawn_all(launcher, commands, flight)?;
+    let mut driver = driver::Driver::new(scenario, opts, bus, clock, ports, launcher);
     // Start-up: every role says hello once all its ports are open.
     if let Some(reason) = driver.start(flight)? {
         let interrupted = opts.stop.interrupted.load(std::sync::atomic::Ordering::Relaxed);
