@@ -265,7 +265,9 @@ pub fn run_fleet(
         .zip(tallies.iter_mut().zip(observers.iter_mut()))
         .map(|((s, _), (tally, observer))| Flight::new(s, tally, &mut **observer))
         .collect();
-    let refused = sources.iter().zip(flights.iter_mut()).find_map(|(source, flight)| flight.declare(source.declared()));
+    let refused = sources.iter().zip(flights.iter_mut()).enumerate().find_map(|(i, (source, flight))| {
+        flight.declare(source.declared()).map(|reason| format!("vehicle {}: {reason}", fleet.names()[i]))
+    });
     let mut report = match refused {
         Some(reason) => {
             let ending = flight::Ending::aborted(reason);

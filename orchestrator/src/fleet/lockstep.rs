@@ -39,8 +39,10 @@ pub struct Interactions {
     pub min_separation: Option<Pair>,
     /// The first two whose spheres touched, which ended the run.
     pub collision: Option<Pair>,
-    /// Every vehicle every [`TRACK_TICKS`] ticks, and the separation then, for the recordings.
+    /// Every vehicle every [`TRACK_TICKS`] ticks, and the separation then, for the recordings
+    /// (kept only when they are written: [`Interactions::keeping_track`]).
     pub track: recording::fleet::FleetTrack,
+    keep_track: bool,
 }
 
 impl Interactions {
@@ -48,7 +50,13 @@ impl Interactions {
     pub fn new(names: Vec<String>, radii_m: Vec<f64>, period_s: f64) -> Self {
         let track =
             recording::fleet::FleetTrack { names: names.clone(), radii_m: radii_m.clone(), ..Default::default() };
-        Self { names, radii_m, period_s, min_separation: None, collision: None, track }
+        Self { names, radii_m, period_s, min_separation: None, collision: None, track, keep_track: false }
+    }
+
+    /// Keeps the track the fleet's recordings are drawn from.
+    pub fn keeping_track(mut self) -> Self {
+        self.keep_track = true;
+        self
     }
 
     /// Tick `k`'s true and desired positions: the separation, and the ending if two spheres touch.
@@ -73,7 +81,7 @@ impl Interactions {
             distance_m: d,
         };
         if let Some(c) = closest {
-            if k.is_multiple_of(TRACK_TICKS) {
+            if self.keep_track && k.is_multiple_of(TRACK_TICKS) {
                 let t = &mut self.track;
                 t.t_s.push(k as f64 * self.period_s);
                 t.positions_m.push(positions_m.to_vec());

@@ -52,7 +52,8 @@ pub fn measure(fleet: &Fleet, counts: &[usize], rounds: u32, tmp: &Path) -> Resu
             std::fs::create_dir_all(&dir)
                 .map_err(|source| RunError::Io { what: format!("cannot create {}", dir.display()), source })?;
             let opts = Options { inprocess: !row.multiprocess, record: false, ..Options::default() };
-            let (summary, _) = run::fly_fleet(&first(fleet, row.vehicles), &dir, &opts, &Stop::on(&never), &mut Quiet)?;
+            let (summary, _) =
+                run::fly_fleet(&first(fleet, row.vehicles), &dir, &opts, &Stop::on(&never), &mut run::Quiet)?;
             if summary.status != crate::flight::Status::Completed {
                 return Err(RunError::Recorded(format!(
                     "{} vehicles ({}): {}",
@@ -66,9 +67,4 @@ pub fn measure(fleet: &Fleet, counts: &[usize], rounds: u32, tmp: &Path) -> Resu
         }
     }
     Ok(rows)
-}
-
-struct Quiet;
-impl run::Reporter for Quiet {
-    fn say(&mut self, _line: &str) {}
 }

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::{Options, Reporter, RunError, firmware, io, record};
+use super::{Options, Quiet, Reporter, RunError, firmware, io, record};
 use crate::fleet::{Fleet, Interactions, Member, Pair};
 use crate::flight::{Status, Stop};
 use crate::sim;
@@ -105,12 +105,6 @@ impl FleetSummary {
     }
 }
 
-/// A reporter that keeps nothing: a vehicle's progress is the fleet's, said once.
-struct Quiet;
-impl Reporter for Quiet {
-    fn say(&mut self, _line: &str) {}
-}
-
 /// One flight of `fleet` into `dir` (which exists): every vehicle's folder and recordings, the
 /// lockstep, then the fleet's summary (written) and recordings.
 pub fn fly_fleet(
@@ -135,10 +129,7 @@ pub fn fly_fleet(
     for m in &fleet.vehicles {
         vehicles.push(Prepared::new(m, dir, mode, opts, reporter)?);
     }
-    let names = fleet.vehicles.iter().map(|m| m.name.clone()).collect();
-    let radii = fleet.vehicles.iter().map(|m| m.radius_m).collect();
-    let period_s = fleet.vehicles[0].loaded.scenario.period_ns() as f64 * 1e-9;
-    let mut interactions = Interactions::new(names, radii, period_s);
+    let mut interactions = interactions_of(fleet, opts.record);
     let mut tallies: Vec<Tally> = fleet.vehicles.iter().map(|m| Tally::for_scenario(&m.loaded.scenario)).collect();
     let mut quiet: Vec<Quiet> = fleet.vehicles.iter().map(|_| Quiet).collect();
     let mut observers: Vec<record::RunObserver<'_, '_>> =
@@ -191,6 +182,16 @@ pub fn fly_fleet(
     }
     fleet_summary.write(dir).map_err(io(format!("cannot write {}/summary.json", dir.display())))?;
     Ok((fleet_summary, summaries))
+}
+
+/// What the fleet judges of its vehicles: their spheres, and the track its recordings draw when
+/// it records.
+fn interactions_of(fleet: &Fleet, record: bool) -> Interactions {
+    let names = fleet.vehicles.iter().map(|m| m.name.clone()).collect();
+    let radii = fleet.vehicles.iter().map(|m| m.radius_m).collect();
+    let period_s = fleet.vehicles[0].loaded.scenario.period_ns() as f64 * 1e-9;
+    let interactions = Interactions::new(names, radii, period_s);
+    if record { interactions.keeping_track() } else { interactions }
 }
 
 /// A vehicle made ready to fly: its folder written, its firmware built, its recordings started.

@@ -155,6 +155,14 @@ impl Reporter for Stderr {
     }
 }
 
+/// Says nothing: a fleet's vehicles (whose progress is the fleet's), a benchmark's runs.
+#[derive(Debug, Default)]
+pub struct Quiet;
+
+impl Reporter for Quiet {
+    fn say(&mut self, _line: &str) {}
+}
+
 /// The testbench executable that serves the built-in components (`component <role>`).
 pub fn builtin_exe() -> Result<PathBuf, RunError> {
     std::env::current_exe().map_err(io("cannot find the quadbench executable"))

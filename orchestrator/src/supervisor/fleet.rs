@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use lockstep::Role;
 
-use super::{LastTicks, Options, SetupError, Status, driver, launch, prepare_run_dir, resolve_command};
+use super::{LastTicks, Options, SetupError, Status, driver, launch, prepare_run_dir, resolve_commands};
 use crate::Observer;
 use crate::bus::{Bus, BusSettings};
 use crate::fleet::Interactions;
@@ -26,18 +26,25 @@ pub fn run_fleet(
     fleet: &mut Interactions,
     progress: &mut dyn FnMut(u64),
 ) -> Result<FleetReport, SetupError> {
+    // Everything that can be checked is checked before any bus exists.
     let mut commands = Vec::new();
     let mut dirs = Vec::new();
-    let mut buses = Vec::new();
     for (loaded, opts) in vehicles {
-        let c: Vec<(Role, Vec<String>)> = Role::ALL
-            .iter()
-            .map(|&role| resolve_command(loaded, role, opts.builtin_exe).map(|c| (role, c)))
-            .collect::<Result<_, _>>()?;
-        commands.push(c);
+        commands.push(resolve_commands(loaded, opts.builtin_exe)?);
         dirs.push(prepare_run_dir(opts.run_dir)?);
-        let window_ticks = loaded.scenario.run.window_ticks as usize;
-        buses.push(Bus::create(&crate::bus::unique_prefix(), BusSettings { window_ticks, ..BusSettings::default() })?);
+    }
+    let mut buses: Vec<Bus> = Vec::new();
+    for (loaded, _) in vehicles {
+        let settings =
+            BusSettings { window_ticks: loaded.scenario.run.window_ticks as usize, ..BusSettings::default() };
+        match Bus::create(&crate::bus::unique_prefix(), settings) {
+            Ok(bus) => buses.push(bus),
+            Err(e) => {
+                // Nothing of the run may remain in shared memory.
+                buses.into_iter().for_each(Bus::close);
+                return Err(e.into());
+            }
+        }
     }
     if let Some(bus) = buses.first() {
         crate::bus::sweep_dead_runs(&bus.config);

@@ -99,10 +99,7 @@ pub fn run(
 ) -> Result<Report, SetupError> {
     let scenario = &loaded.scenario;
     // Everything that can be checked is checked before anything starts.
-    let commands: Vec<(Role, Vec<String>)> = Role::ALL
-        .iter()
-        .map(|&role| resolve_command(loaded, role, opts.builtin_exe).map(|c| (role, c)))
-        .collect::<Result<_, _>>()?;
+    let commands = resolve_commands(loaded, opts.builtin_exe)?;
     let (log_dir, params_dir) = prepare_run_dir(opts.run_dir)?;
     let prefix = crate::bus::unique_prefix();
     let settings = BusSettings { window_ticks: scenario.run.window_ticks as usize, ..BusSettings::default() };
@@ -134,6 +131,11 @@ pub fn run(
     let mut report = outcome?;
     report.components = launcher.reports(&last);
     Ok(report)
+}
+
+/// Each role's command line, checked.
+fn resolve_commands(loaded: &Loaded, builtin_exe: &Path) -> Result<Vec<(Role, Vec<String>)>, SetupError> {
+    Role::ALL.iter().map(|&role| resolve_command(loaded, role, builtin_exe).map(|c| (role, c))).collect()
 }
 
 /// The run folder's `logs/` (made) and `params/` (written before the run by
